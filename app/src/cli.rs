@@ -1,0 +1,255 @@
+//! The command line: argument parsing, dispatch and exit codes.
+//!
+//! Exit codes scripts can rely on: [`exit::OK`] (0) success; [`exit::FAILURE`] (1) an error such
+//! as an unreadable or invalid file; [`exit::USAGE`] (2) bad arguments; [`exit::NEGATIVE`] (3)
+//! the command ran but the answer is no (target unreachable, configuration in collision).
+
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use vader_core::collision::CollisionWorld;
+use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
+
+use crate::demo;
+
+/// Exit codes of the `vader` binary.
+pub mod exit {
+    /// Success.
+    pub const OK: i32 = 0;
+    /// An error: unreadable or invalid input, failed I/O.
+    pub const FAILURE: i32 = 1;
+    /// Bad command-line arguments.
+    pub const USAGE: i32 = 2;
+    /// The command ran and the answer is negative (unreachable, in collision).
+    pub const NEGATIVE: i32 = 3;
+}
+
+/// VADER: dual-arm bell pepper harvesting, operator console and tools.
+#[derive(Debug, Parser)]
+#[command(name = "vader", version, about, long_about = None)]
+struct Cli {
+    /// Rig description (default: $VADER_RIG, else assets/rig.toml of this checkout).
+    #[arg(long, global = true, value_name = "FILE")]
+    rig: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print the rig and run a kinematics and collision demo (the default).
+    Demo,
+    /// Print the rig: arms, tools, mounts, homes, obstacles and the harvest workspace.
+    Rig,
+    /// Forward kinematics: tool centre point and camera pose of one arm.
+    Fk {
+        /// Arm name (gripper, cutter).
+        arm: String,
+        /// Seven joint angles in degrees, comma separated.
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, num_args = 1)]
+        joints_deg: Vec<f64>,
+    },
+    /// Inverse kinematics for a tool centre point target in the platform frame.
+    Ik {
+        /// Arm name (gripper, cutter).
+        arm: String,
+        /// Target position x,y,z in metres.
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, num_args = 1)]
+        xyz: Vec<f64>,
+        /// Tool orientation roll,pitch,yaw in degrees (default 0,90,0: tool axis into the row).
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, num_args = 1)]
+        rpy_deg: Option<Vec<f64>>,
+        /// Ignore orientation: solve for position only.
+        #[arg(long, conflicts_with = "rpy_deg")]
+        position_only: bool,
+    },
+    /// Collision check of both arms (home unless given) with contacts and minimum clearance.
+    Check {
+        /// Configuration of one arm as NAME=J1,...,J7 in degrees; repeat per arm.
+        #[arg(long = "arm", value_name = "NAME=DEG,...", allow_hyphen_values = true)]
+        arms: Vec<String>,
+    },
+}
+
+/// Runs the CLI on `args` (program name first), writing results to `out` and errors to `err`;
+/// returns the process exit code.
+pub fn run(
+    args: impl IntoIterator<Item = impl Into<OsString> + Clone>,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> i32 {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = e.exit_code();
+            let text = e.render().to_string();
+            let _ = if code == 0 {
+                write!(out, "{text}")
+            } else {
+                write!(err, "{text}")
+            };
+            return if code == 0 { exit::OK } else { exit::USAGE };
+        }
+    };
+    match execute(cli, out) {
+        Ok(code) => code,
+        Err(e) => {
+            let _ = writeln!(err, "error: {e:#}");
+            exit::FAILURE
+        }
+    }
+}
+
+fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
+    let rig_path = rig_path(cli.rig);
+    let rig = Rig::load(&rig_path).with_context(|| "cannot load the rig".to_string())?;
+    tracing::info!(path = %rig_path.display(), arms = rig.arms.len(), "rig loaded");
+    match cli.command.unwrap_or(Command::Demo) {
+        Command::Demo => {
+            demo::print_rig(&rig, &rig_path, out)?;
+            demo::kinematics_demo(&rig, out)?;
+            Ok(exit::OK)
+        }
+        Command::Rig => {
+            demo::print_rig(&rig, &rig_path, out)?;
+            Ok(exit::OK)
+        }
+        Command::Fk { arm, joints_deg } => {
+            let arm = find_arm(&rig, &arm)?;
+            let q = joints_arg("--joints-deg", &joints_deg)?;
+            if !arm.model.within_limits(&q) {
+                bail!("--joints-deg is outside the joint limits of arm `{}`", arm.name);
+            }
+            demo::print_fk(arm, &q, out)?;
+            Ok(exit::OK)
+        }
+        Command::Ik {
+            arm,
+            xyz,
+            rpy_deg,
+            position_only,
+        } => {
+            let arm_index = rig
+                .arms
+                .iter()
+                .position(|a| a.name == arm)
+                .with_context(|| unknown_arm(&rig, &arm))?;
+            let [x, y, z] = triple("--xyz", &xyz)?;
+            let target = if position_only {
+                IkTarget::Position(nalgebra::Point3::new(x, y, z))
+            } else {
+                let [r, p, w] = match rpy_deg {
+                    Some(v) => triple("--rpy-deg", &v)?,
+                    None => [0.0, 90.0, 0.0],
+                }
+                .map(f64::to_radians);
+                IkTarget::Pose(Isometry3::from_parts(
+                    Translation3::new(x, y, z),
+                    UnitQuaternion::from_euler_angles(r, p, w),
+                ))
+            };
+            let world = CollisionWorld::new(&rig);
+            let arm = &rig.arms[arm_index];
+            let mut others = rig.homes();
+            let started = std::time::Instant::now();
+            let result = arm.solve_ik(&target, &arm.home, &IkOptions::default(), |q| {
+                others[arm_index] = *q;
+                world.is_free(&others)
+            });
+            let elapsed = started.elapsed();
+            match result {
+                Ok(sol) => {
+                    writeln!(
+                        out,
+                        "{}: solved in {:.1} us ({} attempt(s)); position error {:.3} mm, orientation error {:.4} deg",
+                        arm.name,
+                        elapsed.as_secs_f64() * 1e6,
+                        sol.attempts,
+                        sol.position_error * 1e3,
+                        sol.orientation_error.to_degrees()
+                    )?;
+                    writeln!(out, "joints_deg = {}", demo::degrees(&sol.joints))?;
+                    Ok(exit::OK)
+                }
+                Err(e) => {
+                    writeln!(out, "{}: unreachable: {e}", arm.name)?;
+                    Ok(exit::NEGATIVE)
+                }
+            }
+        }
+        Command::Check { arms } => {
+            let mut q = rig.homes();
+            for spec in &arms {
+                let (name, values) = spec.split_once('=').with_context(|| {
+                    format!("--arm `{spec}`: expected NAME=J1,...,J7 (degrees)")
+                })?;
+                let index = rig
+                    .arms
+                    .iter()
+                    .position(|a| a.name == name)
+                    .with_context(|| unknown_arm(&rig, name))?;
+                let values: Vec<f64> = values
+                    .split(',')
+                    .map(|v| v.trim().parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .with_context(|| format!("--arm {name}: joint values must be numbers"))?;
+                q[index] = joints_arg(&format!("--arm {name}"), &values)?;
+            }
+            let world = CollisionWorld::new(&rig);
+            Ok(if demo::print_check(&rig, &world, &q, out)? {
+                exit::OK
+            } else {
+                exit::NEGATIVE
+            })
+        }
+    }
+}
+
+/// The rig file: the flag, else `$VADER_RIG`, else `assets/rig.toml` under the working directory
+/// when present, else the checkout this binary was built from.
+fn rig_path(flag: Option<PathBuf>) -> PathBuf {
+    if let Some(p) = flag {
+        return p;
+    }
+    if let Some(p) = std::env::var_os("VADER_RIG") {
+        return PathBuf::from(p);
+    }
+    let local = PathBuf::from("assets/rig.toml");
+    if local.is_file() {
+        return local;
+    }
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+}
+
+fn unknown_arm(rig: &Rig, name: &str) -> String {
+    let names: Vec<&str> = rig.arms.iter().map(|a| a.name.as_str()).collect();
+    format!("no arm `{name}` in the rig; arms: {}", names.join(", "))
+}
+
+fn find_arm<'a>(rig: &'a Rig, name: &str) -> Result<&'a vader_core::robot::RigArm> {
+    rig.arm(name).with_context(|| unknown_arm(rig, name))
+}
+
+fn joints_arg(flag: &str, deg: &[f64]) -> Result<Joints> {
+    let deg: [f64; DOF] = deg
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("{flag} needs {DOF} joint angles, got {}", deg.len()))?;
+    if deg.iter().any(|v| !v.is_finite()) {
+        bail!("{flag}: joint angles must be finite");
+    }
+    Ok(joints_from_degrees(deg))
+}
+
+fn triple(flag: &str, v: &[f64]) -> Result<[f64; 3]> {
+    let t: [f64; 3] = v
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("{flag} needs 3 comma-separated values, got {}", v.len()))?;
+    if t.iter().any(|x| !x.is_finite()) {
+        bail!("{flag}: values must be finite");
+    }
+    Ok(t)
+}

@@ -1,0 +1,161 @@
+//! Text reports of the rig and of kinematics and collision queries, for the CLI.
+
+use std::io::Write;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use vader_core::collision::CollisionWorld;
+use vader_core::robot::{IkOptions, IkTarget, Joints, Rig, RigArm};
+
+/// Joint angles as a comma-separated list in degrees.
+pub fn degrees(q: &Joints) -> String {
+    q.iter()
+        .map(|v| format!("{:.2}", v.to_degrees()))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+fn pose_text(p: &Isometry3<f64>) -> String {
+    let t = p.translation.vector;
+    let (r, pi, y) = p.rotation.euler_angles();
+    format!(
+        "xyz ({:.4}, {:.4}, {:.4}) m, rpy ({:.1}, {:.1}, {:.1}) deg",
+        t.x,
+        t.y,
+        t.z,
+        r.to_degrees(),
+        pi.to_degrees(),
+        y.to_degrees()
+    )
+}
+
+/// Prints the rig: arms, tools, mounts, homes, obstacles, workspace and camera.
+pub fn print_rig(rig: &Rig, path: &Path, out: &mut dyn Write) -> Result<()> {
+    let c = &rig.config;
+    writeln!(out, "VADER rig ({})", path.display())?;
+    for arm in &rig.arms {
+        writeln!(out, "  arm {} with tool {}", arm.name, arm.model.tool())?;
+        writeln!(out, "    mount      {}", pose_text(&arm.mount))?;
+        writeln!(out, "    home       {} deg", degrees(&arm.home))?;
+        writeln!(out, "    home TCP   {}", pose_text(&arm.tcp_pose(&arm.home)))?;
+        if let Some(storage) = &arm.storage {
+            writeln!(out, "    storage    {} deg", degrees(storage))?;
+        }
+    }
+    let b = |name: &str, v: &vader_core::robot::rig::BoxConfig| {
+        format!("  {name:<9} box centre {:?} size {:?} m", v.centre, v.size)
+    };
+    writeln!(out, "{}", b("platform", &c.platform))?;
+    writeln!(out, "{}", b("bin", &c.bin))?;
+    writeln!(out, "  ground    z = {} m", c.ground.z)?;
+    writeln!(
+        out,
+        "  workspace x {:.2}..{:.2}, y {:.2}..{:.2}, z {:.2}..{:.2} m",
+        c.workspace.min[0],
+        c.workspace.max[0],
+        c.workspace.min[1],
+        c.workspace.max[1],
+        c.workspace.min[2],
+        c.workspace.max[2]
+    )?;
+    writeln!(
+        out,
+        "  cameras   {}x{} @ {} fps, fx {} fy {} cx {} cy {}",
+        c.camera.width, c.camera.height, c.camera.fps, c.camera.fx, c.camera.fy, c.camera.cx, c.camera.cy
+    )?;
+    Ok(())
+}
+
+/// Prints forward kinematics of one arm.
+pub fn print_fk(arm: &RigArm, q: &Joints, out: &mut dyn Write) -> Result<()> {
+    writeln!(out, "{} at {} deg", arm.name, degrees(q))?;
+    writeln!(out, "  TCP     {}", pose_text(&arm.tcp_pose(q)))?;
+    if let Some(cam) = arm.model.camera_link() {
+        let poses = arm.link_poses(q);
+        writeln!(out, "  camera  {}", pose_text(&poses[cam]))?;
+    }
+    Ok(())
+}
+
+/// Prints contacts and clearance of a configuration; returns whether it is free.
+pub fn print_check(rig: &Rig, world: &CollisionWorld, q: &[Joints], out: &mut dyn Write) -> Result<bool> {
+    for (arm, q) in rig.arms.iter().zip(q) {
+        writeln!(out, "{} at {} deg", arm.name, degrees(q))?;
+    }
+    let contacts = world.contacts(q);
+    if contacts.is_empty() {
+        let clearance = world.min_distance(q);
+        match clearance {
+            Some(c) => writeln!(
+                out,
+                "collision free; closest pair {} - {} at {:.1} mm",
+                c.a,
+                c.b,
+                c.distance * 1e3
+            )?,
+            None => writeln!(out, "collision free")?,
+        }
+    } else {
+        for c in &contacts {
+            writeln!(out, "collision: {} - {}", c.a, c.b)?;
+        }
+    }
+    Ok(contacts.is_empty())
+}
+
+/// Solves IK for a few harvest-workspace targets per arm and checks a motion, printing timings.
+pub fn kinematics_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
+    let world = CollisionWorld::new(rig);
+    writeln!(out, "\nKinematics demo")?;
+    print_check(rig, &world, &rig.homes(), out)?;
+    let ws = &rig.config.workspace;
+    let into_row = UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0);
+    for (index, arm) in rig.arms.iter().enumerate() {
+        // Each arm works the half of the workspace on its own side of the dividing wall.
+        let y_mid = (ws.min[1] + ws.max[1]) / 2.0;
+        let y = if arm.mount.translation.y < y_mid {
+            (ws.min[1] + y_mid) / 2.0
+        } else {
+            (y_mid + ws.max[1]) / 2.0
+        };
+        writeln!(out, "  {} IK, tool into the row, at y = {y:.2} m:", arm.name)?;
+        for x in [ws.min[0] + 0.03, (ws.min[0] + ws.max[0]) / 2.0] {
+            for z in [ws.min[2] + 0.1, (ws.min[2] + ws.max[2]) / 2.0, ws.max[2] - 0.1] {
+                let target = IkTarget::Pose(Isometry3::from_parts(Translation3::new(x, y, z), into_row));
+                let mut q = rig.homes();
+                let started = Instant::now();
+                let result = arm.solve_ik(&target, &arm.home, &IkOptions::default(), |s| {
+                    q[index] = *s;
+                    world.is_free(&q)
+                });
+                let us = started.elapsed().as_secs_f64() * 1e6;
+                match result {
+                    Ok(s) => writeln!(
+                        out,
+                        "    ({x:.2}, {y:.2}, {z:.2}): {us:7.1} us, error {:.4} mm  -> {} deg",
+                        s.position_error * 1e3,
+                        degrees(&s.joints)
+                    )?,
+                    Err(e) => writeln!(out, "    ({x:.2}, {y:.2}, {z:.2}): {us:7.1} us, {e}")?,
+                }
+            }
+        }
+    }
+    if let Some((index, arm)) = rig.arms.iter().enumerate().find(|(_, a)| a.storage.is_some()) {
+        let from = rig.homes();
+        let mut to = from.clone();
+        to[index] = arm.storage.unwrap_or(arm.home);
+        let started = Instant::now();
+        let check = world.check_motion(&from, &to, 0.0);
+        writeln!(
+            out,
+            "  {} home -> storage: {:?} ({:.1} us)",
+            arm.name,
+            check,
+            started.elapsed().as_secs_f64() * 1e6
+        )?;
+    }
+    Ok(())
+}

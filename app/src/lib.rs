@@ -1,0 +1,14 @@
+//! vader-app: the `vader` command line (and, with its issue, the operator console).
+
+pub mod cli;
+mod demo;
+
+/// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}

@@ -1,0 +1,123 @@
+//! Continuous collision checking of a straight joint-space segment by conservative advancement.
+//!
+//! Guarantee: a joint move `dq` displaces any point of a body by at most `sum_i reach[i] |dq[i]|`,
+//! where `reach[i]` bounds the distance from joint `i`'s axis to the body in every configuration.
+//! At each step the exact distance `d` of every checked pair is known, so the arms may advance
+//! until the pair's combined displacement bound equals `d - clearance`, and no configuration in
+//! between can bring that pair closer than `clearance`. A [`MotionCheck::Free`] answer is
+//! therefore exact for obstacles of any thickness, however thin: nothing is sampled. Pairs closer
+//! than `clearance + CONTACT_TOLERANCE` are reported as a collision, so a `Collision` answer may be
+//! a near miss within that tolerance (0.1 mm), never a missed hit.
+
+use std::cell::Cell;
+use std::ops::ControlFlow;
+
+use super::world::{CollisionWorld, Part, Side};
+use crate::robot::Joints;
+
+/// Separations below this (beyond the requested clearance) count as contact, m.
+pub const CONTACT_TOLERANCE: f64 = 1e-4;
+
+/// Steps allowed before a segment that creeps along a grazing contact is declared in collision.
+const MAX_STEPS: usize = 100_000;
+
+/// Outcome of a segment check.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MotionCheck {
+    /// Every configuration on the segment keeps every pair at least `clearance` apart.
+    Free {
+        /// Distance queries the proof needed.
+        steps: usize,
+    },
+    /// Some pair comes within `clearance` (+ tolerance) of touching.
+    Collision {
+        /// Position along the segment, 0 at the start and 1 at the end, where the pair was found
+        /// too close.
+        fraction: f64,
+        /// First part of the offending pair.
+        a: Part,
+        /// Second part.
+        b: Part,
+    },
+}
+
+impl MotionCheck {
+    /// Whether the segment is free.
+    pub fn is_free(&self) -> bool {
+        matches!(self, MotionCheck::Free { .. })
+    }
+}
+
+impl CollisionWorld {
+    /// Checks the straight segment from `from` to `to` (one configuration per arm, all arms
+    /// moving together) against every checked pair with the given `clearance`, m.
+    pub fn check_motion(&self, from: &[Joints], to: &[Joints], clearance: f64) -> MotionCheck {
+        assert_eq!(from.len(), to.len(), "segment ends need one configuration per arm");
+        let delta: Vec<Joints> = from.iter().zip(to).map(|(a, b)| b - a).collect();
+        // Displacement bound of each body over the whole segment.
+        let sweep: Vec<Vec<f64>> = self
+            .arms
+            .iter()
+            .zip(&delta)
+            .map(|(arm, d)| {
+                arm.bodies
+                    .iter()
+                    .map(|b| b.reach.iter().zip(d.iter()).map(|(r, v)| r * v.abs()).sum())
+                    .collect()
+            })
+            .collect();
+        let side_sweep = |s: Side| match s {
+            Side::Body { arm, body } => sweep[arm][body],
+            Side::Obstacle(_) => 0.0,
+        };
+        let contact = clearance + CONTACT_TOLERANCE;
+        let mut t = 0.0;
+        let mut limiting = None;
+        for step in 0..MAX_STEPS {
+            let q: Vec<Joints> = from.iter().zip(&delta).map(|(a, d)| a + d * t).collect();
+            let posed = self.pose(&q);
+            let advance = Cell::new(1.0 - t);
+            // A pair needs an exact distance if its bound is close or would limit the advance.
+            let needs_look = |a: Side, b: Side, lb: f64| {
+                let s = side_sweep(a) + side_sweep(b);
+                lb <= contact || (s > 0.0 && (lb - clearance) / s < advance.get())
+            };
+            let flow = self.visit(
+                &posed,
+                |a, b, lb| needs_look(a, b, lb),
+                |a, sa, b, sb, lb| {
+                    if !needs_look(a, b, lb) {
+                        return ControlFlow::Continue(());
+                    }
+                    let d = self.distance(a, sa, b, sb, &posed);
+                    if d <= contact {
+                        return ControlFlow::Break((a, sa, b, sb));
+                    }
+                    let s = side_sweep(a) + side_sweep(b);
+                    if s > 0.0 && (d - clearance) / s < advance.get() {
+                        advance.set((d - clearance) / s);
+                        limiting = Some((a, sa, b, sb));
+                    }
+                    ControlFlow::Continue(())
+                },
+            );
+            if let ControlFlow::Break((a, sa, b, sb)) = flow {
+                return MotionCheck::Collision {
+                    fraction: t,
+                    a: self.part(a, sa),
+                    b: self.part(b, sb),
+                };
+            }
+            if t + advance.get() >= 1.0 {
+                return MotionCheck::Free { steps: step + 1 };
+            }
+            t += advance.get();
+        }
+        let (a, sa, b, sb) = limiting.expect("a step limit is only reached while a pair limits");
+        MotionCheck::Collision {
+            fraction: t,
+            a: self.part(a, sa),
+            b: self.part(b, sb),
+        }
+    }
+}

@@ -1,0 +1,8 @@
+//! vader-core: the robot's brain, pure logic with no device I/O, window or GPU.
+//!
+//! Units are metres, radians and seconds throughout. Frames are named in each item's docs:
+//! the *platform* frame (x towards the plant row, z up), an arm's *base* frame (at its mount),
+//! and link frames from the URDF.
+
+pub mod collision;
+pub mod robot;

@@ -1,0 +1,254 @@
+//! Inverse kinematics for the 7-joint arm: damped least squares on the full pose (or on position
+//! alone), with the arm's redundancy spent on staying close to the seed configuration.
+//!
+//! Each attempt iterates `dq = J^T (J J^T + λ²I)^-1 e + N k (q_seed - q)`, where `e` stacks the
+//! position error and the rotation-vector orientation error, `N` projects onto the Jacobian's null
+//! space (the elbow's self-motion for a 7-joint arm), and joints are clamped into their limits
+//! after every step. The first attempt starts at the seed; later ones restart from random
+//! configurations drawn from a seeded generator, so a call is deterministic for a given
+//! [`IkOptions::rng_seed`] unless the time budget cuts it short. Joints with more than a full turn
+//! of travel are shifted by whole turns to land nearest the seed.
+
+use std::f64::consts::{PI, TAU};
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Point3, SMatrix, SVector};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use thiserror::Error;
+
+use super::model::ArmModel;
+use super::{DOF, Joints};
+
+/// What the tool centre point must reach, in the arm's base frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum IkTarget {
+    /// Full position and orientation of the tool centre point.
+    Pose(Isometry3<f64>),
+    /// Position only; the tool may point anywhere (quick reachability tests).
+    Position(Point3<f64>),
+}
+
+/// Budget and tolerances of one IK call.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkOptions {
+    /// Attempts including the one from the seed.
+    pub max_attempts: usize,
+    /// Iterations allowed per attempt.
+    pub max_iterations: usize,
+    /// Wall-clock budget for the whole call; `None` for attempts-only (fully deterministic).
+    pub time_budget: Option<Duration>,
+    /// Accepted position error, m.
+    pub position_tolerance: f64,
+    /// Accepted orientation error, rad.
+    pub orientation_tolerance: f64,
+    /// Seed of the restart generator.
+    pub rng_seed: u64,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        Self {
+            max_attempts: 64,
+            max_iterations: 80,
+            time_budget: Some(Duration::from_millis(5)),
+            position_tolerance: 1e-5,
+            orientation_tolerance: 1e-4,
+            rng_seed: 0x5eed,
+        }
+    }
+}
+
+/// A configuration that reaches the target within tolerance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkSolution {
+    /// The joint angles, within limits.
+    pub joints: Joints,
+    /// Remaining position error, m.
+    pub position_error: f64,
+    /// Remaining orientation error, rad (0 for position-only targets).
+    pub orientation_error: f64,
+    /// Attempts used, the successful one included.
+    pub attempts: usize,
+}
+
+/// Why IK found no acceptable configuration.
+#[derive(Debug, Error, Clone, Copy, PartialEq)]
+pub enum IkError {
+    /// All attempts ran without an acceptable solution: the target is out of reach, blocked by
+    /// joint limits, or every solution was rejected by the caller's validity check.
+    #[error(
+        "no IK solution after {attempts} attempts ({rejected} converged but were rejected); closest: {best_position_error:.4} m, {best_orientation_error:.4} rad"
+    )]
+    NotFound {
+        /// Attempts made.
+        attempts: usize,
+        /// Converged solutions the validity check rejected.
+        rejected: usize,
+        /// Smallest position error seen, m.
+        best_position_error: f64,
+        /// Orientation error at that point, rad.
+        best_orientation_error: f64,
+    },
+    /// The time budget ran out first.
+    #[error("IK time budget of {budget:?} ran out after {attempts} attempts")]
+    TimedOut {
+        /// The budget that was exceeded.
+        budget: Duration,
+        /// Attempts made.
+        attempts: usize,
+    },
+}
+
+/// Step limits that keep the linearisation honest far from the target.
+const MAX_POSITION_STEP: f64 = 0.1;
+const MAX_ROTATION_STEP: f64 = 0.5;
+/// Damping λ² of the least-squares step.
+const DAMPING: f64 = 1e-6;
+/// Gain of the null-space pull towards the seed.
+const SEED_PULL: f64 = 0.1;
+
+impl ArmModel {
+    /// Solves IK for `target`, starting from `seed` and returning the first solution that
+    /// `accept` approves (e.g. a collision check). With the default options this is the solution
+    /// the seed converges to when there is one, so consecutive calls move the arm continuously.
+    pub fn solve_ik(
+        &self,
+        target: &IkTarget,
+        seed: &Joints,
+        options: &IkOptions,
+        mut accept: impl FnMut(&Joints) -> bool,
+    ) -> Result<IkSolution, IkError> {
+        let started = Instant::now();
+        let mut rng = Pcg64Mcg::seed_from_u64(options.rng_seed);
+        let seed = self.clamp(seed);
+        let mut rejected = 0;
+        let mut best = (f64::INFINITY, f64::INFINITY);
+        for attempt in 0..options.max_attempts {
+            if let Some(budget) = options.time_budget
+                && attempt > 0
+                && started.elapsed() > budget
+            {
+                return Err(IkError::TimedOut {
+                    budget,
+                    attempts: attempt,
+                });
+            }
+            let start = if attempt == 0 {
+                seed
+            } else {
+                self.random_near(&seed, &mut rng)
+            };
+            match self.descend(target, &seed, start, options) {
+                Descent::Converged(q, pe, oe) => {
+                    let q = self.nearest_turn(&q, &seed);
+                    if accept(&q) {
+                        return Ok(IkSolution {
+                            joints: q,
+                            position_error: pe,
+                            orientation_error: oe,
+                            attempts: attempt + 1,
+                        });
+                    }
+                    rejected += 1;
+                }
+                Descent::Stalled(pe, oe) => {
+                    if pe < best.0 {
+                        best = (pe, oe);
+                    }
+                }
+            }
+        }
+        Err(IkError::NotFound {
+            attempts: options.max_attempts,
+            rejected,
+            best_position_error: best.0,
+            best_orientation_error: best.1,
+        })
+    }
+
+    /// One damped-least-squares descent from `q`.
+    fn descend(&self, target: &IkTarget, seed: &Joints, mut q: Joints, o: &IkOptions) -> Descent {
+        let (mut pe, mut oe) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..o.max_iterations {
+            let frames = self.joint_frames(&q);
+            let tcp = self.link_pose_from(&frames, self.tcp_link());
+            let jac = self.jacobian_from(&frames, &Point3::from(tcp.translation.vector));
+            let pull = (seed - q) * SEED_PULL;
+            let dq = match target {
+                IkTarget::Pose(goal) => {
+                    let ep = goal.translation.vector - tcp.translation.vector;
+                    let eo = (goal.rotation * tcp.rotation.inverse()).scaled_axis();
+                    (pe, oe) = (ep.norm(), eo.norm());
+                    if pe <= o.position_tolerance && oe <= o.orientation_tolerance {
+                        return Descent::Converged(q, pe, oe);
+                    }
+                    let ep = ep * (MAX_POSITION_STEP / pe.max(MAX_POSITION_STEP));
+                    let eo = eo * (MAX_ROTATION_STEP / oe.max(MAX_ROTATION_STEP));
+                    let e = SVector::<f64, 6>::new(ep.x, ep.y, ep.z, eo.x, eo.y, eo.z);
+                    dls_step(&jac, &e, &pull)
+                }
+                IkTarget::Position(goal) => {
+                    let ep = goal.coords - tcp.translation.vector;
+                    (pe, oe) = (ep.norm(), 0.0);
+                    if pe <= o.position_tolerance {
+                        return Descent::Converged(q, pe, oe);
+                    }
+                    let ep = ep * (MAX_POSITION_STEP / pe.max(MAX_POSITION_STEP));
+                    dls_step(&jac.fixed_rows::<3>(0).into_owned(), &ep, &pull)
+                }
+            };
+            match dq {
+                Some(dq) => q = self.clamp(&(q + dq)),
+                None => break,
+            }
+        }
+        Descent::Stalled(pe, oe)
+    }
+
+    /// A random restart: joints with a full turn or more of travel stay within half a turn of the
+    /// seed (wider offsets are the same posture); the others span their whole range.
+    fn random_near(&self, seed: &Joints, rng: &mut Pcg64Mcg) -> Joints {
+        Joints::from_fn(|i, _| {
+            let j = &self.joints()[i];
+            let (lo, hi) = if j.upper - j.lower >= TAU {
+                ((seed[i] - PI).max(j.lower), (seed[i] + PI).min(j.upper))
+            } else {
+                (j.lower, j.upper)
+            };
+            rng.random_range(lo..=hi)
+        })
+    }
+
+    /// `q` with each joint moved by whole turns to lie as close to `seed` as its limits allow.
+    pub fn nearest_turn(&self, q: &Joints, seed: &Joints) -> Joints {
+        Joints::from_fn(|i, _| {
+            let j = &self.joints()[i];
+            let shifted = q[i] + ((seed[i] - q[i]) / TAU).round() * TAU;
+            [shifted, shifted - TAU, shifted + TAU, q[i]]
+                .into_iter()
+                .filter(|v| *v >= j.lower && *v <= j.upper)
+                .min_by(|a, b| (a - seed[i]).abs().total_cmp(&(b - seed[i]).abs()))
+                .unwrap_or(q[i])
+        })
+    }
+}
+
+enum Descent {
+    Converged(Joints, f64, f64),
+    Stalled(f64, f64),
+}
+
+/// Damped least-squares step for an `R`-row task plus the null-space projection of `pull`.
+/// `None` when the damped normal matrix is not positive definite (non-finite input).
+fn dls_step<const R: usize>(
+    jac: &SMatrix<f64, R, DOF>,
+    error: &SVector<f64, R>,
+    pull: &Joints,
+) -> Option<Joints> {
+    let normal = jac * jac.transpose() + SMatrix::<f64, R, R>::identity() * DAMPING;
+    let chol = normal.cholesky()?;
+    let task = jac.transpose() * chol.solve(error);
+    let null = pull - jac.transpose() * chol.solve(&(jac * pull));
+    Some(task + null)
+}
