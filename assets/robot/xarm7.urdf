@@ -84,9 +84,9 @@
     <limit lower="-6.283185307179586" upper="6.283185307179586" effort="20" velocity="3.14"/>
   </joint>
   <link name="link5">
-    <!-- lower forearm, ending above the wrist (the forearm runs along -z) -->
-    <visual><origin xyz="0 0 -0.1" rpy="0 0 0"/><geometry><capsule radius="0.045" length="0.14"/></geometry></visual>
-    <collision><origin xyz="0 0 -0.1" rpy="0 0 0"/><geometry><capsule radius="0.045" length="0.14"/></geometry></collision>
+    <!-- No geometry of its own: the forearm tube is on link4 (it is symmetric about the joint 5
+         axis) and stops 13 cm short of the wrist centre, the wrist housing is on link6. A longer
+         tube would forbid wrist folds (joint 6 down to -97 deg) that the real arm makes. -->
   </link>
 
   <joint name="joint6" type="revolute">

@@ -105,8 +105,14 @@ const MAX_POSITION_STEP: f64 = 0.1;
 const MAX_ROTATION_STEP: f64 = 0.5;
 /// Damping λ² of the least-squares step.
 const DAMPING: f64 = 1e-6;
-/// Gain of the null-space pull towards the seed.
+/// Gain of the null-space pull towards the seed while converging.
 const SEED_PULL: f64 = 0.1;
+/// Gain of the null-space pull, iteration budget and end criterion (rad) of the polish.
+const POLISH_PULL: f64 = 0.5;
+const POLISH_ITERATIONS: usize = 30;
+const POLISH_DONE: f64 = 1e-4;
+/// Largest joint motion the null-space pull may ask for in one step, rad.
+const MAX_PULL_STEP: f64 = 0.1;
 
 impl ArmModel {
     /// Solves IK for `target`, starting from `seed` and returning the first solution that
@@ -167,43 +173,105 @@ impl ArmModel {
         })
     }
 
-    /// One damped-least-squares descent from `q`.
+    /// One damped-least-squares descent from `q`, then a polish that spends the null space on
+    /// moving towards the seed while holding the target.
     fn descend(&self, target: &IkTarget, seed: &Joints, mut q: Joints, o: &IkOptions) -> Descent {
-        let (mut pe, mut oe) = (f64::INFINITY, f64::INFINITY);
+        let mut errors = (f64::INFINITY, f64::INFINITY);
         for _ in 0..o.max_iterations {
-            let frames = self.joint_frames(&q);
-            let tcp = self.link_pose_from(&frames, self.tcp_link());
-            let jac = self.jacobian_from(&frames, &Point3::from(tcp.translation.vector));
-            let pull = (seed - q) * SEED_PULL;
-            let dq = match target {
-                IkTarget::Pose(goal) => {
-                    let ep = goal.translation.vector - tcp.translation.vector;
-                    let eo = (goal.rotation * tcp.rotation.inverse()).scaled_axis();
-                    (pe, oe) = (ep.norm(), eo.norm());
-                    if pe <= o.position_tolerance && oe <= o.orientation_tolerance {
-                        return Descent::Converged(q, pe, oe);
-                    }
-                    let ep = ep * (MAX_POSITION_STEP / pe.max(MAX_POSITION_STEP));
-                    let eo = eo * (MAX_ROTATION_STEP / oe.max(MAX_ROTATION_STEP));
-                    let e = SVector::<f64, 6>::new(ep.x, ep.y, ep.z, eo.x, eo.y, eo.z);
-                    dls_step(&jac, &e, &pull)
-                }
-                IkTarget::Position(goal) => {
-                    let ep = goal.coords - tcp.translation.vector;
-                    (pe, oe) = (ep.norm(), 0.0);
-                    if pe <= o.position_tolerance {
-                        return Descent::Converged(q, pe, oe);
-                    }
-                    let ep = ep * (MAX_POSITION_STEP / pe.max(MAX_POSITION_STEP));
-                    dls_step(&jac.fixed_rows::<3>(0).into_owned(), &ep, &pull)
-                }
-            };
-            match dq {
-                Some(dq) => q = self.clamp(&(q + dq)),
+            let (e, converged) = self.task_error(target, &q, o);
+            errors = e;
+            if converged {
+                return Descent::Converged(self.polish(target, seed, q, o), errors.0, errors.1);
+            }
+            match self.step(target, seed, &q, SEED_PULL) {
+                Some(next) => q = next,
                 None => break,
             }
         }
-        Descent::Stalled(pe, oe)
+        Descent::Stalled(errors.0, errors.1)
+    }
+
+    /// Null-space steps towards the seed from a converged `q` (each step also corrects the task
+    /// error it caused), then plain steps back into tolerance; the polished configuration is kept
+    /// only if it reaches the target again.
+    fn polish(&self, target: &IkTarget, seed: &Joints, converged: Joints, o: &IkOptions) -> Joints {
+        let mut q = converged;
+        for _ in 0..POLISH_ITERATIONS {
+            let Some(next) = self.step(target, seed, &q, POLISH_PULL) else {
+                return converged;
+            };
+            let moved = (next - q).amax();
+            q = next;
+            if moved < POLISH_DONE {
+                break;
+            }
+        }
+        for _ in 0..o.max_iterations {
+            if self.task_error(target, &q, o).1 {
+                return q;
+            }
+            match self.step(target, seed, &q, 0.0) {
+                Some(next) => q = next,
+                None => break,
+            }
+        }
+        converged
+    }
+
+    /// Position and orientation error at `q`, and whether both are within tolerance.
+    fn task_error(&self, target: &IkTarget, q: &Joints, o: &IkOptions) -> ((f64, f64), bool) {
+        let tcp = self.tcp_pose(q);
+        let e = match target {
+            IkTarget::Pose(goal) => (
+                (goal.translation.vector - tcp.translation.vector).norm(),
+                (goal.rotation * tcp.rotation.inverse()).angle(),
+            ),
+            IkTarget::Position(goal) => ((goal.coords - tcp.translation.vector).norm(), 0.0),
+        };
+        (e, e.0 <= o.position_tolerance && e.1 <= o.orientation_tolerance)
+    }
+
+    /// One clamped damped-least-squares step with a null-space pull of gain `pull` towards the
+    /// seed. Joints that the step would drive past a limit are locked at the limit and the step
+    /// is recomputed without them, so the others take up the motion instead of stalling.
+    fn step(&self, target: &IkTarget, seed: &Joints, q: &Joints, pull: f64) -> Option<Joints> {
+        let frames = self.joint_frames(q);
+        let tcp = self.link_pose_from(&frames, self.tcp_link());
+        let mut jac = self.jacobian_from(&frames, &Point3::from(tcp.translation.vector));
+        let mut pull = (seed - q) * pull;
+        let largest = pull.amax();
+        if largest > MAX_PULL_STEP {
+            pull *= MAX_PULL_STEP / largest;
+        }
+        let (lower, upper) = (self.lower_limits(), self.upper_limits());
+        for _ in 0..DOF {
+            let dq = match target {
+                IkTarget::Pose(goal) => {
+                    let ep = clamp_norm(goal.translation.vector - tcp.translation.vector, MAX_POSITION_STEP);
+                    let eo = clamp_norm((goal.rotation * tcp.rotation.inverse()).scaled_axis(), MAX_ROTATION_STEP);
+                    let e = SVector::<f64, 6>::new(ep.x, ep.y, ep.z, eo.x, eo.y, eo.z);
+                    dls_step(&jac, &e, &pull)?
+                }
+                IkTarget::Position(goal) => {
+                    let ep = clamp_norm(goal.coords - tcp.translation.vector, MAX_POSITION_STEP);
+                    dls_step(&jac.fixed_rows::<3>(0).into_owned(), &ep, &pull)?
+                }
+            };
+            let next = q + dq;
+            let mut locked_any = false;
+            for i in 0..DOF {
+                let past = (next[i] < lower[i] && dq[i] < 0.0) || (next[i] > upper[i] && dq[i] > 0.0);
+                if past && jac.column(i).iter().any(|v| *v != 0.0) {
+                    jac.column_mut(i).fill(0.0);
+                    pull[i] = 0.0;
+                    locked_any = true;
+                }
+            }
+            if !locked_any {
+                return Some(self.clamp(&next));
+            }
+        }
+        Some(self.clamp(q))
     }
 
     /// A random restart: joints with a full turn or more of travel stay within half a turn of the
@@ -232,6 +300,11 @@ impl ArmModel {
                 .unwrap_or(q[i])
         })
     }
+}
+
+fn clamp_norm(v: nalgebra::Vector3<f64>, max: f64) -> nalgebra::Vector3<f64> {
+    let n = v.norm();
+    if n > max { v * (max / n) } else { v }
 }
 
 enum Descent {

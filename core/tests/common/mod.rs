@@ -1,0 +1,62 @@
+//! Shared helpers of the core integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use vader_core::robot::{Joints, Rig, RigArm};
+
+/// The shipped assets folder.
+pub fn assets() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets")
+}
+
+/// The shipped rig.
+pub fn rig() -> Rig {
+    Rig::load(assets().join("rig.toml")).expect("the shipped rig loads")
+}
+
+/// A seeded generator.
+pub fn rng(seed: u64) -> Pcg64Mcg {
+    Pcg64Mcg::seed_from_u64(seed)
+}
+
+/// A configuration drawn uniformly within the arm's joint limits.
+pub fn random_joints(arm: &RigArm, rng: &mut Pcg64Mcg) -> Joints {
+    Joints::from_fn(|i, _| {
+        let j = &arm.model.joints()[i];
+        rng.random_range(j.lower..=j.upper)
+    })
+}
+
+/// A tool pose in the harvest workspace box pointing into the plant row: position uniform in
+/// the box; tool z axis turned from +x by up to 30 degrees of yaw (around the stem, as on the
+/// grasp circle) and up to 0.2 rad of pitch (the stem tilt of the paper's randomised peppers);
+/// any roll about the tool axis.
+pub fn harvest_pose(rig: &Rig, rng: &mut Pcg64Mcg) -> Isometry3<f64> {
+    let ws = &rig.config.workspace;
+    let p = Point3::from(Vector3::from_fn(|i, _| rng.random_range(ws.min[i]..=ws.max[i])));
+    let yaw = rng.random_range(-30f64.to_radians()..=30f64.to_radians());
+    let pitch: f64 = rng.random_range(-0.2..=0.2);
+    let roll = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+    let axis = Vector3::new(pitch.cos() * yaw.cos(), pitch.cos() * yaw.sin(), pitch.sin());
+    let point = UnitQuaternion::rotation_between(&Vector3::z(), &axis).expect("not antiparallel");
+    Isometry3::from_parts(
+        Translation3::from(p.coords),
+        point * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll),
+    )
+}
+
+/// Index of the arm that works the side of the dividing wall a target at `y` lies on: the arm
+/// whose base is nearest in y.
+pub fn arm_for(rig: &Rig, y: f64) -> usize {
+    (0..rig.arms.len())
+        .min_by(|&a, &b| {
+            let da = (rig.arms[a].mount.translation.y - y).abs();
+            let db = (rig.arms[b].mount.translation.y - y).abs();
+            da.total_cmp(&db)
+        })
+        .expect("the rig has arms")
+}
