@@ -121,12 +121,12 @@
     <!-- palm, then three soft fingers at 120 degrees on a 45 mm radius -->
     <visual><origin xyz="0 0 0.0425" rpy="0 0 0"/><geometry><cylinder radius="0.05" length="0.075"/></geometry></visual>
     <visual><origin xyz="0 0.045 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></visual>
-    <visual><origin xyz="-0.03897 -0.0225 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></visual>
-    <visual><origin xyz="0.03897 -0.0225 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></visual>
+    <visual><origin xyz="-0.03897114 -0.0225 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></visual>
+    <visual><origin xyz="0.03897114 -0.0225 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></visual>
     <collision><origin xyz="0 0 0.0425" rpy="0 0 0"/><geometry><cylinder radius="0.05" length="0.075"/></geometry></collision>
     <collision><origin xyz="0 0.045 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></collision>
-    <collision><origin xyz="-0.03897 -0.0225 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></collision>
-    <collision><origin xyz="0.03897 -0.0225 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></collision>
+    <collision><origin xyz="-0.03897114 -0.0225 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></collision>
+    <collision><origin xyz="0.03897114 -0.0225 0.1225" rpy="0 0 0"/><geometry><capsule radius="0.01" length="0.075"/></geometry></collision>
   </link>
   <joint name="gripper_tcp_joint" type="fixed">
     <parent link="gripper_mount"/><child link="gripper_tcp"/><origin xyz="0 0 0.126" rpy="0 0 0"/>
