@@ -50,7 +50,7 @@ enum Command {
         /// Arm name (gripper, cutter).
         arm: String,
         /// Seven joint angles in degrees, comma separated.
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, num_args = 1)]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
         joints_deg: Vec<f64>,
     },
     /// Inverse kinematics for a tool centre point target in the platform frame.
@@ -58,10 +58,10 @@ enum Command {
         /// Arm name (gripper, cutter).
         arm: String,
         /// Target position x,y,z in metres.
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, num_args = 1)]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
         xyz: Vec<f64>,
         /// Tool orientation roll,pitch,yaw in degrees (default 0,90,0: tool axis into the row).
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, num_args = 1)]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
         rpy_deg: Option<Vec<f64>>,
         /// Ignore orientation: solve for position only.
         #[arg(long, conflicts_with = "rpy_deg")]
@@ -122,7 +122,10 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             let arm = find_arm(&rig, &arm)?;
             let q = joints_arg("--joints-deg", &joints_deg)?;
             if !arm.model.within_limits(&q) {
-                bail!("--joints-deg is outside the joint limits of arm `{}`", arm.name);
+                bail!(
+                    "--joints-deg is outside the joint limits of arm `{}`",
+                    arm.name
+                );
             }
             demo::print_fk(arm, &q, out)?;
             Ok(exit::OK)

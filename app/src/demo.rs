@@ -12,22 +12,27 @@ use vader_core::robot::{IkOptions, IkTarget, Joints, Rig, RigArm};
 /// Joint angles as a comma-separated list in degrees.
 pub fn degrees(q: &Joints) -> String {
     q.iter()
-        .map(|v| format!("{:.2}", v.to_degrees()))
+        .map(|v| format!("{:.2}", tidy(v.to_degrees(), 2)))
         .collect::<Vec<_>>()
         .join(",")
 }
 
+/// `v` with values that print as zero made positive, so reports never show `-0.0000`.
+fn tidy(v: f64, decimals: i32) -> f64 {
+    if v.abs() < 0.5 * 10f64.powi(-decimals) {
+        0.0
+    } else {
+        v
+    }
+}
+
 fn pose_text(p: &Isometry3<f64>) -> String {
-    let t = p.translation.vector;
+    let t = p.translation.vector.map(|v| tidy(v, 4));
     let (r, pi, y) = p.rotation.euler_angles();
+    let [r, pi, y] = [r, pi, y].map(|a| tidy(a.to_degrees(), 1));
     format!(
         "xyz ({:.4}, {:.4}, {:.4}) m, rpy ({:.1}, {:.1}, {:.1}) deg",
-        t.x,
-        t.y,
-        t.z,
-        r.to_degrees(),
-        pi.to_degrees(),
-        y.to_degrees()
+        t.x, t.y, t.z, r, pi, y
     )
 }
 
@@ -39,7 +44,11 @@ pub fn print_rig(rig: &Rig, path: &Path, out: &mut dyn Write) -> Result<()> {
         writeln!(out, "  arm {} with tool {}", arm.name, arm.model.tool())?;
         writeln!(out, "    mount      {}", pose_text(&arm.mount))?;
         writeln!(out, "    home       {} deg", degrees(&arm.home))?;
-        writeln!(out, "    home TCP   {}", pose_text(&arm.tcp_pose(&arm.home)))?;
+        writeln!(
+            out,
+            "    home TCP   {}",
+            pose_text(&arm.tcp_pose(&arm.home))
+        )?;
         if let Some(storage) = &arm.storage {
             writeln!(out, "    storage    {} deg", degrees(storage))?;
         }
@@ -63,7 +72,13 @@ pub fn print_rig(rig: &Rig, path: &Path, out: &mut dyn Write) -> Result<()> {
     writeln!(
         out,
         "  cameras   {}x{} @ {} fps, fx {} fy {} cx {} cy {}",
-        c.camera.width, c.camera.height, c.camera.fps, c.camera.fx, c.camera.fy, c.camera.cx, c.camera.cy
+        c.camera.width,
+        c.camera.height,
+        c.camera.fps,
+        c.camera.fx,
+        c.camera.fy,
+        c.camera.cx,
+        c.camera.cy
     )?;
     Ok(())
 }
@@ -80,7 +95,12 @@ pub fn print_fk(arm: &RigArm, q: &Joints, out: &mut dyn Write) -> Result<()> {
 }
 
 /// Prints contacts and clearance of a configuration; returns whether it is free.
-pub fn print_check(rig: &Rig, world: &CollisionWorld, q: &[Joints], out: &mut dyn Write) -> Result<bool> {
+pub fn print_check(
+    rig: &Rig,
+    world: &CollisionWorld,
+    q: &[Joints],
+    out: &mut dyn Write,
+) -> Result<bool> {
     for (arm, q) in rig.arms.iter().zip(q) {
         writeln!(out, "{} at {} deg", arm.name, degrees(q))?;
     }
@@ -120,10 +140,19 @@ pub fn kinematics_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
         } else {
             (y_mid + ws.max[1]) / 2.0
         };
-        writeln!(out, "  {} IK, tool into the row, at y = {y:.2} m:", arm.name)?;
+        writeln!(
+            out,
+            "  {} IK, tool into the row, at y = {y:.2} m:",
+            arm.name
+        )?;
         for x in [ws.min[0] + 0.03, (ws.min[0] + ws.max[0]) / 2.0] {
-            for z in [ws.min[2] + 0.1, (ws.min[2] + ws.max[2]) / 2.0, ws.max[2] - 0.1] {
-                let target = IkTarget::Pose(Isometry3::from_parts(Translation3::new(x, y, z), into_row));
+            for z in [
+                ws.min[2] + 0.1,
+                (ws.min[2] + ws.max[2]) / 2.0,
+                ws.max[2] - 0.1,
+            ] {
+                let target =
+                    IkTarget::Pose(Isometry3::from_parts(Translation3::new(x, y, z), into_row));
                 let mut q = rig.homes();
                 let started = Instant::now();
                 let result = arm.solve_ik(&target, &arm.home, &IkOptions::default(), |s| {
@@ -143,7 +172,12 @@ pub fn kinematics_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
             }
         }
     }
-    if let Some((index, arm)) = rig.arms.iter().enumerate().find(|(_, a)| a.storage.is_some()) {
+    if let Some((index, arm)) = rig
+        .arms
+        .iter()
+        .enumerate()
+        .find(|(_, a)| a.storage.is_some())
+    {
         let from = rig.homes();
         let mut to = from.clone();
         to[index] = arm.storage.unwrap_or(arm.home);

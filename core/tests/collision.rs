@@ -41,7 +41,11 @@ fn reaching(rig: &Rig, index: usize, p: Point3<f64>) -> Vec<Joints> {
 fn homes_storage_and_zero_are_free() {
     let rig = common::rig();
     let world = CollisionWorld::new(&rig);
-    assert!(world.is_free(&rig.homes()), "{:?}", world.contacts(&rig.homes()));
+    assert!(
+        world.is_free(&rig.homes()),
+        "{:?}",
+        world.contacts(&rig.homes())
+    );
     let mut storage = rig.homes();
     storage[0] = rig.arms[0].storage.expect("the gripper arm stores fruit");
     assert!(world.is_free(&storage), "{:?}", world.contacts(&storage));
@@ -58,7 +62,11 @@ fn an_arm_folded_into_itself_collides() {
     q[0] = joints_from_degrees([0.0, 0.0, 0.0, 225.0, 0.0, 0.0, 0.0]);
     let contacts = world.contacts(&q);
     assert!(
-        involves(&contacts, &link("gripper", "link2"), &link("gripper", "link4")),
+        involves(
+            &contacts,
+            &link("gripper", "link2"),
+            &link("gripper", "link4")
+        ),
         "{contacts:?}"
     );
     assert!(!world.is_free(&q));
@@ -66,7 +74,11 @@ fn an_arm_folded_into_itself_collides() {
     q[0] = joints_from_degrees([0.0, 0.0, 0.0, 90.0, 0.0, 180.0, 0.0]);
     let contacts = world.contacts(&q);
     assert!(
-        involves(&contacts, &link("gripper", "link4"), &link("gripper", "gripper_mount")),
+        involves(
+            &contacts,
+            &link("gripper", "link4"),
+            &link("gripper", "gripper_mount")
+        ),
         "{contacts:?}"
     );
 }
@@ -78,13 +90,21 @@ fn an_arm_reaching_into_the_platform_or_ground_collides() {
     let into_platform = reaching(&rig, 0, Point3::new(-0.15, 0.0, 0.5));
     let contacts = world.contacts(&into_platform);
     assert!(
-        involves(&contacts, &link("gripper", "gripper_mount"), &Part::Obstacle("platform".into())),
+        involves(
+            &contacts,
+            &link("gripper", "gripper_mount"),
+            &Part::Obstacle("platform".into())
+        ),
         "{contacts:?}"
     );
     let into_ground = reaching(&rig, 0, Point3::new(0.45, 0.0, 0.05));
     let contacts = world.contacts(&into_ground);
     assert!(
-        involves(&contacts, &link("gripper", "gripper_mount"), &Part::Obstacle("ground".into())),
+        involves(
+            &contacts,
+            &link("gripper", "gripper_mount"),
+            &Part::Obstacle("ground".into())
+        ),
         "{contacts:?}"
     );
 }
@@ -96,11 +116,18 @@ fn the_two_arms_reaching_one_point_collide() {
     let p = Point3::new(0.6, 0.26, 0.5);
     let gripper = reaching(&rig, 0, p);
     let cutter = reaching(&rig, 1, p);
-    assert!(world.is_free(&gripper) && world.is_free(&cutter), "each alone is free");
+    assert!(
+        world.is_free(&gripper) && world.is_free(&cutter),
+        "each alone is free"
+    );
     let both = vec![gripper[0], cutter[1]];
     let contacts = world.contacts(&both);
     assert!(
-        involves(&contacts, &link("gripper", "gripper_mount"), &link("cutter", "cutter_mount")),
+        involves(
+            &contacts,
+            &link("gripper", "gripper_mount"),
+            &link("cutter", "cutter_mount")
+        ),
         "{contacts:?}"
     );
 }
@@ -115,11 +142,16 @@ fn the_wall_splits_the_workspace() {
     let cutter_across = reaching(&rig, 1, Point3::new(0.45, 0.1, 0.5));
     let cutter_own = reaching(&rig, 1, Point3::new(0.45, 0.4, 0.5));
     for q in [&gripper_across, &gripper_own, &cutter_across, &cutter_own] {
-        assert!(world.is_free(q), "free without the wall: {:?}", world.contacts(q));
+        assert!(
+            world.is_free(q),
+            "free without the wall: {:?}",
+            world.contacts(q)
+        );
     }
     let centre = world.set_wall(Some(0.25)).expect("raised");
     assert_eq!(centre, Point3::new(0.275, 0.25, 0.5));
-    let hits_wall = |w: &CollisionWorld, q: &[Joints]| w.contacts(q).iter().any(|c| c.b == wall || c.a == wall);
+    let hits_wall =
+        |w: &CollisionWorld, q: &[Joints]| w.contacts(q).iter().any(|c| c.b == wall || c.a == wall);
     assert!(hits_wall(&world, &gripper_across));
     assert!(hits_wall(&world, &cutter_across));
     assert!(world.is_free(&gripper_own) && world.is_free(&cutter_own));
@@ -142,7 +174,11 @@ fn minimum_distance_to_a_probe_is_exact() {
     // A 20 mm ball on the tool axis, 170 mm from the flange: nearest are the three finger tips,
     // 45 mm off the axis and 10 mm short of the ball centre, each a 10 mm capsule cap.
     let centre = mount * Point3::new(0.0, 0.0, 0.17);
-    let probe = world.add_obstacle("probe", SharedShape::ball(0.02), Isometry3::translation(centre.x, centre.y, centre.z));
+    let probe = world.add_obstacle(
+        "probe",
+        SharedShape::ball(0.02),
+        Isometry3::translation(centre.x, centre.y, centre.z),
+    );
     let expected = 0.045f64.hypot(0.01) - 0.01 - 0.02;
     let c = world.min_distance(&q).unwrap();
     assert!((c.distance - expected).abs() < 1e-8, "{c:?}");
@@ -216,11 +252,16 @@ fn segment_checks_agree_with_a_dense_independent_check() {
         let dense_clear = (0..=samples).all(|k| {
             let t = k as f64 / samples as f64;
             let q: Vec<Joints> = from.iter().zip(&to).map(|(a, b)| a + (b - a) * t).collect();
-            world.min_distance(&q).is_none_or(|c| c.distance >= clearance)
+            world
+                .min_distance(&q)
+                .is_none_or(|c| c.distance >= clearance)
         });
         match world.check_motion(&from, &to, clearance) {
             MotionCheck::Free { .. } => {
-                assert!(dense_clear, "judged free, but a dense check comes within {clearance} m");
+                assert!(
+                    dense_clear,
+                    "judged free, but a dense check comes within {clearance} m"
+                );
                 free += 1;
             }
             MotionCheck::Collision { .. } => blocked += 1,

@@ -21,10 +21,20 @@ fn zero_pose_matches_the_xarm_zero() {
     let poses = model.link_poses(&Joints::zeros());
     let flange = poses[model.link_index("link7").unwrap()];
     // UFactory gives the xArm7 flange at (206, 0, 120.5) mm at zero, pointing down.
-    assert_close(flange.translation.vector, Vector3::new(0.206, 0.0, 0.1205), 1e-12, "flange");
+    assert_close(
+        flange.translation.vector,
+        Vector3::new(0.206, 0.0, 0.1205),
+        1e-12,
+        "flange",
+    );
     assert_close(flange * Vector3::z(), -Vector3::z(), 1e-12, "flange z axis");
     let tcp = model.tcp_pose(&Joints::zeros());
-    assert_close(tcp.translation.vector, Vector3::new(0.206, 0.0, 0.1205 - 0.126), 1e-12, "tcp");
+    assert_close(
+        tcp.translation.vector,
+        Vector3::new(0.206, 0.0, 0.1205 - 0.126),
+        1e-12,
+        "tcp",
+    );
 }
 
 #[test]
@@ -36,13 +46,23 @@ fn hand_computed_poses() {
     // Joint 1 at +90 deg turns the folded arm about the base z axis.
     let mut q = Joints::zeros();
     q[0] = FRAC_PI_2;
-    assert_close(flange(q).translation.vector, Vector3::new(0.0, 0.206, 0.1205), 1e-12, "j1");
+    assert_close(
+        flange(q).translation.vector,
+        Vector3::new(0.0, 0.206, 0.1205),
+        1e-12,
+        "j1",
+    );
 
     // Joint 2 at +90 deg pitches everything above the shoulder (z = 0.267) about +y.
     let mut q = Joints::zeros();
     q[1] = FRAC_PI_2;
     let f = flange(q);
-    assert_close(f.translation.vector, Vector3::new(-0.1465, 0.0, 0.267 - 0.206), 1e-12, "j2");
+    assert_close(
+        f.translation.vector,
+        Vector3::new(-0.1465, 0.0, 0.267 - 0.206),
+        1e-12,
+        "j2",
+    );
     assert_close(f * Vector3::z(), -Vector3::x(), 1e-12, "j2 tool axis");
 
     // Joint 4 at +90 deg swings the forearm forward about the elbow at (0.0525, 0, 0.56):
@@ -50,16 +70,31 @@ fn hand_computed_poses() {
     let mut q = Joints::zeros();
     q[3] = FRAC_PI_2;
     let f = flange(q);
-    assert_close(f.translation.vector, Vector3::new(0.492, 0.0, 0.7135), 1e-12, "j4");
+    assert_close(
+        f.translation.vector,
+        Vector3::new(0.492, 0.0, 0.7135),
+        1e-12,
+        "j4",
+    );
     assert_close(f * Vector3::z(), Vector3::x(), 1e-12, "j4 tool axis");
     let tcp = model.tcp_pose(&q);
-    assert_close(tcp.translation.vector, Vector3::new(0.618, 0.0, 0.7135), 1e-12, "j4 tcp");
+    assert_close(
+        tcp.translation.vector,
+        Vector3::new(0.618, 0.0, 0.7135),
+        1e-12,
+        "j4 tcp",
+    );
 
     // Joint 7 only spins the flange about its own axis.
     let mut q = Joints::zeros();
     q[6] = PI / 3.0;
     let f = flange(q);
-    assert_close(f.translation.vector, Vector3::new(0.206, 0.0, 0.1205), 1e-12, "j7");
+    assert_close(
+        f.translation.vector,
+        Vector3::new(0.206, 0.0, 0.1205),
+        1e-12,
+        "j7",
+    );
     assert_close(f * Vector3::z(), -Vector3::z(), 1e-12, "j7 tool axis");
 }
 
@@ -68,10 +103,22 @@ fn dh(theta: f64, d: f64, a: f64, alpha: f64) -> Matrix4<f64> {
     let (st, ct) = theta.sin_cos();
     let (sa, ca) = alpha.sin_cos();
     Matrix4::new(
-        ct, -st * ca, st * sa, a * ct, //
-        st, ct * ca, -ct * sa, a * st, //
-        0.0, sa, ca, d, //
-        0.0, 0.0, 0.0, 1.0,
+        ct,
+        -st * ca,
+        st * sa,
+        a * ct, //
+        st,
+        ct * ca,
+        -ct * sa,
+        a * st, //
+        0.0,
+        sa,
+        ca,
+        d, //
+        0.0,
+        0.0,
+        0.0,
+        1.0,
     )
 }
 
@@ -113,13 +160,25 @@ fn tools_cameras_and_tcp_sit_at_their_mounts() {
     for arm in &rig.arms {
         let m = &arm.model;
         let tool = m.tool();
-        let other = if tool == "gripper" { "cutter" } else { "gripper" };
-        assert!(m.link_index(&format!("{other}_mount")).is_none(), "{tool} arm carries {other}");
+        let other = if tool == "gripper" {
+            "cutter"
+        } else {
+            "gripper"
+        };
+        assert!(
+            m.link_index(&format!("{other}_mount")).is_none(),
+            "{tool} arm carries {other}"
+        );
         let q = common::random_joints(arm, &mut common::rng(3));
         let poses = m.link_poses(&q);
         let flange = poses[m.link_index("link7").unwrap()];
         let tcp = flange.inverse() * poses[m.tcp_link()];
-        assert_close(tcp.translation.vector, Vector3::new(0.0, 0.0, 0.126), 1e-12, "tcp");
+        assert_close(
+            tcp.translation.vector,
+            Vector3::new(0.0, 0.0, 0.126),
+            1e-12,
+            "tcp",
+        );
         let cam = flange.inverse() * poses[m.camera_link().expect("tools carry a D405")];
         let mount = if tool == "gripper" {
             Vector3::new(0.0, 0.01, 0.093)
@@ -132,7 +191,8 @@ fn tools_cameras_and_tcp_sit_at_their_mounts() {
         assert_close(cam * Vector3::x(), Vector3::x(), 1e-12, "image x");
         // The camera body carries REFERENCE's quaternion (x, y, z, w) = (0.5, -0.5, 0.5, 0.5).
         let body = flange.inverse() * poses[m.link_index(&format!("{tool}_camera_link")).unwrap()];
-        let expected = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.5, 0.5, -0.5, 0.5));
+        let expected =
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.5, 0.5, -0.5, 0.5));
         assert!(body.rotation.angle_to(&expected) < 1e-12);
     }
 }
@@ -154,8 +214,14 @@ fn jacobian_matches_finite_differences() {
             let v = (moved.translation.vector - base.translation.vector) / h;
             let w = (moved.rotation * base.rotation.inverse()).scaled_axis() / h;
             let col = jac.column(i);
-            assert!((col.fixed_rows::<3>(0) - v).norm() < 1e-5, "linear column {i}");
-            assert!((col.fixed_rows::<3>(3) - w).norm() < 1e-5, "angular column {i}");
+            assert!(
+                (col.fixed_rows::<3>(0) - v).norm() < 1e-5,
+                "linear column {i}"
+            );
+            assert!(
+                (col.fixed_rows::<3>(3) - w).norm() < 1e-5,
+                "angular column {i}"
+            );
         }
     }
 }
@@ -169,10 +235,19 @@ fn rig_places_arms_at_their_mounts() {
     let base_tcp = cutter.model.tcp_pose(&q).translation.vector;
     let platform_tcp = cutter.tcp_pose(&q).translation.vector;
     let expected = Point3::new(base_tcp.z, 0.52 + base_tcp.y, 0.5 - base_tcp.x);
-    assert_close(platform_tcp, expected.coords, 1e-12, "cutter tcp in the platform frame");
+    assert_close(
+        platform_tcp,
+        expected.coords,
+        1e-12,
+        "cutter tcp in the platform frame",
+    );
     // Every link pose of the rig arm is the mount times the model's.
     let q = common::random_joints(cutter, &mut common::rng(5));
-    for (a, b) in cutter.link_poses(&q).iter().zip(cutter.model.link_poses(&q)) {
+    for (a, b) in cutter
+        .link_poses(&q)
+        .iter()
+        .zip(cutter.model.link_poses(&q))
+    {
         assert!((a.to_homogeneous() - (cutter.mount * b).to_homogeneous()).norm() < 1e-12);
     }
 }

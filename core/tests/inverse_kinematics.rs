@@ -51,7 +51,11 @@ fn round_trip_over_the_harvest_workspace() {
         assert!(arm.model.within_limits(&q), "outside limits: {q:?}");
         let mut all = rig.homes();
         all[index] = q;
-        assert!(world.contacts(&all).is_empty(), "solution collides: {:?}", world.contacts(&all));
+        assert!(
+            world.contacts(&all).is_empty(),
+            "solution collides: {:?}",
+            world.contacts(&all)
+        );
     }
     let rate = solved as f64 / trials as f64;
     assert!(
@@ -70,13 +74,20 @@ fn the_seed_picks_the_solution() {
         let q = common::random_joints(arm, &mut rng);
         let target = IkTarget::Pose(arm.tcp_pose(&q));
         // From the exact answer, IK returns it: the redundancy is not spent elsewhere.
-        let exact = arm.solve_ik(&target, &q, &deterministic(), |_| true).unwrap();
-        assert!((exact.joints - q).amax() < 1e-6, "moved away from an exact seed");
+        let exact = arm
+            .solve_ik(&target, &q, &deterministic(), |_| true)
+            .unwrap();
+        assert!(
+            (exact.joints - q).amax() < 1e-6,
+            "moved away from an exact seed"
+        );
         assert_eq!(exact.attempts, 1);
         // From a nearby seed, the nearby solution, not one of the other postures.
         let seed = q + Joints::from_fn(|i, _| 0.05 * ((i as f64) - 3.0).signum());
         let seed = arm.model.clamp(&seed);
-        let near = arm.solve_ik(&target, &seed, &deterministic(), |_| true).unwrap();
+        let near = arm
+            .solve_ik(&target, &seed, &deterministic(), |_| true)
+            .unwrap();
         assert!(
             (near.joints - q).amax() < 0.25,
             "seed {seed:?} led to {:?}, far from {q:?}",
@@ -120,7 +131,10 @@ fn redundancy_follows_the_seed_along_the_self_motion() {
         assert!(reached.rotation.angle_to(&goal.rotation) < 1e-3);
         let own = (q - seeds[i]).norm();
         let other = (q - seeds[1 - i]).norm();
-        assert!(own < other, "solution {i} is nearer the other seed ({own} vs {other})");
+        assert!(
+            own < other,
+            "solution {i} is nearer the other seed ({own} vs {other})"
+        );
     }
 }
 
@@ -133,7 +147,9 @@ fn position_only_mode_reaches_points_with_any_orientation() {
             let q = common::random_joints(arm, &mut rng);
             let p = Point3::from(arm.tcp_pose(&q).translation.vector);
             let sol = arm
-                .solve_ik(&IkTarget::Position(p), &arm.home, &deterministic(), |_| true)
+                .solve_ik(&IkTarget::Position(p), &arm.home, &deterministic(), |_| {
+                    true
+                })
                 .unwrap();
             let reached = arm.tcp_pose(&sol.joints).translation.vector;
             assert!((reached - p.coords).norm() <= 1e-4);
@@ -148,7 +164,12 @@ fn unreachable_targets_are_reported_with_the_closest_miss() {
     let arm = &rig.arms[0];
     let far = Point3::new(2.0, 0.0, 0.5); // 2 m from a 0.9 m arm
     let err = arm
-        .solve_ik(&IkTarget::Position(far), &arm.home, &deterministic(), |_| true)
+        .solve_ik(
+            &IkTarget::Position(far),
+            &arm.home,
+            &deterministic(),
+            |_| true,
+        )
         .unwrap_err();
     match err {
         IkError::NotFound {
@@ -157,7 +178,10 @@ fn unreachable_targets_are_reported_with_the_closest_miss() {
             ..
         } => {
             assert_eq!(attempts, deterministic().max_attempts);
-            assert!(best_position_error > 0.8, "closest miss {best_position_error}");
+            assert!(
+                best_position_error > 0.8,
+                "closest miss {best_position_error}"
+            );
         }
         other => panic!("expected NotFound, got {other:?}"),
     }

@@ -1,1 +1,26 @@
+//! vader-tests: end-to-end tests across VADER's crates. This library holds the helpers the test
+//! files share.
 
+/// What one `vader` invocation produced.
+#[derive(Debug)]
+pub struct CliRun {
+    /// Exit code.
+    pub code: i32,
+    /// Standard output.
+    pub stdout: String,
+    /// Standard error.
+    pub stderr: String,
+}
+
+/// Runs the `vader` command line in-process with `args` (without the program name).
+pub fn vader(args: &[&str]) -> CliRun {
+    let mut out = Vec::new();
+    let mut err = Vec::new();
+    let argv = std::iter::once("vader").chain(args.iter().copied());
+    let code = vader_app::cli::run(argv, &mut out, &mut err);
+    CliRun {
+        code,
+        stdout: String::from_utf8(out).expect("utf-8 output"),
+        stderr: String::from_utf8(err).expect("utf-8 errors"),
+    }
+}

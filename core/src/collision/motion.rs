@@ -52,7 +52,11 @@ impl CollisionWorld {
     /// Checks the straight segment from `from` to `to` (one configuration per arm, all arms
     /// moving together) against every checked pair with the given `clearance`, m.
     pub fn check_motion(&self, from: &[Joints], to: &[Joints], clearance: f64) -> MotionCheck {
-        assert_eq!(from.len(), to.len(), "segment ends need one configuration per arm");
+        assert_eq!(
+            from.len(),
+            to.len(),
+            "segment ends need one configuration per arm"
+        );
         let delta: Vec<Joints> = from.iter().zip(to).map(|(a, b)| b - a).collect();
         // Displacement bound of each body over the whole segment.
         let sweep: Vec<Vec<f64>> = self
@@ -82,25 +86,21 @@ impl CollisionWorld {
                 let s = side_sweep(a) + side_sweep(b);
                 lb <= contact || (s > 0.0 && (lb - clearance) / s < advance.get())
             };
-            let flow = self.visit(
-                &posed,
-                |a, b, lb| needs_look(a, b, lb),
-                |a, sa, b, sb, lb| {
-                    if !needs_look(a, b, lb) {
-                        return ControlFlow::Continue(());
-                    }
-                    let d = self.distance(a, sa, b, sb, &posed);
-                    if d <= contact {
-                        return ControlFlow::Break((a, sa, b, sb));
-                    }
-                    let s = side_sweep(a) + side_sweep(b);
-                    if s > 0.0 && (d - clearance) / s < advance.get() {
-                        advance.set((d - clearance) / s);
-                        limiting = Some((a, sa, b, sb));
-                    }
-                    ControlFlow::Continue(())
-                },
-            );
+            let flow = self.visit(&posed, &needs_look, |a, sa, b, sb, lb| {
+                if !needs_look(a, b, lb) {
+                    return ControlFlow::Continue(());
+                }
+                let d = self.distance(a, sa, b, sb, &posed);
+                if d <= contact {
+                    return ControlFlow::Break((a, sa, b, sb));
+                }
+                let s = side_sweep(a) + side_sweep(b);
+                if s > 0.0 && (d - clearance) / s < advance.get() {
+                    advance.set((d - clearance) / s);
+                    limiting = Some((a, sa, b, sb));
+                }
+                ControlFlow::Continue(())
+            });
             if let ControlFlow::Break((a, sa, b, sb)) = flow {
                 return MotionCheck::Collision {
                     fraction: t,

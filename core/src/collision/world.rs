@@ -293,7 +293,11 @@ impl CollisionWorld {
                     None => arm.mount,
                 };
                 arm_bodies.push(base * body.centre);
-                arm_shapes.extend(arm.shapes[body.shapes.clone()].iter().map(|s| base * s.local));
+                arm_shapes.extend(
+                    arm.shapes[body.shapes.clone()]
+                        .iter()
+                        .map(|s| base * s.local),
+                );
             }
             shapes.push(arm_shapes);
             bodies.push(arm_bodies);
@@ -382,15 +386,15 @@ impl CollisionWorld {
     /// Lower bound on the distance between two sides from their bounding volumes.
     fn side_bound(&self, a: Side, b: Side, posed: &Posed) -> f64 {
         let sphere = |s: Side| match s {
-            Side::Body { arm, body } => Some((
-                posed.bodies[arm][body],
-                self.arms[arm].bodies[body].radius,
-            )),
+            Side::Body { arm, body } => {
+                Some((posed.bodies[arm][body], self.arms[arm].bodies[body].radius))
+            }
             Side::Obstacle(_) => None,
         };
         match (sphere(a), sphere(b), a, b) {
             (Some((c1, r1)), Some((c2, r2)), _, _) => (c1 - c2).norm() - r1 - r2,
-            (Some((c, r)), None, _, Side::Obstacle(o)) | (None, Some((c, r)), Side::Obstacle(o), _) => {
+            (Some((c, r)), None, _, Side::Obstacle(o))
+            | (None, Some((c, r)), Side::Obstacle(o), _) => {
                 self.obstacles[o].aabb.distance_to_local_point(&c, true) - r
             }
             _ => f64::NEG_INFINITY,
@@ -408,14 +412,20 @@ impl CollisionWorld {
         };
         match (sphere(a, sa), sphere(b, sb), a, b) {
             (Some((c1, r1)), Some((c2, r2)), _, _) => (c1 - c2).norm() - r1 - r2,
-            (Some((c, r)), None, _, Side::Obstacle(o)) | (None, Some((c, r)), Side::Obstacle(o), _) => {
+            (Some((c, r)), None, _, Side::Obstacle(o))
+            | (None, Some((c, r)), Side::Obstacle(o), _) => {
                 self.obstacles[o].aabb.distance_to_local_point(&c, true) - r
             }
             _ => f64::NEG_INFINITY,
         }
     }
 
-    fn shape_of<'a>(&'a self, side: Side, i: usize, posed: &'a Posed) -> (&'a SharedShape, &'a Isometry3<f64>) {
+    fn shape_of<'a>(
+        &'a self,
+        side: Side,
+        i: usize,
+        posed: &'a Posed,
+    ) -> (&'a SharedShape, &'a Isometry3<f64>) {
         match side {
             Side::Body { arm, .. } => (&self.arms[arm].shapes[i].shape, &posed.shapes[arm][i]),
             Side::Obstacle(o) => (&self.obstacles[o].shape, &self.obstacles[o].pose),

@@ -228,7 +228,10 @@ impl ArmModel {
             ),
             IkTarget::Position(goal) => ((goal.coords - tcp.translation.vector).norm(), 0.0),
         };
-        (e, e.0 <= o.position_tolerance && e.1 <= o.orientation_tolerance)
+        (
+            e,
+            e.0 <= o.position_tolerance && e.1 <= o.orientation_tolerance,
+        )
     }
 
     /// One clamped damped-least-squares step with a null-space pull of gain `pull` towards the
@@ -247,8 +250,14 @@ impl ArmModel {
         for _ in 0..DOF {
             let dq = match target {
                 IkTarget::Pose(goal) => {
-                    let ep = clamp_norm(goal.translation.vector - tcp.translation.vector, MAX_POSITION_STEP);
-                    let eo = clamp_norm((goal.rotation * tcp.rotation.inverse()).scaled_axis(), MAX_ROTATION_STEP);
+                    let ep = clamp_norm(
+                        goal.translation.vector - tcp.translation.vector,
+                        MAX_POSITION_STEP,
+                    );
+                    let eo = clamp_norm(
+                        (goal.rotation * tcp.rotation.inverse()).scaled_axis(),
+                        MAX_ROTATION_STEP,
+                    );
                     let e = SVector::<f64, 6>::new(ep.x, ep.y, ep.z, eo.x, eo.y, eo.z);
                     dls_step(&jac, &e, &pull)?
                 }
@@ -260,7 +269,8 @@ impl ArmModel {
             let next = q + dq;
             let mut locked_any = false;
             for i in 0..DOF {
-                let past = (next[i] < lower[i] && dq[i] < 0.0) || (next[i] > upper[i] && dq[i] > 0.0);
+                let past =
+                    (next[i] < lower[i] && dq[i] < 0.0) || (next[i] > upper[i] && dq[i] > 0.0);
                 if past && jac.column(i).iter().any(|v| *v != 0.0) {
                     jac.column_mut(i).fill(0.0);
                     pull[i] = 0.0;

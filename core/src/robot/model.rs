@@ -79,7 +79,8 @@ pub struct ArmModel {
 impl ArmModel {
     /// Parses URDF text and builds the model of the arm carrying `tool`.
     pub fn from_urdf_str(urdf: &str, tool: &str) -> Result<Self, ModelError> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| ModelError::Parse(e.to_string()))?;
+        let robot =
+            urdf_rs::read_from_string(urdf).map_err(|e| ModelError::Parse(e.to_string()))?;
         Self::from_urdf(&robot, tool)
     }
 
@@ -94,7 +95,10 @@ impl ArmModel {
             .filter(|n| n.ends_with("_mount"))
             .collect();
         if !mounts.contains(&mount.as_str()) {
-            let tools: Vec<&str> = mounts.iter().map(|m| m.trim_end_matches("_mount")).collect();
+            let tools: Vec<&str> = mounts
+                .iter()
+                .map(|m| m.trim_end_matches("_mount"))
+                .collect();
             return Err(ModelError::Invalid(format!(
                 "no tool `{tool}`: expected a link `{mount}`; tools in this URDF: [{}]",
                 tools.join(", ")
@@ -164,7 +168,9 @@ impl ArmModel {
         let find = |name: &str| links.iter().position(|l| l.name == name);
         let tcp_name = format!("{tool}_tcp");
         let tcp_link = find(&tcp_name).ok_or_else(|| {
-            ModelError::Invalid(format!("tool `{tool}` has no tool centre point link `{tcp_name}`"))
+            ModelError::Invalid(format!(
+                "tool `{tool}` has no tool centre point link `{tcp_name}`"
+            ))
         })?;
         if links[tcp_link].joint != Some(DOF - 1) {
             return Err(ModelError::Invalid(format!(
@@ -284,17 +290,16 @@ impl ArmModel {
     /// linear velocity (m/s), rows 3..6 to angular velocity (rad/s).
     pub fn jacobian(&self, q: &Joints) -> Jacobian {
         let frames = self.joint_frames(q);
-        let tip = self.link_pose_from(&frames, self.tcp_link).translation.vector;
+        let tip = self
+            .link_pose_from(&frames, self.tcp_link)
+            .translation
+            .vector;
         self.jacobian_from(&frames, &Point3::from(tip))
     }
 
     /// Geometric Jacobian of the point `tip` (base frame) rigidly attached to the last link.
     #[inline]
-    pub fn jacobian_from(
-        &self,
-        frames: &[Isometry3<f64>; DOF],
-        tip: &Point3<f64>,
-    ) -> Jacobian {
+    pub fn jacobian_from(&self, frames: &[Isometry3<f64>; DOF], tip: &Point3<f64>) -> Jacobian {
         let mut jac = Jacobian::zeros();
         for (i, (frame, joint)) in frames.iter().zip(&self.joints).enumerate() {
             let axis = frame.rotation * joint.axis.into_inner();

@@ -17,12 +17,12 @@ use super::{DOF, Joints, joints_from_degrees};
 #[derive(Debug, Error)]
 pub enum RigError {
     /// The file could not be read.
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O failure.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file is not valid TOML or does not match the rig schema.
     #[error("{path}: {message}")]
@@ -43,12 +43,12 @@ pub enum RigError {
         problem: String,
     },
     /// The robot description named by the rig is unusable.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Model {
         /// The URDF file.
         path: PathBuf,
         /// What is wrong with it.
-        source: ModelError,
+        error: ModelError,
     },
 }
 
@@ -297,18 +297,18 @@ impl Rig {
     /// Reads and validates a rig file and the URDF it names.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, RigError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| RigError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| RigError::Io {
             path: path.to_owned(),
-            source,
+            error,
         })?;
         let config = parse_config(&text, path)?;
         let urdf_path = path
             .parent()
             .unwrap_or(Path::new("."))
             .join(&config.robot.urdf);
-        let urdf = std::fs::read_to_string(&urdf_path).map_err(|source| RigError::Io {
+        let urdf = std::fs::read_to_string(&urdf_path).map_err(|error| RigError::Io {
             path: urdf_path.clone(),
-            source,
+            error,
         })?;
         Self::assemble(config, &urdf, path, &urdf_path)
     }
@@ -331,12 +331,12 @@ impl Rig {
         rig_path: &Path,
         urdf_path: &Path,
     ) -> Result<Self, RigError> {
-        let model_err = |source| RigError::Model {
+        let model_err = |error| RigError::Model {
             path: urdf_path.to_owned(),
-            source,
+            error,
         };
-        let robot =
-            urdf_rs::read_from_string(urdf).map_err(|e| model_err(ModelError::Parse(e.to_string())))?;
+        let robot = urdf_rs::read_from_string(urdf)
+            .map_err(|e| model_err(ModelError::Parse(e.to_string())))?;
         let invalid = |field: String, problem: String| RigError::Invalid {
             path: rig_path.to_owned(),
             field,
@@ -395,7 +395,7 @@ impl Rig {
 fn parse_config(text: &str, path: &Path) -> Result<RigConfig, RigError> {
     let config: RigConfig = toml::from_str(text).map_err(|e| RigError::Parse {
         path: path.to_owned(),
-        message: e.to_string().trim_end().to_owned(),
+        message: toml_message(text, &e),
     })?;
     validate(&config).map_err(|(field, problem)| RigError::Invalid {
         path: path.to_owned(),
@@ -403,6 +403,23 @@ fn parse_config(text: &str, path: &Path) -> Result<RigConfig, RigError> {
         problem,
     })?;
     Ok(config)
+}
+
+/// One line for a TOML error: `line L, column C: message (in `the offending line`)`.
+fn toml_message(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim_end();
+    let Some(span) = e.span() else {
+        return message.to_owned();
+    };
+    let before = &text[..span.start.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+    let source = text.lines().nth(line - 1).unwrap_or("").trim();
+    if source.is_empty() {
+        format!("line {line}, column {column}: {message}")
+    } else {
+        format!("line {line}, column {column}: {message} (in `{source}`)")
+    }
 }
 
 type FieldProblem = (String, String);
@@ -417,7 +434,10 @@ fn validate(c: &RigConfig) -> Result<(), FieldProblem> {
             return bad(&format!("arms[{i}].name"), "must not be empty");
         }
         if c.arms[..i].iter().any(|a| a.name == arm.name) {
-            return bad(&format!("arms[{i}].name"), &format!("`{}` is used twice", arm.name));
+            return bad(
+                &format!("arms[{i}].name"),
+                &format!("`{}` is used twice", arm.name),
+            );
         }
         finite(&format!("arms[{i}].mount.xyz"), &arm.mount.xyz)?;
         finite(&format!("arms[{i}].mount.rpy_deg"), &arm.mount.rpy_deg)?;
@@ -436,7 +456,10 @@ fn validate(c: &RigConfig) -> Result<(), FieldProblem> {
         );
     }
     positive("wall.size", &c.wall.size)?;
-    finite("wall", &[c.wall.centre_x, c.wall.centre_z, c.wall.y_min, c.wall.y_max])?;
+    finite(
+        "wall",
+        &[c.wall.centre_x, c.wall.centre_z, c.wall.y_min, c.wall.y_max],
+    )?;
     if c.wall.y_min > c.wall.y_max {
         return bad("wall.y_min", "must not exceed wall.y_max");
     }
@@ -455,7 +478,7 @@ fn validate(c: &RigConfig) -> Result<(), FieldProblem> {
     positive("camera.depth_scale", &[cam.depth_scale])?;
     positive("camera.fps", &[cam.fps])?;
     positive("camera.min_depth", &[cam.min_depth])?;
-    if !(cam.max_depth > cam.min_depth) {
+    if cam.max_depth.partial_cmp(&cam.min_depth) != Some(std::cmp::Ordering::Greater) {
         return bad("camera.max_depth", "must exceed camera.min_depth");
     }
     let m = &c.motion;

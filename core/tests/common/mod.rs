@@ -37,11 +37,17 @@ pub fn random_joints(arm: &RigArm, rng: &mut Pcg64Mcg) -> Joints {
 /// any roll about the tool axis.
 pub fn harvest_pose(rig: &Rig, rng: &mut Pcg64Mcg) -> Isometry3<f64> {
     let ws = &rig.config.workspace;
-    let p = Point3::from(Vector3::from_fn(|i, _| rng.random_range(ws.min[i]..=ws.max[i])));
+    let p = Point3::from(Vector3::from_fn(|i, _| {
+        rng.random_range(ws.min[i]..=ws.max[i])
+    }));
     let yaw = rng.random_range(-30f64.to_radians()..=30f64.to_radians());
     let pitch: f64 = rng.random_range(-0.2..=0.2);
     let roll = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-    let axis = Vector3::new(pitch.cos() * yaw.cos(), pitch.cos() * yaw.sin(), pitch.sin());
+    let axis = Vector3::new(
+        pitch.cos() * yaw.cos(),
+        pitch.cos() * yaw.sin(),
+        pitch.sin(),
+    );
     let point = UnitQuaternion::rotation_between(&Vector3::z(), &axis).expect("not antiparallel");
     Isometry3::from_parts(
         Translation3::from(p.coords),

@@ -1,0 +1,173 @@
+//! The `vader` command line end to end: reports, round trips through its own output, exit
+//! codes and error messages.
+
+use vader_app::cli::exit;
+use vader_tests::vader;
+
+#[test]
+fn the_default_command_prints_the_rig_and_runs_the_demo() {
+    let run = vader(&[]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    for needle in [
+        "arm gripper with tool gripper",
+        "arm cutter with tool cutter",
+        "workspace x 0.82..1.05",
+        "collision free; closest pair",
+        "gripper IK, tool into the row",
+        "home -> storage: Free",
+    ] {
+        assert!(
+            run.stdout.contains(needle),
+            "missing `{needle}` in:\n{}",
+            run.stdout
+        );
+    }
+    assert!(!run.stdout.contains("no IK solution"), "{}", run.stdout);
+}
+
+#[test]
+fn fk_reports_the_tool_centre_point_in_the_platform_frame() {
+    let run = vader(&["fk", "gripper", "--joints-deg", "0,0,0,0,0,0,0"]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    // Zero pose: TCP 0.206 m down the base x (platform -z) and 0.0055 m behind the base plane.
+    assert!(
+        run.stdout.contains("TCP     xyz (-0.0055, 0.0000, 0.2940)"),
+        "{}",
+        run.stdout
+    );
+}
+
+/// Parses `joints_deg = a,b,...` from IK output.
+fn solved_joints(stdout: &str) -> String {
+    stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("joints_deg = "))
+        .expect("a solution line")
+        .to_owned()
+}
+
+#[test]
+fn ik_output_feeds_back_into_fk() {
+    let run = vader(&[
+        "ik",
+        "cutter",
+        "--xyz",
+        "0.9,0.4,0.45",
+        "--rpy-deg",
+        "0,80,10",
+    ]);
+    assert_eq!(run.code, exit::OK, "{}{}", run.stdout, run.stderr);
+    let joints = solved_joints(&run.stdout);
+    let fk = vader(&["fk", "cutter", "--joints-deg", &joints]);
+    assert_eq!(fk.code, exit::OK, "{}", fk.stderr);
+    // Printed joints are rounded to 0.01 deg, so expect the target to within a millimetre.
+    let line = fk.stdout.lines().find(|l| l.contains("TCP")).unwrap();
+    let inner = &line[line.find('(').unwrap() + 1..line.find(')').unwrap()];
+    let xyz: Vec<f64> = inner
+        .split(',')
+        .map(|v| v.trim().parse().unwrap())
+        .collect();
+    for (got, want) in xyz.iter().zip([0.9, 0.4, 0.45]) {
+        assert!((got - want).abs() < 1e-3, "{line}");
+    }
+}
+
+#[test]
+fn unreachable_and_colliding_answers_exit_with_the_negative_code() {
+    let run = vader(&["ik", "gripper", "--xyz", "3,0,0.5", "--position-only"]);
+    assert_eq!(run.code, exit::NEGATIVE, "{}", run.stdout);
+    assert!(run.stdout.contains("unreachable"), "{}", run.stdout);
+
+    let run = vader(&["check", "--arm", "gripper=0,0,0,225,0,0,0"]);
+    assert_eq!(run.code, exit::NEGATIVE, "{}", run.stdout);
+    assert!(
+        run.stdout
+            .contains("collision: gripper/link2 - gripper/link4"),
+        "{}",
+        run.stdout
+    );
+
+    let run = vader(&["check"]);
+    assert_eq!(run.code, exit::OK, "{}", run.stdout);
+}
+
+#[test]
+fn bad_arguments_get_one_clear_line() {
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["fk", "gripper", "--joints-deg", "0,0,0"],
+            "needs 7 joint angles, got 3",
+        ),
+        (
+            &["fk", "gripper", "--joints-deg", "0,-150,0,0,0,0,0"],
+            "outside the joint limits",
+        ),
+        (
+            &["fk", "wrist", "--joints-deg", "0,0,0,0,0,0,0"],
+            "no arm `wrist` in the rig; arms: gripper, cutter",
+        ),
+        (
+            &["ik", "gripper", "--xyz", "1,2"],
+            "--xyz needs 3 comma-separated values",
+        ),
+        (
+            &["check", "--arm", "gripper=1,2"],
+            "--arm gripper needs 7 joint angles",
+        ),
+        (&["check", "--arm", "gripper"], "expected NAME=J1,...,J7"),
+    ];
+    for (args, message) in cases {
+        let run = vader(args);
+        assert_eq!(run.code, exit::FAILURE, "{args:?}: {}", run.stdout);
+        assert_eq!(run.stderr.lines().count(), 1, "{args:?}: {}", run.stderr);
+        assert!(
+            run.stderr.starts_with("error: ") && run.stderr.contains(message),
+            "{args:?}: {}",
+            run.stderr
+        );
+    }
+}
+
+#[test]
+fn usage_errors_and_help() {
+    let run = vader(&["bogus"]);
+    assert_eq!(run.code, exit::USAGE);
+    assert!(
+        run.stderr.contains("unrecognized subcommand"),
+        "{}",
+        run.stderr
+    );
+    let run = vader(&["--help"]);
+    assert_eq!(run.code, exit::OK);
+    for sub in ["demo", "rig", "fk", "ik", "check"] {
+        assert!(run.stdout.contains(sub), "{}", run.stdout);
+    }
+}
+
+#[test]
+fn a_missing_or_broken_rig_names_the_file() {
+    let run = vader(&["--rig", "/nonexistent/rig.toml", "rig"]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(
+        run.stderr.contains("/nonexistent/rig.toml: cannot read"),
+        "{}",
+        run.stderr
+    );
+
+    let dir = std::env::temp_dir().join(format!("vader-cli-rig-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let assets = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets");
+    let text = std::fs::read_to_string(format!("{assets}/rig.toml")).unwrap();
+    let text = text.replace("robot/xarm7.urdf", &format!("{assets}/robot/xarm7.urdf"));
+    let rig = dir.join("rig.toml");
+    std::fs::write(&rig, text.replace("y_max = 0.4", "y_max = 0.05")).unwrap();
+    let run = vader(&["--rig", rig.to_str().unwrap(), "rig"]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(
+        run.stderr
+            .contains("field `wall.y_min`: must not exceed wall.y_max"),
+        "{}",
+        run.stderr
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
