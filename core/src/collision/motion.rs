@@ -1,7 +1,8 @@
 //! Continuous collision checking of a straight joint-space segment by conservative advancement.
 //!
 //! Guarantee: a joint move `dq` displaces any point of a body by at most `sum_i reach[i] |dq[i]|`,
-//! where `reach[i]` bounds the distance from joint `i`'s axis to the body in every configuration.
+//! where `reach[i]` bounds the distance from joint `i`'s axis to the body in every configuration;
+//! relative to another body of the same arm, only the joints between the two count.
 //! At each step the exact distance `d` of every checked pair is known, so the arms may advance
 //! until the pair's combined displacement bound equals `d - clearance`, and no configuration in
 //! between can bring that pair closer than `clearance`. A [`MotionCheck::Free`] answer is
@@ -13,7 +14,7 @@ use std::cell::Cell;
 use std::ops::ControlFlow;
 
 use super::world::{CollisionWorld, Part, Side};
-use crate::robot::Joints;
+use crate::robot::{DOF, Joints};
 
 /// Separations below this (beyond the requested clearance) count as contact, m.
 pub const CONTACT_TOLERANCE: f64 = 1e-4;
@@ -58,21 +59,41 @@ impl CollisionWorld {
             "segment ends need one configuration per arm"
         );
         let delta: Vec<Joints> = from.iter().zip(to).map(|(a, b)| b - a).collect();
-        // Displacement bound of each body over the whole segment.
-        let sweep: Vec<Vec<f64>> = self
+        // Per body, prefix sums of its displacement bound over the segment: entry k bounds the
+        // motion joints 1..=k cause, entry DOF the whole motion.
+        let sweep: Vec<Vec<[f64; DOF + 1]>> = self
             .arms
             .iter()
             .zip(&delta)
             .map(|(arm, d)| {
                 arm.bodies
                     .iter()
-                    .map(|b| b.reach.iter().zip(d.iter()).map(|(r, v)| r * v.abs()).sum())
+                    .map(|b| {
+                        let mut prefix = [0.0; DOF + 1];
+                        for i in 0..DOF {
+                            prefix[i + 1] = prefix[i] + b.reach[i] * d[i].abs();
+                        }
+                        prefix
+                    })
                     .collect()
             })
             .collect();
-        let side_sweep = |s: Side| match s {
-            Side::Body { arm, body } => sweep[arm][body],
-            Side::Obstacle(_) => 0.0,
+        // Bound on how much closer a pair can get over the segment. Two bodies of one arm move
+        // rigidly together under the joints before the nearer one, so only the joints between
+        // them count; otherwise both bodies' whole motion does.
+        let pair_sweep = |a: Side, b: Side| match (a, b) {
+            (Side::Body { arm: x, body: i }, Side::Body { arm: y, body: j }) if x == y => {
+                let (near, far) = if i < j { (i, j) } else { (j, i) };
+                let first = self.arms[x].bodies[near].joint.map_or(0, |k| k + 1);
+                sweep[x][far][DOF] - sweep[x][far][first]
+            }
+            _ => {
+                let whole = |s: Side| match s {
+                    Side::Body { arm, body } => sweep[arm][body][DOF],
+                    Side::Obstacle(_) => 0.0,
+                };
+                whole(a) + whole(b)
+            }
         };
         let contact = clearance + CONTACT_TOLERANCE;
         let mut t = 0.0;
@@ -83,7 +104,7 @@ impl CollisionWorld {
             let advance = Cell::new(1.0 - t);
             // A pair needs an exact distance if its bound is close or would limit the advance.
             let needs_look = |a: Side, b: Side, lb: f64| {
-                let s = side_sweep(a) + side_sweep(b);
+                let s = pair_sweep(a, b);
                 lb <= contact || (s > 0.0 && (lb - clearance) / s < advance.get())
             };
             let flow = self.visit(&posed, &needs_look, |a, sa, b, sb, lb| {
@@ -94,7 +115,7 @@ impl CollisionWorld {
                 if d <= contact {
                     return ControlFlow::Break((a, sa, b, sb));
                 }
-                let s = side_sweep(a) + side_sweep(b);
+                let s = pair_sweep(a, b);
                 if s > 0.0 && (d - clearance) / s < advance.get() {
                     advance.set((d - clearance) / s);
                     limiting = Some((a, sa, b, sb));

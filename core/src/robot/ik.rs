@@ -108,9 +108,13 @@ const DAMPING: f64 = 1e-6;
 /// Gain of the null-space pull towards the seed while converging.
 const SEED_PULL: f64 = 0.1;
 /// Gain of the null-space pull, iteration budget and end criterion (rad) of the polish.
-const POLISH_PULL: f64 = 0.5;
+const POLISH_PULL: f64 = 0.8;
 const POLISH_ITERATIONS: usize = 30;
-const POLISH_DONE: f64 = 1e-4;
+const POLISH_DONE: f64 = 1e-3;
+/// An attempt that has not cut its error by `STALL_PROGRESS` within `STALL_WINDOW` iterations
+/// is abandoned for a restart.
+const STALL_PROGRESS: f64 = 0.01;
+const STALL_WINDOW: usize = 10;
 /// Largest joint motion the null-space pull may ask for in one step, rad.
 const MAX_PULL_STEP: f64 = 0.1;
 
@@ -145,7 +149,8 @@ impl ArmModel {
             } else {
                 self.random_near(&seed, &mut rng)
             };
-            match self.descend(target, &seed, start, options) {
+            // The attempt from the seed is worth every iteration; restarts give up on a stall.
+            match self.descend(target, &seed, start, options, attempt == 0) {
                 Descent::Converged(q, pe, oe) => {
                     let q = self.nearest_turn(&q, &seed);
                     if accept(&q) {
@@ -175,15 +180,30 @@ impl ArmModel {
 
     /// One damped-least-squares descent from `q`, then a polish that spends the null space on
     /// moving towards the seed while holding the target.
-    fn descend(&self, target: &IkTarget, seed: &Joints, mut q: Joints, o: &IkOptions) -> Descent {
+    fn descend(
+        &self,
+        target: &IkTarget,
+        seed: &Joints,
+        mut q: Joints,
+        o: &IkOptions,
+        patient: bool,
+    ) -> Descent {
         let mut errors = (f64::INFINITY, f64::INFINITY);
-        for _ in 0..o.max_iterations {
-            let (e, converged) = self.task_error(target, &q, o);
-            errors = e;
-            if converged {
+        let (mut best, mut best_at) = (f64::INFINITY, 0);
+        for iteration in 0..o.max_iterations {
+            let step = self.step(target, seed, &q, SEED_PULL, o);
+            errors = step.errors;
+            if step.converged {
                 return Descent::Converged(self.polish(target, seed, q, o), errors.0, errors.1);
             }
-            match self.step(target, seed, &q, SEED_PULL) {
+            // Metres plus rotation at 0.1 m per radian: roughly a tool length's arc.
+            let combined = errors.0 + 0.1 * errors.1;
+            if combined < best * (1.0 - STALL_PROGRESS) {
+                (best, best_at) = (combined, iteration);
+            } else if !patient && iteration - best_at >= STALL_WINDOW {
+                break; // a local minimum or a limit: a restart does better
+            }
+            match step.next {
                 Some(next) => q = next,
                 None => break,
             }
@@ -197,7 +217,7 @@ impl ArmModel {
     fn polish(&self, target: &IkTarget, seed: &Joints, converged: Joints, o: &IkOptions) -> Joints {
         let mut q = converged;
         for _ in 0..POLISH_ITERATIONS {
-            let Some(next) = self.step(target, seed, &q, POLISH_PULL) else {
+            let Some(next) = self.step(target, seed, &q, POLISH_PULL, o).next else {
                 return converged;
             };
             let moved = (next - q).amax();
@@ -207,10 +227,11 @@ impl ArmModel {
             }
         }
         for _ in 0..o.max_iterations {
-            if self.task_error(target, &q, o).1 {
+            let step = self.step(target, seed, &q, 0.0, o);
+            if step.converged {
                 return q;
             }
-            match self.step(target, seed, &q, 0.0) {
+            match step.next {
                 Some(next) => q = next,
                 None => break,
             }
@@ -218,28 +239,25 @@ impl ArmModel {
         converged
     }
 
-    /// Position and orientation error at `q`, and whether both are within tolerance.
-    fn task_error(&self, target: &IkTarget, q: &Joints, o: &IkOptions) -> ((f64, f64), bool) {
-        let tcp = self.tcp_pose(q);
-        let e = match target {
-            IkTarget::Pose(goal) => (
-                (goal.translation.vector - tcp.translation.vector).norm(),
-                (goal.rotation * tcp.rotation.inverse()).angle(),
-            ),
-            IkTarget::Position(goal) => ((goal.coords - tcp.translation.vector).norm(), 0.0),
-        };
-        (
-            e,
-            e.0 <= o.position_tolerance && e.1 <= o.orientation_tolerance,
-        )
-    }
-
-    /// One clamped damped-least-squares step with a null-space pull of gain `pull` towards the
-    /// seed. Joints that the step would drive past a limit are locked at the limit and the step
-    /// is recomputed without them, so the others take up the motion instead of stalling.
-    fn step(&self, target: &IkTarget, seed: &Joints, q: &Joints, pull: f64) -> Option<Joints> {
+    /// The task error at `q` and one clamped damped-least-squares step from it, with a
+    /// null-space pull of gain `pull` towards the seed. Joints that the step would drive past a
+    /// limit are locked at the limit and the step is recomputed without them, so the others take
+    /// up the motion instead of stalling.
+    fn step(&self, target: &IkTarget, seed: &Joints, q: &Joints, pull: f64, o: &IkOptions) -> Step {
         let frames = self.joint_frames(q);
         let tcp = self.link_pose_from(&frames, self.tcp_link());
+        let ep = match target {
+            IkTarget::Pose(goal) => goal.translation.vector - tcp.translation.vector,
+            IkTarget::Position(goal) => goal.coords - tcp.translation.vector,
+        };
+        let eo = match target {
+            IkTarget::Pose(goal) => (goal.rotation * tcp.rotation.inverse()).scaled_axis(),
+            IkTarget::Position(_) => nalgebra::Vector3::zeros(),
+        };
+        let errors = (ep.norm(), eo.norm());
+        let converged = errors.0 <= o.position_tolerance && errors.1 <= o.orientation_tolerance;
+        let ep = clamp_norm(ep, MAX_POSITION_STEP);
+        let eo = clamp_norm(eo, MAX_ROTATION_STEP);
         let mut jac = self.jacobian_from(&frames, &Point3::from(tcp.translation.vector));
         let mut pull = (seed - q) * pull;
         let largest = pull.amax();
@@ -247,30 +265,24 @@ impl ArmModel {
             pull *= MAX_PULL_STEP / largest;
         }
         let (lower, upper) = (self.lower_limits(), self.upper_limits());
+        let mut next = Some(self.clamp(q));
         for _ in 0..DOF {
             let dq = match target {
-                IkTarget::Pose(goal) => {
-                    let ep = clamp_norm(
-                        goal.translation.vector - tcp.translation.vector,
-                        MAX_POSITION_STEP,
-                    );
-                    let eo = clamp_norm(
-                        (goal.rotation * tcp.rotation.inverse()).scaled_axis(),
-                        MAX_ROTATION_STEP,
-                    );
+                IkTarget::Pose(_) => {
                     let e = SVector::<f64, 6>::new(ep.x, ep.y, ep.z, eo.x, eo.y, eo.z);
-                    dls_step(&jac, &e, &pull)?
+                    dls_step(&jac, &e, &pull)
                 }
-                IkTarget::Position(goal) => {
-                    let ep = clamp_norm(goal.coords - tcp.translation.vector, MAX_POSITION_STEP);
-                    dls_step(&jac.fixed_rows::<3>(0).into_owned(), &ep, &pull)?
-                }
+                IkTarget::Position(_) => dls_step(&jac.fixed_rows::<3>(0).into_owned(), &ep, &pull),
             };
-            let next = q + dq;
+            let Some(dq) = dq else {
+                next = None;
+                break;
+            };
+            let moved = q + dq;
             let mut locked_any = false;
             for i in 0..DOF {
                 let past =
-                    (next[i] < lower[i] && dq[i] < 0.0) || (next[i] > upper[i] && dq[i] > 0.0);
+                    (moved[i] < lower[i] && dq[i] < 0.0) || (moved[i] > upper[i] && dq[i] > 0.0);
                 if past && jac.column(i).iter().any(|v| *v != 0.0) {
                     jac.column_mut(i).fill(0.0);
                     pull[i] = 0.0;
@@ -278,10 +290,15 @@ impl ArmModel {
                 }
             }
             if !locked_any {
-                return Some(self.clamp(&next));
+                next = Some(self.clamp(&moved));
+                break;
             }
         }
-        Some(self.clamp(q))
+        Step {
+            errors,
+            converged,
+            next,
+        }
     }
 
     /// A random restart: joints with a full turn or more of travel stay within half a turn of the
@@ -315,6 +332,13 @@ impl ArmModel {
 fn clamp_norm(v: nalgebra::Vector3<f64>, max: f64) -> nalgebra::Vector3<f64> {
     let n = v.norm();
     if n > max { v * (max / n) } else { v }
+}
+
+/// What one iteration saw and where it goes next (`None` on non-finite input).
+struct Step {
+    errors: (f64, f64),
+    converged: bool,
+    next: Option<Joints>,
 }
 
 enum Descent {
