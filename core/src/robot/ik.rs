@@ -103,8 +103,12 @@ pub enum IkError {
 /// Step limits that keep the linearisation honest far from the target.
 const MAX_POSITION_STEP: f64 = 0.1;
 const MAX_ROTATION_STEP: f64 = 0.5;
-/// Damping λ² of the least-squares step.
+/// Damping of the least-squares step: λ² = DAMPING + ERROR_DAMPING |e|² (Levenberg-Marquardt
+/// style: heavy while far from the target or near a singularity, vanishing at convergence).
 const DAMPING: f64 = 1e-6;
+const ERROR_DAMPING: f64 = 1.0;
+/// Largest single-joint motion of one step, rad.
+const MAX_JOINT_STEP: f64 = 0.5;
 /// Gain of the null-space pull towards the seed while converging.
 const SEED_PULL: f64 = 0.1;
 /// Gain of the null-space pull, iteration budget and end criterion (rad) of the polish.
@@ -353,9 +357,16 @@ fn dls_step<const R: usize>(
     error: &SVector<f64, R>,
     pull: &Joints,
 ) -> Option<Joints> {
-    let normal = jac * jac.transpose() + SMatrix::<f64, R, R>::identity() * DAMPING;
+    let damping = DAMPING + ERROR_DAMPING * error.norm_squared();
+    let normal = jac * jac.transpose() + SMatrix::<f64, R, R>::identity() * damping;
     let chol = normal.cholesky()?;
     let task = jac.transpose() * chol.solve(error);
     let null = pull - jac.transpose() * chol.solve(&(jac * pull));
-    Some(task + null)
+    let dq = task + null;
+    let largest = dq.amax();
+    Some(if largest > MAX_JOINT_STEP {
+        dq * (MAX_JOINT_STEP / largest)
+    } else {
+        dq
+    })
 }
