@@ -391,14 +391,7 @@ impl CollisionWorld {
             }
             Side::Obstacle(_) => None,
         };
-        match (sphere(a), sphere(b), a, b) {
-            (Some((c1, r1)), Some((c2, r2)), _, _) => (c1 - c2).norm() - r1 - r2,
-            (Some((c, r)), None, _, Side::Obstacle(o))
-            | (None, Some((c, r)), Side::Obstacle(o), _) => {
-                self.obstacles[o].aabb.distance_to_local_point(&c, true) - r
-            }
-            _ => f64::NEG_INFINITY,
-        }
+        self.bound(a, sphere(a), b, sphere(b))
     }
 
     /// Lower bound on the distance between two shapes from their bounding volumes.
@@ -410,7 +403,19 @@ impl CollisionWorld {
             )),
             Side::Obstacle(_) => None,
         };
-        match (sphere(a, sa), sphere(b, sb), a, b) {
+        self.bound(a, sphere(a, sa), b, sphere(b, sb))
+    }
+
+    /// Distance bound between two bounding volumes: an arm part's sphere (centre, radius) or, for
+    /// an obstacle (no sphere), its box.
+    fn bound(
+        &self,
+        a: Side,
+        sphere_a: Option<(Point3<f64>, f64)>,
+        b: Side,
+        sphere_b: Option<(Point3<f64>, f64)>,
+    ) -> f64 {
+        match (sphere_a, sphere_b, a, b) {
             (Some((c1, r1)), Some((c2, r2)), _, _) => (c1 - c2).norm() - r1 - r2,
             (Some((c, r)), None, _, Side::Obstacle(o))
             | (None, Some((c, r)), Side::Obstacle(o), _) => {
@@ -589,8 +594,8 @@ fn capsule_distance(p1: &Isometry3<f64>, c1: &Capsule, p2: &Isometry3<f64>, c2: 
 
 /// World bounding box of a shape; a half-space's box is infinite on the sides it opens to.
 fn world_aabb(shape: &SharedShape, pose: &Isometry3<f64>) -> Aabb {
-    if shape.as_halfspace().is_some() {
-        let normal = pose.rotation * shape.as_halfspace().map_or(Vector3::z(), |h| *h.normal);
+    if let Some(half_space) = shape.as_halfspace() {
+        let normal = pose.rotation * *half_space.normal;
         let t = pose.translation.vector;
         let mut mins = Point3::from(Vector3::repeat(f64::NEG_INFINITY));
         let mut maxs = Point3::from(Vector3::repeat(f64::INFINITY));
