@@ -219,3 +219,34 @@ fn wide_joints_land_on_the_turn_nearest_the_seed() {
     seed[1] = -2.0;
     assert_eq!(model.nearest_turn(&q, &seed)[1], 1.0);
 }
+
+#[test]
+fn asking_for_more_solutions_returns_the_closest_to_the_seed() {
+    let rig = common::rig();
+    let arm = &rig.arms[1];
+    let mut rng = common::rng(31);
+    let mut improved = 0;
+    for _ in 0..50 {
+        let target = IkTarget::Pose(common::harvest_pose(&rig, &mut rng));
+        // A seed far from home, so restarts find postures of varied distance.
+        let seed = common::random_joints(arm, &mut rng);
+        let first = arm.solve_ik(&target, &seed, &deterministic(), |_| true);
+        let many = IkOptions {
+            solutions: 6,
+            ..deterministic()
+        };
+        let best = arm.solve_ik(&target, &seed, &many, |_| true);
+        let (Ok(first), Ok(best)) = (first, best) else {
+            continue;
+        };
+        let d_first = (first.joints - seed).norm();
+        let d_best = (best.joints - seed).norm();
+        assert!(d_best <= d_first + 1e-9, "{d_best} > {d_first}");
+        improved += usize::from(d_best < d_first - 1e-6);
+        assert!(best.attempts >= first.attempts);
+    }
+    assert!(
+        improved > 0,
+        "collecting several solutions never found a closer one"
+    );
+}

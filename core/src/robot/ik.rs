@@ -36,8 +36,12 @@ pub struct IkOptions {
     pub max_attempts: usize,
     /// Iterations allowed per attempt.
     pub max_iterations: usize,
-    /// Wall-clock budget for the whole call; `None` for attempts-only (fully deterministic).
+    /// Wall-clock budget for the whole call, checked between attempts; `None` for
+    /// attempts-only (fully deterministic).
     pub time_budget: Option<Duration>,
+    /// Accepted solutions to collect before returning the one closest to the seed; 1 returns
+    /// the first. When attempts or time run out, the closest found so far is returned.
+    pub solutions: usize,
     /// Accepted position error, m.
     pub position_tolerance: f64,
     /// Accepted orientation error, rad.
@@ -52,6 +56,7 @@ impl Default for IkOptions {
             max_attempts: 64,
             max_iterations: 80,
             time_budget: Some(Duration::from_millis(5)),
+            solutions: 1,
             position_tolerance: 1e-5,
             orientation_tolerance: 1e-4,
             rng_seed: 0x5eed,
@@ -68,7 +73,7 @@ pub struct IkSolution {
     pub position_error: f64,
     /// Remaining orientation error, rad (0 for position-only targets).
     pub orientation_error: f64,
-    /// Attempts used, the successful one included.
+    /// Attempts made by the call.
     pub attempts: usize,
 }
 
@@ -123,9 +128,10 @@ const STALL_WINDOW: usize = 10;
 const MAX_PULL_STEP: f64 = 0.1;
 
 impl ArmModel {
-    /// Solves IK for `target`, starting from `seed` and returning the first solution that
-    /// `accept` approves (e.g. a collision check). With the default options this is the solution
-    /// the seed converges to when there is one, so consecutive calls move the arm continuously.
+    /// Solves IK for `target`, starting from `seed`, among solutions that `accept` approves
+    /// (e.g. a collision check). With the default options this is the solution the seed
+    /// converges to when there is one, so consecutive calls move the arm continuously; with
+    /// [`IkOptions::solutions`] above 1, the closest to the seed of that many.
     pub fn solve_ik(
         &self,
         target: &IkTarget,
@@ -136,36 +142,46 @@ impl ArmModel {
         let started = Instant::now();
         let mut rng = Pcg64Mcg::seed_from_u64(options.rng_seed);
         let seed = self.clamp(seed);
+        let wanted = options.solutions.max(1);
+        let mut found = 0;
+        let mut closest: Option<IkSolution> = None;
         let mut rejected = 0;
         let mut best = (f64::INFINITY, f64::INFINITY);
-        for attempt in 0..options.max_attempts {
+        let mut attempts = 0;
+        while attempts < options.max_attempts && found < wanted {
             if let Some(budget) = options.time_budget
-                && attempt > 0
+                && attempts > 0
                 && started.elapsed() > budget
             {
-                return Err(IkError::TimedOut {
-                    budget,
-                    attempts: attempt,
-                });
+                return closest.ok_or(IkError::TimedOut { budget, attempts });
             }
-            let start = if attempt == 0 {
+            let start = if attempts == 0 {
                 seed
             } else {
                 self.random_near(&seed, &mut rng)
             };
             // The attempt from the seed is worth every iteration; restarts give up on a stall.
-            match self.descend(target, &seed, start, options, attempt == 0) {
+            let descent = self.descend(target, &seed, start, options, attempts == 0);
+            attempts += 1;
+            match descent {
                 Descent::Converged(q, pe, oe) => {
                     let q = self.nearest_turn(&q, &seed);
-                    if accept(&q) {
-                        return Ok(IkSolution {
+                    if !accept(&q) {
+                        rejected += 1;
+                        continue;
+                    }
+                    found += 1;
+                    let nearer = closest
+                        .as_ref()
+                        .is_none_or(|c| (q - seed).norm() < (c.joints - seed).norm());
+                    if nearer {
+                        closest = Some(IkSolution {
                             joints: q,
                             position_error: pe,
                             orientation_error: oe,
-                            attempts: attempt + 1,
+                            attempts,
                         });
                     }
-                    rejected += 1;
                 }
                 Descent::Stalled(pe, oe) => {
                     if pe < best.0 {
@@ -174,12 +190,14 @@ impl ArmModel {
                 }
             }
         }
-        Err(IkError::NotFound {
-            attempts: options.max_attempts,
-            rejected,
-            best_position_error: best.0,
-            best_orientation_error: best.1,
-        })
+        closest
+            .map(|c| IkSolution { attempts, ..c })
+            .ok_or(IkError::NotFound {
+                attempts,
+                rejected,
+                best_position_error: best.0,
+                best_orientation_error: best.1,
+            })
     }
 
     /// One damped-least-squares descent from `q`, then a polish that spends the null space on
