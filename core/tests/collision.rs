@@ -273,3 +273,66 @@ fn segment_checks_agree_with_a_dense_independent_check() {
     // The sample must exercise both answers for the agreement to mean anything.
     assert!(free > 30 && blocked > 30, "free {free}, blocked {blocked}");
 }
+
+#[test]
+fn plants_and_fruit_added_at_run_time_are_checked() {
+    let rig = common::rig();
+    let mut world = CollisionWorld::new(&rig);
+    let q = rig.homes();
+    let arm = &rig.arms[0];
+    let tcp = arm.tcp_pose(&q[0]);
+    let ahead = |d: f64| tcp * Point3::new(0.0, 0.0, d);
+    // A convex fruit between the fingers, and a leaf (two triangles) across the fingertips.
+    let fruit_points: Vec<Point3<f64>> = (0..64)
+        .map(|k| {
+            let (a, b) = (k as f64 * 0.7, k as f64 * 1.3);
+            Point3::new(
+                0.03 * a.cos() * b.sin(),
+                0.03 * a.sin() * b.sin(),
+                0.04 * b.cos(),
+            )
+        })
+        .collect();
+    let fruit = world.add_obstacle(
+        "fruit",
+        SharedShape::convex_hull(&fruit_points).expect("a hull"),
+        Isometry3::from_parts(Translation3::from(ahead(0.03).coords), tcp.rotation),
+    );
+    let c = ahead(0.04);
+    let leaf = world.add_obstacle(
+        "leaf",
+        SharedShape::trimesh(
+            vec![
+                Point3::new(-0.05, -0.05, 0.0),
+                Point3::new(0.05, -0.05, 0.0),
+                Point3::new(0.05, 0.05, 0.0),
+                Point3::new(-0.05, 0.05, 0.0),
+            ],
+            vec![[0, 1, 2], [0, 2, 3]],
+        )
+        .expect("a mesh"),
+        Isometry3::from_parts(Translation3::from(c.coords), tcp.rotation),
+    );
+    let contacts = world.contacts(&q);
+    assert!(
+        involves(
+            &contacts,
+            &link("gripper", "gripper_mount"),
+            &Part::Obstacle("leaf".into())
+        ),
+        "{contacts:?}"
+    );
+    // The fruit sits inside the finger cage, clear of palm and fingers: a grasp pose, not a crash.
+    assert!(
+        !contacts
+            .iter()
+            .any(|c| c.b == Part::Obstacle("fruit".into())),
+        "{contacts:?}"
+    );
+    assert!(world.remove_obstacle(leaf));
+    let clearance = world.min_distance(&q).unwrap();
+    assert_eq!(clearance.b, Part::Obstacle("fruit".into()), "{clearance:?}");
+    assert!(clearance.distance > 0.0);
+    assert!(world.remove_obstacle(fruit));
+    assert!(world.is_free(&q));
+}
