@@ -80,6 +80,20 @@ fn dangling_link_names_are_reported() {
 }
 
 #[test]
+fn duplicate_names_are_rejected() {
+    let text = chain(7, "revolute").replacen(
+        "<link name=\"l3\"/>",
+        "<link name=\"l3\"/><link name=\"l3\"/>",
+        1,
+    );
+    let err = model_error(&text, "gripper").to_string();
+    assert!(err.contains("link `l3` is defined twice"), "{err}");
+    let text = chain(7, "revolute").replacen("name=\"j5\"", "name=\"j4\"", 1);
+    let err = model_error(&text, "gripper").to_string();
+    assert!(err.contains("joint `j4` is defined twice"), "{err}");
+}
+
+#[test]
 fn loops_are_rejected() {
     // link3 gets a second parent.
     let text = shipped_urdf().replacen(

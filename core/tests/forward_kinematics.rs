@@ -251,3 +251,17 @@ fn rig_places_arms_at_their_mounts() {
         assert!((a.to_homogeneous() - (cutter.mount * b).to_homogeneous()).norm() < 1e-12);
     }
 }
+
+#[test]
+fn visual_geometry_is_the_collision_geometry() {
+    let rig = common::rig();
+    for arm in &rig.arms {
+        let mut shapes = 0;
+        for link in arm.model.links() {
+            assert_eq!(link.visual, link.collision, "link {}", link.name);
+            shapes += link.collision.len();
+        }
+        // Base, links 1-4, 6 and 7, the tool and its camera all carry geometry.
+        assert!(shapes >= 12, "{} has only {shapes} shapes", arm.name);
+    }
+}

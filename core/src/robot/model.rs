@@ -334,6 +334,17 @@ impl<'a> Tree<'a> {
                 )));
             }
         }
+        let mut joint_names = std::collections::HashSet::new();
+        if let Some(twice) = robot
+            .joints
+            .iter()
+            .find(|j| !joint_names.insert(j.name.as_str()))
+        {
+            return Err(ModelError::Invalid(format!(
+                "joint `{}` is defined twice",
+                twice.name
+            )));
+        }
         let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
         let mut children = vec![Vec::new(); robot.links.len()];
         for (j, joint) in robot.joints.iter().enumerate() {
