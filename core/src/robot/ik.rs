@@ -216,7 +216,8 @@ impl ArmModel {
             let step = self.step(target, seed, &q, SEED_PULL, o);
             errors = step.errors;
             if step.converged {
-                return Descent::Converged(self.polish(target, seed, q, o), errors.0, errors.1);
+                let (q, (pe, oe)) = self.polish(target, seed, (q, errors), o);
+                return Descent::Converged(q, pe, oe);
             }
             // Metres plus rotation at 0.1 m per radian: roughly a tool length's arc.
             let combined = errors.0 + 0.1 * errors.1;
@@ -234,10 +235,16 @@ impl ArmModel {
     }
 
     /// Null-space steps towards the seed from a converged `q` (each step also corrects the task
-    /// error it caused), then plain steps back into tolerance; the polished configuration is kept
-    /// only if it reaches the target again.
-    fn polish(&self, target: &IkTarget, seed: &Joints, converged: Joints, o: &IkOptions) -> Joints {
-        let mut q = converged;
+    /// error it caused), then plain steps back into tolerance; the polished configuration and its
+    /// errors are kept only if it reaches the target again.
+    fn polish(
+        &self,
+        target: &IkTarget,
+        seed: &Joints,
+        converged: (Joints, (f64, f64)),
+        o: &IkOptions,
+    ) -> (Joints, (f64, f64)) {
+        let mut q = converged.0;
         for _ in 0..POLISH_ITERATIONS {
             let Some(next) = self.step(target, seed, &q, POLISH_PULL, o).next else {
                 return converged;
@@ -251,7 +258,7 @@ impl ArmModel {
         for _ in 0..o.max_iterations {
             let step = self.step(target, seed, &q, 0.0, o);
             if step.converged {
-                return q;
+                return (q, step.errors);
             }
             match step.next {
                 Some(next) => q = next,
@@ -287,7 +294,7 @@ impl ArmModel {
             pull *= MAX_PULL_STEP / largest;
         }
         let (lower, upper) = (self.lower_limits(), self.upper_limits());
-        let mut next = Some(self.clamp(q));
+        let mut next = None;
         for _ in 0..DOF {
             let dq = match target {
                 IkTarget::Pose(_) => {
@@ -297,8 +304,11 @@ impl ArmModel {
                 IkTarget::Position(_) => dls_step(&jac.fixed_rows::<3>(0).into_owned(), &ep, &pull),
             };
             let Some(dq) = dq else {
-                next = None;
-                break;
+                return Step {
+                    errors,
+                    converged,
+                    next: None,
+                };
             };
             let moved = q + dq;
             let mut locked_any = false;
@@ -311,8 +321,9 @@ impl ArmModel {
                     locked_any = true;
                 }
             }
+            // With every joint locked the last step stands, clamped.
+            next = Some(self.clamp(&moved));
             if !locked_any {
-                next = Some(self.clamp(&moved));
                 break;
             }
         }
