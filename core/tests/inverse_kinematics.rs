@@ -25,6 +25,11 @@ fn round_trip_over_the_harvest_workspace() {
     let mut failures = Vec::new();
     for _ in 0..trials {
         let target = common::harvest_pose(&rig, &mut rng);
+        assert!(
+            rig.config
+                .workspace
+                .contains(&Point3::from(target.translation.vector))
+        );
         let index = common::arm_for(&rig, target.translation.y);
         let arm = &rig.arms[index];
         let mut others = rig.homes();

@@ -203,11 +203,6 @@ impl CollisionWorld {
         Some(centre)
     }
 
-    /// Number of arms.
-    pub fn arm_count(&self) -> usize {
-        self.arms.len()
-    }
-
     /// Whether the configuration (one entry per arm) is free of collisions.
     pub fn is_free(&self, q: &[Joints]) -> bool {
         let posed = self.pose(q);
