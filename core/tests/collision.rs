@@ -336,3 +336,29 @@ fn plants_and_fruit_added_at_run_time_are_checked() {
     assert!(world.remove_obstacle(fruit));
     assert!(world.is_free(&q));
 }
+
+#[test]
+fn non_finite_joints_are_never_free() {
+    let rig = common::rig();
+    let world = CollisionWorld::new(&rig);
+    let mut q = rig.homes();
+    q[1][3] = f64::NAN;
+    let invalid = Part::InvalidJoint {
+        arm: "cutter".into(),
+        joint: "joint4".into(),
+    };
+    assert!(!world.is_free(&q));
+    assert_eq!(
+        world.contacts(&q),
+        vec![Contact {
+            a: invalid.clone(),
+            b: invalid.clone()
+        }]
+    );
+    assert_eq!(world.min_distance(&q).unwrap().distance, 0.0);
+    q[1][3] = f64::INFINITY;
+    match world.check_motion(&rig.homes(), &q, 0.0) {
+        MotionCheck::Collision { a, .. } => assert_eq!(a, invalid),
+        other => panic!("{other:?}"),
+    }
+}

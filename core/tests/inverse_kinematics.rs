@@ -255,3 +255,21 @@ fn asking_for_more_solutions_returns_the_closest_to_the_seed() {
         "collecting several solutions never found a closer one"
     );
 }
+
+#[test]
+fn non_finite_targets_and_seeds_are_rejected() {
+    let rig = common::rig();
+    let arm = &rig.arms[0];
+    let nan_target = IkTarget::Position(Point3::new(f64::NAN, 0.0, 0.5));
+    assert_eq!(
+        arm.solve_ik(&nan_target, &arm.home, &deterministic(), |_| true),
+        Err(IkError::NonFinite)
+    );
+    let mut seed = arm.home;
+    seed[2] = f64::INFINITY;
+    let target = IkTarget::Pose(arm.tcp_pose(&arm.home));
+    assert_eq!(
+        arm.solve_ik(&target, &seed, &deterministic(), |_| true),
+        Err(IkError::NonFinite)
+    );
+}

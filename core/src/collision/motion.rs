@@ -58,6 +58,15 @@ impl CollisionWorld {
             to.len(),
             "segment ends need one configuration per arm"
         );
+        for end in [from, to] {
+            if let Some(part) = self.invalid_joint(end) {
+                return MotionCheck::Collision {
+                    fraction: 0.0,
+                    a: part.clone(),
+                    b: part,
+                };
+            }
+        }
         let delta: Vec<Joints> = from.iter().zip(to).map(|(a, b)| b - a).collect();
         // Per body, prefix sums of its displacement bound over the segment: entry k bounds the
         // motion joints 1..=k cause, entry DOF the whole motion.

@@ -24,6 +24,14 @@ pub enum Part {
     },
     /// A named obstacle.
     Obstacle(String),
+    /// A joint whose value is not a finite number. Queries never call such a configuration
+    /// free: they report this part in contact with itself, at zero clearance.
+    InvalidJoint {
+        /// Arm name.
+        arm: String,
+        /// URDF joint name.
+        joint: String,
+    },
 }
 
 impl std::fmt::Display for Part {
@@ -31,6 +39,7 @@ impl std::fmt::Display for Part {
         match self {
             Part::Link { arm, link } => write!(f, "{arm}/{link}"),
             Part::Obstacle(name) => write!(f, "{name}"),
+            Part::InvalidJoint { arm, joint } => write!(f, "{arm}/{joint} (not a finite angle)"),
         }
     }
 }
@@ -205,6 +214,9 @@ impl CollisionWorld {
 
     /// Whether the configuration (one entry per arm) is free of collisions.
     pub fn is_free(&self, q: &[Joints]) -> bool {
+        if self.invalid_joint(q).is_some() {
+            return false;
+        }
         let posed = self.pose(q);
         self.visit(
             &posed,
@@ -222,6 +234,12 @@ impl CollisionWorld {
 
     /// Every pair of parts in contact in the configuration, each listed once.
     pub fn contacts(&self, q: &[Joints]) -> Vec<Contact> {
+        if let Some(part) = self.invalid_joint(q) {
+            return vec![Contact {
+                a: part.clone(),
+                b: part,
+            }];
+        }
         let posed = self.pose(q);
         let mut found: Vec<Contact> = Vec::new();
         let _ = self.visit(
@@ -245,6 +263,13 @@ impl CollisionWorld {
 
     /// The closest pair of parts over every checked pair, or `None` when nothing is checked.
     pub fn min_distance(&self, q: &[Joints]) -> Option<Clearance> {
+        if let Some(part) = self.invalid_joint(q) {
+            return Some(Clearance {
+                distance: 0.0,
+                a: part.clone(),
+                b: part,
+            });
+        }
         let posed = self.pose(q);
         let best_d = Cell::new(f64::INFINITY);
         let mut best = None;
@@ -266,6 +291,17 @@ impl CollisionWorld {
             distance: best_d.get(),
             a: self.part(a, sa),
             b: self.part(b, sb),
+        })
+    }
+
+    /// The first joint, over all arms, whose value is not finite.
+    pub(super) fn invalid_joint(&self, q: &[Joints]) -> Option<Part> {
+        self.arms.iter().zip(q).find_map(|(arm, q)| {
+            let j = q.iter().position(|v| !v.is_finite())?;
+            Some(Part::InvalidJoint {
+                arm: arm.name.clone(),
+                joint: arm.model.joints()[j].name.clone(),
+            })
         })
     }
 

@@ -95,6 +95,9 @@ pub enum IkError {
         /// Orientation error at that point, rad.
         best_orientation_error: f64,
     },
+    /// The target or the seed holds a value that is not a finite number.
+    #[error("IK needs a finite target and seed")]
+    NonFinite,
     /// The time budget ran out first.
     #[error("IK time budget of {budget:?} ran out after {attempts} attempts")]
     TimedOut {
@@ -139,6 +142,16 @@ impl ArmModel {
         options: &IkOptions,
         mut accept: impl FnMut(&Joints) -> bool,
     ) -> Result<IkSolution, IkError> {
+        let finite_target = match target {
+            IkTarget::Pose(p) => {
+                p.translation.vector.iter().all(|v| v.is_finite())
+                    && p.rotation.coords.iter().all(|v| v.is_finite())
+            }
+            IkTarget::Position(p) => p.iter().all(|v| v.is_finite()),
+        };
+        if !finite_target || !seed.iter().all(|v| v.is_finite()) {
+            return Err(IkError::NonFinite);
+        }
         let started = Instant::now();
         let mut rng = Pcg64Mcg::seed_from_u64(options.rng_seed);
         let seed = self.clamp(seed);
