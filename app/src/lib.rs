@@ -1,5 +1,7 @@
 //! vader-app: the `vader` command line (and, with its issue, the operator console).
 
+#![warn(missing_docs)]
+
 pub mod cli;
 mod demo;
 

@@ -4,5 +4,7 @@
 //! the *platform* frame (x towards the plant row, z up), an arm's *base* frame (at its mount),
 //! and link frames from the URDF.
 
+#![warn(missing_docs)]
+
 pub mod collision;
 pub mod robot;

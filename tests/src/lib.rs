@@ -1,6 +1,8 @@
 //! vader-tests: end-to-end tests across VADER's crates. This library holds the helpers the test
 //! files share.
 
+#![warn(missing_docs)]
+
 /// What one `vader` invocation produced.
 #[derive(Debug)]
 pub struct CliRun {

@@ -7,13 +7,29 @@ use nalgebra::{Isometry3, Vector3};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
     /// Segment of length `2 * half_length` on z, swept by a sphere of `radius`.
-    Capsule { radius: f64, half_length: f64 },
+    Capsule {
+        /// Radius of the swept sphere, m.
+        radius: f64,
+        /// Half the length of the core segment, m.
+        half_length: f64,
+    },
     /// Flat-ended cylinder of height `2 * half_length` on z.
-    Cylinder { radius: f64, half_length: f64 },
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+        /// Half the height, m.
+        half_length: f64,
+    },
     /// Box with the given half extents on x, y and z.
-    Cuboid { half_extents: Vector3<f64> },
+    Cuboid {
+        /// Half extents, m.
+        half_extents: Vector3<f64>,
+    },
     /// Sphere of `radius`.
-    Sphere { radius: f64 },
+    Sphere {
+        /// Radius, m.
+        radius: f64,
+    },
 }
 
 impl Shape {
