@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::shape::SharedShape;
 use rand::RngExt;
 use vader_core::collision::{CollisionWorld, Contact, MotionCheck, Part};
-use vader_core::robot::{IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
+use vader_core::robot::{IkTarget, Joints, Rig, joints_from_degrees};
 
 fn link(arm: &str, link: &str) -> Part {
     Part::Link {
@@ -24,10 +24,7 @@ fn involves(contacts: &[Contact], a: &Part, b: &Part) -> bool {
 
 /// Configuration of arm `index` with its TCP at `p` (orientation free), others at home.
 fn reaching(rig: &Rig, index: usize, p: Point3<f64>) -> Vec<Joints> {
-    let options = IkOptions {
-        time_budget: None,
-        ..IkOptions::default()
-    };
+    let options = common::deterministic();
     let arm = &rig.arms[index];
     let mut q = rig.homes();
     q[index] = arm

@@ -7,14 +7,6 @@ use nalgebra::Point3;
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{IkError, IkOptions, IkTarget, Joints};
 
-/// Deterministic options: attempts only, no wall-clock budget.
-fn deterministic() -> IkOptions {
-    IkOptions {
-        time_budget: None,
-        ..IkOptions::default()
-    }
-}
-
 #[test]
 fn round_trip_over_the_harvest_workspace() {
     let rig = common::rig();
@@ -33,10 +25,15 @@ fn round_trip_over_the_harvest_workspace() {
         let index = common::arm_for(&rig, target.translation.y);
         let arm = &rig.arms[index];
         let mut others = rig.homes();
-        let result = arm.solve_ik(&IkTarget::Pose(target), &arm.home, &deterministic(), |q| {
-            others[index] = *q;
-            world.is_free(&others)
-        });
+        let result = arm.solve_ik(
+            &IkTarget::Pose(target),
+            &arm.home,
+            &common::deterministic(),
+            |q| {
+                others[index] = *q;
+                world.is_free(&others)
+            },
+        );
         let Ok(solution) = result else {
             failures.push((target.translation.vector, result.unwrap_err()));
             continue;
@@ -80,7 +77,7 @@ fn the_seed_picks_the_solution() {
         let target = IkTarget::Pose(arm.tcp_pose(&q));
         // From the exact answer, IK returns it: the redundancy is not spent elsewhere.
         let exact = arm
-            .solve_ik(&target, &q, &deterministic(), |_| true)
+            .solve_ik(&target, &q, &common::deterministic(), |_| true)
             .unwrap();
         assert!(
             (exact.joints - q).amax() < 1e-6,
@@ -91,7 +88,7 @@ fn the_seed_picks_the_solution() {
         let seed = q + Joints::from_fn(|i, _| 0.05 * ((i as f64) - 3.0).signum());
         let seed = arm.model.clamp(&seed);
         let near = arm
-            .solve_ik(&target, &seed, &deterministic(), |_| true)
+            .solve_ik(&target, &seed, &common::deterministic(), |_| true)
             .unwrap();
         assert!(
             (near.joints - q).amax() < 0.25,
@@ -121,9 +118,14 @@ fn redundancy_follows_the_seed_along_the_self_motion() {
     let solutions: Vec<Joints> = seeds
         .iter()
         .map(|seed| {
-            arm.solve_ik(&IkTarget::Pose(goal), seed, &deterministic(), |_| true)
-                .unwrap()
-                .joints
+            arm.solve_ik(
+                &IkTarget::Pose(goal),
+                seed,
+                &common::deterministic(),
+                |_| true,
+            )
+            .unwrap()
+            .joints
         })
         .collect();
     assert!(
@@ -152,9 +154,12 @@ fn position_only_mode_reaches_points_with_any_orientation() {
             let q = common::random_joints(arm, &mut rng);
             let p = Point3::from(arm.tcp_pose(&q).translation.vector);
             let sol = arm
-                .solve_ik(&IkTarget::Position(p), &arm.home, &deterministic(), |_| {
-                    true
-                })
+                .solve_ik(
+                    &IkTarget::Position(p),
+                    &arm.home,
+                    &common::deterministic(),
+                    |_| true,
+                )
                 .unwrap();
             let reached = arm.tcp_pose(&sol.joints).translation.vector;
             assert!((reached - p.coords).norm() <= 1e-4);
@@ -172,7 +177,7 @@ fn unreachable_targets_are_reported_with_the_closest_miss() {
         .solve_ik(
             &IkTarget::Position(far),
             &arm.home,
-            &deterministic(),
+            &common::deterministic(),
             |_| true,
         )
         .unwrap_err();
@@ -182,7 +187,7 @@ fn unreachable_targets_are_reported_with_the_closest_miss() {
             best_position_error,
             ..
         } => {
-            assert_eq!(attempts, deterministic().max_attempts);
+            assert_eq!(attempts, common::deterministic().max_attempts);
             assert!(
                 best_position_error > 0.8,
                 "closest miss {best_position_error}"
@@ -199,7 +204,7 @@ fn a_rejecting_validity_check_is_reported_as_such() {
     let target = IkTarget::Pose(arm.tcp_pose(&arm.home));
     let options = IkOptions {
         max_attempts: 5,
-        ..deterministic()
+        ..common::deterministic()
     };
     match arm.solve_ik(&target, &arm.home, &options, |_| false) {
         Err(IkError::NotFound { rejected, .. }) => assert!(rejected >= 1),
@@ -235,10 +240,10 @@ fn asking_for_more_solutions_returns_the_closest_to_the_seed() {
         let target = IkTarget::Pose(common::harvest_pose(&rig, &mut rng));
         // A seed far from home, so restarts find postures of varied distance.
         let seed = common::random_joints(arm, &mut rng);
-        let first = arm.solve_ik(&target, &seed, &deterministic(), |_| true);
+        let first = arm.solve_ik(&target, &seed, &common::deterministic(), |_| true);
         let many = IkOptions {
             solutions: 6,
-            ..deterministic()
+            ..common::deterministic()
         };
         let best = arm.solve_ik(&target, &seed, &many, |_| true);
         let (Ok(first), Ok(best)) = (first, best) else {
@@ -262,14 +267,14 @@ fn non_finite_targets_and_seeds_are_rejected() {
     let arm = &rig.arms[0];
     let nan_target = IkTarget::Position(Point3::new(f64::NAN, 0.0, 0.5));
     assert_eq!(
-        arm.solve_ik(&nan_target, &arm.home, &deterministic(), |_| true),
+        arm.solve_ik(&nan_target, &arm.home, &common::deterministic(), |_| true),
         Err(IkError::NonFinite)
     );
     let mut seed = arm.home;
     seed[2] = f64::INFINITY;
     let target = IkTarget::Pose(arm.tcp_pose(&arm.home));
     assert_eq!(
-        arm.solve_ik(&target, &seed, &deterministic(), |_| true),
+        arm.solve_ik(&target, &seed, &common::deterministic(), |_| true),
         Err(IkError::NonFinite)
     );
 }

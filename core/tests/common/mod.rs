@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
-use vader_core::robot::{Joints, Rig, RigArm};
+use vader_core::robot::{IkOptions, Joints, Rig, RigArm};
 
 /// The shipped assets folder.
 pub fn assets() -> PathBuf {
@@ -65,4 +65,12 @@ pub fn arm_for(rig: &Rig, y: f64) -> usize {
             da.total_cmp(&db)
         })
         .expect("the rig has arms")
+}
+
+/// IK options bounded by attempts only, with no wall-clock budget: fully deterministic.
+pub fn deterministic() -> IkOptions {
+    IkOptions {
+        time_budget: None,
+        ..IkOptions::default()
+    }
 }
