@@ -136,11 +136,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             rpy_deg,
             position_only,
         } => {
-            let arm_index = rig
-                .arms
-                .iter()
-                .position(|a| a.name == arm)
-                .with_context(|| unknown_arm(&rig, &arm))?;
+            let index = arm_index(&rig, &arm)?;
             let [x, y, z] = triple("--xyz", &xyz)?;
             let target = if position_only {
                 IkTarget::Position(nalgebra::Point3::new(x, y, z))
@@ -156,11 +152,11 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
                 ))
             };
             let world = CollisionWorld::new(&rig);
-            let arm = &rig.arms[arm_index];
+            let arm = &rig.arms[index];
             let mut others = rig.homes();
             let started = std::time::Instant::now();
             let result = arm.solve_ik(&target, &arm.home, &IkOptions::default(), |q| {
-                others[arm_index] = *q;
+                others[index] = *q;
                 world.is_free(&others)
             });
             let elapsed = started.elapsed();
@@ -190,11 +186,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
                 let (name, values) = spec.split_once('=').with_context(|| {
                     format!("--arm `{spec}`: expected NAME=J1,...,J7 (degrees)")
                 })?;
-                let index = rig
-                    .arms
-                    .iter()
-                    .position(|a| a.name == name)
-                    .with_context(|| unknown_arm(&rig, name))?;
+                let index = arm_index(&rig, name)?;
                 let values: Vec<f64> = values
                     .split(',')
                     .map(|v| v.trim().parse::<f64>())
@@ -233,8 +225,12 @@ fn unknown_arm(rig: &Rig, name: &str) -> String {
     format!("no arm `{name}` in the rig; arms: {}", names.join(", "))
 }
 
+fn arm_index(rig: &Rig, name: &str) -> Result<usize> {
+    rig.arm_index(name).with_context(|| unknown_arm(rig, name))
+}
+
 fn find_arm<'a>(rig: &'a Rig, name: &str) -> Result<&'a vader_core::robot::RigArm> {
-    rig.arm(name).with_context(|| unknown_arm(rig, name))
+    Ok(&rig.arms[arm_index(rig, name)?])
 }
 
 fn joints_arg(flag: &str, deg: &[f64]) -> Result<Joints> {

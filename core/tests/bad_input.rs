@@ -294,6 +294,19 @@ fn semantic_errors_name_the_field() {
     )));
     assert_eq!(field, "collision.allowed[0][1]");
     assert!(problem.contains("wing"), "{problem}");
+
+    // A tool link exists on one arm only; the pair still applies there.
+    let rig = Rig::from_strs(
+        &shipped_rig().replacen(
+            "allowed = []",
+            "allowed = [[\"link5\", \"gripper_mount\"]]",
+            1,
+        ),
+        &shipped_urdf(),
+        Path::new("rig.toml"),
+        Path::new("xarm7.urdf"),
+    );
+    assert!(rig.is_ok(), "{:?}", rig.err());
 }
 
 #[test]

@@ -359,16 +359,6 @@ impl Rig {
                         .map_err(|(j, p)| invalid(format!("arms[{i}].storage_deg[{j}]"), p))
                 })
                 .transpose()?;
-            for (k, pair) in config.collision.allowed.iter().enumerate() {
-                for (side, name) in pair.iter().enumerate() {
-                    if model.link_index(name).is_none() {
-                        return Err(invalid(
-                            format!("collision.allowed[{k}][{side}]"),
-                            format!("no link `{name}` on arm `{}`", arm.name),
-                        ));
-                    }
-                }
-            }
             arms.push(RigArm {
                 name: arm.name.clone(),
                 model,
@@ -377,12 +367,29 @@ impl Rig {
                 storage,
             });
         }
+        // Allowed pairs apply to every arm that has both links (tool links differ between
+        // arms), so a name must exist on at least one arm.
+        for (k, pair) in config.collision.allowed.iter().enumerate() {
+            for (side, name) in pair.iter().enumerate() {
+                if arms.iter().all(|a| a.model.link_index(name).is_none()) {
+                    return Err(invalid(
+                        format!("collision.allowed[{k}][{side}]"),
+                        format!("no arm has a link `{name}`"),
+                    ));
+                }
+            }
+        }
         Ok(Self { config, arms })
     }
 
     /// The arm called `name`.
     pub fn arm(&self, name: &str) -> Option<&RigArm> {
-        self.arms.iter().find(|a| a.name == name)
+        self.arm_index(name).map(|i| &self.arms[i])
+    }
+
+    /// Index, in arm order, of the arm called `name`.
+    pub fn arm_index(&self, name: &str) -> Option<usize> {
+        self.arms.iter().position(|a| a.name == name)
     }
 
     /// Every arm's home configuration, in arm order.
