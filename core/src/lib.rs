@@ -6,5 +6,9 @@
 
 #![warn(missing_docs)]
 
+pub mod camera;
 pub mod collision;
+pub mod hal;
 pub mod robot;
+pub mod superellipsoid;
+pub mod trajectory;

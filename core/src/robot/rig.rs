@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::ik::{IkError, IkOptions, IkSolution, IkTarget};
@@ -144,7 +144,7 @@ pub struct GroundConfig {
 }
 
 /// `[workspace]`: the box peppers are harvested from.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorkspaceConfig {
     /// Lowest corner, m.
@@ -256,6 +256,13 @@ impl RigArm {
     /// Tool centre point in the platform frame.
     pub fn tcp_pose(&self, q: &Joints) -> Isometry3<f64> {
         self.mount * self.model.tcp_pose(q)
+    }
+
+    /// The palm camera's optical frame (z forward, x right, y down) in the platform frame, if the
+    /// arm's tool carries a camera.
+    pub fn camera_pose(&self, q: &Joints) -> Option<Isometry3<f64>> {
+        let link = self.model.camera_link()?;
+        Some(self.mount * self.model.link_pose_from(&self.model.joint_frames(q), link))
     }
 
     /// Every link's pose in the platform frame, in [`ArmModel::links`] order.

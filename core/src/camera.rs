@@ -1,0 +1,68 @@
+//! The pinhole camera model of the palm cameras (RealSense D405: colour and depth aligned, no
+//! distortion in the aligned stream). Optical frame: z forward, x right, y down; pixel (0, 0) is
+//! the centre of the top-left pixel, as OpenCV and librealsense count.
+
+use nalgebra::{Point2, Point3};
+use serde::{Deserialize, Serialize};
+
+use crate::robot::rig::CameraConfig;
+
+/// Image size and pinhole parameters, in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    /// Image width, px.
+    pub width: u32,
+    /// Image height, px.
+    pub height: u32,
+    /// Focal length in x, px.
+    pub fx: f64,
+    /// Focal length in y, px.
+    pub fy: f64,
+    /// Principal point x, px.
+    pub cx: f64,
+    /// Principal point y, px.
+    pub cy: f64,
+}
+
+impl Intrinsics {
+    /// Projects a point in the optical frame to pixel coordinates; `None` behind the camera.
+    pub fn project(&self, p: &Point3<f64>) -> Option<Point2<f64>> {
+        (p.z > 0.0)
+            .then(|| Point2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
+    }
+
+    /// The optical-frame point at pixel (u, v) whose z is `depth` (metres).
+    pub fn back_project(&self, u: f64, v: f64, depth: f64) -> Point3<f64> {
+        Point3::new(
+            (u - self.cx) / self.fx * depth,
+            (v - self.cy) / self.fy * depth,
+            depth,
+        )
+    }
+
+    /// Whether pixel coordinates fall inside the image.
+    pub fn contains(&self, pixel: &Point2<f64>) -> bool {
+        pixel.x >= -0.5
+            && pixel.y >= -0.5
+            && pixel.x < self.width as f64 - 0.5
+            && pixel.y < self.height as f64 - 0.5
+    }
+
+    /// Number of pixels in a frame.
+    pub fn pixel_count(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+impl From<&CameraConfig> for Intrinsics {
+    fn from(c: &CameraConfig) -> Self {
+        Intrinsics {
+            width: c.width,
+            height: c.height,
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+        }
+    }
+}

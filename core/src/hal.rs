@@ -1,0 +1,299 @@
+//! The device traits the pipeline drives. Each has a simulated implementation (drivers::sim) and
+//! a real one (xArm TCP protocol, Dynamixel, RealSense D405); the pipeline cannot tell them apart.
+//!
+//! The traits follow the real devices (shared/REFERENCE.md): an xArm takes whole joint moves or,
+//! in servo mode, a stream of joint targets of which it runs only the latest, reports state at
+//! 100 Hz or more with an error code, and stops on collision; the gripper and the cutter are each
+//! one Dynamixel servo commanded to an opening; the D405 gives colour and aligned depth in u16
+//! units with a pinhole model. Time comes from a [`Clock`], so the simulator can run faster than
+//! real time.
+
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::camera::Intrinsics;
+use crate::robot::Joints;
+use crate::trajectory::{JointTrajectory, TrajectoryError};
+
+/// Seconds since the clock's epoch (the start of the session).
+pub type Seconds = f64;
+
+/// What went wrong talking to a device.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum HalError {
+    /// The device cannot be reached or stopped answering.
+    #[error("{device}: not connected ({detail})")]
+    Disconnected {
+        /// Device name.
+        device: String,
+        /// What the transport said.
+        detail: String,
+    },
+    /// The device is in a fault state and refuses motion until the fault is cleared.
+    #[error("{device}: in fault {fault}; clear it before moving")]
+    Faulted {
+        /// Device name.
+        device: String,
+        /// The active fault.
+        fault: ArmFault,
+    },
+    /// The command was refused as given (bad trajectory, wrong mode, out of range).
+    #[error("{device}: command refused: {reason}")]
+    Refused {
+        /// Device name.
+        device: String,
+        /// Why.
+        reason: String,
+    },
+    /// A trajectory was malformed or broke a limit.
+    #[error("{device}: trajectory refused: {error}")]
+    Trajectory {
+        /// Device name.
+        device: String,
+        /// The problem.
+        error: TrajectoryError,
+    },
+    /// The device answered with something that does not parse.
+    #[error("{device}: bad reply: {detail}")]
+    Protocol {
+        /// Device name.
+        device: String,
+        /// What was wrong.
+        detail: String,
+    },
+}
+
+/// A fault that stops an arm, as its controller reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ArmFault {
+    /// The arm touched something in the world or the other arm (the xArm's collision
+    /// detection, error C31).
+    Collision {
+        /// The arm's link involved.
+        link: String,
+        /// The other body.
+        with: String,
+    },
+    /// Two links of the same arm touched (the xArm's self-collision check, C22).
+    SelfCollision {
+        /// One link.
+        link: String,
+        /// The other link.
+        with: String,
+    },
+    /// A joint reached its position limit (C23).
+    JointLimit {
+        /// Zero-based joint index.
+        joint: usize,
+    },
+    /// Any other controller error code.
+    Controller {
+        /// The controller's error code.
+        code: u8,
+    },
+}
+
+impl ArmFault {
+    /// The xArm controller error code for this fault.
+    pub fn code(&self) -> u8 {
+        match self {
+            ArmFault::Collision { .. } => 31,
+            ArmFault::SelfCollision { .. } => 22,
+            ArmFault::JointLimit { .. } => 23,
+            ArmFault::Controller { code } => *code,
+        }
+    }
+}
+
+impl std::fmt::Display for ArmFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ArmFault::Collision { link, with } => write!(f, "C31: {link} hit {with}"),
+            ArmFault::SelfCollision { link, with } => {
+                write!(f, "C22: self-collision of {link} with {with}")
+            }
+            ArmFault::JointLimit { joint } => write!(f, "C23: joint {} at its limit", joint + 1),
+            ArmFault::Controller { code } => write!(f, "C{code}: controller error"),
+        }
+    }
+}
+
+/// What an arm is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ArmMotion {
+    /// Enabled and standing still, ready for a command.
+    Ready,
+    /// Running a trajectory.
+    Executing,
+    /// In servo mode, following streamed targets.
+    Servoing,
+    /// Stopped by a stop command or a fault; a new command restarts it (after clearing a fault).
+    Stopped,
+}
+
+/// One state report of an arm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmState {
+    /// When the state was measured.
+    pub stamp: Seconds,
+    /// Joint positions, rad.
+    pub positions: Joints,
+    /// Joint velocities, rad/s.
+    pub velocities: Joints,
+    /// What the arm is doing.
+    pub motion: ArmMotion,
+    /// The active fault, if any.
+    pub fault: Option<ArmFault>,
+}
+
+/// A 7-DOF arm (UFactory xArm7).
+pub trait Arm: Send {
+    /// The arm's name in the rig.
+    fn name(&self) -> &str;
+    /// The latest state report.
+    fn state(&mut self) -> Result<ArmState, HalError>;
+    /// Starts a trajectory; returns at once. The trajectory must start within a small tolerance
+    /// of the current position and respect the arm's limits, or it is refused and nothing moves.
+    fn execute(&mut self, trajectory: &JointTrajectory) -> Result<(), HalError>;
+    /// Streams one joint target (servo mode); the arm moves towards the latest target under its
+    /// speed and acceleration limits. The caller paces the stream (100 Hz).
+    fn servo(&mut self, target: &Joints) -> Result<(), HalError>;
+    /// Decelerates to a stop as fast as the limits allow and drops the current command.
+    fn stop(&mut self) -> Result<(), HalError>;
+    /// Clears a fault so the arm accepts commands again (it stays where it is).
+    fn clear_fault(&mut self) -> Result<(), HalError>;
+}
+
+/// Which tool a [`Tool`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ToolKind {
+    /// The soft gripper that holds the fruit.
+    Gripper,
+    /// The peduncle cutter.
+    Cutter,
+}
+
+/// One state report of a tool.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolState {
+    /// When the state was measured.
+    pub stamp: Seconds,
+    /// Current opening, percent (0 closed, 100 fully open).
+    pub open_percent: f64,
+    /// Commanded opening, percent.
+    pub target_percent: f64,
+}
+
+impl ToolState {
+    /// Whether the tool has reached its commanded opening.
+    pub fn settled(&self) -> bool {
+        (self.open_percent - self.target_percent).abs() < 0.5
+    }
+}
+
+/// A one-motor end effector commanded by opening (the gripper or the cutter).
+pub trait Tool: Send {
+    /// Which tool this is.
+    fn kind(&self) -> ToolKind;
+    /// Commands an opening in percent; returns at once, the tool takes its actuation time.
+    fn command(&mut self, open_percent: f64) -> Result<(), HalError>;
+    /// The latest state report.
+    fn state(&mut self) -> Result<ToolState, HalError>;
+}
+
+/// One frame of an RGB-D camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbdFrame {
+    /// When the frame was exposed.
+    pub stamp: Seconds,
+    /// Pinhole model shared by colour and depth (depth is aligned to colour).
+    pub intrinsics: Intrinsics,
+    /// Colour, sRGB 8-bit, RGB interleaved, row-major from the top-left.
+    pub colour: Vec<u8>,
+    /// Depth in units of `depth_scale`, row-major; 0 means no reading.
+    pub depth: Vec<u16>,
+    /// Metres per depth unit.
+    pub depth_scale: f64,
+    /// Pose of the optical frame (z forward, x right, y down) in the platform frame at `stamp`.
+    pub camera_pose: Isometry3<f64>,
+    /// Per-pixel truth, only from the simulator.
+    pub truth: Option<FrameTruth>,
+}
+
+impl RgbdFrame {
+    /// Depth at pixel (u, v) in metres, `None` where there is no reading.
+    pub fn depth_at(&self, u: u32, v: u32) -> Option<f64> {
+        let raw = *self.depth.get((v * self.intrinsics.width + u) as usize)?;
+        (raw != 0).then(|| raw as f64 * self.depth_scale)
+    }
+}
+
+/// Object classes the simulator labels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum PixelClass {
+    /// Nothing (sky, far background).
+    Background = 0,
+    /// A pepper fruit body.
+    Pepper = 1,
+    /// A peduncle.
+    Peduncle = 2,
+    /// A leaf.
+    Leaf = 3,
+    /// A plant stem.
+    Stem = 4,
+    /// The robot: arms, tools, platform, bin.
+    Robot = 5,
+    /// The ground.
+    Ground = 6,
+}
+
+impl PixelClass {
+    /// The class for a stored label byte; unknown values read as background.
+    pub fn from_u8(v: u8) -> PixelClass {
+        match v {
+            1 => PixelClass::Pepper,
+            2 => PixelClass::Peduncle,
+            3 => PixelClass::Leaf,
+            4 => PixelClass::Stem,
+            5 => PixelClass::Robot,
+            6 => PixelClass::Ground,
+            _ => PixelClass::Background,
+        }
+    }
+}
+
+/// Ground-truth labels of a simulated frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameTruth {
+    /// Class per pixel ([`PixelClass`] as u8), row-major.
+    pub class: Vec<u8>,
+    /// Pepper instance per pixel: 0 for none, else the pepper's index + 1. Fruit and peduncle of one
+    /// pepper share the instance.
+    pub instance: Vec<u16>,
+    /// True depth in metres before noise, row-major; 0 where nothing was hit.
+    pub depth: Vec<f32>,
+}
+
+/// An RGB-D camera (RealSense D405).
+pub trait RgbdCamera: Send {
+    /// The camera's name (the arm it rides on).
+    fn name(&self) -> &str;
+    /// The pinhole model of its frames.
+    fn intrinsics(&self) -> Intrinsics;
+    /// Captures a frame now.
+    fn capture(&mut self) -> Result<RgbdFrame, HalError>;
+}
+
+/// The source of time. The simulator's clock advances the world when a caller sleeps.
+pub trait Clock: Send + Sync {
+    /// Seconds since the epoch.
+    fn now(&self) -> Seconds;
+    /// Returns once `now() >= t`.
+    fn sleep_until(&self, t: Seconds);
+    /// Sleeps for `dt` seconds.
+    fn sleep(&self, dt: Seconds) {
+        self.sleep_until(self.now() + dt);
+    }
+}

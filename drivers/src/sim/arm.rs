@@ -1,0 +1,130 @@
+//! One simulated xArm7's joint motion: trajectories followed exactly (they were checked against
+//! the limits when accepted), servo targets tracked under the speed and acceleration limits, and
+//! stops that brake at the acceleration limit.
+
+use vader_core::hal::{ArmFault, ArmMotion};
+use vader_core::robot::{DOF, Joints};
+use vader_core::trajectory::{JointLimits, JointTrajectory};
+
+/// What the arm is currently told to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ArmCommand {
+    /// Hold still.
+    Hold,
+    /// Follow a trajectory that started at `start` (world time, s).
+    Trajectory {
+        /// The trajectory.
+        trajectory: JointTrajectory,
+        /// World time at which it started, s.
+        start: f64,
+    },
+    /// Track the latest servo target.
+    Servo(Joints),
+    /// Brake to a stop.
+    Stop,
+}
+
+/// Joint state and command of one simulated arm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimArm {
+    /// Arm name.
+    pub name: String,
+    /// Joint positions, rad.
+    pub positions: Joints,
+    /// Joint velocities, rad/s.
+    pub velocities: Joints,
+    /// Current command.
+    pub command: ArmCommand,
+    /// Active fault.
+    pub fault: Option<ArmFault>,
+    /// The limits the arm moves under.
+    pub limits: JointLimits,
+}
+
+impl SimArm {
+    /// An arm standing at `positions`.
+    pub fn new(name: &str, positions: Joints, limits: JointLimits) -> Self {
+        SimArm {
+            name: name.to_string(),
+            positions,
+            velocities: Joints::zeros(),
+            command: ArmCommand::Hold,
+            fault: None,
+            limits,
+        }
+    }
+
+    /// What the arm is doing, as its state report says.
+    pub fn motion(&self) -> ArmMotion {
+        match (&self.command, &self.fault) {
+            (_, Some(_)) => ArmMotion::Stopped,
+            (ArmCommand::Hold, None) => ArmMotion::Ready,
+            (ArmCommand::Trajectory { .. }, None) => ArmMotion::Executing,
+            (ArmCommand::Servo(_), None) => ArmMotion::Servoing,
+            (ArmCommand::Stop, None) => ArmMotion::Stopped,
+        }
+    }
+
+    /// Advances the joints by `dt` to world time `now` (the end of the step).
+    pub fn step(&mut self, now: f64, dt: f64) {
+        match &self.command {
+            ArmCommand::Hold => self.velocities = Joints::zeros(),
+            ArmCommand::Trajectory { trajectory, start } => {
+                let (q, v) = trajectory.sample(now - start);
+                self.positions = q;
+                self.velocities = v;
+                if now - start >= trajectory.duration() {
+                    self.velocities = Joints::zeros();
+                    self.command = ArmCommand::Hold;
+                }
+            }
+            ArmCommand::Servo(target) => {
+                let target = *target;
+                self.track(&target, dt);
+            }
+            ArmCommand::Stop => {
+                let dv = self.limits.max_acceleration * dt;
+                for j in 0..DOF {
+                    let v = self.velocities[j];
+                    let braked = v.signum() * (v.abs() - dv).max(0.0);
+                    self.positions[j] += 0.5 * (v + braked) * dt;
+                    self.velocities[j] = braked;
+                }
+                if self.velocities.iter().all(|v| *v == 0.0) {
+                    self.command = ArmCommand::Hold;
+                }
+            }
+        }
+    }
+
+    /// One step towards a fixed target: as fast as allowed, braking in time to land on it.
+    fn track(&mut self, target: &Joints, dt: f64) {
+        let (vmax, amax) = (self.limits.max_velocity, self.limits.max_acceleration);
+        for j in 0..DOF {
+            let error = target[j] - self.positions[j];
+            let v = self.velocities[j];
+            // Fastest speed from which we can still stop at the target, and the speed that lands
+            // on it in this step.
+            let braking = (2.0 * amax * error.abs()).sqrt();
+            let desired = error.signum() * (error.abs() / dt).min(braking).min(vmax);
+            let next = desired.clamp(v - amax * dt, v + amax * dt);
+            let moved = 0.5 * (v + next) * dt;
+            if (error - moved) * error <= 0.0 {
+                // Lands on the target (or would pass it): arrive and stop.
+                self.positions[j] = target[j];
+                self.velocities[j] = 0.0;
+            } else {
+                self.positions[j] += moved;
+                self.velocities[j] = next;
+            }
+        }
+    }
+
+    /// Stops dead after a collision: back to the last free configuration, zero speed, faulted.
+    pub fn halt_with(&mut self, fault: ArmFault, last_free: Joints) {
+        self.positions = last_free;
+        self.velocities = Joints::zeros();
+        self.command = ArmCommand::Hold;
+        self.fault = Some(fault);
+    }
+}

@@ -1,0 +1,134 @@
+//! Simulator parameters: physics rate, tool actuation and the harvest tolerances, with defaults
+//! taken from the hardware (see each field).
+
+use serde::{Deserialize, Serialize};
+
+/// Everything the simulated world needs besides the rig and the scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Physics step, s. 4 ms is the xArm controller's 250 Hz servo period.
+    pub physics_step: f64,
+    /// Collision is checked every this many physics steps (2: 125 Hz; at 2.14 rad/s no link moves
+    /// more than 2 cm between checks, under half the thinnest link's diameter).
+    pub collision_every: u32,
+    /// The gripper's actuation.
+    pub gripper: ToolConfig,
+    /// The cutter's actuation.
+    pub cutter: ToolConfig,
+    /// When grasps hold and cuts cut.
+    pub harvest: HarvestConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            physics_step: 0.004,
+            collision_every: 2,
+            // A Dynamixel XM430 winding the soft fingers' tendon: about 1 s for the full stroke.
+            gripper: ToolConfig { stroke_time: 1.0 },
+            // The cutter's scissor linkage on an XM430: about 0.4 s to close.
+            cutter: ToolConfig { stroke_time: 0.4 },
+            harvest: HarvestConfig::default(),
+        }
+    }
+}
+
+/// A one-motor tool moving at constant speed between openings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolConfig {
+    /// Time from fully open to fully closed, s.
+    pub stroke_time: f64,
+}
+
+/// The harvest rules' tolerances, in the tool centre point's frame (z along the tool).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HarvestConfig {
+    /// The gripper holds a fruit whose centre lies within this distance of the tool axis, m. The
+    /// three soft fingers sit on a 45 mm radius: 20 mm off-centre still leaves every finger on
+    /// the fruit of a 60 mm pepper.
+    pub grasp_lateral: f64,
+    /// ... and within this distance of the tool centre point along the axis, m (the fingers are
+    /// 75 mm long, centred on the TCP).
+    pub grasp_axial: f64,
+    /// The gripper is closed on the fruit once its opening falls to this, percent.
+    pub grasp_closed_percent: f64,
+    /// A held fruit is let go once the opening rises past this, percent.
+    pub release_open_percent: f64,
+    /// A close cuts only if the cutter was opened at least this far before, percent.
+    pub cut_armed_percent: f64,
+    /// The blades have met once the opening falls to this, percent.
+    pub cut_closed_percent: f64,
+    /// Half the blade's reach across the tool (x), m: the jaws are 50 mm wide, the outer 5 mm on
+    /// each side do not shear.
+    pub blade_half_width: f64,
+    /// How far inside the jaws (towards the flange, -z) the blades still cut, m.
+    pub blade_throat: f64,
+    /// How far beyond the TCP (+z) the blade tips reach, m (the jaw box ends 14 mm past the TCP).
+    pub blade_tip: f64,
+    /// A held but attached fruit pulled this far from where it hangs slips out of the grip, m.
+    pub slip_distance: f64,
+}
+
+impl Default for HarvestConfig {
+    fn default() -> Self {
+        HarvestConfig {
+            grasp_lateral: 0.02,
+            grasp_axial: 0.025,
+            grasp_closed_percent: 40.0,
+            release_open_percent: 60.0,
+            cut_armed_percent: 50.0,
+            cut_closed_percent: 10.0,
+            blade_half_width: 0.02,
+            blade_throat: 0.015,
+            blade_tip: 0.012,
+            slip_distance: 0.03,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Checks that every parameter is usable.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let h = &self.harvest;
+        let percent = |v: f64| (0.0..=100.0).contains(&v);
+        if !positive(self.physics_step) || self.physics_step > 0.01 {
+            return Err("physics_step must be in (0, 0.01] s (100 Hz state at least)".into());
+        }
+        if self.collision_every == 0 {
+            return Err("collision_every must be at least 1".into());
+        }
+        if !positive(self.gripper.stroke_time) || !positive(self.cutter.stroke_time) {
+            return Err("tool stroke_time must be positive".into());
+        }
+        let lengths = [
+            h.grasp_lateral,
+            h.grasp_axial,
+            h.blade_half_width,
+            h.blade_throat,
+            h.blade_tip,
+            h.slip_distance,
+        ];
+        if !lengths.iter().all(|&v| positive(v)) {
+            return Err("harvest tolerances must be positive lengths".into());
+        }
+        let percents = [
+            h.grasp_closed_percent,
+            h.release_open_percent,
+            h.cut_armed_percent,
+            h.cut_closed_percent,
+        ];
+        if !percents.iter().all(|&v| percent(v)) {
+            return Err("harvest thresholds must be percentages".into());
+        }
+        if h.grasp_closed_percent >= h.release_open_percent
+            || h.cut_closed_percent >= h.cut_armed_percent
+        {
+            return Err("close thresholds must sit below open thresholds".into());
+        }
+        Ok(())
+    }
+}

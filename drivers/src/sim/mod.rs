@@ -1,0 +1,16 @@
+//! The built-in simulator: both arms under joint limits, the tools, a plant row with peppers on
+//! detachable peduncles, and the palm cameras rendered with wgpu.
+
+pub mod arm;
+pub mod config;
+pub mod harvest;
+pub mod lighting;
+pub mod scene;
+pub mod tool;
+pub mod world;
+
+pub use config::{HarvestConfig, SimConfig};
+pub use harvest::{HarvestEvent, PepperState};
+pub use lighting::Lighting;
+pub use scene::{Scene, SceneConfig, SceneError};
+pub use world::{SimError, SimWorld, WorldEvent};
