@@ -138,9 +138,9 @@
     <origin xyz="0 0.01 0.093" rpy="0 -1.5707963267948966 1.5707963267948966"/>
   </joint>
   <link name="gripper_camera_link">
-    <!-- RealSense D405 body: 42 x 42 x 23 mm, 23 mm along the viewing (x) axis -->
-    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.023 0.042 0.042"/></geometry></visual>
-    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.023 0.042 0.042"/></geometry></collision>
+    <!-- RealSense D405 body: 42 x 42 x 23 mm, 23 mm along the viewing (x) axis, lenses on its front face at the link origin -->
+    <visual><origin xyz="-0.0125 0 0" rpy="0 0 0"/><geometry><box size="0.023 0.042 0.042"/></geometry></visual>
+    <collision><origin xyz="-0.0125 0 0" rpy="0 0 0"/><geometry><box size="0.023 0.042 0.042"/></geometry></collision>
   </link>
   <joint name="gripper_camera_optical_joint" type="fixed">
     <parent link="gripper_camera_link"/><child link="gripper_camera_optical_frame"/>
@@ -168,8 +168,8 @@
     <origin xyz="0 -0.06 0.107" rpy="0 -1.5707963267948966 1.5707963267948966"/>
   </joint>
   <link name="cutter_camera_link">
-    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.023 0.042 0.042"/></geometry></visual>
-    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><box size="0.023 0.042 0.042"/></geometry></collision>
+    <visual><origin xyz="-0.0125 0 0" rpy="0 0 0"/><geometry><box size="0.023 0.042 0.042"/></geometry></visual>
+    <collision><origin xyz="-0.0125 0 0" rpy="0 0 0"/><geometry><box size="0.023 0.042 0.042"/></geometry></collision>
   </link>
   <joint name="cutter_camera_optical_joint" type="fixed">
     <parent link="cutter_camera_link"/><child link="cutter_camera_optical_frame"/>

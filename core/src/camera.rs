@@ -2,7 +2,9 @@
 //! distortion in the aligned stream). Optical frame: z forward, x right, y down; pixel (0, 0) is
 //! the centre of the top-left pixel, as OpenCV and librealsense count.
 
-use nalgebra::{Point2, Point3};
+use nalgebra::{
+    Isometry3, Matrix3, Point2, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::robot::rig::CameraConfig;
@@ -65,4 +67,22 @@ impl From<&CameraConfig> for Intrinsics {
             cy: c.cy,
         }
     }
+}
+
+/// The optical-frame pose (z forward, x right, y down) of a camera at `eye` looking at `target`,
+/// upright with respect to `up` (platform z for a level view). `None` when `target` is `eye` or
+/// straight along `up`.
+pub fn look_at(
+    eye: &Point3<f64>,
+    target: &Point3<f64>,
+    up: &Vector3<f64>,
+) -> Option<Isometry3<f64>> {
+    let z = (target - eye).try_normalize(1e-12)?;
+    let x = z.cross(up).try_normalize(1e-9)?;
+    let y = z.cross(&x);
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Some(Isometry3::from_parts(
+        Translation3::from(eye.coords),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    ))
 }

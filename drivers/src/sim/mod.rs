@@ -2,14 +2,20 @@
 //! detachable peduncles, and the palm cameras rendered with wgpu.
 
 pub mod arm;
+pub mod camera;
 pub mod config;
+pub mod d405;
+pub mod devices;
 pub mod harvest;
 pub mod lighting;
+pub mod render;
 pub mod scene;
 pub mod tool;
 pub mod world;
 
+pub use camera::CameraRig;
 pub use config::{HarvestConfig, SimConfig};
+pub use devices::{Pacing, SharedWorld, SimArmDevice, SimCameraDevice, SimClock, SimToolDevice};
 pub use harvest::{HarvestEvent, PepperState};
 pub use lighting::Lighting;
 pub use scene::{Scene, SceneConfig, SceneError};

@@ -1,0 +1,131 @@
+//! The palm cameras: render the world from each arm's camera pose (FK at capture time), then apply
+//! the D405 depth model. One GPU device and one set of targets serve both cameras.
+
+use nalgebra::Isometry3;
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use vader_core::camera::Intrinsics;
+use vader_core::hal::{FrameTruth, RgbdFrame};
+
+use super::d405::{DepthNoise, depth_stream};
+use super::render::{CameraPass, Gpu, RawFrame, RenderError, SceneGeometry, View};
+use super::world::SimWorld;
+
+/// Renders frames of a [`SimWorld`].
+pub struct CameraRig {
+    gpu: Gpu,
+    pass: CameraPass,
+    geometry: SceneGeometry,
+    scene_seed: u64,
+    noise: DepthNoise,
+    frames: Vec<u64>,
+}
+
+/// Mixes integers into one well-spread 64-bit seed (SplitMix64's finaliser).
+fn mix(values: &[u64]) -> u64 {
+    values.iter().fold(0x9e37_79b9_7f4a_7c15, |acc, &v| {
+        let mut z = acc ^ v.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    })
+}
+
+impl CameraRig {
+    /// Opens the GPU and uploads the world's geometry.
+    pub fn new(world: &SimWorld) -> Result<CameraRig, RenderError> {
+        let gpu = Gpu::new()?;
+        let intrinsics = Intrinsics::from(&world.rig().config.camera);
+        let pass = CameraPass::new(&gpu, intrinsics);
+        let geometry = SceneGeometry::new(&gpu, world.rig(), world.scene());
+        Ok(CameraRig {
+            gpu,
+            pass,
+            geometry,
+            scene_seed: world.scene().seed,
+            noise: DepthNoise::default(),
+            frames: vec![0; world.rig().arms.len()],
+        })
+    }
+
+    /// Re-uploads geometry after the world's scene changed.
+    pub fn reload(&mut self, world: &SimWorld) {
+        self.geometry = SceneGeometry::new(&self.gpu, world.rig(), world.scene());
+        self.scene_seed = world.scene().seed;
+        self.frames = vec![0; world.rig().arms.len()];
+    }
+
+    /// The adapter rendering the frames.
+    pub fn adapter_name(&self) -> &str {
+        &self.gpu.adapter_name
+    }
+
+    /// The cameras' pinhole model.
+    pub fn intrinsics(&self) -> Intrinsics {
+        self.pass.intrinsics()
+    }
+
+    /// Renders the world as it is now from an arbitrary optical-frame pose, with noise `seed`.
+    pub fn render_from(
+        &mut self,
+        world: &SimWorld,
+        camera_pose: &Isometry3<f64>,
+        seed: u64,
+    ) -> Result<RawFrame, RenderError> {
+        let peppers: Vec<Isometry3<f64>> = (0..world.scene().peppers.len())
+            .map(|i| world.pepper_pose(i))
+            .collect();
+        let poses = self.geometry.poses(world.rig(), &world.joints(), &peppers);
+        let view = View {
+            camera_pose: *camera_pose,
+            light: world.scene().config.lighting.parameters(),
+            noise_seed: seed as u32,
+        };
+        self.pass.render(&self.gpu, &self.geometry, &poses, &view)
+    }
+
+    /// Turns a rendered frame into the D405's output, with noise from `seed`.
+    pub fn sensor_frame(
+        &self,
+        world: &SimWorld,
+        raw: RawFrame,
+        camera_pose: Isometry3<f64>,
+        seed: u64,
+    ) -> RgbdFrame {
+        let config = &world.rig().config.camera;
+        let intrinsics = self.intrinsics();
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let depth = depth_stream(
+            &raw.depth,
+            intrinsics.width as usize,
+            (config.min_depth, config.max_depth),
+            config.depth_scale,
+            &self.noise,
+            &mut rng,
+        );
+        RgbdFrame {
+            stamp: world.time(),
+            intrinsics,
+            colour: raw.colour,
+            depth,
+            depth_scale: config.depth_scale,
+            camera_pose,
+            truth: Some(FrameTruth {
+                class: raw.label.iter().map(|l| (l & 0xff) as u8).collect(),
+                instance: raw.label.iter().map(|l| (l >> 8) as u16).collect(),
+                depth: raw.depth,
+            }),
+        }
+    }
+
+    /// Captures the next frame of arm `arm`'s palm camera.
+    pub fn capture(&mut self, world: &SimWorld, arm: usize) -> Result<RgbdFrame, RenderError> {
+        let pose = world
+            .camera_pose(arm)
+            .ok_or_else(|| RenderError::Readback(format!("arm {arm} carries no camera")))?;
+        self.frames[arm] += 1;
+        let seed = mix(&[self.scene_seed, arm as u64, self.frames[arm]]);
+        let raw = self.render_from(world, &pose, seed)?;
+        Ok(self.sensor_frame(world, raw, pose, seed))
+    }
+}
