@@ -1,0 +1,130 @@
+//! Shared helpers of the simulator tests.
+#![allow(dead_code)]
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use vader_core::collision::CollisionWorld;
+use vader_core::hal::ArmMotion;
+use vader_core::robot::rig::WorkspaceConfig;
+use vader_core::robot::{IkOptions, IkTarget, Joints, Rig};
+use vader_core::superellipsoid::Superellipsoid;
+use vader_core::trajectory::JointTrajectory;
+use vader_drivers::sim::scene::Pepper;
+use vader_drivers::sim::{Lighting, Scene, SceneConfig, SimConfig, SimWorld, WorldEvent};
+
+/// The shipped rig.
+pub fn rig() -> Rig {
+    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).expect("the shipped rig loads")
+}
+
+/// A bare scene (no stems, branches or leaves) with upright peppers at `centres`, each a superellipsoid of
+/// `shape` with a straight vertical peduncle of radius 5 mm and length 4 cm.
+pub fn bare_scene(centres: &[[f64; 3]], shape: Superellipsoid) -> Scene {
+    let peppers: Vec<Pepper> = centres
+        .iter()
+        .map(|c| {
+            let top = c[2] + shape.c * 0.92;
+            Pepper {
+                pose: Isometry3::translation(c[0], c[1], c[2]),
+                shape,
+                peduncle: (0..8).map(|i| [c[0], c[1], top + 0.04 * i as f64 / 7.0]).collect(),
+                peduncle_radius: 0.005,
+                colour: [0.08, 0.25, 0.03],
+            }
+        })
+        .collect();
+    Scene {
+        seed: 0,
+        config: SceneConfig { peppers: centres.len(), leaves_per_plant: 0, occlusion: 0.0, lighting: Lighting::Indoor, ..SceneConfig::default() },
+        stems: Vec::new(),
+        branches: Vec::new(),
+        leaves: Vec::new(),
+        peppers,
+    }
+}
+
+/// A typical bell pepper: 8 cm wide, 9 cm tall.
+pub fn bell() -> Superellipsoid {
+    Superellipsoid { a: 0.04, b: 0.04, c: 0.045, e1: 0.5, e2: 0.8 }
+}
+
+/// A world on the shipped rig with `scene`.
+pub fn world(scene: Scene) -> SimWorld {
+    SimWorld::new(rig(), scene, SimConfig::default()).expect("the world builds")
+}
+
+/// A tool pose at `position` with the tool axis horizontal along `direction` (platform frame) and
+/// the tool's x axis level, so the cutter's blade plane (TCP x-z) is horizontal; the tool's y axis
+/// points up, or down with `y_down` (which puts the cutter's camera above its jaws).
+pub fn level_tool_pose(position: Point3<f64>, direction: Vector3<f64>, y_down: bool) -> Isometry3<f64> {
+    let z = direction.normalize();
+    let y = if y_down { -Vector3::z() } else { Vector3::z() };
+    let x = y.cross(&z);
+    let rotation = UnitQuaternion::from_matrix(&nalgebra::Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(Translation3::from(position.coords), rotation)
+}
+
+/// Joints that put arm `arm`'s TCP at `target`, collision-free with the other arms where they stand.
+pub fn solve(world: &SimWorld, arm: usize, target: &Isometry3<f64>) -> Joints {
+    let rig = world.rig();
+    let collision = CollisionWorld::new(rig);
+    let current = world.joints();
+    let options = IkOptions { time_budget: None, ..IkOptions::default() };
+    rig.arms[arm]
+        .solve_ik(&IkTarget::Pose(*target), &current[arm], &options, |q| {
+            let mut all = current.clone();
+            all[arm] = *q;
+            collision.is_free(&all)
+        })
+        .unwrap_or_else(|e| panic!("no IK for arm {arm} at {target:?}: {e}"))
+        .joints
+}
+
+/// Moves arm `arm` in a joint-space line to `goal` and waits until it stands there.
+pub fn move_to(world: &mut SimWorld, arm: usize, goal: &Joints) {
+    let motion = world.rig().config.motion;
+    let from = world.joints()[arm];
+    let trajectory = JointTrajectory::through_waypoints(&[from, *goal], motion.max_joint_velocity, motion.max_joint_acceleration).unwrap();
+    world.execute(arm, &trajectory).expect("the trajectory is accepted");
+    world.advance(trajectory.duration() + 0.02);
+    assert_eq!(world.arm_state(arm).motion, ArmMotion::Ready, "arm {arm} arrived: {:?}", world.events());
+}
+
+/// Moves arm `arm`'s TCP to `target` the way a harvest does: to a pre-pose `standoff` metres back
+/// along the tool axis, then straight in.
+pub fn approach_to(world: &mut SimWorld, arm: usize, target: &Isometry3<f64>, standoff: f64) {
+    let pre = solve(world, arm, &(target * Translation3::new(0.0, 0.0, -standoff)));
+    move_to(world, arm, &pre);
+    let goal = solve(world, arm, target);
+    move_to(world, arm, &goal);
+}
+
+/// Backs arm `arm`'s TCP `distance` metres out along its tool axis.
+pub fn retreat(world: &mut SimWorld, arm: usize, distance: f64) {
+    let back = world.tcp_pose(arm) * Translation3::new(0.0, 0.0, -distance);
+    let q = solve(world, arm, &back);
+    move_to(world, arm, &q);
+}
+
+/// Sets arm `arm`'s tool opening and waits until it settles.
+pub fn actuate(world: &mut SimWorld, arm: usize, open_percent: f64) {
+    world.command_tool(arm, open_percent).unwrap();
+    world.advance(1.2);
+    assert!(world.tool_state(arm).settled());
+}
+
+/// The harvest events so far, without collisions.
+pub fn harvest_events(world: &SimWorld) -> Vec<vader_drivers::sim::HarvestEvent> {
+    world
+        .events()
+        .iter()
+        .filter_map(|(_, e)| match e {
+            WorldEvent::Harvest(h) => Some(h.clone()),
+            WorldEvent::Collision { .. } => None,
+        })
+        .collect()
+}
+
+/// The default scene configuration's region.
+pub fn region() -> WorkspaceConfig {
+    SceneConfig::default().region
+}
