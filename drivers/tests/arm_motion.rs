@@ -106,7 +106,8 @@ fn servo_targets_are_tracked_under_the_limits_without_overshoot() {
     assert!((world.joints()[1] - target).amax() < 1e-9, "arrived");
     for j in 0..7 {
         let (lo, hi) = (start[j].min(target[j]), start[j].max(target[j]));
-        assert!(samples.iter().all(|s| s.1[j] >= lo - 1e-9 && s.1[j] <= hi + 1e-9), "joint {} overshot", j + 1);
+        let worst = samples.iter().map(|s| (lo - s.1[j]).max(s.1[j] - hi)).fold(f64::MIN, f64::max);
+        assert!(worst <= 1e-9, "joint {} overshot by {worst}", j + 1);
     }
     assert_eq!(world.arm_state(1).motion, ArmMotion::Servoing);
 }

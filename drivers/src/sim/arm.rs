@@ -100,21 +100,18 @@ impl SimArm {
     /// One step towards a fixed target: as fast as allowed, braking in time to land on it.
     fn track(&mut self, target: &Joints, dt: f64) {
         let (vmax, amax) = (self.limits.max_velocity, self.limits.max_acceleration);
+        let dv = amax * dt;
         for j in 0..DOF {
             let error = target[j] - self.positions[j];
             let v = self.velocities[j];
-            // Fastest speed from which we can still stop at the target, and the speed that lands
-            // on it in this step.
-            let braking = (2.0 * amax * error.abs()).sqrt();
-            let desired = error.signum() * (error.abs() / dt).min(braking).min(vmax);
-            let next = desired.clamp(v - amax * dt, v + amax * dt);
-            let moved = 0.5 * (v + next) * dt;
-            if (error - moved) * error <= 0.0 {
-                // Lands on the target (or would pass it): arrive and stop.
+            let desired = error.signum() * braking_speed(error.abs(), dv, dt).min(vmax);
+            let next = desired.clamp(v - dv, v + dv);
+            if (error - next * dt) * error <= 0.0 {
+                // Reaches (or, by rounding, would just pass) the target: land on it.
                 self.positions[j] = target[j];
-                self.velocities[j] = 0.0;
+                self.velocities[j] = error / dt;
             } else {
-                self.positions[j] += moved;
+                self.positions[j] += next * dt;
                 self.velocities[j] = next;
             }
         }
@@ -127,4 +124,14 @@ impl SimArm {
         self.command = ArmCommand::Hold;
         self.fault = Some(fault);
     }
+}
+
+/// The fastest speed from which braking by `dv` per step of `dt` stops exactly `distance` ahead.
+/// Positions advance with each step's new velocity (semi-implicit Euler), so braking from
+/// (m + f) dv, m whole and f in [0, 1), covers dv dt (m + 1)(m / 2 + f); solve for m, then f.
+fn braking_speed(distance: f64, dv: f64, dt: f64) -> f64 {
+    let d = distance / (dv * dt);
+    let m = (((1.0 + 8.0 * d).sqrt() - 1.0) / 2.0).floor();
+    let f = (d / (m + 1.0) - m / 2.0).clamp(0.0, 1.0);
+    (m + f) * dv
 }
