@@ -49,14 +49,28 @@ fn a_trajectory_is_followed_within_the_limits_and_ends_on_its_goal() {
     let mut world = empty_world();
     let motion = world.rig().config.motion;
     let goal = elsewhere(&world, 0);
-    let trajectory = JointTrajectory::through_waypoints(&[world.joints()[0], goal], motion.max_joint_velocity, motion.max_joint_acceleration).unwrap();
+    let trajectory = JointTrajectory::through_waypoints(
+        &[world.joints()[0], goal],
+        motion.max_joint_velocity,
+        motion.max_joint_acceleration,
+    )
+    .unwrap();
     world.execute(0, &trajectory).unwrap();
     assert_eq!(world.arm_state(0).motion, ArmMotion::Executing);
     let samples = record(&mut world, 0, trajectory.duration() + 0.1);
     let (speed, accel) = peaks(&samples);
-    assert!(speed <= motion.max_joint_velocity + 1e-9, "peak speed {speed}");
-    assert!(accel <= motion.max_joint_acceleration * 1.01, "peak acceleration {accel}");
-    assert!(speed > 0.9 * motion.max_joint_velocity || accel > 0.9 * motion.max_joint_acceleration, "the timing uses the limits");
+    assert!(
+        speed <= motion.max_joint_velocity + 1e-9,
+        "peak speed {speed}"
+    );
+    assert!(
+        accel <= motion.max_joint_acceleration * 1.01,
+        "peak acceleration {accel}"
+    );
+    assert!(
+        speed > 0.9 * motion.max_joint_velocity || accel > 0.9 * motion.max_joint_acceleration,
+        "the timing uses the limits"
+    );
     assert!((world.joints()[0] - goal).amax() < 1e-12);
     assert_eq!(world.arm_state(0).motion, ArmMotion::Ready);
     // State is reported at every 4 ms physics step: 250 Hz.
@@ -70,18 +84,44 @@ fn a_trajectory_that_breaks_a_limit_is_refused_and_nothing_moves() {
     let start = world.joints()[0];
     let goal = elsewhere(&world, 0);
     let too_fast = JointTrajectory::new(vec![
-        Knot { time: 0.0, positions: start, velocities: Joints::zeros() },
-        Knot { time: 0.1, positions: goal, velocities: Joints::zeros() },
+        Knot {
+            time: 0.0,
+            positions: start,
+            velocities: Joints::zeros(),
+        },
+        Knot {
+            time: 0.1,
+            positions: goal,
+            velocities: Joints::zeros(),
+        },
     ])
     .unwrap();
     let err = world.execute(0, &too_fast).unwrap_err();
-    assert!(matches!(err, HalError::Trajectory { error: TrajectoryError::Velocity { .. }, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            HalError::Trajectory {
+                error: TrajectoryError::Velocity { .. },
+                ..
+            }
+        ),
+        "{err}"
+    );
 
     let mut outside = goal;
     outside[1] = 2.5; // joint 2 stops at 2.0944
     let out_of_range = JointTrajectory::through_waypoints(&[start, outside], 2.0, 20.0).unwrap();
     let err = world.execute(0, &out_of_range).unwrap_err();
-    assert!(matches!(err, HalError::Trajectory { error: TrajectoryError::Position { joint: 1, .. }, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            HalError::Trajectory {
+                error: TrajectoryError::Position { joint: 1, .. },
+                ..
+            }
+        ),
+        "{err}"
+    );
 
     let elsewhere_start = JointTrajectory::through_waypoints(&[goal, start], 2.0, 20.0).unwrap();
     let err = world.execute(0, &elsewhere_start).unwrap_err();
@@ -101,12 +141,21 @@ fn servo_targets_are_tracked_under_the_limits_without_overshoot() {
     world.servo(1, &target).unwrap();
     let samples = record(&mut world, 1, 2.0);
     let (speed, accel) = peaks(&samples);
-    assert!(speed <= motion.max_joint_velocity + 1e-9, "peak speed {speed}");
-    assert!(accel <= motion.max_joint_acceleration * 1.01, "peak acceleration {accel}");
+    assert!(
+        speed <= motion.max_joint_velocity + 1e-9,
+        "peak speed {speed}"
+    );
+    assert!(
+        accel <= motion.max_joint_acceleration * 1.01,
+        "peak acceleration {accel}"
+    );
     assert!((world.joints()[1] - target).amax() < 1e-9, "arrived");
     for j in 0..7 {
         let (lo, hi) = (start[j].min(target[j]), start[j].max(target[j]));
-        let worst = samples.iter().map(|s| (lo - s.1[j]).max(s.1[j] - hi)).fold(f64::MIN, f64::max);
+        let worst = samples
+            .iter()
+            .map(|s| (lo - s.1[j]).max(s.1[j] - hi))
+            .fold(f64::MIN, f64::max);
         assert!(worst <= 1e-9, "joint {} overshot by {worst}", j + 1);
     }
     assert_eq!(world.arm_state(1).motion, ArmMotion::Servoing);
@@ -123,7 +172,10 @@ fn a_servo_stream_at_100_hz_follows_a_moving_target() {
         world.advance(0.01);
     }
     let lag = start[0] + 0.4 - world.joints()[0][0];
-    assert!(lag.abs() < 0.01, "the arm keeps up with a 0.4 rad/s stream (lag {lag})");
+    assert!(
+        lag.abs() < 0.01,
+        "the arm keeps up with a 0.4 rad/s stream (lag {lag})"
+    );
 }
 
 #[test]
@@ -131,7 +183,13 @@ fn out_of_range_or_non_finite_servo_targets_are_refused() {
     let mut world = empty_world();
     let mut bad = world.joints()[0];
     bad[3] = 4.5; // joint 4 stops at 3.927
-    assert!(world.servo(0, &bad).unwrap_err().to_string().contains("joint 4"));
+    assert!(
+        world
+            .servo(0, &bad)
+            .unwrap_err()
+            .to_string()
+            .contains("joint 4")
+    );
     bad[3] = f64::NAN;
     assert!(world.servo(0, &bad).is_err());
     assert_eq!(world.arm_state(0).motion, ArmMotion::Ready);
@@ -142,7 +200,12 @@ fn stop_brakes_at_the_acceleration_limit() {
     let mut world = empty_world();
     let motion = world.rig().config.motion;
     let goal = elsewhere(&world, 0);
-    let trajectory = JointTrajectory::through_waypoints(&[world.joints()[0], goal], motion.max_joint_velocity, motion.max_joint_acceleration).unwrap();
+    let trajectory = JointTrajectory::through_waypoints(
+        &[world.joints()[0], goal],
+        motion.max_joint_velocity,
+        motion.max_joint_acceleration,
+    )
+    .unwrap();
     world.execute(0, &trajectory).unwrap();
     world.advance(trajectory.duration() / 2.0);
     let moving = world.arm_state(0).velocities.amax();
@@ -150,8 +213,16 @@ fn stop_brakes_at_the_acceleration_limit() {
     world.stop(0);
     let samples = record(&mut world, 0, 0.5);
     let (_, accel) = peaks(&samples);
-    assert!(accel <= motion.max_joint_acceleration * 1.01, "braking at {accel}");
-    let stopped_after = samples.iter().find(|s| s.2.amax() == 0.0).expect("it stops").0 - samples[0].0;
+    assert!(
+        accel <= motion.max_joint_acceleration * 1.01,
+        "braking at {accel}"
+    );
+    let stopped_after = samples
+        .iter()
+        .find(|s| s.2.amax() == 0.0)
+        .expect("it stops")
+        .0
+        - samples[0].0;
     assert!(stopped_after <= moving / motion.max_joint_acceleration + 0.01);
     assert_eq!(world.arm_state(0).motion, ArmMotion::Ready);
 }
@@ -168,8 +239,15 @@ fn moving_into_the_ground_stops_the_arm_with_a_collision_fault() {
 
     let state = world.arm_state(0);
     assert_eq!(state.motion, ArmMotion::Stopped);
-    let Some(ArmFault::Collision { with, .. }) = &state.fault else { panic!("{:?}", state.fault) };
-    assert!(world.events().iter().any(|(_, e)| matches!(e, WorldEvent::Collision { arm: 0, .. })));
+    let Some(ArmFault::Collision { with, .. }) = &state.fault else {
+        panic!("{:?}", state.fault)
+    };
+    assert!(
+        world
+            .events()
+            .iter()
+            .any(|(_, e)| matches!(e, WorldEvent::Collision { arm: 0, .. }))
+    );
     assert!(!with.is_empty());
     // Stopped where it was last free, short of the goal, and clear of everything.
     assert!((state.positions - into_ground).amax() > 0.1);
@@ -177,7 +255,10 @@ fn moving_into_the_ground_stops_the_arm_with_a_collision_fault() {
 
     // Faulted: commands are refused until the fault is cleared, then the arm backs out.
     let back = JointTrajectory::through_waypoints(&[state.positions, start], 1.0, 10.0).unwrap();
-    assert!(matches!(world.execute(0, &back), Err(HalError::Faulted { .. })));
+    assert!(matches!(
+        world.execute(0, &back),
+        Err(HalError::Faulted { .. })
+    ));
     world.clear_fault(0);
     world.execute(0, &back).unwrap();
     world.advance(back.duration() + 0.1);

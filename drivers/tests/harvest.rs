@@ -28,7 +28,12 @@ fn approach(kind: ToolKind) -> Vector3<f64> {
 fn grasp_at(world: &mut SimWorld, offset: Vector3<f64>) {
     let g = world.tool_arm(ToolKind::Gripper);
     let pose = level_tool_pose(fruit(), approach(ToolKind::Gripper), false);
-    approach_to(world, g, &(pose * nalgebra::Translation3::from(offset)), 0.12);
+    approach_to(
+        world,
+        g,
+        &(pose * nalgebra::Translation3::from(offset)),
+        0.12,
+    );
     actuate(world, g, 20.0);
 }
 
@@ -37,7 +42,12 @@ fn grasp_at(world: &mut SimWorld, offset: Vector3<f64>) {
 fn cut_at(world: &mut SimWorld, offset: Vector3<f64>) {
     let c = world.tool_arm(ToolKind::Cutter);
     let pose = level_tool_pose(peduncle_middle(world), approach(ToolKind::Cutter), true);
-    approach_to(world, c, &(pose * nalgebra::Translation3::from(offset)), 0.12);
+    approach_to(
+        world,
+        c,
+        &(pose * nalgebra::Translation3::from(offset)),
+        0.12,
+    );
     actuate(world, c, 0.0);
     actuate(world, c, 100.0);
 }
@@ -55,9 +65,15 @@ fn new_world() -> SimWorld {
 fn clean_cut_while_held_then_stored_in_the_bin_is_a_harvest() {
     let mut world = new_world();
     grasp_at(&mut world, Vector3::zeros());
-    assert!(matches!(world.pepper_states()[0], PepperState::HeldAttached { .. }));
+    assert!(matches!(
+        world.pepper_states()[0],
+        PepperState::HeldAttached { .. }
+    ));
     cut_at(&mut world, Vector3::zeros());
-    assert!(matches!(world.pepper_states()[0], PepperState::HeldFree { .. }));
+    assert!(matches!(
+        world.pepper_states()[0],
+        PepperState::HeldFree { .. }
+    ));
 
     // The fruit rides with the gripper to the storage pose, then drops into the bin.
     let g = world.tool_arm(ToolKind::Gripper);
@@ -66,17 +82,29 @@ fn clean_cut_while_held_then_stored_in_the_bin_is_a_harvest() {
     let home = world.rig().arms[c].home;
     move_to(&mut world, c, &home);
     retreat(&mut world, g, 0.12);
-    let storage = world.rig().arms[g].storage.expect("the gripper arm has a storage pose");
+    let storage = world.rig().arms[g]
+        .storage
+        .expect("the gripper arm has a storage pose");
     move_to(&mut world, g, &storage);
     let carried = world.pepper_pose(0).translation.vector - world.tcp_pose(g).translation.vector;
-    assert!(carried.norm() < 0.01, "the fruit stays in the grip: {carried:?}");
+    assert!(
+        carried.norm() < 0.01,
+        "the fruit stays in the grip: {carried:?}"
+    );
     actuate(&mut world, g, 100.0);
-    assert!(matches!(world.pepper_states()[0], PepperState::Harvested { .. }), "{:?}", world.pepper_states());
+    assert!(
+        matches!(world.pepper_states()[0], PepperState::Harvested { .. }),
+        "{:?}",
+        world.pepper_states()
+    );
     assert_eq!(
         harvest_events(&world),
         vec![
             HarvestEvent::Grasped { pepper: 0 },
-            HarvestEvent::Cut { pepper: 0, held: true },
+            HarvestEvent::Cut {
+                pepper: 0,
+                held: true
+            },
             HarvestEvent::Harvested { pepper: 0 },
         ]
     );
@@ -87,10 +115,24 @@ fn a_cut_without_a_hold_drops_the_fruit() {
     let mut world = new_world();
     cut_at(&mut world, Vector3::zeros());
     let state = world.pepper_states()[0];
-    let PepperState::Dropped { pose } = state else { panic!("expected a drop, got {state:?}") };
+    let PepperState::Dropped { pose } = state else {
+        panic!("expected a drop, got {state:?}")
+    };
     let ground = world.rig().config.ground.z;
-    assert!(pose.translation.z < ground + 0.06, "it fell to the ground: {pose:?}");
-    assert_eq!(harvest_events(&world), vec![HarvestEvent::Cut { pepper: 0, held: false }, HarvestEvent::Dropped { pepper: 0 }]);
+    assert!(
+        pose.translation.z < ground + 0.06,
+        "it fell to the ground: {pose:?}"
+    );
+    assert_eq!(
+        harvest_events(&world),
+        vec![
+            HarvestEvent::Cut {
+                pepper: 0,
+                held: false
+            },
+            HarvestEvent::Dropped { pepper: 0 }
+        ]
+    );
 }
 
 #[test]
@@ -103,8 +145,17 @@ fn a_blade_offset_along_the_stem_misses_and_the_peduncle_stays() {
     cut_at(&mut world, offset);
     assert_eq!(world.pepper_states()[0], PepperState::Hanging);
     let events = harvest_events(&world);
-    let Some(HarvestEvent::CutMissed { nearest: Some(0), offset }) = events.last() else { panic!("{events:?}") };
-    assert!(*offset > 0.009 && *offset < 0.05, "reported blade offset {offset}");
+    let Some(HarvestEvent::CutMissed {
+        nearest: Some(0),
+        offset,
+    }) = events.last()
+    else {
+        panic!("{events:?}")
+    };
+    assert!(
+        *offset > 0.009 && *offset < 0.05,
+        "reported blade offset {offset}"
+    );
 }
 
 #[test]
@@ -112,14 +163,20 @@ fn a_blade_offset_sideways_beyond_its_reach_misses() {
     let mut world = new_world();
     cut_at(&mut world, Vector3::new(0.03, 0.0, 0.0));
     assert_eq!(world.pepper_states()[0], PepperState::Hanging);
-    assert!(matches!(harvest_events(&world).last(), Some(HarvestEvent::CutMissed { .. })));
+    assert!(matches!(
+        harvest_events(&world).last(),
+        Some(HarvestEvent::CutMissed { .. })
+    ));
 }
 
 #[test]
 fn an_off_centre_grasp_within_tolerance_holds() {
     let mut world = new_world();
     grasp_at(&mut world, Vector3::new(0.012, -0.008, 0.01));
-    assert!(matches!(world.pepper_states()[0], PepperState::HeldAttached { .. }));
+    assert!(matches!(
+        world.pepper_states()[0],
+        PepperState::HeldAttached { .. }
+    ));
 }
 
 #[test]
@@ -128,11 +185,23 @@ fn a_grasp_too_far_off_centre_holds_nothing() {
     grasp_at(&mut world, Vector3::new(0.035, 0.0, 0.0));
     assert_eq!(world.pepper_states()[0], PepperState::Hanging);
     let events = harvest_events(&world);
-    let Some(HarvestEvent::GraspMissed { nearest: Some(0), distance }) = events.last() else { panic!("{events:?}") };
-    assert!((distance - 0.035).abs() < 1e-3, "reported miss distance {distance}");
+    let Some(HarvestEvent::GraspMissed {
+        nearest: Some(0),
+        distance,
+    }) = events.last()
+    else {
+        panic!("{events:?}")
+    };
+    assert!(
+        (distance - 0.035).abs() < 1e-3,
+        "reported miss distance {distance}"
+    );
     // ... and a cut then drops it, since nothing holds it.
     cut_at(&mut world, Vector3::zeros());
-    assert!(matches!(world.pepper_states()[0], PepperState::Dropped { .. }));
+    assert!(matches!(
+        world.pepper_states()[0],
+        PepperState::Dropped { .. }
+    ));
 }
 
 #[test]
@@ -140,7 +209,8 @@ fn pulling_an_uncut_fruit_slips_it_out_of_the_grip() {
     let mut world = new_world();
     grasp_at(&mut world, Vector3::zeros());
     let g = world.tool_arm(ToolKind::Gripper);
-    let back = level_tool_pose(fruit(), approach(ToolKind::Gripper), false) * nalgebra::Translation3::new(0.0, 0.0, -0.08);
+    let back = level_tool_pose(fruit(), approach(ToolKind::Gripper), false)
+        * nalgebra::Translation3::new(0.0, 0.0, -0.08);
     let q = solve(&world, g, &back);
     move_to(&mut world, g, &q);
     assert_eq!(world.pepper_states()[0], PepperState::Hanging);
@@ -154,6 +224,12 @@ fn releasing_a_free_fruit_away_from_the_bin_drops_it() {
     cut_at(&mut world, Vector3::zeros());
     let g = world.tool_arm(ToolKind::Gripper);
     actuate(&mut world, g, 100.0);
-    assert!(matches!(world.pepper_states()[0], PepperState::Dropped { .. }));
-    assert_eq!(harvest_events(&world).last(), Some(&HarvestEvent::Dropped { pepper: 0 }));
+    assert!(matches!(
+        world.pepper_states()[0],
+        PepperState::Dropped { .. }
+    ));
+    assert_eq!(
+        harvest_events(&world).last(),
+        Some(&HarvestEvent::Dropped { pepper: 0 })
+    );
 }

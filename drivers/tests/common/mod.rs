@@ -13,7 +13,8 @@ use vader_drivers::sim::{Lighting, Scene, SceneConfig, SimConfig, SimWorld, Worl
 
 /// The shipped rig.
 pub fn rig() -> Rig {
-    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).expect("the shipped rig loads")
+    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+        .expect("the shipped rig loads")
 }
 
 /// A bare scene (no stems, branches or leaves) with upright peppers at `centres`, each a superellipsoid of
@@ -26,7 +27,9 @@ pub fn bare_scene(centres: &[[f64; 3]], shape: Superellipsoid) -> Scene {
             Pepper {
                 pose: Isometry3::translation(c[0], c[1], c[2]),
                 shape,
-                peduncle: (0..8).map(|i| [c[0], c[1], top + 0.04 * i as f64 / 7.0]).collect(),
+                peduncle: (0..8)
+                    .map(|i| [c[0], c[1], top + 0.04 * i as f64 / 7.0])
+                    .collect(),
                 peduncle_radius: 0.005,
                 colour: [0.08, 0.25, 0.03],
             }
@@ -34,7 +37,13 @@ pub fn bare_scene(centres: &[[f64; 3]], shape: Superellipsoid) -> Scene {
         .collect();
     Scene {
         seed: 0,
-        config: SceneConfig { peppers: centres.len(), leaves_per_plant: 0, occlusion: 0.0, lighting: Lighting::Indoor, ..SceneConfig::default() },
+        config: SceneConfig {
+            peppers: centres.len(),
+            leaves_per_plant: 0,
+            occlusion: 0.0,
+            lighting: Lighting::Indoor,
+            ..SceneConfig::default()
+        },
         stems: Vec::new(),
         branches: Vec::new(),
         leaves: Vec::new(),
@@ -44,7 +53,13 @@ pub fn bare_scene(centres: &[[f64; 3]], shape: Superellipsoid) -> Scene {
 
 /// A typical bell pepper: 8 cm wide, 9 cm tall.
 pub fn bell() -> Superellipsoid {
-    Superellipsoid { a: 0.04, b: 0.04, c: 0.045, e1: 0.5, e2: 0.8 }
+    Superellipsoid {
+        a: 0.04,
+        b: 0.04,
+        c: 0.045,
+        e1: 0.5,
+        e2: 0.8,
+    }
 }
 
 /// A world on the shipped rig with `scene`.
@@ -55,7 +70,11 @@ pub fn world(scene: Scene) -> SimWorld {
 /// A tool pose at `position` with the tool axis horizontal along `direction` (platform frame) and
 /// the tool's x axis level, so the cutter's blade plane (TCP x-z) is horizontal; the tool's y axis
 /// points up, or down with `y_down` (which puts the cutter's camera above its jaws).
-pub fn level_tool_pose(position: Point3<f64>, direction: Vector3<f64>, y_down: bool) -> Isometry3<f64> {
+pub fn level_tool_pose(
+    position: Point3<f64>,
+    direction: Vector3<f64>,
+    y_down: bool,
+) -> Isometry3<f64> {
     let z = direction.normalize();
     let y = if y_down { -Vector3::z() } else { Vector3::z() };
     let x = y.cross(&z);
@@ -68,7 +87,10 @@ pub fn solve(world: &SimWorld, arm: usize, target: &Isometry3<f64>) -> Joints {
     let rig = world.rig();
     let collision = CollisionWorld::new(rig);
     let current = world.joints();
-    let options = IkOptions { time_budget: None, ..IkOptions::default() };
+    let options = IkOptions {
+        time_budget: None,
+        ..IkOptions::default()
+    };
     rig.arms[arm]
         .solve_ik(&IkTarget::Pose(*target), &current[arm], &options, |q| {
             let mut all = current.clone();
@@ -83,16 +105,32 @@ pub fn solve(world: &SimWorld, arm: usize, target: &Isometry3<f64>) -> Joints {
 pub fn move_to(world: &mut SimWorld, arm: usize, goal: &Joints) {
     let motion = world.rig().config.motion;
     let from = world.joints()[arm];
-    let trajectory = JointTrajectory::through_waypoints(&[from, *goal], motion.max_joint_velocity, motion.max_joint_acceleration).unwrap();
-    world.execute(arm, &trajectory).expect("the trajectory is accepted");
+    let trajectory = JointTrajectory::through_waypoints(
+        &[from, *goal],
+        motion.max_joint_velocity,
+        motion.max_joint_acceleration,
+    )
+    .unwrap();
+    world
+        .execute(arm, &trajectory)
+        .expect("the trajectory is accepted");
     world.advance(trajectory.duration() + 0.02);
-    assert_eq!(world.arm_state(arm).motion, ArmMotion::Ready, "arm {arm} arrived: {:?}", world.events());
+    assert_eq!(
+        world.arm_state(arm).motion,
+        ArmMotion::Ready,
+        "arm {arm} arrived: {:?}",
+        world.events()
+    );
 }
 
 /// Moves arm `arm`'s TCP to `target` the way a harvest does: to a pre-pose `standoff` metres back
 /// along the tool axis, then straight in.
 pub fn approach_to(world: &mut SimWorld, arm: usize, target: &Isometry3<f64>, standoff: f64) {
-    let pre = solve(world, arm, &(target * Translation3::new(0.0, 0.0, -standoff)));
+    let pre = solve(
+        world,
+        arm,
+        &(target * Translation3::new(0.0, 0.0, -standoff)),
+    );
     move_to(world, arm, &pre);
     let goal = solve(world, arm, target);
     move_to(world, arm, &goal);
