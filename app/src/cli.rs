@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
 
-use crate::demo;
+use crate::{demo, sim_cli};
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
@@ -72,6 +72,11 @@ enum Command {
         /// Configuration of one arm as NAME=J1,...,J7 in degrees; repeat per arm.
         #[arg(long = "arm", value_name = "NAME=DEG,...", allow_hyphen_values = true)]
         arms: Vec<String>,
+    },
+    /// Simulator tools: dataset export, scenes, camera frames.
+    Sim {
+        #[command(subcommand)]
+        command: sim_cli::SimCommand,
     },
 }
 
@@ -201,6 +206,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
                 exit::NEGATIVE
             })
         }
+        Command::Sim { command } => sim_cli::execute(&rig, command, out),
     }
 }
 

@@ -4,6 +4,7 @@
 
 pub mod cli;
 mod demo;
+mod sim_cli;
 
 /// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).
 pub fn init_logging() {

@@ -86,3 +86,41 @@ pub fn look_at(
         UnitQuaternion::from_rotation_matrix(&rotation),
     ))
 }
+
+/// An axis-aligned box of whole pixels: columns `x0..x1`, rows `y0..y1` (end exclusive).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PixelBox {
+    /// First column.
+    pub x0: u32,
+    /// First row.
+    pub y0: u32,
+    /// One past the last column.
+    pub x1: u32,
+    /// One past the last row.
+    pub y1: u32,
+}
+
+impl PixelBox {
+    /// Width in pixels.
+    pub fn width(&self) -> u32 {
+        self.x1 - self.x0
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> u32 {
+        self.y1 - self.y0
+    }
+
+    /// The box grown on every side by `factor` times its larger side, clipped to a
+    /// `width` x `height` image. VADER crops the peduncle search this way around each fruit
+    /// (factor 0.6), so the peduncle above the fruit is inside the crop.
+    pub fn grown(&self, factor: f64, width: u32, height: u32) -> PixelBox {
+        let margin = (factor * self.width().max(self.height()) as f64).round() as u32;
+        PixelBox {
+            x0: self.x0.saturating_sub(margin),
+            y0: self.y0.saturating_sub(margin),
+            x1: (self.x1 + margin).min(width),
+            y1: (self.y1 + margin).min(height),
+        }
+    }
+}

@@ -5,6 +5,7 @@ pub mod arm;
 pub mod camera;
 pub mod config;
 pub mod d405;
+pub mod dataset;
 pub mod devices;
 pub mod harvest;
 pub mod lighting;
