@@ -225,7 +225,7 @@ impl RgbdFrame {
     /// Depth at pixel (u, v) in metres, `None` where there is no reading.
     pub fn depth_at(&self, u: u32, v: u32) -> Option<f64> {
         let raw = *self.depth.get((v * self.intrinsics.width + u) as usize)?;
-        (raw != 0).then(|| raw as f64 * self.depth_scale)
+        (raw != 0).then_some(raw as f64 * self.depth_scale)
     }
 }
 

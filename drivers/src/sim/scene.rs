@@ -207,13 +207,18 @@ impl SceneConfig {
         if !range_ok(self.peduncle_length, 0.01, 0.15) {
             return bad("peduncle_length must be an ordered range within 0.01..0.15 m");
         }
-        if (0..3).any(|i| !(self.region.min[i] < self.region.max[i])) {
+        let ordered = (0..3).all(|i| {
+            self.region.min[i].is_finite()
+                && self.region.max[i].is_finite()
+                && self.region.min[i] < self.region.max[i]
+        });
+        if !ordered {
             return bad("region: min must be below max on every axis");
         }
-        if !(self.plant_spacing > 0.05)
-            || !(self.stem_setback >= 0.0)
-            || !(self.min_separation >= 0.0)
-        {
+        let spacing_ok = self.plant_spacing.is_finite() && self.plant_spacing > 0.05;
+        let setback_ok = self.stem_setback.is_finite() && self.stem_setback >= 0.0;
+        let separation_ok = self.min_separation.is_finite() && self.min_separation >= 0.0;
+        if !(spacing_ok && setback_ok && separation_ok) {
             return bad("plant_spacing must exceed 0.05 m; stem_setback and min_separation >= 0");
         }
         Ok(())
