@@ -62,6 +62,12 @@ pub enum SimCommand {
         /// Lighting condition.
         #[arg(long, value_enum, default_value_t = LightingArg::Indoor)]
         lighting: LightingArg,
+        /// Leaves per plant.
+        #[arg(long, default_value_t = SceneConfig::default().leaves_per_plant)]
+        leaves: usize,
+        /// Fraction of peppers with a leaf hung in front of them, 0..1.
+        #[arg(long, default_value_t = SceneConfig::default().occlusion)]
+        occlusion: f64,
         /// Output file.
         #[arg(long, value_name = "FILE")]
         out: PathBuf,

@@ -233,3 +233,21 @@ fn releasing_a_free_fruit_away_from_the_bin_drops_it() {
         Some(&HarvestEvent::Dropped { pepper: 0 })
     );
 }
+
+#[test]
+fn the_same_commands_give_the_same_outcome_to_the_step() {
+    let run = || {
+        let mut world = new_world();
+        grasp_at(&mut world, Vector3::new(0.0, 0.0, 0.005));
+        cut_at(&mut world, Vector3::new(0.004, 0.0, 0.0));
+        (
+            world.events().to_vec(),
+            world.pepper_states().to_vec(),
+            world.joints(),
+            world.time(),
+        )
+    };
+    let (first, second) = (run(), run());
+    assert!(!first.0.is_empty());
+    assert_eq!(first, second);
+}
