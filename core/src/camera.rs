@@ -42,14 +42,6 @@ impl Intrinsics {
         )
     }
 
-    /// Whether pixel coordinates fall inside the image.
-    pub fn contains(&self, pixel: &Point2<f64>) -> bool {
-        pixel.x >= -0.5
-            && pixel.y >= -0.5
-            && pixel.x < self.width as f64 - 0.5
-            && pixel.y < self.height as f64 - 0.5
-    }
-
     /// Number of pixels in a frame.
     pub fn pixel_count(&self) -> usize {
         self.width as usize * self.height as usize

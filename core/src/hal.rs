@@ -249,21 +249,6 @@ pub enum PixelClass {
     Ground = 6,
 }
 
-impl PixelClass {
-    /// The class for a stored label byte; unknown values read as background.
-    pub fn from_u8(v: u8) -> PixelClass {
-        match v {
-            1 => PixelClass::Pepper,
-            2 => PixelClass::Peduncle,
-            3 => PixelClass::Leaf,
-            4 => PixelClass::Stem,
-            5 => PixelClass::Robot,
-            6 => PixelClass::Ground,
-            _ => PixelClass::Background,
-        }
-    }
-}
-
 /// Ground-truth labels of a simulated frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameTruth {

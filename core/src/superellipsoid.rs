@@ -59,60 +59,11 @@ impl Superellipsoid {
         if norm > 0.0 { n / norm } else { Vector3::z() }
     }
 
-    /// Distance along the ray from the centre through `direction` to the surface (the radial
-    /// distance in that direction).
-    pub fn radial_extent(&self, direction: &Vector3<f64>) -> f64 {
-        let d = direction.normalize();
-        // F scales as r^(-2/e1) along a ray: F(r d) = r^(2/e1) F(d).
-        self.inside_outside(&Point3::from(d)).powf(-self.e1 / 2.0)
-    }
-
     /// Whether all parameters are finite, the semi-axes positive and the exponents in (0, 2].
     pub fn is_valid(&self) -> bool {
         let axis = |v: f64| v.is_finite() && v > 0.0;
         let exponent = |e: f64| e.is_finite() && e > 0.0 && e <= 2.0;
         axis(self.a) && axis(self.b) && axis(self.c) && exponent(self.e1) && exponent(self.e2)
-    }
-
-    /// Volume, m³ (closed form with the beta function, evaluated through the gamma function).
-    pub fn volume(&self) -> f64 {
-        let beta = |x: f64, y: f64| (ln_gamma(x) + ln_gamma(y) - ln_gamma(x + y)).exp();
-        2.0 * self.a
-            * self.b
-            * self.c
-            * self.e1
-            * self.e2
-            * beta(self.e1 / 2.0 + 1.0, self.e1)
-            * beta(self.e2 / 2.0, self.e2 / 2.0)
-    }
-}
-
-/// Natural log of the gamma function for positive arguments (Lanczos, g = 7, 9 terms; accurate to
-/// ~1e-13, plenty for a volume).
-fn ln_gamma(x: f64) -> f64 {
-    const G: f64 = 7.0;
-    const COEFFICIENTS: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        // Reflection keeps the series in its accurate range.
-        (std::f64::consts::PI / (std::f64::consts::PI * x).sin()).ln() - ln_gamma(1.0 - x)
-    } else {
-        let x = x - 1.0;
-        let mut sum = COEFFICIENTS[0];
-        for (i, c) in COEFFICIENTS.iter().enumerate().skip(1) {
-            sum += c / (x + i as f64);
-        }
-        let t = x + G + 0.5;
-        0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + sum.ln()
     }
 }
 
@@ -140,36 +91,27 @@ mod tests {
     }
 
     #[test]
-    fn ellipsoid_volume_matches_the_closed_form() {
+    fn normals_follow_the_gradient_of_the_implicit_form() {
         let s = Superellipsoid {
             a: 0.04,
             b: 0.03,
             c: 0.05,
-            e1: 1.0,
-            e2: 1.0,
+            e1: 0.7,
+            e2: 1.3,
         };
-        let exact = 4.0 / 3.0 * std::f64::consts::PI * 0.04 * 0.03 * 0.05;
-        assert!((s.volume() - exact).abs() < 1e-12 * exact.max(1.0));
-        let cube = Superellipsoid {
-            e1: 0.01,
-            e2: 0.01,
-            ..s
-        };
-        assert!((cube.volume() - 8.0 * 0.04 * 0.03 * 0.05).abs() < 0.02 * 8.0 * 0.04 * 0.03 * 0.05);
-    }
-
-    #[test]
-    fn radial_extent_reaches_the_surface() {
-        let s = Superellipsoid {
-            a: 0.04,
-            b: 0.035,
-            c: 0.05,
-            e1: 0.5,
-            e2: 1.2,
-        };
-        let d = Vector3::new(0.3, -0.5, 0.8);
-        let r = s.radial_extent(&d);
-        let f = s.inside_outside(&Point3::from(d.normalize() * r));
-        assert!((f - 1.0).abs() < 1e-9);
+        let h = 1e-7;
+        for (eta, omega) in [(0.3, 0.4), (-0.9, 2.0), (1.2, -2.5), (0.0, 0.1)] {
+            let p = s.surface_point(eta, omega);
+            let gradient = Vector3::from_fn(|i, _| {
+                let mut q = p;
+                q[i] += h;
+                (s.inside_outside(&q) - s.inside_outside(&p)) / h
+            });
+            let n = s.surface_normal(eta, omega);
+            assert!(
+                (n - gradient.normalize()).norm() < 1e-4,
+                "at ({eta}, {omega}): {n:?} vs {gradient:?}"
+            );
+        }
     }
 }

@@ -120,9 +120,7 @@ impl CameraRig {
 
     /// Captures the next frame of arm `arm`'s palm camera.
     pub fn capture(&mut self, world: &SimWorld, arm: usize) -> Result<RgbdFrame, RenderError> {
-        let pose = world
-            .camera_pose(arm)
-            .ok_or_else(|| RenderError::Readback(format!("arm {arm} carries no camera")))?;
+        let pose = world.camera_pose(arm).ok_or(RenderError::NoCamera(arm))?;
         self.frames[arm] += 1;
         let seed = mix(&[self.scene_seed, arm as u64, self.frames[arm]]);
         let raw = self.render_from(world, &pose, seed)?;

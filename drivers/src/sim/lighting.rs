@@ -26,16 +26,6 @@ impl Lighting {
         Lighting::Evening,
     ];
 
-    /// The condition's name as written in files and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Lighting::Indoor => "indoor",
-            Lighting::Sunny => "sunny",
-            Lighting::Shaded => "shaded",
-            Lighting::Evening => "evening",
-        }
-    }
-
     /// Renderer parameters for the condition.
     pub fn parameters(self) -> LightParameters {
         match self {
@@ -88,6 +78,6 @@ pub struct LightParameters {
     pub background: [f32; 3],
     /// Camera exposure multiplier.
     pub exposure: f32,
-    /// Standard deviation of per-pixel colour noise, in 0..1 units of the sRGB output.
+    /// Standard deviation of per-pixel colour noise, linear 0..1 units (added before encoding).
     pub colour_noise: f32,
 }

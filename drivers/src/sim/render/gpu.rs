@@ -14,6 +14,9 @@ pub enum RenderError {
     /// The adapter refused a device.
     #[error("the graphics adapter refused a device: {0}")]
     Device(String),
+    /// The arm has no camera to render from.
+    #[error("arm {0} carries no camera")]
+    NoCamera(usize),
     /// Reading a frame back failed.
     #[error("reading the frame back from the GPU failed: {0}")]
     Readback(String),
