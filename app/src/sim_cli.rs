@@ -123,11 +123,15 @@ pub fn execute(rig: &Rig, command: SimCommand, out: &mut dyn Write) -> Result<i3
             seed,
             peppers,
             lighting,
+            leaves,
+            occlusion,
             out: path,
         } => {
             let config = SceneConfig {
                 peppers,
                 lighting: lighting.into(),
+                leaves_per_plant: leaves,
+                occlusion,
                 ..SceneConfig::default()
             };
             let scene = Scene::generate(&config, seed)?;
