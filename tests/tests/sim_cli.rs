@@ -224,5 +224,17 @@ fn bad_sim_arguments_and_files_fail_clearly() {
         "{}",
         run.stderr
     );
+    let scene = dir.join("scene.toml");
+    let run = vader(&[
+        "sim",
+        "scene",
+        "--occlusion",
+        "2",
+        "--out",
+        scene.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(run.stderr.contains("occlusion"), "{}", run.stderr);
+    assert!(!scene.exists(), "nothing is written for a refused scene");
     std::fs::remove_dir_all(&dir).ok();
 }
