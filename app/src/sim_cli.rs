@@ -39,7 +39,7 @@ impl From<LightingArg> for Lighting {
 /// `vader sim` subcommands.
 #[derive(Debug, Subcommand)]
 pub enum SimCommand {
-    /// Render a YOLO segmentation dataset (coarse and fine layouts, train/val, data.yaml).
+    /// Render a YOLO segmentation dataset (coarse, fine and full layouts, train/val, data.yaml).
     Dataset {
         /// Output folder.
         #[arg(long, value_name = "DIR")]
@@ -110,7 +110,7 @@ pub fn execute(rig: &Rig, command: SimCommand, out: &mut dyn Write) -> Result<i3
             bar.finish_and_clear();
             writeln!(
                 out,
-                "wrote {} frames (coarse) and {} fruit crops (fine) to {}: {} fruit and {} peduncle polygons",
+                "wrote {} frames (coarse, full) and {} fruit crops (fine) to {}: {} fruit and {} peduncle polygons",
                 summary.coarse_images,
                 summary.fine_images,
                 dir.display(),

@@ -62,7 +62,11 @@ fn dataset_export_writes_both_layouts_with_splits_and_valid_labels() {
         "4",
     ]);
     assert_eq!(run.code, exit::OK, "{}", run.stderr);
-    assert!(run.stdout.contains("wrote 10 frames"), "{}", run.stdout);
+    assert!(
+        run.stdout.contains("wrote 10 frames (coarse, full)"),
+        "{}",
+        run.stdout
+    );
 
     let coarse = dir.join("coarse");
     assert_eq!(files(&coarse.join("images/train")).len(), 8);
@@ -73,8 +77,33 @@ fn dataset_export_writes_both_layouts_with_splits_and_valid_labels() {
             && yaml.contains("0: pepper")
             && !yaml.contains("peduncle")
     );
-    let fine_yaml = std::fs::read_to_string(dir.join("fine/data.yaml")).unwrap();
-    assert!(fine_yaml.contains("0: pepper") && fine_yaml.contains("1: peduncle"));
+    for layout in ["fine", "full"] {
+        let yaml = std::fs::read_to_string(dir.join(layout).join("data.yaml")).unwrap();
+        assert!(
+            yaml.contains("0: pepper") && yaml.contains("1: peduncle"),
+            "{layout}"
+        );
+    }
+    // The full layout labels the coarse frames with both classes.
+    let mut full_peduncles = 0;
+    for split in ["train", "val"] {
+        for image in files(&dir.join("full/images").join(split)) {
+            let name = image.file_name().unwrap();
+            assert_eq!(
+                std::fs::read(&image).unwrap(),
+                std::fs::read(coarse.join("images").join(split).join(name)).unwrap()
+            );
+            let label = dir
+                .join("full/labels")
+                .join(split)
+                .join(image.with_extension("txt").file_name().unwrap());
+            full_peduncles += check_labels(&label, &[0, 1])
+                .iter()
+                .filter(|c| **c == 1)
+                .count();
+        }
+    }
+    assert!(full_peduncles > 0);
 
     let mut fruit = 0;
     for split in ["train", "val"] {

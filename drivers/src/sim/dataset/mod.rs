@@ -1,9 +1,10 @@
 //! Segmentation dataset export: rendered palm-camera views of random scenes with ultralytics YOLO
-//! segmentation labels, in the two layouts of the VADER dataset:
+//! segmentation labels, in the two layouts of the VADER dataset and one for a single model:
 //!
 //! - `coarse/`: whole frames, one class (pepper), for the fruit model;
 //! - `fine/`: crops around each fruit (its box grown by 0.6 x its larger side, as the pipeline
-//!   crops), two classes (pepper, peduncle), for the peduncle model.
+//!   crops), two classes (pepper, peduncle), for the peduncle model;
+//! - `full/`: whole frames, both classes, for one model that finds fruit and peduncles at once.
 //!
 //! Each layout has `images/{train,val}`, `labels/{train,val}` and a `data.yaml`; `manifest.toml`
 //! records every image's scene seed, lighting and camera pose so any image can be re-rendered.
@@ -53,13 +54,13 @@ pub struct DatasetOptions {
 /// What an export produced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct DatasetSummary {
-    /// Full frames written (coarse layout).
+    /// Full frames written (coarse layout; the full layout has the same frames).
     pub coarse_images: usize,
     /// Fruit crops written (fine layout).
     pub fine_images: usize,
-    /// Fruit polygons written, both layouts.
+    /// Fruit polygons written, all layouts.
     pub fruit_labels: usize,
-    /// Peduncle polygons written (fine layout).
+    /// Peduncle polygons written (fine and full layouts).
     pub peduncle_labels: usize,
 }
 
@@ -256,6 +257,7 @@ pub fn export(
     let layouts = [
         ("coarse", vec!["pepper"]),
         ("fine", vec!["pepper", "peduncle"]),
+        ("full", vec!["pepper", "peduncle"]),
     ];
     for (layout, names) in &layouts {
         for kind in ["images", "labels"] {
@@ -322,6 +324,22 @@ pub fn export(
         )?;
         summary.coarse_images += 1;
         summary.fruit_labels += counts[0];
+        let both = [
+            (0, PixelClass::Pepper, MIN_FRUIT_PX),
+            (1, PixelClass::Peduncle, MIN_PEDUNCLE_PX),
+        ];
+        let (full, counts) = label_lines(&raw, &intrinsics, whole, instances, &both);
+        write_pair(
+            &options.out.join("full"),
+            split,
+            &name,
+            &raw.colour,
+            intrinsics.width,
+            intrinsics.height,
+            &full,
+        )?;
+        summary.fruit_labels += counts[0];
+        summary.peduncle_labels += counts[1];
 
         for instance in 1..=instances {
             let Some((fruit, area)) = fruit_box(&raw, &intrinsics, instance) else {
