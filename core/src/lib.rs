@@ -9,6 +9,7 @@
 pub mod camera;
 pub mod collision;
 pub mod hal;
+pub mod perception;
 pub mod robot;
 pub mod superellipsoid;
 pub mod trajectory;

@@ -1,0 +1,8 @@
+//! Perception: from palm-camera frames to pepper detections (and, with its issue's later parts,
+//! poses). `yolo` decodes ultralytics segmentation models; `runtime` runs them through ONNX Runtime.
+
+pub mod runtime;
+pub mod yolo;
+
+pub use runtime::{Segmenter, SegmenterError};
+pub use yolo::{DecodeOptions, Detection, Letterbox, Mask, ModelInfo};
