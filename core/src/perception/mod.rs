@@ -1,6 +1,7 @@
 //! Perception: from palm-camera frames to pepper detections (and, with its issue's later parts,
 //! poses). `yolo` decodes ultralytics segmentation models; `runtime` runs them through ONNX Runtime.
 
+pub mod fit;
 pub mod runtime;
 pub mod yolo;
 

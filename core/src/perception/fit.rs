@@ -1,0 +1,400 @@
+//! Superellipsoid fitting to a fruit's point cloud: the paper's regularised least squares with
+//! 11 parameters (semi-axes a, b, c; exponents e1, e2; centre; rotation), box bounds on the shape,
+//! priors on the centre, the rotation and the isotropy of the axes, solved by a projected
+//! Levenberg-Marquardt method with analytic Jacobians. Two data costs:
+//!
+//! - [`Cost::Solina`]: sqrt(abc) (F^(e1/2) - 1), the paper's, known to shrink shapes seen from
+//!   one side;
+//! - [`Cost::Radial`]: |q| (1 - F^(-e1/2)), the distance along the ray from the centre to the
+//!   surface, a close approximation of the Euclidean distance that does not favour small shapes.
+//!
+//! No solver crate of the field offers bounded LM with this problem's structure cheaply (the
+//! normal equations are 11 x 11 and accumulated point by point), so the solver is written here.
+
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::superellipsoid::Superellipsoid;
+
+/// The number of parameters.
+const P: usize = 11;
+type Params = SVector<f64, P>;
+
+/// Which data term to minimise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Cost {
+    /// The paper's Solina-Bajcsy residual.
+    Solina,
+    /// Radial distance to the surface.
+    Radial,
+}
+
+/// Fit settings. Defaults follow the paper (bounds, start shape, prior weights).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FitOptions {
+    /// Data term.
+    pub cost: Cost,
+    /// Semi-axis bounds, m.
+    pub axis_bounds: [f64; 2],
+    /// Exponent bounds.
+    pub exponent_bounds: [f64; 2],
+    /// Starting semi-axes a, b, c, m.
+    pub start_axes: [f64; 3],
+    /// Starting exponents e1, e2.
+    pub start_exponents: [f64; 2],
+    /// Weight of the prior pulling the centre to its start.
+    pub centre_prior: f64,
+    /// Weight of the prior pulling the rotation to its start.
+    pub rotation_prior: f64,
+    /// Weight of the prior pulling the semi-axes together.
+    pub isotropy_prior: f64,
+    /// Most iterations.
+    pub max_iterations: usize,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        FitOptions {
+            cost: Cost::Radial,
+            axis_bounds: [0.01, 0.15],
+            exponent_bounds: [0.1, 1.9],
+            start_axes: [0.04, 0.04, 0.05],
+            start_exponents: [0.5, 0.5],
+            centre_prior: 0.01,
+            rotation_prior: 0.01,
+            isotropy_prior: 0.5,
+            max_iterations: 60,
+        }
+    }
+}
+
+/// A fitted superellipsoid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fit {
+    /// The shape.
+    pub shape: Superellipsoid,
+    /// Its pose: centre and axes (z along the fruit) in the cloud's frame.
+    pub pose: Isometry3<f64>,
+    /// Root-mean-square radial distance of the points to the fitted surface, m.
+    pub rms_distance: f64,
+    /// Iterations taken.
+    pub iterations: usize,
+}
+
+/// The inside-outside value F at a local point and its gradient with respect to the local point
+/// and the five shape parameters (a, b, c, e1, e2).
+struct Local {
+    f: f64,
+    dq: Vector3<f64>,
+    dshape: [f64; 5],
+}
+
+/// Keeps logs and divisions finite at points on a symmetry plane.
+const TINY: f64 = 1e-12;
+
+fn inside_outside(s: &Superellipsoid, q: &Vector3<f64>) -> Local {
+    let x = (q.x / s.a).powi(2).max(TINY);
+    let y = (q.y / s.b).powi(2).max(TINY);
+    let z = (q.z / s.c).powi(2).max(TINY);
+    // Powers through shared logarithms: the logs are needed for the exponent derivatives anyway.
+    let (lx, ly, lz) = (x.ln(), y.ln(), z.ln());
+    let (xe, ye, ze) = ((lx / s.e2).exp(), (ly / s.e2).exp(), (lz / s.e1).exp());
+    let g = xe + ye;
+    let lg = g.ln();
+    let ge = (lg * s.e2 / s.e1).exp();
+    let f = ge + ze;
+    // dF/dX = (1/e1) G^(e2/e1 - 1) X^(1/e2) / X, and dX/dq_x = 2 q_x / a^2 = 2 X / q_x.
+    let common = ge / g / s.e1;
+    let dx = common * xe * 2.0; // times 1 / q_x
+    let dy = common * ye * 2.0;
+    let dz = ze * 2.0 / s.e1;
+    let safe = |v: f64| {
+        if v.abs() < 1e-9 {
+            1e-9_f64.copysign(v)
+        } else {
+            v
+        }
+    };
+    let dq = Vector3::new(dx / safe(q.x), dy / safe(q.y), dz / safe(q.z));
+    // Scaling an axis scales the coordinate inversely: dF/da = -(q_x / a) dF/dq_x.
+    let (da, db, dc) = (-dx / s.a, -dy / s.b, -dz / s.c);
+    let de1 = -(s.e2 / (s.e1 * s.e1)) * lg * ge - ze * lz / (s.e1 * s.e1);
+    let dg_de2 = -(xe * lx + ye * ly) / (s.e2 * s.e2);
+    let de2 = ge * (lg / s.e1 + (s.e2 / s.e1) * dg_de2 / g);
+    Local {
+        f,
+        dq,
+        dshape: [da, db, dc, de1, de2],
+    }
+}
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// One point's residual and its gradient with respect to the parameters (shape; centre; a
+/// rotation increment applied on the right of the current rotation).
+fn residual(
+    cost: Cost,
+    s: &Superellipsoid,
+    rotation: &Rotation3<f64>,
+    centre: &Vector3<f64>,
+    p: &Point3<f64>,
+) -> (f64, Params) {
+    let q = rotation.inverse() * (p.coords - centre);
+    let local = inside_outside(s, &q);
+    let power = s.e1 / 2.0;
+    let lf = local.f.ln();
+    let fp = (lf * power).exp();
+    // r as a function of F (dr_df) plus any direct dependence on shape parameters or q.
+    let (r, dr_df, direct_shape, direct_q) = match cost {
+        Cost::Solina => {
+            let scale = (s.a * s.b * s.c).sqrt();
+            let r = scale * (fp - 1.0);
+            let dr_df = scale * power * fp / local.f;
+            // sqrt(abc) scales the residual; F^(e1/2) also depends on e1 through the power.
+            let de1_power = scale * fp * lf / 2.0;
+            let direct = [
+                r / (2.0 * s.a),
+                r / (2.0 * s.b),
+                r / (2.0 * s.c),
+                de1_power,
+                0.0,
+            ];
+            (r, dr_df, direct, Vector3::zeros())
+        }
+        Cost::Radial => {
+            let norm = q.norm().max(TINY);
+            let inv = 1.0 / fp;
+            let r = norm * (1.0 - inv);
+            let dr_df = norm * power * inv / local.f;
+            let de1_power = norm * inv * lf / 2.0;
+            (
+                r,
+                dr_df,
+                [0.0, 0.0, 0.0, de1_power, 0.0],
+                q / norm * (1.0 - inv),
+            )
+        }
+    };
+    let mut grad = Params::zeros();
+    for k in 0..5 {
+        grad[k] = dr_df * local.dshape[k] + direct_shape[k];
+    }
+    let dr_dq = local.dq * dr_df + direct_q;
+    // q = R^T (p - t): dq/dt = -R^T; a right increment exp([w]) gives dq/dw = [q]x.
+    let dt = -(rotation.matrix() * dr_dq);
+    let dw = skew(&q).transpose() * dr_dq;
+    for k in 0..3 {
+        grad[5 + k] = dt[k];
+        grad[8 + k] = dw[k];
+    }
+    (r, grad)
+}
+
+/// The fitting state between iterations.
+#[derive(Clone, Copy)]
+struct State {
+    shape: Superellipsoid,
+    centre: Vector3<f64>,
+    rotation: Rotation3<f64>,
+}
+
+/// Normal equations and cost of the data term and the priors at `state`.
+fn normal_equations(
+    points: &[Point3<f64>],
+    state: &State,
+    start: &State,
+    options: &FitOptions,
+) -> (f64, SMatrix<f64, P, P>, Params) {
+    let mut jtj = SMatrix::<f64, P, P>::zeros();
+    let mut jtr = Params::zeros();
+    let mut cost = 0.0;
+    for p in points {
+        let (r, g) = residual(
+            options.cost,
+            &state.shape,
+            &state.rotation,
+            &state.centre,
+            p,
+        );
+        if !r.is_finite() || g.iter().any(|v| !v.is_finite()) {
+            continue;
+        }
+        jtj.syger(1.0, &g, &g, 1.0);
+        jtr += g * r;
+        cost += r * r;
+    }
+    // Priors, as the paper adds them: one residual w * (value - target) each.
+    let mut prior = |row: Params, r: f64| {
+        jtj.syger(1.0, &row, &row, 1.0);
+        jtr += row * r;
+        cost += r * r;
+    };
+    for k in 0..3 {
+        let w = options.centre_prior;
+        let mut row = Params::zeros();
+        row[5 + k] = w;
+        prior(row, w * (state.centre[k] - start.centre[k]));
+    }
+    let turned = (start.rotation.inverse() * state.rotation).scaled_axis();
+    for k in 0..3 {
+        let w = options.rotation_prior;
+        let mut row = Params::zeros();
+        row[8 + k] = w;
+        prior(row, w * turned[k]);
+    }
+    let axes = [state.shape.a, state.shape.b, state.shape.c];
+    for (i, j) in [(0, 1), (1, 2), (0, 2)] {
+        let w = options.isotropy_prior;
+        let mut row = Params::zeros();
+        row[i] = w;
+        row[j] = -w;
+        prior(row, w * (axes[i] - axes[j]));
+    }
+    (cost, jtj, jtr)
+}
+
+fn apply(state: &State, step: &Params, options: &FitOptions) -> State {
+    let [lo, hi] = options.axis_bounds;
+    let [elo, ehi] = options.exponent_bounds;
+    let s = &state.shape;
+    State {
+        shape: Superellipsoid {
+            a: (s.a + step[0]).clamp(lo, hi),
+            b: (s.b + step[1]).clamp(lo, hi),
+            c: (s.c + step[2]).clamp(lo, hi),
+            e1: (s.e1 + step[3]).clamp(elo, ehi),
+            e2: (s.e2 + step[4]).clamp(elo, ehi),
+        },
+        centre: state.centre + Vector3::new(step[5], step[6], step[7]),
+        rotation: state.rotation * Rotation3::new(Vector3::new(step[8], step[9], step[10])),
+    }
+}
+
+/// Fits a superellipsoid to `points` starting from `start` (centre and axes, z along the fruit;
+/// the coarse estimate). `None` with fewer than 12 finite points.
+pub fn fit(points: &[Point3<f64>], start: &Isometry3<f64>, options: &FitOptions) -> Option<Fit> {
+    let points: Vec<Point3<f64>> = points
+        .iter()
+        .filter(|p| p.coords.iter().all(|v| v.is_finite()))
+        .copied()
+        .collect();
+    if points.len() < 12 {
+        return None;
+    }
+    let initial = State {
+        shape: Superellipsoid {
+            a: options.start_axes[0],
+            b: options.start_axes[1],
+            c: options.start_axes[2],
+            e1: options.start_exponents[0],
+            e2: options.start_exponents[1],
+        },
+        centre: start.translation.vector,
+        rotation: start.rotation.to_rotation_matrix(),
+    };
+    let mut state = initial;
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let (mut cost, mut jtj, mut jtr) = normal_equations(&points, &state, &initial, options);
+    while iterations < options.max_iterations {
+        iterations += 1;
+        let mut damped = jtj;
+        for k in 0..P {
+            damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
+        }
+        let Some(step) = damped.cholesky().map(|c| c.solve(&(-jtr))) else {
+            lambda *= 10.0;
+            continue;
+        };
+        // Most steps are accepted, so the trial is evaluated with its derivatives at once.
+        let candidate = apply(&state, &step, options);
+        let (candidate_cost, candidate_jtj, candidate_jtr) =
+            normal_equations(&points, &candidate, &initial, options);
+        if candidate_cost < cost {
+            let improvement = (cost - candidate_cost) / cost.max(1e-300);
+            state = candidate;
+            (cost, jtj, jtr) = (candidate_cost, candidate_jtj, candidate_jtr);
+            lambda = (lambda * 0.3).max(1e-9);
+            if improvement < 1e-6 || step.norm() < 1e-9 {
+                break;
+            }
+        } else {
+            lambda *= 10.0;
+            if lambda > 1e9 {
+                break;
+            }
+        }
+    }
+    let shape = state.shape;
+    let rotation = UnitQuaternion::from_rotation_matrix(&state.rotation);
+    let pose = Isometry3::from_parts(Translation3::from(state.centre), rotation);
+    let rms_distance = (points
+        .iter()
+        .map(|p| {
+            residual(Cost::Radial, &shape, &state.rotation, &state.centre, p)
+                .0
+                .powi(2)
+        })
+        .sum::<f64>()
+        / points.len() as f64)
+        .sqrt();
+    Some(Fit {
+        shape,
+        pose,
+        rms_distance,
+        iterations,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The analytic gradient matches central differences for both costs.
+    #[test]
+    fn residual_gradients_match_finite_differences() {
+        let s = Superellipsoid {
+            a: 0.045,
+            b: 0.04,
+            c: 0.05,
+            e1: 0.6,
+            e2: 0.9,
+        };
+        let rotation = Rotation3::from_euler_angles(0.2, -0.3, 0.7);
+        let centre = Vector3::new(0.9, 0.2, 0.45);
+        let p = Point3::new(0.93, 0.17, 0.49);
+        for cost in [Cost::Solina, Cost::Radial] {
+            let (_, analytic) = residual(cost, &s, &rotation, &centre, &p);
+            let state = State {
+                shape: s,
+                centre,
+                rotation,
+            };
+            let wide = FitOptions {
+                axis_bounds: [0.0, 1.0],
+                exponent_bounds: [0.0, 2.0],
+                ..FitOptions::default()
+            };
+            for k in 0..P {
+                let h = 1e-6;
+                let mut step = Params::zeros();
+                step[k] = h;
+                let plus = apply(&state, &step, &wide);
+                step[k] = -h;
+                let minus = apply(&state, &step, &wide);
+                let r = |st: &State| residual(cost, &st.shape, &st.rotation, &st.centre, &p).0;
+                let numeric = (r(&plus) - r(&minus)) / (2.0 * h);
+                let scale = numeric.abs().max(analytic[k].abs()).max(1e-6);
+                assert!(
+                    (numeric - analytic[k]).abs() / scale < 1e-4,
+                    "{cost:?} parameter {k}: analytic {} numeric {numeric}",
+                    analytic[k]
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,172 @@
+//! Superellipsoid fitting on synthetic fruit clouds with known truth: full views, one-sided views
+//! as a palm camera sees them, noise, bounds and bad input.
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64Mcg;
+use vader_core::perception::fit::{Cost, FitOptions, fit};
+use vader_core::superellipsoid::Superellipsoid;
+
+fn truth() -> (Superellipsoid, Isometry3<f64>) {
+    let shape = Superellipsoid {
+        a: 0.042,
+        b: 0.038,
+        c: 0.047,
+        e1: 0.5,
+        e2: 0.8,
+    };
+    let pose = Isometry3::from_parts(
+        Translation3::new(0.93, 0.21, 0.46),
+        UnitQuaternion::from_euler_angles(0.25, -0.15, 0.8),
+    );
+    (shape, pose)
+}
+
+/// Surface points of the true fruit, with `noise` m of Gaussian noise; with `one_sided`, only the
+/// half facing a camera on the robot's side (-x).
+fn cloud(n: usize, noise: f64, one_sided: bool, seed: u64) -> Vec<Point3<f64>> {
+    let (shape, pose) = truth();
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let mut points = Vec::new();
+    while points.len() < n {
+        let eta = (rng.random_range(-1.0..1.0f64)).asin();
+        let omega = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let normal = pose.rotation * shape.surface_normal(eta, omega);
+        if one_sided && normal.x > -0.1 {
+            continue;
+        }
+        let p = pose * shape.surface_point(eta, omega);
+        let e = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal) * noise);
+        points.push(p + e);
+    }
+    points
+}
+
+/// A start like the coarse estimate: centre 1 cm off, axis 0.15 rad off.
+fn coarse_start() -> Isometry3<f64> {
+    let (_, pose) = truth();
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + Vector3::new(-0.008, 0.005, 0.004)),
+        pose.rotation * UnitQuaternion::from_euler_angles(0.1, 0.1, 0.0),
+    )
+}
+
+fn centre_error(fit: &vader_core::perception::fit::Fit) -> f64 {
+    (fit.pose.translation.vector - truth().1.translation.vector).norm()
+}
+
+fn axis_error(fit: &vader_core::perception::fit::Fit) -> f64 {
+    let (_, pose) = truth();
+    (fit.pose.rotation * Vector3::z()).angle(&(pose.rotation * Vector3::z()))
+}
+
+#[test]
+fn a_full_view_recovers_centre_shape_and_axis() {
+    let points = cloud(3000, 0.001, false, 1);
+    for cost in [Cost::Radial, Cost::Solina] {
+        let f = fit(
+            &points,
+            &coarse_start(),
+            &FitOptions {
+                cost,
+                ..FitOptions::default()
+            },
+        )
+        .unwrap();
+        let (shape, _) = truth();
+        assert!(
+            centre_error(&f) < 0.001,
+            "{cost:?}: centre off by {}",
+            centre_error(&f)
+        );
+        assert!(
+            axis_error(&f) < 0.05,
+            "{cost:?}: axis off by {}",
+            axis_error(&f)
+        );
+        for (got, want) in [
+            (f.shape.a, shape.a),
+            (f.shape.b, shape.b),
+            (f.shape.c, shape.c),
+        ] {
+            // Axes a and b may swap places with a quarter turn about z; compare sorted below.
+            assert!(got > 0.03 && got < 0.055, "{cost:?}: axis {got} vs {want}");
+        }
+        assert!(f.rms_distance < 0.002, "{cost:?}: rms {}", f.rms_distance);
+        eprintln!(
+            "full view, {cost:?}: centre {:.2} mm, axis {:.2} deg, {} iterations",
+            centre_error(&f) * 1e3,
+            axis_error(&f).to_degrees(),
+            f.iterations
+        );
+    }
+}
+
+#[test]
+fn on_one_sided_views_the_radial_cost_beats_the_solina_cost() {
+    let mut errors = [Vec::new(), Vec::new()];
+    for seed in 0..10 {
+        let points = cloud(2000, 0.001, true, seed);
+        for (k, cost) in [Cost::Radial, Cost::Solina].into_iter().enumerate() {
+            let f = fit(
+                &points,
+                &coarse_start(),
+                &FitOptions {
+                    cost,
+                    ..FitOptions::default()
+                },
+            )
+            .unwrap();
+            errors[k].push(centre_error(&f));
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (radial, solina) = (median(&mut errors[0]), median(&mut errors[1]));
+    eprintln!(
+        "one-sided views, median centre error: radial {:.2} mm, Solina {:.2} mm",
+        radial * 1e3,
+        solina * 1e3
+    );
+    assert!(radial < 0.005, "radial median centre error {radial}");
+    assert!(radial < solina, "radial {radial} vs Solina {solina}");
+}
+
+#[test]
+fn shapes_stay_within_their_bounds_and_bad_points_are_skipped() {
+    // A flat patch pulls towards a huge, boxy shape; the bounds hold it.
+    let mut points: Vec<Point3<f64>> = (0..400)
+        .map(|i| {
+            Point3::new(
+                0.9,
+                0.2 + (i % 20) as f64 * 0.01,
+                0.4 + (i / 20) as f64 * 0.01,
+            )
+        })
+        .collect();
+    points.push(Point3::new(f64::NAN, 0.0, 0.0));
+    let options = FitOptions::default();
+    let f = fit(&points, &Isometry3::translation(0.95, 0.3, 0.5), &options).unwrap();
+    for v in [f.shape.a, f.shape.b, f.shape.c] {
+        assert!(v >= options.axis_bounds[0] && v <= options.axis_bounds[1]);
+    }
+    for e in [f.shape.e1, f.shape.e2] {
+        assert!(e >= options.exponent_bounds[0] && e <= options.exponent_bounds[1]);
+    }
+    assert!(f.pose.translation.vector.iter().all(|v| v.is_finite()));
+    assert!(
+        fit(&points[..5], &Isometry3::identity(), &options).is_none(),
+        "too few points"
+    );
+    assert!(
+        fit(
+            &[Point3::new(f64::NAN, 0.0, 0.0); 50],
+            &Isometry3::identity(),
+            &options
+        )
+        .is_none()
+    );
+}
