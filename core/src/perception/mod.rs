@@ -1,7 +1,9 @@
 //! Perception: from palm-camera frames to pepper detections (and, with its issue's later parts,
 //! poses). `yolo` decodes ultralytics segmentation models; `runtime` runs them through ONNX Runtime.
 
+pub mod cloud;
 pub mod fit;
+pub mod pose;
 pub mod runtime;
 pub mod yolo;
 

@@ -1,0 +1,260 @@
+//! Pepper pose from segmented RGB-D frames: each fruit's and peduncle's masked depth becomes a
+//! platform-frame cloud, peduncles are matched to their fruit, both cameras' clouds of one pepper
+//! are fused, then the paper's coarse pose (fruit centroid c_f, stem axis v = c_p - c_f) seeds the
+//! superellipsoid fit, and the final pose is rebuilt from the fitted centre and the peduncle.
+
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
+};
+use serde::{Deserialize, Serialize};
+
+use super::cloud::{CloudOptions, centroid, mask_cloud};
+use super::fit::{FitOptions, fit};
+use super::yolo::Detection;
+use crate::hal::RgbdFrame;
+use crate::superellipsoid::Superellipsoid;
+
+/// Settings of the pose estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoseOptions {
+    /// Cloud filtering.
+    pub cloud: CloudOptions,
+    /// The superellipsoid fit.
+    pub fit: FitOptions,
+    /// Fewest fruit points for an estimate.
+    pub min_fruit_points: usize,
+    /// A peduncle belongs to the nearest fruit whose centroid is within this distance, m.
+    pub peduncle_reach: f64,
+    /// Clouds of two cameras within this distance are the same fruit, m.
+    pub fusion_distance: f64,
+    /// The fit is rejected (the coarse pose kept) when it moves the centre further, m.
+    pub max_fit_shift: f64,
+}
+
+impl Default for PoseOptions {
+    fn default() -> Self {
+        PoseOptions {
+            cloud: CloudOptions::default(),
+            fit: FitOptions::default(),
+            min_fruit_points: 30,
+            peduncle_reach: 0.1,
+            fusion_distance: 0.05,
+            max_fit_shift: 0.05,
+        }
+    }
+}
+
+/// Where an estimate came from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum EstimateSource {
+    /// The superellipsoid fit.
+    Fine,
+    /// The coarse pose: the fit failed.
+    Coarse,
+    /// The coarse pose: the fit moved the centre by `shift` m, more than allowed.
+    CoarseFallback {
+        /// How far the fit moved the centre, m.
+        shift: f64,
+    },
+}
+
+/// One pepper's estimate, platform frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PepperEstimate {
+    /// Fruit centre, m.
+    pub centre: Point3<f64>,
+    /// Unit fruit axis, pointing from the fruit to the peduncle.
+    pub axis: Unit<Vector3<f64>>,
+    /// Fruit frame: origin at the centre, z along `axis`.
+    pub pose: Isometry3<f64>,
+    /// The fitted superellipsoid and its own frame (z along the fruit; x and y where the fit put
+    /// them), when the fit was kept.
+    pub fitted: Option<(Superellipsoid, Isometry3<f64>)>,
+    /// Centroid of the peduncle's points, if a peduncle was seen.
+    pub peduncle: Option<Point3<f64>>,
+    /// Where to cut: on the fruit axis at the peduncle, the blade plane orthogonal to `axis`.
+    pub cut_point: Option<Point3<f64>>,
+    /// How the estimate was made.
+    pub source: EstimateSource,
+    /// Confidence in 0..1: fit residual, point count and whether the peduncle was seen.
+    pub quality: f64,
+    /// Fruit points used.
+    pub points: usize,
+}
+
+/// One camera's frame and the detections on it.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// The frame.
+    pub frame: &'a RgbdFrame,
+    /// Detections on it.
+    pub detections: &'a [Detection],
+    /// The class index of fruit.
+    pub fruit_class: usize,
+    /// The class index of peduncles.
+    pub peduncle_class: usize,
+}
+
+/// A pepper's gathered evidence before the fit.
+#[derive(Debug, Clone, Default)]
+struct Evidence {
+    fruit: Vec<Point3<f64>>,
+    peduncle: Vec<Point3<f64>>,
+    /// Optical centres of the cameras that saw the fruit.
+    eyes: Vec<Point3<f64>>,
+}
+
+/// The coarse frame: origin `c_f`, z along `v`, x the platform's +x (towards the row) made
+/// orthogonal to `v` (or +y when `v` runs along x).
+pub fn coarse_frame(c_f: &Point3<f64>, v: &Unit<Vector3<f64>>) -> Isometry3<f64> {
+    let z = v.into_inner();
+    let reference = if z.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let x = (reference - z * reference.dot(&z)).normalize();
+    let y = z.cross(&x);
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(
+        Translation3::from(c_f.coords),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
+/// Gathers fruit and peduncle clouds from every observation, fusing the same pepper across
+/// cameras.
+fn gather(observations: &[Observation], options: &PoseOptions) -> Vec<Evidence> {
+    let mut peppers: Vec<Evidence> = Vec::new();
+    for o in observations {
+        let mut fruits: Vec<Evidence> = Vec::new();
+        let mut peduncles = Vec::new();
+        for d in o.detections {
+            let cloud = mask_cloud(o.frame, &d.mask, &options.cloud);
+            if d.class == o.fruit_class && cloud.len() >= options.min_fruit_points {
+                let eye = Point3::from(o.frame.camera_pose.translation.vector);
+                fruits.push(Evidence {
+                    fruit: cloud,
+                    peduncle: Vec::new(),
+                    eyes: vec![eye],
+                });
+            } else if d.class == o.peduncle_class && !cloud.is_empty() {
+                peduncles.push(cloud);
+            }
+        }
+        let centres: Vec<Point3<f64>> = fruits.iter().filter_map(|f| centroid(&f.fruit)).collect();
+        for cloud in peduncles {
+            let Some(c_p) = centroid(&cloud) else {
+                continue;
+            };
+            let nearest = centres
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (i, (c - c_p).norm()))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((i, d)) = nearest
+                && d <= options.peduncle_reach
+            {
+                fruits[i].peduncle.extend(cloud);
+            }
+        }
+        for f in fruits {
+            let c = centroid(&f.fruit).expect("fruit clouds are not empty");
+            match peppers.iter_mut().find(|p| {
+                centroid(&p.fruit).is_some_and(|q| (q - c).norm() <= options.fusion_distance)
+            }) {
+                Some(p) => {
+                    p.fruit.extend(f.fruit);
+                    p.peduncle.extend(f.peduncle);
+                    p.eyes.extend(f.eyes);
+                }
+                None => peppers.push(f),
+            }
+        }
+    }
+    peppers
+}
+
+/// Estimates every visible pepper's pose from one or more cameras.
+pub fn estimate(observations: &[Observation], options: &PoseOptions) -> Vec<PepperEstimate> {
+    gather(observations, options)
+        .into_iter()
+        .filter_map(|e| estimate_one(&e, options))
+        .collect()
+}
+
+fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEstimate> {
+    let c_f = centroid(&evidence.fruit)?;
+    let c_p = centroid(&evidence.peduncle);
+    let v = c_p
+        .and_then(|p| Unit::try_new(p - c_f, 1e-6))
+        .unwrap_or(Vector3::z_axis());
+    let coarse = coarse_frame(&c_f, &v);
+    // The visible surface's centroid sits in front of the centre (about half a radius for a
+    // hemisphere seen from one side): start the fit that far back along the cameras' view.
+    let back: Vector3<f64> = evidence
+        .eyes
+        .iter()
+        .filter_map(|e| (c_f - e).try_normalize(1e-9))
+        .sum();
+    let radius = options.fit.start_axes[0].max(options.fit.start_axes[1]);
+    let start = match back.try_normalize(1e-9) {
+        Some(d) => Isometry3::from_parts(
+            Translation3::from(c_f.coords + d * radius / 2.0),
+            coarse.rotation,
+        ),
+        None => coarse,
+    };
+    let fitted = fit(&evidence.fruit, &start, &options.fit);
+    let (centre, shape, source, rms) = match fitted {
+        Some(f) => {
+            let shift = (f.pose.translation.vector - c_f.coords).norm();
+            if shift > options.max_fit_shift {
+                (c_f, None, EstimateSource::CoarseFallback { shift }, None)
+            } else {
+                (
+                    Point3::from(f.pose.translation.vector),
+                    Some((f.shape, f.pose)),
+                    EstimateSource::Fine,
+                    Some(f.rms_distance),
+                )
+            }
+        }
+        None => (c_f, None, EstimateSource::Coarse, None),
+    };
+    // The final axis: the fitted fruit axis turned towards the peduncle, when the fit has one
+    // that agrees with the peduncle within 30 degrees; else towards the peduncle from the
+    // refined centre; without a peduncle, the fitted axis turned upwards (or straight up).
+    let towards_peduncle = c_p.and_then(|p| Unit::try_new(p - centre, 1e-6));
+    let fitted_axis = shape.as_ref().map(|(_, pose)| pose.rotation * Vector3::z());
+    let axis = match (towards_peduncle, fitted_axis) {
+        (Some(t), Some(z)) => {
+            let z = if z.dot(&t) < 0.0 { -z } else { z };
+            if z.angle(&t) <= 30f64.to_radians() {
+                Unit::new_normalize(z)
+            } else {
+                t
+            }
+        }
+        (Some(t), None) => t,
+        (None, Some(z)) => Unit::new_normalize(if z.z < 0.0 { -z } else { z }),
+        (None, None) => v,
+    };
+    let pose = coarse_frame(&centre, &axis);
+    let cut_point = c_p.map(|p| centre + axis.into_inner() * (p - centre).dot(&axis));
+    let points = evidence.fruit.len();
+    let fit_quality = rms.map_or(0.5, |r| (-r / 0.004).exp());
+    let quality =
+        fit_quality * (points as f64 / 150.0).min(1.0) * if c_p.is_some() { 1.0 } else { 0.7 };
+    Some(PepperEstimate {
+        centre,
+        axis,
+        pose,
+        fitted: shape,
+        peduncle: c_p,
+        cut_point,
+        source,
+        quality,
+        points,
+    })
+}
