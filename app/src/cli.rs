@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
 
-use crate::{demo, sim_cli};
+use crate::{demo, perception_cli, sim_cli};
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
@@ -72,6 +72,18 @@ enum Command {
         /// Configuration of one arm as NAME=J1,...,J7 in degrees; repeat per arm.
         #[arg(long = "arm", value_name = "NAME=DEG,...", allow_hyphen_values = true)]
         arms: Vec<String>,
+    },
+    /// Fit a superellipsoid to a point cloud (PLY, ASCII or binary); prints JSON (centre, axes,
+    /// exponents, rotation as an x, y, z, w quaternion, quality and time).
+    Fit {
+        /// The cloud.
+        cloud: PathBuf,
+        /// Rough fruit axis x,y,z to start from (default 0,0,1: upright).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
+        axis_hint: Option<Vec<f64>>,
+        /// The fit's data term.
+        #[arg(long, value_enum, default_value_t = perception_cli::CostArg::Radial)]
+        cost: perception_cli::CostArg,
     },
     /// Simulator tools: dataset export, scenes, camera frames.
     Sim {
@@ -207,6 +219,11 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             })
         }
         Command::Sim { command } => sim_cli::execute(&rig, command, out),
+        Command::Fit {
+            cloud,
+            axis_hint,
+            cost,
+        } => perception_cli::fit_cloud(&cloud, axis_hint.as_deref(), cost, out),
     }
 }
 

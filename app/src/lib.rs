@@ -4,6 +4,7 @@
 
 pub mod cli;
 mod demo;
+mod perception_cli;
 mod sim_cli;
 
 /// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).

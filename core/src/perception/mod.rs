@@ -3,6 +3,7 @@
 
 pub mod cloud;
 pub mod fit;
+pub mod ply;
 pub mod pose;
 pub mod runtime;
 pub mod yolo;
