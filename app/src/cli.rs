@@ -85,6 +85,25 @@ enum Command {
         #[arg(long, value_enum, default_value_t = perception_cli::CostArg::Radial)]
         cost: perception_cli::CostArg,
     },
+    /// Segment an image with the YOLO model (and estimate pepper poses, with a depth PNG in mm);
+    /// prints detections as JSON and writes an overlay PNG.
+    Detect {
+        /// Colour image (PNG or JPEG).
+        image: PathBuf,
+        /// Aligned depth, 16-bit PNG in millimetres (as `vader sim frame` writes).
+        #[arg(long, value_name = "DEPTH.png")]
+        depth: Option<PathBuf>,
+        /// Segmentation model (default: assets/models/pepper_seg.onnx).
+        #[arg(long, value_name = "M.onnx")]
+        model: Option<PathBuf>,
+        /// A peduncle model to run on a crop around each fruit (the paper's two-model set-up);
+        /// then --model only needs the pepper class.
+        #[arg(long, value_name = "M.onnx")]
+        peduncle_model: Option<PathBuf>,
+        /// Where to write the overlay (default: IMAGE.overlay.png).
+        #[arg(long, value_name = "FILE")]
+        overlay: Option<PathBuf>,
+    },
     /// Simulator tools: dataset export, scenes, camera frames.
     Sim {
         #[command(subcommand)]
@@ -219,6 +238,21 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             })
         }
         Command::Sim { command } => sim_cli::execute(&rig, command, out),
+        Command::Detect {
+            image,
+            depth,
+            model,
+            peduncle_model,
+            overlay,
+        } => perception_cli::detect(
+            &rig,
+            &image,
+            depth.as_deref(),
+            &model.unwrap_or_else(perception_cli::default_model),
+            peduncle_model.as_deref(),
+            overlay.as_deref(),
+            out,
+        ),
         Command::Fit {
             cloud,
             axis_hint,

@@ -79,3 +79,139 @@ pub fn fit_cloud(
     writeln!(out, "{}", serde_json::to_string_pretty(&report)?)?;
     Ok(exit::OK)
 }
+
+/// The shipped segmentation model.
+pub fn default_model() -> std::path::PathBuf {
+    std::path::PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../assets/models/pepper_seg.onnx"
+    ))
+}
+
+/// Overlay colours per class index (pepper red, peduncle blue, others yellow).
+const TINTS: [[u8; 3]; 3] = [[230, 40, 40], [40, 90, 240], [240, 220, 40]];
+
+/// Runs segmentation (and, with depth, pose estimation in the camera's optical frame) on image
+/// files; prints JSON and writes an overlay PNG.
+pub fn detect(
+    rig: &vader_core::robot::Rig,
+    image_path: &Path,
+    depth_path: Option<&Path>,
+    model: &Path,
+    peduncle_model: Option<&Path>,
+    overlay: Option<&Path>,
+    out: &mut dyn Write,
+) -> Result<i32> {
+    use vader_core::camera::Intrinsics;
+    use vader_core::hal::RgbdFrame;
+    use vader_core::perception::pose::{Observation, PoseOptions, estimate};
+    use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
+    use vader_core::perception::{Models, Segmentation, Segmenter};
+
+    let rgb = image::open(image_path)
+        .with_context(|| format!("cannot read {}", image_path.display()))?
+        .to_rgb8();
+    let (width, height) = rgb.dimensions();
+    let models = match peduncle_model {
+        None => Models::Single(Segmenter::load(model, 2)?),
+        Some(p) => Models::TwoStage {
+            fruit: Segmenter::load(model, 2)?,
+            peduncle: Segmenter::load(p, 2)?,
+        },
+    };
+    // The paper used 0.85 and 0.4 for its fine-tuned YOLO11m; the shipped nano model scores lower.
+    let mut segmentation = Segmentation {
+        models,
+        fruit_score: 0.5,
+        peduncle_score: 0.3,
+    };
+    let started = std::time::Instant::now();
+    let detections = segmentation.segment(rgb.as_raw(), width, height)?;
+    let segment_ms = started.elapsed().as_secs_f64() * 1e3;
+
+    let peppers = match depth_path {
+        None => Vec::new(),
+        Some(path) => {
+            let depth = image::open(path)
+                .with_context(|| format!("cannot read {}", path.display()))?
+                .to_luma16();
+            if depth.dimensions() != (width, height) {
+                bail!(
+                    "{}: depth is {}x{}, the image {width}x{height}",
+                    path.display(),
+                    depth.width(),
+                    depth.height()
+                );
+            }
+            let camera = &rig.config.camera;
+            let intrinsics = Intrinsics {
+                width,
+                height,
+                ..Intrinsics::from(camera)
+            };
+            let frame = RgbdFrame {
+                stamp: 0.0,
+                intrinsics,
+                colour: rgb.as_raw().clone(),
+                depth: depth.into_raw(),
+                depth_scale: camera.depth_scale,
+                camera_pose: nalgebra::Isometry3::identity(),
+                truth: None,
+            };
+            let observations = [Observation {
+                frame: &frame,
+                detections: &detections,
+                fruit_class: FRUIT,
+                peduncle_class: PEDUNCLE,
+            }];
+            estimate(&observations, &PoseOptions::default())
+        }
+    };
+
+    let mut canvas = rgb.clone();
+    for d in &detections {
+        let tint = TINTS[d.class.min(TINTS.len() - 1)];
+        for (x, y) in d.mask.pixels() {
+            let p = canvas.get_pixel_mut(x, y);
+            for c in 0..3 {
+                p.0[c] = ((p.0[c] as u16 + tint[c] as u16) / 2) as u8;
+            }
+        }
+        let [x0, y0, x1, y1] = d.bbox;
+        let rect = imageproc::rect::Rect::at(x0 as i32, y0 as i32)
+            .of_size(((x1 - x0) as u32).max(1), ((y1 - y0) as u32).max(1));
+        imageproc::drawing::draw_hollow_rect_mut(&mut canvas, rect, image::Rgb(tint));
+    }
+    let overlay = overlay
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| image_path.with_extension("overlay.png"));
+    canvas
+        .save(&overlay)
+        .with_context(|| format!("cannot write {}", overlay.display()))?;
+
+    let report = json!({
+        "image": image_path.display().to_string(),
+        "model": model.display().to_string(),
+        "peduncle_model": peduncle_model.map(|p| p.display().to_string()),
+        "size": [width, height],
+        "segmentation_ms": segment_ms,
+        "overlay": overlay.display().to_string(),
+        "detections": detections.iter().map(|d| json!({
+            "class": if d.class == FRUIT { "pepper" } else { "peduncle" },
+            "score": d.score,
+            "box": d.bbox,
+            "mask_pixels": d.mask.area(),
+        })).collect::<Vec<_>>(),
+        "frame": if depth_path.is_some() { "camera optical frame (z forward, x right, y down), m" } else { "none: no depth given" },
+        "peppers": peppers.iter().map(|p| json!({
+            "centre": p.centre.coords.as_slice(),
+            "axis": p.axis.as_slice(),
+            "cut_point": p.cut_point.map(|c| c.coords.as_slice().to_vec()),
+            "source": format!("{:?}", p.source),
+            "quality": p.quality,
+            "points": p.points,
+        })).collect::<Vec<_>>(),
+    });
+    writeln!(out, "{}", serde_json::to_string_pretty(&report)?)?;
+    Ok(exit::OK)
+}

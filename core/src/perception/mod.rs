@@ -6,7 +6,9 @@ pub mod fit;
 pub mod ply;
 pub mod pose;
 pub mod runtime;
+pub mod segmentation;
 pub mod yolo;
 
 pub use runtime::{Segmenter, SegmenterError};
+pub use segmentation::{Models, Segmentation};
 pub use yolo::{DecodeOptions, Detection, Letterbox, Mask, ModelInfo};

@@ -120,7 +120,7 @@ struct Manifest {
 
 /// The scene of image `index`: 1 to 5 peppers, varied foliage and occlusion, the lighting
 /// conditions in turn.
-fn scene_config(rng: &mut Pcg64Mcg, index: usize) -> SceneConfig {
+pub fn scene_config(rng: &mut Pcg64Mcg, index: usize) -> SceneConfig {
     SceneConfig {
         peppers: rng.random_range(1..=5),
         leaves_per_plant: rng.random_range(6..=24),
@@ -134,7 +134,7 @@ fn scene_config(rng: &mut Pcg64Mcg, index: usize) -> SceneConfig {
 /// A palm-camera viewpoint on one of the scene's fruit: 15 to 45 cm away on the robot's side,
 /// up to 40 degrees around and -20 to +35 degrees above it, aimed within a few centimetres of the
 /// fruit and rolled as a wrist would.
-fn viewpoint(rng: &mut Pcg64Mcg, scene: &Scene) -> Isometry3<f64> {
+pub fn viewpoint(rng: &mut Pcg64Mcg, scene: &Scene) -> Isometry3<f64> {
     loop {
         let target = scene.peppers[rng.random_range(0..scene.peppers.len())].centre();
         let distance = rng.random_range(0.15..0.45);

@@ -1,0 +1,144 @@
+//! The two segmentation set-ups behind one call: a single model that finds fruit and peduncles,
+//! or the paper's pair (a fruit model on the whole frame, then a peduncle model on a crop around
+//! each fruit, its box grown by 0.6 of its larger side). Detections come back with the classes
+//! [`FRUIT`] and [`PEDUNCLE`] whatever the models call theirs.
+
+use crate::camera::PixelBox;
+
+use super::runtime::{Segmenter, SegmenterError};
+use super::yolo::{DecodeOptions, Detection, Mask};
+
+/// Class index of fruit in [`Segmentation::segment`]'s output.
+pub const FRUIT: usize = 0;
+/// Class index of peduncles in [`Segmentation::segment`]'s output.
+pub const PEDUNCLE: usize = 1;
+/// The crop growth of the two-model set-up (the paper's).
+pub const CROP_GROWTH: f64 = 0.6;
+
+/// Which models run.
+pub enum Models {
+    /// One model with classes `pepper` and `peduncle`.
+    Single(Segmenter),
+    /// A fruit model on the frame and a peduncle model on crops.
+    TwoStage {
+        /// Finds `pepper`.
+        fruit: Segmenter,
+        /// Finds `peduncle` on crops around each fruit.
+        peduncle: Segmenter,
+    },
+}
+
+/// Segmentation of palm-camera frames.
+pub struct Segmentation {
+    /// The models.
+    pub models: Models,
+    /// Lowest fruit score kept.
+    pub fruit_score: f32,
+    /// Lowest peduncle score kept.
+    pub peduncle_score: f32,
+}
+
+fn class_of(segmenter: &Segmenter, name: &str) -> Result<usize, SegmenterError> {
+    segmenter.info().class(name).ok_or_else(|| {
+        SegmenterError::Inference(format!(
+            "the model has no class `{name}` (it has {:?})",
+            segmenter.info().names
+        ))
+    })
+}
+
+/// Score thresholds for a model: `fruit` for its fruit class, `peduncle` for its peduncle
+/// class, never for anything else.
+fn thresholds(
+    segmenter: &Segmenter,
+    fruit: Option<(usize, f32)>,
+    peduncle: Option<(usize, f32)>,
+) -> DecodeOptions {
+    let mut min_score = vec![f32::INFINITY; segmenter.info().names.len()];
+    for (class, score) in [fruit, peduncle].into_iter().flatten() {
+        min_score[class] = score;
+    }
+    DecodeOptions {
+        min_score,
+        ..DecodeOptions::default()
+    }
+}
+
+/// Moves a crop's detection into frame coordinates.
+fn uncrop(mut d: Detection, crop: PixelBox, class: usize) -> Detection {
+    let (dx, dy) = (crop.x0 as f32, crop.y0 as f32);
+    d.bbox = [
+        d.bbox[0] + dx,
+        d.bbox[1] + dy,
+        d.bbox[2] + dx,
+        d.bbox[3] + dy,
+    ];
+    let r = d.mask.region;
+    d.mask = Mask {
+        region: PixelBox {
+            x0: r.x0 + crop.x0,
+            y0: r.y0 + crop.y0,
+            x1: r.x1 + crop.x0,
+            y1: r.y1 + crop.y0,
+        },
+        data: d.mask.data,
+    };
+    d.class = class;
+    d
+}
+
+fn crop_rgb(rgb: &[u8], width: u32, region: PixelBox) -> Vec<u8> {
+    let mut out = Vec::with_capacity((region.width() * region.height() * 3) as usize);
+    for y in region.y0..region.y1 {
+        let row = (y * width) as usize * 3;
+        out.extend_from_slice(&rgb[row + region.x0 as usize * 3..row + region.x1 as usize * 3]);
+    }
+    out
+}
+
+impl Segmentation {
+    /// Fruit and peduncle detections on an RGB8 frame.
+    pub fn segment(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+    ) -> Result<Vec<Detection>, SegmenterError> {
+        match &mut self.models {
+            Models::Single(model) => {
+                let (f, p) = (class_of(model, "pepper")?, class_of(model, "peduncle")?);
+                let options = thresholds(
+                    model,
+                    Some((f, self.fruit_score)),
+                    Some((p, self.peduncle_score)),
+                );
+                Ok(model
+                    .segment(rgb, width, height, &options)?
+                    .into_iter()
+                    .map(|mut d| {
+                        d.class = if d.class == f { FRUIT } else { PEDUNCLE };
+                        d
+                    })
+                    .collect())
+            }
+            Models::TwoStage { fruit, peduncle } => {
+                let f = class_of(fruit, "pepper")?;
+                let options = thresholds(fruit, Some((f, self.fruit_score)), None);
+                let fruits = fruit.segment(rgb, width, height, &options)?;
+                let p = class_of(peduncle, "peduncle")?;
+                let crop_options = thresholds(peduncle, None, Some((p, self.peduncle_score)));
+                let mut out = Vec::new();
+                for mut d in fruits {
+                    let crop = d.mask.region.grown(CROP_GROWTH, width, height);
+                    let pixels = crop_rgb(rgb, width, crop);
+                    let found =
+                        peduncle.segment(&pixels, crop.width(), crop.height(), &crop_options)?;
+                    d.class = FRUIT;
+                    out.push(d);
+                    out.extend(found.into_iter().map(|s| uncrop(s, crop, PEDUNCLE)));
+                }
+                Ok(out)
+            }
+        }
+    }
+}
