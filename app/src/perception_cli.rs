@@ -173,8 +173,8 @@ pub fn detect(
         let tint = TINTS[d.class.min(TINTS.len() - 1)];
         for (x, y) in d.mask.pixels() {
             let p = canvas.get_pixel_mut(x, y);
-            for c in 0..3 {
-                p.0[c] = ((p.0[c] as u16 + tint[c] as u16) / 2) as u8;
+            for (channel, t) in p.0.iter_mut().zip(tint) {
+                *channel = ((*channel as u16 + t as u16) / 2) as u8;
             }
         }
         let [x0, y0, x1, y1] = d.bbox;
