@@ -1,7 +1,7 @@
 //! The pose estimator on simulated palm-camera frames with ground-truth masks (a perfect
 //! segmenter), so the cloud, fit and pose steps are measured apart from the model.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use vader_core::camera::{PixelBox, look_at};
@@ -50,7 +50,11 @@ fn truth_detections(frame: &RgbdFrame) -> Vec<Detection> {
 
 /// Centre and axis errors of the estimate nearest each pepper seen from a pre-grasp view
 /// (20-28 cm in front, 10 cm above, as the harvest looks before grasping).
-fn errors(seeds: std::ops::Range<u64>, options: &PoseOptions) -> (Vec<f64>, Vec<f64>, usize) {
+fn errors(
+    seeds: std::ops::Range<u64>,
+    options: &PoseOptions,
+    views: usize,
+) -> (Vec<f64>, Vec<f64>, usize) {
     let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
     let mut centre_errors = Vec::new();
     let mut axis_errors = Vec::new();
@@ -80,17 +84,30 @@ fn errors(seeds: std::ops::Range<u64>, options: &PoseOptions) -> (Vec<f64>, Vec<
             rng.random_range(-0.05..0.05),
             0.1,
         );
-        let pose = look_at(&eye, &(c + Vector3::new(0.0, 0.0, 0.02)), &Vector3::z()).unwrap()
-            * UnitQuaternion::identity();
-        let raw = cameras.render_from(&world, &pose, seed).unwrap();
-        let frame = cameras.sensor_frame(&world, raw, pose, seed);
-        let detections = truth_detections(&frame);
-        let observations = [Observation {
-            frame: &frame,
-            detections: &detections,
-            fruit_class: 0,
-            peduncle_class: 1,
-        }];
+        // A second view from the other arm's side of the fruit, 12 cm along the row.
+        let eyes = [
+            eye,
+            eye + Vector3::new(0.0, if eye.y > c.y { -0.12 } else { 0.12 }, 0.0),
+        ];
+        let frames: Vec<RgbdFrame> = eyes[..views]
+            .iter()
+            .map(|e| {
+                let pose = look_at(e, &(c + Vector3::new(0.0, 0.0, 0.02)), &Vector3::z()).unwrap();
+                let raw = cameras.render_from(&world, &pose, seed).unwrap();
+                cameras.sensor_frame(&world, raw, pose, seed)
+            })
+            .collect();
+        let detections: Vec<Vec<Detection>> = frames.iter().map(truth_detections).collect();
+        let observations: Vec<Observation> = frames
+            .iter()
+            .zip(&detections)
+            .map(|(frame, detections)| Observation {
+                frame,
+                detections,
+                fruit_class: 0,
+                peduncle_class: 1,
+            })
+            .collect();
         let estimates = estimate(&observations, options);
         let Some(best) = estimates
             .iter()
@@ -112,7 +129,7 @@ fn percentile(values: &mut [f64], p: f64) -> f64 {
 
 #[test]
 fn poses_from_perfect_masks_meet_the_accuracy_targets() {
-    let (mut centre, mut axis, missed) = errors(0..24, &PoseOptions::default());
+    let (mut centre, mut axis, missed) = errors(0..24, &PoseOptions::default(), 1);
     assert_eq!(missed, 0, "every pepper in view gets an estimate");
     let (median, p90) = (percentile(&mut centre, 0.5), percentile(&mut centre, 0.9));
     let axis_median = percentile(&mut axis, 0.5);
@@ -140,8 +157,8 @@ fn the_radial_cost_is_more_accurate_than_the_papers_solina_cost() {
         },
         ..PoseOptions::default()
     };
-    let (mut radial_errors, _, _) = errors(0..24, &PoseOptions::default());
-    let (mut solina_errors, _, _) = errors(0..24, &solina);
+    let (mut radial_errors, _, _) = errors(0..24, &PoseOptions::default(), 1);
+    let (mut solina_errors, _, _) = errors(0..24, &solina, 1);
     let (radial, paper) = (
         percentile(&mut radial_errors, 0.5),
         percentile(&mut solina_errors, 0.5),
@@ -152,4 +169,20 @@ fn the_radial_cost_is_more_accurate_than_the_papers_solina_cost() {
         paper * 1e3
     );
     assert!(radial < paper, "radial {radial} vs Solina {paper}");
+}
+
+#[test]
+fn fusing_both_palm_cameras_is_at_least_as_accurate() {
+    let (mut one, _, _) = errors(0..16, &PoseOptions::default(), 1);
+    let (mut two, mut axis, missed) = errors(0..16, &PoseOptions::default(), 2);
+    assert_eq!(missed, 0);
+    let (single, fused) = (percentile(&mut one, 0.5), percentile(&mut two, 0.5));
+    eprintln!(
+        "median centre error: one camera {:.1} mm, both fused {:.1} mm; fused axis median {:.1} deg",
+        single * 1e3,
+        fused * 1e3,
+        percentile(&mut axis, 0.5).to_degrees()
+    );
+    assert!(fused <= single + 5e-4, "fused {fused} vs single {single}");
+    assert!(fused <= 0.005);
 }
