@@ -90,7 +90,10 @@ pub fn find_library() -> Result<PathBuf, String> {
         return if path.is_file() {
             Ok(path)
         } else {
-            Err(format!("ORT_DYLIB_PATH={} is not a file", path.display()))
+            Err(format!(
+                "ORT_DYLIB_PATH={} is not a file; point it at libonnxruntime.so, or unset it to use the copy ./setup installs",
+                path.display()
+            ))
         };
     }
     let dirs = search_dirs();
