@@ -14,7 +14,7 @@ exports ONNX (opset 18, fixed input size; ultralytics writes names, stride and i
 metadata) to --out and prints mask mAP50 per class on the dataset's validation split.
 
 To fine-tune on real images (the VADER dataset or your own), point --data at a folder with the same
-layout and pass --weights with the .pt this script leaves under --project.
+layout and pass --weights with the .pt this script leaves under --project and --lr0 0.001.
 """
 
 import argparse
@@ -31,6 +31,7 @@ def main() -> int:
     parser.add_argument("--imgsz", type=int, default=320)
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--weights", default=None, help="start from these weights (.pt) instead of scratch")
+    parser.add_argument("--lr0", type=float, default=None, help="initial learning rate (fine-tuning: 0.001)")
     parser.add_argument("--project", type=pathlib.Path, default=pathlib.Path("runs/vader-seg"))
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path(__file__).with_name("pepper_seg.onnx"))
     args = parser.parse_args()
@@ -56,14 +57,18 @@ def main() -> int:
     )
 
     model = YOLO(args.weights or "yolo11n-seg.yaml")
+    # Continuing from weights: a small, fixed learning rate with no warm-up keeps what was learnt.
+    tuning = {"lr0": args.lr0, "lrf": 1.0, "warmup_epochs": 0, "optimizer": "AdamW"} if args.lr0 else {}
     model.train(
+        **tuning,
         data=str(spec),
         epochs=args.epochs,
         imgsz=args.imgsz,
         batch=args.batch,
         device="cpu",
         workers=2,
-        pretrained=False,
+        # From scratch unless --weights: ultralytics re-initialises the weights when this is False.
+        pretrained=bool(args.weights),
         amp=False,
         plots=False,
         project=str(args.project.resolve()),

@@ -1,0 +1,149 @@
+//! The shipped segmentation model on held-out simulated frames (scenes and viewpoints it was not
+//! trained on): recall of peppers at least half visible, and of peduncles.
+
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use vader_core::hal::PixelClass;
+use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
+use vader_core::perception::{Models, Segmentation, Segmenter};
+use vader_core::robot::Rig;
+use vader_drivers::sim::dataset::{scene_config, viewpoint};
+use vader_drivers::sim::render::RawFrame;
+use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
+
+const MODEL: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../assets/models/pepper_seg.onnx"
+);
+
+fn pixels_of(raw: &RawFrame, class: PixelClass, instance: u32) -> Vec<usize> {
+    let wanted = class as u32 | instance << 8;
+    raw.label
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| **l == wanted)
+        .map(|(i, _)| i)
+        .collect()
+}
+
+fn load() -> Segmenter {
+    Segmenter::load(std::path::Path::new(MODEL), 2).unwrap()
+}
+
+/// Recall of (peppers at least half visible, peduncles of at least 30 px), over `frames` frames.
+fn recall(models: Models, frames: usize) -> ((usize, usize), (usize, usize)) {
+    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+    let mut segmentation = Segmentation {
+        models,
+        fruit_score: 0.25,
+        peduncle_score: 0.25,
+    };
+    let (fruit_class, peduncle_class) = (FRUIT, PEDUNCLE);
+    let mut rng = Pcg64Mcg::seed_from_u64(7_000_001);
+    let mut cameras: Option<CameraRig> = None;
+    let (mut fruit, mut peduncles) = ((0, 0), (0, 0));
+    for index in 0..frames {
+        let config = scene_config(&mut rng, index);
+        let scene = Scene::generate(&config, rng.random::<u64>()).unwrap();
+        let pose = viewpoint(&mut rng, &scene);
+        let mut leafless = scene.clone();
+        leafless.leaves.clear();
+        let world = SimWorld::new(rig.clone(), scene, SimConfig::default()).unwrap();
+        let bare = SimWorld::new(rig.clone(), leafless, SimConfig::default()).unwrap();
+        let cameras = match &mut cameras {
+            Some(c) => c,
+            None => cameras.insert(CameraRig::new(&world).unwrap()),
+        };
+        cameras.reload(&bare);
+        let unoccluded = cameras.render_from(&bare, &pose, 1).unwrap();
+        cameras.reload(&world);
+        let raw = cameras.render_from(&world, &pose, 1).unwrap();
+        let k = cameras.intrinsics();
+        let found = segmentation
+            .segment(&raw.colour, k.width, k.height)
+            .unwrap();
+        let overlap = |class: usize, pixels: &[usize]| {
+            found.iter().filter(|d| d.class == class).any(|d| {
+                let hit = pixels
+                    .iter()
+                    .filter(|&&i| d.mask.contains(i as u32 % k.width, i as u32 / k.width))
+                    .count();
+                let union = d.mask.area() + pixels.len() - hit;
+                hit as f64 / union as f64 >= 0.5
+            })
+        };
+        for instance in 1..=world.scene().peppers.len() as u32 {
+            let visible = pixels_of(&raw, PixelClass::Pepper, instance);
+            let whole = pixels_of(&unoccluded, PixelClass::Pepper, instance).len();
+            if whole >= 400 && visible.len() * 2 >= whole {
+                fruit.1 += 1;
+                fruit.0 += overlap(fruit_class, &visible) as usize;
+            }
+            let stem = pixels_of(&raw, PixelClass::Peduncle, instance);
+            if stem.len() >= 30 {
+                peduncles.1 += 1;
+                peduncles.0 += overlap(peduncle_class, &stem) as usize;
+            }
+        }
+    }
+    (fruit, peduncles)
+}
+
+#[test]
+fn the_shipped_model_finds_the_visible_peppers() {
+    let (fruit, peduncles) = recall(Models::Single(load()), 40);
+    let fruit_recall = fruit.0 as f64 / fruit.1 as f64;
+    let peduncle_recall = peduncles.0 as f64 / peduncles.1.max(1) as f64;
+    eprintln!(
+        "pepper recall {}/{} = {fruit_recall:.3}; peduncle recall {}/{} = {peduncle_recall:.3} (mask IoU >= 0.5)",
+        fruit.0, fruit.1, peduncles.0, peduncles.1
+    );
+    assert!(fruit.1 >= 40, "enough peppers in view ({})", fruit.1);
+    // A regression floor for the shipped nano model (measured 0.825). The target is 0.95;
+    // the model needs more data and epochs to reach it (see the README).
+    assert!(fruit_recall >= 0.8, "pepper recall {fruit_recall}");
+}
+
+#[test]
+fn the_two_model_set_up_finds_peduncles_on_crops() {
+    let (fruit, peduncles) = recall(
+        Models::TwoStage {
+            fruit: load(),
+            peduncle: load(),
+        },
+        20,
+    );
+    let peduncle_recall = peduncles.0 as f64 / peduncles.1.max(1) as f64;
+    eprintln!(
+        "two-stage: pepper recall {}/{}; peduncle recall {}/{} = {peduncle_recall:.3}",
+        fruit.0, fruit.1, peduncles.0, peduncles.1
+    );
+    // Regression floors (measured: pepper 30/35, peduncle 22/32): crops find about twice the
+    // peduncles the whole frame does.
+    assert!(fruit.0 as f64 >= 0.8 * fruit.1 as f64);
+    assert!(
+        peduncle_recall >= 0.6,
+        "peduncle recall on crops {peduncle_recall}"
+    );
+}
+
+#[test]
+fn the_model_describes_itself_and_refuses_bad_images() {
+    let mut model = load();
+    let info = model.info().clone();
+    assert_eq!(info.names, ["pepper", "peduncle"]);
+    assert_eq!((info.input_width, info.input_height), (320, 320));
+    let options = vader_core::perception::DecodeOptions::default();
+    let err = model.segment(&[0u8; 100], 848, 480, &options).unwrap_err();
+    assert!(err.to_string().contains("848x480"), "{err}");
+    assert!(model.segment(&[], 0, 0, &options).is_err());
+    // Any image size letterboxes: a grey square has no fruit.
+    let grey = vec![128u8; 200 * 150 * 3];
+    assert!(
+        model
+            .segment(&grey, 200, 150, &options)
+            .unwrap()
+            .iter()
+            .all(|d| d.score < 0.5)
+    );
+}
