@@ -103,6 +103,16 @@ impl PixelBox {
         self.y1 - self.y0
     }
 
+    /// The pixels of an RGB8 image `width` wide inside the box, row-major.
+    pub fn crop_rgb(&self, rgb: &[u8], width: u32) -> Vec<u8> {
+        let mut out = Vec::with_capacity((self.width() * self.height() * 3) as usize);
+        for y in self.y0..self.y1 {
+            let row = (y * width) as usize * 3;
+            out.extend_from_slice(&rgb[row + self.x0 as usize * 3..row + self.x1 as usize * 3]);
+        }
+        out
+    }
+
     /// The box grown on every side by `factor` times its larger side, clipped to a
     /// `width` x `height` image. VADER crops the peduncle search this way around each fruit
     /// (factor 0.6), so the peduncle above the fruit is inside the crop.

@@ -92,3 +92,21 @@ fn crops_grow_by_a_factor_of_the_larger_side_and_stay_in_the_image() {
         }
     );
 }
+
+#[test]
+fn a_crop_copies_the_pixels_inside_the_box() {
+    // A 4 x 3 image whose pixel (x, y) holds (x, y, 7).
+    let rgb: Vec<u8> = (0..3u8)
+        .flat_map(|y| (0..4u8).flat_map(move |x| [x, y, 7]))
+        .collect();
+    let b = PixelBox {
+        x0: 1,
+        y0: 1,
+        x1: 3,
+        y1: 3,
+    };
+    assert_eq!(
+        b.crop_rgb(&rgb, 4),
+        vec![1, 1, 7, 2, 1, 7, 1, 2, 7, 2, 2, 7]
+    );
+}

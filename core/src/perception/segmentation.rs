@@ -87,15 +87,6 @@ fn uncrop(mut d: Detection, crop: PixelBox, class: usize) -> Detection {
     d
 }
 
-fn crop_rgb(rgb: &[u8], width: u32, region: PixelBox) -> Vec<u8> {
-    let mut out = Vec::with_capacity((region.width() * region.height() * 3) as usize);
-    for y in region.y0..region.y1 {
-        let row = (y * width) as usize * 3;
-        out.extend_from_slice(&rgb[row + region.x0 as usize * 3..row + region.x1 as usize * 3]);
-    }
-    out
-}
-
 impl Segmentation {
     /// Fruit and peduncle detections on an RGB8 frame.
     pub fn segment(
@@ -130,7 +121,7 @@ impl Segmentation {
                 let mut out = Vec::new();
                 for mut d in fruits {
                     let crop = d.mask.region.grown(CROP_GROWTH, width, height);
-                    let pixels = crop_rgb(rgb, width, crop);
+                    let pixels = crop.crop_rgb(rgb, width);
                     let found =
                         peduncle.segment(&pixels, crop.width(), crop.height(), &crop_options)?;
                     d.class = FRUIT;

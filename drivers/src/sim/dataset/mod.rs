@@ -239,15 +239,6 @@ fn save_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<(), Data
     })
 }
 
-fn crop(rgb: &[u8], width: u32, region: PixelBox) -> Vec<u8> {
-    let mut out = Vec::with_capacity((region.width() * region.height() * 3) as usize);
-    for y in region.y0..region.y1 {
-        let row = (y * width) as usize * 3;
-        out.extend_from_slice(&rgb[row + region.x0 as usize * 3..row + region.x1 as usize * 3]);
-    }
-    out
-}
-
 /// Renders and writes the dataset; `progress(done, total)` is called after each frame.
 pub fn export(
     rig: &Rig,
@@ -354,7 +345,7 @@ pub fn export(
                 (1, PixelClass::Peduncle, MIN_PEDUNCLE_PX),
             ];
             let (fine, counts) = label_lines(&raw, &intrinsics, region, instances, &classes);
-            let pixels = crop(&raw.colour, intrinsics.width, region);
+            let pixels = region.crop_rgb(&raw.colour, intrinsics.width);
             write_pair(
                 &options.out.join("fine"),
                 split,
