@@ -1,6 +1,8 @@
 //! Shared helpers of the core integration tests.
 #![allow(dead_code)]
 
+pub mod fruit;
+
 use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};

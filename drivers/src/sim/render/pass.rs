@@ -82,8 +82,15 @@ fn padded_row(width: u32) -> u32 {
     unpadded.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
 }
 
-fn target(gpu: &Gpu, intrinsics: &Intrinsics, format: wgpu::TextureFormat, name: &str) -> Target {
-    let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
+/// A frame-sized 2-D texture.
+fn frame_texture(
+    gpu: &Gpu,
+    intrinsics: &Intrinsics,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+    name: &str,
+) -> wgpu::Texture {
+    gpu.device.create_texture(&wgpu::TextureDescriptor {
         label: Some(name),
         size: wgpu::Extent3d {
             width: intrinsics.width,
@@ -94,9 +101,19 @@ fn target(gpu: &Gpu, intrinsics: &Intrinsics, format: wgpu::TextureFormat, name:
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
         format,
-        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        usage,
         view_formats: &[],
-    });
+    })
+}
+
+fn target(gpu: &Gpu, intrinsics: &Intrinsics, format: wgpu::TextureFormat, name: &str) -> Target {
+    let texture = frame_texture(
+        gpu,
+        intrinsics,
+        format,
+        wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        name,
+    );
     let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
     let readback = gpu.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some(name),
@@ -233,22 +250,14 @@ impl CameraPass {
                 resource: uniform.as_entire_binding(),
             }],
         });
-        let zbuffer = device
-            .create_texture(&wgpu::TextureDescriptor {
-                label: Some("sim zbuffer"),
-                size: wgpu::Extent3d {
-                    width: intrinsics.width,
-                    height: intrinsics.height,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: ZBUFFER_FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-                view_formats: &[],
-            })
-            .create_view(&wgpu::TextureViewDescriptor::default());
+        let zbuffer = frame_texture(
+            gpu,
+            &intrinsics,
+            ZBUFFER_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+            "sim zbuffer",
+        )
+        .create_view(&wgpu::TextureViewDescriptor::default());
         CameraPass {
             intrinsics,
             pipeline,
