@@ -49,12 +49,7 @@ fn a_trajectory_is_followed_within_the_limits_and_ends_on_its_goal() {
     let mut world = empty_world();
     let motion = world.rig().config.motion;
     let goal = elsewhere(&world, 0);
-    let trajectory = JointTrajectory::through_waypoints(
-        &[world.joints()[0], goal],
-        motion.max_joint_velocity,
-        motion.max_joint_acceleration,
-    )
-    .unwrap();
+    let trajectory = fastest_trajectory(&world, 0, &goal);
     world.execute(0, &trajectory).unwrap();
     assert_eq!(world.arm_state(0).motion, ArmMotion::Executing);
     let samples = record(&mut world, 0, trajectory.duration() + 0.1);
@@ -200,12 +195,7 @@ fn stop_brakes_at_the_acceleration_limit() {
     let mut world = empty_world();
     let motion = world.rig().config.motion;
     let goal = elsewhere(&world, 0);
-    let trajectory = JointTrajectory::through_waypoints(
-        &[world.joints()[0], goal],
-        motion.max_joint_velocity,
-        motion.max_joint_acceleration,
-    )
-    .unwrap();
+    let trajectory = fastest_trajectory(&world, 0, &goal);
     world.execute(0, &trajectory).unwrap();
     world.advance(trajectory.duration() / 2.0);
     let moving = world.arm_state(0).velocities.amax();

@@ -101,16 +101,20 @@ pub fn solve(world: &SimWorld, arm: usize, target: &Isometry3<f64>) -> Joints {
         .joints
 }
 
-/// Moves arm `arm` in a joint-space line to `goal` and waits until it stands there.
-pub fn move_to(world: &mut SimWorld, arm: usize, goal: &Joints) {
+/// A joint-space line from where arm `arm` stands to `goal`, timed at the rig's limits.
+pub fn fastest_trajectory(world: &SimWorld, arm: usize, goal: &Joints) -> JointTrajectory {
     let motion = world.rig().config.motion;
-    let from = world.joints()[arm];
-    let trajectory = JointTrajectory::through_waypoints(
-        &[from, *goal],
+    JointTrajectory::through_waypoints(
+        &[world.joints()[arm], *goal],
         motion.max_joint_velocity,
         motion.max_joint_acceleration,
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// Moves arm `arm` in a joint-space line to `goal` and waits until it stands there.
+pub fn move_to(world: &mut SimWorld, arm: usize, goal: &Joints) {
+    let trajectory = fastest_trajectory(world, arm, goal);
     world
         .execute(arm, &trajectory)
         .expect("the trajectory is accepted");
