@@ -8,6 +8,12 @@
 //! - [`Cost::Radial`]: |q| (1 - F^(-e1/2)), the distance along the ray from the centre to the
 //!   surface, a close approximation of the Euclidean distance that does not favour small shapes.
 //!
+//! The solver runs coarse to fine: it converges on an even subsample of about 500 points (its data
+//! term scaled up to the whole cloud), then polishes on every point, usually in one or two steps,
+//! and stops when the next step would move nothing by more than 0.1 mm (or 1e-4 in exponents and
+//! radians). Per-point work is mostly the ten logarithms and exponentials of the inside-outside
+//! function, so evaluating most iterations on a sixth of the points is what makes it fast.
+//!
 //! No solver crate of the field offers bounded LM with this problem's structure cheaply (the
 //! normal equations are 11 x 11 and accumulated point by point), so the solver is written here.
 
@@ -94,104 +100,142 @@ struct Local {
 /// Keeps logs and divisions finite at points on a symmetry plane.
 const TINY: f64 = 1e-12;
 
-fn inside_outside(s: &Superellipsoid, q: &Vector3<f64>) -> Local {
-    let x = (q.x / s.a).powi(2).max(TINY);
-    let y = (q.y / s.b).powi(2).max(TINY);
-    let z = (q.z / s.c).powi(2).max(TINY);
-    // Powers through shared logarithms: the logs are needed for the exponent derivatives anyway.
-    let (lx, ly, lz) = (x.ln(), y.ln(), z.ln());
-    let (xe, ye, ze) = ((lx / s.e2).exp(), (ly / s.e2).exp(), (lz / s.e1).exp());
-    let g = xe + ye;
-    let lg = g.ln();
-    let ge = (lg * s.e2 / s.e1).exp();
-    let f = ge + ze;
-    // dF/dX = (1/e1) G^(e2/e1 - 1) X^(1/e2) / X, and dX/dq_x = 2 q_x / a^2 = 2 X / q_x.
-    let common = ge / g / s.e1;
-    let dx = common * xe * 2.0; // times 1 / q_x
-    let dy = common * ye * 2.0;
-    let dz = ze * 2.0 / s.e1;
-    let safe = |v: f64| {
-        if v.abs() < 1e-9 {
-            1e-9_f64.copysign(v)
-        } else {
-            v
-        }
-    };
-    let dq = Vector3::new(dx / safe(q.x), dy / safe(q.y), dz / safe(q.z));
-    // Scaling an axis scales the coordinate inversely: dF/da = -(q_x / a) dF/dq_x.
-    let (da, db, dc) = (-dx / s.a, -dy / s.b, -dz / s.c);
-    let de1 = -(s.e2 / (s.e1 * s.e1)) * lg * ge - ze * lz / (s.e1 * s.e1);
-    let dg_de2 = -(xe * lx + ye * ly) / (s.e2 * s.e2);
-    let de2 = ge * (lg / s.e1 + (s.e2 / s.e1) * dg_de2 / g);
-    Local {
-        f,
-        dq,
-        dshape: [da, db, dc, de1, de2],
-    }
-}
-
-fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
-}
-
-/// One point's residual and its gradient with respect to the parameters (shape; centre; a
-/// rotation increment applied on the right of the current rotation).
-fn residual(
+/// What every point's residual shares at one state: the shape's reciprocals and ratios (so the
+/// per-point work is multiplications, not divisions) and the pose.
+struct Terms {
     cost: Cost,
-    s: &Superellipsoid,
-    rotation: &Rotation3<f64>,
-    centre: &Vector3<f64>,
-    p: &Point3<f64>,
-) -> (f64, Params) {
-    let q = rotation.inverse() * (p.coords - centre);
-    let local = inside_outside(s, &q);
-    let power = s.e1 / 2.0;
-    let lf = local.f.ln();
-    let fp = (lf * power).exp();
-    // r as a function of F (dr_df) plus any direct dependence on shape parameters or q.
-    let (r, dr_df, direct_shape, direct_q) = match cost {
-        Cost::Solina => {
-            let scale = (s.a * s.b * s.c).sqrt();
-            let r = scale * (fp - 1.0);
-            let dr_df = scale * power * fp / local.f;
-            // sqrt(abc) scales the residual; F^(e1/2) also depends on e1 through the power.
-            let de1_power = scale * fp * lf / 2.0;
-            let direct = [
-                r / (2.0 * s.a),
-                r / (2.0 * s.b),
-                r / (2.0 * s.c),
-                de1_power,
-                0.0,
-            ];
-            (r, dr_df, direct, Vector3::zeros())
+    shape: Superellipsoid,
+    inverse_axes: Vector3<f64>,
+    inv_e1: f64,
+    inv_e2: f64,
+    e2_over_e1: f64,
+    half_e1: f64,
+    rotation: Matrix3<f64>,
+    centre: Vector3<f64>,
+}
+
+impl Terms {
+    fn new(
+        cost: Cost,
+        shape: &Superellipsoid,
+        rotation: &Rotation3<f64>,
+        centre: &Vector3<f64>,
+    ) -> Terms {
+        Terms {
+            cost,
+            shape: *shape,
+            inverse_axes: Vector3::new(1.0 / shape.a, 1.0 / shape.b, 1.0 / shape.c),
+            inv_e1: 1.0 / shape.e1,
+            inv_e2: 1.0 / shape.e2,
+            e2_over_e1: shape.e2 / shape.e1,
+            half_e1: shape.e1 / 2.0,
+            rotation: *rotation.matrix(),
+            centre: *centre,
         }
-        Cost::Radial => {
-            let norm = q.norm().max(TINY);
-            let inv = 1.0 / fp;
-            let r = norm * (1.0 - inv);
-            let dr_df = norm * power * inv / local.f;
-            let de1_power = norm * inv * lf / 2.0;
-            (
-                r,
-                dr_df,
-                [0.0, 0.0, 0.0, de1_power, 0.0],
-                q / norm * (1.0 - inv),
-            )
+    }
+
+    /// The inside-outside value F at a local point and its gradient with respect to the local
+    /// point and the five shape parameters (a, b, c, e1, e2).
+    fn inside_outside(&self, q: &Vector3<f64>) -> Local {
+        let scaled = q.component_mul(&self.inverse_axes);
+        let x = (scaled.x * scaled.x).max(TINY);
+        let y = (scaled.y * scaled.y).max(TINY);
+        let z = (scaled.z * scaled.z).max(TINY);
+        // Powers through shared logarithms: the logs are needed for the exponent derivatives.
+        let (lx, ly, lz) = (x.ln(), y.ln(), z.ln());
+        let (xe, ye, ze) = (
+            (lx * self.inv_e2).exp(),
+            (ly * self.inv_e2).exp(),
+            (lz * self.inv_e1).exp(),
+        );
+        let g = xe + ye;
+        let inv_g = 1.0 / g;
+        let lg = g.ln();
+        let ge = (lg * self.e2_over_e1).exp();
+        let f = ge + ze;
+        // dF/dX = (1/e1) G^(e2/e1 - 1) X^(1/e2) / X, and dX/dq_x = 2 q_x / a^2 = 2 X / q_x.
+        let common = ge * inv_g * self.inv_e1;
+        let dx = common * xe * 2.0; // times 1 / q_x
+        let dy = common * ye * 2.0;
+        let dz = ze * 2.0 * self.inv_e1;
+        let safe = |v: f64| {
+            if v.abs() < 1e-9 {
+                1e-9_f64.copysign(v)
+            } else {
+                v
+            }
+        };
+        let dq = Vector3::new(dx / safe(q.x), dy / safe(q.y), dz / safe(q.z));
+        // Scaling an axis scales the coordinate inversely: dF/da = -(q_x / a) dF/dq_x.
+        let da = -dx * self.inverse_axes.x;
+        let db = -dy * self.inverse_axes.y;
+        let dc = -dz * self.inverse_axes.z;
+        let de1 = -(self.e2_over_e1 * lg * ge + ze * lz * self.inv_e1) * self.inv_e1;
+        let dg_de2 = -(xe * lx + ye * ly) * self.inv_e2 * self.inv_e2;
+        let de2 = ge * (lg * self.inv_e1 + self.e2_over_e1 * dg_de2 * inv_g);
+        Local {
+            f,
+            dq,
+            dshape: [da, db, dc, de1, de2],
         }
-    };
-    let mut grad = Params::zeros();
-    for k in 0..5 {
-        grad[k] = dr_df * local.dshape[k] + direct_shape[k];
     }
-    let dr_dq = local.dq * dr_df + direct_q;
-    // q = R^T (p - t): dq/dt = -R^T; a right increment exp([w]) gives dq/dw = [q]x.
-    let dt = -(rotation.matrix() * dr_dq);
-    let dw = skew(&q).transpose() * dr_dq;
-    for k in 0..3 {
-        grad[5 + k] = dt[k];
-        grad[8 + k] = dw[k];
+
+    /// One point's residual and its gradient with respect to the parameters (shape; centre; a
+    /// rotation increment applied on the right of the current rotation).
+    fn residual(&self, p: &Point3<f64>) -> (f64, Params) {
+        let q = self.rotation.tr_mul(&(p.coords - self.centre));
+        let local = self.inside_outside(&q);
+        let power = self.half_e1;
+        let lf = local.f.ln();
+        let inv_f = 1.0 / local.f;
+        // r as a function of F (dr_df) plus any direct dependence on shape parameters or q.
+        let (r, dr_df, direct_shape, direct_q) = match self.cost {
+            Cost::Solina => {
+                let s = &self.shape;
+                let scale = (s.a * s.b * s.c).sqrt();
+                let fp = (lf * power).exp();
+                let r = scale * (fp - 1.0);
+                let dr_df = scale * power * fp * inv_f;
+                // sqrt(abc) scales the residual; F^(e1/2) also depends on e1 through the power.
+                let de1_power = scale * fp * lf / 2.0;
+                let half_r = r / 2.0;
+                let direct = [
+                    half_r * self.inverse_axes.x,
+                    half_r * self.inverse_axes.y,
+                    half_r * self.inverse_axes.z,
+                    de1_power,
+                    0.0,
+                ];
+                (r, dr_df, direct, Vector3::zeros())
+            }
+            Cost::Radial => {
+                let norm = q.norm().max(TINY);
+                let inv = (-lf * power).exp();
+                let r = norm * (1.0 - inv);
+                let dr_df = norm * power * inv * inv_f;
+                let de1_power = norm * inv * lf / 2.0;
+                (
+                    r,
+                    dr_df,
+                    [0.0, 0.0, 0.0, de1_power, 0.0],
+                    q * ((1.0 - inv) / norm),
+                )
+            }
+        };
+        let mut grad = Params::zeros();
+        for k in 0..5 {
+            grad[k] = dr_df * local.dshape[k] + direct_shape[k];
+        }
+        let dr_dq = local.dq * dr_df + direct_q;
+        // q = R^T (p - t): dq/dt = -R^T; a right increment exp([w]) gives dq/dw = [q]x.
+        let dt = -(self.rotation * dr_dq);
+        let dw = dr_dq.cross(&q);
+        for k in 0..3 {
+            grad[5 + k] = dt[k];
+            grad[8 + k] = dw[k];
+        }
+        (r, grad)
     }
-    (r, grad)
 }
 
 /// The fitting state between iterations.
@@ -202,24 +246,30 @@ struct State {
     rotation: Rotation3<f64>,
 }
 
+/// The points the data term runs over: every `stride`-th point of the cloud.
+struct Data<'a> {
+    points: &'a [Point3<f64>],
+    stride: usize,
+}
+
+/// The problem linearised at one state.
+struct Evaluation {
+    /// Data term plus priors.
+    cost: f64,
+    /// The data term alone, scaled to the whole cloud.
+    data_cost: f64,
+    jtj: SMatrix<f64, P, P>,
+    jtr: Params,
+}
+
 /// Normal equations and cost of the data term and the priors at `state`.
-fn normal_equations(
-    points: &[Point3<f64>],
-    state: &State,
-    start: &State,
-    options: &FitOptions,
-) -> (f64, SMatrix<f64, P, P>, Params) {
+fn normal_equations(data: &Data, state: &State, start: &State, options: &FitOptions) -> Evaluation {
     let mut jtj = SMatrix::<f64, P, P>::zeros();
     let mut jtr = Params::zeros();
     let mut cost = 0.0;
-    for p in points {
-        let (r, g) = residual(
-            options.cost,
-            &state.shape,
-            &state.rotation,
-            &state.centre,
-            p,
-        );
+    let terms = Terms::new(options.cost, &state.shape, &state.rotation, &state.centre);
+    for p in data.points.iter().step_by(data.stride) {
+        let (r, g) = terms.residual(p);
         if !r.is_finite() || g.iter().any(|v| !v.is_finite()) {
             continue;
         }
@@ -227,6 +277,12 @@ fn normal_equations(
         jtr += g * r;
         cost += r * r;
     }
+    // A subsample stands for the whole cloud: its data term is scaled up to the full count.
+    let weight = data.stride as f64;
+    jtj *= weight;
+    jtr *= weight;
+    cost *= weight;
+    let data_cost = cost;
     // Priors, as the paper adds them: one residual w * (value - target) each.
     let mut prior = |row: Params, r: f64| {
         jtj.syger(1.0, &row, &row, 1.0);
@@ -254,7 +310,12 @@ fn normal_equations(
         row[j] = -w;
         prior(row, w * (axes[i] - axes[j]));
     }
-    (cost, jtj, jtr)
+    Evaluation {
+        cost,
+        data_cost,
+        jtj,
+        jtr,
+    }
 }
 
 fn apply(state: &State, step: &Params, options: &FitOptions) -> State {
@@ -272,6 +333,58 @@ fn apply(state: &State, step: &Params, options: &FitOptions) -> State {
         centre: state.centre + Vector3::new(step[5], step[6], step[7]),
         rotation: state.rotation * Rotation3::new(Vector3::new(step[8], step[9], step[10])),
     }
+}
+
+/// A cloud's subsample size for the fit's coarse stage.
+const COARSE_POINTS: usize = 500;
+
+/// Converged when the next step would move no parameter by more than this: 0.1 mm for lengths,
+/// 1e-4 for exponents and radians.
+const STEP_TOLERANCE: f64 = 1e-4;
+
+/// Projected Levenberg-Marquardt from `state` for at most `max_iterations` iterations; the
+/// priors pull towards `start`. Returns the final state, its evaluation and the iterations taken.
+fn levenberg_marquardt(
+    data: &Data,
+    mut state: State,
+    start: &State,
+    options: &FitOptions,
+    max_iterations: usize,
+) -> (State, Evaluation, usize) {
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut current = normal_equations(data, &state, start, options);
+    while iterations < max_iterations {
+        iterations += 1;
+        let mut damped = current.jtj;
+        for k in 0..P {
+            damped[(k, k)] += lambda * current.jtj[(k, k)].max(1e-12);
+        }
+        let Some(step) = damped.cholesky().map(|c| c.solve(&(-current.jtr))) else {
+            lambda *= 10.0;
+            continue;
+        };
+        if step.amax() < STEP_TOLERANCE {
+            break;
+        }
+        // Most steps are accepted, so the trial is evaluated with its derivatives at once.
+        let candidate = apply(&state, &step, options);
+        let trial = normal_equations(data, &candidate, start, options);
+        if trial.cost < current.cost {
+            let improvement = (current.cost - trial.cost) / current.cost.max(1e-300);
+            (state, current) = (candidate, trial);
+            lambda = (lambda * 0.3).max(1e-9);
+            if improvement < 1e-6 {
+                break;
+            }
+        } else {
+            lambda *= 10.0;
+            if lambda > 1e9 {
+                break;
+            }
+        }
+    }
+    (state, current, iterations)
 }
 
 /// Fits a superellipsoid to `points` starting from `start` (centre and axes, z along the fruit;
@@ -296,52 +409,43 @@ pub fn fit(points: &[Point3<f64>], start: &Isometry3<f64>, options: &FitOptions)
         centre: start.translation.vector,
         rotation: start.rotation.to_rotation_matrix(),
     };
-    let mut state = initial;
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    let (mut cost, mut jtj, mut jtr) = normal_equations(&points, &state, &initial, options);
-    while iterations < options.max_iterations {
-        iterations += 1;
-        let mut damped = jtj;
-        for k in 0..P {
-            damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
-        }
-        let Some(step) = damped.cholesky().map(|c| c.solve(&(-jtr))) else {
-            lambda *= 10.0;
-            continue;
+    // Coarse to fine: converge on a subsample of about `COARSE_POINTS`, then polish on all points
+    // (usually one step).
+    let stride = points.len().div_ceil(COARSE_POINTS);
+    let coarse = Data {
+        points: &points,
+        stride,
+    };
+    let (mut state, mut last, mut iterations) =
+        levenberg_marquardt(&coarse, initial, &initial, options, options.max_iterations);
+    if stride > 1 {
+        let all = Data {
+            points: &points,
+            stride: 1,
         };
-        // Most steps are accepted, so the trial is evaluated with its derivatives at once.
-        let candidate = apply(&state, &step, options);
-        let (candidate_cost, candidate_jtj, candidate_jtr) =
-            normal_equations(&points, &candidate, &initial, options);
-        if candidate_cost < cost {
-            let improvement = (cost - candidate_cost) / cost.max(1e-300);
-            state = candidate;
-            (cost, jtj, jtr) = (candidate_cost, candidate_jtj, candidate_jtr);
-            lambda = (lambda * 0.3).max(1e-9);
-            if improvement < 1e-6 || step.norm() < 1e-9 {
-                break;
-            }
-        } else {
-            lambda *= 10.0;
-            if lambda > 1e9 {
-                break;
-            }
-        }
+        let more;
+        (state, last, more) = levenberg_marquardt(
+            &all,
+            state,
+            &initial,
+            options,
+            options.max_iterations.saturating_sub(iterations).max(1),
+        );
+        iterations += more;
     }
     let shape = state.shape;
     let rotation = UnitQuaternion::from_rotation_matrix(&state.rotation);
     let pose = Isometry3::from_parts(Translation3::from(state.centre), rotation);
-    let rms_distance = (points
-        .iter()
-        .map(|p| {
-            residual(Cost::Radial, &shape, &state.rotation, &state.centre, p)
-                .0
-                .powi(2)
-        })
-        .sum::<f64>()
-        / points.len() as f64)
-        .sqrt();
+    // The last evaluation ran over every point; with the radial cost its data term already is
+    // the sum of squared distances.
+    let squared_distances = match options.cost {
+        Cost::Radial => last.data_cost,
+        Cost::Solina => {
+            let radial = Terms::new(Cost::Radial, &shape, &state.rotation, &state.centre);
+            points.iter().map(|p| radial.residual(p).0.powi(2)).sum()
+        }
+    };
+    let rms_distance = (squared_distances / points.len() as f64).sqrt();
     Some(Fit {
         shape,
         pose,
@@ -368,7 +472,7 @@ mod tests {
         let centre = Vector3::new(0.9, 0.2, 0.45);
         let p = Point3::new(0.93, 0.17, 0.49);
         for cost in [Cost::Solina, Cost::Radial] {
-            let (_, analytic) = residual(cost, &s, &rotation, &centre, &p);
+            let (_, analytic) = Terms::new(cost, &s, &rotation, &centre).residual(&p);
             let state = State {
                 shape: s,
                 centre,
@@ -386,7 +490,11 @@ mod tests {
                 let plus = apply(&state, &step, &wide);
                 step[k] = -h;
                 let minus = apply(&state, &step, &wide);
-                let r = |st: &State| residual(cost, &st.shape, &st.rotation, &st.centre, &p).0;
+                let r = |st: &State| {
+                    Terms::new(cost, &st.shape, &st.rotation, &st.centre)
+                        .residual(&p)
+                        .0
+                };
                 let numeric = (r(&plus) - r(&minus)) / (2.0 * h);
                 let scale = numeric.abs().max(analytic[k].abs()).max(1e-6);
                 assert!(
