@@ -119,12 +119,7 @@ pub fn detect(
             peduncle: Segmenter::load(p, 2)?,
         },
     };
-    // The paper used 0.85 and 0.4 for its fine-tuned YOLO11m; the shipped nano model scores lower.
-    let mut segmentation = Segmentation {
-        models,
-        fruit_score: 0.5,
-        peduncle_score: 0.3,
-    };
+    let mut segmentation = Segmentation::new(models);
     let started = std::time::Instant::now();
     let detections = segmentation.segment(rgb.as_raw(), width, height)?;
     let segment_ms = started.elapsed().as_secs_f64() * 1e3;

@@ -18,11 +18,7 @@ const MODEL: &str = concat!(
 fn segmentation(threads: usize) -> Segmentation {
     let model = Segmenter::load(std::path::Path::new(MODEL), threads)
         .expect("the shipped model and ONNX Runtime (./setup)");
-    Segmentation {
-        models: Models::Single(model),
-        fruit_score: 0.5,
-        peduncle_score: 0.3,
-    }
+    Segmentation::new(Models::Single(model))
 }
 
 fn perception(c: &mut Criterion) {

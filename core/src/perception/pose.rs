@@ -23,9 +23,14 @@ pub struct PoseOptions {
     pub fit: FitOptions,
     /// Fewest fruit points for an estimate.
     pub min_fruit_points: usize,
-    /// A peduncle belongs to the nearest fruit whose centroid is within this distance, m.
-    pub peduncle_reach: f64,
-    /// Clouds of two cameras within this distance are the same fruit, m.
+    /// A peduncle belongs to the fruit its cloud comes nearest, when that gap is at most this, m
+    /// (a stalk grows from its fruit's top, so its cloud all but touches the fruit's).
+    pub peduncle_gap: f64,
+    /// ... and when it rises from that fruit's centroid within this angle of straight up, rad
+    /// (peppers hang from their stalks).
+    pub peduncle_rise: f64,
+    /// Fruit clouds of two cameras whose centroids are within this distance are the same fruit,
+    /// m (one to one, nearest first).
     pub fusion_distance: f64,
     /// The fit is rejected (the coarse pose kept) when it moves the centre further, m.
     pub max_fit_shift: f64,
@@ -37,7 +42,8 @@ impl Default for PoseOptions {
             cloud: CloudOptions::default(),
             fit: FitOptions::default(),
             min_fruit_points: 30,
-            peduncle_reach: 0.1,
+            peduncle_gap: 0.025,
+            peduncle_rise: 75f64.to_radians(),
             fusion_distance: 0.05,
             max_fit_shift: 0.05,
         }
@@ -51,7 +57,9 @@ pub enum EstimateSource {
     Fine,
     /// The coarse pose: the fit failed.
     Coarse,
-    /// The coarse pose: the fit moved the centre by `shift` m, more than allowed.
+    /// The coarse pose: the fit moved the centre by `shift` m, more than allowed, or put it in
+    /// front of the visible surface. (Coarse estimates put the centre behind the surface
+    /// centroid by half the start radius along the view, where a convex fruit's centre lies.)
     CoarseFallback {
         /// How far the fit moved the centre, m.
         shift: f64,
@@ -102,6 +110,8 @@ struct Evidence {
     peduncle: Vec<Point3<f64>>,
     /// Optical centres of the cameras that saw the fruit.
     eyes: Vec<Point3<f64>>,
+    /// The observations (by index) that saw it.
+    views: Vec<usize>,
 }
 
 /// The coarse frame: origin `c_f`, z along `v`, x the platform's +x (towards the row) made
@@ -126,53 +136,104 @@ pub fn coarse_frame(c_f: &Point3<f64>, v: &Unit<Vector3<f64>>) -> Isometry3<f64>
 /// cameras.
 fn gather(observations: &[Observation], options: &PoseOptions) -> Vec<Evidence> {
     let mut peppers: Vec<Evidence> = Vec::new();
-    for o in observations {
+    for (view, o) in observations.iter().enumerate() {
         let mut fruits: Vec<Evidence> = Vec::new();
         let mut peduncles = Vec::new();
+        let eye = Point3::from(o.frame.camera_pose.translation.vector);
         for d in o.detections {
             let cloud = mask_cloud(o.frame, &d.mask, &options.cloud);
             if d.class == o.fruit_class && cloud.len() >= options.min_fruit_points {
-                let eye = Point3::from(o.frame.camera_pose.translation.vector);
                 fruits.push(Evidence {
                     fruit: cloud,
                     peduncle: Vec::new(),
                     eyes: vec![eye],
+                    views: vec![view],
                 });
             } else if d.class == o.peduncle_class && !cloud.is_empty() {
                 peduncles.push(cloud);
             }
         }
-        let centres: Vec<Point3<f64>> = fruits.iter().filter_map(|f| centroid(&f.fruit)).collect();
-        for cloud in peduncles {
-            let Some(c_p) = centroid(&cloud) else {
-                continue;
-            };
-            let nearest = centres
-                .iter()
-                .enumerate()
-                .map(|(i, c)| (i, (c - c_p).norm()))
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((i, d)) = nearest
-                && d <= options.peduncle_reach
-            {
-                fruits[i].peduncle.extend(cloud);
-            }
+        attach_peduncles(&mut fruits, peduncles, options);
+        fuse(&mut peppers, fruits, view, options);
+    }
+    peppers
+}
+
+/// The smallest distance between two clouds.
+fn gap(a: &[Point3<f64>], b: &[Point3<f64>]) -> f64 {
+    a.iter()
+        .flat_map(|p| b.iter().map(move |q| (p - q).norm_squared()))
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+}
+
+/// Gives each peduncle cloud to the fruit of the same frame it comes nearest, if it all but
+/// touches that fruit and rises from it; a fruit may take several pieces of a stalk a leaf split.
+fn attach_peduncles(
+    fruits: &mut [Evidence],
+    peduncles: Vec<Vec<Point3<f64>>>,
+    options: &PoseOptions,
+) {
+    let centres: Vec<Point3<f64>> = fruits.iter().filter_map(|f| centroid(&f.fruit)).collect();
+    for cloud in peduncles {
+        let Some(c_p) = centroid(&cloud) else {
+            continue;
+        };
+        let rises = |c_f: &Point3<f64>| (c_p - c_f).angle(&Vector3::z()) <= options.peduncle_rise;
+        let best = fruits
+            .iter()
+            .zip(&centres)
+            .enumerate()
+            .filter(|(_, (_, c_f))| rises(c_f))
+            .map(|(i, (f, _))| (i, gap(&f.fruit, &cloud)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((i, g)) = best
+            && g <= options.peduncle_gap
+        {
+            fruits[i].peduncle.extend(cloud);
         }
-        for f in fruits {
-            let c = centroid(&f.fruit).expect("fruit clouds are not empty");
-            match peppers.iter_mut().find(|p| {
-                centroid(&p.fruit).is_some_and(|q| (q - c).norm() <= options.fusion_distance)
-            }) {
-                Some(p) => {
-                    p.fruit.extend(f.fruit);
-                    p.peduncle.extend(f.peduncle);
-                    p.eyes.extend(f.eyes);
+    }
+}
+
+/// Merges one frame's fruit into the peppers other frames found: nearest centroids first, one
+/// to one, never two fruit of one frame into one pepper.
+fn fuse(peppers: &mut Vec<Evidence>, fruits: Vec<Evidence>, view: usize, options: &PoseOptions) {
+    let known: Vec<Option<Point3<f64>>> = peppers.iter().map(|p| centroid(&p.fruit)).collect();
+    let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
+    for (i, f) in fruits.iter().enumerate() {
+        let c = centroid(&f.fruit).expect("fruit clouds are not empty");
+        for (k, q) in known.iter().enumerate() {
+            if let Some(q) = q
+                && !peppers[k].views.contains(&view)
+            {
+                let d = (q - c).norm();
+                if d <= options.fusion_distance {
+                    pairs.push((i, k, d));
                 }
-                None => peppers.push(f),
             }
         }
     }
-    peppers
+    pairs.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let mut into: Vec<Option<usize>> = vec![None; fruits.len()];
+    let mut taken = vec![false; peppers.len()];
+    for (i, k, _) in pairs {
+        if into[i].is_none() && !taken[k] {
+            into[i] = Some(k);
+            taken[k] = true;
+        }
+    }
+    for (f, target) in fruits.into_iter().zip(into) {
+        match target {
+            Some(k) => {
+                let p = &mut peppers[k];
+                p.fruit.extend(f.fruit);
+                p.peduncle.extend(f.peduncle);
+                p.eyes.extend(f.eyes);
+                p.views.extend(f.views);
+            }
+            None => peppers.push(f),
+        }
+    }
 }
 
 /// Estimates every visible pepper's pose from one or more cameras.
@@ -181,6 +242,18 @@ pub fn estimate(observations: &[Observation], options: &PoseOptions) -> Vec<Pepp
         .into_iter()
         .filter_map(|e| estimate_one(&e, options))
         .collect()
+}
+
+/// Whether a fitted centre lies behind the visible surface's centroid as every camera that saw
+/// it looks: the cameras see a fruit's near side, so a centre in front of it is a fit turned
+/// inside out (the points on its far side).
+fn behind_surface(centre: &Point3<f64>, c_f: &Point3<f64>, eyes: &[Point3<f64>]) -> bool {
+    eyes.iter().all(|eye| {
+        let Some(view) = (c_f - eye).try_normalize(1e-9) else {
+            return true;
+        };
+        (centre - c_f).dot(&view) > 0.0
+    })
 }
 
 fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEstimate> {
@@ -206,21 +279,30 @@ fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEsti
         None => coarse,
     };
     let fitted = fit(&evidence.fruit, &start, &options.fit);
+    // Without the fit, the best centre is the start: the surface centroid moved back behind the
+    // visible surface.
+    let fallback = Point3::from(start.translation.vector);
     let (centre, shape, source, rms) = match fitted {
         Some(f) => {
             let shift = (f.pose.translation.vector - c_f.coords).norm();
-            if shift > options.max_fit_shift {
-                (c_f, None, EstimateSource::CoarseFallback { shift }, None)
+            let centre = Point3::from(f.pose.translation.vector);
+            if shift > options.max_fit_shift || !behind_surface(&centre, &c_f, &evidence.eyes) {
+                (
+                    fallback,
+                    None,
+                    EstimateSource::CoarseFallback { shift },
+                    None,
+                )
             } else {
                 (
-                    Point3::from(f.pose.translation.vector),
+                    centre,
                     Some((f.shape, f.pose)),
                     EstimateSource::Fine,
                     Some(f.rms_distance),
                 )
             }
         }
-        None => (c_f, None, EstimateSource::Coarse, None),
+        None => (fallback, None, EstimateSource::Coarse, None),
     };
     // The final axis: the fitted fruit axis turned towards the peduncle, when the fit has one
     // that agrees with the peduncle within 30 degrees; else towards the peduncle from the
