@@ -8,6 +8,7 @@
 
 pub mod camera;
 pub mod collision;
+pub mod grasp;
 pub mod hal;
 pub mod perception;
 pub mod robot;

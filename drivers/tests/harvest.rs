@@ -251,3 +251,58 @@ fn the_same_commands_give_the_same_outcome_to_the_step() {
     assert!(!first.0.is_empty());
     assert_eq!(first, second);
 }
+
+/// The grasp module's candidates (from a perfect estimate) are grasps and cuts by the
+/// simulator's rules, for every candidate of every pepper of generated scenes: the two agree on
+/// where a gripper holds and where a blade shears.
+#[test]
+fn grasp_module_candidates_hold_and_cut_by_the_simulators_rules() {
+    use vader_core::grasp::{GraspOptions, ToolRole, candidates};
+    use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
+    use vader_drivers::sim::harvest::{blade_crossing, grasp};
+    use vader_drivers::sim::{HarvestConfig, Scene, SceneConfig};
+
+    let rules = HarvestConfig::default();
+    let options = GraspOptions::default();
+    let mut checked = 0;
+    for seed in 0..20 {
+        let scene = Scene::generate(&SceneConfig::default(), seed).unwrap();
+        for pepper in &scene.peppers {
+            let centre = pepper.centre();
+            let axis = nalgebra::Unit::new_normalize(pepper.pose.rotation * Vector3::z());
+            let stalk = pepper.peduncle_points();
+            // The cut point as the pose estimator places it: the stalk's middle, on the axis.
+            let middle = stalk[stalk.len() / 2];
+            let cut = centre + axis.into_inner() * (middle - centre).dot(&axis);
+            let estimate = PepperEstimate {
+                centre,
+                axis,
+                pose: coarse_frame(&centre, &axis),
+                fitted: None,
+                peduncle: Some(middle),
+                cut_point: Some(cut),
+                source: EstimateSource::Fine,
+                quality: 1.0,
+                points: 500,
+            };
+            for c in candidates(&estimate, ToolRole::Gripper, &options).unwrap() {
+                assert!(
+                    grasp(&c.target, &pepper.pose, &rules).is_some(),
+                    "seed {seed}"
+                );
+                // Neither the approach start nor the retract holds it yet.
+                assert!(grasp(&c.approach_start, &pepper.pose, &rules).is_none());
+            }
+            for c in candidates(&estimate, ToolRole::Cutter, &options).unwrap() {
+                let crossing = blade_crossing(&c.target, &stalk, &rules);
+                assert!(
+                    crossing.is_ok(),
+                    "seed {seed}: blade misses at {crossing:?}"
+                );
+                assert!(blade_crossing(&c.retract, &stalk, &rules).is_err());
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 40);
+}

@@ -1,0 +1,313 @@
+//! Grasp and cut poses from a pepper estimate (platform frame), after the paper's parametric
+//! circle: candidate approach directions lie in the plane orthogonal to the stem axis through the
+//! fruit centre, spread around a base direction (from the fruit towards the robot) turned by an
+//! offset per tool (+45° for the gripper, -45° for the cutter, so each comes from its own side);
+//! the tool axis (z) always points at the centre.
+//!
+//! Each candidate carries every waypoint of its tool's motion, derived from the estimate:
+//! - *pre-grasp*: `pre_grasp_distance` out along the approach direction and lifted by
+//!   `pre_grasp_lift`, still aimed at the fruit centre, so the palm camera sees fruit and peduncle;
+//! - *approach start*: on the circle of radius `approach`, from where a straight line runs in;
+//! - *target*: the gripper's tool centre point at the fruit centre (`grasp_depth` past it), or
+//!   the cutter's at the cut point with the blade plane (tool x-z) orthogonal to the peduncle;
+//! - *retract*: `retract` straight back along the tool axis, the cutter also rising by
+//!   `cutter_rise`.
+//!
+//! [`choose`] checks candidates by IK and collision and picks one by the configured rule.
+
+use std::f64::consts::PI;
+
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
+};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::collision::CollisionWorld;
+use crate::perception::pose::PepperEstimate;
+use crate::robot::{IkOptions, IkTarget, Joints, Rig};
+
+/// How to pick among feasible candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Selection {
+    /// The first candidate, in order of distance from the base angle, that is feasible (the
+    /// VADER code's rule).
+    FirstFeasible,
+    /// The feasible candidate whose target configuration is nearest the arm's current one.
+    ClosestToCurrent,
+}
+
+/// The geometry of grasp and cut candidates. Defaults are the paper's where it gives them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GraspOptions {
+    /// Candidates per tool (any number; the VADER code used 5).
+    pub candidates: usize,
+    /// Angle between neighbouring candidates around the stem axis, rad.
+    pub spacing: f64,
+    /// The gripper's offset from the base direction around the stem axis, rad.
+    pub gripper_offset: f64,
+    /// The cutter's offset from the base direction, rad.
+    pub cutter_offset: f64,
+    /// Radius of the candidate circle: the length of the final straight-line approach, m.
+    pub approach: f64,
+    /// The pre-grasp pose's distance from the fruit centre along the approach direction, m.
+    pub pre_grasp_distance: f64,
+    /// ... and its lift, m (platform z).
+    pub pre_grasp_lift: f64,
+    /// How far the gripper's tool centre point goes past the fruit centre, m.
+    pub grasp_depth: f64,
+    /// Straight-line retract along the tool axis after the grasp or cut, m.
+    pub retract: f64,
+    /// The cutter's extra rise on its retract, m.
+    pub cutter_rise: f64,
+    /// How to pick among feasible candidates.
+    pub selection: Selection,
+}
+
+impl Default for GraspOptions {
+    fn default() -> Self {
+        GraspOptions {
+            candidates: 5,
+            spacing: PI / 6.0,
+            gripper_offset: PI / 4.0,
+            cutter_offset: -PI / 4.0,
+            approach: 0.10,
+            pre_grasp_distance: 0.20,
+            pre_grasp_lift: 0.10,
+            grasp_depth: 0.0,
+            retract: 0.15,
+            cutter_rise: 0.10,
+            selection: Selection::FirstFeasible,
+        }
+    }
+}
+
+/// Which tool a candidate is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ToolRole {
+    /// Holds the fruit.
+    Gripper,
+    /// Cuts the peduncle.
+    Cutter,
+}
+
+/// One way for a tool to take a pepper: its tool-centre-point poses, platform frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// Angle around the stem axis from the base direction, rad.
+    pub angle: f64,
+    /// Where the arm goes first, the camera on the fruit.
+    pub pre_grasp: Isometry3<f64>,
+    /// The start of the straight-line approach.
+    pub approach_start: Isometry3<f64>,
+    /// The grasp or cut pose.
+    pub target: Isometry3<f64>,
+    /// The end of the straight-line retract.
+    pub retract: Isometry3<f64>,
+}
+
+/// Why no candidate could be made or none is feasible.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum GraspError {
+    /// The cutter needs a cut point, and the estimate has no peduncle.
+    #[error("no peduncle was seen, so there is no cut point")]
+    NoCutPoint,
+    /// The estimate holds a value that is not a finite number.
+    #[error("the pepper estimate is not finite")]
+    NonFinite,
+    /// The rig has no arm with that index.
+    #[error("the rig has no arm {0}")]
+    NoArm(usize),
+    /// Every candidate failed; one reason per candidate, in the order tried.
+    #[error("none of the {} candidates is feasible: {}", .0.len(), .0.join("; "))]
+    Infeasible(Vec<String>),
+}
+
+/// The unit direction from the fruit towards the robot in the plane orthogonal to `axis`: the
+/// platform's -x made orthogonal to the axis (or -y when the axis runs along x).
+fn base_direction(axis: &Unit<Vector3<f64>>) -> Unit<Vector3<f64>> {
+    let a = axis.into_inner();
+    [-Vector3::x(), -Vector3::y()]
+        .into_iter()
+        .find_map(|r| Unit::try_new(r - a * r.dot(&a), 0.3))
+        .expect("-x and -y cannot both run along one axis")
+}
+
+/// Candidate angles around the base direction: the offset, then ±1, ±2, ... spacings.
+fn angles(offset: f64, options: &GraspOptions) -> impl Iterator<Item = f64> + '_ {
+    (0..options.candidates).map(move |k| {
+        let step = k.div_ceil(2) as f64 * options.spacing;
+        offset + if k % 2 == 1 { step } else { -step }
+    })
+}
+
+/// A tool frame at `origin` with z along `z` and y as near `y_hint` as orthogonality allows.
+fn tool_frame(origin: &Point3<f64>, z: &Vector3<f64>, y_hint: &Vector3<f64>) -> Isometry3<f64> {
+    let z = z.normalize();
+    let y = (y_hint - z * y_hint.dot(&z)).normalize();
+    let x = y.cross(&z);
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(
+        Translation3::from(origin.coords),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
+/// The candidates of one tool for a pepper, in the order [`Selection::FirstFeasible`] tries them.
+pub fn candidates(
+    estimate: &PepperEstimate,
+    role: ToolRole,
+    options: &GraspOptions,
+) -> Result<Vec<Candidate>, GraspError> {
+    let finite = estimate
+        .centre
+        .iter()
+        .chain(estimate.axis.iter())
+        .all(|v| v.is_finite());
+    if !finite {
+        return Err(GraspError::NonFinite);
+    }
+    let axis = estimate.axis;
+    let (offset, centre, target_origin) = match role {
+        ToolRole::Gripper => (options.gripper_offset, estimate.centre, estimate.centre),
+        ToolRole::Cutter => {
+            let cut = estimate.cut_point.ok_or(GraspError::NoCutPoint)?;
+            if !cut.iter().all(|v| v.is_finite()) {
+                return Err(GraspError::NonFinite);
+            }
+            (options.cutter_offset, estimate.centre, cut)
+        }
+    };
+    let base = base_direction(&axis);
+    Ok(angles(offset, options)
+        .map(|angle| {
+            // Where the tool comes from, in the plane orthogonal to the stem axis.
+            let out = UnitQuaternion::from_axis_angle(&axis, angle) * base.into_inner();
+            let inward = -out;
+            // The gripper is round: its y follows the stem. The cutter's blade plane (tool x-z)
+            // must be orthogonal to the peduncle, so its y runs along the stem too.
+            let up = axis.into_inner();
+            let target = match role {
+                ToolRole::Gripper => tool_frame(
+                    &(target_origin + inward * options.grasp_depth),
+                    &inward,
+                    &up,
+                ),
+                ToolRole::Cutter => tool_frame(&target_origin, &inward, &up),
+            };
+            let approach_start = Isometry3::from_parts(
+                Translation3::from(target.translation.vector + out * options.approach),
+                target.rotation,
+            );
+            let eye = target_origin
+                + out * options.pre_grasp_distance
+                + Vector3::z() * options.pre_grasp_lift;
+            let pre_grasp = tool_frame(&eye, &(centre - eye), &up);
+            let rise = match role {
+                ToolRole::Gripper => 0.0,
+                ToolRole::Cutter => options.cutter_rise,
+            };
+            let retract = Isometry3::from_parts(
+                Translation3::from(
+                    target.translation.vector + out * options.retract + Vector3::z() * rise,
+                ),
+                target.rotation,
+            );
+            Candidate {
+                angle,
+                pre_grasp,
+                approach_start,
+                target,
+                retract,
+            }
+        })
+        .collect())
+}
+
+/// A feasible candidate and the arm's configuration at each of its waypoints.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chosen {
+    /// The candidate.
+    pub candidate: Candidate,
+    /// Configuration at the pre-grasp pose.
+    pub pre_grasp: Joints,
+    /// ... at the start of the approach.
+    pub approach_start: Joints,
+    /// ... at the grasp or cut.
+    pub target: Joints,
+    /// ... at the end of the retract.
+    pub retract: Joints,
+}
+
+/// Solves one candidate for arm `arm`, the other arms held at `current`: each waypoint by IK
+/// seeded from the one before (so the straight-line moves between them stay on one branch), each
+/// free of collision. The error names the waypoint that failed.
+fn solve(
+    rig: &Rig,
+    world: &CollisionWorld,
+    arm: usize,
+    current: &[Joints],
+    candidate: &Candidate,
+    ik: &IkOptions,
+) -> Result<Chosen, String> {
+    let model = &rig.arms[arm];
+    let mut configuration = current.to_vec();
+    let mut seed = current[arm];
+    let mut reach = |name: &str, pose: &Isometry3<f64>| {
+        let solution = model
+            .solve_ik(&IkTarget::Pose(*pose), &seed, ik, |q| {
+                configuration[arm] = *q;
+                world.is_free(&configuration)
+            })
+            .map_err(|e| format!("{name}: {e}"))?;
+        seed = solution.joints;
+        Ok::<Joints, String>(solution.joints)
+    };
+    let pre_grasp = reach("pre-grasp", &candidate.pre_grasp)?;
+    let approach_start = reach("approach start", &candidate.approach_start)?;
+    let target = reach("target", &candidate.target)?;
+    let retract = reach("retract", &candidate.retract)?;
+    Ok(Chosen {
+        candidate: *candidate,
+        pre_grasp,
+        approach_start,
+        target,
+        retract,
+    })
+}
+
+/// Checks `candidates` for arm `arm` (the rig's index; every arm's current configuration in
+/// `current`) and picks one by `options.selection`.
+pub fn choose(
+    rig: &Rig,
+    world: &CollisionWorld,
+    arm: usize,
+    current: &[Joints],
+    candidates: &[Candidate],
+    options: &GraspOptions,
+    ik: &IkOptions,
+) -> Result<Chosen, GraspError> {
+    if arm >= rig.arms.len() || current.len() != rig.arms.len() {
+        return Err(GraspError::NoArm(arm));
+    }
+    let mut reasons = Vec::new();
+    let mut feasible = Vec::new();
+    for c in candidates {
+        match solve(rig, world, arm, current, c, ik) {
+            Ok(chosen) => {
+                if options.selection == Selection::FirstFeasible {
+                    return Ok(chosen);
+                }
+                feasible.push(chosen);
+            }
+            Err(reason) => reasons.push(format!("{:.0}°: {reason}", c.angle.to_degrees())),
+        }
+    }
+    feasible
+        .into_iter()
+        .min_by(|a, b| {
+            let d = |c: &Chosen| (c.target - current[arm]).norm();
+            d(a).total_cmp(&d(b))
+        })
+        .ok_or(GraspError::Infeasible(reasons))
+}
