@@ -125,8 +125,11 @@ impl JointTrajectory {
         Ok(JointTrajectory { knots })
     }
 
-    /// A trajectory that stops at every waypoint, each segment timed so the slowest joint just
-    /// meets the speed or acceleration limit. Simple and always within limits; planners smooth it.
+    /// A trajectory that stops at every waypoint and runs each straight joint-space segment in
+    /// the least time the limits allow: every joint on the segment's line, the leading joint on a
+    /// trapezoidal speed profile (accelerate at the limit, cruise at the speed limit, brake), a
+    /// triangle when the segment is too short to reach full speed. Each phase is a quadratic or a
+    /// line, which the cubic Hermite knots represent exactly.
     pub fn through_waypoints(
         waypoints: &[Joints],
         max_velocity: f64,
@@ -140,18 +143,38 @@ impl JointTrajectory {
         }];
         let mut time = 0.0;
         for pair in waypoints.windows(2) {
-            let step = (pair[1] - pair[0]).amax();
-            // A rest-to-rest cubic peaks at 1.5 d / T in speed and 6 d / T² in acceleration.
-            let duration = (1.5 * step / max_velocity).max((6.0 * step / max_acceleration).sqrt());
-            if duration <= 0.0 {
+            let delta = pair[1] - pair[0];
+            // Path length in the leading joint's radians; `unit` moves every joint in step.
+            let length = delta.amax();
+            if length <= 0.0 || !length.is_finite() {
                 continue;
             }
-            time += duration;
-            knots.push(Knot {
-                time,
-                positions: pair[1],
-                velocities: Joints::zeros(),
-            });
+            let unit = delta / length;
+            let ramp = max_velocity * max_velocity / max_acceleration;
+            let (peak, ramp_time, cruise_time) = if length >= ramp {
+                (
+                    max_velocity,
+                    max_velocity / max_acceleration,
+                    (length - ramp) / max_velocity,
+                )
+            } else {
+                let peak = (length * max_acceleration).sqrt();
+                (peak, peak / max_acceleration, 0.0)
+            };
+            let ramp_length = peak * ramp_time / 2.0;
+            let mut push = |dt: f64, positions: Joints, speed: f64| {
+                time += dt;
+                knots.push(Knot {
+                    time,
+                    positions,
+                    velocities: unit * speed,
+                });
+            };
+            push(ramp_time, pair[0] + unit * ramp_length, peak);
+            if cruise_time > 0.0 {
+                push(cruise_time, pair[1] - unit * ramp_length, peak);
+            }
+            push(ramp_time, pair[1], 0.0);
         }
         JointTrajectory::new(knots)
     }

@@ -24,11 +24,30 @@ fn waypoints() -> Vec<Joints> {
 #[test]
 fn a_waypoint_trajectory_passes_through_its_waypoints_at_rest() {
     let t = JointTrajectory::through_waypoints(&waypoints(), 2.0, 10.0).unwrap();
-    // The repeated last waypoint adds no segment.
-    assert_eq!(t.knots().len(), 3);
-    for (knot, w) in t.knots().iter().zip(waypoints()) {
-        let (q, v) = t.sample(knot.time);
-        assert!((q - w).amax() < 1e-12 && v.amax() < 1e-12);
+    // The knots at rest are the waypoints, in order; the repeated last one adds no segment.
+    let rests: Vec<Joints> = t
+        .knots()
+        .iter()
+        .filter(|k| k.velocities.amax() < 1e-12)
+        .map(|k| k.positions)
+        .collect();
+    assert_eq!(rests.len(), 3);
+    for (q, w) in rests.iter().zip(waypoints()) {
+        assert!((q - w).amax() < 1e-12);
+    }
+    // Between waypoints the arm stays on the straight joint-space segment.
+    for k in 0..=200 {
+        let (q, _) = t.sample(t.duration() * k as f64 / 200.0);
+        let on_a_segment = waypoints().windows(2).any(|w| {
+            let d = w[1] - w[0];
+            let s = if d.norm() > 0.0 {
+                (q - w[0]).dot(&d) / d.norm_squared()
+            } else {
+                0.0
+            };
+            (-1e-9..=1.0 + 1e-9).contains(&s) && (q - w[0] - d * s).amax() < 1e-9
+        });
+        assert!(on_a_segment, "{q:?} leaves the path");
     }
     assert_eq!(t.start(), Joints::zeros());
     assert_eq!(t.end(), Joints::repeat(-0.5));
@@ -58,9 +77,13 @@ fn waypoint_timing_meets_a_limit_exactly_and_breaks_none() {
         "{peak_speed} {peak_accel}"
     );
     assert!(
-        peak_speed > 1.99 || peak_accel > 9.9,
-        "the timing is not needlessly slow"
+        peak_speed > 1.99 && peak_accel > 9.9,
+        "the timing is not needlessly slow: {peak_speed} {peak_accel}"
     );
+    // The minimum time of a rest-to-rest move of d = 0.6 rad at these limits is the trapezoid's
+    // d / v + v / a = 0.5 s (the first segment's leading joint moves 0.6 rad).
+    let one = JointTrajectory::through_waypoints(&waypoints()[..2], 2.0, 10.0).unwrap();
+    assert!((one.duration() - 0.5).abs() < 1e-12, "{}", one.duration());
 }
 
 #[test]
@@ -83,13 +106,11 @@ fn limit_violations_name_the_segment_and_joint() {
         JointTrajectory::through_waypoints(&[Joints::zeros(), Joints::repeat(3.5)], 2.0, 10.0)
             .unwrap();
     let err = far.check_limits(&limits()).unwrap_err();
-    assert_eq!(
-        err,
-        TrajectoryError::Position {
-            knot: 1,
-            joint: 0,
-            value: 3.5
-        }
+    // The first knot past the limit: the end of the acceleration ramp (0.2 rad in) is inside,
+    // the start of braking (0.2 rad before the end) is not.
+    assert!(
+        matches!(err, TrajectoryError::Position { knot: 2, joint: 0, value } if (value - 3.3).abs() < 1e-12),
+        "{err:?}"
     );
     assert!(err.to_string().contains("joint 1"), "{err}");
 }
