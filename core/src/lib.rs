@@ -11,6 +11,7 @@ pub mod collision;
 pub mod grasp;
 pub mod hal;
 pub mod perception;
+pub mod planning;
 pub mod robot;
 pub mod superellipsoid;
 pub mod trajectory;

@@ -1,0 +1,41 @@
+//! Motion planning for one arm among the rig's obstacles and the other arms: RRT* in joint space
+//! under the paper's weighted objective ([`rrt`]), shortcutting that keeps validity
+//! ([`shortcut`]), and straight-line Cartesian moves ([`cartesian`]). Every segment a planner
+//! returns has been proven free by the collision world's exact segment check ([`ArmSpace`]).
+
+pub mod cartesian;
+pub mod rrt;
+pub mod shortcut;
+mod space;
+
+pub use cartesian::{CartesianOptions, CartesianPath, cartesian_path};
+pub use rrt::{Budget, Plan, PlannerOptions, plan};
+pub use shortcut::{path_cost, shortcut};
+pub use space::ArmSpace;
+
+use thiserror::Error;
+
+/// Why a plan could not be made.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum PlanningError {
+    /// A configuration holds a value that is not a finite number.
+    #[error("the {0} configuration is not finite")]
+    NonFinite(&'static str),
+    /// A configuration lies outside the arm's joint limits.
+    #[error("the {0} configuration is outside the joint limits")]
+    OutOfLimits(&'static str),
+    /// A configuration is in collision.
+    #[error("the {0} configuration is in collision")]
+    InCollision(&'static str),
+    /// The budget ran out before any path was found.
+    #[error("no path found in {iterations} iterations ({nodes} nodes)")]
+    NoPath {
+        /// Iterations run.
+        iterations: usize,
+        /// Tree size at the end.
+        nodes: usize,
+    },
+    /// The rig has no arm with that index, or the configuration list does not match the rig.
+    #[error("the rig has no arm {0}, or the configurations do not match its arms")]
+    NoArm(usize),
+}
