@@ -9,8 +9,8 @@ use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{GraspOptions, ToolRole, candidates, choose};
 use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
 use vader_core::planning::{
-    ArmSpace, Budget, CartesianOptions, PlannerOptions, PlanningError, cartesian_path, path_cost,
-    plan, shortcut,
+    ArmSpace, Budget, CartesianOptions, Motion, PlannerOptions, PlanningError, Schedule,
+    cartesian_path, path_cost, plan, plan_together, shortcut,
 };
 use vader_core::robot::{Joints, Rig};
 
@@ -268,4 +268,119 @@ fn with_the_wall_raised_each_arm_plans_in_its_own_half() {
             }
         }
     }
+}
+
+/// Every arm's configuration every millisecond of the schedule is free (independent of the
+/// schedule's own proof).
+fn schedule_densely_free(world: &CollisionWorld, rest: &[Joints], schedule: &Schedule) -> bool {
+    let n = (schedule.duration() / 0.001).ceil() as usize;
+    (0..=n).all(|k| world.is_free(&schedule.at(rest, k as f64 * 0.001)))
+}
+
+#[test]
+fn both_arms_go_to_pre_grasp_together_under_a_proven_schedule() {
+    let rig = common::rig();
+    let mut world = CollisionWorld::new(&rig);
+    let centre = Point3::new(0.92, 0.25, 0.45);
+    world.set_wall(Some(centre.y));
+    let homes = rig.homes();
+    let options = GraspOptions::default();
+    let ik = common::deterministic();
+    let goals: Vec<(usize, Joints)> = [(0, ToolRole::Gripper), (1, ToolRole::Cutter)]
+        .into_iter()
+        .map(|(arm, role)| {
+            let all = candidates(&pepper(centre), role, &options).unwrap();
+            (
+                arm,
+                choose(&rig, &world, arm, &homes, &all, &options, &ik)
+                    .unwrap()
+                    .pre_grasp,
+            )
+        })
+        .collect();
+    let dual = plan_together(&rig, &world, &homes, &goals, &deterministic(), 0.0).unwrap();
+    assert!(dual.simultaneous);
+    let s = &dual.schedule;
+    assert!(
+        s.check(
+            &world,
+            &homes,
+            rig.config.motion.max_joint_acceleration,
+            0.0,
+            0.002
+        )
+        .is_ok()
+    );
+    assert!(schedule_densely_free(&world, &homes, s));
+    // Both move from the start, and the schedule ends with both at their goals.
+    assert!(s.motions.iter().all(|m| m.start == 0.0));
+    let end = s.at(&homes, s.duration());
+    for (arm, goal) in &goals {
+        assert!((end[*arm] - goal).amax() < 1e-9);
+    }
+    let limits = |arm: usize| vader_core::trajectory::JointLimits {
+        lower: rig.arms[arm].model.lower_limits(),
+        upper: rig.arms[arm].model.upper_limits(),
+        max_velocity: rig.config.motion.max_joint_velocity,
+        max_acceleration: rig.config.motion.max_joint_acceleration,
+    };
+    for m in &s.motions {
+        m.trajectory.check_limits(&limits(m.arm)).unwrap();
+    }
+    // Together takes as long as the slower arm, not the sum.
+    let sum: f64 = s.motions.iter().map(|m| m.trajectory.duration()).sum();
+    assert!(s.duration() < sum);
+}
+
+#[test]
+fn a_schedule_that_brings_the_arms_together_is_caught() {
+    let rig = common::rig();
+    let world = CollisionWorld::new(&rig);
+    let homes = rig.homes();
+    // Both tools to the same point in front of the platform: each fine alone, not together.
+    let meet = Point3::new(0.7, 0.26, 0.5);
+    let goals: Vec<(usize, Joints)> = (0..2)
+        .map(|arm| {
+            let q = rig.arms[arm]
+                .solve_ik(
+                    &vader_core::robot::IkTarget::Position(meet),
+                    &homes[arm],
+                    &common::deterministic(),
+                    |q| {
+                        let mut all = homes.clone();
+                        all[arm] = *q;
+                        world.is_free(&all)
+                    },
+                )
+                .unwrap()
+                .joints;
+            (arm, q)
+        })
+        .collect();
+    let motion = rig.config.motion;
+    let together = Schedule {
+        motions: goals
+            .iter()
+            .map(|(arm, goal)| Motion {
+                arm: *arm,
+                start: 0.0,
+                trajectory: vader_core::trajectory::JointTrajectory::through_waypoints(
+                    &[homes[*arm], *goal],
+                    motion.max_joint_velocity,
+                    motion.max_joint_acceleration,
+                )
+                .unwrap(),
+            })
+            .collect(),
+    };
+    assert!(!schedule_densely_free(&world, &homes, &together));
+    let conflict = together
+        .check(&world, &homes, motion.max_joint_acceleration, 0.0, 0.002)
+        .unwrap_err();
+    assert!(conflict.time <= together.duration());
+    // Planned together, the second goal is unreachable with the first arm there: reported.
+    assert_eq!(
+        plan_together(&rig, &world, &homes, &goals, &deterministic(), 0.0),
+        Err(PlanningError::InCollision("goal"))
+    );
 }

@@ -50,6 +50,16 @@ impl MotionCheck {
 }
 
 impl CollisionWorld {
+    /// The most a joint deviation `dq` of arm `arm` can displace any point of that arm, m (the
+    /// bound conservative advancement uses). Panics if the arm does not exist.
+    pub fn displacement_bound(&self, arm: usize, dq: &Joints) -> f64 {
+        self.arms[arm]
+            .bodies
+            .iter()
+            .map(|b| (0..DOF).map(|i| b.reach[i] * dq[i].abs()).sum::<f64>())
+            .fold(0.0, f64::max)
+    }
+
     /// Checks the straight segment from `from` to `to` (one configuration per arm, all arms
     /// moving together) against every checked pair with the given `clearance`, m.
     pub fn check_motion(&self, from: &[Joints], to: &[Joints], clearance: f64) -> MotionCheck {

@@ -1,15 +1,20 @@
 //! Motion planning for one arm among the rig's obstacles and the other arms: RRT* in joint space
 //! under the paper's weighted objective ([`rrt`]), shortcutting that keeps validity
-//! ([`shortcut`]), and straight-line Cartesian moves ([`cartesian`]). Every segment a planner
+//! ([`shortcut`]), straight-line Cartesian moves ([`cartesian`]), and both arms planned and
+//! moved at once under a proven schedule ([`dual`], [`schedule`]). Every segment a planner
 //! returns has been proven free by the collision world's exact segment check ([`ArmSpace`]).
 
 pub mod cartesian;
+pub mod dual;
 pub mod rrt;
+pub mod schedule;
 pub mod shortcut;
 mod space;
 
 pub use cartesian::{CartesianOptions, CartesianPath, cartesian_path};
+pub use dual::{DualPlan, plan_together};
 pub use rrt::{Budget, Plan, PlannerOptions, plan};
+pub use schedule::{Conflict, Motion, Schedule};
 pub use shortcut::{path_cost, shortcut};
 pub use space::ArmSpace;
 

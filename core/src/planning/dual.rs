@@ -1,0 +1,115 @@
+//! Both arms to their goals at once (the pre-grasp move): each arm is planned in its own space
+//! with the other standing still (the dividing wall, raised by the caller, keeps them to their
+//! halves near the platform), the paths are shortcut and timed at the rig's limits, and both
+//! start together once the schedule is proven free with both moving. Planning takes milliseconds
+//! here, so both plans come first and the execution overlaps completely, rather than the paper's
+//! plan-one-then-plan-the-other-while-it-moves. When the simultaneous schedule conflicts, the
+//! second arm is replanned around the first at its goal and starts when the first is done.
+
+use std::time::{Duration, Instant};
+
+use super::rrt::{Plan, PlannerOptions, plan};
+use super::schedule::{Motion, Schedule};
+use super::shortcut::shortcut;
+use super::{ArmSpace, PlanningError};
+use crate::collision::CollisionWorld;
+use crate::robot::{Joints, Rig};
+use crate::trajectory::JointTrajectory;
+
+/// Shortcut attempts per path.
+const SHORTCUTS: usize = 100;
+/// Chord deviation allowed when proving a simultaneous schedule, m.
+const SCHEDULE_TOLERANCE: f64 = 0.002;
+
+/// A proven dual-arm schedule and how it was made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DualPlan {
+    /// The motions (one per arm that moves).
+    pub schedule: Schedule,
+    /// Whether the arms move at the same time (else one after the other).
+    pub simultaneous: bool,
+    /// Each arm's planner result, in the order of the goals.
+    pub plans: Vec<Plan>,
+    /// Wall-clock time of all planning, shortcutting, timing and proof.
+    pub planning_time: Duration,
+}
+
+/// One arm's path from `start` to `goal`, the other arms at `others`, shortcut and timed.
+fn timed_path(
+    rig: &Rig,
+    world: &CollisionWorld,
+    arm: usize,
+    others: &[Joints],
+    goal: &Joints,
+    options: &PlannerOptions,
+    clearance: f64,
+) -> Result<(Plan, JointTrajectory), PlanningError> {
+    let space = ArmSpace::new(rig, world, arm, others, clearance)?;
+    let found = plan(&space, &others[arm], goal, options)?;
+    let path = shortcut(&space, &found.path, options.lambda, SHORTCUTS, options.seed);
+    let motion = rig.config.motion;
+    let trajectory = JointTrajectory::through_waypoints(
+        &path,
+        motion.max_joint_velocity,
+        motion.max_joint_acceleration,
+    )
+    .expect("planned waypoints are finite");
+    Ok((found, trajectory))
+}
+
+/// Plans every `(arm, goal)` from the arms' configuration `rest` and schedules them, all at once
+/// when that is proven free, else one after another in the order given.
+pub fn plan_together(
+    rig: &Rig,
+    world: &CollisionWorld,
+    rest: &[Joints],
+    goals: &[(usize, Joints)],
+    options: &PlannerOptions,
+    clearance: f64,
+) -> Result<DualPlan, PlanningError> {
+    let began = Instant::now();
+    let acceleration = rig.config.motion.max_joint_acceleration;
+    let mut plans = Vec::new();
+    let mut motions = Vec::new();
+    for (arm, goal) in goals {
+        let (found, trajectory) = timed_path(rig, world, *arm, rest, goal, options, clearance)?;
+        plans.push(found);
+        motions.push(Motion {
+            arm: *arm,
+            start: 0.0,
+            trajectory,
+        });
+    }
+    let together = Schedule { motions };
+    if together
+        .check(world, rest, acceleration, clearance, SCHEDULE_TOLERANCE)
+        .is_ok()
+    {
+        return Ok(DualPlan {
+            schedule: together,
+            simultaneous: true,
+            plans,
+            planning_time: began.elapsed(),
+        });
+    }
+    // One after another: each arm planned around the others where they have ended up.
+    let mut plans = Vec::new();
+    let mut schedule = Schedule::default();
+    let mut now = rest.to_vec();
+    for (arm, goal) in goals {
+        let (found, trajectory) = timed_path(rig, world, *arm, &now, goal, options, clearance)?;
+        plans.push(found);
+        schedule.motions.push(Motion {
+            arm: *arm,
+            start: schedule.duration(),
+            trajectory,
+        });
+        now[*arm] = *goal;
+    }
+    Ok(DualPlan {
+        schedule,
+        simultaneous: false,
+        plans,
+        planning_time: began.elapsed(),
+    })
+}
