@@ -104,6 +104,22 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         overlay: Option<PathBuf>,
     },
+    /// The planning report: both arms from home to pre-grasp for seeded random peppers (with
+    /// the wall and each pepper's stem); prints a Markdown table.
+    PlanReport {
+        /// Random peppers.
+        #[arg(long, default_value_t = 100)]
+        peppers: usize,
+        /// Seed of the peppers and the planner.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Put a ball in each arm's straight-line way, so the tree search is measured.
+        #[arg(long)]
+        obstructed: bool,
+        /// Weight of the tool distance in the planner's cost (the paper: 1).
+        #[arg(long, default_value_t = 1.0)]
+        lambda: f64,
+    },
     /// Simulator tools: dataset export, scenes, camera frames.
     Sim {
         #[command(subcommand)]
@@ -238,6 +254,26 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             })
         }
         Command::Sim { command } => sim_cli::execute(&rig, command, out),
+        Command::PlanReport {
+            peppers,
+            seed,
+            obstructed,
+            lambda,
+        } => {
+            use vader_core::planning::{PlannerOptions, report};
+            let options = report::ReportOptions {
+                peppers,
+                seed,
+                obstructed,
+                planner: PlannerOptions {
+                    lambda,
+                    seed,
+                    ..PlannerOptions::default()
+                },
+            };
+            write!(out, "{}", report::run(&rig, &options))?;
+            Ok(exit::OK)
+        }
         Command::Detect {
             image,
             depth,

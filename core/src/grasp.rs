@@ -239,9 +239,25 @@ pub struct Chosen {
     pub retract: Joints,
 }
 
+/// Whether every link origin and the tool centre point of arm `arm` at `q` lie on the arm's own
+/// side of the raised dividing wall's plane (always, with the wall down): a configuration
+/// reaching past the wall's end into the other half could only be reached through the wall.
+fn on_own_side(rig: &Rig, world: &CollisionWorld, arm: usize, q: &Joints) -> bool {
+    let Some(wall) = world.wall() else {
+        return true;
+    };
+    let a = &rig.arms[arm];
+    let side = (a.mount.translation.y - wall.y).signum();
+    a.link_poses(q)
+        .iter()
+        .chain(std::iter::once(&a.tcp_pose(q)))
+        .all(|p| (p.translation.y - wall.y) * side > 0.0)
+}
+
 /// Solves one candidate for arm `arm`, the other arms held at `current`: each waypoint by IK
 /// seeded from the one before (so the straight-line moves between them stay on one branch), each
-/// free of collision. The error names the waypoint that failed.
+/// free of collision; the pre-grasp also on the arm's side of the wall. The error names the
+/// waypoint that failed.
 fn solve(
     rig: &Rig,
     world: &CollisionWorld,
@@ -253,20 +269,20 @@ fn solve(
     let model = &rig.arms[arm];
     let mut configuration = current.to_vec();
     let mut seed = current[arm];
-    let mut reach = |name: &str, pose: &Isometry3<f64>| {
+    let mut reach = |name: &str, pose: &Isometry3<f64>, sided: bool| {
         let solution = model
             .solve_ik(&IkTarget::Pose(*pose), &seed, ik, |q| {
                 configuration[arm] = *q;
-                world.is_free(&configuration)
+                world.is_free(&configuration) && (!sided || on_own_side(rig, world, arm, q))
             })
             .map_err(|e| format!("{name}: {e}"))?;
         seed = solution.joints;
         Ok::<Joints, String>(solution.joints)
     };
-    let pre_grasp = reach("pre-grasp", &candidate.pre_grasp)?;
-    let approach_start = reach("approach start", &candidate.approach_start)?;
-    let target = reach("target", &candidate.target)?;
-    let retract = reach("retract", &candidate.retract)?;
+    let pre_grasp = reach("pre-grasp", &candidate.pre_grasp, true)?;
+    let approach_start = reach("approach start", &candidate.approach_start, false)?;
+    let target = reach("target", &candidate.target, false)?;
+    let retract = reach("retract", &candidate.retract, false)?;
     Ok(Chosen {
         candidate: *candidate,
         pre_grasp,

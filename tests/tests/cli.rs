@@ -171,3 +171,23 @@ fn a_missing_or_broken_rig_names_the_file() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_planning_report_plans_both_arms_and_compares_moving_together() {
+    let run = vader(&["plan-report", "--peppers", "4", "--seed", "3"]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    for needle in [
+        "home -> pre-grasp, open, lambda 1",
+        "| gripper |",
+        "| cutter |",
+        "both arms to pre-grasp, median execution: together",
+    ] {
+        assert!(
+            run.stdout.contains(needle),
+            "missing `{needle}` in:\n{}",
+            run.stdout
+        );
+    }
+    let bad = vader(&["plan-report", "--peppers", "many"]);
+    assert_eq!(bad.code, exit::USAGE);
+}

@@ -195,6 +195,15 @@ impl CollisionWorld {
         self.obstacles.iter().map(|o| o.name.as_str())
     }
 
+    /// The dividing wall's centre, while it is raised.
+    pub fn wall(&self) -> Option<Point3<f64>> {
+        let id = self.wall?;
+        self.obstacles
+            .iter()
+            .find(|o| o.id == id)
+            .map(|o| Point3::from(o.pose.translation.vector))
+    }
+
     /// Raises the dividing wall at the target's `y` (clamped into the rig's band), or lowers it
     /// with `None`. Returns the wall's centre when raised.
     pub fn set_wall(&mut self, target_y: Option<f64>) -> Option<Point3<f64>> {

@@ -69,24 +69,31 @@ pub fn plan_together(
 ) -> Result<DualPlan, PlanningError> {
     let began = Instant::now();
     let acceleration = rig.config.motion.max_joint_acceleration;
-    let mut plans = Vec::new();
-    let mut motions = Vec::new();
-    for (arm, goal) in goals {
-        let (found, trajectory) = timed_path(rig, world, *arm, rest, goal, options, clearance)?;
-        plans.push(found);
-        motions.push(Motion {
-            arm: *arm,
-            start: 0.0,
-            trajectory,
-        });
-    }
-    let together = Schedule { motions };
-    if together
-        .check(world, rest, acceleration, clearance, SCHEDULE_TOLERANCE)
-        .is_ok()
-    {
+    // Planned with the proof's tolerance as extra clearance, so a path that hugs an obstacle
+    // does not fail the proof for that reason alone; any failure falls back to one at a time.
+    let together = || -> Option<(Vec<Plan>, Schedule)> {
+        let mut plans = Vec::new();
+        let mut motions = Vec::new();
+        for (arm, goal) in goals {
+            let margin = clearance + SCHEDULE_TOLERANCE;
+            let (found, trajectory) =
+                timed_path(rig, world, *arm, rest, goal, options, margin).ok()?;
+            plans.push(found);
+            motions.push(Motion {
+                arm: *arm,
+                start: 0.0,
+                trajectory,
+            });
+        }
+        let schedule = Schedule { motions };
+        schedule
+            .check(world, rest, acceleration, clearance, SCHEDULE_TOLERANCE)
+            .ok()?;
+        Some((plans, schedule))
+    };
+    if let Some((plans, schedule)) = together() {
         return Ok(DualPlan {
-            schedule: together,
+            schedule,
             simultaneous: true,
             plans,
             planning_time: began.elapsed(),

@@ -6,6 +6,7 @@
 
 pub mod cartesian;
 pub mod dual;
+pub mod report;
 pub mod rrt;
 pub mod schedule;
 pub mod shortcut;
