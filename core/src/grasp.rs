@@ -239,6 +239,9 @@ pub struct Chosen {
     pub retract: Joints,
 }
 
+/// IK solutions compared for the pre-grasp.
+const PRE_GRASP_SOLUTIONS: usize = 8;
+
 /// Whether every link origin and the tool centre point of arm `arm` at `q` lie on the arm's own
 /// side of the raised dividing wall's plane (always, with the wall down): a configuration
 /// reaching past the wall's end into the other half could only be reached through the wall.
@@ -269,9 +272,16 @@ fn solve(
     let model = &rig.arms[arm];
     let mut configuration = current.to_vec();
     let mut seed = current[arm];
+    // The pre-grasp is the one free move's goal: of several solutions, the one nearest where
+    // the arm stands is the likeliest to be reachable from it.
+    let nearest = IkOptions {
+        solutions: ik.solutions.max(PRE_GRASP_SOLUTIONS),
+        ..*ik
+    };
     let mut reach = |name: &str, pose: &Isometry3<f64>, sided: bool| {
+        let options = if sided { &nearest } else { ik };
         let solution = model
-            .solve_ik(&IkTarget::Pose(*pose), &seed, ik, |q| {
+            .solve_ik(&IkTarget::Pose(*pose), &seed, options, |q| {
                 configuration[arm] = *q;
                 world.is_free(&configuration) && (!sided || on_own_side(rig, world, arm, q))
             })
