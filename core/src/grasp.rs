@@ -13,7 +13,8 @@
 //! - *retract*: `retract` straight back along the tool axis, the cutter also rising by
 //!   `cutter_rise`.
 //!
-//! [`choose`] checks candidates by IK and collision and picks one by the configured rule.
+//! [`choose`] checks candidates by IK and collision and picks one by the configured rule;
+//! [`storage_pose`] places the release over the rig's bin.
 
 use std::f64::consts::PI;
 
@@ -62,6 +63,8 @@ pub struct GraspOptions {
     pub cutter_rise: f64,
     /// How to pick among feasible candidates.
     pub selection: Selection,
+    /// Height of the tool centre point above the bin's opening when the fruit is let go, m.
+    pub storage_height: f64,
 }
 
 impl Default for GraspOptions {
@@ -78,6 +81,7 @@ impl Default for GraspOptions {
             retract: 0.15,
             cutter_rise: 0.10,
             selection: Selection::FirstFeasible,
+            storage_height: 0.15,
         }
     }
 }
@@ -336,4 +340,43 @@ pub fn choose(
             d(a).total_cmp(&d(b))
         })
         .ok_or(GraspError::Infeasible(reasons))
+}
+
+/// Where the gripper lets the fruit go: its tool centre point `storage_height` above the middle
+/// of the bin's opening, the tool pointing down (platform frame, from the rig's bin).
+pub fn storage_pose(rig: &Rig, options: &GraspOptions) -> Isometry3<f64> {
+    let bin = &rig.config.bin;
+    let top = bin.centre[2] + bin.size[2] / 2.0;
+    let origin = Point3::new(bin.centre[0], bin.centre[1], top + options.storage_height);
+    tool_frame(&origin, &-Vector3::z(), &Vector3::y())
+}
+
+/// A collision-free configuration of arm `arm` at the storage pose, seeded from the rig's
+/// storage configuration when it has one (else from `current[arm]`).
+pub fn storage_configuration(
+    rig: &Rig,
+    world: &CollisionWorld,
+    arm: usize,
+    current: &[Joints],
+    options: &GraspOptions,
+    ik: &IkOptions,
+) -> Result<Joints, GraspError> {
+    let model = rig.arms.get(arm).ok_or(GraspError::NoArm(arm))?;
+    if current.len() != rig.arms.len() {
+        return Err(GraspError::NoArm(arm));
+    }
+    let seed = model.storage.unwrap_or(current[arm]);
+    let mut configuration = current.to_vec();
+    model
+        .solve_ik(
+            &IkTarget::Pose(storage_pose(rig, options)),
+            &seed,
+            ik,
+            |q| {
+                configuration[arm] = *q;
+                world.is_free(&configuration)
+            },
+        )
+        .map(|s| s.joints)
+        .map_err(|e| GraspError::Infeasible(vec![format!("storage: {e}")]))
 }

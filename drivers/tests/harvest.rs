@@ -306,3 +306,29 @@ fn grasp_module_candidates_hold_and_cut_by_the_simulators_rules() {
     }
     assert!(checked >= 40);
 }
+
+/// The storage pose derived from the rig's bin is reachable by the gripper and lets a fruit fall
+/// into the bin by the simulator's rule.
+#[test]
+fn the_derived_storage_pose_drops_the_fruit_in_the_bin() {
+    use vader_core::collision::CollisionWorld;
+    use vader_core::grasp::{GraspOptions, storage_configuration, storage_pose};
+    use vader_drivers::sim::harvest::drop_fruit;
+
+    let world = new_world();
+    let rig = world.rig();
+    let options = GraspOptions::default();
+    let pose = storage_pose(rig, &options);
+    let collision = CollisionWorld::new(rig);
+    let ik = vader_core::robot::IkOptions {
+        time_budget: None,
+        ..Default::default()
+    };
+    let q = storage_configuration(rig, &collision, 0, &rig.homes(), &options, &ik).unwrap();
+    let reached = rig.arms[0].tcp_pose(&q);
+    assert!((reached.translation.vector - pose.translation.vector).norm() < 1e-4);
+    let bin = &rig.config.bin;
+    let pepper = &world.scene().peppers[0];
+    let (_, in_bin) = drop_fruit(&pose, pepper, bin.centre, bin.size, rig.config.ground.z);
+    assert!(in_bin);
+}
