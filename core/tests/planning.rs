@@ -10,7 +10,7 @@ use vader_core::grasp::{GraspOptions, ToolRole, candidates, choose};
 use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
 use vader_core::planning::{
     ArmSpace, Budget, CartesianOptions, Motion, PlannerOptions, PlanningError, Schedule,
-    cartesian_path, path_cost, plan, plan_together, shortcut,
+    cartesian_path, path_cost, plan, plan_together, shortcut, smooth_trajectory,
 };
 use vader_core::robot::{Joints, Rig};
 
@@ -383,4 +383,52 @@ fn a_schedule_that_brings_the_arms_together_is_caught() {
         plan_together(&rig, &world, &homes, &goals, &deterministic(), 0.0),
         Err(PlanningError::InCollision("goal"))
     );
+}
+
+#[test]
+fn smoothing_keeps_moving_round_the_corners_within_limits_and_free() {
+    let rig = common::rig();
+    let (home, goal, world, _) = blocked(&rig);
+    let homes = rig.homes();
+    let space = ArmSpace::new(&rig, &world, GRIPPER, &homes, 0.002).unwrap();
+    let found = plan(&space, &home, &goal, &deterministic()).unwrap();
+    let path = shortcut(&space, &found.path, 1.0, 100, 1);
+    assert!(path.len() > 2, "the ball forces a corner");
+    let model = &rig.arms[GRIPPER].model;
+    let limits = vader_core::trajectory::JointLimits {
+        lower: model.lower_limits(),
+        upper: model.upper_limits(),
+        max_velocity: rig.config.motion.max_joint_velocity,
+        max_acceleration: rig.config.motion.max_joint_acceleration,
+    };
+    let stops = vader_core::trajectory::JointTrajectory::through_waypoints(
+        &path,
+        limits.max_velocity,
+        limits.max_acceleration,
+    )
+    .unwrap();
+    let smooth = smooth_trajectory(&world, &homes, GRIPPER, &path, &limits, 0.002);
+    smooth.check_limits(&limits).unwrap();
+    assert!(
+        smooth.duration() < stops.duration(),
+        "{} vs {}",
+        smooth.duration(),
+        stops.duration()
+    );
+    // From rest at the start to rest at the goal, never stopping in between.
+    assert_eq!(smooth.start(), home);
+    assert!((smooth.end() - goal).amax() < 1e-9);
+    let d = smooth.duration();
+    for k in 1..100 {
+        let (_, v) = smooth.sample(d * k as f64 / 100.0);
+        assert!(v.amax() > 1e-3, "stopped at {}", d * k as f64 / 100.0);
+    }
+    let schedule = Schedule {
+        motions: vec![Motion {
+            arm: GRIPPER,
+            start: 0.0,
+            trajectory: smooth,
+        }],
+    };
+    assert!(schedule_densely_free(&world, &homes, &schedule));
 }

@@ -1,6 +1,6 @@
 //! Both arms to their goals at once (the pre-grasp move): each arm is planned in its own space
 //! with the other standing still (the dividing wall, raised by the caller, keeps them to their
-//! halves near the platform), the paths are shortcut and timed at the rig's limits, and both
+//! halves near the platform), the paths are shortcut, smoothed and timed at the rig's limits, and both
 //! start together once the schedule is proven free with both moving. Planning takes milliseconds
 //! here, so both plans come first and the execution overlaps completely, rather than the paper's
 //! plan-one-then-plan-the-other-while-it-moves. When the simultaneous schedule conflicts, the
@@ -11,10 +11,11 @@ use std::time::{Duration, Instant};
 use super::rrt::{Plan, PlannerOptions, plan};
 use super::schedule::{Motion, Schedule};
 use super::shortcut::shortcut;
+use super::smooth::smooth_trajectory;
 use super::{ArmSpace, PlanningError};
 use crate::collision::CollisionWorld;
 use crate::robot::{Joints, Rig};
-use crate::trajectory::JointTrajectory;
+use crate::trajectory::{JointLimits, JointTrajectory};
 
 /// Shortcut attempts per path.
 const SHORTCUTS: usize = 100;
@@ -47,13 +48,14 @@ fn timed_path(
     let space = ArmSpace::new(rig, world, arm, others, clearance)?;
     let found = plan(&space, &others[arm], goal, options)?;
     let path = shortcut(&space, &found.path, options.lambda, SHORTCUTS, options.seed);
-    let motion = rig.config.motion;
-    let trajectory = JointTrajectory::through_waypoints(
-        &path,
-        motion.max_joint_velocity,
-        motion.max_joint_acceleration,
-    )
-    .expect("planned waypoints are finite");
+    let model = &rig.arms[arm].model;
+    let limits = JointLimits {
+        lower: model.lower_limits(),
+        upper: model.upper_limits(),
+        max_velocity: rig.config.motion.max_joint_velocity,
+        max_acceleration: rig.config.motion.max_joint_acceleration,
+    };
+    let trajectory = smooth_trajectory(world, others, arm, &path, &limits, SCHEDULE_TOLERANCE);
     Ok((found, trajectory))
 }
 

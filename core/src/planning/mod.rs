@@ -1,6 +1,6 @@
 //! Motion planning for one arm among the rig's obstacles and the other arms: RRT* in joint space
-//! under the paper's weighted objective ([`rrt`]), shortcutting that keeps validity
-//! ([`shortcut`]), straight-line Cartesian moves ([`cartesian`]), and both arms planned and
+//! under the paper's weighted objective ([`rrt`]), shortcutting and smoothing that keep validity
+//! ([`shortcut`], [`smooth`]), straight-line Cartesian moves ([`cartesian`]), and both arms planned and
 //! moved at once under a proven schedule ([`dual`], [`schedule`]). Every segment a planner
 //! returns has been proven free by the collision world's exact segment check ([`ArmSpace`]).
 
@@ -10,6 +10,7 @@ pub mod report;
 pub mod rrt;
 pub mod schedule;
 pub mod shortcut;
+pub mod smooth;
 mod space;
 
 pub use cartesian::{CartesianOptions, CartesianPath, cartesian_path};
@@ -17,6 +18,7 @@ pub use dual::{DualPlan, plan_together};
 pub use rrt::{Budget, Plan, PlannerOptions, plan};
 pub use schedule::{Conflict, Motion, Schedule};
 pub use shortcut::{path_cost, shortcut};
+pub use smooth::smooth_trajectory;
 pub use space::ArmSpace;
 
 use thiserror::Error;
