@@ -217,3 +217,44 @@ fn an_unreachable_pepper_is_reported_per_candidate() {
         Err(GraspError::Infeasible(_))
     ));
 }
+
+/// At the chosen pre-grasp, the arm's palm camera sees the fruit centre and the cut point inside
+/// its image and its depth range: what the lift is for.
+#[test]
+fn the_palm_camera_sees_fruit_and_peduncle_from_the_pre_grasp() {
+    let rig = common::rig();
+    let world = CollisionWorld::new(&rig);
+    let k = vader_core::camera::Intrinsics::from(&rig.config.camera);
+    let (near, far) = (rig.config.camera.min_depth, rig.config.camera.max_depth);
+    let options = GraspOptions::default();
+    let ik = common::deterministic();
+    let mut rng = common::rng(11);
+    let mut seen = 0;
+    for _ in 0..20 {
+        use rand::RngExt;
+        let ws = &rig.config.workspace;
+        let centre = Point3::from(Vector3::from_fn(|i, _| {
+            rng.random_range(ws.min[i]..=ws.max[i])
+        }));
+        let e = estimate(centre, Vector3::new(0.1, -0.1, 1.0));
+        for (arm, role) in [(0, ToolRole::Gripper), (1, ToolRole::Cutter)] {
+            let all = candidates(&e, role, &options).unwrap();
+            let Ok(chosen) = choose(&rig, &world, arm, &rig.homes(), &all, &options, &ik) else {
+                continue;
+            };
+            let camera = rig.arms[arm].camera_pose(&chosen.pre_grasp).unwrap();
+            for p in [e.centre, e.cut_point.unwrap()] {
+                let local = camera.inverse_transform_point(&p);
+                let pixel = k.project(&local).expect("in front of the camera");
+                assert!(
+                    (0.0..k.width as f64).contains(&pixel.x)
+                        && (0.0..k.height as f64).contains(&pixel.y),
+                    "arm {arm}: {p:?} projects to {pixel:?}"
+                );
+                assert!((near..far).contains(&local.z), "depth {}", local.z);
+            }
+            seen += 1;
+        }
+    }
+    assert!(seen >= 30, "{seen}");
+}
