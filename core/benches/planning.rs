@@ -60,6 +60,7 @@ fn planning(c: &mut Criterion) {
         budget: Budget {
             iterations: 5000,
             time: None,
+            give_up: None,
             first_solution: true,
         },
         ..PlannerOptions::default()

@@ -60,6 +60,7 @@ fn deterministic() -> PlannerOptions {
         budget: Budget {
             iterations: 1500,
             time: None,
+            give_up: None,
             first_solution: false,
         },
         ..PlannerOptions::default()

@@ -31,8 +31,11 @@ use crate::robot::{DOF, Joints};
 pub struct Budget {
     /// Most iterations (samples drawn); with no time limit the result is fully deterministic.
     pub iterations: usize,
-    /// Wall-clock limit, checked every iteration.
+    /// Wall-clock limit once a solution exists (the improvement budget), checked every
+    /// iteration.
     pub time: Option<Duration>,
+    /// Wall-clock limit on the search for a first solution.
+    pub give_up: Option<Duration>,
     /// Stop at the first solution instead of improving it.
     pub first_solution: bool,
 }
@@ -72,6 +75,7 @@ impl Default for PlannerOptions {
             budget: Budget {
                 iterations: 2000,
                 time: Some(Duration::from_millis(200)),
+                give_up: Some(Duration::from_secs(2)),
                 first_solution: false,
             },
             seed: 0x5eed,
@@ -331,7 +335,12 @@ pub fn plan(
     };
     let mut iterations = 0;
     while iterations < options.budget.iterations {
-        if options.budget.time.is_some_and(|t| began.elapsed() >= t) {
+        let limit = if first.is_some() {
+            options.budget.time
+        } else {
+            options.budget.give_up
+        };
+        if limit.is_some_and(|t| began.elapsed() >= t) {
             break;
         }
         iterations += 1;
