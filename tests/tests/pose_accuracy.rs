@@ -15,6 +15,7 @@ use vader_core::perception::yolo::{Detection, Mask};
 use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::robot::Rig;
 use vader_drivers::sim::dataset::viewpoint;
+use vader_drivers::sim::scene::Pepper;
 use vader_drivers::sim::{CameraRig, Scene, SceneConfig, SimConfig, SimWorld};
 
 /// Where the masks come from.
@@ -33,6 +34,18 @@ impl Masks {
         );
         let model = Segmenter::load(std::path::Path::new(path), 2).unwrap();
         Masks::Model(Box::new(Segmentation::new(Models::Single(model))))
+    }
+
+    fn two_stage() -> Masks {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../assets/models/pepper_seg.onnx"
+        );
+        let load = || Segmenter::load(std::path::Path::new(path), 2).unwrap();
+        Masks::Model(Box::new(Segmentation::new(Models::TwoStage {
+            fruit: load(),
+            peduncle: load(),
+        })))
     }
 
     fn detect(&mut self, frame: &RgbdFrame) -> Vec<Detection> {
@@ -106,18 +119,17 @@ fn truth_detections(frame: &RgbdFrame) -> Vec<Detection> {
     out
 }
 
-/// Centre and axis errors of the estimate nearest each pepper seen from a pre-grasp view
-/// (20-28 cm in front, 10 cm above, as the harvest looks before grasping).
-fn errors(
+/// For each scene (one pepper), the pepper and the estimate nearest it (`None` when there is
+/// none) from pre-grasp views (20-28 cm in front, 10 cm above, as the harvest looks before
+/// grasping).
+fn pre_grasp_estimates(
     seeds: std::ops::Range<u64>,
     options: &PoseOptions,
     views: usize,
     masks: &mut Masks,
-) -> (Vec<f64>, Vec<f64>, usize) {
+) -> Vec<(Pepper, Option<PepperEstimate>)> {
     let rig = rig();
-    let mut centre_errors = Vec::new();
-    let mut axis_errors = Vec::new();
-    let mut missed = 0;
+    let mut out = Vec::new();
     let mut cameras: Option<CameraRig> = None;
     for seed in seeds {
         let config = SceneConfig {
@@ -156,15 +168,28 @@ fn errors(
                 cameras.sensor_frame(&world, raw, pose, seed)
             })
             .collect();
-        let estimates = estimates_from(&frames, masks, options);
-        let Some(best) = estimates
-            .iter()
-            .min_by(|a, b| (a.centre - c).norm().total_cmp(&(b.centre - c).norm()))
-        else {
+        let best = estimates_from(&frames, masks, options)
+            .into_iter()
+            .min_by(|a, b| (a.centre - c).norm().total_cmp(&(b.centre - c).norm()));
+        out.push((pepper.clone(), best));
+    }
+    out
+}
+
+/// Centre and axis errors of the pre-grasp estimates, and how many peppers had none.
+fn errors(
+    seeds: std::ops::Range<u64>,
+    options: &PoseOptions,
+    views: usize,
+    masks: &mut Masks,
+) -> (Vec<f64>, Vec<f64>, usize) {
+    let (mut centre_errors, mut axis_errors, mut missed) = (Vec::new(), Vec::new(), 0);
+    for (pepper, best) in pre_grasp_estimates(seeds, options, views, masks) {
+        let Some(best) = best else {
             missed += 1;
             continue;
         };
-        centre_errors.push((best.centre - c).norm());
+        centre_errors.push((best.centre - pepper.centre()).norm());
         axis_errors.push(best.axis.angle(&(pepper.pose.rotation * Vector3::z())));
     }
     (centre_errors, axis_errors, missed)
@@ -352,4 +377,64 @@ fn crowded_views_with_the_shipped_models_masks() {
     // segmentation_sim), and no peduncle on the wrong fruit.
     assert!(found as f64 >= 0.6 * in_view as f64, "{found}/{in_view}");
     assert_eq!(right, stalks, "a neighbour's peduncle was given to a fruit");
+}
+
+/// From the pre-grasp estimates to the simulator's harvest rules: how many peppers the
+/// gripper's first candidate would hold, and how many the cutter's first candidate would cut
+/// (the paper's main failure was the cutter missing the peduncle by a small offset).
+fn tool_outcomes(masks: &mut Masks) -> (usize, usize, usize) {
+    use vader_core::grasp::{GraspOptions, ToolRole, candidates};
+    use vader_drivers::sim::HarvestConfig;
+    use vader_drivers::sim::harvest::{blade_crossing, grasp};
+    let rules = HarvestConfig::default();
+    let options = GraspOptions::default();
+    let (mut held, mut cut, mut total) = (0, 0, 0);
+    for (pepper, estimate) in pre_grasp_estimates(0..24, &PoseOptions::default(), 1, masks) {
+        total += 1;
+        let Some(e) = estimate else {
+            continue;
+        };
+        let first = |role| {
+            candidates(&e, role, &options)
+                .ok()
+                .and_then(|c| c.first().copied())
+        };
+        if let Some(c) = first(ToolRole::Gripper) {
+            held += grasp(&c.target, &pepper.pose, &rules).is_some() as usize;
+        }
+        // No cutter candidate without a peduncle: that pepper is not cut.
+        if let Some(c) = first(ToolRole::Cutter) {
+            cut += blade_crossing(&c.target, &pepper.peduncle_points(), &rules).is_ok() as usize;
+        }
+    }
+    (held, cut, total)
+}
+
+#[test]
+fn pre_grasp_estimates_put_the_tools_where_the_simulator_grasps_and_cuts() {
+    let mut outcomes = Vec::new();
+    for (name, mut masks) in [
+        ("truth", Masks::Truth),
+        ("one model", Masks::model()),
+        ("two models", Masks::two_stage()),
+    ] {
+        let (held, cut, total) = tool_outcomes(&mut masks);
+        eprintln!("{name}: gripper holds {held}/{total}, cutter cuts {cut}/{total}");
+        outcomes.push((held, cut, total));
+    }
+    let [truth, single, paired] = outcomes[..] else {
+        unreachable!()
+    };
+    assert_eq!(
+        (truth.0, truth.1),
+        (truth.2, truth.2),
+        "perfect masks: every tool placed"
+    );
+    // Regression floors for the shipped model (measured 23 and 22 of 24 with two models, 23
+    // and 16 with one): the crop stage finds the peduncles the whole frame misses.
+    assert!(paired.0 >= 22 && paired.1 >= 20, "two models {paired:?}");
+    assert!(
+        single.0 >= 22 && paired.1 > single.1,
+        "one model {single:?}"
+    );
 }
