@@ -299,7 +299,7 @@ fn both_arms_go_to_pre_grasp_together_under_a_proven_schedule() {
             )
         })
         .collect();
-    let dual = plan_together(&rig, &world, &homes, &goals, &deterministic(), 0.0).unwrap();
+    let dual = plan_together(&rig, &mut world, &homes, &goals, &deterministic(), 0.0).unwrap();
     assert!(dual.simultaneous);
     let s = &dual.schedule;
     assert!(
@@ -336,7 +336,7 @@ fn both_arms_go_to_pre_grasp_together_under_a_proven_schedule() {
 #[test]
 fn a_schedule_that_brings_the_arms_together_is_caught() {
     let rig = common::rig();
-    let world = CollisionWorld::new(&rig);
+    let mut world = CollisionWorld::new(&rig);
     let homes = rig.homes();
     // Both tools to the same point in front of the platform: each fine alone, not together.
     let meet = Point3::new(0.7, 0.26, 0.5);
@@ -381,7 +381,7 @@ fn a_schedule_that_brings_the_arms_together_is_caught() {
     assert!(conflict.time <= together.duration());
     // Planned together, the second goal is unreachable with the first arm there: reported.
     assert_eq!(
-        plan_together(&rig, &world, &homes, &goals, &deterministic(), 0.0),
+        plan_together(&rig, &mut world, &homes, &goals, &deterministic(), 0.0),
         Err(PlanningError::InCollision("goal"))
     );
 }

@@ -180,7 +180,7 @@ fn the_planning_report_plans_both_arms_and_compares_moving_together() {
         "home -> pre-grasp, open, lambda 1",
         "| gripper |",
         "| cutter |",
-        "both arms to pre-grasp, median execution: together",
+        "planned; median execution: together",
     ] {
         assert!(
             run.stdout.contains(needle),

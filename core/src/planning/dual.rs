@@ -60,10 +60,11 @@ fn timed_path(
 }
 
 /// Plans every `(arm, goal)` from the arms' configuration `rest` and schedules them, all at once
-/// when that is proven free, else one after another in the order given.
+/// when that is proven free, else one after another in the order given. The world is left as it
+/// was given (the wall is lowered only while an arm plans alone).
 pub fn plan_together(
     rig: &Rig,
-    world: &CollisionWorld,
+    world: &mut CollisionWorld,
     rest: &[Joints],
     goals: &[(usize, Joints)],
     options: &PlannerOptions,
@@ -73,13 +74,14 @@ pub fn plan_together(
     let acceleration = rig.config.motion.max_joint_acceleration;
     // Planned with the proof's tolerance as extra clearance, so a path that hugs an obstacle
     // does not fail the proof for that reason alone; any failure falls back to one at a time.
+    let world_ref: &CollisionWorld = world;
     let together = || -> Option<(Vec<Plan>, Schedule)> {
         let mut plans = Vec::new();
         let mut motions = Vec::new();
         for (arm, goal) in goals {
             let margin = clearance + SCHEDULE_TOLERANCE;
             let (found, trajectory) =
-                timed_path(rig, world, *arm, rest, goal, options, margin).ok()?;
+                timed_path(rig, world_ref, *arm, rest, goal, options, margin).ok()?;
             plans.push(found);
             motions.push(Motion {
                 arm: *arm,
@@ -89,7 +91,7 @@ pub fn plan_together(
         }
         let schedule = Schedule { motions };
         schedule
-            .check(world, rest, acceleration, clearance, SCHEDULE_TOLERANCE)
+            .check(world_ref, rest, acceleration, clearance, SCHEDULE_TOLERANCE)
             .ok()?;
         Some((plans, schedule))
     };
@@ -101,12 +103,24 @@ pub fn plan_together(
             planning_time: began.elapsed(),
         });
     }
-    // One after another: each arm planned around the others where they have ended up.
+    // One after another: each arm planned around the others where they have ended up. With
+    // only one arm moving the wall has nothing to keep apart, so an arm it shuts out of its goal
+    // is planned without it.
     let mut plans = Vec::new();
     let mut schedule = Schedule::default();
     let mut now = rest.to_vec();
     for (arm, goal) in goals {
-        let (found, trajectory) = timed_path(rig, world, *arm, &now, goal, options, clearance)?;
+        let walled = timed_path(rig, world, *arm, &now, goal, options, clearance);
+        let (found, trajectory) = match (walled, world.wall()) {
+            (Ok(done), _) => done,
+            (Err(e), None) => return Err(e),
+            (Err(_), Some(wall)) => {
+                world.set_wall(None);
+                let open = timed_path(rig, world, *arm, &now, goal, options, clearance);
+                world.set_wall(Some(wall.y));
+                open?
+            }
+        };
         plans.push(found);
         schedule.motions.push(Motion {
             arm: *arm,

@@ -61,6 +61,8 @@ pub struct Report {
     pub lambda: f64,
     /// Per arm.
     pub arms: Vec<ArmFigures>,
+    /// Peppers where both arms had a pre-grasp, so both were planned together.
+    pub dual_attempts: usize,
     /// Execution time of the pre-grasp move with both arms at once, s, per pepper.
     pub together: Vec<f64>,
     /// ... one after the other, s.
@@ -203,8 +205,11 @@ pub fn run(rig: &Rig, options: &ReportOptions) -> Report {
                 .task_ratio
                 .push(tool_travel(a, &path) / straight.max(1e-9));
         }
+        if goals.len() == rig.arms.len() {
+            report.dual_attempts += 1;
+        }
         if goals.len() == rig.arms.len()
-            && let Ok(dual) = plan_together(rig, &world, &homes, &goals, &options.planner, 0.0)
+            && let Ok(dual) = plan_together(rig, &mut world, &homes, &goals, &options.planner, 0.0)
         {
             report.together.push(dual.schedule.duration());
             report.sequential.push(
@@ -273,7 +278,9 @@ impl fmt::Display for Report {
         writeln!(f)?;
         writeln!(
             f,
-            "both arms to pre-grasp, median execution: together {} s, one after the other {} s",
+            "both arms to pre-grasp: {} of {} planned; median execution: together {} s, one after the other {} s",
+            self.together.len(),
+            self.dual_attempts,
             num(together),
             num(sequential)
         )
