@@ -1,7 +1,8 @@
 //! vader-drivers: everything that touches a device or the simulated world, behind the device
-//! traits of `vader_core::hal`. The built-in simulator lives in [`sim`]; the xArm TCP client, the
-//! Dynamixel bus and the RealSense driver land here with their issues.
+//! traits of `vader_core::hal`. The built-in simulator lives in [`sim`], the xArm protocol in
+//! [`xarm`]; the Dynamixel bus and the RealSense driver land here with their issues.
 
 #![warn(missing_docs)]
 
 pub mod sim;
+pub mod xarm;
