@@ -170,9 +170,19 @@ fn header(out: &mut Vec<u8>, transaction: u16, length: usize, register: Register
     out.push(register as u8);
 }
 
-/// A frame's header, once its bytes have all arrived: (transaction, register, the bytes after
-/// the register, total frame length). `Ok(None)` while the frame is incomplete.
-fn split(buffer: &[u8]) -> Result<Option<(u16, Register, &[u8], usize)>, ProtocolError> {
+/// A whole frame found at the start of a buffer.
+struct Frame<'a> {
+    transaction: u16,
+    register: Register,
+    /// The bytes after the register.
+    body: &'a [u8],
+    /// The frame's total length.
+    used: usize,
+}
+
+/// The frame at the start of `buffer`, once its bytes have all arrived; `Ok(None)` while it is
+/// incomplete.
+fn split(buffer: &[u8]) -> Result<Option<Frame<'_>>, ProtocolError> {
     if buffer.len() < HEADER {
         return Ok(None);
     }
@@ -190,7 +200,12 @@ fn split(buffer: &[u8]) -> Result<Option<(u16, Register, &[u8], usize)>, Protoco
     if buffer.len() < total {
         return Ok(None);
     }
-    Ok(Some((transaction, register, &buffer[HEADER..total], total)))
+    Ok(Some(Frame {
+        transaction,
+        register,
+        body: &buffer[HEADER..total],
+        used: total,
+    }))
 }
 
 impl Request {
@@ -213,14 +228,14 @@ impl Request {
     /// Decodes the first request in `buffer`: the request and the bytes it took, `Ok(None)` until
     /// a whole frame has arrived.
     pub fn decode(buffer: &[u8]) -> Result<Option<(Request, usize)>, ProtocolError> {
-        Ok(split(buffer)?.map(|(transaction, register, rest, used)| {
+        Ok(split(buffer)?.map(|f| {
             (
                 Request {
-                    transaction,
-                    register,
-                    payload: rest.to_vec(),
+                    transaction: f.transaction,
+                    register: f.register,
+                    payload: f.body.to_vec(),
                 },
-                used,
+                f.used,
             )
         }))
     }
@@ -247,18 +262,18 @@ impl Reply {
     /// Decodes the first reply in `buffer`: the reply and the bytes it took, `Ok(None)` until a
     /// whole frame has arrived.
     pub fn decode(buffer: &[u8]) -> Result<Option<(Reply, usize)>, ProtocolError> {
-        let Some((transaction, register, rest, used)) = split(buffer)? else {
+        let Some(f) = split(buffer)? else {
             return Ok(None);
         };
-        let (&status, data) = rest.split_first().ok_or(ProtocolError::Length(1))?;
+        let (&status, data) = f.body.split_first().ok_or(ProtocolError::Length(1))?;
         Ok(Some((
             Reply {
-                transaction,
-                register,
+                transaction: f.transaction,
+                register: f.register,
                 status: Status(status),
                 data: data.to_vec(),
             },
-            used,
+            f.used,
         )))
     }
 }
@@ -454,7 +469,7 @@ mod tests {
             mode: 1,
             commands: 3,
             joints: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7],
-            pose: [206.0, 0.0, 120.5, 3.14, 0.0, 0.0],
+            pose: [206.0, 0.0, 120.5, 3.0, 0.0, 0.0],
             torques: [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
         };
         let mut bytes = report.encode();
