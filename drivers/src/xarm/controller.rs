@@ -1,0 +1,401 @@
+//! A simulated xArm controller at the protocol level: it answers command frames as the real
+//! controller does (enable, state, mode, errors, joint moves, servo targets, reads) and moves a
+//! simulated arm under its limits, for the driver's tests and for users without an arm. The TCP
+//! server around it serves this over the network.
+//!
+//! The state machine, as the xArm SDK describes the controller: motion needs the arm enabled, the
+//! state set to motion (0) and no error. A stop (state 4), an error or a mode change leaves the
+//! arm stopped until the state is set to motion again. Joint moves run in position mode (0),
+//! servo targets in servo mode (1). States read back as 1 (moving), 2 (ready, standing still),
+//! 3 (paused) or 4 (stopped).
+
+use vader_core::robot::{ArmModel, Joints};
+use vader_core::trajectory::{JointLimits, JointTrajectory};
+
+use super::protocol::{Register, Reply, Report, Request, Status, floats, read_floats};
+use crate::sim::arm::{ArmCommand, SimArm};
+
+/// Controller states as `GetState` reports them.
+pub mod state {
+    /// Moving.
+    pub const MOVING: u8 = 1;
+    /// Ready: enabled, in the motion state, standing still.
+    pub const READY: u8 = 2;
+    /// Paused.
+    pub const PAUSED: u8 = 3;
+    /// Stopped: needs the motion state set again.
+    pub const STOPPED: u8 = 4;
+}
+
+/// Error code of a command in a mode that does not take it (a VADER convention; the real
+/// controller reports its own codes).
+pub const ERROR_WRONG_MODE: u8 = 1;
+
+/// The simulated controller of one arm.
+pub struct Controller {
+    model: ArmModel,
+    arm: SimArm,
+    enabled: bool,
+    stopped: bool,
+    paused: bool,
+    mode: u8,
+    error: u8,
+    warning: u8,
+    tcp_offset: [f32; 6],
+    time: f64,
+}
+
+impl Controller {
+    /// A controller of an arm with `model`, standing at `positions`, moving under `limits`;
+    /// it starts disabled and stopped, as a controller does at power-on.
+    pub fn new(model: ArmModel, positions: Joints, limits: JointLimits) -> Controller {
+        Controller {
+            model,
+            arm: SimArm::new("xarm", positions, limits),
+            enabled: false,
+            stopped: true,
+            paused: false,
+            mode: 0,
+            error: 0,
+            warning: 0,
+            tcp_offset: [0.0; 6],
+            time: 0.0,
+        }
+    }
+
+    /// Injects a controller error (as a collision or overload would raise): the arm stops.
+    pub fn raise_error(&mut self, code: u8) {
+        self.error = code;
+        self.halt();
+    }
+
+    fn halt(&mut self) {
+        self.stopped = true;
+        self.arm.command = ArmCommand::Stop;
+    }
+
+    fn moving(&self) -> bool {
+        match self.arm.command {
+            ArmCommand::Hold => false,
+            ArmCommand::Stop => self.arm.velocities.amax() > 0.0,
+            ArmCommand::Trajectory { .. } | ArmCommand::Servo(_) => true,
+        }
+    }
+
+    /// The state `GetState` reports.
+    pub fn state(&self) -> u8 {
+        if self.stopped || self.error != 0 || !self.enabled {
+            state::STOPPED
+        } else if self.paused {
+            state::PAUSED
+        } else if self.moving() {
+            state::MOVING
+        } else {
+            state::READY
+        }
+    }
+
+    /// Advances the arm by `dt` seconds.
+    pub fn step(&mut self, dt: f64) {
+        if self.paused {
+            return;
+        }
+        self.time += dt;
+        self.arm.step(self.time, dt);
+    }
+
+    /// Joint positions now.
+    pub fn joints(&self) -> Joints {
+        self.arm.positions
+    }
+
+    /// The real-time report now.
+    pub fn report(&self) -> Report {
+        Report {
+            state: self.state(),
+            mode: self.mode,
+            commands: matches!(self.arm.command, ArmCommand::Trajectory { .. }) as u16,
+            joints: self.joints_f32(),
+            pose: self.tcp_pose(),
+            torques: [0.0; 7],
+        }
+    }
+
+    fn joints_f32(&self) -> [f32; 7] {
+        std::array::from_fn(|i| self.arm.positions[i] as f32)
+    }
+
+    /// Tool pose in the base frame: x, y, z mm, roll, pitch, yaw rad.
+    fn tcp_pose(&self) -> [f32; 6] {
+        let pose = self.model.tcp_pose(&self.arm.positions);
+        let t = pose.translation.vector * 1000.0;
+        let (roll, pitch, yaw) = pose.rotation.euler_angles();
+        [t.x, t.y, t.z, roll, pitch, yaw].map(|v| v as f32)
+    }
+
+    fn ready_for(&self, mode: u8) -> Result<(), Status> {
+        if self.error != 0 {
+            return Err(Status(Status::ERROR));
+        }
+        if !self.enabled || self.stopped {
+            return Err(Status(Status::NOT_READY));
+        }
+        if self.mode != mode {
+            return Err(Status(Status::INVALID));
+        }
+        Ok(())
+    }
+
+    /// Answers one command frame.
+    pub fn handle(&mut self, request: &Request) -> Reply {
+        let (status, data) = match self.apply(request) {
+            Ok(data) => (Status(0), data),
+            Err(status) => (status, Vec::new()),
+        };
+        // Error and warning are reported on every reply while they stand.
+        let mut flags = status.0;
+        if self.error != 0 {
+            flags |= Status::ERROR;
+        }
+        if self.warning != 0 {
+            flags |= Status::WARNING;
+        }
+        Reply {
+            transaction: request.transaction,
+            register: request.register,
+            status: Status(flags),
+            data,
+        }
+    }
+
+    fn apply(&mut self, request: &Request) -> Result<Vec<u8>, Status> {
+        let p = &request.payload;
+        let invalid = Status(Status::INVALID);
+        let byte = |i: usize| p.get(i).copied().ok_or(invalid);
+        match request.register {
+            Register::MotionEnable => {
+                let (_axis, enable) = (byte(0)?, byte(1)?);
+                self.enabled = enable != 0;
+                if !self.enabled {
+                    self.halt();
+                }
+                Ok(vec![])
+            }
+            Register::SetState => {
+                match byte(0)? {
+                    0 => {
+                        if self.error != 0 {
+                            return Err(Status(Status::ERROR));
+                        }
+                        self.stopped = false;
+                        self.paused = false;
+                    }
+                    3 => self.paused = true,
+                    4 => self.halt(),
+                    _ => return Err(invalid),
+                }
+                Ok(vec![])
+            }
+            Register::GetState => Ok(vec![self.state()]),
+            Register::GetError => Ok(vec![self.error, self.warning]),
+            Register::CleanError => {
+                self.error = 0;
+                Ok(vec![])
+            }
+            Register::CleanWarning => {
+                self.warning = 0;
+                Ok(vec![])
+            }
+            Register::SetMode => {
+                let mode = byte(0)?;
+                if ![0, 1, 4, 5].contains(&mode) {
+                    return Err(invalid);
+                }
+                self.mode = mode;
+                self.halt();
+                Ok(vec![])
+            }
+            Register::MoveJoint => {
+                self.ready_for(0)?;
+                let values = read_floats::<10>(p, "move joint").map_err(|_| invalid)?;
+                let goal = Joints::from_fn(|i, _| values[i] as f64);
+                let (speed, acceleration) = (values[7] as f64, values[8] as f64);
+                if !(speed > 0.0 && acceleration > 0.0 && self.model.within_limits(&goal)) {
+                    return Err(invalid);
+                }
+                let limits = self.arm.limits;
+                let trajectory = JointTrajectory::through_waypoints(
+                    &[self.arm.positions, goal],
+                    speed.min(limits.max_velocity),
+                    acceleration.min(limits.max_acceleration),
+                )
+                .map_err(|_| invalid)?;
+                self.arm.command = ArmCommand::Trajectory {
+                    trajectory,
+                    start: self.time,
+                };
+                Ok(vec![])
+            }
+            Register::ServoJoint => {
+                if self.mode != 1 {
+                    self.warning = ERROR_WRONG_MODE;
+                }
+                self.ready_for(1)?;
+                let values = read_floats::<10>(p, "servo joint").map_err(|_| invalid)?;
+                let target = Joints::from_fn(|i, _| values[i] as f64);
+                if !self.model.within_limits(&target) {
+                    return Err(invalid);
+                }
+                self.arm.command = ArmCommand::Servo(target);
+                Ok(vec![])
+            }
+            Register::SetTcpOffset => {
+                self.tcp_offset = read_floats::<6>(p, "tcp offset").map_err(|_| invalid)?;
+                Ok(vec![])
+            }
+            Register::GetJoints => Ok(floats(&self.joints_f32())),
+            Register::GetTcpPose => Ok(floats(&self.tcp_pose())),
+            // Straight-line moves and the DH table are not simulated.
+            Register::MoveLine | Register::GetDh => Err(invalid),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vader_core::robot::Rig;
+
+    fn controller() -> Controller {
+        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let arm = &rig.arms[0];
+        let limits = JointLimits {
+            lower: arm.model.lower_limits(),
+            upper: arm.model.upper_limits(),
+            max_velocity: 3.0,
+            max_acceleration: 20.0,
+        };
+        Controller::new(arm.model.clone(), arm.home, limits)
+    }
+
+    fn send(c: &mut Controller, register: Register, payload: Vec<u8>) -> Reply {
+        c.handle(&Request {
+            transaction: 1,
+            register,
+            payload,
+        })
+    }
+
+    fn start(c: &mut Controller, mode: u8) {
+        assert_eq!(
+            send(c, Register::MotionEnable, vec![8, 1]).status,
+            Status(0)
+        );
+        assert_eq!(send(c, Register::SetMode, vec![mode]).status, Status(0));
+        assert_eq!(send(c, Register::SetState, vec![0]).status, Status(0));
+    }
+
+    fn move_to(goal: &Joints) -> Vec<u8> {
+        let mut v: Vec<f32> = goal.iter().map(|x| *x as f32).collect();
+        v.extend([1.0, 10.0, 0.0]);
+        floats(&v)
+    }
+
+    #[test]
+    fn a_joint_move_needs_enable_and_motion_state_then_runs_to_its_goal() {
+        let mut c = controller();
+        let goal = c.joints() + Joints::repeat(0.2);
+        let refused = send(&mut c, Register::MoveJoint, move_to(&goal));
+        assert!(refused.status.not_ready());
+        start(&mut c, 0);
+        assert_eq!(
+            send(&mut c, Register::GetState, vec![]).data,
+            vec![state::READY]
+        );
+        assert_eq!(
+            send(&mut c, Register::MoveJoint, move_to(&goal)).status,
+            Status(0)
+        );
+        c.step(0.01);
+        assert_eq!(c.report().state, state::MOVING);
+        for _ in 0..200 {
+            c.step(0.01);
+        }
+        assert!((c.joints() - goal).amax() < 1e-6);
+        assert_eq!(c.state(), state::READY);
+        let read = send(&mut c, Register::GetJoints, vec![]);
+        let joints = read_floats::<7>(&read.data, "joints").unwrap();
+        assert!((joints[0] as f64 - goal[0]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn servo_targets_need_servo_mode() {
+        let mut c = controller();
+        start(&mut c, 0);
+        let target = c.joints() + Joints::repeat(0.01);
+        let wrong = send(&mut c, Register::ServoJoint, move_to(&target));
+        assert!(wrong.status.invalid() && wrong.status.warning());
+        assert_eq!(
+            send(&mut c, Register::CleanWarning, vec![]).status,
+            Status(0)
+        );
+        start(&mut c, 1);
+        assert_eq!(
+            send(&mut c, Register::ServoJoint, move_to(&target)).status,
+            Status(0)
+        );
+        for _ in 0..20 {
+            c.step(0.01);
+        }
+        assert!((c.joints() - target).amax() < 1e-6);
+    }
+
+    #[test]
+    fn an_error_stops_the_arm_until_cleared_and_restarted() {
+        let mut c = controller();
+        start(&mut c, 0);
+        let goal = c.joints() + Joints::repeat(0.5);
+        send(&mut c, Register::MoveJoint, move_to(&goal));
+        c.step(0.05);
+        c.raise_error(31);
+        let reply = send(&mut c, Register::GetError, vec![]);
+        assert!(reply.status.error());
+        assert_eq!(reply.data, vec![31, 0]);
+        for _ in 0..100 {
+            c.step(0.01);
+        }
+        assert!((c.joints() - goal).amax() > 0.1, "the move did not go on");
+        assert!(
+            send(&mut c, Register::MoveJoint, move_to(&goal))
+                .status
+                .error()
+        );
+        assert!(send(&mut c, Register::SetState, vec![0]).status.error());
+        send(&mut c, Register::CleanError, vec![]);
+        assert_eq!(c.state(), state::STOPPED);
+        send(&mut c, Register::SetState, vec![0]);
+        assert_eq!(
+            send(&mut c, Register::MoveJoint, move_to(&goal)).status,
+            Status(0)
+        );
+    }
+
+    #[test]
+    fn bad_payloads_are_invalid_not_panics() {
+        let mut c = controller();
+        start(&mut c, 0);
+        for (register, payload) in [
+            (Register::MoveJoint, vec![1, 2, 3]),
+            (Register::SetState, vec![]),
+            (Register::SetState, vec![9]),
+            (Register::SetMode, vec![7]),
+            (Register::MoveJoint, move_to(&Joints::repeat(9.0))),
+            (Register::MoveLine, vec![]),
+        ] {
+            assert!(
+                send(&mut c, register, payload).status.invalid(),
+                "{register:?}"
+            );
+        }
+    }
+}
