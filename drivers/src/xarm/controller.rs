@@ -43,6 +43,7 @@ pub struct Controller {
     warning: u8,
     tcp_offset: [f32; 6],
     time: f64,
+    handled: usize,
 }
 
 impl Controller {
@@ -60,6 +61,7 @@ impl Controller {
             warning: 0,
             tcp_offset: [0.0; 6],
             time: 0.0,
+            handled: 0,
         }
     }
 
@@ -146,8 +148,14 @@ impl Controller {
         Ok(())
     }
 
+    /// Command frames answered so far.
+    pub fn handled(&self) -> usize {
+        self.handled
+    }
+
     /// Answers one command frame.
     pub fn handle(&mut self, request: &Request) -> Reply {
+        self.handled += 1;
         let (status, data) = match self.apply(request) {
             Ok(data) => (Status(0), data),
             Err(status) => (status, Vec::new()),

@@ -1,0 +1,640 @@
+//! The xArm client behind `vader_core::hal::Arm`: command frames on one connection (each reply
+//! matched to its transaction id, with a timeout), the real-time reports read on another by a
+//! background thread, and trajectories streamed as servo targets at 100 Hz (servo mode), the
+//! controller only ever running the latest target.
+//!
+//! A lost connection, a reply that cannot be decoded or a timeout marks the link lost: from then
+//! on every command fails with `Disconnected` and nothing more is sent, until `clear_fault`
+//! reconnects. A controller error stops the arm and is reported as a fault until cleared.
+
+use std::io::{self, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::{self, JoinHandle};
+use std::time::{Duration, Instant};
+
+use vader_core::hal::{Arm, ArmFault, ArmMotion, ArmState, HalError};
+use vader_core::robot::Joints;
+use vader_core::trajectory::{JointLimits, JointTrajectory};
+
+use super::controller::state;
+use super::protocol::{Register, Reply, Report, Request, floats};
+
+/// Servo streaming period (the protocol's recommended 100 Hz at most).
+const SERVO_PERIOD: Duration = Duration::from_millis(10);
+/// How far a trajectory may start from where the arm stands, rad.
+const START_TOLERANCE: f64 = 0.01;
+
+/// Where an arm's controller listens, and how long to wait for it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct XArmAddress {
+    /// The command port (502 on an arm).
+    pub command: SocketAddr,
+    /// The real-time report port (30003 on an arm).
+    pub report: SocketAddr,
+    /// Connect and reply timeout.
+    pub timeout: Duration,
+}
+
+/// The command connection.
+struct Link {
+    stream: TcpStream,
+    next: u16,
+    buffer: Vec<u8>,
+}
+
+impl Link {
+    fn open(address: &XArmAddress) -> io::Result<Link> {
+        let stream = TcpStream::connect_timeout(&address.command, address.timeout)?;
+        stream.set_read_timeout(Some(address.timeout))?;
+        stream.set_write_timeout(Some(address.timeout))?;
+        stream.set_nodelay(true)?;
+        Ok(Link {
+            stream,
+            next: 1,
+            buffer: Vec::new(),
+        })
+    }
+
+    /// Sends one command and waits for its reply (replies to older transactions are skipped).
+    fn call(&mut self, register: Register, payload: Vec<u8>) -> Result<Reply, String> {
+        let transaction = self.next;
+        self.next = self.next.wrapping_add(1);
+        let request = Request {
+            transaction,
+            register,
+            payload,
+        };
+        let bytes = request.encode().map_err(|e| e.to_string())?;
+        self.stream.write_all(&bytes).map_err(|e| e.to_string())?;
+        let mut chunk = [0u8; 512];
+        loop {
+            match Reply::decode(&self.buffer).map_err(|e| format!("bad reply: {e}"))? {
+                Some((reply, used)) => {
+                    self.buffer.drain(..used);
+                    if reply.transaction == transaction {
+                        return Ok(reply);
+                    }
+                }
+                None => {
+                    let n = self.stream.read(&mut chunk).map_err(|e| e.to_string())?;
+                    if n == 0 {
+                        return Err("the controller closed the connection".into());
+                    }
+                    self.buffer.extend_from_slice(&chunk[..n]);
+                }
+            }
+        }
+    }
+}
+
+/// The latest reports.
+#[derive(Default)]
+struct Reports {
+    latest: Option<(Instant, Report)>,
+    previous: Option<(Instant, Report)>,
+    lost: Option<String>,
+}
+
+struct Shared {
+    link: Mutex<Option<Link>>,
+    reports: Mutex<Reports>,
+    /// Why the link was lost, if it was.
+    lost: Mutex<Option<String>>,
+    /// The controller's error code, once seen.
+    error: Mutex<Option<u8>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+impl Shared {
+    /// One command over the link; a transport failure loses the link, an error flag records the
+    /// controller's error.
+    fn call(&self, register: Register, payload: Vec<u8>) -> Result<Reply, String> {
+        let mut link = lock(&self.link);
+        let Some(l) = link.as_mut() else {
+            return Err(lock(&self.lost)
+                .clone()
+                .unwrap_or_else(|| "not connected".into()));
+        };
+        let answer = l.call(register, payload).and_then(|reply| {
+            if reply.status.error() && register != Register::GetError {
+                let code = l.call(Register::GetError, vec![])?.data.first().copied();
+                *lock(&self.error) = Some(code.unwrap_or(0));
+            }
+            Ok(reply)
+        });
+        match answer {
+            Ok(reply) => Ok(reply),
+            Err(e) => {
+                *link = None;
+                *lock(&self.lost) = Some(e.clone());
+                Err(e)
+            }
+        }
+    }
+}
+
+/// A streaming trajectory.
+struct Streamer {
+    cancel: Arc<AtomicBool>,
+    thread: JoinHandle<()>,
+}
+
+/// One xArm over the network.
+pub struct XArm {
+    name: String,
+    /// Stamps count from here.
+    epoch: Instant,
+    address: XArmAddress,
+    limits: JointLimits,
+    shared: Arc<Shared>,
+    reader: Option<(Arc<AtomicBool>, JoinHandle<()>)>,
+    streamer: Option<Streamer>,
+    servo_mode: bool,
+}
+
+impl XArm {
+    /// Connects to the controller at `address`, enables the arm and puts it in position mode.
+    pub fn connect(
+        name: &str,
+        address: XArmAddress,
+        limits: JointLimits,
+    ) -> Result<XArm, HalError> {
+        let mut arm = XArm {
+            name: name.to_string(),
+            epoch: Instant::now(),
+            address,
+            limits,
+            shared: Arc::new(Shared {
+                link: Mutex::new(None),
+                reports: Mutex::new(Reports::default()),
+                lost: Mutex::new(None),
+                error: Mutex::new(None),
+            }),
+            reader: None,
+            streamer: None,
+            servo_mode: false,
+        };
+        arm.open()?;
+        Ok(arm)
+    }
+
+    fn disconnected(&self, detail: impl Into<String>) -> HalError {
+        HalError::Disconnected {
+            device: self.name.clone(),
+            detail: detail.into(),
+        }
+    }
+
+    fn refused(&self, reason: impl Into<String>) -> HalError {
+        HalError::Refused {
+            device: self.name.clone(),
+            reason: reason.into(),
+        }
+    }
+
+    /// (Re)opens both connections and readies the arm.
+    fn open(&mut self) -> Result<(), HalError> {
+        self.close_reader();
+        let link = Link::open(&self.address).map_err(|e| self.disconnected(e.to_string()))?;
+        *lock(&self.shared.link) = Some(link);
+        *lock(&self.shared.lost) = None;
+        let reports = TcpStream::connect_timeout(&self.address.report, self.address.timeout)
+            .map_err(|e| self.disconnected(e.to_string()))?;
+        reports
+            .set_read_timeout(Some(self.address.timeout))
+            .map_err(|e| self.disconnected(e.to_string()))?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let (stop, shared) = (stop.clone(), self.shared.clone());
+            thread::spawn(move || read_reports(reports, &shared, &stop))
+        };
+        self.reader = Some((stop, thread));
+        self.command(Register::MotionEnable, vec![8, 1])?;
+        self.command(Register::SetMode, vec![0])?;
+        self.command(Register::SetState, vec![0])?;
+        self.servo_mode = false;
+        Ok(())
+    }
+
+    fn close_reader(&mut self) {
+        if let Some((stop, thread)) = self.reader.take() {
+            stop.store(true, Ordering::Relaxed);
+            let _ = thread.join();
+        }
+    }
+
+    /// One command that must succeed: transport failures are `Disconnected`, a refusal by the
+    /// controller `Refused`, a controller error `Faulted`.
+    fn command(&self, register: Register, payload: Vec<u8>) -> Result<Reply, HalError> {
+        let reply = self
+            .shared
+            .call(register, payload)
+            .map_err(|e| self.disconnected(e))?;
+        if let Some(code) = *lock(&self.shared.error) {
+            return Err(HalError::Faulted {
+                device: self.name.clone(),
+                fault: ArmFault::Controller { code },
+            });
+        }
+        if reply.status.invalid() || reply.status.not_ready() {
+            return Err(self.refused(format!(
+                "{register:?} refused (status {:#04x})",
+                reply.status.0
+            )));
+        }
+        Ok(reply)
+    }
+
+    fn cancel_stream(&mut self) {
+        if let Some(s) = self.streamer.take() {
+            s.cancel.store(true, Ordering::Relaxed);
+            let _ = s.thread.join();
+        }
+    }
+
+    fn enter_servo_mode(&mut self) -> Result<(), HalError> {
+        if !self.servo_mode {
+            self.command(Register::SetMode, vec![1])?;
+            self.command(Register::SetState, vec![0])?;
+            self.servo_mode = true;
+        }
+        Ok(())
+    }
+
+    fn positions(&self) -> Result<Joints, HalError> {
+        let state = self.state_now()?;
+        Ok(state.positions)
+    }
+
+    fn state_now(&self) -> Result<ArmState, HalError> {
+        if let Some(why) = lock(&self.shared.lost).clone() {
+            return Err(self.disconnected(why));
+        }
+        let reports = lock(&self.shared.reports);
+        if let Some(why) = reports.lost.clone() {
+            return Err(self.disconnected(format!("reports: {why}")));
+        }
+        let Some((at, report)) = reports.latest else {
+            return Err(self.disconnected("no report yet"));
+        };
+        let positions = Joints::from_fn(|i, _| report.joints[i] as f64);
+        let velocities = match reports.previous {
+            Some((before, old)) if at > before => {
+                let dt = (at - before).as_secs_f64();
+                Joints::from_fn(|i, _| (report.joints[i] - old.joints[i]) as f64 / dt)
+            }
+            _ => Joints::zeros(),
+        };
+        let fault = lock(&self.shared.error).map(|code| ArmFault::Controller { code });
+        let motion = match (&fault, report.state) {
+            (Some(_), _) | (None, state::STOPPED) | (None, state::PAUSED) => ArmMotion::Stopped,
+            _ if self
+                .streamer
+                .as_ref()
+                .is_some_and(|s| !s.thread.is_finished()) =>
+            {
+                ArmMotion::Executing
+            }
+            _ if self.servo_mode && report.state == state::MOVING => ArmMotion::Servoing,
+            (None, state::MOVING) => ArmMotion::Executing,
+            _ => ArmMotion::Ready,
+        };
+        Ok(ArmState {
+            stamp: at.saturating_duration_since(self.epoch).as_secs_f64(),
+            positions,
+            velocities,
+            motion,
+            fault,
+        })
+    }
+}
+
+/// Reads reports until told to stop or the stream fails.
+fn read_reports(mut stream: TcpStream, shared: &Shared, stop: &AtomicBool) {
+    let mut buffer = Vec::new();
+    let mut chunk = [0u8; 1024];
+    while !stop.load(Ordering::Relaxed) {
+        let n = match stream.read(&mut chunk) {
+            Ok(0) => {
+                lock(&shared.reports).lost = Some("the controller closed the report stream".into());
+                return;
+            }
+            Ok(n) => n,
+            Err(e) => {
+                lock(&shared.reports).lost = Some(e.to_string());
+                return;
+            }
+        };
+        buffer.extend_from_slice(&chunk[..n]);
+        loop {
+            match Report::decode(&buffer) {
+                Ok(Some((report, used))) => {
+                    buffer.drain(..used);
+                    let mut r = lock(&shared.reports);
+                    r.previous = r.latest.take();
+                    r.latest = Some((Instant::now(), report));
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    lock(&shared.reports).lost = Some(format!("bad report: {e}"));
+                    return;
+                }
+            }
+        }
+    }
+}
+
+fn servo_payload(q: &Joints) -> Vec<u8> {
+    let mut values: Vec<f32> = q.iter().map(|v| *v as f32).collect();
+    values.extend([0.0, 0.0, 0.0]);
+    floats(&values)
+}
+
+impl Arm for XArm {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn state(&mut self) -> Result<ArmState, HalError> {
+        self.state_now()
+    }
+
+    fn execute(&mut self, trajectory: &JointTrajectory) -> Result<(), HalError> {
+        trajectory
+            .check_limits(&self.limits)
+            .map_err(|error| HalError::Trajectory {
+                device: self.name.clone(),
+                error,
+            })?;
+        let here = self.positions()?;
+        if (trajectory.start() - here).amax() > START_TOLERANCE {
+            return Err(self.refused("the trajectory does not start where the arm stands"));
+        }
+        self.cancel_stream();
+        self.enter_servo_mode()?;
+        let cancel = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let (cancel, shared, trajectory) =
+                (cancel.clone(), self.shared.clone(), trajectory.clone());
+            thread::spawn(move || {
+                let started = Instant::now();
+                loop {
+                    if cancel.load(Ordering::Relaxed) || lock(&shared.error).is_some() {
+                        return;
+                    }
+                    let t = started.elapsed().as_secs_f64();
+                    let (q, _) = trajectory.sample(t);
+                    if shared
+                        .call(Register::ServoJoint, servo_payload(&q))
+                        .is_err()
+                    {
+                        return;
+                    }
+                    if t >= trajectory.duration() {
+                        return;
+                    }
+                    thread::sleep(SERVO_PERIOD);
+                }
+            })
+        };
+        self.streamer = Some(Streamer { cancel, thread });
+        Ok(())
+    }
+
+    fn servo(&mut self, target: &Joints) -> Result<(), HalError> {
+        self.cancel_stream();
+        self.enter_servo_mode()?;
+        self.command(Register::ServoJoint, servo_payload(target))?;
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), HalError> {
+        self.cancel_stream();
+        self.command(Register::SetState, vec![4])?;
+        self.command(Register::SetState, vec![0])?;
+        Ok(())
+    }
+
+    fn clear_fault(&mut self) -> Result<(), HalError> {
+        self.cancel_stream();
+        let lost = lock(&self.shared.lost).is_some() || lock(&self.shared.reports).lost.is_some();
+        if lost {
+            *lock(&self.shared.reports) = Reports::default();
+            *lock(&self.shared.error) = None;
+            return self.open();
+        }
+        self.shared
+            .call(Register::CleanError, vec![])
+            .map_err(|e| self.disconnected(e))?;
+        self.shared
+            .call(Register::CleanWarning, vec![])
+            .map_err(|e| self.disconnected(e))?;
+        *lock(&self.shared.error) = None;
+        self.command(Register::MotionEnable, vec![8, 1])?;
+        let mode = if self.servo_mode { 1 } else { 0 };
+        self.command(Register::SetMode, vec![mode])?;
+        self.command(Register::SetState, vec![0])?;
+        Ok(())
+    }
+}
+
+impl Drop for XArm {
+    fn drop(&mut self) {
+        self.cancel_stream();
+        self.close_reader();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::controller::Controller;
+    use super::super::server::ControllerServer;
+    use super::*;
+    use std::net::TcpListener;
+    use vader_core::robot::Rig;
+
+    fn limits(rig: &Rig) -> JointLimits {
+        let arm = &rig.arms[0];
+        JointLimits {
+            lower: arm.model.lower_limits(),
+            upper: arm.model.upper_limits(),
+            max_velocity: 2.0,
+            max_acceleration: 10.0,
+        }
+    }
+
+    fn setup() -> (ControllerServer, XArm, Joints) {
+        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let arm = &rig.arms[0];
+        let controller = Controller::new(arm.model.clone(), arm.home, limits(&rig));
+        let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
+        let server = ControllerServer::start(controller, any, any).unwrap();
+        let address = XArmAddress {
+            command: server.command_addr(),
+            report: server.report_addr(),
+            timeout: Duration::from_millis(500),
+        };
+        let client = XArm::connect("gripper", address, limits(&rig)).unwrap();
+        (server, client, arm.home)
+    }
+
+    fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
+        let started = Instant::now();
+        while !done() {
+            assert!(
+                started.elapsed() < Duration::from_secs(5),
+                "timed out waiting for {what}"
+            );
+            thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn trajectory(from: Joints, to: Joints) -> JointTrajectory {
+        JointTrajectory::through_waypoints(&[from, to], 1.0, 5.0).unwrap()
+    }
+
+    #[test]
+    fn a_trajectory_is_streamed_to_its_end_and_reported() {
+        let (server, mut arm, home) = setup();
+        wait_for("a report", || arm.state().is_ok());
+        let goal = home + Joints::repeat(0.1);
+        arm.execute(&trajectory(home, goal)).unwrap();
+        wait_for("the goal", || {
+            (server.controller().joints() - goal).amax() < 1e-4
+        });
+        wait_for("the report", || {
+            arm.state()
+                .is_ok_and(|s| (s.positions - goal).amax() < 1e-4)
+        });
+        let state = arm.state().unwrap();
+        assert_eq!(state.fault, None);
+        // A trajectory from elsewhere, or beyond the limits, is refused and nothing moves.
+        let refused = arm.execute(&trajectory(home, goal));
+        assert!(
+            matches!(refused, Err(HalError::Refused { .. })),
+            "{refused:?}"
+        );
+        let too_fast = JointTrajectory::through_waypoints(&[goal, home], 5.0, 50.0).unwrap();
+        assert!(matches!(
+            arm.execute(&too_fast),
+            Err(HalError::Trajectory { .. })
+        ));
+    }
+
+    #[test]
+    fn servo_targets_move_the_arm() {
+        let (server, mut arm, home) = setup();
+        let target = home + Joints::repeat(0.02);
+        for _ in 0..20 {
+            arm.servo(&target).unwrap();
+            thread::sleep(SERVO_PERIOD);
+        }
+        wait_for("the target", || {
+            (server.controller().joints() - target).amax() < 1e-4
+        });
+    }
+
+    #[test]
+    fn a_controller_error_is_a_fault_until_cleared() {
+        let (server, mut arm, home) = setup();
+        server.controller().raise_error(31);
+        let err = arm.servo(&home).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                HalError::Faulted {
+                    fault: ArmFault::Controller { code: 31 },
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        wait_for("a report", || arm.state().is_ok());
+        assert_eq!(arm.state().unwrap().motion, ArmMotion::Stopped);
+        arm.clear_fault().unwrap();
+        assert_eq!(arm.state().unwrap().fault, None);
+        let target = home + Joints::repeat(0.01);
+        arm.servo(&target).unwrap();
+        wait_for("the target", || {
+            (server.controller().joints() - target).amax() < 1e-4
+        });
+    }
+
+    #[test]
+    fn a_link_lost_mid_trajectory_faults_sends_nothing_more_and_reconnects_on_request() {
+        let (server, mut arm, home) = setup();
+        wait_for("a report", || arm.state().is_ok());
+        let goal = home + Joints::repeat(1.0);
+        arm.execute(&trajectory(home, goal)).unwrap();
+        thread::sleep(Duration::from_millis(200));
+        server.drop_connections();
+        wait_for("the loss", || {
+            matches!(arm.state(), Err(HalError::Disconnected { .. }))
+        });
+        let handled = server.controller().handled();
+        assert!(matches!(
+            arm.servo(&home),
+            Err(HalError::Disconnected { .. })
+        ));
+        thread::sleep(Duration::from_millis(200));
+        assert_eq!(
+            server.controller().handled(),
+            handled,
+            "nothing sent after the loss"
+        );
+        assert!(
+            (server.controller().joints() - goal).amax() > 0.1,
+            "the stream stopped"
+        );
+        arm.clear_fault().unwrap();
+        wait_for("reports again", || arm.state().is_ok());
+    }
+
+    #[test]
+    fn a_bad_address_or_a_garbled_reply_is_an_error_not_a_hang() {
+        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        // Nothing listens: a closed port is refused at once.
+        let closed = TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap();
+        let address = XArmAddress {
+            command: closed,
+            report: closed,
+            timeout: Duration::from_millis(300),
+        };
+        let started = Instant::now();
+        assert!(matches!(
+            XArm::connect("gripper", address, limits(&rig)),
+            Err(HalError::Disconnected { .. })
+        ));
+        assert!(started.elapsed() < Duration::from_secs(2));
+        // A peer that answers garbage.
+        let liar = TcpListener::bind("127.0.0.1:0").unwrap();
+        let reports = TcpListener::bind("127.0.0.1:0").unwrap();
+        let address = XArmAddress {
+            command: liar.local_addr().unwrap(),
+            report: reports.local_addr().unwrap(),
+            timeout: Duration::from_millis(300),
+        };
+        let garbage = thread::spawn(move || {
+            let (mut s, _) = liar.accept().unwrap();
+            let mut buf = [0u8; 64];
+            let _ = s.read(&mut buf);
+            let _ = s.write_all(&[0xff; 16]);
+            let _ = reports.accept();
+            thread::sleep(Duration::from_millis(500));
+        });
+        let err = XArm::connect("gripper", address, limits(&rig))
+            .err()
+            .unwrap();
+        assert!(matches!(err, HalError::Disconnected { .. }), "{err:?}");
+        assert!(err.to_string().contains("bad reply"), "{err}");
+        garbage.join().unwrap();
+    }
+}
