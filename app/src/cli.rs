@@ -120,6 +120,25 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         lambda: f64,
     },
+    /// Serve a simulated device on the network: `xarm` answers the xArm private TCP protocol
+    /// as a controller does (commands on --listen, real-time reports on --report), moving one of
+    /// the rig's arms, for xArm clients and SDK scripts without an arm.
+    Simulate {
+        /// The device (only `xarm`).
+        device: String,
+        /// Command address.
+        #[arg(long, default_value = "127.0.0.1:502")]
+        listen: std::net::SocketAddr,
+        /// Report address.
+        #[arg(long, default_value = "127.0.0.1:30003")]
+        report: std::net::SocketAddr,
+        /// Which of the rig's arms it moves.
+        #[arg(long, default_value = "gripper")]
+        arm: String,
+        /// Stop after this many seconds (default: run until killed).
+        #[arg(long)]
+        seconds: Option<f64>,
+    },
     /// Simulator tools: dataset export, scenes, camera frames.
     Sim {
         #[command(subcommand)]
@@ -254,6 +273,13 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             })
         }
         Command::Sim { command } => sim_cli::execute(&rig, command, out),
+        Command::Simulate {
+            device,
+            listen,
+            report,
+            arm,
+            seconds,
+        } => sim_cli::simulate_device(&rig, &device, listen, report, &arm, seconds, out),
         Command::PlanReport {
             peppers,
             seed,

@@ -185,3 +185,45 @@ pub fn execute(rig: &Rig, command: SimCommand, out: &mut dyn Write) -> Result<i3
         }
     }
 }
+
+/// `vader simulate xarm`: serves a simulated xArm controller until killed (or for `seconds`).
+pub fn simulate_device(
+    rig: &Rig,
+    device: &str,
+    listen: std::net::SocketAddr,
+    report: std::net::SocketAddr,
+    arm: &str,
+    seconds: Option<f64>,
+    out: &mut dyn Write,
+) -> anyhow::Result<i32> {
+    use vader_drivers::xarm::controller::Controller;
+    use vader_drivers::xarm::server::ControllerServer;
+    if device != "xarm" {
+        anyhow::bail!("unknown device `{device}` (only `xarm` is simulated)");
+    }
+    let placed = rig
+        .arm(arm)
+        .with_context(|| format!("the rig has no arm `{arm}`"))?;
+    let motion = rig.config.motion;
+    let limits = vader_core::trajectory::JointLimits {
+        lower: placed.model.lower_limits(),
+        upper: placed.model.upper_limits(),
+        max_velocity: motion.max_joint_velocity,
+        max_acceleration: motion.max_joint_acceleration,
+    };
+    let controller = Controller::new(placed.model.clone(), placed.home, limits);
+    let server = ControllerServer::start(controller, listen, report)
+        .with_context(|| format!("cannot listen on {listen} and {report}"))?;
+    writeln!(
+        out,
+        "simulated xArm ({arm}) listening: commands on {}, real-time reports on {}",
+        server.command_addr(),
+        server.report_addr()
+    )?;
+    out.flush()?;
+    let started = std::time::Instant::now();
+    while seconds.is_none_or(|s| started.elapsed().as_secs_f64() < s) {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    Ok(crate::cli::exit::OK)
+}

@@ -191,3 +191,89 @@ fn the_planning_report_plans_both_arms_and_compares_moving_together() {
     let bad = vader(&["plan-report", "--peppers", "many"]);
     assert_eq!(bad.code, exit::USAGE);
 }
+
+/// A free loopback port (taken and released; the command binds it right after).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn vader_simulate_xarm_serves_a_controller_an_xarm_client_can_drive() {
+    use std::time::{Duration, Instant};
+    use vader_core::hal::Arm;
+    use vader_drivers::xarm::client::{XArm, XArmAddress};
+
+    let (command, report) = (free_port(), free_port());
+    let args: Vec<String> = [
+        "simulate",
+        "xarm",
+        "--listen",
+        &format!("127.0.0.1:{command}"),
+        "--report",
+        &format!("127.0.0.1:{report}"),
+        "--seconds",
+        "3",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let server = std::thread::spawn(move || {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        vader(&args)
+    });
+    let rig =
+        vader_core::robot::Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+            .unwrap();
+    let gripper = &rig.arms[0];
+    let limits = vader_core::trajectory::JointLimits {
+        lower: gripper.model.lower_limits(),
+        upper: gripper.model.upper_limits(),
+        max_velocity: 2.0,
+        max_acceleration: 10.0,
+    };
+    let address = XArmAddress {
+        command: format!("127.0.0.1:{command}").parse().unwrap(),
+        report: format!("127.0.0.1:{report}").parse().unwrap(),
+        timeout: Duration::from_millis(500),
+    };
+    let started = Instant::now();
+    let mut arm = loop {
+        match XArm::connect("gripper", address, limits) {
+            Ok(arm) => break arm,
+            Err(e) => {
+                assert!(started.elapsed() < Duration::from_secs(2), "{e}");
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    };
+    let target = gripper.home + vader_core::robot::Joints::repeat(0.02);
+    let reached = loop {
+        arm.servo(&target).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+        if arm
+            .state()
+            .is_ok_and(|s| (s.positions - target).amax() < 1e-4)
+        {
+            break true;
+        }
+        if started.elapsed() > Duration::from_secs(2) {
+            break false;
+        }
+    };
+    assert!(reached, "the simulated arm never reached the servo target");
+    drop(arm);
+    let run = server.join().unwrap();
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    assert!(
+        run.stdout.contains("simulated xArm (gripper) listening"),
+        "{}",
+        run.stdout
+    );
+    let unknown = vader(&["simulate", "toaster", "--seconds", "0"]);
+    assert_eq!(unknown.code, exit::FAILURE);
+    assert!(unknown.stderr.contains("only `xarm`"), "{}", unknown.stderr);
+}
