@@ -172,57 +172,46 @@ pub fn candidates(
         return Err(GraspError::NonFinite);
     }
     let axis = estimate.axis;
-    let (offset, centre, target_origin) = match role {
-        ToolRole::Gripper => (options.gripper_offset, estimate.centre, estimate.centre),
+    let centre = estimate.centre;
+    // Per tool: its offset around the stem, where its tool centre point goes, how far past that
+    // along its axis, and how much its retract rises.
+    let (offset, origin, depth, rise) = match role {
+        ToolRole::Gripper => (options.gripper_offset, centre, options.grasp_depth, 0.0),
         ToolRole::Cutter => {
             let cut = estimate.cut_point.ok_or(GraspError::NoCutPoint)?;
             if !cut.iter().all(|v| v.is_finite()) {
                 return Err(GraspError::NonFinite);
             }
-            (options.cutter_offset, estimate.centre, cut)
+            (options.cutter_offset, cut, 0.0, options.cutter_rise)
         }
     };
     let base = base_direction(&axis);
+    // The gripper is round: its y follows the stem. The cutter's blade plane (tool x-z) must be
+    // orthogonal to the peduncle, so its y runs along the stem too.
+    let up = axis.into_inner();
     Ok(angles(offset, options)
         .map(|angle| {
             // Where the tool comes from, in the plane orthogonal to the stem axis.
             let out = UnitQuaternion::from_axis_angle(&axis, angle) * base.into_inner();
             let inward = -out;
-            // The gripper is round: its y follows the stem. The cutter's blade plane (tool x-z)
-            // must be orthogonal to the peduncle, so its y runs along the stem too.
-            let up = axis.into_inner();
-            let target = match role {
-                ToolRole::Gripper => tool_frame(
-                    &(target_origin + inward * options.grasp_depth),
-                    &inward,
-                    &up,
-                ),
-                ToolRole::Cutter => tool_frame(&target_origin, &inward, &up),
+            let target = tool_frame(&(origin + inward * depth), &inward, &up);
+            let along = |distance: f64, lift: f64| {
+                Isometry3::from_parts(
+                    Translation3::from(
+                        target.translation.vector + out * distance + Vector3::z() * lift,
+                    ),
+                    target.rotation,
+                )
             };
-            let approach_start = Isometry3::from_parts(
-                Translation3::from(target.translation.vector + out * options.approach),
-                target.rotation,
-            );
-            let eye = target_origin
-                + out * options.pre_grasp_distance
-                + Vector3::z() * options.pre_grasp_lift;
+            let eye =
+                origin + out * options.pre_grasp_distance + Vector3::z() * options.pre_grasp_lift;
             let pre_grasp = tool_frame(&eye, &(centre - eye), &up);
-            let rise = match role {
-                ToolRole::Gripper => 0.0,
-                ToolRole::Cutter => options.cutter_rise,
-            };
-            let retract = Isometry3::from_parts(
-                Translation3::from(
-                    target.translation.vector + out * options.retract + Vector3::z() * rise,
-                ),
-                target.rotation,
-            );
             Candidate {
                 angle,
                 pre_grasp,
-                approach_start,
+                approach_start: along(options.approach, 0.0),
                 target,
-                retract,
+                retract: along(options.retract, rise),
             }
         })
         .collect())
