@@ -373,9 +373,9 @@ fn crowded_views_with_the_shipped_models_masks() {
     eprintln!(
         "crowded, model masks: {found}/{in_view} peppers within 2 cm; {right}/{stalks} peduncles on the right pepper"
     );
-    // A regression floor for the shipped model (measured 43/65; it misses fruit, see
+    // A regression floor for the shipped model (measured 51/65; it misses fruit, see
     // segmentation_sim), and no peduncle on the wrong fruit.
-    assert!(found as f64 >= 0.6 * in_view as f64, "{found}/{in_view}");
+    assert!(found as f64 >= 0.72 * in_view as f64, "{found}/{in_view}");
     assert_eq!(right, stalks, "a neighbour's peduncle was given to a fruit");
 }
 
@@ -430,9 +430,9 @@ fn pre_grasp_estimates_put_the_tools_where_the_simulator_grasps_and_cuts() {
         (truth.2, truth.2),
         "perfect masks: every tool placed"
     );
-    // Regression floors for the shipped model (measured 23 and 22 of 24 with two models, 23
-    // and 16 with one): the crop stage finds the peduncles the whole frame misses.
-    assert!(paired.0 >= 22 && paired.1 >= 20, "two models {paired:?}");
+    // Regression floors for the shipped model (measured 23 and 23 of 24 with two models, 23
+    // and 20 with one): the crop stage finds the peduncles the whole frame misses.
+    assert!(paired.0 >= 22 && paired.1 >= 22, "two models {paired:?}");
     assert!(
         single.0 >= 22 && paired.1 > single.1,
         "one model {single:?}"

@@ -33,11 +33,7 @@ fn load() -> Segmenter {
 /// Recall of (peppers at least half visible, peduncles of at least 30 px), over `frames` frames.
 fn recall(models: Models, frames: usize) -> ((usize, usize), (usize, usize)) {
     let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
-    let mut segmentation = Segmentation {
-        models,
-        fruit_score: 0.25,
-        peduncle_score: 0.25,
-    };
+    let mut segmentation = Segmentation::new(models);
     let (fruit_class, peduncle_class) = (FRUIT, PEDUNCLE);
     let mut rng = Pcg64Mcg::seed_from_u64(7_000_001);
     let mut cameras: Option<CameraRig> = None;
@@ -99,9 +95,10 @@ fn the_shipped_model_finds_the_visible_peppers() {
         fruit.0, fruit.1, peduncles.0, peduncles.1
     );
     assert!(fruit.1 >= 40, "enough peppers in view ({})", fruit.1);
-    // A regression floor for the shipped nano model (measured 0.825). The target is 0.95;
-    // the model needs more data and epochs to reach it (see the README).
-    assert!(fruit_recall >= 0.8, "pepper recall {fruit_recall}");
+    // A regression floor for the shipped nano model at its default threshold (measured 0.875 on
+    // these 40 frames, 0.90 on 80). The target is 0.95; the model needs more data and
+    // epochs, or a larger input size, to reach it (see the README).
+    assert!(fruit_recall >= 0.85, "pepper recall {fruit_recall}");
 }
 
 #[test]
@@ -118,11 +115,11 @@ fn the_two_model_set_up_finds_peduncles_on_crops() {
         "two-stage: pepper recall {}/{}; peduncle recall {}/{} = {peduncle_recall:.3}",
         fruit.0, fruit.1, peduncles.0, peduncles.1
     );
-    // Regression floors (measured: pepper 30/35, peduncle 22/32): crops find about twice the
+    // Regression floors (measured: pepper 30/35, peduncle 26/32): crops find nearly twice the
     // peduncles the whole frame does.
     assert!(fruit.0 as f64 >= 0.8 * fruit.1 as f64);
     assert!(
-        peduncle_recall >= 0.6,
+        peduncle_recall >= 0.75,
         "peduncle recall on crops {peduncle_recall}"
     );
 }

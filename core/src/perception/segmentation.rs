@@ -90,9 +90,9 @@ fn uncrop(mut d: Detection, crop: PixelBox, class: usize) -> Detection {
 impl Segmentation {
     /// The shipped model's operating point: the lowest fruit score kept. (The paper used 0.85 for
     /// its fine-tuned YOLO11m; the shipped nano model scores lower.)
-    pub const DEFAULT_FRUIT_SCORE: f32 = 0.5;
+    pub const DEFAULT_FRUIT_SCORE: f32 = 0.3;
     /// The lowest peduncle score kept by default (the paper: 0.4).
-    pub const DEFAULT_PEDUNCLE_SCORE: f32 = 0.3;
+    pub const DEFAULT_PEDUNCLE_SCORE: f32 = 0.25;
 
     /// These models at the default score thresholds.
     pub fn new(models: Models) -> Segmentation {
