@@ -106,6 +106,54 @@ impl ArmFault {
     }
 }
 
+/// What an xArm controller error code means (UFactory's documented codes, in plain words).
+pub fn controller_error(code: u8) -> Option<&'static str> {
+    Some(match code {
+        1 => "the controller's emergency stop is pressed",
+        2 => "the control box's emergency stop input is triggered",
+        3 => "the three-state switch's emergency stop is pressed",
+        10 => "a servo motor failed",
+        11 => "joint 1's servo motor failed",
+        12 => "joint 2's servo motor failed",
+        13 => "joint 3's servo motor failed",
+        14 => "joint 4's servo motor failed",
+        15 => "joint 5's servo motor failed",
+        16 => "joint 6's servo motor failed",
+        17 => "joint 7's servo motor failed",
+        18 => "the force-torque sensor stopped answering",
+        19 => "the end effector stopped answering",
+        21 => "kinematics error",
+        22 => "self-collision",
+        23 => "a joint angle is beyond its limit",
+        24 => "a speed is beyond its limit",
+        25 => "planning error",
+        26 => "real-time system error",
+        27 => "command reply error",
+        28 => "the end module stopped answering",
+        30 => "a feedback speed is beyond its limit",
+        31 => "collision: abnormal motor current",
+        32 => "a three-point circle could not be computed",
+        33 => "controller GPIO error",
+        34 => "recording timed out",
+        35 => "the safety boundary was reached",
+        36 => "too many delayed commands",
+        37 => "abnormal motion in manual mode",
+        38 => "abnormal joint angle",
+        39 => "the power board's processors stopped talking to each other",
+        40 => "a joint trajectory could not be solved",
+        41 => "the friction file is invalid",
+        42 => "the calibration file is invalid",
+        50 => "the force-torque sensor could not be read",
+        51 => "the force-torque sensor's mode could not be set",
+        52 => "the force-torque sensor could not be zeroed",
+        53 => "the force-torque sensor is overloaded",
+        60 => "the linear speed is beyond its limit in servo mode",
+        110 => "the arm's base board stopped answering",
+        111 => "an external RS-485 device stopped answering",
+        _ => return None,
+    })
+}
+
 impl std::fmt::Display for ArmFault {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -114,7 +162,11 @@ impl std::fmt::Display for ArmFault {
                 write!(f, "C22: self-collision of {link} with {with}")
             }
             ArmFault::JointLimit { joint } => write!(f, "C23: joint {} at its limit", joint + 1),
-            ArmFault::Controller { code } => write!(f, "C{code}: controller error"),
+            ArmFault::Controller { code } => write!(
+                f,
+                "C{code}: {}",
+                controller_error(*code).unwrap_or("controller error")
+            ),
         }
     }
 }
@@ -280,5 +332,28 @@ pub trait Clock: Send + Sync {
     /// Sleeps for `dt` seconds.
     fn sleep(&self, dt: Seconds) {
         self.sleep_until(self.now() + dt);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn controller_faults_read_as_plain_words_and_unknown_codes_say_so() {
+        assert_eq!(
+            ArmFault::Controller { code: 31 }.to_string(),
+            "C31: collision: abnormal motor current"
+        );
+        assert_eq!(
+            ArmFault::Controller { code: 14 }.to_string(),
+            "C14: joint 4's servo motor failed"
+        );
+        assert_eq!(controller_error(99), None);
+        assert_eq!(
+            ArmFault::Controller { code: 99 }.to_string(),
+            "C99: controller error"
+        );
+        assert_eq!(ArmFault::Controller { code: 99 }.code(), 99);
     }
 }

@@ -554,6 +554,7 @@ mod tests {
             ),
             "{err:?}"
         );
+        assert!(err.to_string().contains("C31: collision"), "{err}");
         wait_for("a report", || arm.state().is_ok());
         assert_eq!(arm.state().unwrap().motion, ArmMotion::Stopped);
         arm.clear_fault().unwrap();
