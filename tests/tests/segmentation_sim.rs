@@ -1,14 +1,20 @@
 //! The shipped segmentation model on held-out simulated frames (scenes and viewpoints it was not
-//! trained on): recall of peppers at least half visible, and of peduncles.
+//! trained on): recall of peppers at least half visible (half their silhouette, whatever hides
+//! the rest: leaves, other fruit or the frame's edge), and of peduncles.
 
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+use nalgebra::Isometry3;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
+use vader_core::camera::Intrinsics;
 use vader_core::hal::PixelClass;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::robot::Rig;
 use vader_drivers::sim::dataset::{scene_config, viewpoint};
 use vader_drivers::sim::render::RawFrame;
+use vader_drivers::sim::scene::Pepper;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
 
 const MODEL: &str = concat!(
@@ -30,6 +36,51 @@ fn load() -> Segmenter {
     Segmenter::load(std::path::Path::new(MODEL), 2).unwrap()
 }
 
+/// Pixels of a pepper's whole silhouette from a camera at `pose` with intrinsics `k`, as (inside
+/// the frame, in all, with the parts beyond the frame's edges): "half visible" must count the part
+/// the frame cuts off. The fruit is convex, so its silhouette is, row by row, the span between the
+/// outermost projections of its surface; rows between sampled ones take their neighbours' span.
+fn silhouette(pepper: &Pepper, pose: &Isometry3<f64>, k: &Intrinsics) -> (usize, usize) {
+    let (w, h) = (k.width as i64, k.height as i64);
+    // Rows from -h to 2h (the frame and a frame's height either side), as (min u, max u).
+    let mut spans: Vec<Option<(i64, i64)>> = vec![None; 3 * h as usize];
+    let (steps_eta, steps_omega) = (300, 600);
+    for i in 0..=steps_eta {
+        let eta = -FRAC_PI_2 + PI * i as f64 / steps_eta as f64;
+        for j in 0..steps_omega {
+            let omega = -PI + TAU * j as f64 / steps_omega as f64;
+            let surface = pepper.pose * pepper.shape.surface_point(eta, omega);
+            let Some(px) = k.project(&pose.inverse_transform_point(&surface)) else {
+                continue;
+            };
+            let (u, row) = (px.x.floor() as i64, px.y.floor() as i64 + h);
+            if (0..3 * h).contains(&row) {
+                let span = &mut spans[row as usize];
+                *span = Some(span.map_or((u, u), |(a, b)| (a.min(u), b.max(u))));
+            }
+        }
+    }
+    let rows: Vec<usize> = (0..spans.len()).filter(|&r| spans[r].is_some()).collect();
+    let (Some(&first), Some(&last)) = (rows.first(), rows.last()) else {
+        return (0, 0);
+    };
+    let (mut inside, mut whole) = (0, 0);
+    let mut previous = spans[first].expect("a sampled row");
+    for (row, span) in spans.iter().enumerate().take(last + 1).skip(first) {
+        let (a, b) = match span {
+            Some(s) => *s,
+            None => previous,
+        };
+        previous = (a, b);
+        whole += (b - a + 1) as usize;
+        let v = row as i64 - h;
+        if (0..h).contains(&v) {
+            inside += (b.min(w - 1) - a.max(0) + 1).max(0) as usize;
+        }
+    }
+    (inside, whole)
+}
+
 /// Recall of (peppers at least half visible, peduncles of at least 30 px), over `frames` frames.
 fn recall(models: Models, frames: usize) -> ((usize, usize), (usize, usize)) {
     let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
@@ -42,16 +93,11 @@ fn recall(models: Models, frames: usize) -> ((usize, usize), (usize, usize)) {
         let config = scene_config(&mut rng, index);
         let scene = Scene::generate(&config, rng.random::<u64>()).unwrap();
         let pose = viewpoint(&mut rng, &scene);
-        let mut leafless = scene.clone();
-        leafless.leaves.clear();
         let world = SimWorld::new(rig.clone(), scene, SimConfig::default()).unwrap();
-        let bare = SimWorld::new(rig.clone(), leafless, SimConfig::default()).unwrap();
         let cameras = match &mut cameras {
             Some(c) => c,
             None => cameras.insert(CameraRig::new(&world).unwrap()),
         };
-        cameras.reload(&bare);
-        let unoccluded = cameras.render_from(&bare, &pose, 1).unwrap();
         cameras.reload(&world);
         let raw = cameras.render_from(&world, &pose, 1).unwrap();
         let k = cameras.intrinsics();
@@ -70,8 +116,11 @@ fn recall(models: Models, frames: usize) -> ((usize, usize), (usize, usize)) {
         };
         for instance in 1..=world.scene().peppers.len() as u32 {
             let visible = pixels_of(&raw, PixelClass::Pepper, instance);
-            let whole = pixels_of(&unoccluded, PixelClass::Pepper, instance).len();
-            if whole >= 400 && visible.len() * 2 >= whole {
+            // Half visible: at least half the silhouette, whatever hides the rest (leaves, other
+            // fruit, the frame's edge).
+            let (in_frame, whole) =
+                silhouette(&world.scene().peppers[instance as usize - 1], &pose, &k);
+            if in_frame >= 400 && visible.len() * 2 >= whole {
                 fruit.1 += 1;
                 fruit.0 += overlap(fruit_class, &visible) as usize;
             }
@@ -95,10 +144,8 @@ fn the_shipped_model_finds_the_visible_peppers() {
         fruit.0, fruit.1, peduncles.0, peduncles.1
     );
     assert!(fruit.1 >= 40, "enough peppers in view ({})", fruit.1);
-    // A regression floor for the shipped nano model at its default threshold (measured 0.875 on
-    // these 40 frames, 0.90 on 80). The target is 0.95; the model needs more data and
-    // epochs, or a larger input size, to reach it (see the README).
-    assert!(fruit_recall >= 0.85, "pepper recall {fruit_recall}");
+    // The target (measured 65/66 on these 40 frames, 125/126 on 80).
+    assert!(fruit_recall >= 0.95, "pepper recall {fruit_recall}");
 }
 
 #[test]
@@ -115,9 +162,9 @@ fn the_two_model_set_up_finds_peduncles_on_crops() {
         "two-stage: pepper recall {}/{}; peduncle recall {}/{} = {peduncle_recall:.3}",
         fruit.0, fruit.1, peduncles.0, peduncles.1
     );
-    // Regression floors (measured: pepper 30/35, peduncle 26/32): crops find nearly twice the
+    // Regression floors (measured: pepper 26/27, peduncle 26/32): crops find nearly twice the
     // peduncles the whole frame does.
-    assert!(fruit.0 as f64 >= 0.8 * fruit.1 as f64);
+    assert!(fruit.0 as f64 >= 0.9 * fruit.1 as f64);
     assert!(
         peduncle_recall >= 0.75,
         "peduncle recall on crops {peduncle_recall}"
