@@ -14,6 +14,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
+use nalgebra::Isometry3;
 use vader_core::hal::{Arm, ArmFault, ArmMotion, ArmState, HalError};
 use vader_core::robot::Joints;
 use vader_core::trajectory::{JointLimits, JointTrajectory};
@@ -248,6 +249,16 @@ impl XArm {
             )));
         }
         Ok(reply)
+    }
+
+    /// Sets the controller's tool centre point offset from the flange (so its pose reads are
+    /// the tool's); sent in mm and roll-pitch-yaw.
+    pub fn set_tcp_offset(&mut self, offset: &Isometry3<f64>) -> Result<(), HalError> {
+        let t = offset.translation.vector * 1000.0;
+        let (roll, pitch, yaw) = offset.rotation.euler_angles();
+        let values = [t.x, t.y, t.z, roll, pitch, yaw].map(|v| v as f32);
+        self.command(Register::SetTcpOffset, floats(&values))?;
+        Ok(())
     }
 
     fn cancel_stream(&mut self) {
@@ -524,6 +535,22 @@ mod tests {
             arm.execute(&too_fast),
             Err(HalError::Trajectory { .. })
         ));
+    }
+
+    #[test]
+    fn the_tcp_offset_makes_the_controller_report_the_tool() {
+        let (server, mut arm, home) = setup();
+        let tcp = nalgebra::Isometry3::translation(0.0, 0.0, 0.126);
+        arm.set_tcp_offset(&tcp).unwrap();
+        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let expected = rig.arms[0].model.tcp_pose(&home).translation.vector * 1000.0;
+        let reported = server.controller().report().pose;
+        for i in 0..3 {
+            assert!(
+                (reported[i] as f64 - expected[i]).abs() < 0.01,
+                "{reported:?}"
+            );
+        }
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! servo targets in servo mode (1). States read back as 1 (moving), 2 (ready, standing still),
 //! 3 (paused) or 4 (stopped).
 
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::robot::{ArmModel, Joints};
 use vader_core::trajectory::{JointLimits, JointTrajectory};
 
@@ -127,9 +128,20 @@ impl Controller {
         std::array::from_fn(|i| self.arm.positions[i] as f32)
     }
 
-    /// Tool pose in the base frame: x, y, z mm, roll, pitch, yaw rad.
+    /// Tool pose in the base frame, as a controller reports it: the flange (link7) moved by the
+    /// TCP offset; x, y, z mm, roll, pitch, yaw rad.
     fn tcp_pose(&self) -> [f32; 6] {
-        let pose = self.model.tcp_pose(&self.arm.positions);
+        let frames = self.model.joint_frames(&self.arm.positions);
+        let flange = self.model.link_index("link7").map_or_else(
+            || self.model.tcp_pose(&self.arm.positions),
+            |l| self.model.link_pose_from(&frames, l),
+        );
+        let [x, y, z, roll, pitch, yaw] = self.tcp_offset.map(f64::from);
+        let offset = Isometry3::from_parts(
+            Translation3::new(x / 1000.0, y / 1000.0, z / 1000.0),
+            UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+        );
+        let pose = flange * offset;
         let t = pose.translation.vector * 1000.0;
         let (roll, pitch, yaw) = pose.rotation.euler_angles();
         [t.x, t.y, t.z, roll, pitch, yaw].map(|v| v as f32)
@@ -386,6 +398,34 @@ mod tests {
             send(&mut c, Register::MoveJoint, move_to(&goal)).status,
             Status(0)
         );
+    }
+
+    #[test]
+    fn the_reported_pose_is_the_flange_moved_by_the_tcp_offset() {
+        let mut c = controller();
+        let read = |c: &mut Controller| {
+            read_floats::<6>(&send(c, Register::GetTcpPose, vec![]).data, "pose").unwrap()
+        };
+        let flange = read(&mut c);
+        // The gripper's tool centre point is 126 mm along the flange axis.
+        let offset = floats(&[0.0, 0.0, 126.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            send(&mut c, Register::SetTcpOffset, offset).status,
+            Status(0)
+        );
+        let tcp = read(&mut c);
+        let model = c.model.tcp_pose(&c.joints()).translation.vector * 1000.0;
+        for i in 0..3 {
+            assert!(
+                (tcp[i] as f64 - model[i]).abs() < 0.01,
+                "{tcp:?} vs {model:?}"
+            );
+        }
+        let moved: f32 = (0..3)
+            .map(|i| (tcp[i] - flange[i]).powi(2))
+            .sum::<f32>()
+            .sqrt();
+        assert!((moved - 126.0).abs() < 0.01);
     }
 
     #[test]
