@@ -5,13 +5,13 @@
 //!
 //! The state machine, as the xArm SDK describes the controller: motion needs the arm enabled, the
 //! state set to motion (0) and no error. A stop (state 4), an error or a mode change leaves the
-//! arm stopped until the state is set to motion again. Joint moves run in position mode (0),
-//! servo targets in servo mode (1). States read back as 1 (moving), 2 (ready, standing still),
+//! arm stopped until the state is set to motion again. Joint and straight-line moves run in
+//! position mode (0), servo targets in servo mode (1). States read back as 1 (moving), 2 (ready, standing still),
 //! 3 (paused) or 4 (stopped).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use vader_core::robot::{ArmModel, Joints};
-use vader_core::trajectory::{JointLimits, JointTrajectory};
+use vader_core::robot::{ArmModel, IkOptions, IkTarget, Joints};
+use vader_core::trajectory::{JointLimits, JointTrajectory, Knot};
 
 use super::protocol::{Register, Reply, Report, Request, Status, floats, read_floats};
 use crate::sim::arm::{ArmCommand, SimArm};
@@ -31,6 +31,23 @@ pub mod state {
 /// Error code of a command in a mode that does not take it (a VADER convention; the real
 /// controller reports its own codes).
 pub const ERROR_WRONG_MODE: u8 = 1;
+
+/// The warning a command with no solution raises (the controller's code 14).
+pub const WARNING_NO_SOLUTION: u8 = 14;
+
+/// Straight-line moves: the IK step along the line, m, and the largest joint change allowed
+/// between steps, rad.
+const LINE_STEP: f64 = 0.002;
+const LINE_JUMP: f64 = 0.2;
+
+/// A pose from the protocol's x, y, z mm and roll, pitch, yaw rad.
+fn pose_from(v: &[f32; 6]) -> Isometry3<f64> {
+    let [x, y, z, roll, pitch, yaw] = v.map(f64::from);
+    Isometry3::from_parts(
+        Translation3::new(x / 1000.0, y / 1000.0, z / 1000.0),
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+    )
+}
 
 /// The simulated controller of one arm.
 pub struct Controller {
@@ -128,23 +145,117 @@ impl Controller {
         std::array::from_fn(|i| self.arm.positions[i] as f32)
     }
 
-    /// Tool pose in the base frame, as a controller reports it: the flange (link7) moved by the
-    /// TCP offset; x, y, z mm, roll, pitch, yaw rad.
-    fn tcp_pose(&self) -> [f32; 6] {
-        let frames = self.model.joint_frames(&self.arm.positions);
-        let flange = self.model.link_index("link7").map_or_else(
-            || self.model.tcp_pose(&self.arm.positions),
+    /// The flange (link7) pose at `q`, base frame.
+    fn flange(&self, q: &Joints) -> Isometry3<f64> {
+        let frames = self.model.joint_frames(q);
+        self.model.link_index("link7").map_or_else(
+            || self.model.tcp_pose(q),
             |l| self.model.link_pose_from(&frames, l),
-        );
-        let [x, y, z, roll, pitch, yaw] = self.tcp_offset.map(f64::from);
-        let offset = Isometry3::from_parts(
-            Translation3::new(x / 1000.0, y / 1000.0, z / 1000.0),
-            UnitQuaternion::from_euler_angles(roll, pitch, yaw),
-        );
-        let pose = flange * offset;
+        )
+    }
+
+    /// The TCP offset from the flange.
+    fn offset(&self) -> Isometry3<f64> {
+        pose_from(&self.tcp_offset)
+    }
+
+    /// Tool pose in the base frame, as a controller reports it: the flange moved by the TCP
+    /// offset; x, y, z mm, roll, pitch, yaw rad.
+    fn tcp_pose(&self) -> [f32; 6] {
+        let pose = self.flange(&self.arm.positions) * self.offset();
         let t = pose.translation.vector * 1000.0;
         let (roll, pitch, yaw) = pose.rotation.euler_angles();
         [t.x, t.y, t.z, roll, pitch, yaw].map(|v| v as f32)
+    }
+
+    /// A straight line of the reported tool pose to `target` (base frame) at `speed` m/s and
+    /// `acceleration` m/s² along it: IK every 2 mm seeded from the step before, a trapezoidal
+    /// profile along the line, stretched in time until the joints keep their limits. `None`
+    /// when the line leaves the arm's reach or would jump between IK branches.
+    fn line(
+        &self,
+        target: &Isometry3<f64>,
+        speed: f64,
+        acceleration: f64,
+    ) -> Option<JointTrajectory> {
+        let q0 = self.arm.positions;
+        // The model solves for its own tool frame, fixed relative to the flange.
+        let tool = self.flange(&q0).inverse() * self.model.tcp_pose(&q0);
+        let to_model = self.offset().inverse() * tool;
+        let from = self.flange(&q0) * self.offset();
+        let length = (target.translation.vector - from.translation.vector).norm();
+        let turn = from.rotation.angle_to(&target.rotation);
+        let steps = ((length.max(turn * 0.1) / LINE_STEP).ceil() as usize).max(1);
+        let ik = IkOptions {
+            max_attempts: 1,
+            time_budget: None,
+            ..IkOptions::default()
+        };
+        let mut path = vec![q0];
+        for k in 1..=steps {
+            let pose = from.lerp_slerp(target, k as f64 / steps as f64) * to_model;
+            let last = *path.last()?;
+            let q = self
+                .model
+                .solve_ik(&IkTarget::Pose(pose), &last, &ik, |_| true)
+                .ok()?
+                .joints;
+            if (q - last).amax() > LINE_JUMP {
+                return None;
+            }
+            path.push(q);
+        }
+        // Arc length at each waypoint, then when a trapezoidal profile reaches it.
+        let total = length.max(1e-9);
+        let profile = JointTrajectory::through_waypoints(
+            &[Joints::zeros(), Joints::repeat(total)],
+            speed,
+            acceleration,
+        )
+        .ok()?;
+        let time_at = |s: f64| {
+            if s <= 0.0 {
+                return 0.0;
+            }
+            // The profile is monotonic: bisect for the time it reaches arc length s.
+            let (mut lo, mut hi) = (0.0, profile.duration());
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if profile.sample(mid).0[0] < s {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            hi
+        };
+        let limits = self.arm.limits;
+        let mut stretch = 1.0;
+        for _ in 0..40 {
+            let times: Vec<f64> = (0..=steps)
+                .map(|k| time_at(total * k as f64 / steps as f64) * stretch)
+                .collect();
+            let knots: Vec<Knot> = (0..=steps)
+                .map(|k| {
+                    let velocities = if k == 0 || k == steps {
+                        Joints::zeros()
+                    } else {
+                        (path[k + 1] - path[k - 1]) / (times[k + 1] - times[k - 1])
+                    };
+                    Knot {
+                        time: times[k],
+                        positions: path[k],
+                        velocities,
+                    }
+                })
+                .collect();
+            let trajectory = JointTrajectory::new(knots).ok()?;
+            if trajectory.check_limits(&limits).is_ok() {
+                return Some(trajectory);
+            }
+            stretch *= 1.25;
+        }
+        None
     }
 
     fn ready_for(&self, mode: u8) -> Result<(), Status> {
@@ -275,8 +386,26 @@ impl Controller {
             }
             Register::GetJoints => Ok(floats(&self.joints_f32())),
             Register::GetTcpPose => Ok(floats(&self.tcp_pose())),
-            // Straight-line moves and the DH table are not simulated.
-            Register::MoveLine | Register::GetDh => Err(invalid),
+            Register::MoveLine => {
+                self.ready_for(0)?;
+                let v = read_floats::<9>(p, "move line").map_err(|_| invalid)?;
+                let target = pose_from(&[v[0], v[1], v[2], v[3], v[4], v[5]]);
+                let (speed, acceleration) = (v[6] as f64 / 1000.0, v[7] as f64 / 1000.0);
+                if !(speed > 0.0 && acceleration > 0.0) {
+                    return Err(invalid);
+                }
+                let Some(trajectory) = self.line(&target, speed, acceleration) else {
+                    self.warning = WARNING_NO_SOLUTION;
+                    return Err(invalid);
+                };
+                self.arm.command = ArmCommand::Trajectory {
+                    trajectory,
+                    start: self.time,
+                };
+                Ok(vec![])
+            }
+            // The DH table is not simulated.
+            Register::GetDh => Err(invalid),
         }
     }
 }
@@ -426,6 +555,50 @@ mod tests {
             .sum::<f32>()
             .sqrt();
         assert!((moved - 126.0).abs() < 0.01);
+    }
+
+    #[test]
+    fn a_straight_line_move_keeps_the_tool_on_the_line() {
+        let mut c = controller();
+        start(&mut c, 0);
+        let from = c.tcp_pose();
+        let mut to = from;
+        to[0] += 30.0;
+        to[2] -= 20.0;
+        let mut payload = to.to_vec();
+        payload.extend([50.0, 500.0, 0.0]);
+        assert_eq!(
+            send(&mut c, Register::MoveLine, floats(&payload)).status,
+            Status(0)
+        );
+        let (a, b) = (
+            nalgebra::Vector3::new(from[0], from[1], from[2]).cast::<f64>(),
+            nalgebra::Vector3::new(to[0], to[1], to[2]).cast::<f64>(),
+        );
+        for _ in 0..300 {
+            c.step(0.005);
+            let now = c.tcp_pose();
+            let p = nalgebra::Vector3::new(now[0], now[1], now[2]).cast::<f64>();
+            let t = ((p - a).dot(&(b - a)) / (b - a).norm_squared()).clamp(0.0, 1.0);
+            assert!(
+                (p - (a + (b - a) * t)).norm() < 0.5,
+                "{p:?} leaves the line"
+            );
+        }
+        let end = c.tcp_pose();
+        for i in 0..3 {
+            assert!((end[i] - to[i]).abs() < 0.1, "{end:?} vs {to:?}");
+        }
+        // Out of reach: refused with the no-solution warning, and nothing moves.
+        let mut far = end.to_vec();
+        far[0] += 2000.0;
+        far.extend([50.0, 500.0, 0.0]);
+        let refused = send(&mut c, Register::MoveLine, floats(&far));
+        assert!(refused.status.invalid() && refused.status.warning());
+        assert_eq!(
+            send(&mut c, Register::GetError, vec![]).data,
+            vec![0, WARNING_NO_SOLUTION]
+        );
     }
 
     #[test]
