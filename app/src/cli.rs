@@ -120,6 +120,15 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         lambda: f64,
     },
+    /// Which driver runs each device, and whether each answers (a bounded wait per device).
+    Devices {
+        /// The devices file (default: none, every device simulated).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// How long to wait for each device, ms.
+        #[arg(long, default_value_t = 1000)]
+        timeout_ms: u64,
+    },
     /// Serve a simulated device on the network: `xarm` answers the xArm private TCP protocol
     /// as a controller does (commands on --listen, real-time reports on --report), moving one of
     /// the rig's arms, for xArm clients and SDK scripts without an arm.
@@ -273,6 +282,31 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             })
         }
         Command::Sim { command } => sim_cli::execute(&rig, command, out),
+        Command::Devices { config, timeout_ms } => {
+            use vader_drivers::device_config::{DevicesConfig, probe};
+            let devices = match &config {
+                Some(path) => DevicesConfig::load(path, &rig)?,
+                None => {
+                    writeln!(
+                        out,
+                        "no devices file: every device runs on the built-in simulator"
+                    )?;
+                    return Ok(exit::OK);
+                }
+            };
+            let reports = probe(&devices, &rig, std::time::Duration::from_millis(timeout_ms));
+            for r in &reports {
+                match &r.state {
+                    Ok(state) => writeln!(out, "{}: {}: {state}", r.device, r.driver)?,
+                    Err(why) => writeln!(out, "{}: {}: NOT READY: {why}", r.device, r.driver)?,
+                }
+            }
+            Ok(if reports.iter().all(|r| r.state.is_ok()) {
+                exit::OK
+            } else {
+                exit::NEGATIVE
+            })
+        }
         Command::Simulate {
             device,
             listen,

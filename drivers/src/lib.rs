@@ -4,5 +4,6 @@
 
 #![warn(missing_docs)]
 
+pub mod device_config;
 pub mod sim;
 pub mod xarm;

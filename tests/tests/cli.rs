@@ -277,3 +277,87 @@ fn vader_simulate_xarm_serves_a_controller_an_xarm_client_can_drive() {
     assert_eq!(unknown.code, exit::FAILURE);
     assert!(unknown.stderr.contains("only `xarm`"), "{}", unknown.stderr);
 }
+
+#[test]
+fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
+    use vader_drivers::xarm::controller::Controller;
+    use vader_drivers::xarm::server::ControllerServer;
+
+    let none = vader(&["devices"]);
+    assert_eq!(none.code, exit::OK);
+    assert!(
+        none.stdout.contains("built-in simulator"),
+        "{}",
+        none.stdout
+    );
+
+    // A simulated controller for the gripper; nothing listens for the cutter.
+    let rig =
+        vader_core::robot::Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+            .unwrap();
+    let arm = &rig.arms[0];
+    let limits = vader_core::trajectory::JointLimits {
+        lower: arm.model.lower_limits(),
+        upper: arm.model.upper_limits(),
+        max_velocity: 2.0,
+        max_acceleration: 10.0,
+    };
+    let any: std::net::SocketAddr = "127.0.0.1:0".parse().unwrap();
+    let server = ControllerServer::start(
+        Controller::new(arm.model.clone(), arm.home, limits),
+        any,
+        any,
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("vader-devices-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("devices.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[arms.gripper]\ndriver = \"xarm\"\naddress = \"127.0.0.1\"\ncommand_port = {}\nreport_port = {}\n\n\
+             [arms.cutter]\ndriver = \"xarm\"\naddress = \"127.0.0.1\"\ncommand_port = {}\n\n\
+             [tools.gripper]\ndriver = \"sim\"\n",
+            server.command_addr().port(),
+            server.report_addr().port(),
+            free_port(),
+        ),
+    )
+    .unwrap();
+    let path = file.to_str().unwrap();
+    let run = vader(&["devices", "--config", path, "--timeout-ms", "300"]);
+    assert_eq!(run.code, exit::NEGATIVE, "{}", run.stdout);
+    assert!(
+        run.stdout.contains("arm gripper: xarm at 127.0.0.1"),
+        "{}",
+        run.stdout
+    );
+    assert!(run.stdout.contains("connected, Ready"), "{}", run.stdout);
+    assert!(run.stdout.contains("arm cutter") && run.stdout.contains("NOT READY"));
+    assert!(run.stdout.contains("tool gripper: sim: simulated"));
+
+    // Bad files: an unknown driver, an arm the rig does not have.
+    std::fs::write(&file, "[arms.gripper]\ndriver = \"kuka\"\n").unwrap();
+    let bad = vader(&["devices", "--config", path]);
+    assert_eq!(bad.code, exit::FAILURE);
+    assert!(
+        bad.stderr.contains("devices.toml") && bad.stderr.contains("kuka"),
+        "{}",
+        bad.stderr
+    );
+    std::fs::write(&file, "[arms.third]\ndriver = \"sim\"\n").unwrap();
+    let unknown = vader(&["devices", "--config", path]);
+    assert_eq!(unknown.code, exit::FAILURE);
+    assert!(
+        unknown.stderr.contains("no arm `third`"),
+        "{}",
+        unknown.stderr
+    );
+    // The shipped example parses.
+    let example = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/config/real.toml");
+    assert!(
+        vader_drivers::device_config::DevicesConfig::load(std::path::Path::new(example), &rig)
+            .is_ok()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

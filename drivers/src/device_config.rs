@@ -1,0 +1,239 @@
+//! Which driver runs each device: the devices file (`assets/config/real.toml` for the robot, or
+//! none for the built-in simulator) names, per arm, the simulated or the xArm driver with the
+//! controller's address, and per palm camera and tool the simulated or the real driver. It is
+//! parsed strictly (unknown fields and drivers are errors that name the file and the field), and
+//! [`probe`] reports each device's connection state with a bounded wait, never hanging.
+
+use std::collections::BTreeMap;
+use std::net::{IpAddr, SocketAddr};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::Deserialize;
+use thiserror::Error;
+use vader_core::hal::Arm;
+use vader_core::robot::Rig;
+use vader_core::trajectory::JointLimits;
+
+use crate::xarm::client::{XArm, XArmAddress};
+
+/// The xArm controller's command and real-time report ports.
+pub const XARM_COMMAND_PORT: u16 = 502;
+/// See [`XARM_COMMAND_PORT`].
+pub const XARM_REPORT_PORT: u16 = 30003;
+
+/// An arm's driver.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "driver", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ArmDriver {
+    /// The built-in simulator.
+    Sim,
+    /// A UFactory xArm controller over TCP.
+    Xarm {
+        /// The controller's IP address.
+        address: IpAddr,
+        /// Command port (default 502).
+        #[serde(default = "command_port")]
+        command_port: u16,
+        /// Real-time report port (default 30003).
+        #[serde(default = "report_port")]
+        report_port: u16,
+    },
+}
+
+fn command_port() -> u16 {
+    XARM_COMMAND_PORT
+}
+
+fn report_port() -> u16 {
+    XARM_REPORT_PORT
+}
+
+/// A palm camera's driver.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "driver", rename_all = "lowercase", deny_unknown_fields)]
+pub enum CameraDriver {
+    /// The simulator's rendered camera.
+    Sim,
+    /// An Intel RealSense D405, by serial number.
+    Realsense {
+        /// The camera's serial number.
+        serial: String,
+    },
+}
+
+/// A tool's driver.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "driver", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ToolDriver {
+    /// The simulator's tool.
+    Sim,
+    /// A Dynamixel motor on a serial bus.
+    Dynamixel {
+        /// The serial port (e.g. /dev/ttyUSB0).
+        port: PathBuf,
+        /// The motor's id.
+        id: u8,
+    },
+}
+
+/// The devices file.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DevicesConfig {
+    /// Per arm name (as in the rig).
+    #[serde(default)]
+    pub arms: BTreeMap<String, ArmDriver>,
+    /// Per arm name: its palm camera.
+    #[serde(default)]
+    pub cameras: BTreeMap<String, CameraDriver>,
+    /// Per arm name: its tool.
+    #[serde(default)]
+    pub tools: BTreeMap<String, ToolDriver>,
+}
+
+/// A devices file that cannot be used.
+#[derive(Debug, Error)]
+pub enum DevicesError {
+    /// The file cannot be read.
+    #[error("{path}: {error}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        error: std::io::Error,
+    },
+    /// The file is not valid: bad TOML, an unknown field or driver, a bad address.
+    #[error("{path}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with the field.
+        message: String,
+    },
+    /// A device names an arm the rig does not have.
+    #[error("{path}: {section}.{name}: the rig has no arm `{name}`")]
+    UnknownArm {
+        /// The file.
+        path: PathBuf,
+        /// `arms`, `cameras` or `tools`.
+        section: &'static str,
+        /// The name.
+        name: String,
+    },
+}
+
+impl DevicesConfig {
+    /// Reads and checks a devices file against the rig's arm names.
+    pub fn load(path: &Path, rig: &Rig) -> Result<DevicesConfig, DevicesError> {
+        let text = std::fs::read_to_string(path).map_err(|error| DevicesError::Io {
+            path: path.to_owned(),
+            error,
+        })?;
+        let config: DevicesConfig = toml::from_str(&text).map_err(|e| DevicesError::Invalid {
+            path: path.to_owned(),
+            message: e.message().to_string()
+                + &e.span()
+                    .map(|s| format!(" (at byte {})", s.start))
+                    .unwrap_or_default(),
+        })?;
+        let sections: [(&'static str, Vec<&String>); 3] = [
+            ("arms", config.arms.keys().collect()),
+            ("cameras", config.cameras.keys().collect()),
+            ("tools", config.tools.keys().collect()),
+        ];
+        for (section, names) in sections {
+            if let Some(name) = names.into_iter().find(|n| rig.arm(n).is_none()) {
+                return Err(DevicesError::UnknownArm {
+                    path: path.to_owned(),
+                    section,
+                    name: name.clone(),
+                });
+            }
+        }
+        Ok(config)
+    }
+}
+
+/// One device's state, as [`probe`] found it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceReport {
+    /// e.g. `arm gripper`.
+    pub device: String,
+    /// e.g. `xarm at 192.168.1.201:502`.
+    pub driver: String,
+    /// `Ok` with what it said, or why it is not usable.
+    pub state: Result<String, String>,
+}
+
+/// Tries every configured device once, waiting at most `timeout` for each.
+pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<DeviceReport> {
+    let mut out = Vec::new();
+    for (name, driver) in &config.arms {
+        let device = format!("arm {name}");
+        let (driver, state) = match driver {
+            ArmDriver::Sim => ("sim".to_string(), Ok("simulated".to_string())),
+            ArmDriver::Xarm {
+                address,
+                command_port,
+                report_port,
+            } => {
+                let command = SocketAddr::new(*address, *command_port);
+                let arm = rig.arm(name).expect("checked when loaded");
+                let limits = JointLimits {
+                    lower: arm.model.lower_limits(),
+                    upper: arm.model.upper_limits(),
+                    max_velocity: rig.config.motion.max_joint_velocity,
+                    max_acceleration: rig.config.motion.max_joint_acceleration,
+                };
+                let address = XArmAddress {
+                    command,
+                    report: SocketAddr::new(*address, *report_port),
+                    timeout,
+                };
+                let state = XArm::connect(name, address, limits)
+                    .and_then(|mut a| {
+                        std::thread::sleep(Duration::from_millis(50));
+                        a.state()
+                    })
+                    .map(|s| format!("connected, {:?}, fault {:?}", s.motion, s.fault))
+                    .map_err(|e| e.to_string());
+                (format!("xarm at {command}"), state)
+            }
+        };
+        out.push(DeviceReport {
+            device,
+            driver,
+            state,
+        });
+    }
+    for (name, driver) in &config.cameras {
+        let (driver, state) = match driver {
+            CameraDriver::Sim => ("sim".to_string(), Ok("simulated".to_string())),
+            CameraDriver::Realsense { serial } => (
+                format!("realsense {serial}"),
+                Err("the RealSense driver is not in this build".to_string()),
+            ),
+        };
+        out.push(DeviceReport {
+            device: format!("camera {name}"),
+            driver,
+            state,
+        });
+    }
+    for (name, driver) in &config.tools {
+        let (driver, state) = match driver {
+            ToolDriver::Sim => ("sim".to_string(), Ok("simulated".to_string())),
+            ToolDriver::Dynamixel { port, id } => (
+                format!("dynamixel {} id {id}", port.display()),
+                Err("the Dynamixel driver is not in this build".to_string()),
+            ),
+        };
+        out.push(DeviceReport {
+            device: format!("tool {name}"),
+            driver,
+            state,
+        });
+    }
+    out
+}
