@@ -192,6 +192,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
         Command::Demo => {
             demo::print_rig(&rig, &rig_path, out)?;
             demo::kinematics_demo(&rig, out)?;
+            demo::planning_demo(&rig, out)?;
             Ok(exit::OK)
         }
         Command::Rig => {

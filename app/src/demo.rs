@@ -193,3 +193,105 @@ pub fn kinematics_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
     }
     Ok(())
 }
+
+/// Grasp, cut and both arms' pre-grasp plan for a pepper in the middle of the workspace, with
+/// timings: what the harvest will do before it touches the fruit.
+pub fn planning_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
+    use nalgebra::{Point3, Vector3};
+    use vader_core::grasp::{GraspOptions, ToolRole, candidates, choose};
+    use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
+    use vader_core::planning::{
+        ArmSpace, CartesianOptions, PlannerOptions, cartesian_path, plan_together,
+    };
+
+    let ws = &rig.config.workspace;
+    let centre = Point3::from(Vector3::from_fn(|i, _| (ws.min[i] + ws.max[i]) / 2.0));
+    let axis = nalgebra::Unit::new_normalize(Vector3::new(0.1, 0.0, 1.0));
+    let cut = centre + axis.into_inner() * 0.06;
+    let pepper = PepperEstimate {
+        centre,
+        axis,
+        pose: coarse_frame(&centre, &axis),
+        fitted: None,
+        peduncle: Some(cut),
+        cut_point: Some(cut),
+        source: EstimateSource::Fine,
+        quality: 1.0,
+        points: 0,
+    };
+    writeln!(
+        out,
+        "planning, a pepper at ({:.3}, {:.3}, {:.3}) tilted 0.1 rad:",
+        centre.x, centre.y, centre.z
+    )?;
+    let mut world = CollisionWorld::new(rig);
+    world.set_wall(Some(centre.y));
+    let homes = rig.homes();
+    let options = GraspOptions::default();
+    let ik = IkOptions::default();
+    let mut goals = Vec::new();
+    let mut chosen_all = Vec::new();
+    for (index, role) in [(0, ToolRole::Gripper), (1, ToolRole::Cutter)] {
+        let Some(arm) = rig.arms.get(index) else {
+            continue;
+        };
+        let started = Instant::now();
+        let all = candidates(&pepper, role, &options)?;
+        match choose(rig, &world, index, &homes, &all, &options, &ik) {
+            Ok(chosen) => {
+                writeln!(
+                    out,
+                    "  {} candidate at {:.0} deg: IK for its 4 waypoints in {:.2} ms",
+                    arm.name,
+                    chosen.candidate.angle.to_degrees(),
+                    started.elapsed().as_secs_f64() * 1e3
+                )?;
+                goals.push((index, chosen.pre_grasp));
+                chosen_all.push((index, chosen));
+            }
+            Err(e) => writeln!(out, "  {}: {e}", arm.name)?,
+        }
+    }
+    match plan_together(
+        rig,
+        &mut world,
+        &homes,
+        &goals,
+        &PlannerOptions::default(),
+        0.0,
+    ) {
+        Ok(dual) => writeln!(
+            out,
+            "  both arms home -> pre-grasp: planned and proven in {:.1} ms; {} in {:.2} s",
+            dual.planning_time.as_secs_f64() * 1e3,
+            if dual.simultaneous {
+                "moving together"
+            } else {
+                "one after the other"
+            },
+            dual.schedule.duration()
+        )?,
+        Err(e) => writeln!(out, "  both arms to pre-grasp: {e}")?,
+    }
+    // The final approach runs with the wall lowered.
+    world.set_wall(None);
+    for (index, chosen) in &chosen_all {
+        let space = ArmSpace::new(rig, &world, *index, &homes, 0.0)?;
+        let started = Instant::now();
+        let line = cartesian_path(
+            &space,
+            &chosen.approach_start,
+            &chosen.candidate.target,
+            &CartesianOptions::default(),
+        );
+        writeln!(
+            out,
+            "  {} straight approach: {:.0} % of the line in {} steps ({:.2} ms)",
+            rig.arms[*index].name,
+            line.fraction * 100.0,
+            line.path.len() - 1,
+            started.elapsed().as_secs_f64() * 1e3
+        )?;
+    }
+    Ok(())
+}
