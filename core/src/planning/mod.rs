@@ -1,8 +1,9 @@
 //! Motion planning for one arm among the rig's obstacles and the other arms: RRT* in joint space
 //! under the paper's weighted objective ([`rrt`]), shortcutting and smoothing that keep validity
-//! ([`mod@shortcut`], [`mod@smooth`]), straight-line Cartesian moves ([`cartesian`]), and both arms planned and
-//! moved at once under a proven schedule ([`dual`], [`schedule`]). Every segment a planner
-//! returns has been proven free by the collision world's exact segment check ([`ArmSpace`]).
+//! ([`mod@shortcut`], [`mod@smooth`]), straight-line Cartesian moves ([`cartesian`]), and both
+//! arms planned and moved at once under a proven schedule ([`dual`], [`schedule`]). Every
+//! segment a planner returns has been proven free by the collision world's exact segment check
+//! ([`ArmSpace`]).
 
 pub mod cartesian;
 pub mod dual;
