@@ -204,13 +204,7 @@ pub fn simulate_device(
     let placed = rig
         .arm(arm)
         .with_context(|| format!("the rig has no arm `{arm}`"))?;
-    let motion = rig.config.motion;
-    let limits = vader_core::trajectory::JointLimits {
-        lower: placed.model.lower_limits(),
-        upper: placed.model.upper_limits(),
-        max_velocity: motion.max_joint_velocity,
-        max_acceleration: motion.max_joint_acceleration,
-    };
+    let limits = placed.joint_limits(&rig.config.motion);
     let controller = Controller::new(placed.model.clone(), placed.home, limits);
     let server = ControllerServer::start(controller, listen, report)
         .with_context(|| format!("cannot listen on {listen} and {report}"))?;

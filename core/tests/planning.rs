@@ -319,14 +319,9 @@ fn both_arms_go_to_pre_grasp_together_under_a_proven_schedule() {
     for (arm, goal) in &goals {
         assert!((end[*arm] - goal).amax() < 1e-9);
     }
-    let limits = |arm: usize| vader_core::trajectory::JointLimits {
-        lower: rig.arms[arm].model.lower_limits(),
-        upper: rig.arms[arm].model.upper_limits(),
-        max_velocity: rig.config.motion.max_joint_velocity,
-        max_acceleration: rig.config.motion.max_joint_acceleration,
-    };
     for m in &s.motions {
-        m.trajectory.check_limits(&limits(m.arm)).unwrap();
+        let limits = rig.arms[m.arm].joint_limits(&rig.config.motion);
+        m.trajectory.check_limits(&limits).unwrap();
     }
     // Together takes as long as the slower arm, not the sum.
     let sum: f64 = s.motions.iter().map(|m| m.trajectory.duration()).sum();
@@ -395,13 +390,7 @@ fn smoothing_keeps_moving_round_the_corners_within_limits_and_free() {
     let found = plan(&space, &home, &goal, &deterministic()).unwrap();
     let path = shortcut(&space, &found.path, 1.0, 100, 1);
     assert!(path.len() > 2, "the ball forces a corner");
-    let model = &rig.arms[GRIPPER].model;
-    let limits = vader_core::trajectory::JointLimits {
-        lower: model.lower_limits(),
-        upper: model.upper_limits(),
-        max_velocity: rig.config.motion.max_joint_velocity,
-        max_acceleration: rig.config.motion.max_joint_acceleration,
-    };
+    let limits = rig.arms[GRIPPER].joint_limits(&rig.config.motion);
     let stops = vader_core::trajectory::JointTrajectory::through_waypoints(
         &path,
         limits.max_velocity,

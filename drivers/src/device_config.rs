@@ -13,7 +13,6 @@ use serde::Deserialize;
 use thiserror::Error;
 use vader_core::hal::Arm;
 use vader_core::robot::Rig;
-use vader_core::trajectory::JointLimits;
 
 use crate::xarm::client::{XArm, XArmAddress};
 
@@ -180,12 +179,7 @@ pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<Device
             } => {
                 let command = SocketAddr::new(*address, *command_port);
                 let arm = rig.arm(name).expect("checked when loaded");
-                let limits = JointLimits {
-                    lower: arm.model.lower_limits(),
-                    upper: arm.model.upper_limits(),
-                    max_velocity: rig.config.motion.max_joint_velocity,
-                    max_acceleration: rig.config.motion.max_joint_acceleration,
-                };
+                let limits = arm.joint_limits(&rig.config.motion);
                 let address = XArmAddress {
                     command,
                     report: SocketAddr::new(*address, *report_port),

@@ -234,10 +234,9 @@ fn vader_simulate_xarm_serves_a_controller_an_xarm_client_can_drive() {
             .unwrap();
     let gripper = &rig.arms[0];
     let limits = vader_core::trajectory::JointLimits {
-        lower: gripper.model.lower_limits(),
-        upper: gripper.model.upper_limits(),
         max_velocity: 2.0,
         max_acceleration: 10.0,
+        ..gripper.joint_limits(&rig.config.motion)
     };
     let address = XArmAddress {
         command: format!("127.0.0.1:{command}").parse().unwrap(),
@@ -301,10 +300,9 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
             .unwrap();
     let arm = &rig.arms[0];
     let limits = vader_core::trajectory::JointLimits {
-        lower: arm.model.lower_limits(),
-        upper: arm.model.upper_limits(),
         max_velocity: 2.0,
         max_acceleration: 10.0,
+        ..arm.joint_limits(&rig.config.motion)
     };
     let any: std::net::SocketAddr = "127.0.0.1:0".parse().unwrap();
     let server = ControllerServer::start(

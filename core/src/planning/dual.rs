@@ -15,7 +15,7 @@ use super::smooth::smooth_trajectory;
 use super::{ArmSpace, PlanningError};
 use crate::collision::CollisionWorld;
 use crate::robot::{Joints, Rig};
-use crate::trajectory::{JointLimits, JointTrajectory};
+use crate::trajectory::JointTrajectory;
 
 /// Shortcut attempts per path.
 const SHORTCUTS: usize = 100;
@@ -48,13 +48,7 @@ fn timed_path(
     let space = ArmSpace::new(rig, world, arm, others, clearance)?;
     let found = plan(&space, &others[arm], goal, options)?;
     let path = shortcut(&space, &found.path, options.lambda, SHORTCUTS, options.seed);
-    let model = &rig.arms[arm].model;
-    let limits = JointLimits {
-        lower: model.lower_limits(),
-        upper: model.upper_limits(),
-        max_velocity: rig.config.motion.max_joint_velocity,
-        max_acceleration: rig.config.motion.max_joint_acceleration,
-    };
+    let limits = rig.arms[arm].joint_limits(&rig.config.motion);
     let trajectory = smooth_trajectory(world, others, arm, &path, &limits, SCHEDULE_TOLERANCE);
     Ok((found, trajectory))
 }

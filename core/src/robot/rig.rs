@@ -12,6 +12,7 @@ use thiserror::Error;
 use super::ik::{IkError, IkOptions, IkSolution, IkTarget};
 use super::model::{ArmModel, ModelError};
 use super::{DOF, Joints, joints_from_degrees};
+use crate::trajectory::JointLimits;
 
 /// Why a rig could not be loaded.
 #[derive(Debug, Error)]
@@ -253,6 +254,17 @@ pub struct RigArm {
 }
 
 impl RigArm {
+    /// The limits this arm moves under: its joint ranges, and the rig's `motion` speed and
+    /// acceleration limits.
+    pub fn joint_limits(&self, motion: &MotionConfig) -> JointLimits {
+        JointLimits {
+            lower: self.model.lower_limits(),
+            upper: self.model.upper_limits(),
+            max_velocity: motion.max_joint_velocity,
+            max_acceleration: motion.max_joint_acceleration,
+        }
+    }
+
     /// Tool centre point in the platform frame.
     pub fn tcp_pose(&self, q: &Joints) -> Isometry3<f64> {
         self.mount * self.model.tcp_pose(q)

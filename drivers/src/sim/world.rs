@@ -11,7 +11,7 @@ use thiserror::Error;
 use vader_core::collision::{CollisionWorld, Part};
 use vader_core::hal::{ArmFault, ArmState, HalError, ToolKind, ToolState};
 use vader_core::robot::{Joints, Rig};
-use vader_core::trajectory::{JointLimits, JointTrajectory};
+use vader_core::trajectory::JointTrajectory;
 
 use super::arm::{ArmCommand, SimArm};
 use super::config::SimConfig;
@@ -100,15 +100,7 @@ impl SimWorld {
         let arms: Vec<SimArm> = rig
             .arms
             .iter()
-            .map(|a| {
-                let limits = JointLimits {
-                    lower: a.model.lower_limits(),
-                    upper: a.model.upper_limits(),
-                    max_velocity: motion.max_joint_velocity,
-                    max_acceleration: motion.max_joint_acceleration,
-                };
-                SimArm::new(&a.name, a.home, limits)
-            })
+            .map(|a| SimArm::new(&a.name, a.home, a.joint_limits(&motion)))
             .collect();
         let mut collision = CollisionWorld::new(&rig);
         add_plant_obstacles(&mut collision, &scene);

@@ -463,35 +463,26 @@ impl Drop for XArm {
 
 #[cfg(test)]
 mod tests {
-    use super::super::controller::Controller;
+    use super::super::controller::fixture;
     use super::super::server::ControllerServer;
     use super::*;
     use std::net::TcpListener;
     use vader_core::robot::Rig;
 
     fn limits(rig: &Rig) -> JointLimits {
-        let arm = &rig.arms[0];
-        JointLimits {
-            lower: arm.model.lower_limits(),
-            upper: arm.model.upper_limits(),
-            max_velocity: 2.0,
-            max_acceleration: 10.0,
-        }
+        fixture::limits(rig, 2.0, 10.0)
     }
 
     fn setup() -> (ControllerServer, XArm, Joints) {
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
-        let arm = &rig.arms[0];
-        let controller = Controller::new(arm.model.clone(), arm.home, limits(&rig));
-        let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
-        let server = ControllerServer::start(controller, any, any).unwrap();
+        let rig = fixture::rig();
+        let (server, home) = fixture::served(2.0, 10.0);
         let address = XArmAddress {
             command: server.command_addr(),
             report: server.report_addr(),
             timeout: Duration::from_millis(500),
         };
         let client = XArm::connect("gripper", address, limits(&rig)).unwrap();
-        (server, client, arm.home)
+        (server, client, home)
     }
 
     fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
@@ -542,7 +533,7 @@ mod tests {
         let (server, mut arm, home) = setup();
         let tcp = nalgebra::Isometry3::translation(0.0, 0.0, 0.126);
         arm.set_tcp_offset(&tcp).unwrap();
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let rig = fixture::rig();
         let expected = rig.arms[0].model.tcp_pose(&home).translation.vector * 1000.0;
         let reported = server.controller().report().pose;
         for i in 0..3 {
@@ -625,7 +616,7 @@ mod tests {
 
     #[test]
     fn a_bad_address_or_a_garbled_reply_is_an_error_not_a_hang() {
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let rig = fixture::rig();
         // Nothing listens: a closed port is refused at once.
         let closed = TcpListener::bind("127.0.0.1:0")
             .unwrap()

@@ -410,21 +410,57 @@ impl Controller {
     }
 }
 
+/// Fixtures the xArm modules' tests share: the shipped rig's gripper behind a simulated
+/// controller.
+#[cfg(test)]
+pub(crate) mod fixture {
+    use std::net::SocketAddr;
+
+    use vader_core::robot::{Joints, Rig};
+    use vader_core::trajectory::JointLimits;
+
+    use super::Controller;
+    use crate::xarm::server::ControllerServer;
+
+    /// The shipped rig.
+    pub fn rig() -> Rig {
+        Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap()
+    }
+
+    /// The gripper arm's limits at these speed and acceleration limits.
+    pub fn limits(rig: &Rig, max_velocity: f64, max_acceleration: f64) -> JointLimits {
+        JointLimits {
+            max_velocity,
+            max_acceleration,
+            ..rig.arms[0].joint_limits(&rig.config.motion)
+        }
+    }
+
+    /// A controller of the gripper at home under those limits, and the home.
+    pub fn gripper(max_velocity: f64, max_acceleration: f64) -> (Controller, Joints) {
+        let rig = rig();
+        let arm = &rig.arms[0];
+        let limits = limits(&rig, max_velocity, max_acceleration);
+        (
+            Controller::new(arm.model.clone(), arm.home, limits),
+            arm.home,
+        )
+    }
+
+    /// That controller served on free loopback ports.
+    pub fn served(max_velocity: f64, max_acceleration: f64) -> (ControllerServer, Joints) {
+        let (controller, home) = gripper(max_velocity, max_acceleration);
+        let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
+        (ControllerServer::start(controller, any, any).unwrap(), home)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use vader_core::robot::Rig;
 
     fn controller() -> Controller {
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
-        let arm = &rig.arms[0];
-        let limits = JointLimits {
-            lower: arm.model.lower_limits(),
-            upper: arm.model.upper_limits(),
-            max_velocity: 3.0,
-            max_acceleration: 20.0,
-        };
-        Controller::new(arm.model.clone(), arm.home, limits)
+        super::fixture::gripper(3.0, 20.0).0
     }
 
     fn send(c: &mut Controller, register: Register, payload: Vec<u8>) -> Reply {

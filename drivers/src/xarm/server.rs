@@ -208,24 +208,10 @@ fn stream_reports(mut stream: TcpStream, shared: &Shared) {
 mod tests {
     use super::super::protocol::{Register, Reply, Report, Status, floats};
     use super::*;
-    use vader_core::robot::{Joints, Rig};
-    use vader_core::trajectory::JointLimits;
+    use vader_core::robot::Joints;
 
     fn server() -> (ControllerServer, Joints) {
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
-        let arm = &rig.arms[0];
-        let limits = JointLimits {
-            lower: arm.model.lower_limits(),
-            upper: arm.model.upper_limits(),
-            max_velocity: 3.0,
-            max_acceleration: 20.0,
-        };
-        let controller = Controller::new(arm.model.clone(), arm.home, limits);
-        let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
-        (
-            ControllerServer::start(controller, any, any).unwrap(),
-            arm.home,
-        )
+        super::super::controller::fixture::served(3.0, 20.0)
     }
 
     fn call(
