@@ -199,7 +199,7 @@ pub fn kinematics_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
 pub fn planning_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
     use nalgebra::{Point3, Vector3};
     use vader_core::grasp::{GraspOptions, ToolRole, candidates, choose};
-    use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
+    use vader_core::perception::pose::PepperEstimate;
     use vader_core::planning::{
         ArmSpace, CartesianOptions, PlannerOptions, cartesian_path, plan_together,
     };
@@ -208,17 +208,7 @@ pub fn planning_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
     let centre = Point3::from(Vector3::from_fn(|i, _| (ws.min[i] + ws.max[i]) / 2.0));
     let axis = nalgebra::Unit::new_normalize(Vector3::new(0.1, 0.0, 1.0));
     let cut = centre + axis.into_inner() * 0.06;
-    let pepper = PepperEstimate {
-        centre,
-        axis,
-        pose: coarse_frame(&centre, &axis),
-        fitted: None,
-        peduncle: Some(cut),
-        cut_point: Some(cut),
-        source: EstimateSource::Fine,
-        quality: 1.0,
-        points: 0,
-    };
+    let pepper = PepperEstimate::exact(centre, axis, Some(cut));
     writeln!(
         out,
         "planning, a pepper at ({:.3}, {:.3}, {:.3}) tilted 0.1 rad:",

@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::shape::SharedShape;
 use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{GraspOptions, ToolRole, candidates, choose};
-use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
+use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::{ArmSpace, Budget, PlannerOptions, plan};
 
 fn planning(c: &mut Criterion) {
@@ -18,17 +18,7 @@ fn planning(c: &mut Criterion) {
     let homes = rig.homes();
     let centre = Point3::new(0.95, 0.35, 0.3);
     let axis = Vector3::z_axis();
-    let pepper = PepperEstimate {
-        centre,
-        axis,
-        pose: coarse_frame(&centre, &axis),
-        fitted: None,
-        peduncle: None,
-        cut_point: None,
-        source: EstimateSource::Fine,
-        quality: 1.0,
-        points: 0,
-    };
+    let pepper = PepperEstimate::exact(centre, axis, None);
     let mut world = CollisionWorld::new(&rig);
     let options = GraspOptions::default();
     let all = candidates(&pepper, ToolRole::Gripper, &options).expect("candidates");

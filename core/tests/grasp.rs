@@ -7,22 +7,12 @@ use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{
     Candidate, GraspError, GraspOptions, Selection, ToolRole, candidates, choose,
 };
-use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
+use vader_core::perception::pose::PepperEstimate;
 
 /// An estimate of a pepper at `centre` with its stem along `axis`, the cut point 4 cm up it.
 fn estimate(centre: Point3<f64>, axis: Vector3<f64>) -> PepperEstimate {
     let axis = Unit::new_normalize(axis);
-    PepperEstimate {
-        centre,
-        axis,
-        pose: coarse_frame(&centre, &axis),
-        fitted: None,
-        peduncle: Some(centre + axis.into_inner() * 0.06),
-        cut_point: Some(centre + axis.into_inner() * 0.06),
-        source: EstimateSource::Fine,
-        quality: 1.0,
-        points: 500,
-    }
+    PepperEstimate::exact(centre, axis, Some(centre + axis.into_inner() * 0.06))
 }
 
 fn tool_axis(pose: &Isometry3<f64>, column: usize) -> Vector3<f64> {

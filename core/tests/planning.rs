@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::shape::SharedShape;
 use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{GraspOptions, ToolRole, candidates, choose};
-use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
+use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::{
     ArmSpace, Budget, CartesianOptions, Motion, PlannerOptions, PlanningError, Schedule,
     cartesian_path, path_cost, plan, plan_together, shortcut, smooth_trajectory,
@@ -32,17 +32,7 @@ fn densely_free(rig: &Rig, world: &CollisionWorld, arm: usize, path: &[Joints]) 
 
 fn pepper(centre: Point3<f64>) -> PepperEstimate {
     let axis = Vector3::z_axis();
-    PepperEstimate {
-        centre,
-        axis,
-        pose: coarse_frame(&centre, &axis),
-        fitted: None,
-        peduncle: Some(centre + Vector3::z() * 0.06),
-        cut_point: Some(centre + Vector3::z() * 0.06),
-        source: EstimateSource::Fine,
-        quality: 1.0,
-        points: 500,
-    }
+    PepperEstimate::exact(centre, axis, Some(centre + Vector3::z() * 0.06))
 }
 
 /// The gripper's pre-grasp configuration for a pepper at `centre`.

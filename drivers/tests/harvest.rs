@@ -258,7 +258,7 @@ fn the_same_commands_give_the_same_outcome_to_the_step() {
 #[test]
 fn grasp_module_candidates_hold_and_cut_by_the_simulators_rules() {
     use vader_core::grasp::{GraspOptions, ToolRole, candidates};
-    use vader_core::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
+    use vader_core::perception::pose::PepperEstimate;
     use vader_drivers::sim::harvest::{blade_crossing, grasp};
     use vader_drivers::sim::{HarvestConfig, Scene, SceneConfig};
 
@@ -274,17 +274,7 @@ fn grasp_module_candidates_hold_and_cut_by_the_simulators_rules() {
             // The cut point as the pose estimator places it: the stalk's middle, on the axis.
             let middle = stalk[stalk.len() / 2];
             let cut = centre + axis.into_inner() * (middle - centre).dot(&axis);
-            let estimate = PepperEstimate {
-                centre,
-                axis,
-                pose: coarse_frame(&centre, &axis),
-                fitted: None,
-                peduncle: Some(middle),
-                cut_point: Some(cut),
-                source: EstimateSource::Fine,
-                quality: 1.0,
-                points: 500,
-            };
+            let estimate = PepperEstimate::exact(centre, axis, Some(cut));
             for c in candidates(&estimate, ToolRole::Gripper, &options).unwrap() {
                 assert!(
                     grasp(&c.target, &pepper.pose, &rules).is_some(),

@@ -90,6 +90,29 @@ pub struct PepperEstimate {
     pub points: usize,
 }
 
+impl PepperEstimate {
+    /// An estimate that is exactly this pepper: its centre, stem axis and cut point known (for
+    /// planning from a known pose: the planning report, demos, tests). The peduncle is taken to
+    /// be at the cut point; no fitted shape; full quality.
+    pub fn exact(
+        centre: Point3<f64>,
+        axis: Unit<Vector3<f64>>,
+        cut_point: Option<Point3<f64>>,
+    ) -> PepperEstimate {
+        PepperEstimate {
+            centre,
+            axis,
+            pose: coarse_frame(&centre, &axis),
+            fitted: None,
+            peduncle: cut_point,
+            cut_point,
+            source: EstimateSource::Fine,
+            quality: 1.0,
+            points: 0,
+        }
+    }
+}
+
 /// One camera's frame and the detections on it.
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {

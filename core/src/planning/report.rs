@@ -17,7 +17,7 @@ use super::shortcut::shortcut;
 use super::{ArmSpace, plan_together};
 use crate::collision::CollisionWorld;
 use crate::grasp::{GraspOptions, ToolRole, candidates, choose};
-use crate::perception::pose::{EstimateSource, PepperEstimate, coarse_frame};
+use crate::perception::pose::PepperEstimate;
 use crate::robot::{IkOptions, Joints, Rig, RigArm};
 
 /// What the report runs.
@@ -82,17 +82,7 @@ fn random_pepper(rig: &Rig, rng: &mut Pcg64Mcg) -> PepperEstimate {
     );
     let axis = Unit::new_normalize(tilt);
     let cut = centre + axis.into_inner() * 0.06;
-    PepperEstimate {
-        centre,
-        axis,
-        pose: coarse_frame(&centre, &axis),
-        fitted: None,
-        peduncle: Some(cut),
-        cut_point: Some(cut),
-        source: EstimateSource::Fine,
-        quality: 1.0,
-        points: 0,
-    }
+    PepperEstimate::exact(centre, axis, Some(cut))
 }
 
 /// The tool's travel along a joint-space path, sampled finely.

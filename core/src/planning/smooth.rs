@@ -35,20 +35,25 @@ fn blended(path: &[Joints], limits: &JointLimits) -> Option<JointTrajectory> {
     let mut speeds = vec![limits.max_velocity * (1.0 - 1e-6); segments];
     let a = limits.max_acceleration * (1.0 - 1e-6);
     for _ in 0..PASSES {
+        // The velocities into and out of waypoint w: at rest before the first and after the last.
         let velocity = |i: usize| directions[i] * speeds[i];
-        // Blend durations at each waypoint: from rest, between segments, to rest.
+        let around = |w: usize| {
+            let before = if w == 0 {
+                Joints::zeros()
+            } else {
+                velocity(w - 1)
+            };
+            let after = if w == segments {
+                Joints::zeros()
+            } else {
+                velocity(w)
+            };
+            (before, after)
+        };
+        // Blend durations at each waypoint.
         let blends: Vec<f64> = (0..=segments)
             .map(|w| {
-                let before = if w == 0 {
-                    Joints::zeros()
-                } else {
-                    velocity(w - 1)
-                };
-                let after = if w == segments {
-                    Joints::zeros()
-                } else {
-                    velocity(w)
-                };
+                let (before, after) = around(w);
                 (after - before).amax() / a
             })
             .collect();
@@ -65,16 +70,7 @@ fn blended(path: &[Joints], limits: &JointLimits) -> Option<JointTrajectory> {
             // where it would have passed the start had it not started from rest).
             let mut at = blends[0] / 2.0;
             for w in 0..=segments {
-                let before = if w == 0 {
-                    Joints::zeros()
-                } else {
-                    velocity(w - 1)
-                };
-                let after = if w == segments {
-                    Joints::zeros()
-                } else {
-                    velocity(w)
-                };
+                let (before, after) = around(w);
                 let half = blends[w] / 2.0;
                 if w > 0 {
                     knots.push(Knot {
