@@ -332,6 +332,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
                     ..PlannerOptions::default()
                 },
             };
+            options.planner.check()?;
             write!(out, "{}", report::run(&rig, &options))?;
             Ok(exit::OK)
         }

@@ -157,6 +157,25 @@ fn bad_ends_are_reported_not_searched() {
         Err(PlanningError::InCollision("goal"))
     );
     assert!(ArmSpace::new(&rig, &world, 7, &rig.homes(), 0.0).is_err());
+    for bad in [
+        PlannerOptions {
+            lambda: f64::NAN,
+            ..deterministic()
+        },
+        PlannerOptions {
+            step: 0.0,
+            ..deterministic()
+        },
+        PlannerOptions {
+            goal_bias: 1.5,
+            ..deterministic()
+        },
+    ] {
+        assert!(matches!(
+            plan(&space, &home, &home, &bad),
+            Err(PlanningError::Options(_))
+        ));
+    }
 }
 
 #[test]

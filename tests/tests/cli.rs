@@ -194,6 +194,9 @@ fn the_planning_report_plans_both_arms_and_compares_moving_together() {
     }
     let bad = vader(&["plan-report", "--peppers", "many"]);
     assert_eq!(bad.code, exit::USAGE);
+    let nan = vader(&["plan-report", "--peppers", "1", "--lambda", "nan"]);
+    assert_eq!(nan.code, exit::FAILURE);
+    assert!(nan.stderr.contains("lambda must be"), "{}", nan.stderr);
 }
 
 /// A free loopback port (taken and released; the command binds it right after).

@@ -44,6 +44,9 @@ pub enum PlanningError {
         /// Tree size at the end.
         nodes: usize,
     },
+    /// A planner setting is out of its range.
+    #[error("bad planner settings: {0}")]
+    Options(&'static str),
     /// The rig has no arm with that index, or the configuration list does not match the rig.
     #[error("the rig has no arm {0}, or the configurations do not match its arms")]
     NoArm(usize),

@@ -83,6 +83,37 @@ impl Default for PlannerOptions {
     }
 }
 
+impl PlannerOptions {
+    /// Refuses settings the search cannot run with (`plan` checks them first).
+    pub fn check(&self) -> Result<(), PlanningError> {
+        let unit = |p: f64| (0.0..=1.0).contains(&p);
+        if !(self.lambda.is_finite() && self.lambda >= 0.0) {
+            return Err(PlanningError::Options(
+                "lambda must be a finite number >= 0",
+            ));
+        }
+        if !(self.step.is_finite() && self.step > 0.0) {
+            return Err(PlanningError::Options("step must be a finite number > 0"));
+        }
+        if !(unit(self.goal_bias) && unit(self.local_bias)) {
+            return Err(PlanningError::Options(
+                "goal and local biases must lie in 0..1",
+            ));
+        }
+        if !(self.detour.is_finite() && self.detour >= 1.0) {
+            return Err(PlanningError::Options(
+                "detour must be a finite number >= 1",
+            ));
+        }
+        if !(self.rewire_factor.is_finite() && self.rewire_factor > 0.0) {
+            return Err(PlanningError::Options(
+                "rewire_factor must be a finite number > 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// A planned path and how it was found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
@@ -298,6 +329,7 @@ pub fn plan(
     options: &PlannerOptions,
 ) -> Result<Plan, PlanningError> {
     let began = Instant::now();
+    options.check()?;
     space.check_endpoint(start, "start")?;
     space.check_endpoint(goal, "goal")?;
     let mut tree = Tree {
