@@ -2,15 +2,18 @@
 //! circle: candidate approach directions lie in the plane orthogonal to the stem axis through the
 //! fruit centre, spread around a base direction (from the fruit towards the robot) turned by an
 //! offset per tool (+45° for the gripper, -45° for the cutter, so each comes from its own side);
-//! the tool axis (z) always points at the centre.
+//! the tool axis (z) always points at the centre. The gripper is rolled about its axis so its
+//! lone finger sits under the fruit, and the cutter comes in from a little above (pitched down
+//! towards the fruit) so its body rides over the gripper's palm (see [`GraspOptions`]).
 //!
 //! Each candidate carries every waypoint of its tool's motion, derived from the estimate:
 //! - *pre-grasp*: `pre_grasp_distance` out along the approach direction and lifted by
 //!   `pre_grasp_lift`, still aimed at the fruit centre, so the palm camera sees fruit and peduncle;
-//! - *approach start*: on the circle of radius `approach`, from where a straight line runs in;
+//! - *approach start*: `approach` back along the tool axis, from where a straight line runs in;
 //! - *target*: the gripper's tool centre point at the fruit centre (`grasp_depth` past it), or
-//!   the cutter's at the cut point with the blade plane (tool x-z) orthogonal to the peduncle;
-//! - *retract*: `retract` straight back along the tool axis, the cutter also rising by
+//!   the cutter's at the cut point, the blades' closing plane (tool x-z) containing the
+//!   horizontal across the stem;
+//! - *retract*: `retract` straight back level (orthogonal to the stem), the cutter rising by
 //!   `cutter_rise`.
 //!
 //! [`choose`] checks candidates by IK and collision and picks one by the configured rule;
@@ -49,6 +52,19 @@ pub struct GraspOptions {
     pub gripper_offset: f64,
     /// The cutter's offset from the base direction, rad.
     pub cutter_offset: f64,
+    /// The gripper's roll about its own axis at the fruit, rad. At 0 one finger sits on top
+    /// (along the stem) and runs through the peduncle's base, where the cutter's jaws close; at
+    /// π that finger is below the fruit and the pair above stays 12 mm or more under the jaws.
+    /// The pre-grasp view is taken unrolled, so the palm camera sees the plant upright.
+    pub gripper_roll: f64,
+    /// The cutter's roll about its own axis at the cut, rad. At 0 its palm camera hangs below
+    /// the jaws, level with the held fruit and the gripper; at π it rides above them. The blade
+    /// plane stays orthogonal to the stem either way.
+    pub cutter_roll: f64,
+    /// How far the cutter's axis dips below the plane orthogonal to the stem, rad: coming in
+    /// from above, its motor body rides over the gripper's palm, which holds the fruit just
+    /// below. The blades still cross the peduncle at the tool centre point.
+    pub cutter_pitch: f64,
     /// Radius of the candidate circle: the length of the final straight-line approach, m.
     pub approach: f64,
     /// The pre-grasp pose's distance from the fruit centre along the approach direction, m.
@@ -57,9 +73,10 @@ pub struct GraspOptions {
     pub pre_grasp_lift: f64,
     /// How far the gripper's tool centre point goes past the fruit centre, m.
     pub grasp_depth: f64,
-    /// Straight-line retract along the tool axis after the grasp or cut, m.
+    /// Straight-line retract after the grasp or cut, back level along the approach direction, m.
     pub retract: f64,
-    /// The cutter's extra rise on its retract, m.
+    /// The cutter's extra rise on its retract, m (0: the branch the peduncle hangs from is just
+    /// above the cut).
     pub cutter_rise: f64,
     /// How to pick among feasible candidates.
     pub selection: Selection,
@@ -74,12 +91,15 @@ impl Default for GraspOptions {
             spacing: PI / 6.0,
             gripper_offset: PI / 4.0,
             cutter_offset: -PI / 4.0,
+            gripper_roll: PI,
+            cutter_roll: PI,
+            cutter_pitch: PI / 6.0,
             approach: 0.10,
             pre_grasp_distance: 0.20,
             pre_grasp_lift: 0.10,
             grasp_depth: 0.0,
             retract: 0.15,
-            cutter_rise: 0.10,
+            cutter_rise: 0.0,
             selection: Selection::FirstFeasible,
             storage_height: 0.15,
         }
@@ -175,14 +195,28 @@ pub fn candidates(
     let centre = estimate.centre;
     // Per tool: its offset around the stem, where its tool centre point goes, how far past that
     // along its axis, and how much its retract rises.
-    let (offset, origin, depth, rise) = match role {
-        ToolRole::Gripper => (options.gripper_offset, centre, options.grasp_depth, 0.0),
+    let (offset, origin, depth, rise, roll, pitch) = match role {
+        ToolRole::Gripper => (
+            options.gripper_offset,
+            centre,
+            options.grasp_depth,
+            0.0,
+            options.gripper_roll,
+            0.0,
+        ),
         ToolRole::Cutter => {
             let cut = estimate.cut_point.ok_or(GraspError::NoCutPoint)?;
             if !cut.iter().all(|v| v.is_finite()) {
                 return Err(GraspError::NonFinite);
             }
-            (options.cutter_offset, cut, 0.0, options.cutter_rise)
+            (
+                options.cutter_offset,
+                cut,
+                0.0,
+                options.cutter_rise,
+                options.cutter_roll,
+                options.cutter_pitch,
+            )
         }
     };
     let base = base_direction(&axis);
@@ -193,12 +227,17 @@ pub fn candidates(
         .map(|angle| {
             // Where the tool comes from, in the plane orthogonal to the stem axis.
             let out = UnitQuaternion::from_axis_angle(&axis, angle) * base.into_inner();
-            let inward = -out;
-            let target = tool_frame(&(origin + inward * depth), &inward, &up);
-            let along = |distance: f64, lift: f64| {
+            // The tool's axis: inwards, dipped by the pitch towards the fruit (down the stem).
+            let inward = -out * pitch.cos() - up * pitch.sin();
+            let target = tool_frame(&(origin + inward * depth), &inward, &up)
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
+            // The approach runs in along the tool's axis; the retract backs out level (a
+            // pitched cutter backing out along its axis would rise into the branch the
+            // peduncle hangs from).
+            let along = |direction: Vector3<f64>, distance: f64, lift: f64| {
                 Isometry3::from_parts(
                     Translation3::from(
-                        target.translation.vector + out * distance + Vector3::z() * lift,
+                        target.translation.vector + direction * distance + Vector3::z() * lift,
                     ),
                     target.rotation,
                 )
@@ -209,9 +248,9 @@ pub fn candidates(
             Candidate {
                 angle,
                 pre_grasp,
-                approach_start: along(options.approach, 0.0),
+                approach_start: along(-inward, options.approach, 0.0),
                 target,
-                retract: along(options.retract, rise),
+                retract: along(out, options.retract, rise),
             }
         })
         .collect())

@@ -10,6 +10,7 @@ pub mod camera;
 pub mod collision;
 pub mod grasp;
 pub mod hal;
+pub mod harvest;
 pub mod perception;
 pub mod planning;
 pub mod robot;

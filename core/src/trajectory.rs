@@ -97,6 +97,8 @@ pub struct JointTrajectory {
 
 /// Allowed slack on limit checks, relative, so a trajectory timed exactly at a limit passes.
 const LIMIT_SLACK: f64 = 1e-9;
+/// Waypoints closer than this (rad, largest joint) are one waypoint.
+const MIN_SEGMENT: f64 = 1e-6;
 
 impl JointTrajectory {
     /// Builds a trajectory from knots, checking order and finiteness (not limits: see
@@ -141,14 +143,22 @@ impl JointTrajectory {
             positions: *first,
             velocities: Joints::zeros(),
         }];
+        // A hair inside the limits, so rounding in the knots cannot push a phase past them.
+        let max_velocity = max_velocity * (1.0 - 1e-6);
+        let max_acceleration = max_acceleration * (1.0 - 1e-6);
         let mut time = 0.0;
-        for pair in waypoints.windows(2) {
-            let delta = pair[1] - pair[0];
+        let mut from = *first;
+        for to in &waypoints[1..] {
+            let delta = to - from;
             // Path length in the leading joint's radians; `unit` moves every joint in step.
             let length = delta.amax();
-            if length <= 0.0 || !length.is_finite() {
+            // A waypoint under a microradian on is no motion: it merges with the next (timed,
+            // its microsecond phases would lose the acceleration to rounding).
+            if length < MIN_SEGMENT || !length.is_finite() {
                 continue;
             }
+            let pair = [from, *to];
+            from = *to;
             let unit = delta / length;
             let ramp = max_velocity * max_velocity / max_acceleration;
             let (peak, ramp_time, cruise_time) = if length >= ramp {

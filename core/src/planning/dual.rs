@@ -29,7 +29,7 @@ pub struct DualPlan {
     pub schedule: Schedule,
     /// Whether the arms move at the same time (else one after the other).
     pub simultaneous: bool,
-    /// Each arm's planner result, in the order of the goals.
+    /// Each arm's planner result, in the order the arms were planned.
     pub plans: Vec<Plan>,
     /// Wall-clock time of all planning, shortcutting, timing and proof.
     pub planning_time: Duration,
@@ -54,8 +54,9 @@ fn timed_path(
 }
 
 /// Plans every `(arm, goal)` from the arms' configuration `rest` and schedules them, all at once
-/// when that is proven free, else one after another in the order given. The world is left as it
-/// was given (the wall is lowered only while an arm plans alone).
+/// when that is proven free, else one after another in the order given (or, failing that, the
+/// reverse order). The world is left as it was given (the wall is lowered only while an arm
+/// plans alone).
 pub fn plan_together(
     rig: &Rig,
     world: &mut CollisionWorld,
@@ -97,9 +98,36 @@ pub fn plan_together(
             planning_time: began.elapsed(),
         });
     }
-    // One after another: each arm planned around the others where they have ended up. With
-    // only one arm moving the wall has nothing to keep apart, so an arm it shuts out of its goal
-    // is planned without it.
+    // One after another: each arm planned around the others where they have ended up, in the
+    // order given, else in the reverse order (the way back from where the arms went one by one).
+    let forward = one_after_another(rig, world, rest, goals, options, clearance);
+    let (plans, schedule) = match forward {
+        Ok(done) => done,
+        Err(e) if goals.len() > 1 => {
+            let reversed: Vec<(usize, Joints)> = goals.iter().rev().copied().collect();
+            one_after_another(rig, world, rest, &reversed, options, clearance).map_err(|_| e)?
+        }
+        Err(e) => return Err(e),
+    };
+    Ok(DualPlan {
+        schedule,
+        simultaneous: false,
+        plans,
+        planning_time: began.elapsed(),
+    })
+}
+
+/// Each `(arm, goal)` in turn, planned around the others where they have ended up. With only
+/// one arm moving the wall has nothing to keep apart, so an arm it shuts out of its goal is
+/// planned without it.
+fn one_after_another(
+    rig: &Rig,
+    world: &mut CollisionWorld,
+    rest: &[Joints],
+    goals: &[(usize, Joints)],
+    options: &PlannerOptions,
+    clearance: f64,
+) -> Result<(Vec<Plan>, Schedule), PlanningError> {
     let mut plans = Vec::new();
     let mut schedule = Schedule::default();
     let mut now = rest.to_vec();
@@ -123,10 +151,5 @@ pub fn plan_together(
         });
         now[*arm] = *goal;
     }
-    Ok(DualPlan {
-        schedule,
-        simultaneous: false,
-        plans,
-        planning_time: began.elapsed(),
-    })
+    Ok((plans, schedule))
 }

@@ -3,6 +3,7 @@
 
 pub mod arm;
 pub mod camera;
+pub mod campaign;
 pub mod config;
 pub mod d405;
 pub mod dataset;

@@ -1,0 +1,102 @@
+//! The operator's commands, the approval gates, and which command each phase accepts. The rule
+//! is a pure function of the phase, so the console can grey out what would be refused and the
+//! harvester refuses exactly the same commands, with the same reason.
+
+use serde::{Deserialize, Serialize};
+
+use super::event::Phase;
+
+/// A command from the operator (console buttons, keyboard, the teleop station).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Command {
+    /// Approve the target or plan awaiting approval.
+    Approve,
+    /// Reject it: a rejected target is skipped, a rejected plan gives up the target.
+    Reject,
+    /// Stop the arms where they are and wait.
+    Pause,
+    /// Go on after a pause (the interrupted motion is planned again from where the arms stopped).
+    Resume,
+    /// Give up the current target: stop, open the tools, back away, go home, go on.
+    Abort,
+    /// Stop autonomy and hand the arms to teleop.
+    TakeOver,
+    /// End teleop: autonomy resumes from home.
+    Release,
+    /// Stop every arm at once; latched until reset.
+    EStop,
+    /// Unlatch the e-stop: the arms' faults are cleared and autonomy resumes from home.
+    ResetEStop,
+}
+
+impl Command {
+    /// Every command, in the console's order.
+    pub const ALL: [Command; 9] = [
+        Command::Approve,
+        Command::Reject,
+        Command::Pause,
+        Command::Resume,
+        Command::Abort,
+        Command::TakeOver,
+        Command::Release,
+        Command::EStop,
+        Command::ResetEStop,
+    ];
+}
+
+impl std::fmt::Display for Command {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Command::Approve => "approve",
+            Command::Reject => "reject",
+            Command::Pause => "pause",
+            Command::Resume => "resume",
+            Command::Abort => "abort",
+            Command::TakeOver => "take over",
+            Command::Release => "release",
+            Command::EStop => "e-stop",
+            Command::ResetEStop => "reset e-stop",
+        })
+    }
+}
+
+/// Where autonomy waits for the operator's approval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Gates {
+    /// Never: fully autonomous.
+    #[default]
+    None,
+    /// Before working on each selected target.
+    Targets,
+    /// Before every planned motion (the plan is published first, so it can be inspected).
+    Plans,
+}
+
+/// Whether `command` makes sense in `phase` (`target`: whether a target is being worked on);
+/// `Err` says why not. Nothing is changed by a refused command.
+pub fn admissible(phase: Phase, target: bool, command: Command) -> Result<(), &'static str> {
+    use Command::*;
+    match (phase, command) {
+        (Phase::Done, _) => Err("the harvest is over"),
+        (Phase::EStopped, EStop) => Err("the e-stop is already latched"),
+        (Phase::EStopped, ResetEStop) => Ok(()),
+        (Phase::EStopped, _) => Err("the e-stop is latched; reset it first"),
+        (_, EStop) => Ok(()),
+        (_, ResetEStop) => Err("the e-stop is not latched"),
+        (Phase::TakenOver, TakeOver) => Err("the arms are already in teleop"),
+        (Phase::TakenOver, Release) => Ok(()),
+        (Phase::TakenOver, _) => Err("the arms are in teleop; release them first"),
+        (_, TakeOver) => Ok(()),
+        (_, Release) => Err("no teleop session to release"),
+        (Phase::AwaitingApproval, Approve | Reject) => Ok(()),
+        (_, Approve | Reject) => Err("nothing awaits approval"),
+        (Phase::Paused, Pause) => Err("already paused"),
+        (Phase::Paused, Resume) => Ok(()),
+        (_, Resume) => Err("not paused"),
+        (Phase::AwaitingApproval, Pause) => Err("nothing moves while awaiting approval"),
+        (_, Pause) => Ok(()),
+        (Phase::Aborting, Abort) => Err("already aborting"),
+        (_, Abort) if target => Ok(()),
+        (_, Abort) => Err("no target to abort"),
+    }
+}

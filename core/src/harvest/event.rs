@@ -1,0 +1,321 @@
+//! What the harvester publishes: its phases and their transitions, commands taken or refused,
+//! perception results, targets, plans, and one record per harvest cycle with its timing and, when
+//! it failed, the failure in the paper's taxonomy. The console and the recorder read the same
+//! stream.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use nalgebra::Point3;
+use serde::{Deserialize, Serialize};
+
+use super::command::Command;
+use super::perceive::{Stage, View};
+use crate::hal::Seconds;
+use crate::perception::pose::PepperEstimate;
+use crate::planning::Schedule;
+
+/// Where the harvester is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Phase {
+    /// Both arms to home, where the cameras see the workspace.
+    Home,
+    /// Both cameras look; coarse estimates of every pepper.
+    Scan,
+    /// Picking the next target among the reachable estimates.
+    Select,
+    /// Waiting for the operator to approve a target or a plan.
+    AwaitingApproval,
+    /// Both arms to their pre-grasp poses, the dividing wall between them.
+    PreGrasp,
+    /// The fine estimate from the pre-grasp views.
+    FineEstimate,
+    /// Grasp, cut and their approach and retract lines.
+    PlanHarvest,
+    /// The gripper to the fruit.
+    Approach,
+    /// The gripper closes.
+    Grasp,
+    /// The cutter to the peduncle.
+    CutterApproach,
+    /// The cutter closes and opens.
+    Cut,
+    /// Both tools back away along their axes.
+    Retract,
+    /// The gripper over the bin, lets go; the cutter home.
+    Store,
+    /// Stopped by the operator.
+    Paused,
+    /// Giving up the target: tools open, arms back and home.
+    Aborting,
+    /// The arms belong to teleop.
+    TakenOver,
+    /// Everything stopped; latched until reset.
+    EStopped,
+    /// No pepper left (or the harvester cannot go on).
+    Done,
+}
+
+impl Phase {
+    /// The phase's name as the console shows it.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Phase::Home => "home",
+            Phase::Scan => "scan",
+            Phase::Select => "select target",
+            Phase::AwaitingApproval => "awaiting approval",
+            Phase::PreGrasp => "pre-grasp",
+            Phase::FineEstimate => "fine estimate",
+            Phase::PlanHarvest => "plan grasp and cut",
+            Phase::Approach => "gripper approach",
+            Phase::Grasp => "grasp",
+            Phase::CutterApproach => "cutter approach",
+            Phase::Cut => "cut",
+            Phase::Retract => "retract",
+            Phase::Store => "storage",
+            Phase::Paused => "paused",
+            Phase::Aborting => "aborting",
+            Phase::TakenOver => "teleop",
+            Phase::EStopped => "e-stop",
+            Phase::Done => "done",
+        }
+    }
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+/// Why a target was not harvested: the paper's taxonomy (cutter offset, grasp failure,
+/// planning or storage timeout, pose out of workspace) with collisions, drops and the rest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Failure {
+    /// The cutter closed beside the peduncle.
+    CutterOffset,
+    /// The gripper closed without holding the fruit, or the fruit slipped out.
+    GraspFailure,
+    /// No collision-free plan to the pre-grasp poses, the approach, the cut or the retract.
+    PlanningTimeout,
+    /// No plan to the bin.
+    StorageTimeout,
+    /// The estimate lies outside the workspace box, or the fine estimate strayed from the
+    /// coarse one (or was lost).
+    PoseOutOfWorkspace,
+    /// No grasp or cut candidate has a collision-free solution.
+    Unreachable,
+    /// The peduncle was never seen, so there is no cut point.
+    PeduncleNotFound,
+    /// An arm stopped on contact.
+    Collision,
+    /// The fruit was cut free and fell outside the bin.
+    Dropped,
+    /// The pepper was never detected.
+    NotDetected,
+    /// A device refused a command or stopped answering.
+    Device,
+    /// The operator rejected it, aborted it, took over or pressed the e-stop.
+    Operator,
+}
+
+impl Failure {
+    /// Every failure, in report order.
+    pub const ALL: [Failure; 12] = [
+        Failure::CutterOffset,
+        Failure::GraspFailure,
+        Failure::PlanningTimeout,
+        Failure::StorageTimeout,
+        Failure::PoseOutOfWorkspace,
+        Failure::Unreachable,
+        Failure::PeduncleNotFound,
+        Failure::Collision,
+        Failure::Dropped,
+        Failure::NotDetected,
+        Failure::Device,
+        Failure::Operator,
+    ];
+
+    /// The failure's name in reports.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Failure::CutterOffset => "cutter offset",
+            Failure::GraspFailure => "grasp failure",
+            Failure::PlanningTimeout => "planning timeout",
+            Failure::StorageTimeout => "storage timeout",
+            Failure::PoseOutOfWorkspace => "pose out of workspace",
+            Failure::Unreachable => "unreachable",
+            Failure::PeduncleNotFound => "peduncle not found",
+            Failure::Collision => "collision",
+            Failure::Dropped => "dropped",
+            Failure::NotDetected => "not detected",
+            Failure::Device => "device error",
+            Failure::Operator => "operator",
+        }
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+/// How a cycle ended, as the harvester saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Outcome {
+    /// Every step ran: the fruit was let go over the bin.
+    Completed,
+    /// A step failed.
+    Failed {
+        /// The failure class.
+        failure: Failure,
+        /// What the harvester saw.
+        detail: String,
+    },
+}
+
+/// Where a cycle's time went, s. Motion phases are clock (simulated or real) time; compute is
+/// wall-clock time spent in perception, IK and planning.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PhaseTimes {
+    /// Perception and planning (wall clock).
+    pub perception_planning: f64,
+    /// Looking: the survey views and back home (zero when only home looks).
+    pub scan: f64,
+    /// Home to pre-grasp, the fine look, the gripper's approach and grasp.
+    pub approach: f64,
+    /// The cutter's approach and cut, both retracts.
+    pub cut: f64,
+    /// To the bin, the release, and back home.
+    pub storage: f64,
+}
+
+impl PhaseTimes {
+    /// The whole cycle, s.
+    pub fn total(&self) -> f64 {
+        self.perception_planning + self.scan + self.approach + self.cut + self.storage
+    }
+}
+
+/// One attempt at one target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CycleRecord {
+    /// Cycle number from 0.
+    pub index: usize,
+    /// The target as selected (coarse estimate).
+    pub target: PepperEstimate,
+    /// The fine estimate, when one was taken and kept.
+    pub fine: Option<PepperEstimate>,
+    /// When the cycle started and ended, clock time.
+    pub span: (Seconds, Seconds),
+    /// Where the time went.
+    pub times: PhaseTimes,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// The phase it ended in.
+    pub last_phase: Phase,
+}
+
+/// A pepper the harvester saw but did not attempt.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Skipped {
+    /// The estimate's centre, platform frame.
+    pub centre: Point3<f64>,
+    /// Why.
+    pub failure: Failure,
+    /// In words.
+    pub detail: String,
+}
+
+/// What awaits approval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Approval {
+    /// A selected target.
+    Target,
+    /// A planned motion (the latest [`Event::Planned`]).
+    Plan,
+}
+
+/// One published event.
+#[derive(Debug, Clone)]
+pub enum Event {
+    /// The phase changed.
+    Transition {
+        /// When, clock time.
+        at: Seconds,
+        /// The phase left.
+        from: Phase,
+        /// The phase entered.
+        to: Phase,
+        /// Clock time spent in `from`, s.
+        spent: Seconds,
+        /// Why.
+        reason: String,
+    },
+    /// A command arrived: taken, or refused with the reason.
+    Command {
+        /// When.
+        at: Seconds,
+        /// The command.
+        command: Command,
+        /// `Err` with why it was refused.
+        result: Result<(), String>,
+    },
+    /// The cameras looked and perception ran.
+    Perceived {
+        /// When.
+        at: Seconds,
+        /// Which look.
+        stage: Stage,
+        /// Every pepper estimated.
+        estimates: Vec<PepperEstimate>,
+        /// The frames and detections, where the perceiver has them.
+        views: Vec<Arc<View>>,
+        /// Wall-clock time it took.
+        compute: Duration,
+    },
+    /// A target was chosen.
+    Target {
+        /// When.
+        at: Seconds,
+        /// Its estimate.
+        estimate: PepperEstimate,
+        /// Why this one.
+        reason: String,
+    },
+    /// A pepper is left alone.
+    Skipped {
+        /// When.
+        at: Seconds,
+        /// Which and why.
+        skipped: Skipped,
+    },
+    /// A motion was planned and is about to run (or awaits approval).
+    Planned {
+        /// When.
+        at: Seconds,
+        /// What it does.
+        what: String,
+        /// The timed motions, from the arms' current configurations.
+        schedule: Schedule,
+        /// Wall-clock planning time.
+        compute: Duration,
+    },
+    /// The operator's approval is awaited.
+    AwaitingApproval {
+        /// When.
+        at: Seconds,
+        /// Of what.
+        what: Approval,
+    },
+    /// A cycle ended.
+    Cycle(Box<CycleRecord>),
+    /// The harvester stopped.
+    Finished {
+        /// When.
+        at: Seconds,
+        /// Why.
+        reason: String,
+    },
+}

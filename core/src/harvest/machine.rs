@@ -1,0 +1,1065 @@
+//! The harvester: the state machine that runs the whole loop on the device traits, honouring the
+//! operator's commands at every 10 ms tick, and publishing everything it does.
+//!
+//! Control flow is plain sequential code: every step returns `Result<_, Stop>`, and a [`Stop`]
+//! (a failure, or the operator's abort, take-over or e-stop) unwinds to the cycle loop, which
+//! closes the cycle's record and brings the rig to a safe state. A pause is handled where it
+//! arrives: the arms brake, the harvester waits, and the interrupted motion is planned again
+//! from where the arms stopped.
+
+use std::sync::Arc;
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+
+use super::command::{Command, Gates, admissible};
+use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
+use super::motion::{Line, Move, plan_move};
+use super::options::{HarvestOptions, TargetRule};
+use super::perceive::{Perceiver, Stage};
+use super::scan::survey;
+use crate::collision::CollisionWorld;
+use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
+use crate::hal::{Arm, ArmFault, ArmMotion, Clock, HalError, Seconds, Tool};
+use crate::perception::pose::PepperEstimate;
+use crate::planning::Schedule;
+use crate::robot::{Joints, Rig};
+
+/// The devices the harvester drives, arms in the rig's order.
+pub struct Devices {
+    /// One per rig arm.
+    pub arms: Vec<Box<dyn Arm>>,
+    /// The gripper on the gripper arm.
+    pub gripper: Box<dyn Tool>,
+    /// The cutter on the cutter arm.
+    pub cutter: Box<dyn Tool>,
+    /// The clock every wait runs on.
+    pub clock: Arc<dyn Clock>,
+}
+
+/// Where the events go (the console's channel, the recorder, a test's observer).
+pub type Publisher = Box<dyn FnMut(&Event) + Send>;
+
+/// What a run did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Every cycle, in order.
+    pub cycles: Vec<CycleRecord>,
+    /// Peppers seen and left alone.
+    pub skipped: Vec<Skipped>,
+    /// Why the run ended.
+    pub reason: String,
+}
+
+/// Why a step did not finish.
+#[derive(Debug, Clone, PartialEq)]
+enum Stop {
+    /// It failed.
+    Failed(Failure, String),
+    /// The operator aborted the target.
+    Abort,
+    /// The operator took over.
+    TakeOver,
+    /// The operator pressed the e-stop.
+    EStop,
+}
+
+fn device(e: HalError) -> Stop {
+    Stop::Failed(Failure::Device, e.to_string())
+}
+
+/// The target being worked on.
+struct Attempt {
+    coarse: PepperEstimate,
+    fine: Option<PepperEstimate>,
+    /// Clock time at the ends of the approach and the cut.
+    marks: Vec<Seconds>,
+}
+
+/// The harvest state machine on a rig's devices.
+pub struct Harvester {
+    rig: Rig,
+    world: CollisionWorld,
+    devices: Devices,
+    perceiver: Box<dyn Perceiver>,
+    options: HarvestOptions,
+    commands: Receiver<Command>,
+    publish: Publisher,
+    gripper: usize,
+    cutter: usize,
+    /// Both arms' configurations at each survey view of the scan.
+    survey: Vec<Vec<(usize, Joints)>>,
+    phase: Phase,
+    since: Seconds,
+    attempt: Option<Attempt>,
+    /// Wall-clock compute of the current cycle.
+    compute: Duration,
+    /// Clock time the current cycle began and its scan ended.
+    cycle_began: Seconds,
+    scanned: Seconds,
+    /// Centres of the targets harvested or given up: never tried again.
+    finished: Vec<Point3<f64>>,
+    /// Estimates of the last survey, for the cycles that only look from home.
+    remembered: Vec<PepperEstimate>,
+    cycles: Vec<CycleRecord>,
+    skipped: Vec<Skipped>,
+}
+
+impl Harvester {
+    /// A harvester on `rig` with `devices` (arms in the rig's order), estimates from
+    /// `perceiver`, the operator's `commands`, and every event sent to `publish`. Fails when
+    /// the rig does not have exactly one gripper arm and one cutter arm, or the devices do not
+    /// match it.
+    pub fn new(
+        rig: Rig,
+        devices: Devices,
+        perceiver: Box<dyn Perceiver>,
+        options: HarvestOptions,
+        commands: Receiver<Command>,
+        publish: Publisher,
+    ) -> Result<Self, String> {
+        let find = |tool: &str| {
+            let arms: Vec<usize> = (0..rig.arms.len())
+                .filter(|&i| rig.arms[i].model.tool() == tool)
+                .collect();
+            match arms[..] {
+                [one] => Ok(one),
+                _ => Err(format!("the rig needs exactly one {tool} arm")),
+            }
+        };
+        let (gripper, cutter) = (find("gripper")?, find("cutter")?);
+        if devices.arms.len() != rig.arms.len() {
+            return Err(format!(
+                "the rig has {} arms but {} arm devices were given",
+                rig.arms.len(),
+                devices.arms.len()
+            ));
+        }
+        let since = devices.clock.now();
+        let world = CollisionWorld::new(&rig);
+        let survey = survey(
+            &rig,
+            &world,
+            &rig.homes(),
+            &options.scan,
+            &options.ik,
+            options.clearance,
+        );
+        Ok(Harvester {
+            world,
+            survey,
+            rig,
+            devices,
+            perceiver,
+            options,
+            commands,
+            publish,
+            gripper,
+            cutter,
+            phase: Phase::Home,
+            since,
+            attempt: None,
+            compute: Duration::ZERO,
+            cycle_began: since,
+            scanned: since,
+            finished: Vec::new(),
+            remembered: Vec::new(),
+            cycles: Vec::new(),
+            skipped: Vec::new(),
+        })
+    }
+
+    /// Harvests until no reachable pepper is left, the cycle limit is reached, or the rig
+    /// cannot be brought back to a safe state.
+    pub fn run(mut self) -> Summary {
+        let reason = loop {
+            if self.cycles.len() >= self.options.max_cycles {
+                break format!(
+                    "the limit of {} cycles was reached",
+                    self.options.max_cycles
+                );
+            }
+            let mut pending = match self.cycle() {
+                Ok(true) => None,
+                Ok(false) => break "no reachable pepper is left".to_string(),
+                Err(stop) => Some(stop),
+            };
+            let mut fatal = None;
+            while let Some(stop) = pending.take() {
+                match self.handle(stop) {
+                    Ok(next) => pending = next,
+                    Err(reason) => fatal = Some(reason),
+                }
+            }
+            if let Some(reason) = fatal {
+                break reason;
+            }
+        };
+        self.enter(Phase::Done, &reason);
+        let at = self.now();
+        (self.publish)(&Event::Finished {
+            at,
+            reason: reason.clone(),
+        });
+        Summary {
+            cycles: self.cycles,
+            skipped: self.skipped,
+            reason,
+        }
+    }
+
+    fn now(&self) -> Seconds {
+        self.devices.clock.now()
+    }
+
+    fn enter(&mut self, to: Phase, reason: &str) {
+        let at = self.now();
+        let from = std::mem::replace(&mut self.phase, to);
+        let spent = at - std::mem::replace(&mut self.since, at);
+        (self.publish)(&Event::Transition {
+            at,
+            from,
+            to,
+            spent,
+            reason: reason.to_string(),
+        });
+    }
+
+    /// One cycle: home, scan, select, and the attempt at the chosen target. `Ok(false)` when
+    /// nothing is left to harvest. The first cycle surveys the whole workspace; later ones look
+    /// from home and remember the survey, and survey again only when that finds no target.
+    fn cycle(&mut self) -> Result<bool, Stop> {
+        self.compute = Duration::ZERO;
+        self.cycle_began = self.now();
+        self.enter(Phase::Home, "start of a cycle");
+        self.go_home()?;
+        let first_survey = self.remembered.is_empty();
+        let mut chosen = self.scan_and_select(first_survey)?;
+        if chosen.is_none() && !first_survey {
+            chosen = self.scan_and_select(true)?;
+        }
+        let Some((target, gripper, cutter)) = chosen else {
+            return Ok(false);
+        };
+        if self.options.gates == Gates::Targets && !self.approve(Approval::Target)? {
+            self.give_up(&target.centre, Failure::Operator, "target rejected".into());
+            return Ok(true);
+        }
+        self.attempt = Some(Attempt {
+            coarse: target.clone(),
+            fine: None,
+            marks: Vec::new(),
+        });
+        match self.harvest(&target, gripper, cutter) {
+            Ok(()) => {
+                self.finished.push(target.centre);
+                self.close_cycle(Outcome::Completed);
+                Ok(true)
+            }
+            Err(stop) => {
+                let (failure, detail) = match &stop {
+                    Stop::Failed(f, d) => (*f, d.clone()),
+                    Stop::Abort => (Failure::Operator, "aborted by the operator".into()),
+                    Stop::TakeOver => (Failure::Operator, "taken over by the operator".into()),
+                    Stop::EStop => (Failure::Operator, "e-stop".into()),
+                };
+                self.finished.push(target.centre);
+                self.close_cycle(Outcome::Failed { failure, detail });
+                Err(stop)
+            }
+        }
+    }
+
+    /// The scan (with the survey or not) and the selection of a target.
+    fn scan_and_select(
+        &mut self,
+        survey: bool,
+    ) -> Result<Option<(PepperEstimate, Chosen, Chosen)>, Stop> {
+        self.enter(
+            Phase::Scan,
+            if survey { "survey" } else { "look from home" },
+        );
+        let estimates = self.scan(survey)?;
+        self.scanned = self.now();
+        self.enter(
+            Phase::Select,
+            &format!("{} peppers in view", estimates.len()),
+        );
+        self.select(estimates)
+    }
+
+    fn close_cycle(&mut self, outcome: Outcome) {
+        let Some(attempt) = self.attempt.take() else {
+            return;
+        };
+        let end = self.now();
+        let mark = |i: usize| attempt.marks.get(i).copied().unwrap_or(end);
+        let times = PhaseTimes {
+            perception_planning: self.compute.as_secs_f64(),
+            scan: self.scanned - self.cycle_began,
+            approach: mark(0) - self.scanned,
+            cut: mark(1) - mark(0),
+            storage: end - mark(1),
+        };
+        let record = CycleRecord {
+            index: self.cycles.len(),
+            target: attempt.coarse,
+            fine: attempt.fine,
+            span: (self.cycle_began, end),
+            times,
+            outcome,
+            last_phase: self.phase,
+        };
+        (self.publish)(&Event::Cycle(Box::new(record.clone())));
+        self.cycles.push(record);
+    }
+
+    fn mark(&mut self) {
+        let now = self.now();
+        if let Some(a) = &mut self.attempt {
+            a.marks.push(now);
+        }
+    }
+
+    /// Brings the rig back after a stop; `Ok(Some)` when another stop came on the way, `Err`
+    /// when the harvester cannot go on.
+    fn handle(&mut self, stop: Stop) -> Result<Option<Stop>, String> {
+        match stop {
+            Stop::EStop => {
+                self.enter(Phase::EStopped, "e-stop pressed");
+                self.wait_for(Command::ResetEStop)
+                    .map_err(|s| format!("{s:?}"))?;
+                for arm in &mut self.devices.arms {
+                    arm.clear_fault().map_err(|e| e.to_string())?;
+                }
+                Ok(None)
+            }
+            Stop::TakeOver => {
+                self.enter(Phase::TakenOver, "taken over by the operator");
+                match self.wait_for(Command::Release) {
+                    Ok(()) => Ok(None),
+                    Err(stop) => Ok(Some(stop)),
+                }
+            }
+            Stop::Abort => {
+                self.enter(Phase::Aborting, "aborted by the operator");
+                self.recover()
+            }
+            Stop::Failed(failure, detail) => {
+                if self.phase == Phase::Home || self.phase == Phase::Scan {
+                    return Err(format!("{failure}: {detail}"));
+                }
+                self.enter(Phase::Aborting, &format!("{failure}: {detail}"));
+                self.recover()
+            }
+        }
+    }
+
+    /// Stop, clear faults, open both tools, back both tools away along their axes, go home.
+    fn recover(&mut self) -> Result<Option<Stop>, String> {
+        let result = (|| {
+            self.halt();
+            self.settle()?;
+            for arm in &mut self.devices.arms {
+                arm.clear_fault().map_err(device)?;
+            }
+            let open = [
+                (ToolRole::Cutter, self.options.cutter_open),
+                (ToolRole::Gripper, self.options.gripper_open),
+            ];
+            for (role, percent) in open {
+                self.actuate(role, percent)?;
+            }
+            let current = self.joints()?;
+            let lines = [self.gripper, self.cutter]
+                .into_iter()
+                .filter(|&arm| (current[arm] - self.rig.arms[arm].home).amax() > 1e-3)
+                .map(|arm| {
+                    let tcp = self.rig.arms[arm].tcp_pose(&current[arm]);
+                    let back = tcp.rotation * Vector3::z() * -self.options.grasp.retract;
+                    Line {
+                        arm,
+                        target: Isometry3::from_parts(
+                            Translation3::from(tcp.translation.vector + back),
+                            tcp.rotation,
+                        ),
+                        min_fraction: 0.0,
+                    }
+                })
+                .collect::<Vec<_>>();
+            if !lines.is_empty() {
+                self.execute(
+                    "back away",
+                    &Move::Lines(lines),
+                    false,
+                    Failure::PlanningTimeout,
+                )?;
+            }
+            self.go_home()
+        })();
+        match result {
+            Ok(()) => Ok(None),
+            Err(Stop::Failed(failure, detail)) => Err(format!(
+                "cannot bring the arms back to safety ({failure}: {detail}); take over"
+            )),
+            Err(other) => Ok(Some(other)),
+        }
+    }
+
+    fn joints(&mut self) -> Result<Vec<Joints>, Stop> {
+        self.devices
+            .arms
+            .iter_mut()
+            .map(|a| a.state().map(|s| s.positions).map_err(device))
+            .collect()
+    }
+
+    fn halt(&mut self) {
+        for arm in &mut self.devices.arms {
+            // A stop that cannot be sent leaves nothing better to do; the arm's own fault
+            // handling takes over.
+            let _ = arm.stop();
+        }
+    }
+
+    /// Waits until every arm stands still.
+    fn settle(&mut self) -> Result<(), Stop> {
+        let deadline = self.now() + self.options.motion_grace;
+        loop {
+            let moving = self.devices.arms.iter_mut().try_fold(false, |any, a| {
+                a.state()
+                    .map(|s| any || s.velocities.amax() > 1e-6)
+                    .map_err(device)
+            })?;
+            if !moving {
+                return Ok(());
+            }
+            if self.now() > deadline {
+                return Err(Stop::Failed(
+                    Failure::Device,
+                    "an arm did not come to a stop".into(),
+                ));
+            }
+            self.devices.clock.sleep(self.options.tick);
+        }
+    }
+
+    /// The next command, checked against the phase and published; refused ones are dropped.
+    fn next_command(&mut self) -> Option<Command> {
+        while let Ok(command) = self.commands.try_recv() {
+            let result = admissible(self.phase, self.attempt.is_some(), command);
+            let at = self.now();
+            (self.publish)(&Event::Command {
+                at,
+                command,
+                result: result.map_err(str::to_string),
+            });
+            if result.is_ok() {
+                return Some(command);
+            }
+        }
+        None
+    }
+
+    /// Takes the commands that arrived while the harvester works: `Ok(true)` after a pause
+    /// and resume (the caller plans its motion again).
+    fn poll(&mut self) -> Result<bool, Stop> {
+        let mut resumed = false;
+        while let Some(command) = self.next_command() {
+            match command {
+                Command::Pause => {
+                    self.halt();
+                    let back_to = self.phase;
+                    self.enter(Phase::Paused, "paused by the operator");
+                    self.wait_for(Command::Resume)?;
+                    self.settle()?;
+                    self.enter(back_to, "resumed by the operator");
+                    resumed = true;
+                }
+                other => return Err(self.interrupt(other)),
+            }
+        }
+        Ok(resumed)
+    }
+
+    /// The stop an abort, take-over or e-stop command means; the arms are stopped at once.
+    fn interrupt(&mut self, command: Command) -> Stop {
+        self.halt();
+        match command {
+            Command::EStop => Stop::EStop,
+            Command::TakeOver => Stop::TakeOver,
+            _ => Stop::Abort,
+        }
+    }
+
+    /// Waits in the current phase for `wanted`; an abort, take-over or e-stop (where the phase
+    /// admits them) ends the wait instead.
+    fn wait_for(&mut self, wanted: Command) -> Result<(), Stop> {
+        loop {
+            while let Some(command) = self.next_command() {
+                if command == wanted {
+                    return Ok(());
+                }
+                return Err(self.interrupt(command));
+            }
+            self.devices.clock.sleep(self.options.tick);
+        }
+    }
+
+    /// Waits for the operator's approval: `Ok(false)` when rejected.
+    fn approve(&mut self, what: Approval) -> Result<bool, Stop> {
+        let back_to = self.phase;
+        self.enter(Phase::AwaitingApproval, &format!("{what:?} gate"));
+        let at = self.now();
+        (self.publish)(&Event::AwaitingApproval { at, what });
+        let answer = loop {
+            match self.next_command() {
+                Some(Command::Approve) => break true,
+                Some(Command::Reject) => break false,
+                Some(other) => return Err(self.interrupt(other)),
+                None => self.devices.clock.sleep(self.options.tick),
+            }
+        };
+        self.enter(
+            back_to,
+            if answer {
+                "approved by the operator"
+            } else {
+                "rejected by the operator"
+            },
+        );
+        Ok(answer)
+    }
+
+    fn perceive(&mut self, stage: Stage) -> Result<Vec<PepperEstimate>, Stop> {
+        self.poll()?;
+        let started = Instant::now();
+        let result = self.perceiver.perceive(stage);
+        let compute = started.elapsed();
+        self.compute += compute;
+        let perception = result.map_err(|e| Stop::Failed(Failure::Device, e.to_string()))?;
+        let at = self.now();
+        (self.publish)(&Event::Perceived {
+            at,
+            stage,
+            estimates: perception.estimates.clone(),
+            views: perception.views,
+            compute,
+        });
+        Ok(perception.estimates)
+    }
+
+    /// Looks from home, then (when `survey`) from each survey view and back home; a pepper
+    /// seen twice (within `same_pepper`) keeps its first estimate. A survey view that cannot be
+    /// planned is left out. Without a survey, the last survey's estimates are added to what home
+    /// sees.
+    fn scan(&mut self, survey: bool) -> Result<Vec<PepperEstimate>, Stop> {
+        let mut estimates = self.perceive(Stage::Scan)?;
+        let add = |estimates: &mut Vec<PepperEstimate>, more: Vec<PepperEstimate>, same| {
+            for e in more {
+                if !estimates
+                    .iter()
+                    .any(|k| (k.centre - e.centre).norm() < same)
+                {
+                    estimates.push(e);
+                }
+            }
+        };
+        let same = self.options.same_pepper;
+        if !survey {
+            add(&mut estimates, self.remembered.clone(), same);
+            return Ok(estimates);
+        }
+        for view in self.survey.clone() {
+            let motion = Move::Free {
+                goals: view,
+                wall: None,
+            };
+            match self.execute("survey view", &motion, false, Failure::PlanningTimeout) {
+                Ok(()) => {}
+                Err(Stop::Failed(..)) => continue,
+                Err(stop) => return Err(stop),
+            }
+            let more = self.perceive(Stage::Scan)?;
+            add(&mut estimates, more, same);
+        }
+        self.remembered = estimates.clone();
+        self.enter(Phase::Home, "survey done");
+        // Back the way it came: each step between views is a proven straight move.
+        for view in self.survey.clone().into_iter().rev().skip(1) {
+            let motion = Move::Free {
+                goals: view,
+                wall: None,
+            };
+            match self.execute("survey view", &motion, false, Failure::PlanningTimeout) {
+                Ok(()) | Err(Stop::Failed(..)) => {}
+                Err(stop) => return Err(stop),
+            }
+        }
+        self.go_home()?;
+        self.enter(Phase::Scan, "back home");
+        Ok(estimates)
+    }
+
+    fn go_home(&mut self) -> Result<(), Stop> {
+        let goals = (0..self.rig.arms.len())
+            .map(|i| (i, self.rig.arms[i].home))
+            .collect();
+        self.execute(
+            "both arms home",
+            &Move::Free { goals, wall: None },
+            false,
+            Failure::PlanningTimeout,
+        )
+    }
+
+    fn give_up(&mut self, centre: &Point3<f64>, failure: Failure, detail: String) {
+        self.finished.push(*centre);
+        let skipped = Skipped {
+            centre: *centre,
+            failure,
+            detail,
+        };
+        let at = self.now();
+        (self.publish)(&Event::Skipped {
+            at,
+            skipped: skipped.clone(),
+        });
+        self.skipped.push(skipped);
+    }
+
+    /// The target by the rule among the estimates inside the workspace whose grasp and cut
+    /// are both reachable from where the arms stand (unreachable ones are given up), with its
+    /// pre-grasp solutions.
+    fn select(
+        &mut self,
+        estimates: Vec<PepperEstimate>,
+    ) -> Result<Option<(PepperEstimate, Chosen, Chosen)>, Stop> {
+        let ws = self.rig.config.workspace.clone();
+        let mut pool = Vec::new();
+        for e in estimates {
+            let known = self
+                .finished
+                .iter()
+                .any(|g| (g - e.centre).norm() < self.options.same_pepper);
+            if known {
+                continue;
+            }
+            let margin = self.options.coarse_margin;
+            let inside = (0..3)
+                .all(|i| e.centre[i] >= ws.min[i] - margin && e.centre[i] <= ws.max[i] + margin);
+            if !inside {
+                let detail = format!(
+                    "estimated at ({:.3}, {:.3}, {:.3}), outside the workspace",
+                    e.centre.x, e.centre.y, e.centre.z
+                );
+                self.give_up(&e.centre, Failure::PoseOutOfWorkspace, detail);
+                continue;
+            }
+            pool.push(e);
+        }
+        let middle = Point3::from(Vector3::from_fn(|i, _| (ws.min[i] + ws.max[i]) / 2.0));
+        let key = |e: &PepperEstimate| match self.options.rule {
+            TargetRule::Centre => (e.centre - middle).norm(),
+            TargetRule::Highest => -e.centre.z,
+        };
+        pool.sort_by(|a, b| key(a).total_cmp(&key(b)));
+        // Both arms move to pre-grasp together, so each is checked with the other where it
+        // starts from in the rig's design: home.
+        let homes = self.rig.homes();
+        for e in pool {
+            self.poll()?;
+            let started = Instant::now();
+            let chosen = self.pre_grasp(&e, &homes);
+            self.compute += started.elapsed();
+            match chosen {
+                Ok((gripper, cutter)) => {
+                    let at = self.now();
+                    let reason = match self.options.rule {
+                        TargetRule::Centre => "reachable, closest to the workspace centre",
+                        TargetRule::Highest => "reachable, highest",
+                    };
+                    (self.publish)(&Event::Target {
+                        at,
+                        estimate: e.clone(),
+                        reason: reason.into(),
+                    });
+                    return Ok(Some((e, gripper, cutter)));
+                }
+                Err(reason) => self.give_up(&e.centre, Failure::Unreachable, reason),
+            }
+        }
+        Ok(None)
+    }
+
+    /// Both tools' candidates for a target, checked by IK and collision from `current` with the
+    /// wall raised at the target. A coarse estimate without a peduncle gets a provisional cut
+    /// point (6 cm up its axis) to look from; the fine estimate must find the real one.
+    fn pre_grasp(
+        &mut self,
+        target: &PepperEstimate,
+        current: &[Joints],
+    ) -> Result<(Chosen, Chosen), String> {
+        let mut looked_at = target.clone();
+        if looked_at.cut_point.is_none() {
+            looked_at.cut_point = Some(looked_at.centre + looked_at.axis.into_inner() * 0.06);
+        }
+        self.world.set_wall(Some(target.centre.y));
+        let chosen = (|| {
+            let g = self.choose_from(&looked_at, ToolRole::Gripper, current, 0)?;
+            let c = self.choose_from(&looked_at, ToolRole::Cutter, current, 0)?;
+            Ok((g.0, c.0))
+        })();
+        self.world.set_wall(None);
+        chosen
+    }
+
+    /// The first feasible candidate of `role` at or after position `from` in the candidate
+    /// order, and its position.
+    fn choose_from(
+        &self,
+        estimate: &PepperEstimate,
+        role: ToolRole,
+        current: &[Joints],
+        from: usize,
+    ) -> Result<(Chosen, usize), String> {
+        let arm = match role {
+            ToolRole::Gripper => self.gripper,
+            ToolRole::Cutter => self.cutter,
+        };
+        let all: Vec<Candidate> =
+            candidates(estimate, role, &self.options.grasp).map_err(|e| e.to_string())?;
+        let rest = all.get(from..).unwrap_or_default();
+        let chosen = choose(
+            &self.rig,
+            &self.world,
+            arm,
+            current,
+            rest,
+            &self.options.grasp,
+            &self.options.ik,
+        )
+        .map_err(|e| format!("{}: {e}", self.rig.arms[arm].name))?;
+        let at = rest
+            .iter()
+            .position(|c| c.angle == chosen.candidate.angle)
+            .map_or(all.len(), |k| from + k);
+        Ok((chosen, at))
+    }
+
+    /// Plans `motion` from where the arms stand, has it approved when `gated` and plans are
+    /// gated, and runs it; after a pause it is planned again. A plan that cannot be made fails
+    /// as `fails_as`.
+    fn execute(
+        &mut self,
+        what: &str,
+        motion: &Move,
+        gated: bool,
+        fails_as: Failure,
+    ) -> Result<(), Stop> {
+        loop {
+            self.poll()?;
+            let current = self.joints()?;
+            let started = Instant::now();
+            let planned = plan_move(&self.rig, &mut self.world, &current, motion, &self.options);
+            let compute = started.elapsed();
+            self.compute += compute;
+            let schedule = planned.map_err(|e| Stop::Failed(fails_as, format!("{what}: {e}")))?;
+            if schedule.motions.is_empty() {
+                return Ok(());
+            }
+            let at = self.now();
+            (self.publish)(&Event::Planned {
+                at,
+                what: what.to_string(),
+                schedule: schedule.clone(),
+                compute,
+            });
+            if gated && self.options.gates == Gates::Plans && !self.approve(Approval::Plan)? {
+                return Err(Stop::Failed(
+                    Failure::Operator,
+                    format!("{what}: plan rejected"),
+                ));
+            }
+            if !self.run_schedule(&schedule)? {
+                return Ok(());
+            }
+        }
+    }
+
+    /// Runs a schedule on the arms, each motion at its start time; `Ok(true)` when a pause
+    /// interrupted it (the arms have stopped).
+    fn run_schedule(&mut self, schedule: &Schedule) -> Result<bool, Stop> {
+        let began = self.now();
+        let end = schedule.duration();
+        let mut started = vec![false; schedule.motions.len()];
+        loop {
+            let t = self.now() - began;
+            for (m, started) in schedule.motions.iter().zip(&mut started) {
+                if !*started && t >= m.start - 1e-9 {
+                    self.devices.arms[m.arm]
+                        .execute(&m.trajectory)
+                        .map_err(device)?;
+                    *started = true;
+                }
+            }
+            let mut busy = false;
+            for m in &schedule.motions {
+                let state = self.devices.arms[m.arm].state().map_err(device)?;
+                if let Some(fault) = state.fault {
+                    self.halt();
+                    let failure = match fault {
+                        ArmFault::Collision { .. } | ArmFault::SelfCollision { .. } => {
+                            Failure::Collision
+                        }
+                        _ => Failure::Device,
+                    };
+                    let name = self.rig.arms[m.arm].name.clone();
+                    return Err(Stop::Failed(failure, format!("{name}: {fault}")));
+                }
+                busy |= state.motion == ArmMotion::Executing;
+            }
+            if started.iter().all(|s| *s) && t >= end && !busy {
+                return Ok(false);
+            }
+            if t > end + self.options.motion_grace {
+                self.halt();
+                return Err(Stop::Failed(
+                    Failure::Device,
+                    format!(
+                        "a motion overran its {end:.2} s by more than {:.1} s",
+                        self.options.motion_grace
+                    ),
+                ));
+            }
+            if self.poll()? {
+                return Ok(true);
+            }
+            self.devices.clock.sleep(self.options.tick);
+        }
+    }
+
+    /// Commands a tool to an opening and waits until it gets there.
+    fn actuate(&mut self, role: ToolRole, percent: f64) -> Result<(), Stop> {
+        'command: loop {
+            self.tool(role).command(percent).map_err(device)?;
+            let deadline = self.now() + self.options.tool_timeout;
+            loop {
+                if self.tool(role).state().map_err(device)?.settled() {
+                    return Ok(());
+                }
+                if self.now() > deadline {
+                    return Err(Stop::Failed(
+                        Failure::Device,
+                        format!("the {role:?} did not reach {percent:.0} % open").to_lowercase(),
+                    ));
+                }
+                if self.poll()? {
+                    continue 'command;
+                }
+                self.devices.clock.sleep(self.options.tick);
+            }
+        }
+    }
+
+    fn tool(&mut self, role: ToolRole) -> &mut dyn Tool {
+        match role {
+            ToolRole::Gripper => self.devices.gripper.as_mut(),
+            ToolRole::Cutter => self.devices.cutter.as_mut(),
+        }
+    }
+
+    /// The fine estimate from the pre-grasp views: the estimate nearest the coarse one, kept
+    /// when inside the workspace and within `max_fine_shift` of it; looked at twice before
+    /// giving up. Perception slower than `fine_timeout` keeps the coarse estimate.
+    fn fine_estimate(&mut self, coarse: &PepperEstimate) -> Result<PepperEstimate, Stop> {
+        let mut why = String::new();
+        for _ in 0..2 {
+            let started = Instant::now();
+            let estimates = self.perceive(Stage::Fine)?;
+            if started.elapsed() > self.options.fine_timeout {
+                return Ok(coarse.clone());
+            }
+            let nearest = estimates.into_iter().min_by(|a, b| {
+                let d = |e: &PepperEstimate| (e.centre - coarse.centre).norm();
+                d(a).total_cmp(&d(b))
+            });
+            let Some(fine) = nearest else {
+                why = "the pre-grasp views found no pepper".into();
+                continue;
+            };
+            let shift = (fine.centre - coarse.centre).norm();
+            if shift > self.options.max_fine_shift {
+                why = format!(
+                    "the fine estimate is {:.0} mm from the coarse one",
+                    shift * 1e3
+                );
+            } else if !self.rig.config.workspace.contains(&fine.centre) {
+                why = "the fine estimate lies outside the workspace".into();
+            } else if fine.cut_point.is_none() {
+                if coarse.cut_point.is_some() {
+                    return Ok(coarse.clone());
+                }
+                why = "no peduncle in the pre-grasp views".into();
+            } else {
+                return Ok(fine);
+            }
+        }
+        let failure = if why.contains("peduncle") {
+            Failure::PeduncleNotFound
+        } else {
+            Failure::PoseOutOfWorkspace
+        };
+        Err(Stop::Failed(failure, why))
+    }
+
+    /// Moves tool `role` to its candidate's approach start and straight in to its target,
+    /// trying the next feasible candidate when one cannot be planned.
+    fn approach(&mut self, estimate: &PepperEstimate, role: ToolRole) -> Result<Chosen, Stop> {
+        let arm = match role {
+            ToolRole::Gripper => self.gripper,
+            ToolRole::Cutter => self.cutter,
+        };
+        let mut from = 0;
+        let mut why = String::new();
+        for _ in 0..self.options.candidate_tries {
+            let current = self.joints()?;
+            let started = Instant::now();
+            let chosen = self.choose_from(estimate, role, &current, from);
+            self.compute += started.elapsed();
+            let (chosen, at) = match chosen {
+                Ok(found) => found,
+                Err(e) => {
+                    why = e;
+                    break;
+                }
+            };
+            from = at + 1;
+            let name = self.rig.arms[arm].name.clone();
+            let to_start = Move::Free {
+                goals: vec![(arm, chosen.approach_start)],
+                wall: None,
+            };
+            let line = Move::Lines(vec![Line {
+                arm,
+                target: chosen.candidate.target,
+                min_fraction: self.options.min_approach_fraction,
+            }]);
+            let done = self
+                .execute(
+                    &format!("{name} to its approach"),
+                    &to_start,
+                    true,
+                    Failure::PlanningTimeout,
+                )
+                .and_then(|()| {
+                    self.execute(
+                        &format!("{name} straight in"),
+                        &line,
+                        true,
+                        Failure::PlanningTimeout,
+                    )
+                });
+            match done {
+                Ok(()) => return Ok(chosen),
+                Err(Stop::Failed(Failure::PlanningTimeout, e)) => why = e,
+                Err(other) => return Err(other),
+            }
+        }
+        Err(Stop::Failed(Failure::PlanningTimeout, why))
+    }
+
+    /// Everything from the pre-grasp move to the fruit in the bin and the arms home.
+    fn harvest(
+        &mut self,
+        target: &PepperEstimate,
+        gripper: Chosen,
+        cutter: Chosen,
+    ) -> Result<(), Stop> {
+        self.enter(Phase::PreGrasp, "target selected");
+        let to_pre_grasp = Move::Free {
+            goals: vec![
+                (self.gripper, gripper.pre_grasp),
+                (self.cutter, cutter.pre_grasp),
+            ],
+            wall: Some(target.centre.y),
+        };
+        self.execute(
+            "both arms to pre-grasp",
+            &to_pre_grasp,
+            true,
+            Failure::PlanningTimeout,
+        )?;
+        self.enter(Phase::FineEstimate, "at pre-grasp");
+        let fine = self.fine_estimate(target)?;
+        if let Some(a) = &mut self.attempt {
+            a.fine = Some(fine.clone());
+        }
+        self.enter(Phase::Approach, "fine estimate kept");
+        let held = self.approach(&fine, ToolRole::Gripper)?;
+        self.enter(Phase::Grasp, "gripper at the fruit");
+        self.actuate(ToolRole::Gripper, self.options.gripper_closed)?;
+        self.mark();
+        self.enter(Phase::CutterApproach, "gripper closed");
+        let cut = self.approach(&fine, ToolRole::Cutter)?;
+        self.enter(Phase::Cut, "cutter at the peduncle");
+        self.actuate(ToolRole::Cutter, self.options.cutter_closed)?;
+        self.actuate(ToolRole::Cutter, self.options.cutter_open)?;
+        self.enter(Phase::Retract, "cut");
+        let back = Move::Lines(vec![
+            Line {
+                arm: self.gripper,
+                target: held.candidate.retract,
+                min_fraction: 0.0,
+            },
+            Line {
+                arm: self.cutter,
+                target: cut.candidate.retract,
+                min_fraction: 0.0,
+            },
+        ]);
+        self.execute("both tools back", &back, true, Failure::PlanningTimeout)?;
+        self.mark();
+        self.enter(Phase::Store, "retracted");
+        let current = self.joints()?;
+        let started = Instant::now();
+        let storage = storage_configuration(
+            &self.rig,
+            &self.world,
+            self.gripper,
+            &current,
+            &self.options.grasp,
+            &self.options.ik,
+        );
+        self.compute += started.elapsed();
+        let storage = storage.map_err(|e| Stop::Failed(Failure::StorageTimeout, e.to_string()))?;
+        let to_bin = Move::Free {
+            goals: vec![
+                (self.gripper, storage),
+                (self.cutter, self.rig.arms[self.cutter].home),
+            ],
+            wall: None,
+        };
+        match self.execute("gripper to the bin", &to_bin, true, Failure::StorageTimeout) {
+            // From the plant the way to the bin can be hard to find; from home it is short.
+            Err(Stop::Failed(Failure::StorageTimeout, _)) => {
+                self.go_home()?;
+                let via_home = Move::Free {
+                    goals: vec![(self.gripper, storage)],
+                    wall: None,
+                };
+                self.execute(
+                    "gripper to the bin from home",
+                    &via_home,
+                    true,
+                    Failure::StorageTimeout,
+                )?;
+            }
+            done => done?,
+        }
+        self.actuate(ToolRole::Gripper, self.options.gripper_open)?;
+        self.enter(Phase::Home, "fruit let go over the bin");
+        self.go_home()
+    }
+}

@@ -1,0 +1,22 @@
+//! The autonomous harvest loop: home, scan, select a reachable target, both arms to pre-grasp
+//! behind the dividing wall, the fine estimate, grasp, cut, retract, storage, and home again,
+//! until no pepper is left; under the operator's commands (approval gates, pause, abort,
+//! take-over, e-stop) at every step, and publishing every transition, plan and result.
+//!
+//! [`Harvester`] runs on the [`crate::hal`] traits and a [`Perceiver`], so the same loop drives
+//! the simulator and the real rig.
+
+pub mod command;
+pub mod event;
+mod machine;
+pub mod motion;
+pub mod options;
+pub mod perceive;
+pub mod scan;
+
+pub use command::{Command, Gates, admissible};
+pub use event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
+pub use machine::{Devices, Harvester, Publisher, Summary};
+pub use options::{HarvestOptions, TargetRule};
+pub use perceive::{CameraPerceiver, Perceiver, Perception, PerceptionError, Stage, View};
+pub use scan::{ScanOptions, survey};

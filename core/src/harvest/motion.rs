@@ -1,0 +1,151 @@
+//! The harvester's motions, planned from wherever the arms stand (so a paused motion is simply
+//! planned again): free moves of one or both arms to configurations, and straight tool lines.
+
+use nalgebra::Isometry3;
+
+use super::options::HarvestOptions;
+use crate::collision::CollisionWorld;
+use crate::planning::{
+    ArmSpace, Motion, Schedule, cartesian_path, plan_together, smooth_trajectory,
+};
+use crate::robot::{Joints, Rig};
+use crate::trajectory::JointLimits;
+
+/// Chord deviation allowed when timing and proving line motions, m.
+const LINE_TOLERANCE: f64 = 0.002;
+/// An arm this close to its goal (largest joint, rad) does not move.
+const AT_GOAL: f64 = 1e-4;
+
+/// A straight move of one tool centre point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Line {
+    /// The arm.
+    pub arm: usize,
+    /// Where its tool centre point goes, platform frame.
+    pub target: Isometry3<f64>,
+    /// The least share of the line that counts as done (0 takes whatever is possible).
+    pub min_fraction: f64,
+}
+
+/// A motion the harvester runs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Move {
+    /// Arms to configurations, planned together (see [`plan_together`]), the dividing wall
+    /// raised at `wall` (a target's y) while they plan.
+    Free {
+        /// `(arm, configuration)` pairs.
+        goals: Vec<(usize, Joints)>,
+        /// Where to raise the wall.
+        wall: Option<f64>,
+    },
+    /// Straight tool lines at the rig's Cartesian speed scaling, together when that is proven
+    /// free, else one after another.
+    Lines(Vec<Line>),
+}
+
+/// The limits of Cartesian moves: the rig's, scaled as the VADER team scaled them.
+fn line_limits(rig: &Rig, arm: usize) -> JointLimits {
+    let motion = &rig.config.motion;
+    let mut limits = rig.arms[arm].joint_limits(motion);
+    limits.max_velocity *= motion.velocity_scaling;
+    limits.max_acceleration *= motion.acceleration_scaling;
+    limits
+}
+
+/// Plans `motion` from `current` (every arm's configuration). The world's wall is left down.
+pub fn plan_move(
+    rig: &Rig,
+    world: &mut CollisionWorld,
+    current: &[Joints],
+    motion: &Move,
+    options: &HarvestOptions,
+) -> Result<Schedule, String> {
+    match motion {
+        Move::Free { goals, wall } => {
+            let moving: Vec<(usize, Joints)> = goals
+                .iter()
+                .filter(|(arm, goal)| (goal - current[*arm]).amax() > AT_GOAL)
+                .copied()
+                .collect();
+            if moving.is_empty() {
+                return Ok(Schedule::default());
+            }
+            world.set_wall(*wall);
+            let planned = plan_together(
+                rig,
+                world,
+                current,
+                &moving,
+                &options.planner,
+                options.clearance,
+            );
+            world.set_wall(None);
+            planned.map(|p| p.schedule).map_err(|e| e.to_string())
+        }
+        Move::Lines(lines) => plan_lines(rig, world, current, lines, options),
+    }
+}
+
+/// Each line planned with the arms before it at their ends; run together when proven free,
+/// else one after another (which is free by construction).
+fn plan_lines(
+    rig: &Rig,
+    world: &CollisionWorld,
+    current: &[Joints],
+    lines: &[Line],
+    options: &HarvestOptions,
+) -> Result<Schedule, String> {
+    let mut now = current.to_vec();
+    let mut motions = Vec::new();
+    for line in lines {
+        let name = &rig.arms[line.arm].name;
+        let space = ArmSpace::new(rig, world, line.arm, &now, options.clearance)
+            .map_err(|e| e.to_string())?;
+        let path = cartesian_path(&space, &now[line.arm], &line.target, &options.cartesian);
+        if path.fraction < line.min_fraction {
+            return Err(format!(
+                "the {name} reaches {:.0} % of its straight line ({:.0} % needed)",
+                path.fraction * 100.0,
+                line.min_fraction * 100.0
+            ));
+        }
+        let Some(end) = path.path.last().copied() else {
+            continue;
+        };
+        if path.path.len() < 2 {
+            continue;
+        }
+        let limits = line_limits(rig, line.arm);
+        let trajectory =
+            smooth_trajectory(world, &now, line.arm, &path.path, &limits, LINE_TOLERANCE);
+        motions.push(Motion {
+            arm: line.arm,
+            start: 0.0,
+            trajectory,
+        });
+        now[line.arm] = end;
+    }
+    let together = Schedule {
+        motions: motions.clone(),
+    };
+    let acceleration = rig.config.motion.max_joint_acceleration;
+    if motions.len() < 2
+        || together
+            .check(
+                world,
+                current,
+                acceleration,
+                options.clearance,
+                LINE_TOLERANCE,
+            )
+            .is_ok()
+    {
+        return Ok(together);
+    }
+    let mut start = 0.0;
+    for m in &mut motions {
+        m.start = start;
+        start += m.trajectory.duration();
+    }
+    Ok(Schedule { motions })
+}

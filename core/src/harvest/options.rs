@@ -1,0 +1,118 @@
+//! The harvester's settings: the gates, the target rule, the grasp and planning settings it
+//! passes on, and its own tolerances and timeouts. Defaults are deterministic (iteration and
+//! attempt budgets, no wall-clock limits), so a simulated trial replays exactly from its seed.
+
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use super::command::Gates;
+use super::scan::ScanOptions;
+use crate::grasp::GraspOptions;
+use crate::planning::{Budget, CartesianOptions, PlannerOptions};
+use crate::robot::IkOptions;
+
+/// Which reachable pepper goes first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum TargetRule {
+    /// The one closest to the workspace centre (the paper's rule).
+    #[default]
+    Centre,
+    /// The highest one (the VADER code's rule).
+    Highest,
+}
+
+/// Everything the harvester is tuned by.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HarvestOptions {
+    /// Where to wait for the operator.
+    pub gates: Gates,
+    /// Which target first.
+    pub rule: TargetRule,
+    /// The scan's survey views.
+    pub scan: ScanOptions,
+    /// Grasp and cut geometry.
+    pub grasp: GraspOptions,
+    /// Free-space planning.
+    pub planner: PlannerOptions,
+    /// Straight-line approach and retract.
+    pub cartesian: CartesianOptions,
+    /// IK of waypoints.
+    pub ik: IkOptions,
+    /// Clearance every planned motion keeps from the rig, the wall and the other arm, m.
+    pub clearance: f64,
+    /// Scan estimates are considered when inside the workspace grown by this much, m: they
+    /// carry centimetres of error, and the fine estimate (which must lie inside the box itself)
+    /// settles a pepper near the boundary.
+    pub coarse_margin: f64,
+    /// A fine estimate taking longer than this (wall clock) is dropped for the coarse one.
+    pub fine_timeout: Duration,
+    /// The fine estimate is accepted only within this distance of the coarse one, m.
+    pub max_fine_shift: f64,
+    /// Peppers this close to a given-up target are that target, m.
+    pub same_pepper: f64,
+    /// The approach lines must achieve at least this share of their length (the VADER code:
+    /// 0.9).
+    pub min_approach_fraction: f64,
+    /// Grasp and cut candidates tried, in order, when the one before cannot be planned.
+    pub candidate_tries: usize,
+    /// Poll period of commands, arm states and tools, s of clock time (the 100 Hz loop).
+    pub tick: f64,
+    /// A motion may overrun its planned duration by this much before it counts as a device
+    /// failure, s.
+    pub motion_grace: f64,
+    /// A tool must reach its commanded opening within this time, s.
+    pub tool_timeout: f64,
+    /// Gripper opening commanded to grasp, percent.
+    pub gripper_closed: f64,
+    /// Gripper opening commanded to let go, percent.
+    pub gripper_open: f64,
+    /// Cutter opening commanded to cut, percent.
+    pub cutter_closed: f64,
+    /// Cutter opening commanded to arm the blades, percent.
+    pub cutter_open: f64,
+    /// The harvester stops after this many cycles.
+    pub max_cycles: usize,
+}
+
+impl Default for HarvestOptions {
+    fn default() -> Self {
+        HarvestOptions {
+            gates: Gates::None,
+            rule: TargetRule::Centre,
+            scan: ScanOptions::default(),
+            grasp: GraspOptions::default(),
+            planner: PlannerOptions {
+                // The first solution, shortcut: a harvest cycle plans a dozen motions, and
+                // improving each for 2,000 iterations costs seconds for centimetres of path.
+                budget: Budget {
+                    iterations: 1000,
+                    time: None,
+                    give_up: None,
+                    first_solution: true,
+                },
+                ..PlannerOptions::default()
+            },
+            cartesian: CartesianOptions::default(),
+            ik: IkOptions {
+                time_budget: None,
+                ..IkOptions::default()
+            },
+            clearance: 0.005,
+            coarse_margin: 0.03,
+            fine_timeout: Duration::from_secs(5),
+            max_fine_shift: 0.05,
+            same_pepper: 0.05,
+            min_approach_fraction: 0.9,
+            candidate_tries: 3,
+            tick: 0.01,
+            motion_grace: 2.0,
+            tool_timeout: 3.0,
+            gripper_closed: 0.0,
+            gripper_open: 100.0,
+            cutter_closed: 0.0,
+            cutter_open: 100.0,
+            max_cycles: 50,
+        }
+    }
+}

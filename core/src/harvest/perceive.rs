@@ -1,0 +1,118 @@
+//! Where the harvester's pepper estimates come from: a [`Perceiver`]. [`CameraPerceiver`] is the
+//! real pipeline (palm-camera frames, segmentation, pose estimation); the simulator adds one that
+//! reads the ground truth and adds the paper's noise, for campaigns that measure everything but
+//! perception.
+
+use std::sync::{Arc, Mutex};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::hal::{HalError, RgbdCamera, RgbdFrame};
+use crate::perception::pose::{Observation, PepperEstimate, PoseOptions, estimate};
+use crate::perception::segmentation::{FRUIT, PEDUNCLE};
+use crate::perception::{Detection, Segmentation, SegmenterError};
+
+/// Which look the harvester takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Stage {
+    /// From home: every pepper in view, coarsely.
+    Scan,
+    /// From the pre-grasp poses, close to one target.
+    Fine,
+}
+
+/// One camera's frame and what was found on it.
+#[derive(Debug, Clone)]
+pub struct View {
+    /// The camera's name.
+    pub camera: String,
+    /// The frame.
+    pub frame: RgbdFrame,
+    /// Fruit and peduncle detections on it.
+    pub detections: Vec<Detection>,
+}
+
+/// One look's result.
+#[derive(Debug, Clone, Default)]
+pub struct Perception {
+    /// Every pepper estimated, platform frame.
+    pub estimates: Vec<PepperEstimate>,
+    /// The frames behind them (empty for perceivers without cameras).
+    pub views: Vec<Arc<View>>,
+}
+
+/// Why perception failed.
+#[derive(Debug, Error)]
+pub enum PerceptionError {
+    /// A camera did not deliver.
+    #[error("camera: {0}")]
+    Camera(#[from] HalError),
+    /// The segmenter failed.
+    #[error("segmentation: {0}")]
+    Segmentation(#[from] SegmenterError),
+}
+
+/// A source of pepper estimates.
+pub trait Perceiver: Send {
+    /// Looks now and estimates every pepper in view.
+    fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError>;
+}
+
+/// The real pipeline: every palm camera captures, the segmenter finds fruit and peduncles, and
+/// the pose estimator fuses both cameras' clouds into pepper estimates.
+pub struct CameraPerceiver {
+    cameras: Vec<Box<dyn RgbdCamera>>,
+    segmentation: Arc<Mutex<Segmentation>>,
+    options: PoseOptions,
+}
+
+impl CameraPerceiver {
+    /// Perception on `cameras` with `segmentation` (shared, so one loaded model serves many
+    /// runs) and the pose estimator's `options`.
+    pub fn new(
+        cameras: Vec<Box<dyn RgbdCamera>>,
+        segmentation: Arc<Mutex<Segmentation>>,
+        options: PoseOptions,
+    ) -> Self {
+        CameraPerceiver {
+            cameras,
+            segmentation,
+            options,
+        }
+    }
+}
+
+impl Perceiver for CameraPerceiver {
+    fn perceive(&mut self, _stage: Stage) -> Result<Perception, PerceptionError> {
+        let mut views = Vec::with_capacity(self.cameras.len());
+        let mut segmentation = self
+            .segmentation
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        for camera in &mut self.cameras {
+            let frame = camera.capture()?;
+            let k = frame.intrinsics;
+            let detections = segmentation.segment(&frame.colour, k.width, k.height)?;
+            views.push(Arc::new(View {
+                camera: camera.name().to_string(),
+                frame,
+                detections,
+            }));
+        }
+        drop(segmentation);
+        let observations: Vec<Observation> = views
+            .iter()
+            .map(|v| Observation {
+                frame: &v.frame,
+                detections: &v.detections,
+                fruit_class: FRUIT,
+                peduncle_class: PEDUNCLE,
+            })
+            .collect();
+        Ok(Perception {
+            estimates: estimate(&observations, &self.options),
+            views,
+        })
+    }
+}

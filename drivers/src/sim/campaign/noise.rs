@@ -1,0 +1,125 @@
+//! Perception replaced by the simulator's ground truth plus Gaussian noise (the paper's
+//! simulation: coarse position sigma 1 cm, orientation sigma 0.01 rad), for campaigns that
+//! measure grasping, cutting and planning apart from the segmenter.
+//!
+//! A pepper is seen when its centre lies in front of a palm camera, inside the image and the
+//! D405's depth range (leaves do not hide it). Each estimate is the true pepper moved rigidly by
+//! the noise: the centre and the cut point (the middle of the peduncle) shift together, and the
+//! axis turns by a small random rotation.
+
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use rand_pcg::Pcg64Mcg;
+use serde::{Deserialize, Serialize};
+use vader_core::harvest::{Perceiver, Perception, PerceptionError, Stage};
+use vader_core::perception::pose::PepperEstimate;
+
+use crate::sim::{PepperState, SharedWorld};
+
+/// The noise of each look.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseModel {
+    /// Position sigma of the scan's estimates, per axis, m (the paper: 0.01).
+    pub coarse_position: f64,
+    /// Rotation sigma of the scan's estimates, per axis, rad (the paper: 0.01).
+    pub coarse_rotation: f64,
+    /// Position sigma of the pre-grasp estimates, per axis, m. The paper gives none; 2 mm is
+    /// what the real pipeline reaches at pre-grasp on simulated frames (median centre error
+    /// 1.5 mm in tests/tests/pose_accuracy.rs), and `--perception full` measures the real thing.
+    pub fine_position: f64,
+    /// Rotation sigma of the pre-grasp estimates, per axis, rad.
+    pub fine_rotation: f64,
+}
+
+impl Default for NoiseModel {
+    fn default() -> Self {
+        NoiseModel {
+            coarse_position: 0.01,
+            coarse_rotation: 0.01,
+            fine_position: 0.002,
+            fine_rotation: 0.02,
+        }
+    }
+}
+
+/// Ground truth with noise, behind the [`Perceiver`] trait.
+pub struct NoisyPerceiver {
+    world: SharedWorld,
+    noise: NoiseModel,
+    rng: Pcg64Mcg,
+}
+
+impl NoisyPerceiver {
+    /// A perceiver reading `world`, drawing noise from `seed`.
+    pub fn new(world: SharedWorld, noise: NoiseModel, seed: u64) -> Self {
+        NoisyPerceiver {
+            world,
+            noise,
+            rng: Pcg64Mcg::seed_from_u64(seed),
+        }
+    }
+
+    fn gaussian(&mut self, sigma: f64) -> Vector3<f64> {
+        match Normal::new(0.0, sigma) {
+            Ok(n) => Vector3::from_fn(|_, _| n.sample(&mut self.rng)),
+            Err(_) => Vector3::zeros(),
+        }
+    }
+}
+
+impl Perceiver for NoisyPerceiver {
+    fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
+        let (sigma_p, sigma_r) = match stage {
+            Stage::Scan => (self.noise.coarse_position, self.noise.coarse_rotation),
+            Stage::Fine => (self.noise.fine_position, self.noise.fine_rotation),
+        };
+        let truths: Vec<(Point3<f64>, Vector3<f64>, Point3<f64>)> = {
+            let world = self.world.lock().unwrap_or_else(|p| p.into_inner());
+            let camera = &world.rig().config.camera;
+            let k = vader_core::camera::Intrinsics::from(camera);
+            let eyes: Vec<_> = (0..world.rig().arms.len())
+                .filter_map(|arm| world.camera_pose(arm))
+                .collect();
+            let seen = |p: &Point3<f64>| {
+                eyes.iter().any(|eye| {
+                    let local = eye.inverse_transform_point(p);
+                    local.z >= camera.min_depth
+                        && local.z <= camera.max_depth
+                        && k.project(&local).is_some_and(|px| {
+                            (0.0..k.width as f64).contains(&px.x)
+                                && (0.0..k.height as f64).contains(&px.y)
+                        })
+                })
+            };
+            world
+                .scene()
+                .peppers
+                .iter()
+                .zip(world.pepper_states())
+                .filter(|(p, state)| matches!(state, PepperState::Hanging) && seen(&p.centre()))
+                .map(|(p, _)| {
+                    let stalk = p.peduncle_points();
+                    let cut = Point3::from((stalk[0].coords + stalk[stalk.len() - 1].coords) / 2.0);
+                    (p.centre(), p.pose.rotation * Vector3::z(), cut)
+                })
+                .collect()
+        };
+        let estimates = truths
+            .into_iter()
+            .map(|(centre, axis, cut)| {
+                let shift = self.gaussian(sigma_p);
+                let turn = UnitQuaternion::from_scaled_axis(self.gaussian(sigma_r));
+                let axis = nalgebra::Unit::new_normalize(turn * axis);
+                // Turning the axis about the centre carries the cut point with it.
+                let cut = centre + shift + turn * (cut - centre);
+                PepperEstimate::exact(centre + shift, axis, Some(cut))
+            })
+            .collect();
+        Ok(Perception {
+            estimates,
+            views: Vec::new(),
+        })
+    }
+}

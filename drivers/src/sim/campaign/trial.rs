@@ -1,0 +1,283 @@
+//! One simulated trial: a scene generated from the trial's seed, the harvester run on the
+//! simulated devices until it is done, and every pepper judged from the simulator's ground truth
+//! (the harvester's own records explain what it saw).
+
+use std::sync::mpsc::{Receiver, channel};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use vader_core::hal::{Arm, RgbdCamera, ToolKind};
+use vader_core::harvest::{
+    CameraPerceiver, CycleRecord, Devices, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
+    Phase, PhaseTimes, Publisher, Summary,
+};
+use vader_core::perception::Segmentation;
+use vader_core::perception::pose::PoseOptions;
+use vader_core::robot::Rig;
+
+use super::noise::{NoiseModel, NoisyPerceiver};
+use crate::sim::{
+    CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SimArmDevice,
+    SimCameraDevice, SimClock, SimConfig, SimToolDevice, SimWorld, WorldEvent,
+};
+
+/// Where a trial's estimates come from.
+#[derive(Clone)]
+pub enum PerceptionMode {
+    /// Ground truth with noise.
+    Noise(NoiseModel),
+    /// The real pipeline on rendered frames, with this (shared) segmentation.
+    Full(Arc<Mutex<Segmentation>>),
+}
+
+/// Everything a trial is built from, besides its seed.
+#[derive(Clone)]
+pub struct TrialSetup {
+    /// The rig.
+    pub rig: Rig,
+    /// How scenes are randomised.
+    pub scene: SceneConfig,
+    /// The simulator's settings.
+    pub sim: SimConfig,
+    /// The harvester's settings.
+    pub harvest: HarvestOptions,
+    /// The perception.
+    pub perception: PerceptionMode,
+}
+
+/// One pepper's fate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PepperResult {
+    /// Index in the scene.
+    pub index: usize,
+    /// Where it hung, platform frame, m.
+    pub centre: [f64; 3],
+    /// Whether it ended in the bin.
+    pub harvested: bool,
+    /// Why not, when it did not.
+    pub failure: Option<Failure>,
+    /// What happened, in words.
+    pub detail: String,
+    /// The harvester's phase when its cycle for this pepper ended.
+    pub phase: Option<Phase>,
+    /// The cycle that harvested it: where the time went.
+    pub times: Option<PhaseTimes>,
+}
+
+/// One trial's record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// The trial's number in its campaign.
+    pub trial: usize,
+    /// The seed it replays from.
+    pub seed: u64,
+    /// Every pepper.
+    pub peppers: Vec<PepperResult>,
+    /// Cycles the harvester ran.
+    pub cycles: usize,
+    /// Simulated time, s.
+    pub sim_time: f64,
+    /// Wall-clock time of the whole trial, s.
+    pub wall_time: f64,
+    /// Why the harvester stopped.
+    pub reason: String,
+}
+
+impl TrialRecord {
+    /// The record with its wall-clock figures zeroed: what must replay identically.
+    pub fn replayable(&self) -> TrialRecord {
+        let mut r = self.clone();
+        r.wall_time = 0.0;
+        for p in &mut r.peppers {
+            if let Some(t) = &mut p.times {
+                t.perception_planning = 0.0;
+            }
+        }
+        r
+    }
+}
+
+/// Runs one trial with `seed`; `cameras` is the worker's renderer (made on first use) for full
+/// perception. `commands` and `publish` reach the harvester (a campaign sends nothing).
+pub fn run_trial(
+    setup: &TrialSetup,
+    trial: usize,
+    seed: u64,
+    cameras: &mut Option<Arc<Mutex<CameraRig>>>,
+    commands: Receiver<vader_core::harvest::Command>,
+    publish: Publisher,
+) -> Result<(TrialRecord, Summary), String> {
+    let began = Instant::now();
+    let scene = Scene::generate(&setup.scene, seed).map_err(|e| e.to_string())?;
+    let world =
+        SimWorld::new(setup.rig.clone(), scene, setup.sim.clone()).map_err(|e| e.to_string())?;
+    let world = Arc::new(Mutex::new(world));
+    let perceiver: Box<dyn Perceiver> = match &setup.perception {
+        PerceptionMode::Noise(noise) => Box::new(NoisyPerceiver::new(world.clone(), *noise, seed)),
+        PerceptionMode::Full(segmentation) => {
+            let rig = {
+                let w = world.lock().map_err(|e| e.to_string())?;
+                match cameras {
+                    Some(c) => c.lock().map_err(|e| e.to_string())?.reload(&w),
+                    None => {
+                        *cameras = Some(Arc::new(Mutex::new(
+                            CameraRig::new(&w).map_err(|e| e.to_string())?,
+                        )))
+                    }
+                }
+                cameras.clone().expect("made above")
+            };
+            let devices: Vec<Box<dyn RgbdCamera>> = (0..setup.rig.arms.len())
+                .map(|arm| {
+                    Box::new(SimCameraDevice::new(world.clone(), rig.clone(), arm))
+                        as Box<dyn RgbdCamera>
+                })
+                .collect();
+            Box::new(CameraPerceiver::new(
+                devices,
+                segmentation.clone(),
+                PoseOptions::default(),
+            ))
+        }
+    };
+    let devices = Devices {
+        arms: (0..setup.rig.arms.len())
+            .map(|arm| Box::new(SimArmDevice::new(world.clone(), arm)) as Box<dyn Arm>)
+            .collect(),
+        gripper: Box::new(SimToolDevice::new(world.clone(), ToolKind::Gripper)),
+        cutter: Box::new(SimToolDevice::new(world.clone(), ToolKind::Cutter)),
+        clock: Arc::new(SimClock::new(world.clone(), Pacing::Unpaced)),
+    };
+    let harvester = Harvester::new(
+        setup.rig.clone(),
+        devices,
+        perceiver,
+        setup.harvest.clone(),
+        commands,
+        publish,
+    )?;
+    let summary = harvester.run();
+    let world = world.lock().map_err(|e| e.to_string())?;
+    let record = TrialRecord {
+        trial,
+        seed,
+        peppers: judge(&world, &summary, setup.harvest.same_pepper),
+        cycles: summary.cycles.len(),
+        sim_time: world.time(),
+        wall_time: began.elapsed().as_secs_f64(),
+        reason: summary.reason.clone(),
+    };
+    Ok((record, summary))
+}
+
+/// A trial run by itself: no commands, no observer.
+pub fn run_alone(
+    setup: &TrialSetup,
+    trial: usize,
+    seed: u64,
+    cameras: &mut Option<Arc<Mutex<CameraRig>>>,
+) -> Result<TrialRecord, String> {
+    let (_commands, receiver) = channel();
+    run_trial(setup, trial, seed, cameras, receiver, Box::new(|_| {})).map(|(r, _)| r)
+}
+
+/// The physical failure the world recorded for pepper `i` during `cycle`, first one first.
+fn physical_failure(world: &SimWorld, i: usize, cycle: &CycleRecord) -> Option<(Failure, String)> {
+    let (from, to) = cycle.span;
+    world
+        .events()
+        .iter()
+        .filter(|(t, _)| *t >= from - 1e-9 && *t <= to + 1e-9)
+        .find_map(|(_, event)| match event {
+            WorldEvent::Collision { arm, fault } => Some((
+                Failure::Collision,
+                format!("{}: {fault}", world.rig().arms[*arm].name),
+            )),
+            WorldEvent::Harvest(HarvestEvent::GraspMissed { nearest, distance })
+                if *nearest == Some(i) =>
+            {
+                Some((
+                    Failure::GraspFailure,
+                    format!(
+                        "the gripper closed {:.0} mm from the fruit centre",
+                        distance * 1e3
+                    ),
+                ))
+            }
+            WorldEvent::Harvest(HarvestEvent::Slipped { pepper }) if *pepper == i => Some((
+                Failure::GraspFailure,
+                "the fruit slipped out of the gripper".into(),
+            )),
+            WorldEvent::Harvest(HarvestEvent::CutMissed { nearest, offset })
+                if *nearest == Some(i) =>
+            {
+                Some((
+                    Failure::CutterOffset,
+                    format!("the blades closed {:.0} mm from the peduncle", offset * 1e3),
+                ))
+            }
+            WorldEvent::Harvest(HarvestEvent::Dropped { pepper }) if *pepper == i => {
+                Some((Failure::Dropped, "the fruit fell outside the bin".into()))
+            }
+            _ => None,
+        })
+}
+
+/// Every pepper's fate from the simulator's truth. Each cycle belongs to the pepper nearest its
+/// target; a pepper's failure is the first physical failure of its last cycle, else what the
+/// harvester reported; a pepper without a cycle was skipped (within `same` m of a skipped
+/// estimate) or never detected.
+pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult> {
+    let peppers = &world.scene().peppers;
+    let owner = |centre: &nalgebra::Point3<f64>| {
+        (0..peppers.len()).min_by(|&a, &b| {
+            let d = |k: usize| (peppers[k].centre() - centre).norm();
+            d(a).total_cmp(&d(b))
+        })
+    };
+    peppers
+        .iter()
+        .enumerate()
+        .map(|(i, pepper)| {
+            let centre = pepper.centre();
+            let mine: Vec<&CycleRecord> = summary
+                .cycles
+                .iter()
+                .filter(|c| owner(&c.target.centre) == Some(i))
+                .collect();
+            let harvested = matches!(world.pepper_states()[i], PepperState::Harvested { .. });
+            let (failure, detail) = if harvested {
+                (None, "in the bin".to_string())
+            } else if let Some(last) = mine.last() {
+                let (failure, detail) =
+                    physical_failure(world, i, last).unwrap_or_else(|| match &last.outcome {
+                        Outcome::Failed { failure, detail } => (*failure, detail.clone()),
+                        Outcome::Completed => (
+                            Failure::GraspFailure,
+                            "every step ran but the fruit is not in the bin".into(),
+                        ),
+                    });
+                (Some(failure), detail)
+            } else if let Some(s) = summary
+                .skipped
+                .iter()
+                .find(|s| (s.centre - centre).norm() < same)
+            {
+                (Some(s.failure), s.detail.clone())
+            } else {
+                (Some(Failure::NotDetected), "never estimated".into())
+            };
+            let times = harvested.then(|| mine.last().map(|c| c.times)).flatten();
+            PepperResult {
+                index: i,
+                centre: [centre.x, centre.y, centre.z],
+                harvested,
+                failure,
+                detail,
+                phase: mine.last().map(|c| c.last_phase),
+                times,
+            }
+        })
+        .collect()
+}
