@@ -18,7 +18,7 @@ use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseT
 use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
 use super::perceive::{Perceiver, Stage};
-use super::scan::survey;
+use super::scan::{SurveyViews, survey};
 use crate::collision::CollisionWorld;
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
 use crate::hal::{Arm, ArmFault, ArmMotion, Clock, HalError, Seconds, Tool};
@@ -88,8 +88,8 @@ pub struct Harvester {
     publish: Publisher,
     gripper: usize,
     cutter: usize,
-    /// Both arms' configurations at each survey view of the scan.
-    survey: Vec<Vec<(usize, Joints)>>,
+    /// Both arms' configurations at each survey view of the scan, solved on first use.
+    survey: Option<SurveyViews>,
     phase: Phase,
     since: Seconds,
     attempt: Option<Attempt>,
@@ -138,17 +138,9 @@ impl Harvester {
         }
         let since = devices.clock.now();
         let world = CollisionWorld::new(&rig);
-        let survey = survey(
-            &rig,
-            &world,
-            &rig.homes(),
-            &options.scan,
-            &options.ik,
-            options.clearance,
-        );
         Ok(Harvester {
             world,
-            survey,
+            survey: None,
             rig,
             devices,
             perceiver,
@@ -168,6 +160,29 @@ impl Harvester {
             cycles: Vec::new(),
             skipped: Vec::new(),
         })
+    }
+
+    /// Uses `views` as the scan's survey (from [`survey`] on the same rig and options), so many
+    /// runs on one rig solve it once.
+    pub fn with_survey(mut self, views: SurveyViews) -> Self {
+        self.survey = Some(views);
+        self
+    }
+
+    /// The survey views, solved now if not yet.
+    fn survey_views(&mut self) -> SurveyViews {
+        self.survey
+            .get_or_insert_with(|| {
+                survey(
+                    &self.rig,
+                    &self.world,
+                    &self.rig.homes(),
+                    &self.options.scan,
+                    &self.options.ik,
+                    self.options.clearance,
+                )
+            })
+            .clone()
     }
 
     /// Harvests until no reachable pepper is left, the cycle limit is reached, or the rig
@@ -571,7 +586,8 @@ impl Harvester {
             add(&mut estimates, self.remembered.clone(), same);
             return Ok(estimates);
         }
-        for view in self.survey.clone() {
+        let views = self.survey_views();
+        for view in views.iter().cloned() {
             let motion = Move::Free {
                 goals: view,
                 wall: None,
@@ -587,7 +603,7 @@ impl Harvester {
         self.remembered = estimates.clone();
         self.enter(Phase::Home, "survey done");
         // Back the way it came: each step between views is a proven straight move.
-        for view in self.survey.clone().into_iter().rev().skip(1) {
+        for view in views.iter().rev().skip(1).cloned() {
             let motion = Move::Free {
                 goals: view,
                 wall: None,

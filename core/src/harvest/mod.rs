@@ -19,4 +19,4 @@ pub use event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTime
 pub use machine::{Devices, Harvester, Publisher, Summary};
 pub use options::{HarvestOptions, TargetRule};
 pub use perceive::{CameraPerceiver, Perceiver, Perception, PerceptionError, Stage, View};
-pub use scan::{ScanOptions, survey};
+pub use scan::{ScanOptions, SurveyViews, survey};

@@ -91,6 +91,7 @@ impl Default for HarvestOptions {
                     give_up: None,
                     first_solution: true,
                 },
+                through_home: true,
                 ..PlannerOptions::default()
             },
             cartesian: CartesianOptions::default(),

@@ -11,6 +11,14 @@ use crate::camera::look_at;
 use crate::collision::{CollisionWorld, MotionCheck};
 use crate::robot::{IkOptions, IkTarget, Joints, Rig};
 
+/// Each survey view: every arm's `(index, configuration)` there, in visiting order (shared, as
+/// one rig's views serve every run on it).
+pub type SurveyViews = std::sync::Arc<Vec<Vec<(usize, Joints)>>>;
+
+/// Extra clearance of the straight moves, m: the dual-arm planner adds its proof's tolerance
+/// (2 mm) to the clearance it plans with, so the views keep more.
+const PLANNER_MARGIN: f64 = 0.005;
+
 /// IK solutions compared for each view.
 const NEAREST_OF: usize = 8;
 
@@ -34,11 +42,31 @@ impl Default for ScanOptions {
     }
 }
 
+/// Whether arm `arm` moves in a straight joint line from where it is in `from` to `q`, the other
+/// arms standing as in `from`, keeping `clearance` m from everything.
+fn straight(
+    world: &CollisionWorld,
+    from: &[Joints],
+    arm: usize,
+    q: &Joints,
+    clearance: f64,
+) -> bool {
+    let mut to = from.to_vec();
+    to[arm] = *q;
+    let margin = clearance + PLANNER_MARGIN;
+    world.is_free(&to)
+        && matches!(
+            world.check_motion(from, &to, margin),
+            MotionCheck::Free { .. }
+        )
+}
+
 /// Every arm's configuration for each survey view, in the order the scan visits them (views no
 /// arm can reach are left out; an arm that cannot reach its part of a view stays where it is).
 /// Each arm reaches its part of a view from where it stood before (`rest` for the first view)
-/// by a straight joint move keeping `clearance` m from everything, the arms before it already
-/// at the view.
+/// by a straight joint move keeping `clearance` m from everything, whether the other arms are
+/// still where they were or already at the view: so the planner finds every move of the scan,
+/// there and back, at once.
 pub fn survey(
     rig: &Rig,
     world: &CollisionWorld,
@@ -46,7 +74,7 @@ pub fn survey(
     options: &ScanOptions,
     ik: &IkOptions,
     clearance: f64,
-) -> Vec<Vec<(usize, Joints)>> {
+) -> SurveyViews {
     let ws = &rig.config.workspace;
     let y_mid = (ws.min[1] + ws.max[1]) / 2.0;
     let x = ws.min[0] - options.standoff;
@@ -77,25 +105,29 @@ pub fn survey(
             };
             let tcp_in_camera = camera_now.inverse() * arm.tcp_pose(&rest[index]);
             let target = IkTarget::Pose(camera * tcp_in_camera);
-            let start = configuration.clone();
             let solved = arm.solve_ik(&target, &before[index], &nearest, |q| {
-                let mut end = start.clone();
-                end[index] = *q;
-                world.is_free(&end)
-                    && matches!(
-                        world.check_motion(&start, &end, clearance),
-                        MotionCheck::Free { .. }
-                    )
+                straight(world, &before, index, q, clearance)
+                    && straight(world, &configuration, index, q, clearance)
             });
             if let Ok(s) = solved {
                 configuration[index] = s.joints;
                 view.push((index, s.joints));
             }
         }
+        // The arms solved first must also move with the later ones already at the view.
+        view.retain(|(index, q)| {
+            let mut others = configuration.clone();
+            others[*index] = before[*index];
+            straight(world, &others, *index, q, clearance)
+        });
         if !view.is_empty() {
+            configuration = before.clone();
+            for (index, q) in &view {
+                configuration[*index] = *q;
+            }
             before = configuration;
             views.push(view);
         }
     }
-    views
+    std::sync::Arc::new(views)
 }

@@ -11,7 +11,9 @@
 //! distance to start plus to goal is below the best cost: the weighted cost is never below the
 //! joint distance, so nothing better lies outside it. Edge checks are lazy: a neighbour's edge is
 //! only checked when it would lower a cost. A straight start-goal segment that is free is
-//! returned at once (no path costs less in joint distance).
+//! returned at once (no path costs less in joint distance); with
+//! [`PlannerOptions::through_home`], so is a free two-segment path through the arm's home (the
+//! rig's open space), for callers that want a quick path more than the best one.
 //!
 //! Hand-written: no Rust crate of the field offers RRT* with a custom metric, rewiring over an
 //! exact segment checker and informed sampling (the `rrt` crate has RRT-Connect only).
@@ -57,6 +59,9 @@ pub struct PlannerOptions {
     pub detour: f64,
     /// Scale of the rewiring neighbourhood: k = rewire_factor e (1 + 1/d) ln n.
     pub rewire_factor: f64,
+    /// When the straight segment is blocked, take the two straight segments through the arm's
+    /// home when both are free, before any search.
+    pub through_home: bool,
     /// When to stop.
     pub budget: Budget,
     /// Seed of the sampler.
@@ -72,6 +77,7 @@ impl Default for PlannerOptions {
             local_bias: 0.5,
             detour: 2.0,
             rewire_factor: 1.0,
+            through_home: false,
             budget: Budget {
                 iterations: 2000,
                 time: Some(Duration::from_millis(200)),
@@ -340,17 +346,31 @@ pub fn plan(
     tree.add(*start, None, 0.0);
     let goal_tool = space.tool_position(goal);
     let direct_cost = tree.edge_cost(start, &tree.nodes[0].tool, goal, &goal_tool);
-    if space.segment_free(start, goal) {
+    let straight = |path: Vec<Joints>, cost: f64| {
         let elapsed = began.elapsed();
-        return Ok(Plan {
-            path: vec![*start, *goal],
-            cost: direct_cost,
+        Ok(Plan {
+            path,
+            cost,
             first_solution: elapsed,
-            first_cost: direct_cost,
+            first_cost: cost,
             elapsed,
             iterations: 0,
             nodes: 1,
-        });
+        })
+    };
+    if space.segment_free(start, goal) {
+        return straight(vec![*start, *goal], direct_cost);
+    }
+    let home = space.arm().home;
+    if options.through_home
+        && space.is_free(&home)
+        && space.segment_free(start, &home)
+        && space.segment_free(&home, goal)
+    {
+        let home_tool = space.tool_position(&home);
+        let cost = tree.edge_cost(start, &tree.nodes[0].tool, &home, &home_tool)
+            + tree.edge_cost(&home, &home_tool, goal, &goal_tool);
+        return straight(vec![*start, home, *goal], cost);
     }
     let model = &space.arm().model;
     let (lower, upper) = (model.lower_limits(), model.upper_limits());

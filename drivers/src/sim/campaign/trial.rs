@@ -7,10 +7,11 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
+use vader_core::collision::CollisionWorld;
 use vader_core::hal::{Arm, RgbdCamera, ToolKind};
 use vader_core::harvest::{
     CameraPerceiver, CycleRecord, Devices, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
-    Phase, PhaseTimes, Publisher, Summary,
+    Phase, PhaseTimes, Publisher, Summary, SurveyViews, survey,
 };
 use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
@@ -44,6 +45,37 @@ pub struct TrialSetup {
     pub harvest: HarvestOptions,
     /// The perception.
     pub perception: PerceptionMode,
+    /// The scan's survey views on this rig, solved once for every trial.
+    pub survey: SurveyViews,
+}
+
+impl TrialSetup {
+    /// A setup, its survey views solved.
+    pub fn new(
+        rig: Rig,
+        scene: SceneConfig,
+        sim: SimConfig,
+        harvest: HarvestOptions,
+        perception: PerceptionMode,
+    ) -> Self {
+        let world = CollisionWorld::new(&rig);
+        let survey = survey(
+            &rig,
+            &world,
+            &rig.homes(),
+            &harvest.scan,
+            &harvest.ik,
+            harvest.clearance,
+        );
+        TrialSetup {
+            rig,
+            scene,
+            sim,
+            harvest,
+            perception,
+            survey,
+        }
+    }
 }
 
 /// One pepper's fate.
@@ -156,7 +188,8 @@ pub fn run_trial(
         setup.harvest.clone(),
         commands,
         publish,
-    )?;
+    )?
+    .with_survey(setup.survey.clone());
     let summary = harvester.run();
     let world = world.lock().map_err(|e| e.to_string())?;
     let record = TrialRecord {
