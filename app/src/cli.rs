@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
 
-use crate::{demo, perception_cli, sim_cli};
+use crate::{campaign_cli, demo, perception_cli, sim_cli};
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
@@ -148,10 +148,14 @@ enum Command {
         #[arg(long)]
         seconds: Option<f64>,
     },
-    /// Simulator tools: dataset export, scenes, camera frames.
+    /// Simulation campaigns of the whole harvest loop (`--trials N`, `--replay SEED`) and the
+    /// simulator's tools: dataset export, scenes, camera frames.
+    #[command(args_conflicts_with_subcommands = true)]
     Sim {
         #[command(subcommand)]
-        command: sim_cli::SimCommand,
+        command: Option<sim_cli::SimCommand>,
+        #[command(flatten)]
+        campaign: campaign_cli::CampaignArgs,
     },
 }
 
@@ -282,7 +286,16 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
                 exit::NEGATIVE
             })
         }
-        Command::Sim { command } => sim_cli::execute(&rig, command, out),
+        Command::Sim { command, campaign } => match command {
+            Some(command) => sim_cli::execute(&rig, command, out),
+            None => {
+                let model = campaign
+                    .model
+                    .clone()
+                    .unwrap_or_else(perception_cli::default_model);
+                campaign_cli::execute(&rig, campaign, model, out)
+            }
+        },
         Command::Devices { config, timeout_ms } => {
             use vader_drivers::device_config::{DevicesConfig, probe};
             let devices = match &config {

@@ -2,9 +2,11 @@
 
 #![warn(missing_docs)]
 
+mod campaign_cli;
 pub mod cli;
 mod demo;
 mod perception_cli;
+mod plot;
 mod sim_cli;
 
 /// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).

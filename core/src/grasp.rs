@@ -78,6 +78,10 @@ pub struct GraspOptions {
     /// The cutter's extra rise on its retract, m (0: the branch the peduncle hangs from is just
     /// above the cut).
     pub cutter_rise: f64,
+    /// How far short of the fruit centre the gripper may stop when the centre itself is out of
+    /// the arm's reach, m (its fingers are 75 mm long, centred on the tool centre point, so they
+    /// still close around the fruit).
+    pub gripper_reach_slack: f64,
     /// How to pick among feasible candidates.
     pub selection: Selection,
     /// Height of the tool centre point above the bin's opening when the fruit is let go, m.
@@ -93,13 +97,14 @@ impl Default for GraspOptions {
             cutter_offset: -PI / 4.0,
             gripper_roll: PI,
             cutter_roll: PI,
-            cutter_pitch: PI / 6.0,
+            cutter_pitch: PI / 12.0,
             approach: 0.10,
             pre_grasp_distance: 0.20,
             pre_grasp_lift: 0.10,
             grasp_depth: 0.0,
             retract: 0.15,
             cutter_rise: 0.0,
+            gripper_reach_slack: 0.015,
             selection: Selection::FirstFeasible,
             storage_height: 0.15,
         }
@@ -291,8 +296,9 @@ fn on_own_side(rig: &Rig, world: &CollisionWorld, arm: usize, q: &Joints) -> boo
 
 /// Solves one candidate for arm `arm`, the other arms held at `current`: each waypoint by IK
 /// seeded from the one before (so the straight-line moves between them stay on one branch), each
-/// free of collision; the pre-grasp also on the arm's side of the wall. The error names the
-/// waypoint that failed.
+/// free of collision; the pre-grasp also on the arm's side of the wall. A target out of reach is
+/// tried again up to `slack` m short along the tool axis (the candidate keeps the target
+/// reached). The error names the waypoint that failed.
 fn solve(
     rig: &Rig,
     world: &CollisionWorld,
@@ -300,6 +306,7 @@ fn solve(
     current: &[Joints],
     candidate: &Candidate,
     ik: &IkOptions,
+    slack: f64,
 ) -> Result<Chosen, String> {
     let model = &rig.arms[arm];
     let mut configuration = current.to_vec();
@@ -323,10 +330,24 @@ fn solve(
     };
     let pre_grasp = reach("pre-grasp", &candidate.pre_grasp, true)?;
     let approach_start = reach("approach start", &candidate.approach_start, false)?;
-    let target = reach("target", &candidate.target, false)?;
+    let mut reached = *candidate;
+    let shortfalls = [0.0, slack / 2.0, slack];
+    let mut target = Err(String::new());
+    for short in shortfalls.iter().filter(|s| **s <= slack) {
+        let back = candidate.target.rotation * Vector3::z() * -short;
+        reached.target = Isometry3::from_parts(
+            Translation3::from(candidate.target.translation.vector + back),
+            candidate.target.rotation,
+        );
+        target = reach("target", &reached.target, false);
+        if target.is_ok() {
+            break;
+        }
+    }
+    let target = target?;
     let retract = reach("retract", &candidate.retract, false)?;
     Ok(Chosen {
-        candidate: *candidate,
+        candidate: reached,
         pre_grasp,
         approach_start,
         target,
@@ -351,7 +372,12 @@ pub fn choose(
     let mut reasons = Vec::new();
     let mut feasible = Vec::new();
     for c in candidates {
-        match solve(rig, world, arm, current, c, ik) {
+        let slack = if rig.arms[arm].model.tool() == "gripper" {
+            options.gripper_reach_slack
+        } else {
+            0.0
+        };
+        match solve(rig, world, arm, current, c, ik, slack) {
             Ok(chosen) => {
                 if options.selection == Selection::FirstFeasible {
                     return Ok(chosen);

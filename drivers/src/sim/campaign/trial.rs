@@ -2,6 +2,7 @@
 //! simulated devices until it is done, and every pepper judged from the simulator's ground truth
 //! (the harvester's own records explain what it saw).
 
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, channel};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -13,8 +14,8 @@ use vader_core::harvest::{
     CameraPerceiver, CycleRecord, Devices, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
     Phase, PhaseTimes, Publisher, Summary, SurveyViews, survey,
 };
-use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
+use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::robot::Rig;
 
 use super::noise::{NoiseModel, NoisyPerceiver};
@@ -24,12 +25,62 @@ use crate::sim::{
 };
 
 /// Where a trial's estimates come from.
-#[derive(Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum PerceptionMode {
     /// Ground truth with noise.
     Noise(NoiseModel),
-    /// The real pipeline on rendered frames, with this (shared) segmentation.
-    Full(Arc<Mutex<Segmentation>>),
+    /// The real pipeline on rendered frames.
+    Full {
+        /// The segmentation model (ONNX).
+        model: PathBuf,
+        /// A peduncle model run on crops around each fruit, when the paper's pair is used.
+        peduncle_model: Option<PathBuf>,
+    },
+}
+
+/// What one worker thread keeps between trials: the renderer and the loaded models, made on
+/// first use.
+#[derive(Default)]
+pub struct Worker {
+    cameras: Option<Arc<Mutex<CameraRig>>>,
+    segmentation: Option<Arc<Mutex<Segmentation>>>,
+}
+
+impl Worker {
+    /// The renderer, made for `world` or reloaded with its scene.
+    fn cameras(&mut self, world: &SimWorld) -> Result<Arc<Mutex<CameraRig>>, String> {
+        match &self.cameras {
+            Some(c) => c.lock().map_err(|e| e.to_string())?.reload(world),
+            None => {
+                let rig = CameraRig::new(world).map_err(|e| format!("camera renderer: {e}"))?;
+                self.cameras = Some(Arc::new(Mutex::new(rig)));
+            }
+        }
+        Ok(self.cameras.clone().expect("made above"))
+    }
+
+    /// The models, loaded on first use.
+    fn segmentation(
+        &mut self,
+        model: &Path,
+        peduncle_model: Option<&Path>,
+    ) -> Result<Arc<Mutex<Segmentation>>, String> {
+        if let Some(s) = &self.segmentation {
+            return Ok(s.clone());
+        }
+        let load =
+            |path: &Path| Segmenter::load(path, 1).map_err(|e| format!("{}: {e}", path.display()));
+        let models = match peduncle_model {
+            None => Models::Single(load(model)?),
+            Some(p) => Models::TwoStage {
+                fruit: load(model)?,
+                peduncle: load(p)?,
+            },
+        };
+        let segmentation = Arc::new(Mutex::new(Segmentation::new(models)));
+        self.segmentation = Some(segmentation.clone());
+        Ok(segmentation)
+    }
 }
 
 /// Everything a trial is built from, besides its seed.
@@ -130,13 +181,13 @@ impl TrialRecord {
     }
 }
 
-/// Runs one trial with `seed`; `cameras` is the worker's renderer (made on first use) for full
-/// perception. `commands` and `publish` reach the harvester (a campaign sends nothing).
+/// Runs one trial with `seed` on `worker`'s renderer and models. `commands` and `publish` reach
+/// the harvester (a campaign sends nothing).
 pub fn run_trial(
     setup: &TrialSetup,
     trial: usize,
     seed: u64,
-    cameras: &mut Option<Arc<Mutex<CameraRig>>>,
+    worker: &mut Worker,
     commands: Receiver<vader_core::harvest::Command>,
     publish: Publisher,
 ) -> Result<(TrialRecord, Summary), String> {
@@ -147,18 +198,14 @@ pub fn run_trial(
     let world = Arc::new(Mutex::new(world));
     let perceiver: Box<dyn Perceiver> = match &setup.perception {
         PerceptionMode::Noise(noise) => Box::new(NoisyPerceiver::new(world.clone(), *noise, seed)),
-        PerceptionMode::Full(segmentation) => {
+        PerceptionMode::Full {
+            model,
+            peduncle_model,
+        } => {
+            let segmentation = worker.segmentation(model, peduncle_model.as_deref())?;
             let rig = {
                 let w = world.lock().map_err(|e| e.to_string())?;
-                match cameras {
-                    Some(c) => c.lock().map_err(|e| e.to_string())?.reload(&w),
-                    None => {
-                        *cameras = Some(Arc::new(Mutex::new(
-                            CameraRig::new(&w).map_err(|e| e.to_string())?,
-                        )))
-                    }
-                }
-                cameras.clone().expect("made above")
+                worker.cameras(&w)?
             };
             let devices: Vec<Box<dyn RgbdCamera>> = (0..setup.rig.arms.len())
                 .map(|arm| {
@@ -168,7 +215,7 @@ pub fn run_trial(
                 .collect();
             Box::new(CameraPerceiver::new(
                 devices,
-                segmentation.clone(),
+                segmentation,
                 PoseOptions::default(),
             ))
         }
@@ -209,10 +256,10 @@ pub fn run_alone(
     setup: &TrialSetup,
     trial: usize,
     seed: u64,
-    cameras: &mut Option<Arc<Mutex<CameraRig>>>,
+    worker: &mut Worker,
 ) -> Result<TrialRecord, String> {
     let (_commands, receiver) = channel();
-    run_trial(setup, trial, seed, cameras, receiver, Box::new(|_| {})).map(|(r, _)| r)
+    run_trial(setup, trial, seed, worker, receiver, Box::new(|_| {})).map(|(r, _)| r)
 }
 
 /// The physical failure the world recorded for pepper `i` during `cycle`, first one first.

@@ -1,0 +1,430 @@
+//! `vader sim --trials N`: a simulation campaign of the whole harvest loop, headless in
+//! simulated time, with a progress bar; prints a table like the paper's and writes every trial
+//! (CSV or JSON), a PNG of success by position along the row, and optionally a JSON report.
+//! `vader sim --replay SEED` runs one trial again from the seed in its record, printing what
+//! the harvester did.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use vader_core::harvest::{Event, HarvestOptions, TargetRule};
+use vader_core::robot::Rig;
+use vader_core::robot::rig::WorkspaceConfig;
+use vader_drivers::sim::campaign::{
+    CampaignSummary, NoiseModel, PerceptionMode, TrialRecord, TrialSetup, Worker, run_campaign,
+    run_trial, summarise,
+};
+use vader_drivers::sim::{SceneConfig, SimConfig};
+
+use crate::cli::exit;
+use crate::plot;
+
+/// Where estimates come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PerceptionArg {
+    /// Ground truth plus the paper's Gaussian noise.
+    Noise,
+    /// The real pipeline (segmentation, pose estimation) on rendered frames.
+    Full,
+}
+
+/// The target rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RuleArg {
+    /// Closest to the workspace centre (the paper).
+    Centre,
+    /// Highest first (the VADER code).
+    Highest,
+}
+
+/// How every trial is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FormatArg {
+    /// One row per pepper.
+    Csv,
+    /// Every trial record.
+    Json,
+}
+
+/// The campaign's options (`vader sim --trials N ...`).
+#[derive(Debug, Args)]
+pub struct CampaignArgs {
+    /// Run this many randomised trials.
+    #[arg(long, value_name = "N")]
+    pub trials: Option<usize>,
+    /// Run one trial again from the seed in its record.
+    #[arg(long, value_name = "TRIAL_SEED", conflicts_with = "trials")]
+    pub replay: Option<u64>,
+    /// Campaign seed; trial i's seed derives from it.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Where the pepper estimates come from.
+    #[arg(long, value_enum, default_value_t = PerceptionArg::Noise)]
+    pub perception: PerceptionArg,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Peppers per scene.
+    #[arg(long, default_value_t = 1)]
+    pub peppers: usize,
+    /// Which reachable pepper goes first.
+    #[arg(long, value_enum, default_value_t = RuleArg::Centre)]
+    pub rule: RuleArg,
+    /// Folder for the trials file and the figure.
+    #[arg(long, value_name = "DIR", default_value = "campaign")]
+    pub out: PathBuf,
+    /// Format of the trials file (DIR/trials.csv or DIR/trials.json).
+    #[arg(long, value_enum, default_value_t = FormatArg::Csv)]
+    pub format: FormatArg,
+    /// Also write the summary and every trial as JSON here.
+    #[arg(long, value_name = "FILE.json")]
+    pub report: Option<PathBuf>,
+    /// Segmentation model for full perception (default: assets/models/pepper_seg.onnx).
+    #[arg(long, value_name = "M.onnx")]
+    pub model: Option<PathBuf>,
+    /// A peduncle model run on crops around each fruit (the paper's two-model set-up).
+    #[arg(long, value_name = "M.onnx")]
+    pub peduncle_model: Option<PathBuf>,
+}
+
+/// The JSON report: the summary, how the campaign was run, and every trial.
+#[derive(Serialize)]
+struct Report<'a> {
+    seed: u64,
+    perception: &'a str,
+    jobs: usize,
+    peppers_per_scene: usize,
+    machine: String,
+    wall_time: f64,
+    summary: &'a CampaignSummary,
+    trials: &'a [TrialRecord],
+}
+
+/// The setup every trial of the campaign shares.
+fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
+    if args.peppers == 0 {
+        bail!("--peppers must be at least 1");
+    }
+    let perception = match args.perception {
+        PerceptionArg::Noise => PerceptionMode::Noise(NoiseModel::default()),
+        PerceptionArg::Full => {
+            for path in std::iter::once(&model).chain(&args.peduncle_model) {
+                if !path.is_file() {
+                    bail!("model {} not found", path.display());
+                }
+            }
+            PerceptionMode::Full {
+                model,
+                peduncle_model: args.peduncle_model.clone(),
+            }
+        }
+    };
+    let harvest = HarvestOptions {
+        rule: match args.rule {
+            RuleArg::Centre => TargetRule::Centre,
+            RuleArg::Highest => TargetRule::Highest,
+        },
+        ..HarvestOptions::default()
+    };
+    // Fruit drawn as in the paper's simulation: x 0.82..1.05, y 0..0.5, z 0.3..0.6 m, tilted up
+    // to 0.5 rad.
+    let defaults = SceneConfig::default();
+    let scene = SceneConfig {
+        peppers: args.peppers,
+        region: WorkspaceConfig {
+            min: [0.82, 0.0, 0.3],
+            max: [1.05, 0.5, 0.6],
+        },
+        max_tilt: 0.5,
+        ..defaults
+    };
+    Ok(TrialSetup::new(
+        rig.clone(),
+        scene,
+        SimConfig::default(),
+        harvest,
+        perception,
+    ))
+}
+
+/// The CPU the campaign ran on, from /proc/cpuinfo where there is one.
+fn machine() -> String {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    format!("{model}, {cores} cores")
+}
+
+/// Runs the campaign or the replay.
+pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Write) -> Result<i32> {
+    let setup = setup(rig, &args, model)?;
+    if let Some(seed) = args.replay {
+        return replay(&setup, seed, out);
+    }
+    let Some(trials) = args.trials else {
+        bail!("give --trials N (or --replay SEED, or a subcommand)");
+    };
+    if trials == 0 {
+        bail!("--trials must be at least 1");
+    }
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let bar = ProgressBar::new(trials as u64).with_style(
+        ProgressStyle::with_template(
+            "{spinner} trials [{bar:40}] {pos}/{len}, {elapsed} elapsed, ~{eta} left",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    let began = Instant::now();
+    let records = run_campaign(&setup, trials, args.seed, jobs, &|done| {
+        bar.set_position(done as u64)
+    })
+    .map_err(anyhow::Error::msg)?;
+    bar.finish_and_clear();
+    let wall_time = began.elapsed().as_secs_f64();
+    let summary = summarise(&records);
+    let perception = match args.perception {
+        PerceptionArg::Noise => "noise",
+        PerceptionArg::Full => "full",
+    };
+    let machine = machine();
+    writeln!(
+        out,
+        "VADER simulation campaign: {trials} trials (seed {}), perception {perception}, {} pepper(s) per scene, {jobs} jobs, {wall_time:.1} s on {machine}\n",
+        args.seed, args.peppers
+    )?;
+    print_table(&summary, rig.config.motion.velocity_scaling, out)?;
+    let trials_path = match args.format {
+        FormatArg::Csv => {
+            let path = args.out.join("trials.csv");
+            write_csv(&records, &path)?;
+            path
+        }
+        FormatArg::Json => {
+            let path = args.out.join("trials.json");
+            write_json(&records, &path)?;
+            path
+        }
+    };
+    let plot_path = args.out.join("success_by_position.png");
+    let ws = &rig.config.workspace;
+    let title = format!(
+        "Harvest success by position: {} of {} ({:.1} %)",
+        summary.successes,
+        summary.peppers,
+        summary.success_rate * 100.0
+    );
+    plot::write(&records, [ws.min[1], ws.max[1]], &title, &plot_path)?;
+    write!(
+        out,
+        "\nwrote {} and {}",
+        trials_path.display(),
+        plot_path.display()
+    )?;
+    if let Some(path) = &args.report {
+        let report = Report {
+            seed: args.seed,
+            perception,
+            jobs,
+            peppers_per_scene: args.peppers,
+            machine,
+            wall_time,
+            summary: &summary,
+            trials: &records,
+        };
+        write_json(&report, path)?;
+        write!(out, " and {}", path.display())?;
+    }
+    writeln!(out)?;
+    Ok(exit::OK)
+}
+
+/// The paper-style table of a campaign.
+fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result<()> {
+    let t = &s.mean_times;
+    let rows = [
+        (
+            "harvest success".to_string(),
+            format!(
+                "{:.1} % (95 % CI {:.1}-{:.1} %), {} of {}",
+                s.success_rate * 100.0,
+                s.success_interval[0] * 100.0,
+                s.success_interval[1] * 100.0,
+                s.successes,
+                s.peppers
+            ),
+            "92.3 %",
+        ),
+        (
+            "mean cycle".into(),
+            format!("{:.2} s", s.mean_cycle),
+            "69.25 s",
+        ),
+        (
+            "  perception + planning".into(),
+            format!(
+                "{:.3} s (longest {:.3} s)",
+                t.perception_planning, s.max_compute
+            ),
+            "14.4 s",
+        ),
+        (
+            "  scan (survey views)".into(),
+            format!("{:.2} s", t.scan),
+            "",
+        ),
+        (
+            "  approach and grasp".into(),
+            format!("{:.2} s", t.approach),
+            "",
+        ),
+        ("  cut and retract".into(), format!("{:.2} s", t.cut), ""),
+        (
+            "  storage and home".into(),
+            format!("{:.2} s", t.storage),
+            "35.23 s (cut and storage)",
+        ),
+    ];
+    writeln!(out, "| | this run | paper (simulation) |")?;
+    writeln!(out, "|---|---|---|")?;
+    for (name, value, paper) in rows {
+        writeln!(out, "| {name} | {value} | {paper} |")?;
+    }
+    writeln!(out, "\n| failure | peppers | share |")?;
+    writeln!(out, "|---|---|---|")?;
+    if s.failures.is_empty() {
+        writeln!(out, "| none | 0 | 0 % |")?;
+    }
+    for f in &s.failures {
+        writeln!(
+            out,
+            "| {} | {} | {:.1} % |",
+            f.label,
+            f.count,
+            100.0 * f.count as f64 / s.peppers.max(1) as f64
+        )?;
+    }
+    writeln!(
+        out,
+        "\nCycle times are simulated seconds at the rig's speeds (straight tool moves at {scaling} of the joint speed limit, as the VADER team ran them) plus perception and planning in wall-clock seconds on this machine, averaged over the harvested peppers."
+    )?;
+    Ok(())
+}
+
+/// One CSV row per pepper.
+fn write_csv(records: &[TrialRecord], path: &Path) -> Result<()> {
+    let mut text = String::from(
+        "trial,seed,pepper,x,y,z,harvested,failure,phase,detail,cycle_s,perception_planning_s,scan_s,approach_s,cut_s,storage_s\n",
+    );
+    for r in records {
+        for p in &r.peppers {
+            let t = p.times.unwrap_or_default();
+            let timed = |v: f64| {
+                if p.times.is_some() {
+                    format!("{v:.3}")
+                } else {
+                    String::new()
+                }
+            };
+            text.push_str(&format!(
+                "{},{},{},{:.4},{:.4},{:.4},{},{},{},\"{}\",{},{},{},{},{},{}\n",
+                r.trial,
+                r.seed,
+                p.index,
+                p.centre[0],
+                p.centre[1],
+                p.centre[2],
+                p.harvested,
+                p.failure.map_or(String::new(), |f| f.label().to_string()),
+                p.phase.map_or(String::new(), |ph| ph.label().to_string()),
+                p.detail.replace('"', "'"),
+                timed(t.total()),
+                timed(t.perception_planning),
+                timed(t.scan),
+                timed(t.approach),
+                timed(t.cut),
+                timed(t.storage),
+            ));
+        }
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn write_json(value: &impl Serialize, path: &Path) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// One trial again from its seed, printing every transition and the outcome.
+fn replay(setup: &TrialSetup, seed: u64, out: &mut dyn Write) -> Result<i32> {
+    let (_commands, receiver) = std::sync::mpsc::channel();
+    let (lines_in, lines_out) = std::sync::mpsc::channel::<String>();
+    let publish = Box::new(move |event: &Event| {
+        let line = match event {
+            Event::Transition {
+                at,
+                from,
+                to,
+                reason,
+                ..
+            } => format!("{at:8.3} s  {from} -> {to}: {reason}"),
+            Event::Skipped { at, skipped } => format!(
+                "{at:8.3} s  skipped the pepper at ({:.3}, {:.3}, {:.3}): {}: {}",
+                skipped.centre.x,
+                skipped.centre.y,
+                skipped.centre.z,
+                skipped.failure,
+                skipped.detail
+            ),
+            Event::Target {
+                at,
+                estimate,
+                reason,
+            } => format!(
+                "{at:8.3} s  target at ({:.3}, {:.3}, {:.3}): {reason}",
+                estimate.centre.x, estimate.centre.y, estimate.centre.z
+            ),
+            _ => return,
+        };
+        let _ = lines_in.send(line);
+    });
+    let (record, _) = run_trial(setup, 0, seed, &mut Worker::default(), receiver, publish)
+        .map_err(anyhow::Error::msg)?;
+    writeln!(out, "trial seed {seed}:")?;
+    for line in lines_out.try_iter() {
+        writeln!(out, "{line}")?;
+    }
+    for p in &record.peppers {
+        let c = p.centre;
+        match p.failure {
+            None => writeln!(
+                out,
+                "pepper {} at ({:.3}, {:.3}, {:.3}): harvested",
+                p.index, c[0], c[1], c[2]
+            )?,
+            Some(f) => writeln!(
+                out,
+                "pepper {} at ({:.3}, {:.3}, {:.3}): {f}: {}",
+                p.index, c[0], c[1], c[2], p.detail
+            )?,
+        }
+    }
+    Ok(exit::OK)
+}

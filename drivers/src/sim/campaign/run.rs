@@ -1,0 +1,68 @@
+//! Many trials at once: each job thread takes the next trial number, runs it on its own
+//! renderer and models, and the records come back in trial order. Trial seeds come from the
+//! campaign seed, so any trial replays alone from the seed in its record.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use super::trial::{TrialRecord, TrialSetup, Worker, run_alone};
+
+/// The seed of trial `trial` of a campaign seeded `seed` (SplitMix64 of the pair: neighbouring
+/// trials get unrelated scenes and noise).
+pub fn trial_seed(seed: u64, trial: usize) -> u64 {
+    let mut z = seed
+        .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        .wrapping_add(trial as u64)
+        .wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Runs `trials` trials on `jobs` threads, calling `done` with the number finished after each.
+/// The first trial that cannot be set up stops the campaign with its error.
+pub fn run_campaign(
+    setup: &TrialSetup,
+    trials: usize,
+    seed: u64,
+    jobs: usize,
+    done: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<TrialRecord>, String> {
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let records = Mutex::new(Vec::with_capacity(trials));
+    let error = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, trials.max(1)) {
+            scope.spawn(|| {
+                let mut worker = Worker::default();
+                loop {
+                    let trial = next.fetch_add(1, Ordering::Relaxed);
+                    if trial >= trials || error.lock().is_ok_and(|e| e.is_some()) {
+                        return;
+                    }
+                    match run_alone(setup, trial, trial_seed(seed, trial), &mut worker) {
+                        Ok(record) => {
+                            if let Ok(mut r) = records.lock() {
+                                r.push(record);
+                            }
+                            done(finished.fetch_add(1, Ordering::Relaxed) + 1);
+                        }
+                        Err(e) => {
+                            if let Ok(mut slot) = error.lock() {
+                                slot.get_or_insert(format!("trial {trial}: {e}"));
+                            }
+                            return;
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
+    }
+    let mut records = records.into_inner().unwrap_or_else(|p| p.into_inner());
+    records.sort_by_key(|r| r.trial);
+    Ok(records)
+}

@@ -1,0 +1,120 @@
+//! A campaign's figures from its trial records: harvest success with its 95 % confidence
+//! interval, mean cycle time and its split, failure modes with counts.
+
+use serde::{Deserialize, Serialize};
+use vader_core::harvest::{Failure, PhaseTimes};
+
+use super::trial::TrialRecord;
+
+/// How often one failure happened.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailureCount {
+    /// The failure.
+    pub failure: Failure,
+    /// Its name.
+    pub label: String,
+    /// Peppers it ended.
+    pub count: usize,
+}
+
+/// A campaign summed up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CampaignSummary {
+    /// Trials run.
+    pub trials: usize,
+    /// Peppers in all their scenes.
+    pub peppers: usize,
+    /// Peppers that ended in the bin.
+    pub successes: usize,
+    /// `successes / peppers`.
+    pub success_rate: f64,
+    /// Wilson score 95 % interval of the success rate.
+    pub success_interval: [f64; 2],
+    /// Mean cycle time of the harvested peppers, s.
+    pub mean_cycle: f64,
+    /// Its split (perception and planning in wall-clock seconds on the machine that ran it).
+    pub mean_times: PhaseTimes,
+    /// The longest perception and planning time of one harvested cycle, s.
+    pub max_compute: f64,
+    /// Failures, most frequent first.
+    pub failures: Vec<FailureCount>,
+    /// Simulated time of all trials, s.
+    pub sim_time: f64,
+    /// Wall-clock time of all trials added up, s.
+    pub trial_wall_time: f64,
+}
+
+/// The Wilson score interval of `successes` out of `n` at the 95 % level.
+pub fn wilson_interval(successes: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let z = 1.959_963_984_540_054;
+    let n = n as f64;
+    let p = successes as f64 / n;
+    let denominator = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denominator;
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / denominator;
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
+/// Sums up `records`.
+pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
+    let peppers: Vec<_> = records.iter().flat_map(|r| &r.peppers).collect();
+    let successes = peppers.iter().filter(|p| p.harvested).count();
+    let times: Vec<PhaseTimes> = peppers.iter().filter_map(|p| p.times).collect();
+    let n = times.len().max(1) as f64;
+    let mean = |f: fn(&PhaseTimes) -> f64| times.iter().map(f).sum::<f64>() / n;
+    let mean_times = PhaseTimes {
+        perception_planning: mean(|t| t.perception_planning),
+        scan: mean(|t| t.scan),
+        approach: mean(|t| t.approach),
+        cut: mean(|t| t.cut),
+        storage: mean(|t| t.storage),
+    };
+    let mut failures: Vec<FailureCount> = Failure::ALL
+        .iter()
+        .map(|f| FailureCount {
+            failure: *f,
+            label: f.label().to_string(),
+            count: peppers.iter().filter(|p| p.failure == Some(*f)).count(),
+        })
+        .filter(|c| c.count > 0)
+        .collect();
+    failures.sort_by(|a, b| b.count.cmp(&a.count));
+    CampaignSummary {
+        trials: records.len(),
+        peppers: peppers.len(),
+        successes,
+        success_rate: successes as f64 / peppers.len().max(1) as f64,
+        success_interval: wilson_interval(successes, peppers.len()),
+        mean_cycle: mean_times.total(),
+        mean_times,
+        max_compute: times
+            .iter()
+            .map(|t| t.perception_planning)
+            .fold(0.0, f64::max),
+        failures,
+        sim_time: records.iter().map(|r| r.sim_time).sum(),
+        trial_wall_time: records.iter().map(|r| r.wall_time).sum(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_matches_the_textbook_values() {
+        // 92 of 100: the interval is about 0.850..0.959.
+        let [lo, hi] = wilson_interval(92, 100);
+        assert!(
+            (lo - 0.850).abs() < 0.001 && (hi - 0.959).abs() < 0.001,
+            "{lo} {hi}"
+        );
+        // All successes still leave room below 1.
+        let [lo, hi] = wilson_interval(10, 10);
+        assert!(lo < 0.73 && lo > 0.68 && hi == 1.0, "{lo} {hi}");
+        assert_eq!(wilson_interval(0, 0), [0.0, 1.0]);
+    }
+}
