@@ -93,8 +93,10 @@ impl Default for GraspOptions {
         GraspOptions {
             candidates: 5,
             spacing: PI / 6.0,
-            gripper_offset: PI / 4.0,
-            cutter_offset: -PI / 4.0,
+            // The paper's ±45° gives the tools' wrists and palms more of the neighbouring
+            // plants to sweep through; ±30° harvested more in simulation campaigns.
+            gripper_offset: PI / 6.0,
+            cutter_offset: -PI / 6.0,
             gripper_roll: PI,
             cutter_roll: PI,
             cutter_pitch: PI / 12.0,

@@ -65,6 +65,10 @@ enum Stop {
     EStop,
 }
 
+/// A tool centre point closer than this to the workspace's near face (m, along x) is in or near
+/// the plant.
+const NEAR_PLANT: f64 = 0.1;
+
 fn device(e: HalError) -> Stop {
     Stop::Failed(Failure::Device, e.to_string())
 }
@@ -248,6 +252,21 @@ impl Harvester {
         self.compute = Duration::ZERO;
         self.cycle_began = self.now();
         self.enter(Phase::Home, "start of a cycle");
+        // After a take-over or an e-stop the arms may still be braking, in the plant.
+        self.settle()?;
+        self.back_away()?;
+        // After an interruption a tool may still be closed: a fruit in the gripper goes to the
+        // bin before anything else.
+        let gripper = self.devices.gripper.state().map_err(device)?;
+        if gripper.open_percent < self.options.gripper_open - 1.0 {
+            self.enter(
+                Phase::Store,
+                "the gripper is closed: letting go over the bin first",
+            );
+            self.store(false)?;
+            self.enter(Phase::Home, "gripper open");
+        }
+        self.actuate(ToolRole::Cutter, self.options.cutter_open)?;
         self.go_home()?;
         let first_survey = self.remembered.is_empty();
         let mut chosen = self.scan_and_select(first_survey)?;
@@ -279,7 +298,11 @@ impl Harvester {
                     Stop::TakeOver => (Failure::Operator, "taken over by the operator".into()),
                     Stop::EStop => (Failure::Operator, "e-stop".into()),
                 };
-                self.finished.push(target.centre);
+                // An aborted or failed target is given up; after a take-over or an e-stop the
+                // next scan decides (the operator may have picked it by hand).
+                if matches!(stop, Stop::Failed(..) | Stop::Abort) {
+                    self.finished.push(target.centre);
+                }
                 self.close_cycle(Outcome::Failed { failure, detail });
                 Err(stop)
             }
@@ -340,6 +363,10 @@ impl Harvester {
     /// Brings the rig back after a stop; `Ok(Some)` when another stop came on the way, `Err`
     /// when the harvester cannot go on.
     fn handle(&mut self, stop: Stop) -> Result<Option<Stop>, String> {
+        if matches!(stop, Stop::EStop | Stop::TakeOver) {
+            // The plants may have been worked by hand: the next cycle surveys afresh.
+            self.remembered.clear();
+        }
         match stop {
             Stop::EStop => {
                 self.enter(Phase::EStopped, "e-stop pressed");
@@ -386,12 +413,29 @@ impl Harvester {
             for (role, percent) in open {
                 self.actuate(role, percent)?;
             }
-            let current = self.joints()?;
-            let lines = [self.gripper, self.cutter]
-                .into_iter()
-                .filter(|&arm| (current[arm] - self.rig.arms[arm].home).amax() > 1e-3)
-                .map(|arm| {
-                    let tcp = self.rig.arms[arm].tcp_pose(&current[arm]);
+            self.back_away()?;
+            self.go_home()
+        })();
+        match result {
+            Ok(()) => Ok(None),
+            Err(Stop::Failed(failure, detail)) => Err(format!(
+                "cannot bring the arms back to safety ({failure}: {detail}); take over"
+            )),
+            Err(other) => Ok(Some(other)),
+        }
+    }
+
+    /// Every tool in or near the plant backs straight out along its axis (as far as it can),
+    /// so the way home does not sweep through the plant.
+    fn back_away(&mut self) -> Result<(), Stop> {
+        let current = self.joints()?;
+        let near_plant = self.rig.config.workspace.min[0] - NEAR_PLANT;
+        let lines: Vec<Line> = [self.gripper, self.cutter]
+            .into_iter()
+            .filter_map(|arm| {
+                let tcp = self.rig.arms[arm].tcp_pose(&current[arm]);
+                let at_home = (current[arm] - self.rig.arms[arm].home).amax() < 1e-3;
+                (!at_home && tcp.translation.x > near_plant).then(|| {
                     let back = tcp.rotation * Vector3::z() * -self.options.grasp.retract;
                     Line {
                         arm,
@@ -402,24 +446,17 @@ impl Harvester {
                         min_fraction: 0.0,
                     }
                 })
-                .collect::<Vec<_>>();
-            if !lines.is_empty() {
-                self.execute(
-                    "back away",
-                    &Move::Lines(lines),
-                    false,
-                    Failure::PlanningTimeout,
-                )?;
-            }
-            self.go_home()
-        })();
-        match result {
-            Ok(()) => Ok(None),
-            Err(Stop::Failed(failure, detail)) => Err(format!(
-                "cannot bring the arms back to safety ({failure}: {detail}); take over"
-            )),
-            Err(other) => Ok(Some(other)),
+            })
+            .collect();
+        if lines.is_empty() {
+            return Ok(());
         }
+        self.execute(
+            "back away",
+            &Move::Lines(lines),
+            false,
+            Failure::PlanningTimeout,
+        )
     }
 
     fn joints(&mut self) -> Result<Vec<Joints>, Stop> {
@@ -723,8 +760,8 @@ impl Harvester {
         }
         self.world.set_wall(Some(target.centre.y));
         let chosen = (|| {
-            let g = self.choose_from(&looked_at, ToolRole::Gripper, current, 0)?;
-            let c = self.choose_from(&looked_at, ToolRole::Cutter, current, 0)?;
+            let g = self.choose_from(&looked_at, ToolRole::Gripper, current, 0, false)?;
+            let c = self.choose_from(&looked_at, ToolRole::Cutter, current, 0, false)?;
             Ok((g.0, c.0))
         })();
         self.world.set_wall(None);
@@ -732,20 +769,28 @@ impl Harvester {
     }
 
     /// The first feasible candidate of `role` at or after position `from` in the candidate
-    /// order, and its position.
+    /// order, and its position. With `here`, the arm is past its pre-grasp: every candidate
+    /// starts from where the arm stands instead.
     fn choose_from(
         &self,
         estimate: &PepperEstimate,
         role: ToolRole,
         current: &[Joints],
         from: usize,
+        here: bool,
     ) -> Result<(Chosen, usize), String> {
         let arm = match role {
             ToolRole::Gripper => self.gripper,
             ToolRole::Cutter => self.cutter,
         };
-        let all: Vec<Candidate> =
+        let mut all: Vec<Candidate> =
             candidates(estimate, role, &self.options.grasp).map_err(|e| e.to_string())?;
+        if here {
+            let standing = self.rig.arms[arm].tcp_pose(&current[arm]);
+            for c in &mut all {
+                c.pre_grasp = standing;
+            }
+        }
         let rest = all.get(from..).unwrap_or_default();
         let chosen = choose(
             &self.rig,
@@ -942,7 +987,7 @@ impl Harvester {
         for _ in 0..self.options.candidate_tries {
             let current = self.joints()?;
             let started = Instant::now();
-            let chosen = self.choose_from(estimate, role, &current, from);
+            let chosen = self.choose_from(estimate, role, &current, from, true);
             self.compute += started.elapsed();
             let (chosen, at) = match chosen {
                 Ok(found) => found,
@@ -957,10 +1002,14 @@ impl Harvester {
                 goals: vec![(arm, chosen.approach_start)],
                 wall: None,
             };
+            let min_fraction = match role {
+                ToolRole::Gripper => self.options.min_approach_fraction,
+                ToolRole::Cutter => self.options.min_cut_fraction,
+            };
             let line = Move::Lines(vec![Line {
                 arm,
                 target: chosen.candidate.target,
-                min_fraction: self.options.min_approach_fraction,
+                min_fraction,
             }]);
             let done = self
                 .execute(
@@ -984,6 +1033,36 @@ impl Harvester {
             }
         }
         Err(Stop::Failed(Failure::PlanningTimeout, why))
+    }
+
+    /// Both arms home, then the gripper over the bin and open; plans are gated when `gated`.
+    fn store(&mut self, gated: bool) -> Result<(), Stop> {
+        let current = self.joints()?;
+        let started = Instant::now();
+        let storage = storage_configuration(
+            &self.rig,
+            &self.world,
+            self.gripper,
+            &current,
+            &self.options.grasp,
+            &self.options.ik,
+        );
+        self.compute += started.elapsed();
+        let storage = storage.map_err(|e| Stop::Failed(Failure::StorageTimeout, e.to_string()))?;
+        // Through home: the straight way from the plant to the bin can sweep the held fruit
+        // and the palm through branches the planner does not know; home is clear of them.
+        self.go_home()?;
+        let to_bin = Move::Free {
+            goals: vec![(self.gripper, storage)],
+            wall: None,
+        };
+        self.execute(
+            "gripper to the bin",
+            &to_bin,
+            gated,
+            Failure::StorageTimeout,
+        )?;
+        self.actuate(ToolRole::Gripper, self.options.gripper_open)
     }
 
     /// Everything from the pre-grasp move to the fruit in the bin and the arms home.
@@ -1038,43 +1117,7 @@ impl Harvester {
         self.execute("both tools back", &back, true, Failure::PlanningTimeout)?;
         self.mark();
         self.enter(Phase::Store, "retracted");
-        let current = self.joints()?;
-        let started = Instant::now();
-        let storage = storage_configuration(
-            &self.rig,
-            &self.world,
-            self.gripper,
-            &current,
-            &self.options.grasp,
-            &self.options.ik,
-        );
-        self.compute += started.elapsed();
-        let storage = storage.map_err(|e| Stop::Failed(Failure::StorageTimeout, e.to_string()))?;
-        let to_bin = Move::Free {
-            goals: vec![
-                (self.gripper, storage),
-                (self.cutter, self.rig.arms[self.cutter].home),
-            ],
-            wall: None,
-        };
-        match self.execute("gripper to the bin", &to_bin, true, Failure::StorageTimeout) {
-            // From the plant the way to the bin can be hard to find; from home it is short.
-            Err(Stop::Failed(Failure::StorageTimeout, _)) => {
-                self.go_home()?;
-                let via_home = Move::Free {
-                    goals: vec![(self.gripper, storage)],
-                    wall: None,
-                };
-                self.execute(
-                    "gripper to the bin from home",
-                    &via_home,
-                    true,
-                    Failure::StorageTimeout,
-                )?;
-            }
-            done => done?,
-        }
-        self.actuate(ToolRole::Gripper, self.options.gripper_open)?;
+        self.store(true)?;
         self.enter(Phase::Home, "fruit let go over the bin");
         self.go_home()
     }

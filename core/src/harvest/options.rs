@@ -51,9 +51,12 @@ pub struct HarvestOptions {
     pub max_fine_shift: f64,
     /// Peppers this close to a given-up target are that target, m.
     pub same_pepper: f64,
-    /// The approach lines must achieve at least this share of their length (the VADER code:
-    /// 0.9).
+    /// The gripper's approach line must achieve at least this share of its length (the VADER
+    /// code: 0.9; the fingers are 75 mm long) ...
     pub min_approach_fraction: f64,
+    /// ... and the cutter's line to the peduncle this share: its blades reach only 12 mm past
+    /// the tool centre point, so a line cut 1 cm short misses.
+    pub min_cut_fraction: f64,
     /// Grasp and cut candidates tried, in order, when the one before cannot be planned.
     pub candidate_tries: usize,
     /// Poll period of commands, arm states and tools, s of clock time (the 100 Hz loop).
@@ -105,6 +108,7 @@ impl Default for HarvestOptions {
             max_fine_shift: 0.05,
             same_pepper: 0.05,
             min_approach_fraction: 0.9,
+            min_cut_fraction: 0.99,
             candidate_tries: 3,
             tick: 0.01,
             motion_grace: 2.0,

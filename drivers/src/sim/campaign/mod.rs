@@ -10,5 +10,6 @@ pub use noise::{NoiseModel, NoisyPerceiver};
 pub use run::{run_campaign, trial_seed};
 pub use summary::{CampaignSummary, FailureCount, summarise, wilson_interval};
 pub use trial::{
-    PepperResult, PerceptionMode, TrialRecord, TrialSetup, Worker, judge, run_alone, run_trial,
+    PepperResult, PerceptionMode, TrialRecord, TrialSetup, Worker, judge, run_alone, run_scene,
+    run_trial,
 };

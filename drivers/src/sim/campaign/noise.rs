@@ -4,7 +4,7 @@
 //!
 //! A pepper is seen when its centre lies in front of a palm camera, inside the image and the
 //! D405's depth range (leaves do not hide it). Each estimate is the true pepper moved rigidly by
-//! the noise: the centre and the cut point (the middle of the peduncle) shift together, and the
+//! the noise: the centre and the cut point (the middle of the peduncle's centreline) shift together, and the
 //! axis turns by a small random rotation.
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
@@ -100,8 +100,10 @@ impl Perceiver for NoisyPerceiver {
                 .zip(world.pepper_states())
                 .filter(|(p, state)| matches!(state, PepperState::Hanging) && seen(&p.centre()))
                 .map(|(p, _)| {
+                    // The middle of the centreline (between its two middle samples).
                     let stalk = p.peduncle_points();
-                    let cut = Point3::from((stalk[0].coords + stalk[stalk.len() - 1].coords) / 2.0);
+                    let n = stalk.len();
+                    let cut = Point3::from((stalk[(n - 1) / 2].coords + stalk[n / 2].coords) / 2.0);
                     (p.centre(), p.pose.rotation * Vector3::z(), cut)
                 })
                 .collect()

@@ -191,8 +191,21 @@ pub fn run_trial(
     commands: Receiver<vader_core::harvest::Command>,
     publish: Publisher,
 ) -> Result<(TrialRecord, Summary), String> {
-    let began = Instant::now();
     let scene = Scene::generate(&setup.scene, seed).map_err(|e| e.to_string())?;
+    run_scene(setup, trial, seed, scene, worker, commands, publish)
+}
+
+/// Runs one trial on `scene` (its noise drawn from `seed`), as [`run_trial`] does.
+pub fn run_scene(
+    setup: &TrialSetup,
+    trial: usize,
+    seed: u64,
+    scene: Scene,
+    worker: &mut Worker,
+    commands: Receiver<vader_core::harvest::Command>,
+    publish: Publisher,
+) -> Result<(TrialRecord, Summary), String> {
+    let began = Instant::now();
     let world =
         SimWorld::new(setup.rig.clone(), scene, setup.sim.clone()).map_err(|e| e.to_string())?;
     let world = Arc::new(Mutex::new(world));

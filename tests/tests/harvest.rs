@@ -1,0 +1,491 @@
+//! The harvest loop end to end on the simulator: a whole scene harvested, every operator
+//! command in every phase (taken or refused as specified, the arms ending where they should),
+//! the e-stop's latch, the approval gates, and a failed trial replaying identically.
+
+use std::sync::mpsc::{Sender, channel};
+use std::sync::{Arc, Mutex};
+
+use vader_core::hal::{Arm, ToolKind};
+use vader_core::harvest::{
+    Command, Devices, Event, Failure, Gates, HarvestOptions, Harvester, Outcome, Phase, Summary,
+    admissible,
+};
+use vader_core::robot::Rig;
+use vader_core::robot::rig::WorkspaceConfig;
+use vader_drivers::sim::campaign::{
+    NoiseModel, NoisyPerceiver, PepperResult, PerceptionMode, TrialSetup, judge, run_alone,
+    trial_seed,
+};
+use vader_drivers::sim::{
+    Pacing, Scene, SceneConfig, SharedWorld, SimArmDevice, SimClock, SimConfig, SimToolDevice,
+    SimWorld,
+};
+
+fn rig() -> Rig {
+    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap()
+}
+
+/// Peppers in the middle of the workspace, gently tilted: every one harvestable.
+fn easy_scene(peppers: usize, seed: u64) -> Scene {
+    let config = SceneConfig {
+        peppers,
+        region: WorkspaceConfig {
+            min: [0.84, 0.12, 0.38],
+            max: [0.94, 0.38, 0.52],
+        },
+        max_tilt: 0.2,
+        min_separation: 0.12,
+        ..SceneConfig::default()
+    };
+    Scene::generate(&config, seed).unwrap()
+}
+
+/// What a run left behind.
+struct Run {
+    summary: Summary,
+    peppers: Vec<PepperResult>,
+    events: Vec<Event>,
+    /// Whether every arm ended at home, at rest, with both tools open.
+    parked: bool,
+}
+
+impl Run {
+    fn transitions(&self) -> Vec<(Phase, Phase)> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Transition { from, to, .. } => Some((*from, *to)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn entered(&self, phase: Phase) -> usize {
+        self.transitions()
+            .iter()
+            .filter(|(_, to)| *to == phase)
+            .count()
+    }
+
+    /// Every command answered, with the phase it was judged in and whether a target was held.
+    fn answers(&self) -> Vec<(Phase, bool, Command, Result<(), String>)> {
+        let (mut phase, mut target) = (Phase::Home, false);
+        let mut out = Vec::new();
+        for e in &self.events {
+            match e {
+                Event::Transition { to, .. } => phase = *to,
+                Event::Target { .. } => target = true,
+                Event::Cycle(_) => target = false,
+                Event::Command {
+                    command, result, ..
+                } => out.push((phase, target, *command, result.clone())),
+                _ => {}
+            }
+        }
+        out
+    }
+}
+
+/// Runs the harvester on `scene` with `options`; `react` sees every event (with the world, as
+/// it is when the event is published) and may send commands.
+fn run(
+    scene: Scene,
+    options: HarvestOptions,
+    mut react: impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static,
+) -> Run {
+    let rig = rig();
+    let world: SharedWorld = Arc::new(Mutex::new(
+        SimWorld::new(rig.clone(), scene, SimConfig::default()).unwrap(),
+    ));
+    let (commands, receiver) = channel();
+    let log = Arc::new(Mutex::new(Vec::new()));
+    let (w, l) = (world.clone(), log.clone());
+    let publish = Box::new(move |e: &Event| {
+        l.lock().unwrap().push(e.clone());
+        react(e, &w.lock().unwrap(), &commands);
+    });
+    let devices = Devices {
+        arms: (0..rig.arms.len())
+            .map(|a| Box::new(SimArmDevice::new(world.clone(), a)) as Box<dyn Arm>)
+            .collect(),
+        gripper: Box::new(SimToolDevice::new(world.clone(), ToolKind::Gripper)),
+        cutter: Box::new(SimToolDevice::new(world.clone(), ToolKind::Cutter)),
+        clock: Arc::new(SimClock::new(world.clone(), Pacing::Unpaced)),
+    };
+    let perceiver = Box::new(NoisyPerceiver::new(world.clone(), NoiseModel::default(), 7));
+    let summary = Harvester::new(
+        rig.clone(),
+        devices,
+        perceiver,
+        options.clone(),
+        receiver,
+        publish,
+    )
+    .unwrap()
+    .run();
+    let w = world.lock().unwrap();
+    let parked = (0..rig.arms.len()).all(|a| {
+        let s = w.arm_state(a);
+        (s.positions - rig.arms[a].home).amax() < 1e-3 && s.velocities.amax() < 1e-9
+    }) && [ToolKind::Gripper, ToolKind::Cutter]
+        .iter()
+        .all(|k| w.tool_state(w.tool_arm(*k)).open_percent > 99.0);
+    let peppers = judge(&w, &summary, options.same_pepper);
+    let events = log.lock().unwrap().clone();
+    Run {
+        summary,
+        peppers,
+        events,
+        parked,
+    }
+}
+
+fn harvested(run: &Run) -> usize {
+    run.peppers.iter().filter(|p| p.harvested).count()
+}
+
+#[test]
+fn a_three_pepper_scene_ends_with_every_pepper_in_the_bin() {
+    let run = run(easy_scene(3, 5), HarvestOptions::default(), |_, _, _| {});
+    for p in &run.peppers {
+        assert!(
+            p.harvested,
+            "pepper {}: {:?} {}",
+            p.index, p.failure, p.detail
+        );
+    }
+    assert_eq!(run.summary.cycles.len(), 3);
+    assert!(
+        run.summary
+            .cycles
+            .iter()
+            .all(|c| c.outcome == Outcome::Completed)
+    );
+    assert!(run.parked, "the arms end at home with the tools open");
+    // Every transition is published with a reason, and the run ends in Done.
+    assert!(run.events.iter().all(|e| match e {
+        Event::Transition { reason, .. } => !reason.is_empty(),
+        _ => true,
+    }));
+    assert_eq!(run.transitions().last().map(|t| t.1), Some(Phase::Done));
+}
+
+#[test]
+fn commands_that_make_no_sense_are_refused_in_every_phase_and_change_nothing() {
+    let run = run(easy_scene(1, 1), HarvestOptions::default(), |e, _, tx| {
+        if let Event::Transition { to, .. } = e {
+            // Whatever the phase, these are refused unless it awaits them.
+            let senseless = [
+                Command::Approve,
+                Command::Reject,
+                Command::Resume,
+                Command::Release,
+                Command::ResetEStop,
+            ];
+            if *to != Phase::Done {
+                for c in senseless {
+                    tx.send(c).unwrap();
+                }
+            }
+        }
+    });
+    let answers = run.answers();
+    assert!(answers.len() >= 5 * 10, "{} answers", answers.len());
+    for (phase, target, command, result) in &answers {
+        assert_eq!(
+            result.clone().map_err(|e| e.to_string()),
+            admissible(*phase, *target, *command).map_err(str::to_string),
+            "{command} in {phase}"
+        );
+        assert!(result.is_err(), "{command} in {phase} was taken");
+    }
+    assert_eq!(harvested(&run), 1, "the harvest went on undisturbed");
+    assert!(run.parked);
+}
+
+#[test]
+fn a_pause_in_every_phase_stops_the_arms_and_resume_goes_on() {
+    let run = run(easy_scene(1, 1), HarvestOptions::default(), |e, _, tx| {
+        if let Event::Transition { from, to, .. } = e {
+            match (from, to) {
+                // Braking has begun; resuming replans from wherever the arms stop.
+                (_, Phase::Paused) => tx.send(Command::Resume).unwrap(),
+                // Back from a pause, or finished: no new pause.
+                (Phase::Paused, _) | (_, Phase::Done) => {}
+                _ => tx.send(Command::Pause).unwrap(),
+            }
+        }
+    });
+    let answers = run.answers();
+    let pauses: Vec<_> = answers.iter().filter(|a| a.2 == Command::Pause).collect();
+    assert!(pauses.len() >= 10, "{} pauses", pauses.len());
+    for (phase, target, command, result) in &answers {
+        assert_eq!(
+            result.clone().map_err(|e| e.to_string()),
+            admissible(*phase, *target, *command).map_err(str::to_string),
+            "{command} in {phase}"
+        );
+    }
+    let taken = pauses.iter().filter(|a| a.3.is_ok()).count();
+    assert_eq!(run.entered(Phase::Paused), taken);
+    // Every pause was left for the phase it interrupted.
+    let t = run.transitions();
+    for w in t.windows(2) {
+        if w[0].1 == Phase::Paused {
+            assert_eq!(w[1].1, w[0].0, "resumed into the phase it paused");
+        }
+    }
+    assert_eq!(harvested(&run), 1, "paused everywhere, still harvested");
+    assert!(run.parked);
+}
+
+/// The phases that work on a target, in order.
+const TARGET_PHASES: [Phase; 9] = [
+    Phase::PreGrasp,
+    Phase::FineEstimate,
+    Phase::Approach,
+    Phase::Grasp,
+    Phase::CutterApproach,
+    Phase::Cut,
+    Phase::Retract,
+    Phase::Store,
+    Phase::Home,
+];
+
+/// Sends `command` once: on the first entry into `phase`, after a target was chosen for the
+/// target phases (so `Phase::Home` is the return home after storage).
+fn once_in(
+    phase: Phase,
+    command: Command,
+) -> impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static {
+    let needs_target = TARGET_PHASES.contains(&phase);
+    let (mut target, mut sent) = (false, false);
+    move |e, _, tx| match e {
+        Event::Target { .. } => target = true,
+        Event::Transition { to, .. } if *to == phase && (target || !needs_target) && !sent => {
+            sent = true;
+            tx.send(command).unwrap();
+        }
+        _ => {}
+    }
+}
+
+#[test]
+fn an_abort_in_every_target_phase_gives_the_target_up_and_parks_the_arms() {
+    for phase in TARGET_PHASES {
+        let run = run(
+            easy_scene(1, 1),
+            HarvestOptions::default(),
+            once_in(phase, Command::Abort),
+        );
+        let answers = run.answers();
+        let abort = answers
+            .iter()
+            .find(|a| a.2 == Command::Abort)
+            .expect("answered");
+        assert!(abort.3.is_ok(), "abort in {phase}: {:?}", abort.3);
+        assert_eq!(run.entered(Phase::Aborting), 1, "abort in {phase}");
+        let cycle = &run.summary.cycles[0];
+        assert_eq!(
+            cycle.outcome,
+            Outcome::Failed {
+                failure: Failure::Operator,
+                detail: "aborted by the operator".into()
+            },
+            "abort in {phase}"
+        );
+        assert_eq!(run.summary.cycles.len(), 1, "the target is not tried again");
+        assert!(run.parked, "abort in {phase}: arms home, tools open");
+        // Before the fruit is over the bin, an abort loses it.
+        if !matches!(phase, Phase::Store | Phase::Home) {
+            assert!(!run.peppers[0].harvested, "abort in {phase}");
+        }
+    }
+}
+
+#[test]
+fn a_take_over_in_every_phase_stops_autonomy_until_release_then_harvests_from_home() {
+    let phases = [Phase::Scan, Phase::Select]
+        .into_iter()
+        .chain(TARGET_PHASES);
+    for phase in phases {
+        let mut take_over = once_in(phase, Command::TakeOver);
+        let run = run(
+            easy_scene(1, 1),
+            HarvestOptions::default(),
+            move |e, world, tx| {
+                if let Event::Transition {
+                    to: Phase::TakenOver,
+                    ..
+                } = e
+                {
+                    // Autonomy has let go: the arms only brake (nothing new is commanded) until
+                    // the operator releases them.
+                    tx.send(Command::Pause).unwrap();
+                    tx.send(Command::Release).unwrap();
+                }
+                take_over(e, world, tx);
+            },
+        );
+        let answers = run.answers();
+        let take = answers
+            .iter()
+            .find(|a| a.2 == Command::TakeOver)
+            .expect("answered");
+        assert!(take.3.is_ok(), "take over in {phase}: {:?}", take.3);
+        let pause = answers
+            .iter()
+            .find(|a| a.2 == Command::Pause)
+            .expect("answered");
+        assert_eq!(pause.0, Phase::TakenOver);
+        assert!(pause.3.is_err(), "in teleop the harvester takes no pause");
+        assert_eq!(run.entered(Phase::TakenOver), 1);
+        // Released, it starts again from home and harvests the pepper.
+        let t = run.transitions();
+        let back = t.iter().position(|x| x.0 == Phase::TakenOver).unwrap();
+        assert_eq!(
+            t[back].1,
+            Phase::Home,
+            "take over in {phase}: resumes from home"
+        );
+        assert_eq!(
+            harvested(&run),
+            1,
+            "take over in {phase}: {} {:?}",
+            run.summary.reason,
+            run.transitions()
+        );
+        assert!(run.parked);
+    }
+}
+
+#[test]
+fn the_e_stop_latches_until_reset_in_every_phase() {
+    let phases = [Phase::Scan].into_iter().chain(TARGET_PHASES);
+    for phase in phases {
+        let mut e_stop = once_in(phase, Command::EStop);
+        let stopped_at = Arc::new(Mutex::new(None));
+        let s = stopped_at.clone();
+        let run = run(
+            easy_scene(1, 1),
+            HarvestOptions::default(),
+            move |e, world, tx| {
+                match e {
+                    Event::Transition {
+                        to: Phase::EStopped,
+                        at,
+                        ..
+                    } => {
+                        *s.lock().unwrap() = Some(*at);
+                        for c in [
+                            Command::Resume,
+                            Command::Pause,
+                            Command::Abort,
+                            Command::TakeOver,
+                            Command::Release,
+                            Command::EStop,
+                        ] {
+                            tx.send(c).unwrap();
+                        }
+                        // The reset comes later: the harvester waits, latched, meanwhile.
+                        let tx = tx.clone();
+                        std::thread::spawn(move || {
+                            std::thread::sleep(std::time::Duration::from_millis(50));
+                            tx.send(Command::ResetEStop).unwrap();
+                        });
+                    }
+                    Event::Command {
+                        command: Command::ResetEStop,
+                        at,
+                        ..
+                    } => {
+                        let since = s.lock().unwrap().expect("stopped first");
+                        assert!(*at > since, "time passed while latched");
+                        // Stopped dead while latched.
+                        for a in 0..2 {
+                            assert!(world.arm_state(a).velocities.amax() < 1e-9);
+                        }
+                    }
+                    _ => {}
+                }
+                e_stop(e, world, tx);
+            },
+        );
+        let answers = run.answers();
+        let latched: Vec<_> = answers.iter().filter(|a| a.0 == Phase::EStopped).collect();
+        assert_eq!(latched.len(), 7, "e-stop in {phase}: {latched:?}");
+        for (_, _, command, result) in &latched {
+            match command {
+                Command::ResetEStop => assert!(result.is_ok()),
+                Command::EStop => {
+                    assert_eq!(result, &Err("the e-stop is already latched".to_string()))
+                }
+                _ => assert_eq!(
+                    result,
+                    &Err("the e-stop is latched; reset it first".to_string())
+                ),
+            }
+        }
+        // Nothing moved on while latched: the phase after the e-stop is the one after reset.
+        let t = run.transitions();
+        let i = t.iter().position(|x| x.1 == Phase::EStopped).unwrap();
+        assert_eq!(t[i + 1].0, Phase::EStopped);
+        assert_eq!(
+            harvested(&run),
+            1,
+            "e-stop in {phase}: harvested after the reset"
+        );
+        assert!(run.parked);
+    }
+}
+
+#[test]
+fn targets_and_plans_wait_for_approval_and_a_rejection_gives_up_the_target() {
+    for gates in [Gates::Targets, Gates::Plans] {
+        let options = HarvestOptions {
+            gates,
+            ..HarvestOptions::default()
+        };
+        let approved = run(easy_scene(1, 1), options.clone(), |e, _, tx| {
+            if let Event::AwaitingApproval { .. } = e {
+                tx.send(Command::Approve).unwrap();
+            }
+        });
+        assert_eq!(harvested(&approved), 1, "{gates:?}: approved, harvested");
+        assert!(approved.entered(Phase::AwaitingApproval) >= 1);
+        let rejected = run(easy_scene(1, 1), options, |e, _, tx| {
+            if let Event::AwaitingApproval { .. } = e {
+                tx.send(Command::Reject).unwrap();
+            }
+        });
+        assert_eq!(harvested(&rejected), 0, "{gates:?}: rejected");
+        assert_eq!(rejected.peppers[0].failure, Some(Failure::Operator));
+        assert!(rejected.parked);
+        if gates == Gates::Targets {
+            // A rejected target is never approached.
+            assert_eq!(rejected.entered(Phase::PreGrasp), 0);
+        }
+    }
+}
+
+#[test]
+fn a_failed_trial_replays_identically_from_its_seed() {
+    let setup = TrialSetup::new(
+        rig(),
+        SceneConfig {
+            peppers: 1,
+            ..SceneConfig::default()
+        },
+        SimConfig::default(),
+        HarvestOptions::default(),
+        PerceptionMode::Noise(NoiseModel::default()),
+    );
+    let mut worker = Default::default();
+    let failed = (0..40)
+        .map(|i| run_alone(&setup, i, trial_seed(7, i), &mut worker).unwrap())
+        .find(|r| r.peppers.iter().any(|p| !p.harvested))
+        .expect("some trial of 40 fails");
+    let again = run_alone(&setup, failed.trial, failed.seed, &mut worker).unwrap();
+    assert_eq!(again.replayable(), failed.replayable());
+    assert!(again.peppers[0].failure.is_some());
+}
