@@ -19,12 +19,13 @@ use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
 use super::perceive::{Perceiver, Stage};
 use super::scan::{SurveyViews, survey};
-use crate::collision::CollisionWorld;
+use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
 use crate::hal::{Arm, ArmFault, ArmMotion, Clock, HalError, Seconds, Tool};
 use crate::perception::pose::PepperEstimate;
 use crate::planning::Schedule;
 use crate::robot::{Joints, Rig};
+use parry3d_f64::shape::SharedShape;
 
 /// The devices the harvester drives, arms in the rig's order.
 pub struct Devices {
@@ -106,6 +107,8 @@ pub struct Harvester {
     finished: Vec<Point3<f64>>,
     /// Estimates of the last survey, for the cycles that only look from home.
     remembered: Vec<PepperEstimate>,
+    /// The plant obstacles in the planning world, from the latest look that reported them.
+    plant: Vec<ObstacleId>,
     cycles: Vec<CycleRecord>,
     skipped: Vec<Skipped>,
 }
@@ -161,6 +164,7 @@ impl Harvester {
             scanned: since,
             finished: Vec::new(),
             remembered: Vec::new(),
+            plant: Vec::new(),
             cycles: Vec::new(),
             skipped: Vec::new(),
         })
@@ -251,6 +255,7 @@ impl Harvester {
     fn cycle(&mut self) -> Result<bool, Stop> {
         self.compute = Duration::ZERO;
         self.cycle_began = self.now();
+        self.forget_plant();
         self.enter(Phase::Home, "start of a cycle");
         // After a take-over or an e-stop the arms may still be braking, in the plant.
         self.settle()?;
@@ -591,6 +596,22 @@ impl Harvester {
         let compute = started.elapsed();
         self.compute += compute;
         let perception = result.map_err(|e| Stop::Failed(Failure::Device, e.to_string()))?;
+        // Only the close look places the plant well enough to plan around: centimetres of
+        // error would shut the tools out of the peduncle's own branch.
+        if let (Stage::Fine, Some(obstacles)) = (stage, &perception.obstacles) {
+            self.forget_plant();
+            self.plant = obstacles
+                .iter()
+                .enumerate()
+                .map(|(i, o)| {
+                    self.world.add_obstacle(
+                        format!("plant {i}"),
+                        SharedShape::capsule(o.from, o.to, o.radius),
+                        Isometry3::identity(),
+                    )
+                })
+                .collect();
+        }
         let at = self.now();
         (self.publish)(&Event::Perceived {
             at,
@@ -653,6 +674,13 @@ impl Harvester {
         self.go_home()?;
         self.enter(Phase::Scan, "back home");
         Ok(estimates)
+    }
+
+    /// Takes the plant obstacles out of the planning world.
+    fn forget_plant(&mut self) {
+        for id in self.plant.drain(..) {
+            self.world.remove_obstacle(id);
+        }
     }
 
     fn go_home(&mut self) -> Result<(), Stop> {
@@ -983,7 +1011,7 @@ impl Harvester {
             ToolRole::Cutter => self.cutter,
         };
         let mut from = 0;
-        let mut why = String::new();
+        let mut why: Vec<String> = Vec::new();
         for _ in 0..self.options.candidate_tries {
             let current = self.joints()?;
             let started = Instant::now();
@@ -992,7 +1020,7 @@ impl Harvester {
             let (chosen, at) = match chosen {
                 Ok(found) => found,
                 Err(e) => {
-                    why = e;
+                    why.push(e);
                     break;
                 }
             };
@@ -1028,15 +1056,21 @@ impl Harvester {
                 });
             match done {
                 Ok(()) => return Ok(chosen),
-                Err(Stop::Failed(Failure::PlanningTimeout, e)) => why = e,
+                Err(Stop::Failed(Failure::PlanningTimeout, e)) => {
+                    why.push(format!("{:.0}°: {e}", chosen.candidate.angle.to_degrees()))
+                }
                 Err(other) => return Err(other),
             }
         }
-        Err(Stop::Failed(Failure::PlanningTimeout, why))
+        Err(Stop::Failed(Failure::PlanningTimeout, why.join("; then ")))
     }
 
     /// Both arms home, then the gripper over the bin and open; plans are gated when `gated`.
     fn store(&mut self, gated: bool) -> Result<(), Stop> {
+        // Through home: the straight way from the plant to the bin can sweep the held fruit
+        // and the palm through branches; home is clear of them.
+        self.back_away()?;
+        self.go_home()?;
         let current = self.joints()?;
         let started = Instant::now();
         let storage = storage_configuration(
@@ -1049,9 +1083,6 @@ impl Harvester {
         );
         self.compute += started.elapsed();
         let storage = storage.map_err(|e| Stop::Failed(Failure::StorageTimeout, e.to_string()))?;
-        // Through home: the straight way from the plant to the bin can sweep the held fruit
-        // and the palm through branches the planner does not know; home is clear of them.
-        self.go_home()?;
         let to_bin = Move::Free {
             goals: vec![(self.gripper, storage)],
             wall: None,

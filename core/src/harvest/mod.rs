@@ -18,5 +18,7 @@ pub use command::{Command, Gates, admissible};
 pub use event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
 pub use machine::{Devices, Harvester, Publisher, Summary};
 pub use options::{HarvestOptions, TargetRule};
-pub use perceive::{CameraPerceiver, Perceiver, Perception, PerceptionError, Stage, View};
+pub use perceive::{
+    CameraPerceiver, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,
+};
 pub use scan::{ScanOptions, SurveyViews, survey};

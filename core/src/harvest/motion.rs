@@ -52,7 +52,8 @@ fn line_limits(rig: &Rig, arm: usize) -> JointLimits {
     limits
 }
 
-/// Plans `motion` from `current` (every arm's configuration). The world's wall is left down.
+/// Plans `motion` from `current` (every arm's configuration): free moves keep the options'
+/// clearance where they can, lines only avoid contact. The world's wall is left down.
 pub fn plan_move(
     rig: &Rig,
     world: &mut CollisionWorld,
@@ -71,6 +72,8 @@ pub fn plan_move(
                 return Ok(Schedule::default());
             }
             world.set_wall(*wall);
+            // With the clearance, else (an arm starting closer than that to something, as
+            // after a straight line into the plant) merely free of contact.
             let planned = plan_together(
                 rig,
                 world,
@@ -78,7 +81,10 @@ pub fn plan_move(
                 &moving,
                 &options.planner,
                 options.clearance,
-            );
+            )
+            .or_else(|e| {
+                plan_together(rig, world, current, &moving, &options.planner, 0.0).map_err(|_| e)
+            });
             world.set_wall(None);
             planned.map(|p| p.schedule).map_err(|e| e.to_string())
         }
@@ -99,8 +105,9 @@ fn plan_lines(
     let mut motions = Vec::new();
     for line in lines {
         let name = &rig.arms[line.arm].name;
-        let space = ArmSpace::new(rig, world, line.arm, &now, options.clearance)
-            .map_err(|e| e.to_string())?;
+        // Straight lines run slowly into the plant: they only need to be free of contact
+        // (the proof keeps the chord tolerance), not the free moves' clearance.
+        let space = ArmSpace::new(rig, world, line.arm, &now, 0.0).map_err(|e| e.to_string())?;
         let path = cartesian_path(&space, &now[line.arm], &line.target, &options.cartesian);
         if path.fraction < line.min_fraction {
             return Err(format!(
@@ -131,13 +138,7 @@ fn plan_lines(
     let acceleration = rig.config.motion.max_joint_acceleration;
     if motions.len() < 2
         || together
-            .check(
-                world,
-                current,
-                acceleration,
-                options.clearance,
-                LINE_TOLERANCE,
-            )
+            .check(world, current, acceleration, 0.0, LINE_TOLERANCE)
             .is_ok()
     {
         return Ok(together);

@@ -5,6 +5,7 @@
 
 use std::sync::{Arc, Mutex};
 
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -33,11 +34,25 @@ pub struct View {
     pub detections: Vec<Detection>,
 }
 
+/// A rigid part of the plant the arms must not touch (a stem or a branch), as a capsule in the
+/// platform frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlantObstacle {
+    /// One end of its axis, m.
+    pub from: Point3<f64>,
+    /// The other end, m.
+    pub to: Point3<f64>,
+    /// Its radius, m.
+    pub radius: f64,
+}
+
 /// One look's result.
 #[derive(Debug, Clone, Default)]
 pub struct Perception {
     /// Every pepper estimated, platform frame.
     pub estimates: Vec<PepperEstimate>,
+    /// Stems and branches seen, when the perceiver reports them (the planner avoids them).
+    pub obstacles: Option<Vec<PlantObstacle>>,
     /// The frames behind them (empty for perceivers without cameras).
     pub views: Vec<Arc<View>>,
 }
@@ -112,6 +127,7 @@ impl Perceiver for CameraPerceiver {
             .collect();
         Ok(Perception {
             estimates: estimate(&observations, &self.options),
+            obstacles: None,
             views,
         })
     }

@@ -5,17 +5,22 @@
 //! A pepper is seen when its centre lies in front of a palm camera, inside the image and the
 //! D405's depth range (leaves do not hide it). Each estimate is the true pepper moved rigidly by
 //! the noise: the centre and the cut point (the middle of the peduncle's centreline) shift together, and the
-//! axis turns by a small random rotation.
+//! axis turns by a small random rotation. Stems and branches are reported too, each shifted by
+//! the same noise; a branch stops 15 mm short of the peduncle it carries, where a camera cannot
+//! tell the two apart (and where the cutter's jaws must go).
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
-use vader_core::harvest::{Perceiver, Perception, PerceptionError, Stage};
+use vader_core::harvest::{Perceiver, Perception, PerceptionError, PlantObstacle, Stage};
 use vader_core::perception::pose::PepperEstimate;
 
 use crate::sim::{PepperState, SharedWorld};
+
+/// How far short of its peduncle a branch is reported, m.
+const BRANCH_GAP: f64 = 0.015;
 
 /// The noise of each look.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -75,6 +80,7 @@ impl Perceiver for NoisyPerceiver {
             Stage::Scan => (self.noise.coarse_position, self.noise.coarse_rotation),
             Stage::Fine => (self.noise.fine_position, self.noise.fine_rotation),
         };
+        let mut plant: Vec<PlantObstacle> = Vec::new();
         let truths: Vec<(Point3<f64>, Vector3<f64>, Point3<f64>)> = {
             let world = self.world.lock().unwrap_or_else(|p| p.into_inner());
             let camera = &world.rig().config.camera;
@@ -93,6 +99,25 @@ impl Perceiver for NoisyPerceiver {
                         })
                 })
             };
+            let scene = world.scene();
+            for stem in &scene.stems {
+                let base = Point3::from(stem.base);
+                plant.push(PlantObstacle {
+                    from: base,
+                    to: base + Vector3::z() * stem.height,
+                    radius: stem.radius,
+                });
+            }
+            for branch in &scene.branches {
+                let (from, to) = (Point3::from(branch.from), Point3::from(branch.to));
+                let along = to - from;
+                let keep = (along.norm() - BRANCH_GAP).max(0.0) / along.norm().max(1e-9);
+                plant.push(PlantObstacle {
+                    from,
+                    to: from + along * keep,
+                    radius: branch.radius,
+                });
+            }
             world
                 .scene()
                 .peppers
@@ -119,8 +144,14 @@ impl Perceiver for NoisyPerceiver {
                 PepperEstimate::exact(centre + shift, axis, Some(cut))
             })
             .collect();
+        for o in &mut plant {
+            let shift = self.gaussian(sigma_p);
+            o.from += shift;
+            o.to += shift;
+        }
         Ok(Perception {
             estimates,
+            obstacles: Some(plant),
             views: Vec::new(),
         })
     }
