@@ -106,7 +106,7 @@ impl Default for GraspOptions {
             grasp_depth: 0.0,
             retract: 0.15,
             cutter_rise: 0.0,
-            gripper_reach_slack: 0.015,
+            gripper_reach_slack: 0.02,
             selection: Selection::FirstFeasible,
             storage_height: 0.15,
         }
@@ -374,6 +374,7 @@ pub fn choose(
     let mut reasons = Vec::new();
     let mut feasible = Vec::new();
     for c in candidates {
+        // The cutter's blades reach only 12 mm past its tool centre point: no slack.
         let slack = if rig.arms[arm].model.tool() == "gripper" {
             options.gripper_reach_slack
         } else {

@@ -97,6 +97,9 @@ pub struct JointTrajectory {
 
 /// Allowed slack on limit checks, relative, so a trajectory timed exactly at a limit passes.
 const LIMIT_SLACK: f64 = 1e-9;
+/// Timed trajectories stay this share inside the speed and acceleration limits, so rounding in
+/// the knots of short phases cannot push a phase past them.
+pub(crate) const LIMIT_MARGIN: f64 = 1e-4;
 /// Waypoints closer than this (rad, largest joint) are one waypoint.
 const MIN_SEGMENT: f64 = 1e-6;
 
@@ -143,9 +146,8 @@ impl JointTrajectory {
             positions: *first,
             velocities: Joints::zeros(),
         }];
-        // A hair inside the limits, so rounding in the knots cannot push a phase past them.
-        let max_velocity = max_velocity * (1.0 - 1e-6);
-        let max_acceleration = max_acceleration * (1.0 - 1e-6);
+        let max_velocity = max_velocity * (1.0 - LIMIT_MARGIN);
+        let max_acceleration = max_acceleration * (1.0 - LIMIT_MARGIN);
         let mut time = 0.0;
         let mut from = *first;
         for to in &waypoints[1..] {

@@ -87,19 +87,27 @@ fn candidate_angles_spread_around_the_offset_for_any_count() {
 }
 
 #[test]
-fn the_cutters_blade_plane_is_orthogonal_to_the_peduncle_at_the_cut_point() {
+fn the_cutters_blades_close_across_the_peduncle_at_the_cut_point() {
     let options = GraspOptions::default();
     let e = tilted();
     let axis = e.axis.into_inner();
+    let pitch = options.cutter_pitch;
     let all = candidates(&e, ToolRole::Cutter, &options).unwrap();
     for c in &all {
         assert!((c.target.translation.vector - e.cut_point.unwrap().coords).norm() < 1e-12);
-        // The blades shear in the tool's x-z plane: its normal (y) runs along the stem.
-        assert!(tool_axis(&c.target, 1).dot(&axis) > 1.0 - 1e-9);
-        let rise = c.retract.translation.vector
+        // The blades shear in the tool's x-z plane: x runs across the stem, and the tool axis
+        // dips down the stem by the pitch, so the plane's normal (y) is the stem tilted by it.
+        assert!(tool_axis(&c.target, 0).dot(&axis).abs() < 1e-9);
+        assert!((tool_axis(&c.target, 1).dot(&axis).abs() - pitch.cos()).abs() < 1e-9);
+        assert!((tool_axis(&c.target, 2).dot(&axis) + pitch.sin()).abs() < 1e-9);
+        // In along the tool's axis; back out level, across the stem.
+        let approach = c.approach_start.translation.vector - c.target.translation.vector;
+        assert!((approach + tool_axis(&c.target, 2) * options.approach).norm() < 1e-9);
+        let back = c.retract.translation.vector
             - c.target.translation.vector
-            - tool_axis(&c.target, 2) * -options.retract;
-        assert!((rise - Vector3::z() * options.cutter_rise).norm() < 1e-9);
+            - Vector3::z() * options.cutter_rise;
+        assert!(back.dot(&axis).abs() < 1e-9);
+        assert!((back.norm() - options.retract).abs() < 1e-9);
     }
     // The cutter comes from the other side (+y) of the gripper.
     let first = tool_axis(&all[0].target, 2);

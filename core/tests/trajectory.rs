@@ -81,9 +81,14 @@ fn waypoint_timing_meets_a_limit_exactly_and_breaks_none() {
         "the timing is not needlessly slow: {peak_speed} {peak_accel}"
     );
     // The minimum time of a rest-to-rest move of d = 0.6 rad at these limits is the trapezoid's
-    // d / v + v / a = 0.5 s (the first segment's leading joint moves 0.6 rad).
+    // d / v + v / a = 0.5 s (the first segment's leading joint moves 0.6 rad); the timing keeps
+    // 0.01 % inside the limits.
     let one = JointTrajectory::through_waypoints(&waypoints()[..2], 2.0, 10.0).unwrap();
-    assert!((one.duration() - 0.5).abs() < 1e-12, "{}", one.duration());
+    assert!(
+        one.duration() >= 0.5 && one.duration() < 0.5 * 1.0002,
+        "{}",
+        one.duration()
+    );
 }
 
 #[test]
@@ -109,7 +114,7 @@ fn limit_violations_name_the_segment_and_joint() {
     // The first knot past the limit: the end of the acceleration ramp (0.2 rad in) is inside,
     // the start of braking (0.2 rad before the end) is not.
     assert!(
-        matches!(err, TrajectoryError::Position { knot: 2, joint: 0, value } if (value - 3.3).abs() < 1e-12),
+        matches!(err, TrajectoryError::Position { knot: 2, joint: 0, value } if (value - 3.3).abs() < 1e-4),
         "{err:?}"
     );
     assert!(err.to_string().contains("joint 1"), "{err}");

@@ -15,8 +15,8 @@ fn the_default_command_prints_the_rig_and_runs_the_demo() {
         "collision free; closest pair",
         "gripper IK, tool into the row",
         "home -> storage: Free",
-        "gripper candidate at 45 deg",
-        "cutter candidate at -45 deg",
+        "gripper candidate at 30 deg",
+        "cutter candidate at -30 deg",
         "both arms home -> pre-grasp: planned and proven",
         "gripper straight approach: 100 % of the line",
     ] {

@@ -12,7 +12,7 @@
 use super::schedule::{Motion, Schedule};
 use crate::collision::CollisionWorld;
 use crate::robot::Joints;
-use crate::trajectory::{JointLimits, JointTrajectory, Knot};
+use crate::trajectory::{JointLimits, JointTrajectory, Knot, LIMIT_MARGIN};
 
 /// Slow-down factor for a segment whose blends overlap, and the passes allowed.
 const SLOW_DOWN: f64 = 0.9;
@@ -32,8 +32,8 @@ fn blended(path: &[Joints], limits: &JointLimits) -> Option<JointTrajectory> {
         .map(|(w, l)| (w[1] - w[0]) / *l)
         .collect();
     // A hair inside the limits, so rounding in the knots cannot push a phase past them.
-    let mut speeds = vec![limits.max_velocity * (1.0 - 1e-6); segments];
-    let a = limits.max_acceleration * (1.0 - 1e-6);
+    let mut speeds = vec![limits.max_velocity * (1.0 - LIMIT_MARGIN); segments];
+    let a = limits.max_acceleration * (1.0 - LIMIT_MARGIN);
     for _ in 0..PASSES {
         // The velocities into and out of waypoint w: at rest before the first and after the last.
         let velocity = |i: usize| directions[i] * speeds[i];

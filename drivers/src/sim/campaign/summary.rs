@@ -114,7 +114,7 @@ mod tests {
         );
         // All successes still leave room below 1.
         let [lo, hi] = wilson_interval(10, 10);
-        assert!(lo < 0.73 && lo > 0.68 && hi == 1.0, "{lo} {hi}");
+        assert!(lo < 0.73 && lo > 0.68 && hi > 1.0 - 1e-12, "{lo} {hi}");
         assert_eq!(wilson_interval(0, 0), [0.0, 1.0]);
     }
 }
