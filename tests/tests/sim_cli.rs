@@ -3,13 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use vader_app::cli::exit;
-use vader_tests::vader;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vader-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
+use vader_tests::{scratch, vader};
 
 fn files(dir: &Path) -> Vec<PathBuf> {
     let mut out: Vec<PathBuf> = std::fs::read_dir(dir)

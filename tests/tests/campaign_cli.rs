@@ -1,0 +1,126 @@
+//! `vader sim --trials N` and `vader sim --replay SEED` through the command line: the table,
+//! the trials file, the figure and the JSON report; bad arguments refused clearly.
+
+use vader_app::cli::exit;
+use vader_tests::{scratch, vader};
+
+#[test]
+fn a_campaign_prints_the_table_and_writes_trials_figure_and_report() {
+    let dir = scratch("campaign");
+    let report = dir.join("report.json");
+    let (out, report_arg) = (dir.to_str().unwrap(), report.to_str().unwrap());
+    let run = vader(&[
+        "sim", "--trials", "3", "--jobs", "2", "--seed", "5", "--out", out, "--report", report_arg,
+    ]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    for needle in [
+        "3 trials (seed 5), perception noise",
+        "| harvest success |",
+        "95 % CI",
+        "| mean cycle |",
+        "perception + planning",
+        "| failure | peppers | share |",
+    ] {
+        assert!(
+            run.stdout.contains(needle),
+            "missing `{needle}`:\n{}",
+            run.stdout
+        );
+    }
+    // One CSV row per pepper (one pepper per scene by default), the header first.
+    let csv = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 4, "{csv}");
+    assert!(rows[0].starts_with("trial,seed,pepper,x,y,z,harvested,failure"));
+    // The figure decodes at its size.
+    let png = image::open(dir.join("success_by_position.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (960, 540));
+    // The report holds the summary and every trial, each with the seed it replays from.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let summary = &json["summary"];
+    assert_eq!(summary["trials"], 3);
+    assert_eq!(summary["peppers"], 3);
+    let rate = summary["success_rate"].as_f64().unwrap();
+    let [lo, hi] = [0, 1].map(|i| summary["success_interval"][i].as_f64().unwrap());
+    assert!(lo <= rate && rate <= hi, "{summary}");
+    let successes = summary["successes"].as_u64().unwrap();
+    let failed: u64 = summary["failures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["count"].as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        successes + failed,
+        3,
+        "every pepper is a success or a failure"
+    );
+    let trials = json["trials"].as_array().unwrap();
+    assert_eq!(trials.len(), 3);
+    // The first trial replays from its seed to the same outcome.
+    let seed = trials[0]["seed"].as_u64().unwrap().to_string();
+    let replay = vader(&["sim", "--replay", &seed]);
+    assert_eq!(replay.code, exit::OK, "{}", replay.stderr);
+    assert!(
+        replay.stdout.contains("start of a cycle"),
+        "{}",
+        replay.stdout
+    );
+    let harvested = trials[0]["peppers"][0]["harvested"].as_bool().unwrap();
+    assert_eq!(
+        replay
+            .stdout
+            .lines()
+            .last()
+            .unwrap()
+            .ends_with(": harvested"),
+        harvested,
+        "{}",
+        replay.stdout
+    );
+    // JSON trials on request.
+    let again = vader(&["sim", "--trials", "1", "--out", out, "--format", "json"]);
+    assert_eq!(again.code, exit::OK, "{}", again.stderr);
+    let trials: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("trials.json")).unwrap()).unwrap();
+    assert_eq!(trials.as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn bad_campaign_arguments_are_refused_with_the_reason() {
+    let dir = scratch("campaign-bad");
+    let out = dir.to_str().unwrap();
+    for (args, reason) in [
+        (
+            vec!["sim", "--trials", "0", "--out", out],
+            "--trials must be at least 1",
+        ),
+        (
+            vec!["sim", "--trials", "2", "--peppers", "0", "--out", out],
+            "--peppers must be at least 1",
+        ),
+        (vec!["sim"], "give --trials N"),
+        (
+            vec![
+                "sim",
+                "--trials",
+                "1",
+                "--perception",
+                "full",
+                "--model",
+                "/nonexistent.onnx",
+                "--out",
+                out,
+            ],
+            "model /nonexistent.onnx not found",
+        ),
+    ] {
+        let run = vader(&args);
+        assert_eq!(run.code, exit::FAILURE, "{args:?}: {}", run.stdout);
+        assert!(run.stderr.contains(reason), "{args:?}: {}", run.stderr);
+    }
+    // Mixing a campaign with a subcommand is a usage error.
+    let run = vader(&["sim", "--trials", "2", "scene", "--out", out]);
+    assert_eq!(run.code, exit::USAGE, "{}", run.stderr);
+}
