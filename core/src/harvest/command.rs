@@ -100,3 +100,112 @@ pub fn admissible(phase: Phase, target: bool, command: Command) -> Result<(), &'
         (_, Abort) => Err("no target to abort"),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every phase the harvester can be in.
+    const PHASES: [Phase; 18] = [
+        Phase::Home,
+        Phase::Scan,
+        Phase::Select,
+        Phase::AwaitingApproval,
+        Phase::PreGrasp,
+        Phase::FineEstimate,
+        Phase::PlanHarvest,
+        Phase::Approach,
+        Phase::Grasp,
+        Phase::CutterApproach,
+        Phase::Cut,
+        Phase::Retract,
+        Phase::Store,
+        Phase::Paused,
+        Phase::Aborting,
+        Phase::TakenOver,
+        Phase::EStopped,
+        Phase::Done,
+    ];
+
+    #[test]
+    fn the_e_stop_is_taken_everywhere_until_latched_and_then_only_reset_is() {
+        for phase in PHASES {
+            for target in [false, true] {
+                let e_stop = admissible(phase, target, Command::EStop);
+                match phase {
+                    Phase::EStopped | Phase::Done => assert!(e_stop.is_err()),
+                    _ => assert_eq!(e_stop, Ok(()), "{phase}"),
+                }
+                for command in Command::ALL {
+                    let ok = admissible(phase, target, command).is_ok();
+                    if phase == Phase::EStopped {
+                        assert_eq!(ok, command == Command::ResetEStop, "{command} latched");
+                    } else if command == Command::ResetEStop {
+                        assert!(!ok, "reset in {phase}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn each_command_is_taken_exactly_where_it_makes_sense() {
+        use Command::*;
+        let active = [
+            Phase::Home,
+            Phase::Scan,
+            Phase::PreGrasp,
+            Phase::Cut,
+            Phase::Store,
+        ];
+        for phase in active {
+            assert_eq!(admissible(phase, true, Pause), Ok(()));
+            assert_eq!(admissible(phase, true, Abort), Ok(()));
+            assert_eq!(admissible(phase, true, TakeOver), Ok(()));
+            for refused in [Approve, Reject, Resume, Release, ResetEStop] {
+                assert!(
+                    admissible(phase, true, refused).is_err(),
+                    "{refused} in {phase}"
+                );
+            }
+        }
+        // Nothing to abort without a target.
+        assert_eq!(
+            admissible(Phase::Scan, false, Abort),
+            Err("no target to abort")
+        );
+        // Approval gates take approve, reject and the interruptions, not a pause.
+        for command in [Approve, Reject, Abort, TakeOver, EStop] {
+            assert_eq!(admissible(Phase::AwaitingApproval, true, command), Ok(()));
+        }
+        assert!(admissible(Phase::AwaitingApproval, true, Pause).is_err());
+        // Paused: resume, abort, take over; not a second pause.
+        assert_eq!(admissible(Phase::Paused, true, Resume), Ok(()));
+        assert_eq!(
+            admissible(Phase::Paused, true, Pause),
+            Err("already paused")
+        );
+        // In teleop only release (and the e-stop) are taken.
+        for command in Command::ALL {
+            let ok = admissible(Phase::TakenOver, true, command).is_ok();
+            assert_eq!(
+                ok,
+                matches!(command, Release | EStop),
+                "{command} in teleop"
+            );
+        }
+        // Aborting can be paused or interrupted, not aborted twice.
+        assert_eq!(
+            admissible(Phase::Aborting, true, Abort),
+            Err("already aborting")
+        );
+        assert_eq!(admissible(Phase::Aborting, true, Pause), Ok(()));
+        // Nothing after the end.
+        for command in Command::ALL {
+            assert_eq!(
+                admissible(Phase::Done, false, command),
+                Err("the harvest is over")
+            );
+        }
+    }
+}

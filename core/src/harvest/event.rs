@@ -280,7 +280,7 @@ pub enum Event {
         /// When.
         at: Seconds,
         /// Its estimate.
-        estimate: PepperEstimate,
+        estimate: Box<PepperEstimate>,
         /// Why this one.
         reason: String,
     },

@@ -63,7 +63,7 @@ enum Stop {
     /// The operator took over.
     TakeOver,
     /// The operator pressed the e-stop.
-    EStop,
+    Emergency,
 }
 
 /// A tool centre point closer than this to the workspace's near face (m, along x) is in or near
@@ -301,7 +301,7 @@ impl Harvester {
                     Stop::Failed(f, d) => (*f, d.clone()),
                     Stop::Abort => (Failure::Operator, "aborted by the operator".into()),
                     Stop::TakeOver => (Failure::Operator, "taken over by the operator".into()),
-                    Stop::EStop => (Failure::Operator, "e-stop".into()),
+                    Stop::Emergency => (Failure::Operator, "e-stop".into()),
                 };
                 // An aborted or failed target is given up; after a take-over or an e-stop the
                 // next scan decides (the operator may have picked it by hand).
@@ -368,12 +368,12 @@ impl Harvester {
     /// Brings the rig back after a stop; `Ok(Some)` when another stop came on the way, `Err`
     /// when the harvester cannot go on.
     fn handle(&mut self, stop: Stop) -> Result<Option<Stop>, String> {
-        if matches!(stop, Stop::EStop | Stop::TakeOver) {
+        if matches!(stop, Stop::Emergency | Stop::TakeOver) {
             // The plants may have been worked by hand: the next cycle surveys afresh.
             self.remembered.clear();
         }
         match stop {
-            Stop::EStop => {
+            Stop::Emergency => {
                 self.enter(Phase::EStopped, "e-stop pressed");
                 self.wait_for(Command::ResetEStop)
                     .map_err(|s| format!("{s:?}"))?;
@@ -544,7 +544,7 @@ impl Harvester {
     fn interrupt(&mut self, command: Command) -> Stop {
         self.halt();
         match command {
-            Command::EStop => Stop::EStop,
+            Command::EStop => Stop::Emergency,
             Command::TakeOver => Stop::TakeOver,
             _ => Stop::Abort,
         }
@@ -554,13 +554,11 @@ impl Harvester {
     /// admits them) ends the wait instead.
     fn wait_for(&mut self, wanted: Command) -> Result<(), Stop> {
         loop {
-            while let Some(command) = self.next_command() {
-                if command == wanted {
-                    return Ok(());
-                }
-                return Err(self.interrupt(command));
+            match self.next_command() {
+                Some(command) if command == wanted => return Ok(()),
+                Some(command) => return Err(self.interrupt(command)),
+                None => self.devices.clock.sleep(self.options.tick),
             }
-            self.devices.clock.sleep(self.options.tick);
         }
     }
 
@@ -717,7 +715,7 @@ impl Harvester {
         &mut self,
         estimates: Vec<PepperEstimate>,
     ) -> Result<Option<(PepperEstimate, Chosen, Chosen)>, Stop> {
-        let ws = self.rig.config.workspace.clone();
+        let ws = self.rig.config.workspace;
         let mut pool = Vec::new();
         for e in estimates {
             let known = self
@@ -763,7 +761,7 @@ impl Harvester {
                     };
                     (self.publish)(&Event::Target {
                         at,
-                        estimate: e.clone(),
+                        estimate: Box::new(e.clone()),
                         reason: reason.into(),
                     });
                     return Ok(Some((e, gripper, cutter)));

@@ -81,7 +81,7 @@ pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
         })
         .filter(|c| c.count > 0)
         .collect();
-    failures.sort_by(|a, b| b.count.cmp(&a.count));
+    failures.sort_by_key(|f| std::cmp::Reverse(f.count));
     CampaignSummary {
         trials: records.len(),
         peppers: peppers.len(),
