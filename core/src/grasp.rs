@@ -82,6 +82,10 @@ pub struct GraspOptions {
     /// the arm's reach, m (its fingers are 75 mm long, centred on the tool centre point, so they
     /// still close around the fruit).
     pub gripper_reach_slack: f64,
+    /// ... and the cutter short of the cut point, m: its blades reach 12 mm past the tool centre
+    /// point, so 8 mm short still cuts a peduncle estimated within a few millimetres (measured:
+    /// it trades about 1 % of peppers out of reach for a few cuts that miss).
+    pub cutter_reach_slack: f64,
     /// How to pick among feasible candidates.
     pub selection: Selection,
     /// Height of the tool centre point above the bin's opening when the fruit is let go, m.
@@ -107,6 +111,7 @@ impl Default for GraspOptions {
             retract: 0.15,
             cutter_rise: 0.0,
             gripper_reach_slack: 0.02,
+            cutter_reach_slack: 0.008,
             selection: Selection::FirstFeasible,
             storage_height: 0.15,
         }
@@ -374,11 +379,10 @@ pub fn choose(
     let mut reasons = Vec::new();
     let mut feasible = Vec::new();
     for c in candidates {
-        // The cutter's blades reach only 12 mm past its tool centre point: no slack.
         let slack = if rig.arms[arm].model.tool() == "gripper" {
             options.gripper_reach_slack
         } else {
-            0.0
+            options.cutter_reach_slack
         };
         match solve(rig, world, arm, current, c, ik, slack) {
             Ok(chosen) => {
