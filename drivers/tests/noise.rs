@@ -64,12 +64,13 @@ fn only_hanging_peppers_in_view_are_reported_with_the_plant() {
     assert!(seen.estimates.len() <= 3);
     let plant = seen.obstacles.expect("the plant is reported");
     assert_eq!(plant.len(), stems + branches);
-    // A branch stops short of the peduncle it carries.
+    // Branches come whole, shifted by the look's noise.
     let w = world.lock().unwrap();
     for (branch, reported) in w.scene().branches.iter().zip(&plant[stems..]) {
         let full = (nalgebra::Point3::from(branch.to) - nalgebra::Point3::from(branch.from)).norm();
         let kept = (reported.to - reported.from).norm();
-        assert!((full - kept - 0.015).abs() < 1e-9, "{full} {kept}");
+        assert!((full - kept).abs() < 1e-9, "{full} {kept}");
+        assert!((nalgebra::Point3::from(branch.to) - reported.to).norm() < 0.06);
     }
     // With no camera (the arms' palm cameras always exist on this rig) nothing far behind the
     // robot is ever seen: every estimate lies within the cameras' 0.5 m range.

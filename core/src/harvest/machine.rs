@@ -70,6 +70,31 @@ enum Stop {
 /// the plant.
 const NEAR_PLANT: f64 = 0.1;
 
+/// A coarse estimate without a peduncle is looked at as if its cut point were this far up its
+/// axis, m.
+const PROVISIONAL_CUT: f64 = 0.06;
+/// A plant obstacle ending within this distance of the target's cut point is the target's own
+/// branch, m ...
+const OWN_BRANCH: f64 = 0.04;
+/// ... and is shortened by this much at that end, m.
+const BRANCH_TRIM: f64 = 0.015;
+
+/// The capsule axis `from`-`to` with an end near `cut` pulled back by [`BRANCH_TRIM`].
+fn trim_near(from: Point3<f64>, to: Point3<f64>, cut: &Point3<f64>) -> (Point3<f64>, Point3<f64>) {
+    let length = (to - from).norm();
+    if length <= BRANCH_TRIM {
+        return (from, to);
+    }
+    let towards_to = (to - from) / length;
+    let (mut from, mut to) = (from, to);
+    if (to - cut).norm() < OWN_BRANCH {
+        to -= towards_to * BRANCH_TRIM;
+    } else if (from - cut).norm() < OWN_BRANCH {
+        from += towards_to * BRANCH_TRIM;
+    }
+    (from, to)
+}
+
 fn device(e: HalError) -> Stop {
     Stop::Failed(Failure::Device, e.to_string())
 }
@@ -598,13 +623,21 @@ impl Harvester {
         // error would shut the tools out of the peduncle's own branch.
         if let (Stage::Fine, Some(obstacles)) = (stage, &perception.obstacles) {
             self.forget_plant();
+            // The branch carrying the target meets its peduncle just above the cut, where the
+            // cutter's jaws must go: that end is left out.
+            let cut = self.attempt.as_ref().map(|a| {
+                let e = &a.coarse;
+                e.cut_point
+                    .unwrap_or(e.centre + e.axis.into_inner() * PROVISIONAL_CUT)
+            });
             self.plant = obstacles
                 .iter()
                 .enumerate()
                 .map(|(i, o)| {
+                    let (from, to) = cut.map_or((o.from, o.to), |c| trim_near(o.from, o.to, &c));
                     self.world.add_obstacle(
                         format!("plant {i}"),
-                        SharedShape::capsule(o.from, o.to, o.radius),
+                        SharedShape::capsule(from, to, o.radius),
                         Isometry3::identity(),
                     )
                 })
@@ -782,7 +815,8 @@ impl Harvester {
     ) -> Result<(Chosen, Chosen), String> {
         let mut looked_at = target.clone();
         if looked_at.cut_point.is_none() {
-            looked_at.cut_point = Some(looked_at.centre + looked_at.axis.into_inner() * 0.06);
+            looked_at.cut_point =
+                Some(looked_at.centre + looked_at.axis.into_inner() * PROVISIONAL_CUT);
         }
         self.world.set_wall(Some(target.centre.y));
         let chosen = (|| {

@@ -5,9 +5,8 @@
 //! A pepper is seen when its centre lies in front of a palm camera, inside the image and the
 //! D405's depth range (leaves do not hide it). Each estimate is the true pepper moved rigidly by
 //! the noise: the centre and the cut point (the middle of the peduncle's centreline) shift together, and the
-//! axis turns by a small random rotation. Stems and branches are reported too, each shifted by
-//! the same noise; a branch stops 15 mm short of the peduncle it carries, where a camera cannot
-//! tell the two apart (and where the cutter's jaws must go).
+//! axis turns by a small random rotation. Stems and branches are reported too, whole, each
+//! shifted by the same noise.
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -18,9 +17,6 @@ use vader_core::harvest::{Perceiver, Perception, PerceptionError, PlantObstacle,
 use vader_core::perception::pose::PepperEstimate;
 
 use crate::sim::{PepperState, SharedWorld};
-
-/// How far short of its peduncle a branch is reported, m.
-const BRANCH_GAP: f64 = 0.015;
 
 /// The noise of each look.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -109,12 +105,9 @@ impl Perceiver for NoisyPerceiver {
                 });
             }
             for branch in &scene.branches {
-                let (from, to) = (Point3::from(branch.from), Point3::from(branch.to));
-                let along = to - from;
-                let keep = (along.norm() - BRANCH_GAP).max(0.0) / along.norm().max(1e-9);
                 plant.push(PlantObstacle {
-                    from,
-                    to: from + along * keep,
+                    from: Point3::from(branch.from),
+                    to: Point3::from(branch.to),
                     radius: branch.radius,
                 });
             }
