@@ -124,3 +124,32 @@ fn bad_campaign_arguments_are_refused_with_the_reason() {
     let run = vader(&["sim", "--trials", "2", "scene", "--out", out]);
     assert_eq!(run.code, exit::USAGE, "{}", run.stderr);
 }
+
+#[test]
+fn a_full_perception_trial_runs_the_real_pipeline_on_rendered_frames() {
+    let dir = scratch("campaign-full");
+    let report = dir.join("report.json");
+    let (out, report_arg) = (dir.to_str().unwrap(), report.to_str().unwrap());
+    let run = vader(&[
+        "sim",
+        "--trials",
+        "1",
+        "--jobs",
+        "1",
+        "--perception",
+        "full",
+        "--out",
+        out,
+        "--report",
+        report_arg,
+    ]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    assert!(run.stdout.contains("perception full"), "{}", run.stdout);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["perception"], "full");
+    assert_eq!(json["summary"]["peppers"], 1);
+    // The harvester ran: it spent compute on segmentation and pose, and simulated time moving.
+    let trial = &json["trials"][0];
+    assert!(trial["sim_time"].as_f64().unwrap() > 1.0, "{trial}");
+}

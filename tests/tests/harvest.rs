@@ -240,9 +240,10 @@ fn a_pause_in_every_phase_stops_the_arms_and_resume_goes_on() {
 }
 
 /// The phases that work on a target, in order.
-const TARGET_PHASES: [Phase; 9] = [
+const TARGET_PHASES: [Phase; 10] = [
     Phase::PreGrasp,
     Phase::FineEstimate,
+    Phase::PlanHarvest,
     Phase::Approach,
     Phase::Grasp,
     Phase::CutterApproach,

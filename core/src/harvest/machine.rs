@@ -1035,6 +1035,25 @@ impl Harvester {
         Err(Stop::Failed(failure, why))
     }
 
+    /// Before anything touches the fruit: a grasp from where the gripper stands, and a cut with
+    /// the gripper holding there, must both solve (a fruit held but not cuttable is worse than
+    /// one left alone).
+    fn check_harvest(&mut self, fine: &PepperEstimate) -> Result<(), Stop> {
+        self.poll()?;
+        let mut current = self.joints()?;
+        let started = Instant::now();
+        let checked = self
+            .choose_from(fine, ToolRole::Gripper, &current, 0, true)
+            .and_then(|(grasp, _)| {
+                current[self.gripper] = grasp.target;
+                self.choose_from(fine, ToolRole::Cutter, &current, 0, true)
+            });
+        self.compute += started.elapsed();
+        checked
+            .map(|_| ())
+            .map_err(|e| Stop::Failed(Failure::PlanningTimeout, e))
+    }
+
     /// Moves tool `role` to its candidate's approach start and straight in to its target,
     /// trying the next feasible candidate when one cannot be planned.
     fn approach(&mut self, estimate: &PepperEstimate, role: ToolRole) -> Result<Chosen, Stop> {
@@ -1154,7 +1173,9 @@ impl Harvester {
         if let Some(a) = &mut self.attempt {
             a.fine = Some(fine.clone());
         }
-        self.enter(Phase::Approach, "fine estimate kept");
+        self.enter(Phase::PlanHarvest, "fine estimate kept");
+        self.check_harvest(&fine)?;
+        self.enter(Phase::Approach, "grasp and cut both solved");
         let held = self.approach(&fine, ToolRole::Gripper)?;
         self.enter(Phase::Grasp, "gripper at the fruit");
         self.actuate(ToolRole::Gripper, self.options.gripper_closed)?;
