@@ -239,19 +239,15 @@ fn a_pause_in_every_phase_stops_the_arms_and_resume_goes_on() {
     assert!(run.parked);
 }
 
-/// The phases that work on a target, in order.
-const TARGET_PHASES: [Phase; 10] = [
-    Phase::PreGrasp,
-    Phase::FineEstimate,
-    Phase::PlanHarvest,
-    Phase::Approach,
-    Phase::Grasp,
-    Phase::CutterApproach,
-    Phase::Cut,
-    Phase::Retract,
-    Phase::Store,
-    Phase::Home,
-];
+/// The phases that work on a target, in order: pre-grasp to storage, then the return home.
+fn target_phases() -> Vec<Phase> {
+    let at = |p: Phase| Phase::ALL.iter().position(|q| *q == p).unwrap();
+    Phase::ALL[at(Phase::PreGrasp)..=at(Phase::Store)]
+        .iter()
+        .copied()
+        .chain([Phase::Home])
+        .collect()
+}
 
 /// Sends `command` once: on the first entry into `phase`, after a target was chosen for the
 /// target phases (so `Phase::Home` is the return home after storage).
@@ -259,7 +255,7 @@ fn once_in(
     phase: Phase,
     command: Command,
 ) -> impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static {
-    let needs_target = TARGET_PHASES.contains(&phase);
+    let needs_target = target_phases().contains(&phase);
     let (mut target, mut sent) = (false, false);
     move |e, _, tx| match e {
         Event::Target { .. } => target = true,
@@ -273,7 +269,7 @@ fn once_in(
 
 #[test]
 fn an_abort_in_every_target_phase_gives_the_target_up_and_parks_the_arms() {
-    for phase in TARGET_PHASES {
+    for phase in target_phases() {
         let run = run(
             easy_scene(1, 1),
             HarvestOptions::default(),
@@ -308,7 +304,7 @@ fn an_abort_in_every_target_phase_gives_the_target_up_and_parks_the_arms() {
 fn a_take_over_in_every_phase_stops_autonomy_until_release_then_harvests_from_home() {
     let phases = [Phase::Scan, Phase::Select]
         .into_iter()
-        .chain(TARGET_PHASES);
+        .chain(target_phases());
     for phase in phases {
         let mut take_over = once_in(phase, Command::TakeOver);
         let run = run(
@@ -362,7 +358,7 @@ fn a_take_over_in_every_phase_stops_autonomy_until_release_then_harvests_from_ho
 
 #[test]
 fn the_e_stop_latches_until_reset_in_every_phase() {
-    let phases = [Phase::Scan].into_iter().chain(TARGET_PHASES);
+    let phases = [Phase::Scan].into_iter().chain(target_phases());
     for phase in phases {
         let mut e_stop = once_in(phase, Command::EStop);
         let stopped_at = Arc::new(Mutex::new(None));

@@ -105,31 +105,9 @@ pub fn admissible(phase: Phase, target: bool, command: Command) -> Result<(), &'
 mod tests {
     use super::*;
 
-    /// Every phase the harvester can be in.
-    const PHASES: [Phase; 18] = [
-        Phase::Home,
-        Phase::Scan,
-        Phase::Select,
-        Phase::AwaitingApproval,
-        Phase::PreGrasp,
-        Phase::FineEstimate,
-        Phase::PlanHarvest,
-        Phase::Approach,
-        Phase::Grasp,
-        Phase::CutterApproach,
-        Phase::Cut,
-        Phase::Retract,
-        Phase::Store,
-        Phase::Paused,
-        Phase::Aborting,
-        Phase::TakenOver,
-        Phase::EStopped,
-        Phase::Done,
-    ];
-
     #[test]
     fn the_e_stop_is_taken_everywhere_until_latched_and_then_only_reset_is() {
-        for phase in PHASES {
+        for phase in Phase::ALL {
             for target in [false, true] {
                 let e_stop = admissible(phase, target, Command::EStop);
                 match phase {

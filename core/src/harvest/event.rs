@@ -57,6 +57,28 @@ pub enum Phase {
 }
 
 impl Phase {
+    /// Every phase, in the order of a cycle, then the operator's states.
+    pub const ALL: [Phase; 18] = [
+        Phase::Home,
+        Phase::Scan,
+        Phase::Select,
+        Phase::AwaitingApproval,
+        Phase::PreGrasp,
+        Phase::FineEstimate,
+        Phase::PlanHarvest,
+        Phase::Approach,
+        Phase::Grasp,
+        Phase::CutterApproach,
+        Phase::Cut,
+        Phase::Retract,
+        Phase::Store,
+        Phase::Paused,
+        Phase::Aborting,
+        Phase::TakenOver,
+        Phase::EStopped,
+        Phase::Done,
+    ];
+
     /// The phase's name as the console shows it.
     pub fn label(&self) -> &'static str {
         match self {
