@@ -339,8 +339,9 @@ fn solve(
     let approach_start = reach("approach start", &candidate.approach_start, false)?;
     let mut reached = *candidate;
     let shortfalls = [0.0, slack / 2.0, slack];
+    let tries = if slack > 0.0 { shortfalls.len() } else { 1 };
     let mut target = Err(String::new());
-    for short in shortfalls.iter().filter(|s| **s <= slack) {
+    for short in &shortfalls[..tries] {
         let back = candidate.target.rotation * Vector3::z() * -short;
         reached.target = Isometry3::from_parts(
             Translation3::from(candidate.target.translation.vector + back),

@@ -18,7 +18,7 @@ use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseT
 use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
 use super::perceive::{Perceiver, Stage};
-use super::scan::{SurveyViews, survey};
+use super::scan::{SurveyViews, survey_for};
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
 use crate::hal::{Arm, ArmFault, ArmMotion, Clock, HalError, Seconds, Tool};
@@ -195,8 +195,8 @@ impl Harvester {
         })
     }
 
-    /// Uses `views` as the scan's survey (from [`survey`] on the same rig and options), so many
-    /// runs on one rig solve it once.
+    /// Uses `views` as the scan's survey (from [`survey_for`] on the same rig and options), so
+    /// many runs on one rig solve it once.
     pub fn with_survey(mut self, views: SurveyViews) -> Self {
         self.survey = Some(views);
         self
@@ -205,16 +205,7 @@ impl Harvester {
     /// The survey views, solved now if not yet.
     fn survey_views(&mut self) -> SurveyViews {
         self.survey
-            .get_or_insert_with(|| {
-                survey(
-                    &self.rig,
-                    &self.world,
-                    &self.rig.homes(),
-                    &self.options.scan,
-                    &self.options.ik,
-                    self.options.clearance,
-                )
-            })
+            .get_or_insert_with(|| survey_for(&self.rig, &self.options))
             .clone()
     }
 
@@ -676,35 +667,34 @@ impl Harvester {
             return Ok(estimates);
         }
         let views = self.survey_views();
-        for view in views.iter().cloned() {
-            let motion = Move::Free {
-                goals: view,
-                wall: None,
-            };
-            match self.execute("survey view", &motion, false, Failure::PlanningTimeout) {
-                Ok(()) => {}
-                Err(Stop::Failed(..)) => continue,
-                Err(stop) => return Err(stop),
+        for view in views.iter() {
+            if self.visit(view)? {
+                let more = self.perceive(Stage::Scan)?;
+                add(&mut estimates, more, same);
             }
-            let more = self.perceive(Stage::Scan)?;
-            add(&mut estimates, more, same);
         }
         self.remembered = estimates.clone();
         self.enter(Phase::Home, "survey done");
         // Back the way it came: each step between views is a proven straight move.
-        for view in views.iter().rev().skip(1).cloned() {
-            let motion = Move::Free {
-                goals: view,
-                wall: None,
-            };
-            match self.execute("survey view", &motion, false, Failure::PlanningTimeout) {
-                Ok(()) | Err(Stop::Failed(..)) => {}
-                Err(stop) => return Err(stop),
-            }
+        for view in views.iter().rev().skip(1) {
+            self.visit(view)?;
         }
         self.go_home()?;
         self.enter(Phase::Scan, "back home");
         Ok(estimates)
+    }
+
+    /// Both arms to a survey view; `Ok(false)` when it cannot be planned (the view is left out).
+    fn visit(&mut self, view: &[(usize, Joints)]) -> Result<bool, Stop> {
+        let motion = Move::Free {
+            goals: view.to_vec(),
+            wall: None,
+        };
+        match self.execute("survey view", &motion, false, Failure::PlanningTimeout) {
+            Ok(()) => Ok(true),
+            Err(Stop::Failed(..)) => Ok(false),
+            Err(stop) => Err(stop),
+        }
     }
 
     /// Takes the plant obstacles out of the planning world.

@@ -21,4 +21,4 @@ pub use options::{HarvestOptions, TargetRule};
 pub use perceive::{
     CameraPerceiver, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,
 };
-pub use scan::{ScanOptions, SurveyViews, survey};
+pub use scan::{ScanOptions, SurveyViews, survey, survey_for};

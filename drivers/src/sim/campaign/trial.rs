@@ -8,11 +8,10 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
-use vader_core::collision::CollisionWorld;
 use vader_core::hal::{Arm, RgbdCamera, ToolKind};
 use vader_core::harvest::{
     CameraPerceiver, CycleRecord, Devices, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
-    Phase, PhaseTimes, Publisher, Summary, SurveyViews, survey,
+    Phase, PhaseTimes, Publisher, Summary, SurveyViews, survey_for,
 };
 use vader_core::perception::pose::PoseOptions;
 use vader_core::perception::{Models, Segmentation, Segmenter};
@@ -109,15 +108,7 @@ impl TrialSetup {
         harvest: HarvestOptions,
         perception: PerceptionMode,
     ) -> Self {
-        let world = CollisionWorld::new(&rig);
-        let survey = survey(
-            &rig,
-            &world,
-            &rig.homes(),
-            &harvest.scan,
-            &harvest.ik,
-            harvest.clearance,
-        );
+        let survey = survey_for(&rig, &harvest);
         TrialSetup {
             rig,
             scene,
