@@ -29,6 +29,7 @@ use thiserror::Error;
 
 use crate::collision::CollisionWorld;
 use crate::perception::pose::PepperEstimate;
+use crate::planning::{ArmSpace, CartesianOptions, cartesian_path};
 use crate::robot::{IkOptions, IkTarget, Joints, Rig};
 
 /// How to pick among feasible candidates.
@@ -86,6 +87,12 @@ pub struct GraspOptions {
     /// point, so 8 mm short still cuts a peduncle estimated within a few millimetres (measured:
     /// it trades about 1 % of peppers out of reach for a few cuts that miss).
     pub cutter_reach_slack: f64,
+    /// How far down the peduncle, below the estimated cut point (its middle), the cutter may
+    /// aim, m, in two steps after each angle's cut at the middle: the branch the peduncle hangs
+    /// from runs just above it, and jaws 12 mm thick with a motor body behind them often touch
+    /// that branch at the middle. Even the shortest peduncle leaves 5 mm of stalk above the
+    /// fruit below the lowest cut.
+    pub cutter_lowering: f64,
     /// How to pick among feasible candidates.
     pub selection: Selection,
     /// Height of the tool centre point above the bin's opening when the fruit is let go, m.
@@ -112,6 +119,7 @@ impl Default for GraspOptions {
             cutter_rise: 0.0,
             gripper_reach_slack: 0.02,
             cutter_reach_slack: 0.008,
+            cutter_lowering: 0.008,
             selection: Selection::FirstFeasible,
             storage_height: 0.15,
         }
@@ -132,6 +140,8 @@ pub enum ToolRole {
 pub struct Candidate {
     /// Angle around the stem axis from the base direction, rad.
     pub angle: f64,
+    /// How far below the estimated cut point the cutter aims (0 for the gripper), m.
+    pub lowered: f64,
     /// Where the arm goes first, the camera on the fruit.
     pub pre_grasp: Isometry3<f64>,
     /// The start of the straight-line approach.
@@ -140,6 +150,18 @@ pub struct Candidate {
     pub target: Isometry3<f64>,
     /// The end of the straight-line retract.
     pub retract: Isometry3<f64>,
+}
+
+impl Candidate {
+    /// A short name for messages: the angle in degrees, and how far the cut is lowered.
+    pub fn label(&self) -> String {
+        let degrees = self.angle.to_degrees();
+        if self.lowered > 0.0 {
+            format!("{degrees:.0}° {:.0} mm low", self.lowered * 1000.0)
+        } else {
+            format!("{degrees:.0}°")
+        }
+    }
 }
 
 /// Why no candidate could be made or none is feasible.
@@ -206,8 +228,9 @@ pub fn candidates(
     let axis = estimate.axis;
     let centre = estimate.centre;
     // Per tool: its offset around the stem, where its tool centre point goes, how far past that
-    // along its axis, and how much its retract rises.
-    let (offset, origin, depth, rise, roll, pitch) = match role {
+    // along its axis, how much its retract rises, its roll and pitch, and how far down the stem
+    // its target may be lowered.
+    let (offset, origin, depth, rise, roll, pitch, lowerings) = match role {
         ToolRole::Gripper => (
             options.gripper_offset,
             centre,
@@ -215,6 +238,7 @@ pub fn candidates(
             0.0,
             options.gripper_roll,
             0.0,
+            vec![0.0],
         ),
         ToolRole::Cutter => {
             let cut = estimate.cut_point.ok_or(GraspError::NoCutPoint)?;
@@ -228,6 +252,11 @@ pub fn candidates(
                 options.cutter_rise,
                 options.cutter_roll,
                 options.cutter_pitch,
+                if options.cutter_lowering > 0.0 {
+                    vec![0.0, options.cutter_lowering / 2.0, options.cutter_lowering]
+                } else {
+                    vec![0.0]
+                },
             )
         }
     };
@@ -236,12 +265,14 @@ pub fn candidates(
     // orthogonal to the peduncle, so its y runs along the stem too.
     let up = axis.into_inner();
     Ok(angles(offset, options)
-        .map(|angle| {
+        .flat_map(|angle| lowerings.iter().map(move |&lowered| (angle, lowered)))
+        .map(|(angle, lowered)| {
             // Where the tool comes from, in the plane orthogonal to the stem axis.
             let out = UnitQuaternion::from_axis_angle(&axis, angle) * base.into_inner();
             // The tool's axis: inwards, dipped by the pitch towards the fruit (down the stem).
             let inward = -out * pitch.cos() - up * pitch.sin();
-            let target = tool_frame(&(origin + inward * depth), &inward, &up)
+            let aim = origin + inward * depth - up * lowered;
+            let target = tool_frame(&aim, &inward, &up)
                 * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
             // The approach runs in along the tool's axis; the retract backs out level (a
             // pitched cutter backing out along its axis would rise into the branch the
@@ -259,6 +290,7 @@ pub fn candidates(
             let pre_grasp = tool_frame(&eye, &(centre - eye), &up);
             Candidate {
                 angle,
+                lowered,
                 pre_grasp,
                 approach_start: along(-inward, options.approach, 0.0),
                 target,
@@ -302,10 +334,13 @@ fn on_own_side(rig: &Rig, world: &CollisionWorld, arm: usize, q: &Joints) -> boo
 }
 
 /// Solves one candidate for arm `arm`, the other arms held at `current`: each waypoint by IK
-/// seeded from the one before (so the straight-line moves between them stay on one branch), each
-/// free of collision; the pre-grasp also on the arm's side of the wall. A target out of reach is
-/// tried again up to `slack` m short along the tool axis (the candidate keeps the target
-/// reached). The error names the waypoint that failed.
+/// seeded from the one before, each free of collision; the pre-grasp also on the arm's side of
+/// the wall. A target out of reach is tried again up to `slack` m short along the tool axis (the
+/// candidate keeps the target reached). The straight approach and retract must then be
+/// followable on one IK branch: restarts can land the target on another branch than the
+/// approach start, so a line that breaks off going in is walked back out from the target
+/// instead, which moves the approach start onto the target's branch. The error names the
+/// waypoint or line that failed.
 fn solve(
     rig: &Rig,
     world: &CollisionWorld,
@@ -353,7 +388,31 @@ fn solve(
         }
     }
     let target = target?;
-    let retract = reach("retract", &candidate.retract, false)?;
+    configuration[arm] = target;
+    let space = ArmSpace::new(rig, world, arm, &configuration, 0.0)
+        .expect("the arm index and configuration were checked by the caller");
+    let line = CartesianOptions::default();
+    let walk = |from: &Joints, to: &Isometry3<f64>| {
+        let path = cartesian_path(&space, from, to, &line);
+        (path.fraction >= 1.0)
+            .then(|| *path.path.last().expect("a path holds its start"))
+            .ok_or(path.fraction)
+    };
+    let approach_start = match walk(&approach_start, &reached.target) {
+        Ok(_) => approach_start,
+        Err(_) => walk(&target, &candidate.approach_start).map_err(|fraction| {
+            format!(
+                "approach line: {:.0} % of it can be followed",
+                fraction * 100.0
+            )
+        })?,
+    };
+    let retract = walk(&target, &candidate.retract).map_err(|fraction| {
+        format!(
+            "retract line: {:.0} % of it can be followed",
+            fraction * 100.0
+        )
+    })?;
     Ok(Chosen {
         candidate: reached,
         pre_grasp,
@@ -392,7 +451,7 @@ pub fn choose(
                 }
                 feasible.push(chosen);
             }
-            Err(reason) => reasons.push(format!("{:.0}°: {reason}", c.angle.to_degrees())),
+            Err(reason) => reasons.push(format!("{}: {reason}", c.label())),
         }
     }
     feasible

@@ -254,6 +254,35 @@ pub trait Tool: Send {
     fn state(&mut self) -> Result<ToolState, HalError>;
 }
 
+/// One state report of the mobile platform.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlatformState {
+    /// When the state was measured.
+    pub stamp: Seconds,
+    /// Distance driven along the plant row since the platform was started, m (+ is the platform
+    /// frame's +y).
+    pub position: f64,
+    /// Where it was last commanded to go along the row, m.
+    pub target: f64,
+    /// Whether it is moving.
+    pub moving: bool,
+}
+
+/// The mobile base that carries both arms along the plant row (the Clearpath Warthog): it drives
+/// straight along the row, the platform frame riding with it.
+pub trait Platform: Send {
+    /// The platform's name.
+    fn name(&self) -> &str;
+    /// The latest state report.
+    fn state(&mut self) -> Result<PlatformState, HalError>;
+    /// Starts driving to `position` along the row, m; returns at once. Refused, and nothing
+    /// moves, outside the platform's travel, while an arm moves or while a held fruit is still
+    /// on the plant.
+    fn drive_to(&mut self, position: f64) -> Result<(), HalError>;
+    /// Brakes to a stop where it is.
+    fn stop(&mut self) -> Result<(), HalError>;
+}
+
 /// One frame of an RGB-D camera.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RgbdFrame {

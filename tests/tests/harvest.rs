@@ -17,8 +17,8 @@ use vader_drivers::sim::campaign::{
     trial_seed,
 };
 use vader_drivers::sim::{
-    Pacing, Scene, SceneConfig, SharedWorld, SimArmDevice, SimClock, SimConfig, SimToolDevice,
-    SimWorld,
+    Pacing, Scene, SceneConfig, SharedWorld, SimArmDevice, SimClock, SimConfig, SimPlatformDevice,
+    SimToolDevice, SimWorld,
 };
 
 fn rig() -> Rig {
@@ -111,6 +111,7 @@ fn run(
         gripper: Box::new(SimToolDevice::new(world.clone(), ToolKind::Gripper)),
         cutter: Box::new(SimToolDevice::new(world.clone(), ToolKind::Cutter)),
         clock: Arc::new(SimClock::new(world.clone(), Pacing::Unpaced)),
+        platform: Some(Box::new(SimPlatformDevice::new(world.clone()))),
     };
     let perceiver = Box::new(NoisyPerceiver::new(world.clone(), NoiseModel::default(), 7));
     let summary = Harvester::new(

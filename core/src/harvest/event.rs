@@ -24,6 +24,8 @@ pub enum Phase {
     Scan,
     /// Picking the next target among the reachable estimates.
     Select,
+    /// The platform drives along the row to bring a pepper beyond reach to the middle.
+    Drive,
     /// Waiting for the operator to approve a target or a plan.
     AwaitingApproval,
     /// Both arms to their pre-grasp poses, the dividing wall between them.
@@ -58,10 +60,11 @@ pub enum Phase {
 
 impl Phase {
     /// Every phase, in the order of a cycle, then the operator's states.
-    pub const ALL: [Phase; 18] = [
+    pub const ALL: [Phase; 19] = [
         Phase::Home,
         Phase::Scan,
         Phase::Select,
+        Phase::Drive,
         Phase::AwaitingApproval,
         Phase::PreGrasp,
         Phase::FineEstimate,
@@ -85,6 +88,7 @@ impl Phase {
             Phase::Home => "home",
             Phase::Scan => "scan",
             Phase::Select => "select target",
+            Phase::Drive => "drive along the row",
             Phase::AwaitingApproval => "awaiting approval",
             Phase::PreGrasp => "pre-grasp",
             Phase::FineEstimate => "fine estimate",
@@ -237,6 +241,9 @@ pub struct CycleRecord {
     pub outcome: Outcome,
     /// The phase it ended in.
     pub last_phase: Phase,
+    /// The platform's position along the row during the cycle, m (the estimates are in the
+    /// platform frame there).
+    pub row: f64,
 }
 
 /// A pepper the harvester saw but did not attempt.
@@ -244,6 +251,8 @@ pub struct CycleRecord {
 pub struct Skipped {
     /// The estimate's centre, platform frame.
     pub centre: Point3<f64>,
+    /// The platform's position along the row when it was seen, m.
+    pub row: f64,
     /// Why.
     pub failure: Failure,
     /// In words.

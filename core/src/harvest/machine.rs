@@ -6,6 +6,11 @@
 //! closes the cycle's record and brings the rig to a safe state. A pause is handled where it
 //! arrives: the arms brake, the harvester waits, and the interrupted motion is planned again
 //! from where the arms stopped.
+//!
+//! When nothing in reach is left but a pepper lies beyond the arms' reach towards a row end,
+//! the platform (where the rig has one) drives along the row to bring it to the middle of the
+//! workspace, once per pepper and within [`HarvestOptions::row_travel`]; the harvester's memory
+//! of what it finished is kept in the row's frame, so it survives the drive.
 
 use std::sync::Arc;
 use std::sync::mpsc::Receiver;
@@ -21,7 +26,7 @@ use super::perceive::{Perceiver, Stage};
 use super::scan::{SurveyViews, survey_for};
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
-use crate::hal::{Arm, ArmFault, ArmMotion, Clock, HalError, Seconds, Tool};
+use crate::hal::{Arm, ArmFault, ArmMotion, Clock, HalError, Platform, Seconds, Tool};
 use crate::perception::pose::PepperEstimate;
 use crate::planning::Schedule;
 use crate::robot::{Joints, Rig};
@@ -37,6 +42,8 @@ pub struct Devices {
     pub cutter: Box<dyn Tool>,
     /// The clock every wait runs on.
     pub clock: Arc<dyn Clock>,
+    /// The mobile base, when the harvester may drive it along the row.
+    pub platform: Option<Box<dyn Platform>>,
 }
 
 /// Where the events go (the console's channel, the recorder, a test's observer).
@@ -73,27 +80,9 @@ const NEAR_PLANT: f64 = 0.1;
 /// A coarse estimate without a peduncle is looked at as if its cut point were this far up its
 /// axis, m.
 const PROVISIONAL_CUT: f64 = 0.06;
-/// A plant obstacle ending within this distance of the target's cut point is the target's own
-/// branch, m ...
-const OWN_BRANCH: f64 = 0.04;
-/// ... and is shortened by this much at that end, m.
-const BRANCH_TRIM: f64 = 0.015;
-
-/// The capsule axis `from`-`to` with an end near `cut` pulled back by [`BRANCH_TRIM`].
-fn trim_near(from: Point3<f64>, to: Point3<f64>, cut: &Point3<f64>) -> (Point3<f64>, Point3<f64>) {
-    let length = (to - from).norm();
-    if length <= BRANCH_TRIM {
-        return (from, to);
-    }
-    let towards_to = (to - from) / length;
-    let (mut from, mut to) = (from, to);
-    if (to - cut).norm() < OWN_BRANCH {
-        to -= towards_to * BRANCH_TRIM;
-    } else if (from - cut).norm() < OWN_BRANCH {
-        from += towards_to * BRANCH_TRIM;
-    }
-    (from, to)
-}
+/// A pepper this close to the middle of the workspace along the row gains nothing from a
+/// drive, m.
+const MIN_DRIVE: f64 = 0.08;
 
 fn device(e: HalError) -> Stop {
     Stop::Failed(Failure::Device, e.to_string())
@@ -127,9 +116,23 @@ pub struct Harvester {
     compute: Duration,
     /// Clock time the current cycle began and its scan ended.
     cycle_began: Seconds,
+    /// A cycle that drove the platform hands its start and compute on to the next, so the
+    /// pepper driven for is charged for the drive.
+    carried: Option<(Seconds, Duration)>,
     scanned: Seconds,
-    /// Centres of the targets harvested or given up: never tried again.
+    /// Centres of the targets harvested or given up, row frame: never tried again.
     finished: Vec<Point3<f64>>,
+    /// The platform's position along the row now and where the run began, m.
+    row: f64,
+    row_start: f64,
+    /// Centres of the peppers the platform drove for, row frame: never driven for again.
+    driven_for: Vec<Point3<f64>>,
+    /// Centres of the targets whose grasp or cut could not be planned from here but might be
+    /// after a drive, row frame.
+    plan_failed: Vec<Point3<f64>>,
+    /// The last selection's estimates that were beyond reach but a drive could bring in, with
+    /// why they were out of reach.
+    beyond_reach: Vec<(PepperEstimate, String)>,
     /// Estimates of the last survey, for the cycles that only look from home.
     remembered: Vec<PepperEstimate>,
     /// The plant obstacles in the planning world, from the latest look that reported them.
@@ -170,6 +173,11 @@ impl Harvester {
         }
         let since = devices.clock.now();
         let world = CollisionWorld::new(&rig);
+        let mut devices = devices;
+        let row = match &mut devices.platform {
+            Some(p) => p.state().map_err(|e| e.to_string())?.position,
+            None => 0.0,
+        };
         Ok(Harvester {
             world,
             survey: None,
@@ -186,8 +194,14 @@ impl Harvester {
             attempt: None,
             compute: Duration::ZERO,
             cycle_began: since,
+            carried: None,
             scanned: since,
             finished: Vec::new(),
+            row,
+            row_start: row,
+            driven_for: Vec::new(),
+            plan_failed: Vec::new(),
+            beyond_reach: Vec::new(),
             remembered: Vec::new(),
             plant: Vec::new(),
             cycles: Vec::new(),
@@ -269,12 +283,15 @@ impl Harvester {
     /// nothing is left to harvest. The first cycle surveys the whole workspace; later ones look
     /// from home and remember the survey, and survey again only when that finds no target.
     fn cycle(&mut self) -> Result<bool, Stop> {
-        self.compute = Duration::ZERO;
-        self.cycle_began = self.now();
+        (self.cycle_began, self.compute) = self
+            .carried
+            .take()
+            .unwrap_or((self.now(), Duration::ZERO));
         self.forget_plant();
         self.enter(Phase::Home, "start of a cycle");
-        // After a take-over or an e-stop the arms may still be braking, in the plant.
+        // After a take-over or an e-stop the arms (and the platform) may still be braking.
         self.settle()?;
+        self.settle_platform()?;
         self.back_away()?;
         // After an interruption a tool may still be closed: a fruit in the gripper goes to the
         // bin before anything else.
@@ -295,7 +312,7 @@ impl Harvester {
             chosen = self.scan_and_select(true)?;
         }
         let Some((target, gripper, cutter)) = chosen else {
-            return Ok(false);
+            return self.drive_for_one_beyond_reach();
         };
         if self.options.gates == Gates::Targets && !self.approve(Approval::Target)? {
             self.give_up(&target.centre, Failure::Operator, "target rejected".into());
@@ -308,7 +325,7 @@ impl Harvester {
         });
         match self.harvest(&target, gripper, cutter) {
             Ok(()) => {
-                self.finished.push(target.centre);
+                self.finished.push(self.in_row(&target.centre));
                 self.close_cycle(Outcome::Completed);
                 Ok(true)
             }
@@ -319,10 +336,17 @@ impl Harvester {
                     Stop::TakeOver => (Failure::Operator, "taken over by the operator".into()),
                     Stop::Emergency => (Failure::Operator, "e-stop".into()),
                 };
-                // An aborted or failed target is given up; after a take-over or an e-stop the
-                // next scan decides (the operator may have picked it by hand).
-                if matches!(stop, Stop::Failed(..) | Stop::Abort) {
-                    self.finished.push(target.centre);
+                // An aborted or failed target is given up, unless its grasp and cut could not
+                // be planned and a drive may bring it to the middle; after a take-over or an
+                // e-stop the next scan decides (the operator may have picked it by hand).
+                let at = self.in_row(&target.centre);
+                if failure == Failure::PlanningTimeout
+                    && self.phase == Phase::PlanHarvest
+                    && self.drive_towards(&target).is_some()
+                {
+                    self.plan_failed.push(at);
+                } else if matches!(stop, Stop::Failed(..) | Stop::Abort) {
+                    self.finished.push(at);
                 }
                 self.close_cycle(Outcome::Failed { failure, detail });
                 Err(stop)
@@ -369,6 +393,7 @@ impl Harvester {
             times,
             outcome,
             last_phase: self.phase,
+            row: self.row,
         };
         (self.publish)(&Event::Cycle(Box::new(record.clone())));
         self.cycles.push(record);
@@ -489,10 +514,13 @@ impl Harvester {
     }
 
     fn halt(&mut self) {
+        // A stop that cannot be sent leaves nothing better to do; the device's own fault
+        // handling takes over.
         for arm in &mut self.devices.arms {
-            // A stop that cannot be sent leaves nothing better to do; the arm's own fault
-            // handling takes over.
             let _ = arm.stop();
+        }
+        if let Some(platform) = &mut self.devices.platform {
+            let _ = platform.stop();
         }
     }
 
@@ -611,24 +639,17 @@ impl Harvester {
         self.compute += compute;
         let perception = result.map_err(|e| Stop::Failed(Failure::Device, e.to_string()))?;
         // Only the close look places the plant well enough to plan around: centimetres of
-        // error would shut the tools out of the peduncle's own branch.
+        // error would shut the tools out of the peduncle's own branch (whole: the cutter aims
+        // lower down the peduncle where the branch is in its way).
         if let (Stage::Fine, Some(obstacles)) = (stage, &perception.obstacles) {
             self.forget_plant();
-            // The branch carrying the target meets its peduncle just above the cut, where the
-            // cutter's jaws must go: that end is left out.
-            let cut = self.attempt.as_ref().map(|a| {
-                let e = &a.coarse;
-                e.cut_point
-                    .unwrap_or(e.centre + e.axis.into_inner() * PROVISIONAL_CUT)
-            });
             self.plant = obstacles
                 .iter()
                 .enumerate()
                 .map(|(i, o)| {
-                    let (from, to) = cut.map_or((o.from, o.to), |c| trim_near(o.from, o.to, &c));
                     self.world.add_obstacle(
                         format!("plant {i}"),
-                        SharedShape::capsule(from, to, o.radius),
+                        SharedShape::capsule(o.from, o.to, o.radius),
                         Isometry3::identity(),
                     )
                 })
@@ -717,9 +738,10 @@ impl Harvester {
     }
 
     fn give_up(&mut self, centre: &Point3<f64>, failure: Failure, detail: String) {
-        self.finished.push(*centre);
+        self.finished.push(self.in_row(centre));
         let skipped = Skipped {
             centre: *centre,
+            row: self.row,
             failure,
             detail,
         };
@@ -740,12 +762,24 @@ impl Harvester {
     ) -> Result<Option<(PepperEstimate, Chosen, Chosen)>, Stop> {
         let ws = self.rig.config.workspace;
         let mut pool = Vec::new();
+        self.beyond_reach.clear();
         for e in estimates {
+            let at = self.in_row(&e.centre);
             let known = self
                 .finished
                 .iter()
-                .any(|g| (g - e.centre).norm() < self.options.same_pepper);
+                .any(|g| (g - at).norm() < self.options.same_pepper);
             if known {
+                continue;
+            }
+            let near = |points: &[Point3<f64>]| {
+                points
+                    .iter()
+                    .any(|g| (g - at).norm() < self.options.same_pepper)
+            };
+            if near(&self.plan_failed) && self.drive_towards(&e).is_some() {
+                let reason = "its grasp and cut could not be planned from here".to_string();
+                self.beyond_reach.push((e, reason));
                 continue;
             }
             let margin = self.options.coarse_margin;
@@ -789,10 +823,125 @@ impl Harvester {
                     });
                     return Ok(Some((e, gripper, cutter)));
                 }
+                Err(reason) if self.drive_towards(&e).is_some() => {
+                    self.beyond_reach.push((e, reason))
+                }
                 Err(reason) => self.give_up(&e.centre, Failure::Unreachable, reason),
             }
         }
         Ok(None)
+    }
+
+    /// A platform-frame point in the row's frame.
+    fn in_row(&self, p: &Point3<f64>) -> Point3<f64> {
+        p + Vector3::y() * self.row
+    }
+
+    /// Where along the row the platform would drive to bring `e` to the middle of the
+    /// workspace: `None` without a platform, for a pepper near the middle already or driven
+    /// for before, or beyond the row travel allowed.
+    fn drive_towards(&self, e: &PepperEstimate) -> Option<f64> {
+        self.devices.platform.as_ref()?;
+        let ws = &self.rig.config.workspace;
+        let off_middle = e.centre.y - (ws.min[1] + ws.max[1]) / 2.0;
+        let at = self.in_row(&e.centre);
+        let before = self
+            .driven_for
+            .iter()
+            .any(|d| (d - at).norm() < self.options.same_pepper);
+        let to = self.row + off_middle;
+        (off_middle.abs() >= MIN_DRIVE
+            && !before
+            && (to - self.row_start).abs() <= self.options.row_travel)
+            .then_some(to)
+    }
+
+    /// With nothing in reach: drives for the pepper beyond reach that needs the shortest drive
+    /// (`Ok(true)`: the next cycle surveys from there), or gives them all up (`Ok(false)`).
+    fn drive_for_one_beyond_reach(&mut self) -> Result<bool, Stop> {
+        let beyond = std::mem::take(&mut self.beyond_reach);
+        let nearest = beyond
+            .iter()
+            .filter_map(|(e, _)| self.drive_towards(e).map(|to| (e, to)))
+            .min_by(|a, b| (a.1 - self.row).abs().total_cmp(&(b.1 - self.row).abs()));
+        let Some((target, to)) = nearest.map(|(e, to)| (e.clone(), to)) else {
+            for (e, reason) in beyond {
+                self.give_up(&e.centre, Failure::Unreachable, reason);
+            }
+            return Ok(false);
+        };
+        self.driven_for.push(self.in_row(&target.centre));
+        let c = target.centre;
+        self.enter(
+            Phase::Drive,
+            &format!(
+                "the pepper at ({:.3}, {:.3}, {:.3}) is beyond reach: driving {:+.2} m along the row",
+                c.x,
+                c.y,
+                c.z,
+                to - self.row
+            ),
+        );
+        // What was seen from here is somewhere else from there.
+        self.remembered.clear();
+        self.forget_plant();
+        self.drive(to)?;
+        self.carried = Some((self.cycle_began, self.compute));
+        Ok(true)
+    }
+
+    /// Drives the platform to `to` along the row and waits until it stands there; after a
+    /// pause the drive goes on.
+    fn drive(&mut self, to: f64) -> Result<(), Stop> {
+        let deadline = self.now() + self.options.drive_timeout;
+        let mut command = true;
+        loop {
+            let platform = self
+                .devices
+                .platform
+                .as_mut()
+                .expect("only a rig with a platform drives");
+            if std::mem::take(&mut command) {
+                platform.drive_to(to).map_err(device)?;
+            }
+            let state = platform.state().map_err(device)?;
+            self.row = state.position;
+            if !state.moving && (state.position - to).abs() < 1e-6 {
+                return Ok(());
+            }
+            if self.now() > deadline {
+                self.halt();
+                return Err(Stop::Failed(
+                    Failure::Device,
+                    format!(
+                        "the platform did not reach {to:.3} m along the row within {:.0} s",
+                        self.options.drive_timeout
+                    ),
+                ));
+            }
+            command = self.poll()?;
+            self.devices.clock.sleep(self.options.tick);
+        }
+    }
+
+    /// Waits until the platform stands still, and takes its position along the row.
+    fn settle_platform(&mut self) -> Result<(), Stop> {
+        let deadline = self.now() + self.options.motion_grace;
+        while let Some(platform) = &mut self.devices.platform {
+            let state = platform.state().map_err(device)?;
+            self.row = state.position;
+            if !state.moving {
+                break;
+            }
+            if self.now() > deadline {
+                return Err(Stop::Failed(
+                    Failure::Device,
+                    "the platform did not come to a stop".into(),
+                ));
+            }
+            self.devices.clock.sleep(self.options.tick);
+        }
+        Ok(())
     }
 
     /// Both tools' candidates for a target, checked by IK and collision from `current` with the
@@ -854,7 +1003,7 @@ impl Harvester {
         .map_err(|e| format!("{}: {e}", self.rig.arms[arm].name))?;
         let at = rest
             .iter()
-            .position(|c| c.angle == chosen.candidate.angle)
+            .position(|c| c.approach_start == chosen.candidate.approach_start)
             .map_or(all.len(), |k| from + k);
         Ok((chosen, at))
     }
@@ -1098,7 +1247,7 @@ impl Harvester {
             match done {
                 Ok(()) => return Ok(chosen),
                 Err(Stop::Failed(Failure::PlanningTimeout, e)) => {
-                    why.push(format!("{:.0}°: {e}", chosen.candidate.angle.to_degrees()))
+                    why.push(format!("{}: {e}", chosen.candidate.label()))
                 }
                 Err(other) => return Err(other),
             }

@@ -76,6 +76,12 @@ pub struct HarvestOptions {
     pub cutter_open: f64,
     /// The harvester stops after this many cycles.
     pub max_cycles: usize,
+    /// How far the harvester may drive the platform along the row, either way from where it
+    /// started, to bring a pepper beyond the arms' reach to the middle of the workspace, m (0:
+    /// never; a rig without a platform never drives).
+    pub row_travel: f64,
+    /// A drive must end within this time, s.
+    pub drive_timeout: f64,
 }
 
 impl Default for HarvestOptions {
@@ -118,6 +124,9 @@ impl Default for HarvestOptions {
             cutter_closed: 0.0,
             cutter_open: 100.0,
             max_cycles: 50,
+            // Half a plant spacing each way reaches every pepper of the plants in front.
+            row_travel: 0.5,
+            drive_timeout: 30.0,
         }
     }
 }

@@ -17,6 +17,8 @@ pub struct CameraRig {
     pass: CameraPass,
     geometry: SceneGeometry,
     scene_seed: u64,
+    /// The platform's position along the row the plant geometry was uploaded at.
+    uploaded_at: f64,
     noise: DepthNoise,
     frames: Vec<u64>,
 }
@@ -43,6 +45,7 @@ impl CameraRig {
             pass,
             geometry,
             scene_seed: world.scene().seed,
+            uploaded_at: world.platform_state().position,
             noise: DepthNoise::default(),
             frames: vec![0; world.rig().arms.len()],
         })
@@ -52,6 +55,7 @@ impl CameraRig {
     pub fn reload(&mut self, world: &SimWorld) {
         self.geometry = SceneGeometry::new(&self.gpu, world.rig(), world.scene());
         self.scene_seed = world.scene().seed;
+        self.uploaded_at = world.platform_state().position;
         self.frames = vec![0; world.rig().arms.len()];
     }
 
@@ -66,12 +70,18 @@ impl CameraRig {
     }
 
     /// Renders the world as it is now from an arbitrary optical-frame pose, with noise `seed`.
+    /// After the platform drove, the plant row is uploaded again where it now stands.
     pub fn render_from(
         &mut self,
         world: &SimWorld,
         camera_pose: &Isometry3<f64>,
         seed: u64,
     ) -> Result<RawFrame, RenderError> {
+        let position = world.platform_state().position;
+        if position != self.uploaded_at {
+            self.geometry = SceneGeometry::new(&self.gpu, world.rig(), world.scene());
+            self.uploaded_at = position;
+        }
         let peppers: Vec<Isometry3<f64>> = (0..world.scene().peppers.len())
             .map(|i| world.pepper_pose(i))
             .collect();

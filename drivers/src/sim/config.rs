@@ -18,6 +18,18 @@ pub struct SimConfig {
     pub cutter: ToolConfig,
     /// When grasps hold and cuts cut.
     pub harvest: HarvestConfig,
+    /// The mobile base's drive along the row.
+    pub platform: PlatformConfig,
+}
+
+/// The platform's drive along the plant row.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlatformConfig {
+    /// Driving speed, m/s (a Warthog creeping along a row).
+    pub speed: f64,
+    /// How far it may drive either way from where it started, m.
+    pub travel: f64,
 }
 
 impl Default for SimConfig {
@@ -30,6 +42,10 @@ impl Default for SimConfig {
             // The cutter's scissor linkage on an XM430: about 0.4 s to close.
             cutter: ToolConfig { stroke_time: 0.4 },
             harvest: HarvestConfig::default(),
+            platform: PlatformConfig {
+                speed: 0.2,
+                travel: 2.0,
+            },
         }
     }
 }
@@ -103,6 +119,9 @@ impl SimConfig {
         }
         if !positive(self.gripper.stroke_time) || !positive(self.cutter.stroke_time) {
             return Err("tool stroke_time must be positive".into());
+        }
+        if !positive(self.platform.speed) || !(self.platform.travel.is_finite() && self.platform.travel >= 0.0) {
+            return Err("platform speed must be positive and travel not negative".into());
         }
         let lengths = [
             h.grasp_lateral,

@@ -1,12 +1,13 @@
-//! The simulator behind the hal traits: handles to one shared [`SimWorld`] for each arm, tool and
-//! camera, and the clock that advances it.
+//! The simulator behind the hal traits: handles to one shared [`SimWorld`] for each arm, tool,
+//! camera and the platform, and the clock that advances it.
 
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use vader_core::camera::Intrinsics;
 use vader_core::hal::{
-    Arm, ArmState, Clock, HalError, RgbdCamera, RgbdFrame, Seconds, Tool, ToolKind, ToolState,
+    Arm, ArmState, Clock, HalError, Platform, PlatformState, RgbdCamera, RgbdFrame, Seconds, Tool,
+    ToolKind, ToolState,
 };
 use vader_core::robot::Joints;
 use vader_core::trajectory::JointTrajectory;
@@ -103,6 +104,37 @@ impl Tool for SimToolDevice {
 
     fn state(&mut self) -> Result<ToolState, HalError> {
         Ok(lock(&self.world, self.device())?.tool_state(self.arm))
+    }
+}
+
+/// The simulated platform.
+pub struct SimPlatformDevice {
+    world: SharedWorld,
+}
+
+impl SimPlatformDevice {
+    /// The handle of the world's platform.
+    pub fn new(world: SharedWorld) -> Self {
+        SimPlatformDevice { world }
+    }
+}
+
+impl Platform for SimPlatformDevice {
+    fn name(&self) -> &str {
+        "platform"
+    }
+
+    fn state(&mut self) -> Result<PlatformState, HalError> {
+        Ok(lock(&self.world, "platform")?.platform_state())
+    }
+
+    fn drive_to(&mut self, position: f64) -> Result<(), HalError> {
+        lock(&self.world, "platform")?.drive_to(position)
+    }
+
+    fn stop(&mut self) -> Result<(), HalError> {
+        lock(&self.world, "platform")?.stop_platform();
+        Ok(())
     }
 }
 

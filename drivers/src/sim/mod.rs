@@ -16,8 +16,10 @@ pub mod tool;
 pub mod world;
 
 pub use camera::CameraRig;
-pub use config::{HarvestConfig, SimConfig};
-pub use devices::{Pacing, SharedWorld, SimArmDevice, SimCameraDevice, SimClock, SimToolDevice};
+pub use config::{HarvestConfig, PlatformConfig, SimConfig};
+pub use devices::{
+    Pacing, SharedWorld, SimArmDevice, SimCameraDevice, SimClock, SimPlatformDevice, SimToolDevice,
+};
 pub use harvest::{HarvestEvent, PepperState};
 pub use lighting::Lighting;
 pub use scene::{Scene, SceneConfig, SceneError};

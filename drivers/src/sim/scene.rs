@@ -301,6 +301,30 @@ impl Scene {
         })
     }
 
+    /// Moves every part of the plant row by `by` (platform frame): what the arms see when the
+    /// platform drives by `-by`.
+    pub fn translate(&mut self, by: &Vector3<f64>) {
+        let shift = |p: &mut [f64; 3]| {
+            for (v, d) in p.iter_mut().zip(by.iter()) {
+                *v += d;
+            }
+        };
+        for stem in &mut self.stems {
+            shift(&mut stem.base);
+        }
+        for branch in &mut self.branches {
+            shift(&mut branch.from);
+            shift(&mut branch.to);
+        }
+        for leaf in &mut self.leaves {
+            leaf.pose.translation.vector += by;
+        }
+        for pepper in &mut self.peppers {
+            pepper.pose.translation.vector += by;
+            pepper.peduncle.iter_mut().for_each(shift);
+        }
+    }
+
     /// Writes the scene as TOML.
     pub fn save(&self, path: &Path) -> Result<(), SceneError> {
         let text = toml::to_string(self).map_err(|e| SceneError::Invalid(e.to_string()))?;

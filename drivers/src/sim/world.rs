@@ -2,14 +2,16 @@
 //!
 //! Each physics step moves the arms and tools, checks for collisions (every
 //! [`SimConfig::collision_every`] steps), applies the harvest rules on tool transitions, and
-//! carries held fruit with the gripper. Everything is deterministic: the same rig, scene, config
-//! and command sequence give the same states and events.
+//! carries held fruit with the gripper. The platform drives along the row: the world is kept in
+//! the platform frame, so the plant row (and fruit lying on the ground) moves the other way.
+//! Everything is deterministic: the same rig, scene, config and command sequence give the same
+//! states and events.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::shape::SharedShape;
 use thiserror::Error;
-use vader_core::collision::{CollisionWorld, Part};
-use vader_core::hal::{ArmFault, ArmState, HalError, ToolKind, ToolState};
+use vader_core::collision::{CollisionWorld, ObstacleId, Part};
+use vader_core::hal::{ArmFault, ArmState, HalError, PlatformState, ToolKind, ToolState};
 use vader_core::robot::{Joints, Rig};
 use vader_core::trajectory::JointTrajectory;
 
@@ -59,10 +61,16 @@ pub struct SimWorld {
     last_free: Vec<Joints>,
     peppers: Vec<PepperState>,
     collision: CollisionWorld,
+    plant: Vec<ObstacleId>,
     events: Vec<(f64, WorldEvent)>,
     gripper_closed: bool,
     cutter_armed: bool,
+    /// The platform's position along the row and where it is driving to, m.
+    platform: (f64, f64),
 }
+
+/// The name the platform reports in errors.
+const PLATFORM: &str = "platform";
 
 impl SimWorld {
     /// Builds the world with every arm at home, tools open and every pepper hanging.
@@ -103,7 +111,7 @@ impl SimWorld {
             .map(|a| SimArm::new(&a.name, a.home, a.joint_limits(&motion)))
             .collect();
         let mut collision = CollisionWorld::new(&rig);
-        add_plant_obstacles(&mut collision, &scene);
+        let plant = add_plant_obstacles(&mut collision, &scene);
         let last_free = arms.iter().map(|a| a.positions).collect();
         let peppers = vec![PepperState::Hanging; scene.peppers.len()];
         Ok(SimWorld {
@@ -117,9 +125,11 @@ impl SimWorld {
             last_free,
             peppers,
             collision,
+            plant,
             events: Vec::new(),
             gripper_closed: false,
             cutter_armed: true,
+            platform: (0.0, 0.0),
         })
     }
 
@@ -128,7 +138,8 @@ impl SimWorld {
         &self.rig
     }
 
-    /// The scene as generated (fruit poses as they hung at the start).
+    /// The scene as the platform sees it now (fruit poses as they hung at the start): as
+    /// generated, moved by minus the platform's position along the row.
     pub fn scene(&self) -> &Scene {
         &self.scene
     }
@@ -136,6 +147,77 @@ impl SimWorld {
     /// The simulator configuration.
     pub fn config(&self) -> &SimConfig {
         &self.config
+    }
+
+    /// The platform's state.
+    pub fn platform_state(&self) -> PlatformState {
+        let (position, target) = self.platform;
+        PlatformState {
+            stamp: self.time,
+            position,
+            target,
+            moving: position != target,
+        }
+    }
+
+    /// Starts the platform driving to `position` along the row; refused outside its travel,
+    /// while an arm moves, or while the gripper holds a fruit still on the plant.
+    pub fn drive_to(&mut self, position: f64) -> Result<(), HalError> {
+        let refuse = |reason: String| {
+            Err(HalError::Refused {
+                device: PLATFORM.into(),
+                reason,
+            })
+        };
+        let travel = self.config.platform.travel;
+        if !position.is_finite() || position.abs() > travel {
+            return refuse(format!(
+                "{position} m is outside the platform's travel of ±{travel} m"
+            ));
+        }
+        if let Some(arm) = self.arms.iter().find(|a| a.velocities.amax() > 1e-6) {
+            return refuse(format!("arm {} is moving", arm.name));
+        }
+        if self
+            .peppers
+            .iter()
+            .any(|p| matches!(p, PepperState::HeldAttached { .. })) {
+            return refuse("the gripper holds a fruit still on the plant".into());
+        }
+        self.platform.1 = position;
+        Ok(())
+    }
+
+    /// Brakes the platform where it is.
+    pub fn stop_platform(&mut self) {
+        self.platform.1 = self.platform.0;
+    }
+
+    /// Drives the platform one step towards its target: the plant row and the fruit on the
+    /// ground move the other way.
+    fn drive_step(&mut self, dt: f64) {
+        let (position, target) = self.platform;
+        if position == target {
+            return;
+        }
+        let reach = self.config.platform.speed * dt;
+        let step = (target - position).clamp(-reach, reach);
+        self.platform.0 = if (target - position).abs() <= reach {
+            target
+        } else {
+            position + step
+        };
+        let by = Vector3::y() * -step;
+        self.scene.translate(&by);
+        for state in &mut self.peppers {
+            if let PepperState::Dropped { pose } = state {
+                pose.translation.vector += by;
+            }
+        }
+        for id in self.plant.drain(..) {
+            self.collision.remove_obstacle(id);
+        }
+        self.plant = add_plant_obstacles(&mut self.collision, &self.scene);
     }
 
     /// Simulated time, s.
@@ -324,6 +406,7 @@ impl SimWorld {
         for (_, tool) in &mut self.tools {
             tool.step(dt);
         }
+        self.drive_step(dt);
         if self
             .steps
             .is_multiple_of(self.config.collision_every as u64)
@@ -560,25 +643,24 @@ impl SimWorld {
 }
 
 /// Stems and branches are rigid: the arms must not hit them. Leaves and fruit are soft.
-fn add_plant_obstacles(world: &mut CollisionWorld, scene: &Scene) {
-    for (i, stem) in scene.stems.iter().enumerate() {
+fn add_plant_obstacles(world: &mut CollisionWorld, scene: &Scene) -> Vec<ObstacleId> {
+    let stems = scene.stems.iter().enumerate().map(|(i, stem)| {
         let base = Point3::from(stem.base);
         let top = base + Vector3::z() * stem.height;
-        world.add_obstacle(
-            format!("stem {i}"),
-            SharedShape::capsule(base, top, stem.radius),
-            Isometry3::identity(),
-        );
-    }
-    for (i, branch) in scene.branches.iter().enumerate() {
-        world.add_obstacle(
-            format!("branch {i}"),
-            SharedShape::capsule(
-                Point3::from(branch.from),
-                Point3::from(branch.to),
-                branch.radius,
-            ),
-            Isometry3::identity(),
-        );
-    }
+        (format!("stem {i}"), base, top, stem.radius)
+    });
+    let branches = scene.branches.iter().enumerate().map(|(i, branch)| {
+        let (from, to) = (Point3::from(branch.from), Point3::from(branch.to));
+        (format!("branch {i}"), from, to, branch.radius)
+    });
+    stems
+        .chain(branches)
+        .map(|(name, a, b, radius)| {
+            world.add_obstacle(
+                name,
+                SharedShape::capsule(a, b, radius),
+                Isometry3::identity(),
+            )
+        })
+        .collect()
 }

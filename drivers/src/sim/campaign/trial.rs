@@ -7,6 +7,7 @@ use std::sync::mpsc::{Receiver, channel};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use vader_core::hal::{Arm, RgbdCamera, ToolKind};
 use vader_core::harvest::{
@@ -20,7 +21,7 @@ use vader_core::robot::Rig;
 use super::noise::{NoiseModel, NoisyPerceiver};
 use crate::sim::{
     CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SimArmDevice,
-    SimCameraDevice, SimClock, SimConfig, SimToolDevice, SimWorld, WorldEvent,
+    SimCameraDevice, SimClock, SimConfig, SimPlatformDevice, SimToolDevice, SimWorld, WorldEvent,
 };
 
 /// Where a trial's estimates come from.
@@ -231,6 +232,7 @@ pub fn run_scene(
         gripper: Box::new(SimToolDevice::new(world.clone(), ToolKind::Gripper)),
         cutter: Box::new(SimToolDevice::new(world.clone(), ToolKind::Cutter)),
         clock: Arc::new(SimClock::new(world.clone(), Pacing::Unpaced)),
+        platform: Some(Box::new(SimPlatformDevice::new(world.clone()))),
     };
     let harvester = Harvester::new(
         setup.rig.clone(),
@@ -311,24 +313,31 @@ fn physical_failure(world: &SimWorld, i: usize, cycle: &CycleRecord) -> Option<(
 /// Every pepper's fate from the simulator's truth. Each cycle belongs to the pepper nearest its
 /// target; a pepper's failure is the first physical failure of its last cycle, else what the
 /// harvester reported; a pepper without a cycle was skipped (within `same` m of a skipped
-/// estimate) or never detected.
+/// estimate) or never detected. Positions are compared, and reported, in the row's frame (the
+/// platform frame where the platform started), as the platform may have driven.
 pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult> {
-    let peppers = &world.scene().peppers;
-    let owner = |centre: &nalgebra::Point3<f64>| {
+    let in_row = |p: &Point3<f64>, row: f64| p + Vector3::y() * row;
+    let now = world.platform_state().position;
+    let peppers: Vec<Point3<f64>> = world
+        .scene()
+        .peppers
+        .iter()
+        .map(|p| in_row(&p.centre(), now))
+        .collect();
+    let owner = |centre: &Point3<f64>| {
         (0..peppers.len()).min_by(|&a, &b| {
-            let d = |k: usize| (peppers[k].centre() - centre).norm();
+            let d = |k: usize| (peppers[k] - centre).norm();
             d(a).total_cmp(&d(b))
         })
     };
     peppers
         .iter()
         .enumerate()
-        .map(|(i, pepper)| {
-            let centre = pepper.centre();
+        .map(|(i, &centre)| {
             let mine: Vec<&CycleRecord> = summary
                 .cycles
                 .iter()
-                .filter(|c| owner(&c.target.centre) == Some(i))
+                .filter(|c| owner(&in_row(&c.target.centre, c.row)) == Some(i))
                 .collect();
             let harvested = matches!(world.pepper_states()[i], PepperState::Harvested { .. });
             let (failure, detail) = if harvested {
@@ -346,7 +355,7 @@ pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult
             } else if let Some(s) = summary
                 .skipped
                 .iter()
-                .find(|s| (s.centre - centre).norm() < same)
+                .find(|s| (in_row(&s.centre, s.row) - centre).norm() < same)
             {
                 (Some(s.failure), s.detail.clone())
             } else {
