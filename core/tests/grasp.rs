@@ -8,6 +8,7 @@ use vader_core::grasp::{
     Candidate, GraspError, GraspOptions, Selection, ToolRole, candidates, choose,
 };
 use vader_core::perception::pose::PepperEstimate;
+use vader_core::planning::{ArmSpace, CartesianOptions, cartesian_path};
 
 /// An estimate of a pepper at `centre` with its stem along `axis`, the cut point 4 cm up it.
 fn estimate(centre: Point3<f64>, axis: Vector3<f64>) -> PepperEstimate {
@@ -83,7 +84,18 @@ fn candidate_angles_spread_around_the_offset_for_any_count() {
         candidates: 1,
         ..GraspOptions::default()
     };
-    assert_eq!(candidates(&e, ToolRole::Cutter, &one).unwrap().len(), 1);
+    // The cutter tries each angle at the cut point, then twice lower down the peduncle.
+    let cuts = candidates(&e, ToolRole::Cutter, &one).unwrap();
+    let lowered: Vec<f64> = cuts.iter().map(|c| c.lowered).collect();
+    let l = one.cutter_lowering;
+    assert_eq!(lowered, vec![0.0, l / 2.0, l]);
+    assert!(cuts.iter().all(|c| c.angle == one.cutter_offset));
+    assert_eq!(cuts[2].label(), "-30° 8 mm low");
+    let level = GraspOptions {
+        cutter_lowering: 0.0,
+        ..one
+    };
+    assert_eq!(candidates(&e, ToolRole::Cutter, &level).unwrap().len(), 1);
 }
 
 #[test]
@@ -93,8 +105,11 @@ fn the_cutters_blades_close_across_the_peduncle_at_the_cut_point() {
     let axis = e.axis.into_inner();
     let pitch = options.cutter_pitch;
     let all = candidates(&e, ToolRole::Cutter, &options).unwrap();
+    assert_eq!(all.len(), 3 * options.candidates);
     for c in &all {
-        assert!((c.target.translation.vector - e.cut_point.unwrap().coords).norm() < 1e-12);
+        // At the cut point, or as far lower down the stem as the candidate says.
+        let aim = e.cut_point.unwrap().coords - axis * c.lowered;
+        assert!((c.target.translation.vector - aim).norm() < 1e-12);
         // The blades shear in the tool's x-z plane: x runs across the stem, and the tool axis
         // dips down the stem by the pitch, so the plane's normal (y) is the stem tilted by it.
         assert!(tool_axis(&c.target, 0).dot(&axis).abs() < 1e-9);
@@ -131,7 +146,8 @@ fn bad_estimates_are_refused() {
     );
 }
 
-/// Every waypoint's configuration puts the tool on its pose, within limits, free of collision.
+/// Every waypoint's configuration puts the tool on its pose, within limits, free of collision,
+/// and the straight approach and retract can be followed from it.
 fn assert_reaches(arm: usize, chosen: &vader_core::grasp::Chosen, world: &CollisionWorld) {
     let rig = common::rig();
     let a = &rig.arms[arm];
@@ -150,6 +166,14 @@ fn assert_reaches(arm: usize, chosen: &vader_core::grasp::Chosen, world: &Collis
         let mut all = homes.clone();
         all[arm] = q;
         assert!(world.is_free(&all));
+    }
+    let space = ArmSpace::new(&rig, world, arm, &homes, 0.0).unwrap();
+    let line = CartesianOptions::default();
+    for (from, to) in [
+        (chosen.approach_start, c.target),
+        (chosen.target, c.retract),
+    ] {
+        assert_eq!(cartesian_path(&space, &from, &to, &line).fraction, 1.0);
     }
 }
 

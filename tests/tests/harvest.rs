@@ -40,6 +40,21 @@ fn easy_scene(peppers: usize, seed: u64) -> Scene {
     Scene::generate(&config, seed).unwrap()
 }
 
+/// One pepper at the gripper's end of the row, beyond the cutter's reach from where the
+/// platform starts.
+fn row_end_scene(seed: u64) -> Scene {
+    let config = SceneConfig {
+        peppers: 1,
+        region: WorkspaceConfig {
+            min: [0.98, 0.0, 0.45],
+            max: [1.03, 0.03, 0.52],
+        },
+        max_tilt: 0.2,
+        ..SceneConfig::default()
+    };
+    Scene::generate(&config, seed).unwrap()
+}
+
 /// What a run left behind.
 struct Run {
     summary: Summary,
@@ -47,6 +62,8 @@ struct Run {
     events: Vec<Event>,
     /// Whether every arm ended at home, at rest, with both tools open.
     parked: bool,
+    /// Where the platform ended along the row, m.
+    row: f64,
 }
 
 impl Run {
@@ -138,6 +155,7 @@ fn run(
         peppers,
         events,
         parked,
+        row: w.platform_state().position,
     }
 }
 
@@ -486,4 +504,84 @@ fn a_failed_trial_replays_identically_from_its_seed() {
     let again = run_alone(&setup, failed.trial, failed.seed, &mut worker).unwrap();
     assert_eq!(again.replayable(), failed.replayable());
     assert!(again.peppers[0].failure.is_some());
+}
+
+#[test]
+fn a_pepper_beyond_reach_at_a_row_end_is_harvested_after_a_drive_along_the_row() {
+    let fixed = HarvestOptions {
+        row_travel: 0.0,
+        ..HarvestOptions::default()
+    };
+    let stuck = run(row_end_scene(1), fixed, |_, _, _| {});
+    assert_eq!(stuck.peppers[0].failure, Some(Failure::Unreachable));
+    assert_eq!(stuck.entered(Phase::Drive), 0);
+
+    let drove = run(row_end_scene(1), HarvestOptions::default(), |_, _, _| {});
+    assert!(drove.peppers[0].harvested, "{}", drove.peppers[0].detail);
+    assert_eq!(drove.entered(Phase::Drive), 1);
+    // The pepper, at y 0.0..0.03, came to the middle of the workspace (y 0.25).
+    assert!((-0.26..=-0.21).contains(&drove.row), "{}", drove.row);
+    assert!(drove.parked);
+    // The drive is charged to the harvest that needed it, and the records say where along the
+    // row each was made.
+    let cycle = drove.summary.cycles.last().unwrap();
+    assert_eq!(cycle.row, drove.row);
+    assert!(cycle.times.scan > 2.0 * 0.21 / SimConfig::default().platform.speed);
+}
+
+#[test]
+fn a_drive_pauses_and_resumes_and_after_an_e_stop_is_driven_again() {
+    let paused = run(
+        row_end_scene(1),
+        HarvestOptions::default(),
+        |e, world, tx| {
+            if let Event::Transition { from, to, .. } = e {
+                match (from, to) {
+                    (Phase::Paused, _) => {}
+                    (_, Phase::Drive) => tx.send(Command::Pause).unwrap(),
+                    (Phase::Drive, Phase::Paused) => {
+                        assert!(!world.platform_state().moving, "the platform stopped");
+                        tx.send(Command::Resume).unwrap()
+                    }
+                    _ => {}
+                }
+            }
+        },
+    );
+    assert_eq!(paused.entered(Phase::Paused), 1);
+    assert!(paused.peppers[0].harvested, "{}", paused.peppers[0].detail);
+
+    let mut sent = false;
+    let stopped = run(
+        row_end_scene(1),
+        HarvestOptions::default(),
+        move |e, world, tx| match e {
+            Event::Transition {
+                to: Phase::Drive, ..
+            } if !sent => {
+                sent = true;
+                tx.send(Command::EStop).unwrap();
+            }
+            Event::Transition {
+                to: Phase::EStopped,
+                ..
+            } => {
+                assert!(!world.platform_state().moving, "the platform stopped");
+                tx.send(Command::ResetEStop).unwrap();
+            }
+            _ => {}
+        },
+    );
+    assert_eq!(stopped.entered(Phase::EStopped), 1);
+    assert_eq!(
+        stopped.entered(Phase::Drive),
+        2,
+        "the cut-short drive is driven again"
+    );
+    assert!(
+        stopped.peppers[0].harvested,
+        "{}",
+        stopped.peppers[0].detail
+    );
+    assert!(stopped.parked);
 }

@@ -283,10 +283,8 @@ impl Harvester {
     /// nothing is left to harvest. The first cycle surveys the whole workspace; later ones look
     /// from home and remember the survey, and survey again only when that finds no target.
     fn cycle(&mut self) -> Result<bool, Stop> {
-        (self.cycle_began, self.compute) = self
-            .carried
-            .take()
-            .unwrap_or((self.now(), Duration::ZERO));
+        (self.cycle_began, self.compute) =
+            self.carried.take().unwrap_or((self.now(), Duration::ZERO));
         self.forget_plant();
         self.enter(Phase::Home, "start of a cycle");
         // After a take-over or an e-stop the arms (and the platform) may still be braking.
@@ -870,7 +868,7 @@ impl Harvester {
             }
             return Ok(false);
         };
-        self.driven_for.push(self.in_row(&target.centre));
+        let driven_for = self.in_row(&target.centre);
         let c = target.centre;
         self.enter(
             Phase::Drive,
@@ -886,6 +884,8 @@ impl Harvester {
         self.remembered.clear();
         self.forget_plant();
         self.drive(to)?;
+        // Only a drive that arrived counts: one cut short is driven again.
+        self.driven_for.push(driven_for);
         self.carried = Some((self.cycle_began, self.compute));
         Ok(true)
     }

@@ -120,7 +120,9 @@ impl SimConfig {
         if !positive(self.gripper.stroke_time) || !positive(self.cutter.stroke_time) {
             return Err("tool stroke_time must be positive".into());
         }
-        if !positive(self.platform.speed) || !(self.platform.travel.is_finite() && self.platform.travel >= 0.0) {
+        if !positive(self.platform.speed)
+            || !(self.platform.travel.is_finite() && self.platform.travel >= 0.0)
+        {
             return Err("platform speed must be positive and travel not negative".into());
         }
         let lengths = [

@@ -181,7 +181,8 @@ impl SimWorld {
         if self
             .peppers
             .iter()
-            .any(|p| matches!(p, PepperState::HeldAttached { .. })) {
+            .any(|p| matches!(p, PepperState::HeldAttached { .. }))
+        {
             return refuse("the gripper holds a fruit still on the plant".into());
         }
         self.platform.1 = position;
