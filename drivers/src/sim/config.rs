@@ -120,9 +120,8 @@ impl SimConfig {
         if !positive(self.gripper.stroke_time) || !positive(self.cutter.stroke_time) {
             return Err("tool stroke_time must be positive".into());
         }
-        if !positive(self.platform.speed)
-            || !(self.platform.travel.is_finite() && self.platform.travel >= 0.0)
-        {
+        let p = &self.platform;
+        if !(positive(p.speed) && p.travel.is_finite() && p.travel >= 0.0) {
             return Err("platform speed must be positive and travel not negative".into());
         }
         let lengths = [
