@@ -83,6 +83,10 @@ const PROVISIONAL_CUT: f64 = 0.06;
 /// A pepper this close to the middle of the workspace along the row gains nothing from a
 /// drive, m.
 const MIN_DRIVE: f64 = 0.08;
+/// The branch assumed at the top of a peduncle when the perceiver reports no plant: its radius
+/// and how far back into the row it is assumed, m.
+const BRANCH_PRIOR_RADIUS: f64 = 0.007;
+const BRANCH_PRIOR_LENGTH: f64 = 0.04;
 
 fn device(e: HalError) -> Stop {
     Stop::Failed(Failure::Device, e.to_string())
@@ -1159,10 +1163,12 @@ impl Harvester {
                 why = "the fine estimate lies outside the workspace".into();
             } else if fine.cut_point.is_none() {
                 if coarse.cut_point.is_some() {
+                    self.assume_branch(coarse);
                     return Ok(coarse.clone());
                 }
                 why = "no peduncle in the pre-grasp views".into();
             } else {
+                self.assume_branch(&fine);
                 return Ok(fine);
             }
         }
@@ -1172,6 +1178,27 @@ impl Harvester {
             Failure::PoseOutOfWorkspace
         };
         Err(Stop::Failed(failure, why))
+    }
+
+    /// Without plant obstacles from the perceiver, the branch the target's peduncle hangs from is
+    /// assumed where it must be: joining the top of the peduncle and leading back into the row
+    /// (+x) to its stem, as thick as a side shoot gets. The cutter's jaws are 12 mm thick, so
+    /// without this they clip that branch on short peduncles; with it, the cut is planned lower
+    /// down the peduncle when the middle is too close.
+    fn assume_branch(&mut self, target: &PepperEstimate) {
+        let Some(top) = target.peduncle_top else {
+            return;
+        };
+        if !self.plant.is_empty() {
+            return;
+        }
+        let back = top + Vector3::new(BRANCH_PRIOR_LENGTH, 0.0, 0.0);
+        let id = self.world.add_obstacle(
+            "assumed branch".to_string(),
+            SharedShape::capsule(top, back, BRANCH_PRIOR_RADIUS),
+            Isometry3::identity(),
+        );
+        self.plant.push(id);
     }
 
     /// Before anything touches the fruit: a grasp from where the gripper stands, and a cut with

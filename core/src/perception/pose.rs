@@ -82,6 +82,8 @@ pub struct PepperEstimate {
     pub peduncle: Option<Point3<f64>>,
     /// Where to cut: on the fruit axis at the peduncle, the blade plane orthogonal to `axis`.
     pub cut_point: Option<Point3<f64>>,
+    /// The peduncle point seen farthest up the fruit axis: about where it joins its branch.
+    pub peduncle_top: Option<Point3<f64>>,
     /// How the estimate was made.
     pub source: EstimateSource,
     /// Confidence in 0..1: fit residual, point count and whether the peduncle was seen.
@@ -106,6 +108,7 @@ impl PepperEstimate {
             fitted: None,
             peduncle: cut_point,
             cut_point,
+            peduncle_top: None,
             source: EstimateSource::Fine,
             quality: 1.0,
             points: 0,
@@ -347,6 +350,15 @@ fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEsti
     };
     let pose = coarse_frame(&centre, &axis);
     let cut_point = c_p.map(|p| centre + axis.into_inner() * (p - centre).dot(&axis));
+    let peduncle_top = evidence
+        .peduncle
+        .iter()
+        .max_by(|a, b| {
+            (*a - centre)
+                .dot(&axis)
+                .total_cmp(&(*b - centre).dot(&axis))
+        })
+        .copied();
     let points = evidence.fruit.len();
     let fit_quality = rms.map_or(0.5, |r| (-r / 0.004).exp());
     let quality =
@@ -358,6 +370,7 @@ fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEsti
         fitted: shape,
         peduncle: c_p,
         cut_point,
+        peduncle_top,
         source,
         quality,
         points,
