@@ -87,9 +87,13 @@ pub struct CampaignArgs {
     /// Segmentation model for full perception (default: assets/models/pepper_seg.onnx).
     #[arg(long, value_name = "M.onnx")]
     pub model: Option<PathBuf>,
-    /// A peduncle model run on crops around each fruit (the paper's two-model set-up).
+    /// The peduncle model run on a crop around each fruit, the paper's two-stage set-up
+    /// (default: the segmentation model, trained on such crops too).
     #[arg(long, value_name = "M.onnx")]
     pub peduncle_model: Option<PathBuf>,
+    /// Find peduncles on the whole frame only, without the crop stage.
+    #[arg(long, conflicts_with = "peduncle_model")]
+    pub single_stage: bool,
 }
 
 /// The JSON report: the summary, how the campaign was run, and every trial.
@@ -113,14 +117,16 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
     let perception = match args.perception {
         PerceptionArg::Noise => PerceptionMode::Noise(NoiseModel::default()),
         PerceptionArg::Full => {
-            for path in std::iter::once(&model).chain(&args.peduncle_model) {
+            let peduncle_model = (!args.single_stage)
+                .then(|| args.peduncle_model.clone().unwrap_or_else(|| model.clone()));
+            for path in std::iter::once(&model).chain(&peduncle_model) {
                 if !path.is_file() {
                     bail!("model {} not found", path.display());
                 }
             }
             PerceptionMode::Full {
                 model,
-                peduncle_model: args.peduncle_model.clone(),
+                peduncle_model,
             }
         }
     };

@@ -1167,6 +1167,14 @@ impl Harvester {
                     return Ok(coarse.clone());
                 }
                 why = "no peduncle in the pre-grasp views".into();
+                if let (Some(above), Some((shape, _))) =
+                    (self.options.blind_cut_height, &fine.fitted)
+                {
+                    let mut blind = fine.clone();
+                    blind.cut_point =
+                        Some(fine.centre + fine.axis.into_inner() * (shape.c + above));
+                    return Ok(blind);
+                }
             } else {
                 self.assume_branch(&fine);
                 return Ok(fine);

@@ -82,6 +82,10 @@ pub struct HarvestOptions {
     pub row_travel: f64,
     /// A drive must end within this time, s.
     pub drive_timeout: f64,
+    /// When neither look saw the target's peduncle but the fine look fitted its fruit, cut on
+    /// the fitted axis this far above the fruit's top, m (the peduncle leaves the top along the
+    /// axis and is 3 cm long or more); `None` gives such a pepper up.
+    pub blind_cut_height: Option<f64>,
 }
 
 impl Default for HarvestOptions {
@@ -127,6 +131,7 @@ impl Default for HarvestOptions {
             // Half a plant spacing each way reaches every pepper of the plants in front.
             row_travel: 0.5,
             drive_timeout: 30.0,
+            blind_cut_height: Some(0.012),
         }
     }
 }
