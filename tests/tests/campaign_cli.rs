@@ -120,9 +120,24 @@ fn bad_campaign_arguments_are_refused_with_the_reason() {
         assert_eq!(run.code, exit::FAILURE, "{args:?}: {}", run.stdout);
         assert!(run.stderr.contains(reason), "{args:?}: {}", run.stderr);
     }
-    // Mixing a campaign with a subcommand is a usage error.
+    // Mixing a campaign with a subcommand is a usage error, and so is asking for a crop-stage
+    // model without the crop stage.
     let run = vader(&["sim", "--trials", "2", "scene", "--out", out]);
     assert_eq!(run.code, exit::USAGE, "{}", run.stderr);
+    let run = vader(&[
+        "sim",
+        "--trials",
+        "1",
+        "--perception",
+        "full",
+        "--single-stage",
+        "--peduncle-model",
+        "m.onnx",
+        "--out",
+        out,
+    ]);
+    assert_eq!(run.code, exit::USAGE, "{}", run.stderr);
+    assert!(run.stderr.contains("--single-stage"), "{}", run.stderr);
 }
 
 #[test]

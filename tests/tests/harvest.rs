@@ -108,6 +108,16 @@ impl Run {
 fn run(
     scene: Scene,
     options: HarvestOptions,
+    react: impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static,
+) -> Run {
+    run_seeing(scene, options, NoiseModel::default(), react)
+}
+
+/// [`run`] with perception of `noise`.
+fn run_seeing(
+    scene: Scene,
+    options: HarvestOptions,
+    noise: NoiseModel,
     mut react: impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static,
 ) -> Run {
     let rig = rig();
@@ -130,7 +140,7 @@ fn run(
         clock: Arc::new(SimClock::new(world.clone(), Pacing::Unpaced)),
         platform: Some(Box::new(SimPlatformDevice::new(world.clone()))),
     };
-    let perceiver = Box::new(NoisyPerceiver::new(world.clone(), NoiseModel::default(), 7));
+    let perceiver = Box::new(NoisyPerceiver::new(world.clone(), noise, 7));
     let summary = Harvester::new(
         rig.clone(),
         devices,
@@ -584,4 +594,27 @@ fn a_drive_pauses_and_resumes_and_after_an_e_stop_is_driven_again() {
         stopped.peppers[0].detail
     );
     assert!(stopped.parked);
+}
+
+#[test]
+fn a_pepper_whose_peduncle_is_never_seen_is_cut_on_its_fitted_axis_or_left() {
+    let unseen = NoiseModel {
+        peduncle_miss_rate: 1.0,
+        ..NoiseModel::default()
+    };
+    let blind = run_seeing(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        unseen,
+        |_, _, _| {},
+    );
+    assert!(blind.peppers[0].harvested, "{}", blind.peppers[0].detail);
+    assert!(blind.parked);
+    let careful = HarvestOptions {
+        blind_cut_height: None,
+        ..HarvestOptions::default()
+    };
+    let left = run_seeing(easy_scene(1, 1), careful, unseen, |_, _, _| {});
+    assert_eq!(left.peppers[0].failure, Some(Failure::PeduncleNotFound));
+    assert!(left.parked);
 }

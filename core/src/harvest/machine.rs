@@ -22,7 +22,7 @@ use super::command::{Command, Gates, admissible};
 use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
 use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
-use super::perceive::{Perceiver, Stage};
+use super::perceive::{Perceiver, Stage, assumed_branch};
 use super::scan::{SurveyViews, survey_for};
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
@@ -83,10 +83,6 @@ const PROVISIONAL_CUT: f64 = 0.06;
 /// A pepper this close to the middle of the workspace along the row gains nothing from a
 /// drive, m.
 const MIN_DRIVE: f64 = 0.08;
-/// The branch assumed at the top of a peduncle when the perceiver reports no plant: its radius
-/// and how far back into the row it is assumed, m.
-const BRANCH_PRIOR_RADIUS: f64 = 0.007;
-const BRANCH_PRIOR_LENGTH: f64 = 0.04;
 
 fn device(e: HalError) -> Stop {
     Stop::Failed(Failure::Device, e.to_string())
@@ -1188,25 +1184,23 @@ impl Harvester {
         Err(Stop::Failed(failure, why))
     }
 
-    /// Without plant obstacles from the perceiver, the branch the target's peduncle hangs from is
-    /// assumed where it must be: joining the top of the peduncle and leading back into the row
-    /// (+x) to its stem, as thick as a side shoot gets. The cutter's jaws are 12 mm thick, so
-    /// without this they clip that branch on short peduncles; with it, the cut is planned lower
-    /// down the peduncle when the middle is too close.
+    /// Without plant obstacles from the perceiver, plans around the branch the target's
+    /// peduncle must hang from ([`assumed_branch`]). The cutter's jaws are 12 mm thick: without
+    /// it they clip that branch on short peduncles (measured in full-perception campaigns: 16 %
+    /// of trials, 5 % with it); with it, the cut is planned lower down the peduncle when the
+    /// middle is too close.
     fn assume_branch(&mut self, target: &PepperEstimate) {
-        let Some(top) = target.peduncle_top else {
-            return;
-        };
-        if !self.plant.is_empty() {
+        if !self.options.assume_branch || !self.plant.is_empty() {
             return;
         }
-        let back = top + Vector3::new(BRANCH_PRIOR_LENGTH, 0.0, 0.0);
-        let id = self.world.add_obstacle(
-            "assumed branch".to_string(),
-            SharedShape::capsule(top, back, BRANCH_PRIOR_RADIUS),
-            Isometry3::identity(),
-        );
-        self.plant.push(id);
+        if let Some(o) = assumed_branch(target) {
+            let id = self.world.add_obstacle(
+                "assumed branch".to_string(),
+                SharedShape::capsule(o.from, o.to, o.radius),
+                Isometry3::identity(),
+            );
+            self.plant.push(id);
+        }
     }
 
     /// Before anything touches the fruit: a grasp from where the gripper stands, and a cut with

@@ -20,5 +20,6 @@ pub use machine::{Devices, Harvester, Publisher, Summary};
 pub use options::{HarvestOptions, TargetRule};
 pub use perceive::{
     CameraPerceiver, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,
+    assumed_branch,
 };
 pub use scan::{ScanOptions, SurveyViews, survey, survey_for};

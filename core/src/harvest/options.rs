@@ -86,6 +86,9 @@ pub struct HarvestOptions {
     /// the fitted axis this far above the fruit's top, m (the peduncle leaves the top along the
     /// axis and is 3 cm long or more); `None` gives such a pepper up.
     pub blind_cut_height: Option<f64>,
+    /// Whether, when the perceiver reports no plant, the branch the target's peduncle hangs
+    /// from is assumed at the peduncle's top (leading back into the row) and planned around.
+    pub assume_branch: bool,
 }
 
 impl Default for HarvestOptions {
@@ -132,6 +135,7 @@ impl Default for HarvestOptions {
             row_travel: 0.5,
             drive_timeout: 30.0,
             blind_cut_height: Some(0.012),
+            assume_branch: true,
         }
     }
 }

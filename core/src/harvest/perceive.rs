@@ -46,6 +46,22 @@ pub struct PlantObstacle {
     pub radius: f64,
 }
 
+/// How thick the branch assumed at a peduncle's top is, and how far back into the row, m.
+const ASSUMED_BRANCH_RADIUS: f64 = 0.007;
+const ASSUMED_BRANCH_LENGTH: f64 = 0.04;
+
+/// Where the branch `target`'s peduncle hangs from must be, when nothing saw it: joining the
+/// peduncle's top and leading back into the row (+x, towards the stems) for 4 cm, as thick as a
+/// side shoot gets (7 mm). `None` when the peduncle's top is unknown.
+pub fn assumed_branch(target: &PepperEstimate) -> Option<PlantObstacle> {
+    let top = target.peduncle_top?;
+    Some(PlantObstacle {
+        from: top,
+        to: top + nalgebra::Vector3::x() * ASSUMED_BRANCH_LENGTH,
+        radius: ASSUMED_BRANCH_RADIUS,
+    })
+}
+
 /// One look's result.
 #[derive(Debug, Clone, Default)]
 pub struct Perception {
@@ -130,5 +146,34 @@ impl Perceiver for CameraPerceiver {
             obstacles: None,
             views,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Point3, Vector3};
+
+    use super::*;
+
+    #[test]
+    fn the_assumed_branch_leaves_the_peduncle_top_into_the_row() {
+        let mut e = PepperEstimate::exact(
+            Point3::new(0.9, 0.25, 0.45),
+            Vector3::z_axis(),
+            Some(Point3::new(0.9, 0.25, 0.51)),
+        );
+        assert_eq!(assumed_branch(&e), None, "no top, no assumption");
+        let top = Point3::new(0.9, 0.25, 0.53);
+        e.peduncle_top = Some(top);
+        let branch = assumed_branch(&e).unwrap();
+        assert_eq!(branch.from, top);
+        let along = branch.to - branch.from;
+        assert!(
+            along.x > 0.0 && along.y == 0.0 && along.z == 0.0,
+            "{along:?}"
+        );
+        // Its surface stays clear of a cut at the middle of a 3 cm peduncle (1.5 cm below the
+        // top) for jaws 12 mm thick, so only short stalks push the cut lower.
+        assert!(branch.radius + 0.006 < 0.015);
     }
 }

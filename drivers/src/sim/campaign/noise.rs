@@ -4,17 +4,20 @@
 //!
 //! A pepper is seen when its centre lies in front of a palm camera, inside the image and the
 //! D405's depth range (leaves do not hide it). Each estimate is the true pepper moved rigidly by
-//! the noise: the centre and the cut point (the middle of the peduncle's centreline) shift together, and the
-//! axis turns by a small random rotation. Stems and branches are reported too, whole, each
-//! shifted by the same noise.
+//! the noise: the centre, the cut point (the middle of the peduncle's centreline) and the
+//! peduncle's top shift together, the axis turns by a small random rotation, and the true shape
+//! stands for the fit. Stems and branches are reported too, whole, each shifted by noise of the
+//! same size. What the real pipeline can lack can be taken away: the plant, and (at a chosen
+//! rate) the peduncle.
 
-use nalgebra::{Point3, UnitQuaternion, Vector3};
-use rand::SeedableRng;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 use vader_core::harvest::{Perceiver, Perception, PerceptionError, PlantObstacle, Stage};
 use vader_core::perception::pose::PepperEstimate;
+use vader_core::superellipsoid::Superellipsoid;
 
 use crate::sim::{PepperState, SharedWorld};
 
@@ -32,6 +35,10 @@ pub struct NoiseModel {
     pub fine_position: f64,
     /// Rotation sigma of the pre-grasp estimates, per axis, rad.
     pub fine_rotation: f64,
+    /// Whether stems and branches are reported (the real segmenter has no class for them).
+    pub plant: bool,
+    /// The share of looks that miss a pepper's peduncle, 0..1: its estimate has no cut point.
+    pub peduncle_miss_rate: f64,
 }
 
 impl Default for NoiseModel {
@@ -41,8 +48,18 @@ impl Default for NoiseModel {
             coarse_rotation: 0.01,
             fine_position: 0.002,
             fine_rotation: 0.02,
+            plant: true,
+            peduncle_miss_rate: 0.0,
         }
     }
+}
+
+/// What the noise is added to: a pepper as it hangs.
+struct Truth {
+    pose: Isometry3<f64>,
+    shape: Superellipsoid,
+    cut: Point3<f64>,
+    top: Point3<f64>,
 }
 
 /// Ground truth with noise, behind the [`Perceiver`] trait.
@@ -77,7 +94,7 @@ impl Perceiver for NoisyPerceiver {
             Stage::Fine => (self.noise.fine_position, self.noise.fine_rotation),
         };
         let mut plant: Vec<PlantObstacle> = Vec::new();
-        let truths: Vec<(Point3<f64>, Vector3<f64>, Point3<f64>)> = {
+        let truths: Vec<Truth> = {
             let world = self.world.lock().unwrap_or_else(|p| p.into_inner());
             let camera = &world.rig().config.camera;
             let k = vader_core::camera::Intrinsics::from(camera);
@@ -122,19 +139,37 @@ impl Perceiver for NoisyPerceiver {
                     let stalk = p.peduncle_points();
                     let n = stalk.len();
                     let cut = Point3::from((stalk[(n - 1) / 2].coords + stalk[n / 2].coords) / 2.0);
-                    (p.centre(), p.pose.rotation * Vector3::z(), cut)
+                    Truth {
+                        pose: p.pose,
+                        shape: p.shape,
+                        cut,
+                        top: stalk[n - 1],
+                    }
                 })
                 .collect()
         };
         let estimates = truths
             .into_iter()
-            .map(|(centre, axis, cut)| {
+            .map(|truth| {
                 let shift = self.gaussian(sigma_p);
                 let turn = UnitQuaternion::from_scaled_axis(self.gaussian(sigma_r));
-                let axis = nalgebra::Unit::new_normalize(turn * axis);
-                // Turning the axis about the centre carries the cut point with it.
-                let cut = centre + shift + turn * (cut - centre);
-                PepperEstimate::exact(centre + shift, axis, Some(cut))
+                let centre = Point3::from(truth.pose.translation.vector);
+                let axis =
+                    nalgebra::Unit::new_normalize(turn * (truth.pose.rotation * Vector3::z()));
+                // Turning the axis about the centre carries the peduncle with it.
+                let moved = |p: Point3<f64>| centre + shift + turn * (p - centre);
+                // (No draw when nothing is missed, so the noise stream stays as it was.)
+                let rate = self.noise.peduncle_miss_rate;
+                let seen = rate <= 0.0 || self.rng.random::<f64>() >= rate;
+                let mut e =
+                    PepperEstimate::exact(centre + shift, axis, seen.then(|| moved(truth.cut)));
+                e.peduncle_top = seen.then(|| moved(truth.top));
+                let fitted = Isometry3::from_parts(
+                    Translation3::from(e.centre.coords),
+                    turn * truth.pose.rotation,
+                );
+                e.fitted = Some((truth.shape, fitted));
+                e
             })
             .collect();
         for o in &mut plant {
@@ -144,7 +179,7 @@ impl Perceiver for NoisyPerceiver {
         }
         Ok(Perception {
             estimates,
-            obstacles: Some(plant),
+            obstacles: self.noise.plant.then_some(plant),
             views: Vec::new(),
         })
     }
