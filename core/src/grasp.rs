@@ -1,10 +1,11 @@
 //! Grasp and cut poses from a pepper estimate (platform frame), after the paper's parametric
 //! circle: candidate approach directions lie in the plane orthogonal to the stem axis through the
 //! fruit centre, spread around a base direction (from the fruit towards the robot) turned by an
-//! offset per tool (+45° for the gripper, -45° for the cutter, so each comes from its own side);
-//! the tool axis (z) always points at the centre. The gripper is rolled about its axis so its
-//! lone finger sits under the fruit, and the cutter comes in from a little above (pitched down
-//! towards the fruit) so its body rides over the gripper's palm (see [`GraspOptions`]).
+//! offset per tool (by default +30° for the gripper, -30° for the cutter, so each comes from its
+//! own side); the tool axis (z) always points at the centre. The gripper is rolled about its
+//! axis so its lone finger sits under the fruit, and the cutter comes in from a little above
+//! (pitched down towards the fruit) so its body rides over the gripper's palm (see
+//! [`GraspOptions`]).
 //!
 //! Each candidate carries every waypoint of its tool's motion, derived from the estimate:
 //! - *pre-grasp*: `pre_grasp_distance` out along the approach direction and lifted by
@@ -388,7 +389,6 @@ fn solve(
         }
     }
     let target = target?;
-    configuration[arm] = target;
     let space = ArmSpace::new(rig, world, arm, &configuration, 0.0)
         .expect("the arm index and configuration were checked by the caller");
     let line = CartesianOptions::default();
@@ -438,12 +438,12 @@ pub fn choose(
     }
     let mut reasons = Vec::new();
     let mut feasible = Vec::new();
+    let slack = if rig.arms[arm].model.tool() == "gripper" {
+        options.gripper_reach_slack
+    } else {
+        options.cutter_reach_slack
+    };
     for c in candidates {
-        let slack = if rig.arms[arm].model.tool() == "gripper" {
-            options.gripper_reach_slack
-        } else {
-            options.cutter_reach_slack
-        };
         match solve(rig, world, arm, current, c, ik, slack) {
             Ok(chosen) => {
                 if options.selection == Selection::FirstFeasible {

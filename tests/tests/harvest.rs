@@ -5,10 +5,9 @@
 use std::sync::mpsc::{Sender, channel};
 use std::sync::{Arc, Mutex};
 
-use vader_core::hal::{Arm, ToolKind};
+use vader_core::hal::ToolKind;
 use vader_core::harvest::{
-    Command, Devices, Event, Failure, Gates, HarvestOptions, Harvester, Outcome, Phase, Summary,
-    admissible,
+    Command, Event, Failure, Gates, HarvestOptions, Harvester, Outcome, Phase, Summary, admissible,
 };
 use vader_core::robot::Rig;
 use vader_core::robot::rig::WorkspaceConfig;
@@ -17,8 +16,7 @@ use vader_drivers::sim::campaign::{
     trial_seed,
 };
 use vader_drivers::sim::{
-    Pacing, Scene, SceneConfig, SharedWorld, SimArmDevice, SimClock, SimConfig, SimPlatformDevice,
-    SimToolDevice, SimWorld,
+    Pacing, Scene, SceneConfig, SharedWorld, SimConfig, SimWorld, harvest_devices,
 };
 
 fn rig() -> Rig {
@@ -131,15 +129,7 @@ fn run_seeing(
         l.lock().unwrap().push(e.clone());
         react(e, &w.lock().unwrap(), &commands);
     });
-    let devices = Devices {
-        arms: (0..rig.arms.len())
-            .map(|a| Box::new(SimArmDevice::new(world.clone(), a)) as Box<dyn Arm>)
-            .collect(),
-        gripper: Box::new(SimToolDevice::new(world.clone(), ToolKind::Gripper)),
-        cutter: Box::new(SimToolDevice::new(world.clone(), ToolKind::Cutter)),
-        clock: Arc::new(SimClock::new(world.clone(), Pacing::Unpaced)),
-        platform: Some(Box::new(SimPlatformDevice::new(world.clone()))),
-    };
+    let devices = harvest_devices(&world, Pacing::Unpaced);
     let perceiver = Box::new(NoisyPerceiver::new(world.clone(), noise, 7));
     let summary = Harvester::new(
         rig.clone(),

@@ -207,7 +207,8 @@ pub enum Outcome {
 pub struct PhaseTimes {
     /// Perception and planning (wall clock).
     pub perception_planning: f64,
-    /// Looking: the survey views and back home (zero when only home looks).
+    /// Looking: the survey views and back home (zero when only home looks), and any drive
+    /// along the row that brought the target in.
     pub scan: f64,
     /// Home to pre-grasp, the fine look, the gripper's approach and grasp.
     pub approach: f64,

@@ -22,7 +22,7 @@ use super::command::{Command, Gates, admissible};
 use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
 use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
-use super::perceive::{Perceiver, Stage, assumed_branch};
+use super::perceive::{Perceiver, PlantObstacle, Stage, assumed_branch};
 use super::scan::{SurveyViews, survey_for};
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
@@ -88,6 +88,19 @@ fn device(e: HalError) -> Stop {
     Stop::Failed(Failure::Device, e.to_string())
 }
 
+/// Whether any of `points` lies within `distance` of `p`.
+fn near(points: &[Point3<f64>], p: &Point3<f64>, distance: f64) -> bool {
+    points.iter().any(|q| (q - p).norm() < distance)
+}
+
+/// A pepper out of reach from where the platform stands that a drive could bring in.
+struct BeyondReach {
+    /// Its estimated centre, platform frame.
+    centre: Point3<f64>,
+    /// Where along the row the platform would bring it to the middle, m.
+    drive_to: f64,
+}
+
 /// The target being worked on.
 struct Attempt {
     coarse: PepperEstimate,
@@ -130,9 +143,8 @@ pub struct Harvester {
     /// Centres of the targets whose grasp or cut could not be planned from here but might be
     /// after a drive, row frame.
     plan_failed: Vec<Point3<f64>>,
-    /// The last selection's estimates that were beyond reach but a drive could bring in, with
-    /// why they were out of reach.
-    beyond_reach: Vec<(PepperEstimate, String)>,
+    /// The last selection's estimates that were beyond reach but a drive could bring in.
+    beyond_reach: Vec<BeyondReach>,
     /// Estimates of the last survey, for the cycles that only look from home.
     remembered: Vec<PepperEstimate>,
     /// The plant obstacles in the planning world, from the latest look that reported them.
@@ -148,7 +160,7 @@ impl Harvester {
     /// match it.
     pub fn new(
         rig: Rig,
-        devices: Devices,
+        mut devices: Devices,
         perceiver: Box<dyn Perceiver>,
         options: HarvestOptions,
         commands: Receiver<Command>,
@@ -173,7 +185,6 @@ impl Harvester {
         }
         let since = devices.clock.now();
         let world = CollisionWorld::new(&rig);
-        let mut devices = devices;
         let row = match &mut devices.platform {
             Some(p) => p.state().map_err(|e| e.to_string())?.position,
             None => 0.0,
@@ -289,7 +300,6 @@ impl Harvester {
         self.enter(Phase::Home, "start of a cycle");
         // After a take-over or an e-stop the arms (and the platform) may still be braking.
         self.settle()?;
-        self.settle_platform()?;
         self.back_away()?;
         // After an interruption a tool may still be closed: a fruit in the gripper goes to the
         // bin before anything else.
@@ -522,22 +532,32 @@ impl Harvester {
         }
     }
 
-    /// Waits until every arm stands still.
+    /// Waits until every arm and the platform stand still, and takes the platform's position
+    /// along the row.
     fn settle(&mut self) -> Result<(), Stop> {
         let deadline = self.now() + self.options.motion_grace;
         loop {
-            let moving = self.devices.arms.iter_mut().try_fold(false, |any, a| {
+            let arm_moving = self.devices.arms.iter_mut().try_fold(false, |any, a| {
                 a.state()
                     .map(|s| any || s.velocities.amax() > 1e-6)
                     .map_err(device)
             })?;
-            if !moving {
+            let platform_moving = match &mut self.devices.platform {
+                Some(p) => {
+                    let state = p.state().map_err(device)?;
+                    self.row = state.position;
+                    state.moving
+                }
+                None => false,
+            };
+            if !arm_moving && !platform_moving {
                 return Ok(());
             }
             if self.now() > deadline {
+                let what = if arm_moving { "an arm" } else { "the platform" };
                 return Err(Stop::Failed(
                     Failure::Device,
-                    "an arm did not come to a stop".into(),
+                    format!("{what} did not come to a stop"),
                 ));
             }
             self.devices.clock.sleep(self.options.tick);
@@ -641,17 +661,9 @@ impl Harvester {
         // lower down the peduncle where the branch is in its way).
         if let (Stage::Fine, Some(obstacles)) = (stage, &perception.obstacles) {
             self.forget_plant();
-            self.plant = obstacles
-                .iter()
-                .enumerate()
-                .map(|(i, o)| {
-                    self.world.add_obstacle(
-                        format!("plant {i}"),
-                        SharedShape::capsule(o.from, o.to, o.radius),
-                        Isometry3::identity(),
-                    )
-                })
-                .collect();
+            for (i, o) in obstacles.iter().enumerate() {
+                self.add_plant(format!("plant {i}"), o);
+            }
         }
         let at = self.now();
         (self.publish)(&Event::Perceived {
@@ -716,6 +728,13 @@ impl Harvester {
         }
     }
 
+    /// Puts a rigid part of the plant into the planning world.
+    fn add_plant(&mut self, name: String, o: &PlantObstacle) {
+        let shape = SharedShape::capsule(o.from, o.to, o.radius);
+        let id = self.world.add_obstacle(name, shape, Isometry3::identity());
+        self.plant.push(id);
+    }
+
     /// Takes the plant obstacles out of the planning world.
     fn forget_plant(&mut self) {
         for id in self.plant.drain(..) {
@@ -752,8 +771,8 @@ impl Harvester {
     }
 
     /// The target by the rule among the estimates inside the workspace whose grasp and cut
-    /// are both reachable from where the arms stand (unreachable ones are given up), with its
-    /// pre-grasp solutions.
+    /// are both reachable from where the arms stand, with its pre-grasp solutions. Unreachable
+    /// ones are given up, unless a drive could bring them in (kept in `beyond_reach`).
     fn select(
         &mut self,
         estimates: Vec<PepperEstimate>,
@@ -763,21 +782,18 @@ impl Harvester {
         self.beyond_reach.clear();
         for e in estimates {
             let at = self.in_row(&e.centre);
-            let known = self
-                .finished
-                .iter()
-                .any(|g| (g - at).norm() < self.options.same_pepper);
-            if known {
+            let same = self.options.same_pepper;
+            if near(&self.finished, &at, same) {
                 continue;
             }
-            let near = |points: &[Point3<f64>]| {
-                points
-                    .iter()
-                    .any(|g| (g - at).norm() < self.options.same_pepper)
-            };
-            if near(&self.plan_failed) && self.drive_towards(&e).is_some() {
-                let reason = "its grasp and cut could not be planned from here".to_string();
-                self.beyond_reach.push((e, reason));
+            // Its grasp and cut could not be planned from here.
+            if near(&self.plan_failed, &at, same)
+                && let Some(drive_to) = self.drive_towards(&e)
+            {
+                self.beyond_reach.push(BeyondReach {
+                    centre: e.centre,
+                    drive_to,
+                });
                 continue;
             }
             let margin = self.options.coarse_margin;
@@ -821,10 +837,13 @@ impl Harvester {
                     });
                     return Ok(Some((e, gripper, cutter)));
                 }
-                Err(reason) if self.drive_towards(&e).is_some() => {
-                    self.beyond_reach.push((e, reason))
-                }
-                Err(reason) => self.give_up(&e.centre, Failure::Unreachable, reason),
+                Err(reason) => match self.drive_towards(&e) {
+                    Some(drive_to) => self.beyond_reach.push(BeyondReach {
+                        centre: e.centre,
+                        drive_to,
+                    }),
+                    None => self.give_up(&e.centre, Failure::Unreachable, reason),
+                },
             }
         }
         Ok(None)
@@ -842,11 +861,11 @@ impl Harvester {
         self.devices.platform.as_ref()?;
         let ws = &self.rig.config.workspace;
         let off_middle = e.centre.y - (ws.min[1] + ws.max[1]) / 2.0;
-        let at = self.in_row(&e.centre);
-        let before = self
-            .driven_for
-            .iter()
-            .any(|d| (d - at).norm() < self.options.same_pepper);
+        let before = near(
+            &self.driven_for,
+            &self.in_row(&e.centre),
+            self.options.same_pepper,
+        );
         let to = self.row + off_middle;
         (off_middle.abs() >= MIN_DRIVE
             && !before
@@ -855,21 +874,15 @@ impl Harvester {
     }
 
     /// With nothing in reach: drives for the pepper beyond reach that needs the shortest drive
-    /// (`Ok(true)`: the next cycle surveys from there), or gives them all up (`Ok(false)`).
+    /// (`Ok(true)`: the next cycle surveys from there); `Ok(false)` when there is none.
     fn drive_for_one_beyond_reach(&mut self) -> Result<bool, Stop> {
         let beyond = std::mem::take(&mut self.beyond_reach);
-        let nearest = beyond
-            .iter()
-            .filter_map(|(e, _)| self.drive_towards(e).map(|to| (e, to)))
-            .min_by(|a, b| (a.1 - self.row).abs().total_cmp(&(b.1 - self.row).abs()));
-        let Some((target, to)) = nearest.map(|(e, to)| (e.clone(), to)) else {
-            for (e, reason) in beyond {
-                self.give_up(&e.centre, Failure::Unreachable, reason);
-            }
+        let drive = |b: &&BeyondReach| (b.drive_to - self.row).abs();
+        let Some(nearest) = beyond.iter().min_by(|a, b| drive(a).total_cmp(&drive(b))) else {
             return Ok(false);
         };
-        let driven_for = self.in_row(&target.centre);
-        let c = target.centre;
+        let (c, to) = (nearest.centre, nearest.drive_to);
+        let driven_for = self.in_row(&c);
         self.enter(
             Phase::Drive,
             &format!(
@@ -924,26 +937,6 @@ impl Harvester {
         }
     }
 
-    /// Waits until the platform stands still, and takes its position along the row.
-    fn settle_platform(&mut self) -> Result<(), Stop> {
-        let deadline = self.now() + self.options.motion_grace;
-        while let Some(platform) = &mut self.devices.platform {
-            let state = platform.state().map_err(device)?;
-            self.row = state.position;
-            if !state.moving {
-                break;
-            }
-            if self.now() > deadline {
-                return Err(Stop::Failed(
-                    Failure::Device,
-                    "the platform did not come to a stop".into(),
-                ));
-            }
-            self.devices.clock.sleep(self.options.tick);
-        }
-        Ok(())
-    }
-
     /// Both tools' candidates for a target, checked by IK and collision from `current` with the
     /// wall raised at the target. A coarse estimate without a peduncle gets a provisional cut
     /// point (6 cm up its axis) to look from; the fine estimate must find the real one.
@@ -978,10 +971,7 @@ impl Harvester {
         from: usize,
         here: bool,
     ) -> Result<(Chosen, usize), String> {
-        let arm = match role {
-            ToolRole::Gripper => self.gripper,
-            ToolRole::Cutter => self.cutter,
-        };
+        let arm = self.arm_of(role);
         let mut all: Vec<Candidate> =
             candidates(estimate, role, &self.options.grasp).map_err(|e| e.to_string())?;
         if here {
@@ -1123,6 +1113,14 @@ impl Harvester {
         }
     }
 
+    /// The index of the arm carrying `role`'s tool.
+    fn arm_of(&self, role: ToolRole) -> usize {
+        match role {
+            ToolRole::Gripper => self.gripper,
+            ToolRole::Cutter => self.cutter,
+        }
+    }
+
     fn tool(&mut self, role: ToolRole) -> &mut dyn Tool {
         match role {
             ToolRole::Gripper => self.devices.gripper.as_mut(),
@@ -1134,7 +1132,7 @@ impl Harvester {
     /// when inside the workspace and within `max_fine_shift` of it; looked at twice before
     /// giving up. Perception slower than `fine_timeout` keeps the coarse estimate.
     fn fine_estimate(&mut self, coarse: &PepperEstimate) -> Result<PepperEstimate, Stop> {
-        let mut why = String::new();
+        let mut why = (Failure::PoseOutOfWorkspace, String::new());
         for _ in 0..2 {
             let started = Instant::now();
             let estimates = self.perceive(Stage::Fine)?;
@@ -1146,23 +1144,35 @@ impl Harvester {
                 d(a).total_cmp(&d(b))
             });
             let Some(fine) = nearest else {
-                why = "the pre-grasp views found no pepper".into();
+                why = (
+                    Failure::PoseOutOfWorkspace,
+                    "the pre-grasp views found no pepper".into(),
+                );
                 continue;
             };
             let shift = (fine.centre - coarse.centre).norm();
             if shift > self.options.max_fine_shift {
-                why = format!(
-                    "the fine estimate is {:.0} mm from the coarse one",
-                    shift * 1e3
+                why = (
+                    Failure::PoseOutOfWorkspace,
+                    format!(
+                        "the fine estimate is {:.0} mm from the coarse one",
+                        shift * 1e3
+                    ),
                 );
             } else if !self.rig.config.workspace.contains(&fine.centre) {
-                why = "the fine estimate lies outside the workspace".into();
+                why = (
+                    Failure::PoseOutOfWorkspace,
+                    "the fine estimate lies outside the workspace".into(),
+                );
             } else if fine.cut_point.is_none() {
                 if coarse.cut_point.is_some() {
                     self.assume_branch(coarse);
                     return Ok(coarse.clone());
                 }
-                why = "no peduncle in the pre-grasp views".into();
+                why = (
+                    Failure::PeduncleNotFound,
+                    "no peduncle in the pre-grasp views".into(),
+                );
                 if let (Some(above), Some((shape, _))) =
                     (self.options.blind_cut_height, &fine.fitted)
                 {
@@ -1176,12 +1186,7 @@ impl Harvester {
                 return Ok(fine);
             }
         }
-        let failure = if why.contains("peduncle") {
-            Failure::PeduncleNotFound
-        } else {
-            Failure::PoseOutOfWorkspace
-        };
-        Err(Stop::Failed(failure, why))
+        Err(Stop::Failed(why.0, why.1))
     }
 
     /// Without plant obstacles from the perceiver, plans around the branch the target's
@@ -1194,12 +1199,7 @@ impl Harvester {
             return;
         }
         if let Some(o) = assumed_branch(target) {
-            let id = self.world.add_obstacle(
-                "assumed branch".to_string(),
-                SharedShape::capsule(o.from, o.to, o.radius),
-                Isometry3::identity(),
-            );
-            self.plant.push(id);
+            self.add_plant("assumed branch".to_string(), &o);
         }
     }
 
@@ -1225,10 +1225,7 @@ impl Harvester {
     /// Moves tool `role` to its candidate's approach start and straight in to its target,
     /// trying the next feasible candidate when one cannot be planned.
     fn approach(&mut self, estimate: &PepperEstimate, role: ToolRole) -> Result<Chosen, Stop> {
-        let arm = match role {
-            ToolRole::Gripper => self.gripper,
-            ToolRole::Cutter => self.cutter,
-        };
+        let arm = self.arm_of(role);
         let mut from = 0;
         let mut why: Vec<String> = Vec::new();
         for _ in 0..self.options.candidate_tries {

@@ -10,6 +10,7 @@ use vader_core::hal::{FrameTruth, RgbdFrame};
 use super::d405::{DepthNoise, depth_stream};
 use super::render::{CameraPass, Gpu, RawFrame, RenderError, SceneGeometry, View};
 use super::world::SimWorld;
+use super::{GOLDEN_GAMMA, splitmix};
 
 /// Renders frames of a [`SimWorld`].
 pub struct CameraRig {
@@ -25,11 +26,8 @@ pub struct CameraRig {
 
 /// Mixes integers into one well-spread 64-bit seed (SplitMix64's finaliser).
 fn mix(values: &[u64]) -> u64 {
-    values.iter().fold(0x9e37_79b9_7f4a_7c15, |acc, &v| {
-        let mut z = acc ^ v.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+    values.iter().fold(GOLDEN_GAMMA, |acc, &v| {
+        splitmix(acc ^ v.wrapping_add(GOLDEN_GAMMA))
     })
 }
 

@@ -9,6 +9,7 @@ use vader_core::hal::{
     Arm, ArmState, Clock, HalError, Platform, PlatformState, RgbdCamera, RgbdFrame, Seconds, Tool,
     ToolKind, ToolState,
 };
+use vader_core::harvest::Devices;
 use vader_core::robot::Joints;
 use vader_core::trajectory::JointTrajectory;
 
@@ -183,6 +184,21 @@ impl RgbdCamera for SimCameraDevice {
                 device: self.name.clone(),
                 detail: e.to_string(),
             })
+    }
+}
+
+/// Every device the harvester drives, on one simulated world: each arm, both tools, the
+/// platform and a clock with `pacing`.
+pub fn harvest_devices(world: &SharedWorld, pacing: Pacing) -> Devices {
+    let arms = world.lock().map_or(0, |w| w.rig().arms.len());
+    Devices {
+        arms: (0..arms)
+            .map(|arm| Box::new(SimArmDevice::new(world.clone(), arm)) as Box<dyn Arm>)
+            .collect(),
+        gripper: Box::new(SimToolDevice::new(world.clone(), ToolKind::Gripper)),
+        cutter: Box::new(SimToolDevice::new(world.clone(), ToolKind::Cutter)),
+        clock: Arc::new(SimClock::new(world.clone(), pacing)),
+        platform: Some(Box::new(SimPlatformDevice::new(world.clone()))),
     }
 }
 

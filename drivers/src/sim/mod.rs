@@ -19,8 +19,20 @@ pub use camera::CameraRig;
 pub use config::{HarvestConfig, PlatformConfig, SimConfig};
 pub use devices::{
     Pacing, SharedWorld, SimArmDevice, SimCameraDevice, SimClock, SimPlatformDevice, SimToolDevice,
+    harvest_devices,
 };
 pub use harvest::{HarvestEvent, PepperState};
 pub use lighting::Lighting;
 pub use scene::{Scene, SceneConfig, SceneError};
 pub use world::{SimError, SimWorld, WorldEvent};
+
+/// SplitMix64's increment (2^64 over the golden ratio).
+pub(crate) const GOLDEN_GAMMA: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// SplitMix64's finaliser: spreads `z`'s bits over the whole word, so seeds derived from
+/// neighbouring integers are unrelated.
+pub(crate) fn splitmix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}

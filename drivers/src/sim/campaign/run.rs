@@ -6,17 +6,16 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::trial::{TrialRecord, TrialSetup, Worker, run_alone};
+use crate::sim::{GOLDEN_GAMMA, splitmix};
 
 /// The seed of trial `trial` of a campaign seeded `seed` (SplitMix64 of the pair: neighbouring
 /// trials get unrelated scenes and noise).
 pub fn trial_seed(seed: u64, trial: usize) -> u64 {
-    let mut z = seed
-        .wrapping_mul(0x9e37_79b9_7f4a_7c15)
-        .wrapping_add(trial as u64)
-        .wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    splitmix(
+        seed.wrapping_mul(GOLDEN_GAMMA)
+            .wrapping_add(trial as u64)
+            .wrapping_add(GOLDEN_GAMMA),
+    )
 }
 
 /// Runs `trials` trials on `jobs` threads, calling `done` with the number finished after each.

@@ -9,10 +9,10 @@ use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
-use vader_core::hal::{Arm, RgbdCamera, ToolKind};
+use vader_core::hal::RgbdCamera;
 use vader_core::harvest::{
-    CameraPerceiver, CycleRecord, Devices, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
-    Phase, PhaseTimes, Publisher, Summary, SurveyViews, survey_for,
+    CameraPerceiver, CycleRecord, Failure, HarvestOptions, Harvester, Outcome, Perceiver, Phase,
+    PhaseTimes, Publisher, Summary, SurveyViews, survey_for,
 };
 use vader_core::perception::pose::PoseOptions;
 use vader_core::perception::{Models, Segmentation, Segmenter};
@@ -20,8 +20,8 @@ use vader_core::robot::Rig;
 
 use super::noise::{NoiseModel, NoisyPerceiver};
 use crate::sim::{
-    CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SimArmDevice,
-    SimCameraDevice, SimClock, SimConfig, SimPlatformDevice, SimToolDevice, SimWorld, WorldEvent,
+    CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SimCameraDevice, SimConfig,
+    SimWorld, WorldEvent, harvest_devices,
 };
 
 /// Where a trial's estimates come from.
@@ -126,7 +126,7 @@ impl TrialSetup {
 pub struct PepperResult {
     /// Index in the scene.
     pub index: usize,
-    /// Where it hung, platform frame, m.
+    /// Where it hung, in the row's frame (the platform frame where the platform started), m.
     pub centre: [f64; 3],
     /// Whether it ended in the bin.
     pub harvested: bool,
@@ -225,18 +225,9 @@ pub fn run_scene(
             ))
         }
     };
-    let devices = Devices {
-        arms: (0..setup.rig.arms.len())
-            .map(|arm| Box::new(SimArmDevice::new(world.clone(), arm)) as Box<dyn Arm>)
-            .collect(),
-        gripper: Box::new(SimToolDevice::new(world.clone(), ToolKind::Gripper)),
-        cutter: Box::new(SimToolDevice::new(world.clone(), ToolKind::Cutter)),
-        clock: Arc::new(SimClock::new(world.clone(), Pacing::Unpaced)),
-        platform: Some(Box::new(SimPlatformDevice::new(world.clone()))),
-    };
     let harvester = Harvester::new(
         setup.rig.clone(),
-        devices,
+        harvest_devices(&world, Pacing::Unpaced),
         perceiver,
         setup.harvest.clone(),
         commands,
