@@ -185,10 +185,12 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     if trials == 0 {
         bail!("--trials must be at least 1");
     }
+    if args.jobs == Some(0) {
+        bail!("--jobs must be at least 1");
+    }
     let jobs = args
         .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let bar = ProgressBar::new(trials as u64).with_style(

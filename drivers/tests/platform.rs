@@ -193,3 +193,26 @@ fn the_cameras_see_the_row_where_the_drive_left_it() {
         "{shift:?}"
     );
 }
+
+#[test]
+fn unusable_platform_settings_are_refused_when_the_world_is_built() {
+    use vader_drivers::sim::{PlatformConfig, SimConfig};
+    for (speed, travel) in [
+        (0.0, 1.0),
+        (-0.1, 1.0),
+        (f64::NAN, 1.0),
+        (0.2, -1.0),
+        (0.2, f64::INFINITY),
+    ] {
+        let config = SimConfig {
+            platform: PlatformConfig { speed, travel },
+            ..SimConfig::default()
+        };
+        let built = SimWorld::new(rig(), bare_scene(&[FRUIT], bell()), config);
+        let error = built.err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(
+            error.contains("platform speed"),
+            "{speed} {travel}: {error:?}"
+        );
+    }
+}

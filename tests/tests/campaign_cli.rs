@@ -100,6 +100,10 @@ fn bad_campaign_arguments_are_refused_with_the_reason() {
             vec!["sim", "--trials", "2", "--peppers", "0", "--out", out],
             "--peppers must be at least 1",
         ),
+        (
+            vec!["sim", "--trials", "2", "--jobs", "0", "--out", out],
+            "--jobs must be at least 1",
+        ),
         (vec!["sim"], "give --trials N"),
         (
             vec![
