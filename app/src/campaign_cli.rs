@@ -42,6 +42,16 @@ pub enum RuleArg {
     Highest,
 }
 
+impl RuleArg {
+    /// The harvester's rule.
+    pub fn rule(self) -> TargetRule {
+        match self {
+            RuleArg::Centre => TargetRule::Centre,
+            RuleArg::Highest => TargetRule::Highest,
+        }
+    }
+}
+
 /// How every trial is written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FormatArg {
@@ -114,11 +124,38 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
     if args.peppers == 0 {
         bail!("--peppers must be at least 1");
     }
-    let perception = match args.perception {
+    let perception = perception_mode(
+        args.perception,
+        model,
+        args.peduncle_model.clone(),
+        args.single_stage,
+    )?;
+    let harvest = HarvestOptions {
+        rule: args.rule.rule(),
+        ..HarvestOptions::default()
+    };
+    Ok(TrialSetup::new(
+        rig.clone(),
+        paper_scene(args.peppers),
+        SimConfig::default(),
+        harvest,
+        perception,
+    ))
+}
+
+/// The perception of `arg`: for full perception, `model` on the frame and the peduncle model
+/// (`peduncle_model`, else `model` itself) on crops unless `single_stage`; both must exist.
+pub fn perception_mode(
+    arg: PerceptionArg,
+    model: PathBuf,
+    peduncle_model: Option<PathBuf>,
+    single_stage: bool,
+) -> Result<PerceptionMode> {
+    Ok(match arg {
         PerceptionArg::Noise => PerceptionMode::Noise(NoiseModel::default()),
         PerceptionArg::Full => {
-            let peduncle_model = (!args.single_stage)
-                .then(|| args.peduncle_model.clone().unwrap_or_else(|| model.clone()));
+            let peduncle_model =
+                (!single_stage).then(|| peduncle_model.unwrap_or_else(|| model.clone()));
             for path in std::iter::once(&model).chain(&peduncle_model) {
                 if !path.is_file() {
                     bail!("model {} not found", path.display());
@@ -129,33 +166,21 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
                 peduncle_model,
             }
         }
-    };
-    let harvest = HarvestOptions {
-        rule: match args.rule {
-            RuleArg::Centre => TargetRule::Centre,
-            RuleArg::Highest => TargetRule::Highest,
-        },
-        ..HarvestOptions::default()
-    };
-    // Fruit drawn as in the paper's simulation: x 0.82..1.05, y 0..0.5, z 0.3..0.6 m, tilted up
-    // to 0.5 rad.
-    let defaults = SceneConfig::default();
-    let scene = SceneConfig {
-        peppers: args.peppers,
+    })
+}
+
+/// Scenes of `peppers` fruit drawn as in the paper's simulation: x 0.82..1.05, y 0..0.5,
+/// z 0.3..0.6 m, tilted up to 0.5 rad.
+pub fn paper_scene(peppers: usize) -> SceneConfig {
+    SceneConfig {
+        peppers,
         region: WorkspaceConfig {
             min: [0.82, 0.0, 0.3],
             max: [1.05, 0.5, 0.6],
         },
         max_tilt: 0.5,
-        ..defaults
-    };
-    Ok(TrialSetup::new(
-        rig.clone(),
-        scene,
-        SimConfig::default(),
-        harvest,
-        perception,
-    ))
+        ..SceneConfig::default()
+    }
 }
 
 /// The CPU the campaign ran on, from /proc/cpuinfo where there is one.

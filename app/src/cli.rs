@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
 
-use crate::{campaign_cli, demo, perception_cli, sim_cli};
+use crate::{campaign_cli, console_cli, demo, perception_cli, sim_cli};
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
@@ -31,17 +31,21 @@ pub mod exit {
 /// VADER: dual-arm bell pepper harvesting, operator console and tools.
 #[derive(Debug, Parser)]
 #[command(name = "vader", version, about, long_about = None)]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     /// Rig description (default: $VADER_RIG, else assets/rig.toml of this checkout).
     #[arg(long, global = true, value_name = "FILE")]
     rig: Option<PathBuf>,
+    /// Without a subcommand: the operator console on the built-in simulator.
+    #[command(flatten)]
+    console: console_cli::ConsoleArgs,
     #[command(subcommand)]
     command: Option<Command>,
 }
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Print the rig and run a kinematics and collision demo (the default).
+    /// Print the rig and run a kinematics and collision demo.
     Demo,
     /// Print the rig: arms, tools, mounts, homes, obstacles and the harvest workspace.
     Rig,
@@ -192,7 +196,11 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
     let rig_path = rig_path(cli.rig);
     let rig = Rig::load(&rig_path).with_context(|| "cannot load the rig".to_string())?;
     tracing::info!(path = %rig_path.display(), arms = rig.arms.len(), "rig loaded");
-    match cli.command.unwrap_or(Command::Demo) {
+    let Some(command) = cli.command else {
+        console_cli::execute(&rig, &cli.console)?;
+        return Ok(exit::OK);
+    };
+    match command {
         Command::Demo => {
             demo::print_rig(&rig, &rig_path, out)?;
             demo::kinematics_demo(&rig, out)?;

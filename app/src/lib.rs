@@ -1,12 +1,15 @@
-//! vader-app: the `vader` command line (and, with its issue, the operator console).
+//! vader-app: the `vader` command line and the operator console.
 
 #![warn(missing_docs)]
 
 mod campaign_cli;
 pub mod cli;
+pub mod console;
+mod console_cli;
 mod demo;
 mod perception_cli;
 mod plot;
+pub mod render;
 mod sim_cli;
 
 /// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).

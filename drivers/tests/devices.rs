@@ -96,3 +96,28 @@ fn the_camera_device_captures_from_where_the_arm_is_now() {
     );
     assert_ne!(before.colour, after.colour);
 }
+
+#[test]
+fn a_paced_sleep_to_a_time_between_physics_steps_ends_at_the_nearest_step() {
+    // Physics steps are 4 ms and never split: 70 ms cannot be hit exactly.
+    let world = shared();
+    let (done, finished) = std::sync::mpsc::channel();
+    let clock_world = world.clone();
+    std::thread::spawn(move || {
+        let paced = SimClock::new(clock_world, Pacing::RealTime(50.0));
+        let reached: Vec<f64> = [0.01, 0.03, 0.07, 0.0999]
+            .iter()
+            .map(|&t| {
+                paced.sleep_until(t);
+                paced.now()
+            })
+            .collect();
+        let _ = done.send(reached);
+    });
+    let reached = finished
+        .recv_timeout(std::time::Duration::from_secs(20))
+        .expect("every paced sleep returned");
+    for (t, now) in [0.01, 0.03, 0.07, 0.0999].iter().zip(reached) {
+        assert!((now - t).abs() <= 0.002 + 1e-9, "asked {t} s, reached {now} s");
+    }
+}

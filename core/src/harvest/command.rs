@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::event::Phase;
+use super::options::TargetRule;
 
 /// A command from the operator (console buttons, keyboard, the teleop station).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -27,6 +28,21 @@ pub enum Command {
     EStop,
     /// Unlatch the e-stop: the arms' faults are cleared and autonomy resumes from home.
     ResetEStop,
+    /// Change a setting; taken in every phase until the harvest is over, and applied from the
+    /// next decision (the next gate, selection or planned motion) on.
+    Set(Setting),
+}
+
+/// A setting the operator may change while the harvester runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Setting {
+    /// Where to wait for approval.
+    Gates(Gates),
+    /// Which reachable pepper goes first.
+    Rule(TargetRule),
+    /// Arm speed as a percentage of the rig's limits (1 to 100): scales the joint speed and
+    /// acceleration every later motion is timed with.
+    SpeedPercent(u8),
 }
 
 impl Command {
@@ -56,12 +72,15 @@ impl std::fmt::Display for Command {
             Command::Release => "release",
             Command::EStop => "e-stop",
             Command::ResetEStop => "reset e-stop",
+            Command::Set(Setting::Gates(g)) => return write!(f, "set gates to {g:?}"),
+            Command::Set(Setting::Rule(r)) => return write!(f, "set target rule to {r:?}"),
+            Command::Set(Setting::SpeedPercent(p)) => return write!(f, "set speed to {p} %"),
         })
     }
 }
 
 /// Where autonomy waits for the operator's approval.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub enum Gates {
     /// Never: fully autonomous.
     #[default]
@@ -78,6 +97,10 @@ pub fn admissible(phase: Phase, target: bool, command: Command) -> Result<(), &'
     use Command::*;
     match (phase, command) {
         (Phase::Done, _) => Err("the harvest is over"),
+        (_, Set(Setting::SpeedPercent(p))) if !(1..=100).contains(&p) => {
+            Err("speed must be 1 to 100 %")
+        }
+        (_, Set(_)) => Ok(()),
         (Phase::EStopped, EStop) => Err("the e-stop is already latched"),
         (Phase::EStopped, ResetEStop) => Ok(()),
         (Phase::EStopped, _) => Err("the e-stop is latched; reset it first"),
@@ -178,6 +201,19 @@ mod tests {
             Err("already aborting")
         );
         assert_eq!(admissible(Phase::Aborting, true, Pause), Ok(()));
+        // Settings are taken everywhere, within their range.
+        for phase in Phase::ALL.into_iter().filter(|p| *p != Phase::Done) {
+            assert_eq!(
+                admissible(phase, false, Set(Setting::Gates(Gates::Plans))),
+                Ok(())
+            );
+            assert_eq!(
+                admissible(phase, true, Set(Setting::SpeedPercent(100))),
+                Ok(())
+            );
+            assert!(admissible(phase, true, Set(Setting::SpeedPercent(0))).is_err());
+            assert!(admissible(phase, true, Set(Setting::SpeedPercent(101))).is_err());
+        }
         // Nothing after the end.
         for command in Command::ALL {
             assert_eq!(

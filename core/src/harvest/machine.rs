@@ -13,12 +13,12 @@
 //! of what it finished is kept in the row's frame, so it survives the drive.
 
 use std::sync::Arc;
-use std::sync::mpsc::Receiver;
+use std::sync::mpsc::{Receiver, TryRecvError};
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
-use super::command::{Command, Gates, admissible};
+use super::command::{Command, Gates, Setting, admissible};
 use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
 use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
@@ -29,6 +29,7 @@ use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_conf
 use crate::hal::{Arm, ArmFault, ArmMotion, Clock, HalError, Platform, Seconds, Tool};
 use crate::perception::pose::PepperEstimate;
 use crate::planning::Schedule;
+use crate::robot::rig::MotionConfig;
 use crate::robot::{Joints, Rig};
 use parry3d_f64::shape::SharedShape;
 
@@ -71,6 +72,9 @@ enum Stop {
     TakeOver,
     /// The operator pressed the e-stop.
     Emergency,
+    /// The operator's command channel closed (the console is gone): the arms stop and the run
+    /// ends, as nobody is left to supervise it.
+    Unsupervised,
 }
 
 /// A tool centre point closer than this to the workspace's near face (m, along x) is in or near
@@ -112,6 +116,8 @@ struct Attempt {
 /// The harvest state machine on a rig's devices.
 pub struct Harvester {
     rig: Rig,
+    /// The rig's motion limits at 100 % speed (the rig's own are scaled by the speed setting).
+    full_speed: MotionConfig,
     world: CollisionWorld,
     devices: Devices,
     perceiver: Box<dyn Perceiver>,
@@ -190,6 +196,7 @@ impl Harvester {
             None => 0.0,
         };
         Ok(Harvester {
+            full_speed: rig.config.motion,
             world,
             survey: None,
             rig,
@@ -343,6 +350,7 @@ impl Harvester {
                     Stop::Abort => (Failure::Operator, "aborted by the operator".into()),
                     Stop::TakeOver => (Failure::Operator, "taken over by the operator".into()),
                     Stop::Emergency => (Failure::Operator, "e-stop".into()),
+                    Stop::Unsupervised => (Failure::Operator, "the operator's link closed".into()),
                 };
                 // An aborted or failed target is given up, unless its grasp and cut could not
                 // be planned and a drive may bring it to the middle; after a take-over or an
@@ -422,6 +430,10 @@ impl Harvester {
             self.remembered.clear();
         }
         match stop {
+            Stop::Unsupervised => {
+                self.halt();
+                Err("the operator's command channel closed: the arms were stopped".into())
+            }
             Stop::Emergency => {
                 self.enter(Phase::EStopped, "e-stop pressed");
                 self.wait_for(Command::ResetEStop)
@@ -564,9 +576,18 @@ impl Harvester {
         }
     }
 
-    /// The next command, checked against the phase and published; refused ones are dropped.
-    fn next_command(&mut self) -> Option<Command> {
-        while let Ok(command) = self.commands.try_recv() {
+    /// The next command, checked against the phase and published; refused ones are dropped,
+    /// settings applied. `Err` when the channel closed: the arms are stopped.
+    fn next_command(&mut self) -> Result<Option<Command>, Stop> {
+        loop {
+            let command = match self.commands.try_recv() {
+                Ok(command) => command,
+                Err(TryRecvError::Empty) => return Ok(None),
+                Err(TryRecvError::Disconnected) => {
+                    self.halt();
+                    return Err(Stop::Unsupervised);
+                }
+            };
             let result = admissible(self.phase, self.attempt.is_some(), command);
             let at = self.now();
             (self.publish)(&Event::Command {
@@ -574,18 +595,33 @@ impl Harvester {
                 command,
                 result: result.map_err(str::to_string),
             });
-            if result.is_ok() {
-                return Some(command);
+            match (result, command) {
+                (Ok(()), Command::Set(setting)) => self.apply(setting),
+                (Ok(()), _) => return Ok(Some(command)),
+                (Err(_), _) => {}
             }
         }
-        None
+    }
+
+    /// Applies an operator's setting from the next decision on.
+    fn apply(&mut self, setting: Setting) {
+        match setting {
+            Setting::Gates(gates) => self.options.gates = gates,
+            Setting::Rule(rule) => self.options.rule = rule,
+            Setting::SpeedPercent(percent) => {
+                let share = f64::from(percent) / 100.0;
+                let motion = &mut self.rig.config.motion;
+                motion.max_joint_velocity = self.full_speed.max_joint_velocity * share;
+                motion.max_joint_acceleration = self.full_speed.max_joint_acceleration * share;
+            }
+        }
     }
 
     /// Takes the commands that arrived while the harvester works: `Ok(true)` after a pause
     /// and resume (the caller plans its motion again).
     fn poll(&mut self) -> Result<bool, Stop> {
         let mut resumed = false;
-        while let Some(command) = self.next_command() {
+        while let Some(command) = self.next_command()? {
             match command {
                 Command::Pause => {
                     self.halt();
@@ -616,7 +652,7 @@ impl Harvester {
     /// admits them) ends the wait instead.
     fn wait_for(&mut self, wanted: Command) -> Result<(), Stop> {
         loop {
-            match self.next_command() {
+            match self.next_command()? {
                 Some(command) if command == wanted => return Ok(()),
                 Some(command) => return Err(self.interrupt(command)),
                 None => self.devices.clock.sleep(self.options.tick),
@@ -631,7 +667,7 @@ impl Harvester {
         let at = self.now();
         (self.publish)(&Event::AwaitingApproval { at, what });
         let answer = loop {
-            match self.next_command() {
+            match self.next_command()? {
                 Some(Command::Approve) => break true,
                 Some(Command::Reject) => break false,
                 Some(other) => return Err(self.interrupt(other)),

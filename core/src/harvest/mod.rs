@@ -14,7 +14,7 @@ pub mod options;
 pub mod perceive;
 pub mod scan;
 
-pub use command::{Command, Gates, admissible};
+pub use command::{Command, Gates, Setting, admissible};
 pub use event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
 pub use machine::{Devices, Harvester, Publisher, Summary};
 pub use options::{HarvestOptions, TargetRule};

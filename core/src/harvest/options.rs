@@ -13,7 +13,7 @@ use crate::planning::{Budget, CartesianOptions, PlannerOptions};
 use crate::robot::IkOptions;
 
 /// Which reachable pepper goes first.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub enum TargetRule {
     /// The one closest to the workspace centre (the paper's rule).
     #[default]

@@ -9,7 +9,10 @@ use vader_core::hal::{FrameTruth, RgbdFrame};
 
 use super::d405::{DepthNoise, depth_stream};
 use super::render::{CameraPass, Gpu, RawFrame, RenderError, SceneGeometry, View};
+use super::scene::Scene;
 use super::world::SimWorld;
+use vader_core::robot::rig::CameraConfig;
+use vader_core::robot::{Joints, Rig};
 use super::{GOLDEN_GAMMA, splitmix};
 
 /// Renders frames of a [`SimWorld`].
@@ -75,18 +78,20 @@ impl CameraRig {
         camera_pose: &Isometry3<f64>,
         seed: u64,
     ) -> Result<RawFrame, RenderError> {
-        let position = world.platform_state().position;
-        if position != self.uploaded_at {
-            self.geometry = SceneGeometry::new(&self.gpu, world.rig(), world.scene());
-            self.uploaded_at = position;
+        self.draw(&Exposure::of(world, *camera_pose), seed)
+    }
+
+    fn draw(&mut self, exposure: &Exposure, seed: u64) -> Result<RawFrame, RenderError> {
+        if exposure.platform != self.uploaded_at {
+            self.geometry = SceneGeometry::new(&self.gpu, &exposure.rig, &exposure.scene);
+            self.uploaded_at = exposure.platform;
         }
-        let peppers: Vec<Isometry3<f64>> = (0..world.scene().peppers.len())
-            .map(|i| world.pepper_pose(i))
-            .collect();
-        let poses = self.geometry.poses(world.rig(), &world.joints(), &peppers);
+        let poses = self
+            .geometry
+            .poses(&exposure.rig, &exposure.joints, &exposure.peppers);
         let view = View {
-            camera_pose: *camera_pose,
-            light: world.scene().config.lighting.parameters(),
+            camera_pose: exposure.camera_pose,
+            light: exposure.scene.config.lighting.parameters(),
             noise_seed: seed as u32,
         };
         self.pass.render(&self.gpu, &self.geometry, &poses, &view)
@@ -100,7 +105,17 @@ impl CameraRig {
         camera_pose: Isometry3<f64>,
         seed: u64,
     ) -> RgbdFrame {
-        let config = &world.rig().config.camera;
+        self.develop(&world.rig().config.camera, world.time(), raw, camera_pose, seed)
+    }
+
+    fn develop(
+        &self,
+        config: &CameraConfig,
+        stamp: f64,
+        raw: RawFrame,
+        camera_pose: Isometry3<f64>,
+        seed: u64,
+    ) -> RgbdFrame {
         let intrinsics = self.intrinsics();
         let mut rng = Pcg64Mcg::seed_from_u64(seed);
         let depth = depth_stream(
@@ -112,7 +127,7 @@ impl CameraRig {
             &mut rng,
         );
         RgbdFrame {
-            stamp: world.time(),
+            stamp,
             intrinsics,
             colour: raw.colour,
             depth,
@@ -128,10 +143,61 @@ impl CameraRig {
 
     /// Captures the next frame of arm `arm`'s palm camera.
     pub fn capture(&mut self, world: &SimWorld, arm: usize) -> Result<RgbdFrame, RenderError> {
+        self.capture_exposure(&Exposure::of_camera(world, arm)?, arm)
+    }
+
+    /// Captures the next frame of arm `arm`'s palm camera from a copy of the world taken
+    /// before, so the world need not be held while the GPU draws.
+    pub fn capture_exposure(
+        &mut self,
+        exposure: &Exposure,
+        arm: usize,
+    ) -> Result<RgbdFrame, RenderError> {
+        let count = self.frames.get_mut(arm).ok_or(RenderError::NoCamera(arm))?;
+        *count += 1;
+        let seed = mix(&[self.scene_seed, arm as u64, *count]);
+        let raw = self.draw(exposure, seed)?;
+        Ok(self.develop(
+            &exposure.rig.config.camera,
+            exposure.time,
+            raw,
+            exposure.camera_pose,
+            seed,
+        ))
+    }
+}
+
+/// What one frame is drawn from, copied out of the world: the rig and the plant row, every
+/// arm's joints, every pepper's pose, the platform's position and the time.
+pub struct Exposure {
+    camera_pose: Isometry3<f64>,
+    rig: Rig,
+    scene: Scene,
+    joints: Vec<Joints>,
+    peppers: Vec<Isometry3<f64>>,
+    platform: f64,
+    time: f64,
+}
+
+impl Exposure {
+    /// The world now, seen from `camera_pose` (optical frame, platform frame).
+    pub fn of(world: &SimWorld, camera_pose: Isometry3<f64>) -> Self {
+        Exposure {
+            camera_pose,
+            rig: world.rig().clone(),
+            scene: world.scene().clone(),
+            joints: world.joints(),
+            peppers: (0..world.scene().peppers.len())
+                .map(|i| world.pepper_pose(i))
+                .collect(),
+            platform: world.platform_state().position,
+            time: world.time(),
+        }
+    }
+
+    /// The world now, seen from arm `arm`'s palm camera.
+    pub fn of_camera(world: &SimWorld, arm: usize) -> Result<Self, RenderError> {
         let pose = world.camera_pose(arm).ok_or(RenderError::NoCamera(arm))?;
-        self.frames[arm] += 1;
-        let seed = mix(&[self.scene_seed, arm as u64, self.frames[arm]]);
-        let raw = self.render_from(world, &pose, seed)?;
-        Ok(self.sensor_frame(world, raw, pose, seed))
+        Ok(Exposure::of(world, pose))
     }
 }

@@ -13,7 +13,7 @@ use vader_core::harvest::Devices;
 use vader_core::robot::Joints;
 use vader_core::trajectory::JointTrajectory;
 
-use super::camera::CameraRig;
+use super::camera::{CameraRig, Exposure};
 use super::world::SimWorld;
 
 /// The world shared by every device handle.
@@ -175,11 +175,16 @@ impl RgbdCamera for SimCameraDevice {
         }
     }
 
+    /// Copies what the frame needs out of the world, then draws it with the world let go, so
+    /// the simulation (and any other camera) goes on while the GPU works.
     fn capture(&mut self) -> Result<RgbdFrame, HalError> {
-        let world = lock(&self.world, &self.name)?;
+        let exposure = {
+            let world = lock(&self.world, &self.name)?;
+            Exposure::of_camera(&world, self.arm)
+        };
         let mut cameras = lock(&self.cameras, &self.name)?;
-        cameras
-            .capture(&world, self.arm)
+        exposure
+            .and_then(|e| cameras.capture_exposure(&e, self.arm))
             .map_err(|e| HalError::Disconnected {
                 device: self.name.clone(),
                 detail: e.to_string(),
@@ -252,7 +257,16 @@ impl Clock for SimClock {
                     return;
                 }
                 let slice_end = (now + PACED_SLICE).min(t);
-                self.world().advance_to(slice_end);
+                let reached = {
+                    let mut world = self.world();
+                    world.advance_to(slice_end);
+                    world.time()
+                };
+                // Steps are never split: when no whole step fits before `t`, the world has
+                // come as close to it as it can.
+                if reached <= now && slice_end >= t {
+                    return;
+                }
                 let mut origin = self.origin.lock().unwrap_or_else(|p| p.into_inner());
                 let wall_due =
                     origin.0 + Duration::from_secs_f64(((slice_end - origin.1) / rate).max(0.0));

@@ -15,7 +15,7 @@ pub mod scene;
 pub mod tool;
 pub mod world;
 
-pub use camera::CameraRig;
+pub use camera::{CameraRig, Exposure};
 pub use config::{HarvestConfig, PlatformConfig, SimConfig};
 pub use devices::{
     Pacing, SharedWorld, SimArmDevice, SimCameraDevice, SimClock, SimPlatformDevice, SimToolDevice,

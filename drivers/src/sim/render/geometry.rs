@@ -44,7 +44,8 @@ pub struct SceneGeometry {
     movers: Vec<Mover>,
 }
 
-fn link_material(rig: &Rig, arm: usize, link: &str) -> Material {
+/// The material of arm `arm`'s link `link`: the tool's parts dark, the arm grey.
+pub fn link_material(rig: &Rig, arm: usize, link: &str) -> Material {
     let tool = rig.arms[arm].model.tool();
     let colour = if link.starts_with(tool) {
         TOOL_DARK
@@ -55,7 +56,7 @@ fn link_material(rig: &Rig, arm: usize, link: &str) -> Material {
 }
 
 /// The static part: ground, platform, bin, stems, branches and leaves, in the platform frame.
-fn static_mesh(rig: &Rig, scene: &Scene) -> MeshBuilder {
+pub fn static_mesh(rig: &Rig, scene: &Scene) -> MeshBuilder {
     let mut mesh = MeshBuilder::new();
     let c = &rig.config;
     let identity = Isometry3::identity();
@@ -107,7 +108,7 @@ fn static_mesh(rig: &Rig, scene: &Scene) -> MeshBuilder {
 }
 
 /// Pepper `i`'s fruit and peduncle in the fruit's own frame.
-fn pepper_mesh(scene: &Scene, i: usize) -> MeshBuilder {
+pub fn pepper_mesh(scene: &Scene, i: usize) -> MeshBuilder {
     let pepper = &scene.peppers[i];
     let mut mesh = MeshBuilder::new();
     let instance = i as u16 + 1;

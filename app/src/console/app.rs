@@ -1,0 +1,185 @@
+//! The console window: the control bar on top, the camera feeds on the left, the 3D view in the
+//! middle, the queue, devices, settings and jog on the right, and the timeline, timing and log at
+//! the bottom. Each frame folds in what the pipeline sent, draws, and turns the operator's
+//! clicks into session calls.
+
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, channel};
+use std::time::Duration;
+
+use eframe::egui;
+
+use super::bottom::{self, LogFilter, Tab};
+use super::controls::{self, Action};
+use super::feeds::Feeds;
+use super::model::{ConsoleModel, Level, RunStatus, Settings, Source, Update};
+use super::scene3d::SceneView;
+use super::session::{Session, SessionConfig, Sink};
+use super::side::{self, JogState};
+use crate::render::SceneRenderer;
+
+/// The shortest time between repaints for device samples and camera frames (15 Hz).
+const STEADY_REPAINT: Duration = Duration::from_millis(66);
+
+/// Which side view is open.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+enum SideTab {
+    #[default]
+    Queue,
+    Devices,
+    Settings,
+    Jog,
+}
+
+/// The operator console.
+pub struct ConsoleApp {
+    session: Option<Session>,
+    updates: Receiver<Update>,
+    model: ConsoleModel,
+    scene: SceneView,
+    feeds: Feeds,
+    tab: Tab,
+    filter: LogFilter,
+    side: SideTab,
+    jog: JogState,
+}
+
+impl ConsoleApp {
+    /// The console on a new session of `config`, its renderer registered with egui's wgpu
+    /// state. A session that cannot be built leaves the console up, saying why.
+    pub fn new(cc: &eframe::CreationContext<'_>, config: SessionConfig) -> Self {
+        if let Some(rs) = &cc.wgpu_render_state {
+            let renderer = SceneRenderer::new(&rs.device, rs.target_format);
+            rs.renderer.write().callback_resources.insert(renderer);
+        }
+        let (sender, updates) = channel();
+        let ctx = cc.egui_ctx.clone();
+        let sink: Sink = Arc::new(move |update| {
+            // Device samples and camera frames come steadily: they are drawn at a capped rate;
+            // everything else at once.
+            let steady = matches!(update, Update::Live(_) | Update::Feed(_));
+            if sender.send(update).is_ok() {
+                if steady {
+                    ctx.request_repaint_after(STEADY_REPAINT);
+                } else {
+                    ctx.request_repaint();
+                }
+            }
+        });
+        let settings = Settings {
+            gates: config.harvest.gates,
+            rule: config.harvest.rule,
+            speed_percent: 100,
+        };
+        let rig = Arc::new(config.rig.clone());
+        let same = config.harvest.same_pepper;
+        let start = config.start;
+        let session = match Session::new(config, sink.clone()) {
+            Ok(s) => Some(s),
+            Err(why) => {
+                sink(Update::Run(RunStatus::Failed(why)));
+                None
+            }
+        };
+        if let (Some(session), true) = (&session, start)
+            && let Err(why) = session.start()
+        {
+            sink(Update::Run(RunStatus::Failed(why)));
+        }
+        ConsoleApp {
+            session,
+            updates,
+            model: ConsoleModel::new(rig.clone(), settings, same),
+            scene: SceneView::new(&rig),
+            feeds: Feeds::new(),
+            tab: Tab::default(),
+            filter: LogFilter::default(),
+            side: SideTab::default(),
+            jog: JogState::default(),
+        }
+    }
+
+    /// What the console shows (for tests and benchmarks).
+    pub fn model(&self) -> &ConsoleModel {
+        &self.model
+    }
+
+    /// Folds in every update that arrived.
+    pub fn drain(&mut self) {
+        while let Ok(update) = self.updates.try_recv() {
+            self.model.apply(update);
+        }
+    }
+
+    fn act(&mut self, action: Action) {
+        let Some(session) = &self.session else {
+            self.model.log(
+                Level::Error,
+                Source::Operator,
+                "no session: nothing to command".into(),
+            );
+            return;
+        };
+        match action {
+            Action::Start => {
+                if let Err(why) = session.start() {
+                    self.model.log(Level::Warn, Source::Operator, why);
+                }
+            }
+            Action::Command(command) => session.command(command),
+            Action::Jog(jog) => session.jog(jog),
+        }
+    }
+}
+
+impl eframe::App for ConsoleApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.drain();
+        let mut actions = Vec::new();
+        egui::Panel::top("controls").show(ui, |ui| {
+            ui.add_space(4.0);
+            actions.extend(controls::bar(ui, &self.model));
+            ui.add_space(4.0);
+        });
+        egui::Panel::bottom("history")
+            .resizable(true)
+            .default_size(230.0)
+            .show(ui, |ui| {
+                bottom::show(ui, &self.model, &mut self.tab, &mut self.filter);
+            });
+        egui::Panel::left("feeds")
+            .resizable(true)
+            .default_size(440.0)
+            .show(ui, |ui| {
+                self.feeds.toggles(ui);
+                let width = ui.available_width();
+                egui::ScrollArea::vertical().show(ui, |ui| {
+                    self.feeds.show(ui, &self.model, width);
+                });
+            });
+        egui::Panel::right("state")
+            .resizable(true)
+            .default_size(330.0)
+            .show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut self.side, SideTab::Queue, "Queue");
+                    ui.selectable_value(&mut self.side, SideTab::Devices, "Devices");
+                    ui.selectable_value(&mut self.side, SideTab::Settings, "Settings");
+                    ui.selectable_value(&mut self.side, SideTab::Jog, "Jog");
+                });
+                ui.separator();
+                egui::ScrollArea::vertical().show(ui, |ui| match self.side {
+                    SideTab::Queue => side::queue(ui, &self.model),
+                    SideTab::Devices => side::devices(ui, &self.model),
+                    SideTab::Settings => side::settings(ui, &mut self.model, &mut actions),
+                    SideTab::Jog => side::jog(ui, &self.model, &mut self.jog, &mut actions),
+                });
+            });
+        egui::CentralPanel::default().show(ui, |ui| {
+            self.scene.show(ui, &self.model);
+        });
+        for action in actions {
+            self.act(action);
+        }
+    }
+}

@@ -1,0 +1,213 @@
+//! The bottom panel: the timeline of phases for every harvest so far, per-phase timing and the
+//! success counters (egui_plot), and the event log filtered by level and source.
+
+use std::collections::HashSet;
+
+use eframe::egui;
+use egui_plot::{Bar, BarChart, Legend, Plot};
+use vader_core::harvest::Phase;
+
+use super::controls::phase_colour;
+use super::model::{ConsoleModel, Level, Source};
+
+/// Which bottom view is shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Tab {
+    /// Phases over time, one row per cycle.
+    #[default]
+    Timeline,
+    /// Mean time per phase and the success counters.
+    Timing,
+    /// The event log.
+    Log,
+}
+
+/// The log's filter.
+#[derive(Debug, Clone)]
+pub struct LogFilter {
+    /// The least level shown.
+    pub level: Level,
+    /// Sources shown.
+    pub sources: HashSet<Source>,
+}
+
+impl Default for LogFilter {
+    fn default() -> Self {
+        LogFilter {
+            level: Level::Info,
+            sources: Source::ALL.into_iter().collect(),
+        }
+    }
+}
+
+/// The tab bar and the selected tab.
+pub fn show(ui: &mut egui::Ui, model: &ConsoleModel, tab: &mut Tab, filter: &mut LogFilter) {
+    ui.horizontal(|ui| {
+        ui.selectable_value(tab, Tab::Timeline, "Timeline");
+        ui.selectable_value(tab, Tab::Timing, "Timing");
+        ui.selectable_value(tab, Tab::Log, "Log");
+    });
+    match tab {
+        Tab::Timeline => timeline(ui, model),
+        Tab::Timing => timing(ui, model),
+        Tab::Log => log(ui, model, filter),
+    }
+}
+
+/// One horizontal bar per phase visit, one row per cycle (latest at the top).
+fn timeline(ui: &mut egui::Ui, model: &ConsoleModel) {
+    let now = model.now();
+    let mut charts: Vec<BarChart> = Vec::new();
+    for phase in Phase::ALL {
+        let bars: Vec<Bar> = model
+            .timeline
+            .iter()
+            .filter(|s| s.phase == phase)
+            .map(|s| {
+                let end = s.span.1.unwrap_or(now);
+                Bar::new(s.cycle as f64, (end - s.span.0).max(0.0))
+                    .base_offset(s.span.0)
+                    .width(0.7)
+                    .fill(phase_colour(phase).gamma_multiply(shade(phase)))
+                    .name(phase.label())
+            })
+            .collect();
+        if !bars.is_empty() {
+            charts.push(
+                BarChart::new(phase.label(), bars)
+                    .horizontal()
+                    .color(phase_colour(phase)),
+            );
+        }
+    }
+    Plot::new("timeline")
+        .legend(Legend::default())
+        .x_axis_label("clock time, s")
+        .y_axis_label("cycle")
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            for chart in charts {
+                plot.bar_chart(chart);
+            }
+        });
+}
+
+/// Phases of one colour family told apart by brightness.
+fn shade(phase: Phase) -> f32 {
+    let i = Phase::ALL.iter().position(|p| *p == phase).unwrap_or(0);
+    0.55 + 0.45 * ((i * 7) % 10) as f32 / 10.0
+}
+
+/// Mean time per phase, and cycles completed against each failure.
+fn timing(ui: &mut egui::Ui, model: &ConsoleModel) {
+    let means = model.phase_means();
+    let (completed, failures) = model.counters();
+    ui.columns(2, |columns| {
+        let bars: Vec<Bar> = means
+            .iter()
+            .enumerate()
+            .map(|(i, (phase, mean))| {
+                Bar::new(i as f64, *mean)
+                    .name(phase.label())
+                    .fill(phase_colour(*phase))
+            })
+            .collect();
+        let labels: Vec<String> = means.iter().map(|(p, _)| p.label().to_string()).collect();
+        Plot::new("phase times")
+            .y_axis_label("mean time, s")
+            .x_axis_formatter(move |mark, _| {
+                labels
+                    .get(mark.value.round() as usize)
+                    .filter(|_| (mark.value - mark.value.round()).abs() < 1e-6)
+                    .cloned()
+                    .unwrap_or_default()
+            })
+            .allow_scroll(false)
+            .show(&mut columns[0], |plot| {
+                plot.bar_chart(BarChart::new("mean time per phase", bars));
+            });
+        let mut bars = vec![
+            Bar::new(0.0, completed as f64)
+                .name("harvested")
+                .fill(egui::Color32::from_rgb(90, 210, 120)),
+        ];
+        let mut labels = vec!["harvested".to_string()];
+        for (i, (failure, n)) in failures.iter().enumerate() {
+            bars.push(
+                Bar::new(i as f64 + 1.0, *n as f64)
+                    .name(failure.label())
+                    .fill(egui::Color32::from_rgb(240, 120, 60)),
+            );
+            labels.push(failure.label().to_string());
+        }
+        columns[1].label(format!(
+            "{completed} of {} cycles harvested",
+            model.cycles.len()
+        ));
+        Plot::new("outcomes")
+            .y_axis_label("cycles")
+            .x_axis_formatter(move |mark, _| {
+                labels
+                    .get(mark.value.round() as usize)
+                    .filter(|_| (mark.value - mark.value.round()).abs() < 1e-6)
+                    .cloned()
+                    .unwrap_or_default()
+            })
+            .allow_scroll(false)
+            .show(&mut columns[1], |plot| {
+                plot.bar_chart(BarChart::new("outcomes", bars));
+            });
+    });
+}
+
+fn level_colour(level: Level) -> egui::Color32 {
+    match level {
+        Level::Info => egui::Color32::from_gray(200),
+        Level::Warn => egui::Color32::from_rgb(250, 190, 40),
+        Level::Error => egui::Color32::from_rgb(240, 70, 60),
+    }
+}
+
+/// The log, newest at the bottom, filtered.
+fn log(ui: &mut egui::Ui, model: &ConsoleModel, filter: &mut LogFilter) {
+    ui.horizontal(|ui| {
+        ui.label("at least");
+        for level in [Level::Info, Level::Warn, Level::Error] {
+            ui.selectable_value(&mut filter.level, level, format!("{level:?}"));
+        }
+        ui.separator();
+        for source in Source::ALL {
+            let mut on = filter.sources.contains(&source);
+            if ui.checkbox(&mut on, source.label()).changed() {
+                if on {
+                    filter.sources.insert(source);
+                } else {
+                    filter.sources.remove(&source);
+                }
+            }
+        }
+    });
+    let shown: Vec<_> = model
+        .log
+        .iter()
+        .filter(|e| e.level >= filter.level && filter.sources.contains(&e.source))
+        .collect();
+    let row = ui.text_style_height(&egui::TextStyle::Monospace);
+    egui::ScrollArea::vertical()
+        .stick_to_bottom(true)
+        .auto_shrink(false)
+        .show_rows(ui, row, shown.len(), |ui, rows| {
+            for e in &shown[rows] {
+                ui.label(
+                    egui::RichText::new(format!(
+                        "{:>8.2} s  {:<10} {}",
+                        e.at,
+                        e.source.label(),
+                        e.text
+                    ))
+                    .monospace()
+                    .color(level_colour(e.level)),
+                );
+            }
+        });
+}

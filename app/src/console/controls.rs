@@ -1,0 +1,135 @@
+//! The operator's controls: the always-visible e-stop (also on Escape), start, pause and
+//! resume, approve and reject, abort, take over and release, and the e-stop's reset. A button
+//! that does not apply now is disabled, and says why when hovered.
+
+use eframe::egui;
+use vader_core::harvest::{Command, Phase};
+
+use super::model::{ConsoleModel, RunStatus, approval_label};
+use super::session::Jog;
+
+/// The key that presses the e-stop from anywhere in the console.
+pub const E_STOP_KEY: egui::Key = egui::Key::Escape;
+
+/// What the operator asked for this frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// Start the harvest.
+    Start,
+    /// Send a command.
+    Command(Command),
+    /// Jog an arm held in teleop.
+    Jog(Jog),
+}
+
+fn command_button(
+    ui: &mut egui::Ui,
+    model: &ConsoleModel,
+    label: &str,
+    command: Command,
+    actions: &mut Vec<Action>,
+) {
+    let admissible = model.admissible(command);
+    let button = egui::Button::new(label).min_size(egui::vec2(84.0, 28.0));
+    let response = ui.add_enabled(admissible.is_ok(), button);
+    let response = match admissible {
+        Err(why) => response.on_disabled_hover_text(why),
+        Ok(()) => response,
+    };
+    if response.clicked() {
+        actions.push(Action::Command(command));
+    }
+}
+
+/// The phase's colour in the console.
+pub fn phase_colour(phase: Phase) -> egui::Color32 {
+    match phase {
+        Phase::EStopped => egui::Color32::from_rgb(230, 40, 40),
+        Phase::AwaitingApproval => egui::Color32::from_rgb(250, 190, 40),
+        Phase::Paused | Phase::Aborting => egui::Color32::from_rgb(240, 140, 40),
+        Phase::TakenOver => egui::Color32::from_rgb(80, 170, 255),
+        Phase::Done => egui::Color32::from_gray(160),
+        _ => egui::Color32::from_rgb(90, 210, 120),
+    }
+}
+
+/// The control bar; returns what was pressed (the e-stop key included).
+pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
+    let mut actions = Vec::new();
+    if ui.input(|i| i.key_pressed(E_STOP_KEY)) {
+        actions.push(Action::Command(Command::EStop));
+    }
+    ui.horizontal(|ui| {
+        let latched = model.phase.0 == Phase::EStopped && model.run == RunStatus::Running;
+        let e_stop = egui::Button::new(
+            egui::RichText::new(if latched { "E-STOPPED" } else { "E-STOP" })
+                .strong()
+                .size(18.0)
+                .color(egui::Color32::WHITE),
+        )
+        .fill(egui::Color32::from_rgb(200, 20, 20))
+        .min_size(egui::vec2(120.0, 36.0));
+        if ui
+            .add(e_stop)
+            .on_hover_text("stops both arms and the platform at once (Esc)")
+            .clicked()
+        {
+            actions.push(Action::Command(Command::EStop));
+        }
+        if latched {
+            command_button(ui, model, "Reset e-stop", Command::ResetEStop, &mut actions);
+        }
+        ui.separator();
+        let start = ui.add_enabled(
+            model.run == RunStatus::Ready,
+            egui::Button::new("Start").min_size(egui::vec2(84.0, 28.0)),
+        );
+        let start = match &model.run {
+            RunStatus::Ready => start,
+            RunStatus::Running => start.on_disabled_hover_text("the harvest is running"),
+            RunStatus::Finished(_) => start.on_disabled_hover_text("the harvest is over"),
+            RunStatus::Failed(why) => start.on_disabled_hover_text(why.as_str()),
+        };
+        if start.clicked() {
+            actions.push(Action::Start);
+        }
+        if model.phase.0 == Phase::Paused {
+            command_button(ui, model, "Resume", Command::Resume, &mut actions);
+        } else {
+            command_button(ui, model, "Pause", Command::Pause, &mut actions);
+        }
+        command_button(ui, model, "Approve", Command::Approve, &mut actions);
+        command_button(ui, model, "Reject", Command::Reject, &mut actions);
+        command_button(ui, model, "Abort", Command::Abort, &mut actions);
+        if model.phase.0 == Phase::TakenOver {
+            command_button(ui, model, "Release", Command::Release, &mut actions);
+        } else {
+            command_button(ui, model, "Take over", Command::TakeOver, &mut actions);
+        }
+        ui.separator();
+        let (phase, since) = model.phase;
+        ui.label(
+            egui::RichText::new(phase.label())
+                .strong()
+                .size(16.0)
+                .color(phase_colour(phase)),
+        );
+        ui.label(format!("{:.1} s", (model.now() - since).max(0.0)));
+        if let Some(what) = model.awaiting {
+            let detail = match (&model.plan, what) {
+                (Some(plan), vader_core::harvest::Approval::Plan) => {
+                    format!(": {} ({:.1} s, shown in 3D)", plan.what, plan.schedule.duration())
+                }
+                _ => String::new(),
+            };
+            ui.label(
+                egui::RichText::new(format!("approve the {}{detail}?", approval_label(what)))
+                    .color(phase_colour(Phase::AwaitingApproval)),
+            );
+        }
+        if let RunStatus::Finished(why) | RunStatus::Failed(why) = &model.run {
+            ui.label(why.as_str());
+        }
+    });
+    actions
+}

@@ -1,0 +1,665 @@
+//! What the console shows, folded from the pipeline's stream of updates: the harvester's events,
+//! the simulator's live samples and camera frames. The UI thread owns the model and applies
+//! whatever arrived before each frame, so drawing never waits on the pipeline.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use vader_core::hal::{ArmMotion, PlatformState, Seconds, ToolState};
+use vader_core::harvest::{
+    Approval, Command, CycleRecord, Event, Failure, Gates, Outcome, Phase, Stage, TargetRule, View,
+};
+use vader_core::perception::pose::PepperEstimate;
+use vader_core::planning::Schedule;
+use vader_core::robot::{Joints, Rig};
+use vader_drivers::sim::Scene;
+
+/// How many log entries the console keeps (older ones scroll away; the recorder keeps all).
+pub const LOG_CAPACITY: usize = 5_000;
+/// How many phase spans the timeline keeps.
+const TIMELINE_CAPACITY: usize = 2_000;
+
+/// One message from the pipeline to the console.
+#[derive(Debug, Clone)]
+pub enum Update {
+    /// Something the harvester published.
+    Harvest(Event),
+    /// The devices as they are now.
+    Live(LiveSample),
+    /// A camera frame outside perception, with what the segmenter found on it.
+    Feed(Arc<View>),
+    /// The plant row as the simulator has it now (sent at start and after each drive).
+    Scene(Arc<Scene>),
+    /// The session's own news (started, finished, a device error).
+    Log(LogEntry),
+    /// Where the harvest run stands.
+    Run(RunStatus),
+}
+
+/// The devices at one instant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveSample {
+    /// Clock time, s.
+    pub time: Seconds,
+    /// Every arm, in the rig's order.
+    pub arms: Vec<ArmStatus>,
+    /// The gripper and the cutter.
+    pub tools: [ToolState; 2],
+    /// The platform.
+    pub platform: PlatformState,
+    /// Every simulated pepper's pose, platform frame (empty on a real rig).
+    pub peppers: Vec<Isometry3<f64>>,
+}
+
+/// One arm's report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmStatus {
+    /// Joint positions, rad.
+    pub joints: Joints,
+    /// What it is doing.
+    pub motion: ArmMotion,
+    /// Its fault in plain words.
+    pub fault: Option<String>,
+}
+
+/// Where the harvest run stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunStatus {
+    /// Built and waiting for the operator's start.
+    Ready,
+    /// The harvester is running.
+    Running,
+    /// It ended, with why.
+    Finished(String),
+    /// It could not be started, with why.
+    Failed(String),
+}
+
+/// How much a log entry matters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Level {
+    /// Routine progress.
+    Info,
+    /// Something did not go as planned; the system carries on.
+    Warn,
+    /// Something failed.
+    Error,
+}
+
+/// Where a log entry came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Source {
+    /// The state machine.
+    Harvester,
+    /// Operator commands.
+    Operator,
+    /// Cameras and pose estimation.
+    Perception,
+    /// Motion planning.
+    Planner,
+    /// Arms, tools, cameras, the platform.
+    Device,
+}
+
+impl Source {
+    /// Every source, in the filter's order.
+    pub const ALL: [Source; 5] = [
+        Source::Harvester,
+        Source::Operator,
+        Source::Perception,
+        Source::Planner,
+        Source::Device,
+    ];
+
+    /// The source's name in the log.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Source::Harvester => "harvester",
+            Source::Operator => "operator",
+            Source::Perception => "perception",
+            Source::Planner => "planner",
+            Source::Device => "device",
+        }
+    }
+}
+
+/// One line of the event log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogEntry {
+    /// Clock time, s.
+    pub at: Seconds,
+    /// How much it matters.
+    pub level: Level,
+    /// Who said it.
+    pub source: Source,
+    /// What happened.
+    pub text: String,
+}
+
+/// One stretch of time in one phase.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhaseSpan {
+    /// The phase.
+    pub phase: Phase,
+    /// The cycle it belongs to (0 before the first cycle record).
+    pub cycle: usize,
+    /// When it began and ended, clock time (`None`: still in it).
+    pub span: (Seconds, Option<Seconds>),
+}
+
+/// Where a pepper the harvester knows of stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PepperStatus {
+    /// Seen, waiting its turn.
+    Queued,
+    /// Being worked on.
+    Target,
+    /// In the bin.
+    Harvested,
+    /// Given up, with the failure.
+    Failed(Failure, String),
+    /// Seen and left alone, with why.
+    Skipped(Failure, String),
+}
+
+/// One pepper in the queue.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QueuedPepper {
+    /// Its centre in the row's frame (the platform frame where the run began), m.
+    pub centre: Point3<f64>,
+    /// Its status.
+    pub status: PepperStatus,
+}
+
+/// The motion awaiting approval or running: what it is, and each arm's tool path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShownPlan {
+    /// What it does.
+    pub what: String,
+    /// When it was planned, clock time.
+    pub at: Seconds,
+    /// The timed motions.
+    pub schedule: Schedule,
+}
+
+/// The latest look: the estimates and the frames behind them.
+#[derive(Debug, Clone)]
+pub struct Look {
+    /// Which look.
+    pub stage: Stage,
+    /// When, clock time.
+    pub at: Seconds,
+    /// Every pepper estimated, platform frame.
+    pub estimates: Vec<PepperEstimate>,
+}
+
+/// One camera feed: the latest frame and where it came from.
+#[derive(Debug, Clone)]
+pub struct Feed {
+    /// The frame with its detections.
+    pub view: Arc<View>,
+    /// The look it was taken for (`None`: the live preview).
+    pub stage: Option<Stage>,
+}
+
+/// The settings the operator changed, as the console last sent them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// Approval gates.
+    pub gates: Gates,
+    /// Target rule.
+    pub rule: TargetRule,
+    /// Arm speed, percent.
+    pub speed_percent: u8,
+}
+
+/// Everything the console shows.
+#[derive(Debug, Clone)]
+pub struct ConsoleModel {
+    /// The rig.
+    pub rig: Arc<Rig>,
+    /// Where the run stands.
+    pub run: RunStatus,
+    /// The current phase and since when.
+    pub phase: (Phase, Seconds),
+    /// Whether a target is being worked on (for which commands apply).
+    pub has_target: bool,
+    /// What awaits approval.
+    pub awaiting: Option<Approval>,
+    /// The target being worked on.
+    pub target: Option<PepperEstimate>,
+    /// The latest look.
+    pub look: Option<Look>,
+    /// The latest plan.
+    pub plan: Option<ShownPlan>,
+    /// Every pepper the harvester knows of.
+    pub queue: Vec<QueuedPepper>,
+    /// Phases, oldest first.
+    pub timeline: VecDeque<PhaseSpan>,
+    /// Every cycle record.
+    pub cycles: Vec<CycleRecord>,
+    /// The event log, oldest first.
+    pub log: VecDeque<LogEntry>,
+    /// The devices now.
+    pub live: Option<LiveSample>,
+    /// The plant row (simulator only).
+    pub scene: Option<Arc<Scene>>,
+    /// Each arm's camera feed, in the rig's order.
+    pub feeds: Vec<Option<Feed>>,
+    /// Settings in force.
+    pub settings: Settings,
+    /// Bumped on every change of the scene, look or plan (heavy uploads follow it).
+    pub revision: u64,
+    /// Bumped on every live sample.
+    pub live_revision: u64,
+    /// The platform's position along the row where the run began, m.
+    row_start: Option<f64>,
+    /// Peppers this close are one, m.
+    same_pepper: f64,
+}
+
+impl ConsoleModel {
+    /// An empty model of `rig` with `settings`; estimates within `same_pepper` m are one pepper.
+    pub fn new(rig: Arc<Rig>, settings: Settings, same_pepper: f64) -> Self {
+        let arms = rig.arms.len();
+        ConsoleModel {
+            rig,
+            run: RunStatus::Ready,
+            phase: (Phase::Home, 0.0),
+            has_target: false,
+            awaiting: None,
+            target: None,
+            look: None,
+            plan: None,
+            queue: Vec::new(),
+            timeline: VecDeque::new(),
+            cycles: Vec::new(),
+            log: VecDeque::new(),
+            live: None,
+            scene: None,
+            feeds: vec![None; arms],
+            settings,
+            revision: 0,
+            live_revision: 0,
+            row_start: None,
+            same_pepper,
+        }
+    }
+
+    /// The clock time of the latest news, s.
+    pub fn now(&self) -> Seconds {
+        self.live.as_ref().map_or(self.phase.1, |l| l.time)
+    }
+
+    /// Whether `command` would be taken now, `Err` with why not (the harvester's own rule, plus
+    /// the run's state).
+    pub fn admissible(&self, command: Command) -> Result<(), String> {
+        match &self.run {
+            RunStatus::Ready => Err("press Start first".into()),
+            RunStatus::Failed(why) => Err(format!("the run could not start: {why}")),
+            RunStatus::Finished(_) => Err("the harvest is over".into()),
+            RunStatus::Running => vader_core::harvest::admissible(
+                self.phase.0,
+                self.has_target,
+                command,
+            )
+            .map_err(str::to_string),
+        }
+    }
+
+    /// The platform's position along the row, m.
+    fn row(&self) -> f64 {
+        self.live.as_ref().map_or(0.0, |l| l.platform.position)
+    }
+
+    /// `p` (platform frame now) in the row's frame.
+    fn in_row(&self, p: &Point3<f64>) -> Point3<f64> {
+        p + Vector3::y() * (self.row() - self.row_start.unwrap_or(self.row()))
+    }
+
+    /// Adds a log line, dropping the oldest beyond [`LOG_CAPACITY`].
+    pub fn log(&mut self, level: Level, source: Source, text: String) {
+        let at = self.now();
+        self.push_log(LogEntry {
+            at,
+            level,
+            source,
+            text,
+        });
+    }
+
+    fn push_log(&mut self, entry: LogEntry) {
+        let (source, at, text) = (entry.source.label(), entry.at, &entry.text);
+        match entry.level {
+            Level::Info => tracing::info!(source, at, "{text}"),
+            Level::Warn => tracing::warn!(source, at, "{text}"),
+            Level::Error => tracing::error!(source, at, "{text}"),
+        }
+        if self.log.len() == LOG_CAPACITY {
+            self.log.pop_front();
+        }
+        self.log.push_back(entry);
+    }
+
+    fn set_status(&mut self, centre: &Point3<f64>, status: PepperStatus) {
+        let centre = self.in_row(centre);
+        let same = self.same_pepper;
+        match self
+            .queue
+            .iter_mut()
+            .find(|q| (q.centre - centre).norm() < same)
+        {
+            Some(q) => q.status = status,
+            None => self.queue.push(QueuedPepper { centre, status }),
+        }
+    }
+
+    /// Folds one update in.
+    pub fn apply(&mut self, update: Update) {
+        match update {
+            Update::Harvest(event) => self.apply_event(event),
+            Update::Live(sample) => {
+                self.row_start.get_or_insert(sample.platform.position);
+                self.live = Some(sample);
+                self.live_revision += 1;
+            }
+            Update::Feed(view) => {
+                if let Some(slot) = self.camera_slot(&view.camera) {
+                    self.feeds[slot] = Some(Feed { view, stage: None });
+                    self.revision += 1;
+                }
+            }
+            Update::Scene(scene) => {
+                self.scene = Some(scene);
+                self.revision += 1;
+            }
+            Update::Log(entry) => self.push_log(entry),
+            Update::Run(status) => {
+                let (level, text) = match &status {
+                    RunStatus::Ready => (Level::Info, "ready: press Start".to_string()),
+                    RunStatus::Running => (Level::Info, "harvest started".to_string()),
+                    RunStatus::Finished(why) => (Level::Info, format!("harvest over: {why}")),
+                    RunStatus::Failed(why) => (Level::Error, format!("cannot start: {why}")),
+                };
+                self.log(level, Source::Harvester, text);
+                self.run = status;
+            }
+        }
+    }
+
+    /// The feed slot of the camera called `name` (`<arm> camera`).
+    fn camera_slot(&self, name: &str) -> Option<usize> {
+        self.rig
+            .arms
+            .iter()
+            .position(|a| name.strip_suffix(" camera") == Some(a.name.as_str()))
+    }
+
+    fn apply_event(&mut self, event: Event) {
+        match event {
+            Event::Transition {
+                at,
+                from,
+                to,
+                reason,
+                ..
+            } => {
+                if let Some(last) = self.timeline.back_mut() {
+                    last.span.1 = Some(at);
+                }
+                if self.timeline.len() == TIMELINE_CAPACITY {
+                    self.timeline.pop_front();
+                }
+                self.timeline.push_back(PhaseSpan {
+                    phase: to,
+                    cycle: self.cycles.len(),
+                    span: (at, None),
+                });
+                self.phase = (to, at);
+                if from == Phase::AwaitingApproval {
+                    self.awaiting = None;
+                }
+                let level = if reason.contains(':') && to == Phase::Aborting {
+                    Level::Warn
+                } else {
+                    Level::Info
+                };
+                self.push_log(LogEntry {
+                    at,
+                    level,
+                    source: Source::Harvester,
+                    text: format!("{from} -> {to}: {reason}"),
+                });
+            }
+            Event::Command {
+                at,
+                command,
+                result,
+            } => {
+                let (level, text) = match result {
+                    Ok(()) => (Level::Info, format!("{command}: taken")),
+                    Err(why) => (Level::Warn, format!("{command}: refused: {why}")),
+                };
+                self.push_log(LogEntry {
+                    at,
+                    level,
+                    source: Source::Operator,
+                    text,
+                });
+            }
+            Event::Perceived {
+                at,
+                stage,
+                estimates,
+                views,
+                compute,
+            } => {
+                if stage == Stage::Scan {
+                    for e in &estimates {
+                        let known = {
+                            let c = self.in_row(&e.centre);
+                            self.queue
+                                .iter()
+                                .any(|q| (q.centre - c).norm() < self.same_pepper)
+                        };
+                        if !known {
+                            self.set_status(&e.centre, PepperStatus::Queued);
+                        }
+                    }
+                }
+                for view in views {
+                    if let Some(slot) = self.camera_slot(&view.camera) {
+                        self.feeds[slot] = Some(Feed {
+                            view,
+                            stage: Some(stage),
+                        });
+                    }
+                }
+                self.push_log(LogEntry {
+                    at,
+                    level: Level::Info,
+                    source: Source::Perception,
+                    text: format!(
+                        "{stage:?} look: {} pepper(s) in {:.0} ms",
+                        estimates.len(),
+                        compute.as_secs_f64() * 1e3
+                    ),
+                });
+                self.look = Some(Look {
+                    stage,
+                    at,
+                    estimates,
+                });
+                self.revision += 1;
+            }
+            Event::Target {
+                at,
+                estimate,
+                reason,
+            } => {
+                self.set_status(&estimate.centre, PepperStatus::Target);
+                let c = estimate.centre;
+                self.push_log(LogEntry {
+                    at,
+                    level: Level::Info,
+                    source: Source::Harvester,
+                    text: format!(
+                        "target at ({:.3}, {:.3}, {:.3}) m: {reason}",
+                        c.x, c.y, c.z
+                    ),
+                });
+                self.target = Some(*estimate);
+                self.has_target = true;
+                self.revision += 1;
+            }
+            Event::Skipped { at, skipped } => {
+                let status = PepperStatus::Skipped(skipped.failure, skipped.detail.clone());
+                self.set_status(&skipped.centre, status);
+                self.push_log(LogEntry {
+                    at,
+                    level: Level::Info,
+                    source: Source::Harvester,
+                    text: format!("skipped a pepper: {}: {}", skipped.failure, skipped.detail),
+                });
+            }
+            Event::Planned {
+                at,
+                what,
+                schedule,
+                compute,
+            } => {
+                self.push_log(LogEntry {
+                    at,
+                    level: Level::Info,
+                    source: Source::Planner,
+                    text: format!(
+                        "planned {what}: {:.1} s of motion in {:.0} ms",
+                        schedule.duration(),
+                        compute.as_secs_f64() * 1e3
+                    ),
+                });
+                self.plan = Some(ShownPlan { what, at, schedule });
+                self.revision += 1;
+            }
+            Event::AwaitingApproval { at, what } => {
+                self.awaiting = Some(what);
+                self.push_log(LogEntry {
+                    at,
+                    level: Level::Warn,
+                    source: Source::Operator,
+                    text: format!("awaiting approval of the {}", approval_label(what)),
+                });
+            }
+            Event::Cycle(record) => {
+                let (status, level, text) = match &record.outcome {
+                    Outcome::Completed => (
+                        PepperStatus::Harvested,
+                        Level::Info,
+                        format!(
+                            "cycle {} completed in {:.1} s",
+                            record.index + 1,
+                            record.times.total()
+                        ),
+                    ),
+                    Outcome::Failed { failure, detail } => (
+                        PepperStatus::Failed(*failure, detail.clone()),
+                        level_of(*failure),
+                        format!("cycle {} failed: {failure}: {detail}", record.index + 1),
+                    ),
+                };
+                self.set_status(&record.target.centre, status);
+                self.push_log(LogEntry {
+                    at: record.span.1,
+                    level,
+                    source: source_of(&record.outcome),
+                    text,
+                });
+                self.cycles.push(*record);
+                self.target = None;
+                self.has_target = false;
+                self.plan = None;
+                self.revision += 1;
+            }
+            Event::Finished { at, reason } => {
+                self.push_log(LogEntry {
+                    at,
+                    level: Level::Info,
+                    source: Source::Harvester,
+                    text: format!("finished: {reason}"),
+                });
+            }
+        }
+    }
+
+    /// Cycles completed and failed, and failures by class.
+    pub fn counters(&self) -> (usize, Vec<(Failure, usize)>) {
+        let completed = self
+            .cycles
+            .iter()
+            .filter(|c| c.outcome == Outcome::Completed)
+            .count();
+        let failures = Failure::ALL
+            .into_iter()
+            .map(|f| {
+                let n = self
+                    .cycles
+                    .iter()
+                    .filter(|c| matches!(&c.outcome, Outcome::Failed { failure, .. } if *failure == f))
+                    .count();
+                (f, n)
+            })
+            .filter(|(_, n)| *n > 0)
+            .collect();
+        (completed, failures)
+    }
+
+    /// Mean clock time per visit of each phase that occurred, s, in cycle order.
+    pub fn phase_means(&self) -> Vec<(Phase, f64)> {
+        Phase::ALL
+            .into_iter()
+            .filter_map(|phase| {
+                let spent: Vec<f64> = self
+                    .timeline
+                    .iter()
+                    .filter(|s| s.phase == phase)
+                    .filter_map(|s| s.span.1.map(|end| end - s.span.0))
+                    .collect();
+                (!spent.is_empty()).then(|| (phase, spent.iter().sum::<f64>() / spent.len() as f64))
+            })
+            .collect()
+    }
+}
+
+/// How the console names what awaits approval.
+pub fn approval_label(what: Approval) -> &'static str {
+    match what {
+        Approval::Target => "target",
+        Approval::Plan => "plan",
+    }
+}
+
+fn level_of(failure: Failure) -> Level {
+    match failure {
+        Failure::Operator => Level::Info,
+        Failure::Device | Failure::Collision => Level::Error,
+        _ => Level::Warn,
+    }
+}
+
+fn source_of(outcome: &Outcome) -> Source {
+    match outcome {
+        Outcome::Failed { failure, .. } => match failure {
+            Failure::PlanningTimeout | Failure::StorageTimeout | Failure::Unreachable => {
+                Source::Planner
+            }
+            Failure::PeduncleNotFound | Failure::NotDetected | Failure::PoseOutOfWorkspace => {
+                Source::Perception
+            }
+            Failure::Device | Failure::Collision => Source::Device,
+            Failure::Operator => Source::Operator,
+            _ => Source::Harvester,
+        },
+        Outcome::Completed => Source::Harvester,
+    }
+}

@@ -1,0 +1,567 @@
+//! The pipeline behind the console: the simulated rig, the harvester on its own thread, a
+//! sampler that reports the devices at a fixed rate, a live camera preview, and the jog worker
+//! that drives the arms while the operator holds them. Everything reaches the console as
+//! [`Update`]s through one sink; the console reaches the pipeline only through [`Session`]'s
+//! methods, none of which waits on the pipeline.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use vader_core::collision::CollisionWorld;
+use vader_core::hal::{Arm, HalError, Platform, RgbdCamera, Tool, ToolKind};
+use vader_core::harvest::{
+    CameraPerceiver, Command, Event, HarvestOptions, Harvester, Perceiver, Phase, View,
+};
+use vader_core::perception::pose::PoseOptions;
+use vader_core::perception::{Models, Segmentation, Segmenter};
+use vader_core::robot::{IkOptions, IkTarget, Rig};
+use vader_drivers::sim::campaign::{NoisyPerceiver, PerceptionMode};
+use vader_drivers::sim::{
+    CameraRig, Pacing, Scene, SharedWorld, SimArmDevice, SimCameraDevice, SimConfig,
+    SimPlatformDevice, SimToolDevice, SimWorld, harvest_devices,
+};
+
+use super::model::{ArmStatus, Level, LiveSample, LogEntry, RunStatus, Source, Update};
+
+/// Where the pipeline's updates go (the console's channel and repaint; a test's collector).
+pub type Sink = Arc<dyn Fn(Update) + Send + Sync>;
+
+/// What a console session runs.
+#[derive(Clone)]
+pub struct SessionConfig {
+    /// The rig.
+    pub rig: Rig,
+    /// The plant row.
+    pub scene: Scene,
+    /// The simulator's settings.
+    pub sim: SimConfig,
+    /// The harvester's settings.
+    pub harvest: HarvestOptions,
+    /// Where the estimates come from.
+    pub perception: PerceptionMode,
+    /// Simulated seconds per wall second (1: real time).
+    pub rate: f64,
+    /// Device samples per wall second.
+    pub sample_hz: f64,
+    /// Live camera frames per wall second and camera, segmented as perception would (0: only
+    /// the frames perception takes are shown).
+    pub feed_hz: f64,
+    /// Start harvesting as soon as the console is up, without waiting for Start.
+    pub start: bool,
+}
+
+/// One jog step of an arm held by the operator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Jog {
+    /// Turn one joint (0-based) by this much, rad.
+    Joint {
+        /// The arm, in the rig's order.
+        arm: usize,
+        /// The joint.
+        joint: usize,
+        /// By how much, rad.
+        delta: f64,
+    },
+    /// Move the tool centre point by this much, platform frame, m, keeping its orientation.
+    Cartesian {
+        /// The arm, in the rig's order.
+        arm: usize,
+        /// By how much, m.
+        delta: Vector3<f64>,
+    },
+    /// Open or close the arm's tool to this opening, percent.
+    Tool {
+        /// The arm, in the rig's order.
+        arm: usize,
+        /// The opening, percent.
+        open_percent: f64,
+    },
+}
+
+/// What `start` needs, built with the session.
+struct Pending {
+    commands: Receiver<Command>,
+    perceiver: Box<dyn Perceiver>,
+}
+
+/// A running console session on the built-in simulator.
+pub struct Session {
+    world: SharedWorld,
+    rig: Arc<Rig>,
+    commands: Sender<Command>,
+    jogs: Sender<Jog>,
+    pending: Mutex<Option<Pending>>,
+    harvest: HarvestOptions,
+    rate: f64,
+    sink: Sink,
+    /// The harvester's phase, as its events tell (the jog worker's gate).
+    phase: Arc<AtomicU8>,
+    stop: Arc<AtomicBool>,
+    threads: Vec<JoinHandle<()>>,
+}
+
+fn phase_index(phase: Phase) -> u8 {
+    Phase::ALL.iter().position(|p| *p == phase).unwrap_or(0) as u8
+}
+
+fn log(sink: &Sink, at: f64, level: Level, source: Source, text: String) {
+    sink(Update::Log(LogEntry {
+        at,
+        level,
+        source,
+        text,
+    }));
+}
+
+impl Session {
+    /// Builds the world, the renderer and the perception, and starts sampling the devices and
+    /// the live preview; the harvester waits for [`Session::start`].
+    pub fn new(config: SessionConfig, sink: Sink) -> Result<Session, String> {
+        let scene = Arc::new(config.scene.clone());
+        let world = SimWorld::new(config.rig.clone(), config.scene, config.sim)
+            .map_err(|e| format!("the simulator: {e}"))?;
+        let world: SharedWorld = Arc::new(Mutex::new(world));
+        let arms = config.rig.arms.len();
+        let rig = Arc::new(config.rig);
+        let (cameras, segmentation) = match &config.perception {
+            PerceptionMode::Noise(_) if config.feed_hz <= 0.0 => (None, None),
+            PerceptionMode::Noise(_) => (Some(camera_rig(&world)?), None),
+            PerceptionMode::Full {
+                model,
+                peduncle_model,
+            } => (
+                Some(camera_rig(&world)?),
+                Some(load_segmentation(model, peduncle_model.as_deref())?),
+            ),
+        };
+        let perceiver: Box<dyn Perceiver> = match &config.perception {
+            PerceptionMode::Noise(noise) => {
+                Box::new(NoisyPerceiver::new(world.clone(), *noise, scene.seed))
+            }
+            PerceptionMode::Full { .. } => {
+                let cameras = cameras.clone().expect("made for full perception");
+                let segmentation = segmentation.clone().expect("loaded for full perception");
+                Box::new(CameraPerceiver::new(
+                    camera_devices(&world, &cameras, arms),
+                    segmentation,
+                    PoseOptions::default(),
+                ))
+            }
+        };
+        let (commands, receiver) = channel();
+        let (jogs, jog_receiver) = channel();
+        let stop = Arc::new(AtomicBool::new(false));
+        let phase = Arc::new(AtomicU8::new(phase_index(Phase::Home)));
+        sink(Update::Scene(scene));
+        let mut threads = vec![spawn_sampler(
+            world.clone(),
+            sink.clone(),
+            stop.clone(),
+            config.sample_hz,
+        )?];
+        if let (Some(cameras), true) = (cameras, config.feed_hz > 0.0) {
+            threads.push(spawn_feed(
+                FeedSource {
+                    cameras: camera_devices(&world, &cameras, arms),
+                    segmentation,
+                },
+                sink.clone(),
+                stop.clone(),
+                config.feed_hz,
+            )?);
+        }
+        threads.push(spawn_jogger(
+            Jogger {
+                rig: rig.clone(),
+                world: world.clone(),
+                collision: CollisionWorld::new(&rig),
+                phase: phase.clone(),
+                sink: sink.clone(),
+            },
+            jog_receiver,
+        )?);
+        sink(Update::Run(RunStatus::Ready));
+        Ok(Session {
+            world,
+            rig,
+            commands,
+            jogs,
+            pending: Mutex::new(Some(Pending {
+                commands: receiver,
+                perceiver,
+            })),
+            harvest: config.harvest,
+            rate: config.rate,
+            sink,
+            phase,
+            stop,
+            threads,
+        })
+    }
+
+    /// The rig the session runs.
+    pub fn rig(&self) -> &Arc<Rig> {
+        &self.rig
+    }
+
+    /// Starts the harvest; `Err` when it already started.
+    pub fn start(&self) -> Result<(), String> {
+        let pending = self
+            .pending
+            .lock()
+            .map_err(|_| "the session is broken".to_string())?
+            .take()
+            .ok_or("the harvest already started")?;
+        let sink = self.sink.clone();
+        let phase = self.phase.clone();
+        let publish = Box::new(move |event: &Event| {
+            if let Event::Transition { to, .. } = event {
+                phase.store(phase_index(*to), Ordering::SeqCst);
+            }
+            sink(Update::Harvest(event.clone()));
+        });
+        let harvester = Harvester::new(
+            (*self.rig).clone(),
+            harvest_devices(&self.world, Pacing::RealTime(self.rate)),
+            pending.perceiver,
+            self.harvest.clone(),
+            pending.commands,
+            publish,
+        )?;
+        let sink = self.sink.clone();
+        std::thread::Builder::new()
+            .name("harvester".into())
+            .spawn(move || {
+                sink(Update::Run(RunStatus::Running));
+                let summary = harvester.run();
+                sink(Update::Run(RunStatus::Finished(summary.reason)));
+            })
+            .map_err(|e| format!("cannot start the harvester thread: {e}"))?;
+        Ok(())
+    }
+
+    /// Sends an operator command to the harvester (it says, in its event stream, whether it
+    /// took it). Never blocks; a command sent before the start waits for it.
+    pub fn command(&self, command: Command) {
+        if self.commands.send(command).is_err() {
+            let at = self.time();
+            log(
+                &self.sink,
+                at,
+                Level::Warn,
+                Source::Operator,
+                format!("{command}: the harvester is not running"),
+            );
+        }
+        if command == Command::EStop {
+            self.stop_everything();
+        }
+    }
+
+    /// Stops every arm and the platform at once, on the devices themselves: the e-stop does
+    /// not wait for the harvester to read its command.
+    fn stop_everything(&self) {
+        for arm in 0..self.rig.arms.len() {
+            let _ = SimArmDevice::new(self.world.clone(), arm).stop();
+        }
+        let _ = SimPlatformDevice::new(self.world.clone()).stop();
+    }
+
+    /// Queues a jog step (carried out only while the arms are taken over).
+    pub fn jog(&self, jog: Jog) {
+        let _ = self.jogs.send(jog);
+    }
+
+    fn time(&self) -> f64 {
+        self.world.lock().map(|w| w.time()).unwrap_or_default()
+    }
+}
+
+impl Drop for Session {
+    /// Stops the sampler and the preview; the harvester sees its command channel close, stops
+    /// the arms and ends its run.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        let (closed, _) = channel();
+        self.jogs = closed;
+        for thread in self.threads.drain(..) {
+            let _ = thread.join();
+        }
+    }
+}
+
+fn camera_rig(world: &SharedWorld) -> Result<Arc<Mutex<CameraRig>>, String> {
+    let w = world.lock().map_err(|_| "the simulator is broken".to_string())?;
+    let rig = CameraRig::new(&w).map_err(|e| format!("camera renderer: {e}"))?;
+    Ok(Arc::new(Mutex::new(rig)))
+}
+
+fn camera_devices(
+    world: &SharedWorld,
+    cameras: &Arc<Mutex<CameraRig>>,
+    arms: usize,
+) -> Vec<Box<dyn RgbdCamera>> {
+    (0..arms)
+        .map(|arm| {
+            Box::new(SimCameraDevice::new(world.clone(), cameras.clone(), arm))
+                as Box<dyn RgbdCamera>
+        })
+        .collect()
+}
+
+/// The segmentation models: the fruit model on the frame and `peduncle_model` on crops.
+pub fn load_segmentation(
+    model: &Path,
+    peduncle_model: Option<&Path>,
+) -> Result<Arc<Mutex<Segmentation>>, String> {
+    let load =
+        |path: &Path| Segmenter::load(path, 1).map_err(|e| format!("{}: {e}", path.display()));
+    let models = match peduncle_model {
+        None => Models::Single(load(model)?),
+        Some(p) => Models::TwoStage {
+            fruit: load(model)?,
+            peduncle: load(p)?,
+        },
+    };
+    Ok(Arc::new(Mutex::new(Segmentation::new(models))))
+}
+
+/// Runs `tick` every `1 / hz` wall seconds until `stop`.
+fn spawn_periodic(
+    name: &str,
+    stop: Arc<AtomicBool>,
+    hz: f64,
+    mut tick: impl FnMut() + Send + 'static,
+) -> Result<JoinHandle<()>, String> {
+    let period = Duration::from_secs_f64(1.0 / hz.max(0.1));
+    std::thread::Builder::new()
+        .name(name.into())
+        .spawn(move || {
+            let mut due = Instant::now();
+            while !stop.load(Ordering::SeqCst) {
+                tick();
+                due += period;
+                let now = Instant::now();
+                if due > now {
+                    std::thread::sleep(due - now);
+                } else {
+                    due = now;
+                }
+            }
+        })
+        .map_err(|e| format!("cannot start the {name} thread: {e}"))
+}
+
+/// Reports the devices at `hz`; the plant row again after the platform drove.
+fn spawn_sampler(
+    world: SharedWorld,
+    sink: Sink,
+    stop: Arc<AtomicBool>,
+    hz: f64,
+) -> Result<JoinHandle<()>, String> {
+    let mut last: Option<LiveSample> = None;
+    spawn_periodic("sampler", stop, hz, move || {
+        let Ok(w) = world.lock() else { return };
+        let sample = sample(&w);
+        let moved = last
+            .as_ref()
+            .is_some_and(|l| l.platform.position != sample.platform.position);
+        let scene = moved.then(|| Arc::new(w.scene().clone()));
+        drop(w);
+        // Only news is sent: a still rig costs the console nothing.
+        let changed = last.as_ref().is_none_or(|l| !same_but_time(l, &sample));
+        if let Some(scene) = scene {
+            sink(Update::Scene(scene));
+        }
+        if changed {
+            last = Some(sample.clone());
+            sink(Update::Live(sample));
+        }
+    })
+}
+
+fn same_but_time(a: &LiveSample, b: &LiveSample) -> bool {
+    a.arms == b.arms && a.tools == b.tools && a.peppers == b.peppers && {
+        let (p, q) = (a.platform, b.platform);
+        p.position == q.position && p.target == q.target && p.moving == q.moving
+    }
+}
+
+/// The world's devices now.
+pub fn sample(w: &SimWorld) -> LiveSample {
+    let arms = (0..w.rig().arms.len())
+        .map(|a| {
+            let s = w.arm_state(a);
+            ArmStatus {
+                joints: s.positions,
+                motion: s.motion,
+                fault: s.fault.map(|f| f.to_string()),
+            }
+        })
+        .collect();
+    let tools = [ToolKind::Gripper, ToolKind::Cutter].map(|k| w.tool_state(w.tool_arm(k)));
+    LiveSample {
+        time: w.time(),
+        arms,
+        tools,
+        platform: w.platform_state(),
+        peppers: (0..w.scene().peppers.len())
+            .map(|i| w.pepper_pose(i))
+            .collect(),
+    }
+}
+
+/// The live preview's cameras and segmenter.
+struct FeedSource {
+    cameras: Vec<Box<dyn RgbdCamera>>,
+    segmentation: Option<Arc<Mutex<Segmentation>>>,
+}
+
+fn spawn_feed(
+    mut source: FeedSource,
+    sink: Sink,
+    stop: Arc<AtomicBool>,
+    hz: f64,
+) -> Result<JoinHandle<()>, String> {
+    let mut reported = false;
+    spawn_periodic("camera preview", stop, hz, move || {
+        for camera in &mut source.cameras {
+            match preview(camera.as_mut(), source.segmentation.as_ref()) {
+                Ok(view) => sink(Update::Feed(Arc::new(view))),
+                Err(e) if !reported => {
+                    reported = true;
+                    log(&sink, 0.0, Level::Error, Source::Device, e);
+                }
+                Err(_) => {}
+            }
+        }
+    })
+}
+
+fn preview(
+    camera: &mut dyn RgbdCamera,
+    segmentation: Option<&Arc<Mutex<Segmentation>>>,
+) -> Result<View, String> {
+    let frame = camera
+        .capture()
+        .map_err(|e| format!("{}: {e}", camera.name()))?;
+    let detections = match segmentation {
+        Some(s) => {
+            let mut s = s.lock().map_err(|_| "the segmenter is broken".to_string())?;
+            let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
+            s.segment(&frame.colour, w, h)
+                .map_err(|e| format!("segmentation: {e}"))?
+        }
+        None => Vec::new(),
+    };
+    Ok(View {
+        camera: camera.name().to_string(),
+        frame,
+        detections,
+    })
+}
+
+/// Carries out jog steps while the harvester's phase is teleop.
+struct Jogger {
+    rig: Arc<Rig>,
+    world: SharedWorld,
+    collision: CollisionWorld,
+    phase: Arc<AtomicU8>,
+    sink: Sink,
+}
+
+fn spawn_jogger(mut jogger: Jogger, jogs: Receiver<Jog>) -> Result<JoinHandle<()>, String> {
+    std::thread::Builder::new()
+        .name("jog".into())
+        .spawn(move || {
+            while let Ok(jog) = jogs.recv() {
+                if let Err(why) = jogger.step(jog) {
+                    let at = jogger.world.lock().map(|w| w.time()).unwrap_or_default();
+                    log(
+                        &jogger.sink,
+                        at,
+                        Level::Warn,
+                        Source::Operator,
+                        format!("jog refused: {why}"),
+                    );
+                }
+            }
+        })
+        .map_err(|e| format!("cannot start the jog thread: {e}"))
+}
+
+impl Jogger {
+    fn step(&mut self, jog: Jog) -> Result<(), String> {
+        let phase = Phase::ALL[self.phase.load(Ordering::SeqCst) as usize];
+        if phase != Phase::TakenOver {
+            return Err(format!(
+                "the arms belong to autonomy ({phase}); take over first"
+            ));
+        }
+        let arm = match jog {
+            Jog::Joint { arm, .. } | Jog::Cartesian { arm, .. } | Jog::Tool { arm, .. } => arm,
+        };
+        let rig_arm = self.rig.arms.get(arm).ok_or("no such arm")?;
+        let (mut all, tool_kind) = {
+            let w = self.world.lock().map_err(|_| "the simulator is broken")?;
+            let all: Vec<_> = (0..self.rig.arms.len())
+                .map(|a| w.arm_state(a).positions)
+                .collect();
+            let kind = if rig_arm.model.tool() == "gripper" {
+                ToolKind::Gripper
+            } else {
+                ToolKind::Cutter
+            };
+            (all, kind)
+        };
+        let current = all[arm];
+        let target = match jog {
+            Jog::Tool { open_percent, .. } => {
+                let mut tool = SimToolDevice::new(self.world.clone(), tool_kind);
+                return tool.command(open_percent).map_err(|e| e.to_string());
+            }
+            Jog::Joint { joint, delta, .. } => {
+                if joint >= current.len() {
+                    return Err(format!("the arm has no joint {}", joint + 1));
+                }
+                let mut q = current;
+                q[joint] += delta;
+                if !rig_arm.model.within_limits(&q) {
+                    return Err(format!("joint {} would leave its limits", joint + 1));
+                }
+                q
+            }
+            Jog::Cartesian { delta, .. } => {
+                let tcp = rig_arm.tcp_pose(&current);
+                let goal = Isometry3::from_parts(
+                    Translation3::from(tcp.translation.vector + delta),
+                    UnitQuaternion::from(tcp.rotation),
+                );
+                let options = IkOptions {
+                    max_attempts: 1,
+                    ..IkOptions::default()
+                };
+                let solution = rig_arm
+                    .solve_ik(&IkTarget::Pose(goal), &current, &options, |_| true)
+                    .map_err(|e| format!("no joint solution for that step: {e}"))?;
+                // A small step must stay a small motion: a jump to another branch is refused.
+                if (solution.joints - current).amax() > 0.3 {
+                    return Err("that step needs a large joint motion; jog the joints".into());
+                }
+                solution.joints
+            }
+        };
+        all[arm] = target;
+        if !self.collision.is_free(&all) {
+            return Err("the step would bring the arm into contact".into());
+        }
+        SimArmDevice::new(self.world.clone(), arm)
+            .servo(&target)
+            .map_err(|e: HalError| e.to_string())
+    }
+}

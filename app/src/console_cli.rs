@@ -1,0 +1,100 @@
+//! `vader` without a subcommand: the operator console on the built-in simulator.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::{Args, ValueEnum};
+use vader_core::harvest::{Gates, HarvestOptions};
+use vader_core::robot::Rig;
+use vader_drivers::sim::{Scene, SimConfig};
+
+use crate::campaign_cli::{PerceptionArg, RuleArg, paper_scene, perception_mode};
+use crate::console::{self, SessionConfig};
+use crate::perception_cli;
+
+/// Where the harvester waits for the operator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum GatesArg {
+    /// Nowhere: autonomous.
+    None,
+    /// Before each target.
+    Targets,
+    /// Before each planned motion.
+    Plans,
+}
+
+/// The console's options.
+#[derive(Debug, Args)]
+pub struct ConsoleArgs {
+    /// Seed of the simulated plant row.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Peppers in the row.
+    #[arg(long, default_value_t = 3)]
+    pub peppers: usize,
+    /// Where the pepper estimates come from (full: segmentation and pose estimation on the
+    /// simulated palm cameras).
+    #[arg(long, value_enum, default_value_t = PerceptionArg::Full)]
+    pub perception: PerceptionArg,
+    /// Where to wait for the operator's approval.
+    #[arg(long, value_enum, default_value_t = GatesArg::None)]
+    pub gates: GatesArg,
+    /// Which reachable pepper goes first.
+    #[arg(long, value_enum, default_value_t = RuleArg::Centre)]
+    pub rule: RuleArg,
+    /// Simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Live camera frames per second and camera (0: only perception's frames).
+    #[arg(long, default_value_t = 2.0)]
+    pub feed_hz: f64,
+    /// Start harvesting at once instead of waiting for Start.
+    #[arg(long)]
+    pub start: bool,
+    /// Segmentation model (default: assets/models/pepper_seg.onnx).
+    #[arg(long, value_name = "M.onnx")]
+    pub model: Option<PathBuf>,
+}
+
+/// The session `args` describe on `rig`.
+pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
+    if args.peppers == 0 {
+        bail!("--peppers must be at least 1");
+    }
+    if !(args.rate > 0.0 && args.rate <= 100.0) {
+        bail!("--rate must be above 0 and at most 100");
+    }
+    if !(0.0..=30.0).contains(&args.feed_hz) {
+        bail!("--feed-hz must be 0 to 30");
+    }
+    let model = args
+        .model
+        .clone()
+        .unwrap_or_else(perception_cli::default_model);
+    let perception = perception_mode(args.perception, model, None, false)?;
+    let scene = Scene::generate(&paper_scene(args.peppers), args.seed)?;
+    Ok(SessionConfig {
+        rig: rig.clone(),
+        scene,
+        sim: SimConfig::default(),
+        harvest: HarvestOptions {
+            gates: match args.gates {
+                GatesArg::None => Gates::None,
+                GatesArg::Targets => Gates::Targets,
+                GatesArg::Plans => Gates::Plans,
+            },
+            rule: args.rule.rule(),
+            ..HarvestOptions::default()
+        },
+        perception,
+        rate: args.rate,
+        sample_hz: 20.0,
+        feed_hz: args.feed_hz,
+        start: args.start,
+    })
+}
+
+/// Opens the console; returns when its window is closed.
+pub fn execute(rig: &Rig, args: &ConsoleArgs) -> Result<()> {
+    console::run(session_config(rig, args)?)
+}
