@@ -14,12 +14,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use vader_core::harvest::{Event, HarvestOptions, TargetRule};
 use vader_core::robot::Rig;
-use vader_core::robot::rig::WorkspaceConfig;
+use vader_drivers::sim::SimConfig;
 use vader_drivers::sim::campaign::{
-    CampaignSummary, NoiseModel, PerceptionMode, TrialRecord, TrialSetup, Worker, run_campaign,
-    run_trial, summarise,
+    CampaignSummary, NoiseModel, PerceptionMode, TrialRecord, TrialSetup, Worker, paper_scene,
+    run_campaign, run_trial, summarise,
 };
-use vader_drivers::sim::{SceneConfig, SimConfig};
 
 use crate::cli::exit;
 use crate::plot;
@@ -167,20 +166,6 @@ pub fn perception_mode(
             }
         }
     })
-}
-
-/// Scenes of `peppers` fruit drawn as in the paper's simulation: x 0.82..1.05, y 0..0.5,
-/// z 0.3..0.6 m, tilted up to 0.5 rad.
-pub fn paper_scene(peppers: usize) -> SceneConfig {
-    SceneConfig {
-        peppers,
-        region: WorkspaceConfig {
-            min: [0.82, 0.0, 0.3],
-            max: [1.05, 0.5, 0.6],
-        },
-        max_tilt: 0.5,
-        ..SceneConfig::default()
-    }
 }
 
 /// The CPU the campaign ran on, from /proc/cpuinfo where there is one.

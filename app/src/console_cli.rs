@@ -6,9 +6,10 @@ use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
 use vader_core::harvest::{Gates, HarvestOptions};
 use vader_core::robot::Rig;
+use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::{Scene, SimConfig};
 
-use crate::campaign_cli::{PerceptionArg, RuleArg, paper_scene, perception_mode};
+use crate::campaign_cli::{PerceptionArg, RuleArg, perception_mode};
 use crate::console::{self, SessionConfig};
 use crate::perception_cli;
 

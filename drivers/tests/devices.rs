@@ -118,6 +118,9 @@ fn a_paced_sleep_to_a_time_between_physics_steps_ends_at_the_nearest_step() {
         .recv_timeout(std::time::Duration::from_secs(20))
         .expect("every paced sleep returned");
     for (t, now) in [0.01, 0.03, 0.07, 0.0999].iter().zip(reached) {
-        assert!((now - t).abs() <= 0.002 + 1e-9, "asked {t} s, reached {now} s");
+        assert!(
+            (now - t).abs() <= 0.002 + 1e-9,
+            "asked {t} s, reached {now} s"
+        );
     }
 }

@@ -8,6 +8,7 @@ use std::sync::mpsc::{Receiver, channel};
 use std::time::Duration;
 
 use eframe::egui;
+use vader_core::harvest::HarvestOptions;
 
 use super::bottom::{self, LogFilter, Tab};
 use super::controls::{self, Action};
@@ -31,6 +32,25 @@ enum SideTab {
     Jog,
 }
 
+/// A sink that queues updates for the console and asks `ctx` to repaint, and the queue.
+fn channel_to(ctx: &egui::Context) -> (Sink, Receiver<Update>) {
+    let (sender, updates) = channel();
+    let ctx = ctx.clone();
+    let sink: Sink = Arc::new(move |update| {
+        // Device samples and camera frames come steadily: they are drawn at a capped rate;
+        // everything else at once.
+        let steady = matches!(update, Update::Live(_) | Update::Feed(_));
+        if sender.send(update).is_ok() {
+            if steady {
+                ctx.request_repaint_after(STEADY_REPAINT);
+            } else {
+                ctx.request_repaint();
+            }
+        }
+    });
+    (sink, updates)
+}
+
 /// The operator console.
 pub struct ConsoleApp {
     session: Option<Session>,
@@ -48,32 +68,10 @@ impl ConsoleApp {
     /// The console on a new session of `config`, its renderer registered with egui's wgpu
     /// state. A session that cannot be built leaves the console up, saying why.
     pub fn new(cc: &eframe::CreationContext<'_>, config: SessionConfig) -> Self {
-        if let Some(rs) = &cc.wgpu_render_state {
-            let renderer = SceneRenderer::new(&rs.device, rs.target_format);
-            rs.renderer.write().callback_resources.insert(renderer);
-        }
-        let (sender, updates) = channel();
-        let ctx = cc.egui_ctx.clone();
-        let sink: Sink = Arc::new(move |update| {
-            // Device samples and camera frames come steadily: they are drawn at a capped rate;
-            // everything else at once.
-            let steady = matches!(update, Update::Live(_) | Update::Feed(_));
-            if sender.send(update).is_ok() {
-                if steady {
-                    ctx.request_repaint_after(STEADY_REPAINT);
-                } else {
-                    ctx.request_repaint();
-                }
-            }
-        });
-        let settings = Settings {
-            gates: config.harvest.gates,
-            rule: config.harvest.rule,
-            speed_percent: 100,
-        };
-        let rig = Arc::new(config.rig.clone());
-        let same = config.harvest.same_pepper;
+        let (sink, updates) = channel_to(&cc.egui_ctx);
         let start = config.start;
+        let rig = config.rig.clone();
+        let harvest = config.harvest.clone();
         let session = match Session::new(config, sink.clone()) {
             Ok(s) => Some(s),
             Err(why) => {
@@ -86,10 +84,41 @@ impl ConsoleApp {
         {
             sink(Update::Run(RunStatus::Failed(why)));
         }
+        Self::with(cc, rig, &harvest, session, updates)
+    }
+
+    /// A console without a pipeline, showing whatever is sent to the returned sink (a
+    /// recorded session, a test's scripted stream); commands have nowhere to go.
+    pub fn offline(
+        cc: &eframe::CreationContext<'_>,
+        rig: vader_core::robot::Rig,
+        harvest: &HarvestOptions,
+    ) -> (Self, Sink) {
+        let (sink, updates) = channel_to(&cc.egui_ctx);
+        (Self::with(cc, rig, harvest, None, updates), sink)
+    }
+
+    fn with(
+        cc: &eframe::CreationContext<'_>,
+        rig: vader_core::robot::Rig,
+        harvest: &HarvestOptions,
+        session: Option<Session>,
+        updates: Receiver<Update>,
+    ) -> Self {
+        if let Some(rs) = &cc.wgpu_render_state {
+            let renderer = SceneRenderer::new(&rs.device, rs.target_format);
+            rs.renderer.write().callback_resources.insert(renderer);
+        }
+        let settings = Settings {
+            gates: harvest.gates,
+            rule: harvest.rule,
+            speed_percent: 100,
+        };
+        let rig = Arc::new(rig);
         ConsoleApp {
             session,
             updates,
-            model: ConsoleModel::new(rig.clone(), settings, same),
+            model: ConsoleModel::new(rig.clone(), settings, harvest.same_pepper),
             scene: SceneView::new(&rig),
             feeds: Feeds::new(),
             tab: Tab::default(),

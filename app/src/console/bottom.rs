@@ -68,7 +68,7 @@ fn timeline(ui: &mut egui::Ui, model: &ConsoleModel) {
                 Bar::new(s.cycle as f64, (end - s.span.0).max(0.0))
                     .base_offset(s.span.0)
                     .width(0.7)
-                    .fill(phase_colour(phase).gamma_multiply(shade(phase)))
+                    .fill(timeline_colour(phase))
                     .name(phase.label())
             })
             .collect();
@@ -76,7 +76,7 @@ fn timeline(ui: &mut egui::Ui, model: &ConsoleModel) {
             charts.push(
                 BarChart::new(phase.label(), bars)
                     .horizontal()
-                    .color(phase_colour(phase)),
+                    .color(timeline_colour(phase)),
             );
         }
     }
@@ -92,10 +92,22 @@ fn timeline(ui: &mut egui::Ui, model: &ConsoleModel) {
         });
 }
 
-/// Phases of one colour family told apart by brightness.
-fn shade(phase: Phase) -> f32 {
-    let i = Phase::ALL.iter().position(|p| *p == phase).unwrap_or(0);
-    0.55 + 0.45 * ((i * 7) % 10) as f32 / 10.0
+/// A colour per phase, the operator's states in their warning colours and the cycle's phases
+/// spread round the colour wheel.
+pub fn timeline_colour(phase: Phase) -> egui::Color32 {
+    match phase {
+        Phase::AwaitingApproval
+        | Phase::Paused
+        | Phase::Aborting
+        | Phase::TakenOver
+        | Phase::EStopped
+        | Phase::Done => phase_colour(phase),
+        _ => {
+            let i = Phase::ALL.iter().position(|p| *p == phase).unwrap_or(0);
+            let hue = (i as f32 * 0.618_034).fract();
+            egui::ecolor::Hsva::new(hue, 0.55, 0.85, 1.0).into()
+        }
+    }
 }
 
 /// Mean time per phase, and cycles completed against each failure.
@@ -109,7 +121,7 @@ fn timing(ui: &mut egui::Ui, model: &ConsoleModel) {
             .map(|(i, (phase, mean))| {
                 Bar::new(i as f64, *mean)
                     .name(phase.label())
-                    .fill(phase_colour(*phase))
+                    .fill(timeline_colour(*phase))
             })
             .collect();
         let labels: Vec<String> = means.iter().map(|(p, _)| p.label().to_string()).collect();

@@ -118,7 +118,11 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         if let Some(what) = model.awaiting {
             let detail = match (&model.plan, what) {
                 (Some(plan), vader_core::harvest::Approval::Plan) => {
-                    format!(": {} ({:.1} s, shown in 3D)", plan.what, plan.schedule.duration())
+                    format!(
+                        ": {} ({:.1} s, shown in 3D)",
+                        plan.what,
+                        plan.schedule.duration()
+                    )
                 }
                 _ => String::new(),
             };

@@ -88,9 +88,12 @@ impl Feeds {
             match feed {
                 Some(feed) => self.show_feed(ui, slot, &name, feed, model, width),
                 None => {
-                    let (rect, _) =
-                        ui.allocate_exact_size(egui::vec2(width, width * 0.5625), egui::Sense::hover());
-                    ui.painter().rect_filled(rect, 2.0, egui::Color32::from_gray(20));
+                    let (rect, _) = ui.allocate_exact_size(
+                        egui::vec2(width, width * 0.5625),
+                        egui::Sense::hover(),
+                    );
+                    ui.painter()
+                        .rect_filled(rect, 2.0, egui::Color32::from_gray(20));
                     ui.painter().text(
                         rect.center(),
                         egui::Align2::CENTER_CENTER,
@@ -123,7 +126,9 @@ impl Feeds {
                     s.uploaded = Instant::now();
                 }
                 None => {
-                    let texture = ui.ctx().load_texture(name, image, egui::TextureOptions::LINEAR);
+                    let texture = ui
+                        .ctx()
+                        .load_texture(name, image, egui::TextureOptions::LINEAR);
                     self.shown[slot] = Some(Shown {
                         texture,
                         view: feed.view.clone(),
@@ -175,7 +180,11 @@ impl Feeds {
                 );
             }
             if overlays.scores {
-                let label = if d.class == FRUIT { "pepper" } else { "peduncle" };
+                let label = if d.class == FRUIT {
+                    "pepper"
+                } else {
+                    "peduncle"
+                };
                 painter.text(
                     r.left_top() - egui::vec2(0.0, 2.0),
                     egui::Align2::LEFT_BOTTOM,
@@ -254,7 +263,7 @@ pub fn compose(view: &View, masks: bool) -> egui::ColorImage {
                     if d.mask.contains(x, y) {
                         let i = (y as usize * w + x as usize) * 4;
                         for (c, m) in [colour.r(), colour.g(), colour.b()].into_iter().enumerate() {
-                            rgba[i + c] = ((rgba[i + c] as u16 + m as u16) / 2) as u8;
+                            rgba[i + c] = ((rgba[i + c] as u16 * 2 + m as u16 * 3) / 5) as u8;
                         }
                     }
                 }

@@ -192,6 +192,8 @@ pub struct Look {
     pub at: Seconds,
     /// Every pepper estimated, platform frame.
     pub estimates: Vec<PepperEstimate>,
+    /// The frames and detections behind them.
+    pub views: Vec<Arc<View>>,
 }
 
 /// One camera feed: the latest frame and where it came from.
@@ -299,12 +301,10 @@ impl ConsoleModel {
             RunStatus::Ready => Err("press Start first".into()),
             RunStatus::Failed(why) => Err(format!("the run could not start: {why}")),
             RunStatus::Finished(_) => Err("the harvest is over".into()),
-            RunStatus::Running => vader_core::harvest::admissible(
-                self.phase.0,
-                self.has_target,
-                command,
-            )
-            .map_err(str::to_string),
+            RunStatus::Running => {
+                vader_core::harvest::admissible(self.phase.0, self.has_target, command)
+                    .map_err(str::to_string)
+            }
         }
     }
 
@@ -332,9 +332,9 @@ impl ConsoleModel {
     fn push_log(&mut self, entry: LogEntry) {
         let (source, at, text) = (entry.source.label(), entry.at, &entry.text);
         match entry.level {
-            Level::Info => tracing::info!(source, at, "{text}"),
-            Level::Warn => tracing::warn!(source, at, "{text}"),
-            Level::Error => tracing::error!(source, at, "{text}"),
+            Level::Info => tracing::info!(source, "{at:.2} s: {text}"),
+            Level::Warn => tracing::warn!(source, "{at:.2} s: {text}"),
+            Level::Error => tracing::error!(source, "{at:.2} s: {text}"),
         }
         if self.log.len() == LOG_CAPACITY {
             self.log.pop_front();
@@ -468,10 +468,10 @@ impl ConsoleModel {
                         }
                     }
                 }
-                for view in views {
+                for view in &views {
                     if let Some(slot) = self.camera_slot(&view.camera) {
                         self.feeds[slot] = Some(Feed {
-                            view,
+                            view: view.clone(),
                             stage: Some(stage),
                         });
                     }
@@ -490,6 +490,7 @@ impl ConsoleModel {
                     stage,
                     at,
                     estimates,
+                    views,
                 });
                 self.revision += 1;
             }
@@ -504,10 +505,7 @@ impl ConsoleModel {
                     at,
                     level: Level::Info,
                     source: Source::Harvester,
-                    text: format!(
-                        "target at ({:.3}, {:.3}, {:.3}) m: {reason}",
-                        c.x, c.y, c.z
-                    ),
+                    text: format!("target at ({:.3}, {:.3}, {:.3}) m: {reason}", c.x, c.y, c.z),
                 });
                 self.target = Some(*estimate);
                 self.has_target = true;
@@ -605,7 +603,9 @@ impl ConsoleModel {
                 let n = self
                     .cycles
                     .iter()
-                    .filter(|c| matches!(&c.outcome, Outcome::Failed { failure, .. } if *failure == f))
+                    .filter(
+                        |c| matches!(&c.outcome, Outcome::Failed { failure, .. } if *failure == f),
+                    )
                     .count();
                 (f, n)
             })

@@ -7,12 +7,12 @@ use std::sync::Arc;
 
 use eframe::egui;
 use nalgebra::{Isometry3, Matrix4, Perspective3, Point3, Vector3};
+use vader_core::hal::PixelClass;
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::robot::Rig;
 use vader_drivers::sim::render::geometry::{link_material, pepper_mesh, static_mesh};
 use vader_drivers::sim::render::mesh::{Material, MeshBuilder};
-use vader_core::hal::PixelClass;
 
 use super::model::ConsoleModel;
 use crate::render::{ColourVertex, Frame, Instance, Meshes, Overlay, SceneCallback};
@@ -62,11 +62,13 @@ impl OrbitCamera {
     pub fn preset(rig: &Rig, preset: Preset) -> Self {
         let w = &rig.config.workspace;
         let centre = Point3::from((Vector3::from(w.min) + Vector3::from(w.max)) / 2.0);
-        let target = Point3::new(centre.x * 0.6, centre.y, centre.z);
+        // Between the arms' bases and the row, so both arms and the plants fill the view.
+        let target = Point3::new(centre.x * 0.75, centre.y, centre.z);
         let (yaw, pitch, distance) = match preset {
-            Preset::Operator => (std::f64::consts::PI + 0.5, 0.45, 2.6),
-            Preset::Top => (std::f64::consts::PI, 1.45, 2.8),
-            Preset::Side => (-std::f64::consts::FRAC_PI_2, 0.15, 2.6),
+            // Over the operator's shoulder, standing on the platform's far corner.
+            Preset::Operator => (std::f64::consts::PI + 0.58, 0.64, 1.95),
+            Preset::Top => (std::f64::consts::PI, 1.5, 2.3),
+            Preset::Side => (-std::f64::consts::FRAC_PI_2, 0.2, 2.2),
         };
         OrbitCamera {
             target,
@@ -225,7 +227,8 @@ impl SceneView {
         let drag = response.drag_delta();
         let pan = response.dragged_by(egui::PointerButton::Secondary)
             || response.dragged_by(egui::PointerButton::Middle)
-            || (response.dragged_by(egui::PointerButton::Primary) && ui.input(|i| i.modifiers.shift));
+            || (response.dragged_by(egui::PointerButton::Primary)
+                && ui.input(|i| i.modifiers.shift));
         if pan {
             self.camera.pan(drag.x as f64, drag.y as f64);
         } else if response.dragged_by(egui::PointerButton::Primary) {
@@ -301,7 +304,10 @@ impl SceneView {
             let duration = motion.trajectory.duration();
             let mut t = 1.0;
             while t < duration {
-                let p = arm.tcp_pose(&motion.trajectory.sample(t).0).translation.vector;
+                let p = arm
+                    .tcp_pose(&motion.trajectory.sample(t).0)
+                    .translation
+                    .vector;
                 let clip = vp * p.push(1.0);
                 if clip.w > 0.0 {
                     let ndc = clip.xy() / clip.w;
@@ -450,8 +456,18 @@ fn build_overlay(model: &ConsoleModel, layers: Layers, revision: u64) -> Overlay
             triad(&mut lines, &e.pose, 0.04);
             if let Some(cut) = e.cut_point {
                 let s = 0.01;
-                line(&mut lines, cut - Vector3::x() * s, cut + Vector3::x() * s, [0.2, 1.0, 0.4]);
-                line(&mut lines, cut - Vector3::y() * s, cut + Vector3::y() * s, [0.2, 1.0, 0.4]);
+                line(
+                    &mut lines,
+                    cut - Vector3::x() * s,
+                    cut + Vector3::x() * s,
+                    [0.2, 1.0, 0.4],
+                );
+                line(
+                    &mut lines,
+                    cut - Vector3::y() * s,
+                    cut + Vector3::y() * s,
+                    [0.2, 1.0, 0.4],
+                );
             }
         }
         if let Some(t) = &model.target {
@@ -479,7 +495,10 @@ fn build_overlay(model: &ConsoleModel, layers: Layers, revision: u64) -> Overlay
             let steps = ((duration / 0.05).ceil() as usize).clamp(2, 2000);
             let path: Vec<Point3<f64>> = (0..=steps)
                 .map(|k| {
-                    let q = motion.trajectory.sample(duration * k as f64 / steps as f64).0;
+                    let q = motion
+                        .trajectory
+                        .sample(duration * k as f64 / steps as f64)
+                        .0;
                     Point3::from(arm.tcp_pose(&q).translation.vector)
                 })
                 .collect();
@@ -497,9 +516,11 @@ fn build_overlay(model: &ConsoleModel, layers: Layers, revision: u64) -> Overlay
             }
         }
     }
-    if layers.clouds {
-        for feed in model.feeds.iter().flatten().filter(|f| f.stage.is_some()) {
-            cloud(&mut points, &feed.view);
+    if layers.clouds
+        && let Some(look) = &model.look
+    {
+        for view in &look.views {
+            cloud(&mut points, view);
         }
     }
     Overlay {

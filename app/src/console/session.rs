@@ -296,7 +296,9 @@ impl Drop for Session {
 }
 
 fn camera_rig(world: &SharedWorld) -> Result<Arc<Mutex<CameraRig>>, String> {
-    let w = world.lock().map_err(|_| "the simulator is broken".to_string())?;
+    let w = world
+        .lock()
+        .map_err(|_| "the simulator is broken".to_string())?;
     let rig = CameraRig::new(&w).map_err(|e| format!("camera renderer: {e}"))?;
     Ok(Arc::new(Mutex::new(rig)))
 }
@@ -452,7 +454,9 @@ fn preview(
         .map_err(|e| format!("{}: {e}", camera.name()))?;
     let detections = match segmentation {
         Some(s) => {
-            let mut s = s.lock().map_err(|_| "the segmenter is broken".to_string())?;
+            let mut s = s
+                .lock()
+                .map_err(|_| "the segmenter is broken".to_string())?;
             let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
             s.segment(&frame.colour, w, h)
                 .map_err(|e| format!("segmentation: {e}"))?

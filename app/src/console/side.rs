@@ -41,16 +41,14 @@ pub fn queue(ui: &mut egui::Ui, model: &ConsoleModel) {
                 PepperStatus::Harvested => {
                     ("harvested".into(), egui::Color32::from_rgb(90, 210, 120))
                 }
-                PepperStatus::Failed(f, _) => {
-                    (format!("failed: {f}"), egui::Color32::from_rgb(240, 120, 60))
-                }
+                PepperStatus::Failed(f, _) => (
+                    format!("failed: {f}"),
+                    egui::Color32::from_rgb(240, 120, 60),
+                ),
                 PepperStatus::Skipped(f, _) => (format!("skipped: {f}"), egui::Color32::GRAY),
             };
             ui.label(format!("#{}", i + 1));
-            ui.label(format!(
-                "y {:+.2} z {:.2}",
-                p.centre.y, p.centre.z
-            ));
+            ui.label(format!("y {:+.2} z {:.2}", p.centre.y, p.centre.z));
             let label = ui.colored_label(colour, text);
             if let PepperStatus::Failed(_, why) | PepperStatus::Skipped(_, why) = &p.status {
                 label.on_hover_text(why.as_str());
@@ -166,7 +164,12 @@ fn rule_label(r: TargetRule) -> &'static str {
 }
 
 /// Joint and Cartesian jog of one arm, and its tool; only while the arms are taken over.
-pub fn jog(ui: &mut egui::Ui, model: &ConsoleModel, state: &mut JogState, actions: &mut Vec<Action>) {
+pub fn jog(
+    ui: &mut egui::Ui,
+    model: &ConsoleModel,
+    state: &mut JogState,
+    actions: &mut Vec<Action>,
+) {
     let held = model.phase.0 == Phase::TakenOver && model.admissible(Command::Release).is_ok();
     ui.horizontal(|ui| {
         for (i, arm) in model.rig.arms.iter().enumerate() {
@@ -190,9 +193,7 @@ pub fn jog(ui: &mut egui::Ui, model: &ConsoleModel, state: &mut JogState, action
                         delta: -JOINT_STEP,
                     }));
                 }
-                ui.label(
-                    joints.map_or("-".into(), |q| format!("{:+7.1}°", q[j].to_degrees())),
-                );
+                ui.label(joints.map_or("-".into(), |q| format!("{:+7.1}°", q[j].to_degrees())));
                 if ui.button("+").clicked() {
                     actions.push(Action::Jog(Jog::Joint {
                         arm,

@@ -299,8 +299,11 @@ impl SceneRenderer {
     fn upload(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, frame: &Frame) {
         if self.uploaded.0 != Some(frame.meshes.revision) {
             let m = &frame.meshes;
-            self.vertices
-                .write(device, queue, bytemuck::cast_slice::<Vertex, u8>(&m.mesh.vertices));
+            self.vertices.write(
+                device,
+                queue,
+                bytemuck::cast_slice::<Vertex, u8>(&m.mesh.vertices),
+            );
             self.indices
                 .write(device, queue, bytemuck::cast_slice(&m.mesh.indices));
             self.objects = m.objects.clone();
@@ -308,7 +311,8 @@ impl SceneRenderer {
         }
         if self.uploaded.1 != Some(frame.overlay.revision) {
             let o = &frame.overlay;
-            self.lines.write(device, queue, bytemuck::cast_slice(&o.lines));
+            self.lines
+                .write(device, queue, bytemuck::cast_slice(&o.lines));
             self.points
                 .write(device, queue, bytemuck::cast_slice(&o.points));
             self.counts = (o.lines.len() as u32, o.points.len() as u32);
@@ -338,7 +342,11 @@ impl egui_wgpu::CallbackTrait for SceneCallback {
             ((frame.rect_points[1] * screen.pixels_per_point).round() as u32).max(1),
         ];
         let uniform = ViewUniform {
-            view_projection: frame.view_projection.as_slice().try_into().unwrap_or([0.0; 16]),
+            view_projection: frame
+                .view_projection
+                .as_slice()
+                .try_into()
+                .unwrap_or([0.0; 16]),
             eye: [frame.eye.x, frame.eye.y, frame.eye.z, 1.0],
             viewport: [size[0] as f32, size[1] as f32, frame.point_size, 0.0],
         };

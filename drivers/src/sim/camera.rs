@@ -11,9 +11,9 @@ use super::d405::{DepthNoise, depth_stream};
 use super::render::{CameraPass, Gpu, RawFrame, RenderError, SceneGeometry, View};
 use super::scene::Scene;
 use super::world::SimWorld;
+use super::{GOLDEN_GAMMA, splitmix};
 use vader_core::robot::rig::CameraConfig;
 use vader_core::robot::{Joints, Rig};
-use super::{GOLDEN_GAMMA, splitmix};
 
 /// Renders frames of a [`SimWorld`].
 pub struct CameraRig {
@@ -105,7 +105,13 @@ impl CameraRig {
         camera_pose: Isometry3<f64>,
         seed: u64,
     ) -> RgbdFrame {
-        self.develop(&world.rig().config.camera, world.time(), raw, camera_pose, seed)
+        self.develop(
+            &world.rig().config.camera,
+            world.time(),
+            raw,
+            camera_pose,
+            seed,
+        )
     }
 
     fn develop(

@@ -13,3 +13,17 @@ pub use trial::{
     PepperResult, PerceptionMode, TrialRecord, TrialSetup, Worker, judge, run_alone, run_scene,
     run_trial,
 };
+
+/// Scenes of `peppers` fruit drawn as in the paper's simulation: x 0.82..1.05, y 0..0.5,
+/// z 0.3..0.6 m, tilted up to 0.5 rad.
+pub fn paper_scene(peppers: usize) -> crate::sim::SceneConfig {
+    crate::sim::SceneConfig {
+        peppers,
+        region: vader_core::robot::rig::WorkspaceConfig {
+            min: [0.82, 0.0, 0.3],
+            max: [1.05, 0.5, 0.6],
+        },
+        max_tilt: 0.5,
+        ..crate::sim::SceneConfig::default()
+    }
+}

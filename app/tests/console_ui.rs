@@ -1,0 +1,199 @@
+//! The console driven as an operator would, through egui_kittest on the wgpu renderer
+//! (lavapipe here): controls found by their labels, clicked, and the pipeline's state read back
+//! from what it published.
+
+use std::time::{Duration, Instant};
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::{NodeT, Queryable};
+use vader_app::console::model::{ConsoleModel, PepperStatus, RunStatus};
+use vader_app::console::{ConsoleApp, SessionConfig};
+use vader_core::hal::ArmMotion;
+use vader_core::harvest::{Failure, Gates, HarvestOptions, Outcome, Phase};
+use vader_core::robot::Rig;
+use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
+use vader_drivers::sim::{Scene, SimConfig};
+
+fn rig() -> Rig {
+    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).expect("the rig loads")
+}
+
+/// A fast session: noise perception, no live preview, simulated time 8x the wall clock.
+fn config(peppers: usize, seed: u64, gates: Gates) -> SessionConfig {
+    SessionConfig {
+        rig: rig(),
+        scene: Scene::generate(&paper_scene(peppers), seed).expect("a scene"),
+        sim: SimConfig::default(),
+        harvest: HarvestOptions {
+            gates,
+            ..HarvestOptions::default()
+        },
+        perception: PerceptionMode::Noise(NoiseModel::default()),
+        rate: 8.0,
+        sample_hz: 20.0,
+        feed_hz: 0.0,
+        start: false,
+    }
+}
+
+fn console(config: SessionConfig) -> Harness<'static, ConsoleApp> {
+    Harness::builder()
+        .with_size([1400.0, 900.0])
+        .wgpu()
+        .build_eframe(move |cc| ConsoleApp::new(cc, config))
+}
+
+/// Steps the console until `done` holds for its model; panics with `what` after `seconds`.
+fn wait_for(
+    harness: &mut Harness<'_, ConsoleApp>,
+    what: &str,
+    seconds: f64,
+    done: impl Fn(&ConsoleModel) -> bool,
+) {
+    let began = Instant::now();
+    loop {
+        harness.step();
+        if done(harness.state().model()) {
+            return;
+        }
+        let m = harness.state().model();
+        assert!(
+            began.elapsed().as_secs_f64() < seconds,
+            "waited {seconds} s for {what}; the console is in {} ({:?}), last log: {:?}",
+            m.phase.0,
+            m.run,
+            m.log
+                .iter()
+                .rev()
+                .take(6)
+                .map(|e| &e.text)
+                .collect::<Vec<_>>()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn click(harness: &mut Harness<'_, ConsoleApp>, label: &str) {
+    harness.get_by_label(label).click();
+    harness.step();
+}
+
+fn disabled(harness: &Harness<'_, ConsoleApp>, label: &str) -> bool {
+    harness.get_by_label(label).accesskit_node().is_disabled()
+}
+
+fn phase(model: &ConsoleModel) -> Phase {
+    model.phase.0
+}
+
+#[test]
+fn approve_abort_take_over_and_the_e_stop_reach_the_harvester() {
+    let mut h = console(config(3, 5, Gates::Targets));
+    h.step();
+    // Before the start only the start (and the e-stop) apply.
+    assert_eq!(h.state().model().run, RunStatus::Ready);
+    for label in ["Approve", "Abort", "Take over", "Pause"] {
+        assert!(disabled(&h, label), "{label} before the start");
+    }
+    assert!(!disabled(&h, "E-STOP"));
+
+    click(&mut h, "Start");
+    wait_for(&mut h, "the target gate", 60.0, |m| {
+        phase(m) == Phase::AwaitingApproval
+    });
+    assert!(!disabled(&h, "Approve"));
+    assert!(
+        disabled(&h, "Pause"),
+        "nothing moves while awaiting approval"
+    );
+    click(&mut h, "Approve");
+    wait_for(&mut h, "the approved target's pre-grasp", 60.0, |m| {
+        m.has_target && phase(m) == Phase::PreGrasp
+    });
+
+    // Abort gives the target up as the operator's doing.
+    click(&mut h, "Abort");
+    wait_for(&mut h, "the aborted cycle's record", 60.0, |m| {
+        !m.cycles.is_empty()
+    });
+    let m = h.state().model();
+    assert!(matches!(
+        &m.cycles[0].outcome,
+        Outcome::Failed {
+            failure: Failure::Operator,
+            ..
+        }
+    ));
+    assert!(
+        m.queue
+            .iter()
+            .any(|p| matches!(p.status, PepperStatus::Failed(Failure::Operator, _)))
+    );
+
+    // Take over: the harvester hands the arms over; jogging moves joint 1 of the chosen arm.
+    wait_for(&mut h, "the next target gate", 60.0, |m| {
+        phase(m) == Phase::AwaitingApproval
+    });
+    click(&mut h, "Take over");
+    wait_for(&mut h, "teleop", 30.0, |m| phase(m) == Phase::TakenOver);
+    click(&mut h, "Jog");
+    let before = h.state().model().live.as_ref().unwrap().arms[0].joints[0];
+    h.get_all_by_label("+").next().expect("a + button").click();
+    wait_for(&mut h, "the jogged joint", 30.0, |m| {
+        let now = m.live.as_ref().unwrap().arms[0].joints[0];
+        (now - before - 2f64.to_radians()).abs() < 1e-3
+    });
+    click(&mut h, "Release");
+    wait_for(&mut h, "autonomy again", 30.0, |m| {
+        phase(m) != Phase::TakenOver
+    });
+
+    // The e-stop latches, every arm stands still, and only its reset is taken.
+    click(&mut h, "E-STOP");
+    wait_for(&mut h, "the e-stop", 30.0, |m| phase(m) == Phase::EStopped);
+    wait_for(&mut h, "the arms at rest", 30.0, |m| {
+        m.live
+            .as_ref()
+            .is_some_and(|l| l.arms.iter().all(|a| a.motion != ArmMotion::Executing))
+    });
+    assert!(disabled(&h, "Approve") && disabled(&h, "Take over"));
+    click(&mut h, "Reset e-stop");
+    wait_for(&mut h, "the reset", 30.0, |m| phase(m) != Phase::EStopped);
+    let log: Vec<&str> = h
+        .state()
+        .model()
+        .log
+        .iter()
+        .map(|e| e.text.as_str())
+        .collect();
+    for taken in [
+        "approve: taken",
+        "abort: taken",
+        "take over: taken",
+        "e-stop: taken",
+    ] {
+        assert!(log.contains(&taken), "{taken} is in the log");
+    }
+}
+
+#[test]
+fn the_escape_key_presses_the_e_stop_and_pause_resume_toggle() {
+    let mut h = console(config(1, 2, Gates::None));
+    h.step();
+    click(&mut h, "Start");
+    wait_for(&mut h, "a motion", 60.0, |m| {
+        matches!(phase(m), Phase::Scan | Phase::PreGrasp)
+    });
+    click(&mut h, "Pause");
+    wait_for(&mut h, "the pause", 30.0, |m| phase(m) == Phase::Paused);
+    assert!(
+        h.query_by_label("Pause").is_none(),
+        "the button reads Resume"
+    );
+    click(&mut h, "Resume");
+    wait_for(&mut h, "the resume", 30.0, |m| phase(m) != Phase::Paused);
+    h.key_press(eframe::egui::Key::Escape);
+    wait_for(&mut h, "the e-stop from the keyboard", 30.0, |m| {
+        phase(m) == Phase::EStopped
+    });
+}

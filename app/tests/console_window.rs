@@ -1,0 +1,157 @@
+//! The real `vader` binary under Xvfb: it opens the console on the simulator, harvests a pepper,
+//! and the screen then shows both camera feeds and the 3D view (not blank).
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use x11rb::connection::Connection;
+use x11rb::protocol::xproto::{ConnectionExt, ImageFormat};
+
+/// An X server of its own, stopped on drop.
+struct Xvfb {
+    child: Child,
+    display: String,
+}
+
+impl Xvfb {
+    fn start(width: u32, height: u32) -> Xvfb {
+        let number = 90 + std::process::id() % 100;
+        let display = format!(":{number}");
+        let child = Command::new("Xvfb")
+            .args([
+                &display,
+                "-screen",
+                "0",
+                &format!("{width}x{height}x24"),
+                "-nolisten",
+                "tcp",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb runs (./setup installs it: Debian package xvfb)");
+        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{number}"));
+        let began = Instant::now();
+        while !socket.exists() {
+            assert!(
+                began.elapsed() < Duration::from_secs(20),
+                "Xvfb did not come up"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Xvfb { child, display }
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The whole screen of `display` as RGB rows.
+fn screenshot(display: &str) -> image::RgbImage {
+    let (conn, screen) = x11rb::connect(Some(display)).expect("connects to Xvfb");
+    let root = &conn.setup().roots[screen];
+    let (w, h) = (root.width_in_pixels, root.height_in_pixels);
+    let reply = conn
+        .get_image(ImageFormat::Z_PIXMAP, root.root, 0, 0, w, h, !0)
+        .expect("asks for the image")
+        .reply()
+        .expect("gets the image");
+    // 24-bit depth comes as 32 bits per pixel, blue first.
+    image::RgbImage::from_fn(w as u32, h as u32, |x, y| {
+        let i = ((y * w as u32 + x) * 4) as usize;
+        image::Rgb([reply.data[i + 2], reply.data[i + 1], reply.data[i]])
+    })
+}
+
+/// How many distinct colours (to 4 bits a channel) a region of `image` holds.
+fn colours(image: &image::RgbImage, x: std::ops::Range<u32>, y: std::ops::Range<u32>) -> usize {
+    let mut seen = std::collections::HashSet::new();
+    for yy in y {
+        for xx in x.clone() {
+            let p = image.get_pixel(xx, yy).0;
+            seen.insert([p[0] >> 4, p[1] >> 4, p[2] >> 4]);
+        }
+    }
+    seen.len()
+}
+
+fn repository() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+#[test]
+fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
+    let x = Xvfb::start(1600, 1000);
+    let runtime = std::env::temp_dir().join(format!("vader-xdg-{}", std::process::id()));
+    std::fs::create_dir_all(&runtime).unwrap();
+    let mut vader = Command::new(env!("CARGO_BIN_EXE_vader"))
+        .current_dir(repository())
+        .args(["--start", "--rate", "4", "--peppers", "1", "--seed", "3"])
+        .env("DISPLAY", &x.display)
+        .env("RUST_LOG", "vader_app=info")
+        .env("XDG_RUNTIME_DIR", &runtime)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("vader starts");
+    let stderr = vader.stderr.take().expect("piped");
+    let (lines, log) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = lines.send(line);
+        }
+    });
+    let began = Instant::now();
+    let mut seen = Vec::new();
+    let harvested = loop {
+        match log.recv_timeout(Duration::from_secs(1)) {
+            Ok(line) => {
+                let done = line.contains("completed in");
+                seen.push(line);
+                if done {
+                    break true;
+                }
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => break false,
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        if began.elapsed() > Duration::from_secs(400) {
+            break false;
+        }
+    };
+    // Let a frame or two be drawn with the fruit in the bin.
+    std::thread::sleep(Duration::from_secs(2));
+    let shot = screenshot(&x.display);
+    let _ = vader.kill();
+    let _ = vader.wait();
+    let out = std::env::temp_dir().join("vader-console-window.png");
+    shot.save(&out).unwrap();
+    assert!(
+        harvested,
+        "no cycle completed; the console said:\n{}",
+        seen.join("\n")
+    );
+    // The left panel holds both feeds, one above the other; the middle the 3D view.
+    let feeds = [(20..420, 90..300), (20..420, 330..540)];
+    for (i, (xs, ys)) in feeds.into_iter().enumerate() {
+        let n = colours(&shot, xs, ys);
+        assert!(
+            n > 200,
+            "feed {i} looks blank ({n} colours; see {})",
+            out.display()
+        );
+    }
+    let n = colours(&shot, 500..1200, 150..650);
+    assert!(
+        n > 50,
+        "the 3D view looks blank ({n} colours; see {})",
+        out.display()
+    );
+}
