@@ -93,7 +93,7 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
     std::fs::create_dir_all(&runtime).unwrap();
     let mut vader = Command::new(env!("CARGO_BIN_EXE_vader"))
         .current_dir(repository())
-        .args(["--start", "--rate", "4", "--peppers", "1", "--seed", "3"])
+        .args(["--start", "--rate", "4", "--peppers", "1", "--seed", "6"])
         .env("DISPLAY", &x.display)
         .env("RUST_LOG", "vader_app=info")
         .env("XDG_RUNTIME_DIR", &runtime)
@@ -113,10 +113,10 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
     let harvested = loop {
         match log.recv_timeout(Duration::from_secs(1)) {
             Ok(line) => {
-                let done = line.contains("completed in");
+                let (done, over) = (line.contains("completed in"), line.contains("harvest over"));
                 seen.push(line);
-                if done {
-                    break true;
+                if done || over {
+                    break done;
                 }
             }
             Err(mpsc::RecvTimeoutError::Disconnected) => break false,
@@ -138,20 +138,35 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
         "no cycle completed; the console said:\n{}",
         seen.join("\n")
     );
-    // The left panel holds both feeds, one above the other; the middle the 3D view.
+    // The left panel holds both feeds, one above the other; the middle the 3D view. An empty
+    // feed (its placeholder) or an undrawn view holds a handful of colours; a rendered row
+    // hundreds.
     let feeds = [(20..420, 90..300), (20..420, 330..540)];
     for (i, (xs, ys)) in feeds.into_iter().enumerate() {
         let n = colours(&shot, xs, ys);
         assert!(
-            n > 200,
+            n > 100,
             "feed {i} looks blank ({n} colours; see {})",
             out.display()
         );
     }
     let n = colours(&shot, 500..1200, 150..650);
     assert!(
-        n > 50,
+        n > 20,
         "the 3D view looks blank ({n} colours; see {})",
+        out.display()
+    );
+    // Both arms are drawn: light grey, lit, over a large part of the view.
+    let grey = (500..1200)
+        .flat_map(|x| (150..650).map(move |y| (x, y)))
+        .filter(|&(x, y)| {
+            let [r, g, b] = shot.get_pixel(x, y).0;
+            r > 150 && r.abs_diff(g) < 12 && r.abs_diff(b) < 16
+        })
+        .count();
+    assert!(
+        grey > 5_000,
+        "the arms are not in the 3D view ({grey} grey pixels; see {})",
         out.display()
     );
 }

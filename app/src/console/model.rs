@@ -6,6 +6,7 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, Vector3};
+use vader_core::grasp::ToolRole;
 use vader_core::hal::{ArmMotion, PlatformState, Seconds, ToolState};
 use vader_core::harvest::{
     Approval, Command, CycleRecord, Event, Failure, Gates, Outcome, Phase, Stage, TargetRule, View,
@@ -183,6 +184,15 @@ pub struct ShownPlan {
     pub schedule: Schedule,
 }
 
+/// One tool's candidates for the target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CandidateSet {
+    /// Each candidate's tool pose at the target, platform frame.
+    pub targets: Vec<Isometry3<f64>>,
+    /// The chosen one.
+    pub chosen: Option<usize>,
+}
+
 /// The latest look: the estimates and the frames behind them.
 #[derive(Debug, Clone)]
 pub struct Look {
@@ -235,6 +245,8 @@ pub struct ConsoleModel {
     pub look: Option<Look>,
     /// The latest plan.
     pub plan: Option<ShownPlan>,
+    /// The gripper's and the cutter's latest candidates for the target.
+    pub candidates: [Option<CandidateSet>; 2],
     /// Every pepper the harvester knows of.
     pub queue: Vec<QueuedPepper>,
     /// Phases, oldest first.
@@ -274,6 +286,7 @@ impl ConsoleModel {
             target: None,
             look: None,
             plan: None,
+            candidates: [None, None],
             queue: Vec::new(),
             timeline: VecDeque::new(),
             cycles: Vec::new(),
@@ -511,6 +524,27 @@ impl ConsoleModel {
                 self.has_target = true;
                 self.revision += 1;
             }
+            Event::Candidates {
+                at,
+                role,
+                targets,
+                chosen,
+            } => {
+                if chosen.is_none() {
+                    self.push_log(LogEntry {
+                        at,
+                        level: Level::Warn,
+                        source: Source::Planner,
+                        text: format!(
+                            "none of {} {role:?} candidates is feasible from here",
+                            targets.len()
+                        )
+                        .to_lowercase(),
+                    });
+                }
+                self.candidates[role_slot(role)] = Some(CandidateSet { targets, chosen });
+                self.revision += 1;
+            }
             Event::Skipped { at, skipped } => {
                 let status = PepperStatus::Skipped(skipped.failure, skipped.detail.clone());
                 self.set_status(&skipped.centre, status);
@@ -577,6 +611,7 @@ impl ConsoleModel {
                 self.target = None;
                 self.has_target = false;
                 self.plan = None;
+                self.candidates = [None, None];
                 self.revision += 1;
             }
             Event::Finished { at, reason } => {
@@ -628,6 +663,14 @@ impl ConsoleModel {
                 (!spent.is_empty()).then(|| (phase, spent.iter().sum::<f64>() / spent.len() as f64))
             })
             .collect()
+    }
+}
+
+/// Where a tool's candidates are kept in [`ConsoleModel::candidates`].
+pub fn role_slot(role: ToolRole) -> usize {
+    match role {
+        ToolRole::Gripper => 0,
+        ToolRole::Cutter => 1,
     }
 }
 

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use eframe::egui;
 use nalgebra::{Isometry3, Matrix4, Perspective3, Point3, Vector3};
 use vader_core::hal::PixelClass;
+use vader_core::harvest::Approval;
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::robot::Rig;
@@ -151,7 +152,15 @@ impl Default for Layers {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Mover {
     Fixed,
-    Link { arm: usize, link: usize },
+    Link {
+        arm: usize,
+        link: usize,
+    },
+    /// The arm's link where the shown plan ends.
+    Ghost {
+        arm: usize,
+        link: usize,
+    },
     Pepper(usize),
     Fitted(Isometry3<f64>),
 }
@@ -170,6 +179,8 @@ pub struct SceneView {
 }
 
 const PLAN_COLOURS: [[f32; 3]; 2] = [[0.1, 0.6, 1.0], [1.0, 0.45, 0.1]];
+/// The gripper's and the cutter's candidates (the chosen one white, with its frame).
+const CANDIDATE_COLOURS: [[f32; 3]; 2] = [[0.35, 0.55, 0.8], [0.8, 0.5, 0.3]];
 const FITTED: [f32; 3] = [0.95, 0.8, 0.2];
 const TARGET: [f32; 3] = [1.0, 0.1, 0.9];
 
@@ -275,11 +286,33 @@ impl SceneView {
             .map(|(arm, q)| arm.link_poses(q))
             .collect();
         let solid = [1.0, 1.0, 1.0, 1.0];
+        // Where each arm's shown plan ends (hidden for arms the plan does not move).
+        let ghosts: Vec<Option<Vec<Isometry3<f64>>>> = (0..model.rig.arms.len())
+            .map(|arm| {
+                let plan = model.plan.as_ref()?;
+                let pending = model.awaiting == Some(Approval::Plan)
+                    || model.now() < plan.at + plan.schedule.duration();
+                if !pending {
+                    return None;
+                }
+                let last = plan
+                    .schedule
+                    .motions
+                    .iter()
+                    .filter(|m| m.arm == arm)
+                    .max_by(|a, b| a.start.total_cmp(&b.start))?;
+                Some(model.rig.arms[arm].link_poses(&last.trajectory.end()))
+            })
+            .collect();
         self.movers
             .iter()
             .map(|m| match *m {
                 Mover::Fixed => Instance::new(&Isometry3::identity(), solid),
                 Mover::Link { arm, link } => Instance::new(&links[arm][link], solid),
+                Mover::Ghost { arm, link } => match &ghosts[arm] {
+                    Some(poses) => Instance::new(&poses[link], [0.6, 0.85, 1.0, 0.3]),
+                    None => Instance::new(&Isometry3::identity(), [0.0; 4]),
+                },
                 Mover::Pepper(i) => {
                     let pose = live
                         .and_then(|l| l.peppers.get(i).copied())
@@ -360,6 +393,9 @@ fn build_meshes(model: &ConsoleModel, layers: Layers, revision: u64) -> (Meshes,
                 mesh.add_shape(&v.origin, &v.shape, &material);
             }
             add(&mesh, Mover::Link { arm: a, link: l }, &mut meshes);
+            if layers.plans {
+                add(&mesh, Mover::Ghost { arm: a, link: l }, &mut meshes);
+            }
         }
     }
     if layers.estimates {
@@ -468,6 +504,19 @@ fn build_overlay(model: &ConsoleModel, layers: Layers, revision: u64) -> Overlay
                     cut + Vector3::y() * s,
                     [0.2, 1.0, 0.4],
                 );
+            }
+        }
+        for (set, colour) in model.candidates.iter().zip(CANDIDATE_COLOURS) {
+            let Some(set) = set else { continue };
+            for (k, pose) in set.targets.iter().enumerate() {
+                let tip = Point3::from(pose.translation.vector);
+                let back = pose.rotation * Vector3::z() * -0.05;
+                if set.chosen == Some(k) {
+                    line(&mut lines, tip + back * 2.0, tip, [1.0, 1.0, 1.0]);
+                    triad(&mut lines, pose, 0.03);
+                } else {
+                    line(&mut lines, tip + back, tip, colour);
+                }
             }
         }
         if let Some(t) = &model.target {

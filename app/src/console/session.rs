@@ -128,30 +128,25 @@ impl Session {
         let world: SharedWorld = Arc::new(Mutex::new(world));
         let arms = config.rig.arms.len();
         let rig = Arc::new(config.rig);
-        let (cameras, segmentation) = match &config.perception {
-            PerceptionMode::Noise(_) if config.feed_hz <= 0.0 => (None, None),
-            PerceptionMode::Noise(_) => (Some(camera_rig(&world)?), None),
+        let segmentation = match &config.perception {
+            PerceptionMode::Noise(_) => None,
             PerceptionMode::Full {
                 model,
                 peduncle_model,
-            } => (
-                Some(camera_rig(&world)?),
-                Some(load_segmentation(model, peduncle_model.as_deref())?),
-            ),
+            } => Some(load_segmentation(model, peduncle_model.as_deref())?),
         };
-        let perceiver: Box<dyn Perceiver> = match &config.perception {
-            PerceptionMode::Noise(noise) => {
+        // Perception has its cameras to itself, so its frames (and their noise) depend only on
+        // the world: a seed replays the same harvest whatever the preview does.
+        let perceiver: Box<dyn Perceiver> = match (&config.perception, &segmentation) {
+            (PerceptionMode::Full { .. }, Some(segmentation)) => Box::new(CameraPerceiver::new(
+                camera_devices(&world, &camera_rig(&world)?, arms),
+                segmentation.clone(),
+                PoseOptions::default(),
+            )),
+            (PerceptionMode::Noise(noise), _) => {
                 Box::new(NoisyPerceiver::new(world.clone(), *noise, scene.seed))
             }
-            PerceptionMode::Full { .. } => {
-                let cameras = cameras.clone().expect("made for full perception");
-                let segmentation = segmentation.clone().expect("loaded for full perception");
-                Box::new(CameraPerceiver::new(
-                    camera_devices(&world, &cameras, arms),
-                    segmentation,
-                    PoseOptions::default(),
-                ))
-            }
+            (PerceptionMode::Full { .. }, None) => unreachable!("loaded above"),
         };
         let (commands, receiver) = channel();
         let (jogs, jog_receiver) = channel();
@@ -164,10 +159,10 @@ impl Session {
             stop.clone(),
             config.sample_hz,
         )?];
-        if let (Some(cameras), true) = (cameras, config.feed_hz > 0.0) {
+        if config.feed_hz > 0.0 {
             threads.push(spawn_feed(
                 FeedSource {
-                    cameras: camera_devices(&world, &cameras, arms),
+                    cameras: camera_devices(&world, &camera_rig(&world)?, arms),
                     segmentation,
                 },
                 sink.clone(),

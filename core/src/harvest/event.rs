@@ -6,11 +6,12 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 
 use super::command::Command;
 use super::perceive::{Stage, View};
+use crate::grasp::ToolRole;
 use crate::hal::Seconds;
 use crate::perception::pose::PepperEstimate;
 use crate::planning::Schedule;
@@ -315,6 +316,18 @@ pub enum Event {
         estimate: Box<PepperEstimate>,
         /// Why this one.
         reason: String,
+    },
+    /// The grasp or cut candidates for the target, as checked from where the arms stand.
+    Candidates {
+        /// When.
+        at: Seconds,
+        /// Which tool.
+        role: ToolRole,
+        /// Each candidate's tool centre point pose at the fruit (or the peduncle), in the
+        /// candidate order.
+        targets: Vec<Isometry3<f64>>,
+        /// The one chosen (`None`: none is feasible).
+        chosen: Option<usize>,
     },
     /// A pepper is left alone.
     Skipped {

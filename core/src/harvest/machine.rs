@@ -1000,7 +1000,7 @@ impl Harvester {
     /// order, and its position. With `here`, the arm is past its pre-grasp: every candidate
     /// starts from where the arm stands instead.
     fn choose_from(
-        &self,
+        &mut self,
         estimate: &PepperEstimate,
         role: ToolRole,
         current: &[Joints],
@@ -1026,12 +1026,20 @@ impl Harvester {
             &self.options.grasp,
             &self.options.ik,
         )
-        .map_err(|e| format!("{}: {e}", self.rig.arms[arm].name))?;
-        let at = rest
-            .iter()
-            .position(|c| c.approach_start == chosen.candidate.approach_start)
-            .map_or(all.len(), |k| from + k);
-        Ok((chosen, at))
+        .map_err(|e| format!("{}: {e}", self.rig.arms[arm].name));
+        let at = chosen.as_ref().ok().map(|chosen| {
+            rest.iter()
+                .position(|c| c.approach_start == chosen.candidate.approach_start)
+                .map_or(all.len(), |k| from + k)
+        });
+        let now = self.now();
+        (self.publish)(&Event::Candidates {
+            at: now,
+            role,
+            targets: all.iter().map(|c| c.target).collect(),
+            chosen: at.filter(|&k| k < all.len()),
+        });
+        Ok((chosen?, at.unwrap_or(all.len())))
     }
 
     /// Plans `motion` from where the arms stand, has it approved when `gated` and plans are

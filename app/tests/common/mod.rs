@@ -1,0 +1,119 @@
+//! What the console tests and benchmarks share: the rig, and one scripted, deterministic moment
+//! of a harvest (the row, both palm cameras' frames segmented by the shipped model, the real
+//! pose pipeline's estimates, a target and a plan awaiting approval).
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use vader_app::console::model::{RunStatus, Update};
+use vader_app::console::session::{load_segmentation, sample};
+use vader_core::grasp::{self, GraspOptions, ToolRole};
+use vader_core::hal::RgbdCamera;
+use vader_core::harvest::{Approval, CameraPerceiver, Event, Perceiver, Phase, Stage};
+use vader_core::perception::pose::PoseOptions;
+use vader_core::planning::{Motion, Schedule};
+use vader_core::robot::Rig;
+use vader_core::trajectory::JointTrajectory;
+use vader_drivers::sim::campaign::paper_scene;
+use vader_drivers::sim::{CameraRig, Scene, SimCameraDevice, SimConfig, SimWorld};
+
+/// The shipped rig.
+pub fn rig() -> Rig {
+    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).expect("the rig loads")
+}
+
+fn model_path() -> std::path::PathBuf {
+    concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../assets/models/pepper_seg.onnx"
+    )
+    .into()
+}
+
+/// Every update of one scripted moment: the scan looked, a target is chosen, and both arms'
+/// motion to it waits for approval.
+pub fn script(rig: &Rig) -> Vec<Update> {
+    let scene = Scene::generate(&paper_scene(3), 4).unwrap();
+    let world = SimWorld::new(rig.clone(), scene.clone(), SimConfig::default()).unwrap();
+    let live = sample(&world);
+    let world = Arc::new(Mutex::new(world));
+    let cameras = Arc::new(Mutex::new(CameraRig::new(&world.lock().unwrap()).unwrap()));
+    let devices: Vec<Box<dyn RgbdCamera>> = (0..rig.arms.len())
+        .map(|arm| {
+            Box::new(SimCameraDevice::new(world.clone(), cameras.clone(), arm))
+                as Box<dyn RgbdCamera>
+        })
+        .collect();
+    let model = model_path();
+    let segmentation = load_segmentation(&model, Some(&model)).unwrap();
+    let mut perceiver = CameraPerceiver::new(devices, segmentation, PoseOptions::default());
+    let look = perceiver.perceive(Stage::Scan).unwrap();
+    assert!(!look.estimates.is_empty(), "the scan sees a pepper");
+    let target = look.estimates[0].clone();
+    let motions = rig
+        .arms
+        .iter()
+        .enumerate()
+        .map(|(i, arm)| {
+            let mut to = arm.home;
+            to[0] += 0.4;
+            to[1] += 0.3;
+            Motion {
+                arm: i,
+                start: 0.0,
+                trajectory: JointTrajectory::through_waypoints(&[arm.home, to], 1.0, 2.0).unwrap(),
+            }
+        })
+        .collect();
+    let candidates = |role| {
+        let all = grasp::candidates(&target, role, &GraspOptions::default()).unwrap();
+        Update::Harvest(Event::Candidates {
+            at: 0.0,
+            role,
+            targets: all.iter().map(|c| c.target).collect(),
+            chosen: Some(1),
+        })
+    };
+    let transition = |from, to, reason: &str| {
+        Update::Harvest(Event::Transition {
+            at: 0.0,
+            from,
+            to,
+            spent: 0.0,
+            reason: reason.into(),
+        })
+    };
+    vec![
+        Update::Scene(Arc::new(scene)),
+        Update::Live(live),
+        Update::Run(RunStatus::Running),
+        transition(Phase::Home, Phase::Scan, "look from home"),
+        Update::Harvest(Event::Perceived {
+            at: 0.0,
+            stage: Stage::Scan,
+            estimates: look.estimates.clone(),
+            views: look.views.clone(),
+            compute: Duration::from_millis(40),
+        }),
+        transition(Phase::Scan, Phase::Select, "peppers in view"),
+        Update::Harvest(Event::Target {
+            at: 0.0,
+            estimate: Box::new(target.clone()),
+            reason: "closest to the workspace centre".into(),
+        }),
+        transition(Phase::Select, Phase::PreGrasp, "target selected"),
+        candidates(ToolRole::Gripper),
+        candidates(ToolRole::Cutter),
+        Update::Harvest(Event::Planned {
+            at: 0.0,
+            what: "both arms to pre-grasp".into(),
+            schedule: Schedule { motions },
+            compute: Duration::from_millis(12),
+        }),
+        transition(Phase::PreGrasp, Phase::AwaitingApproval, "Plan gate"),
+        Update::Harvest(Event::AwaitingApproval {
+            at: 0.0,
+            what: Approval::Plan,
+        }),
+    ]
+}
