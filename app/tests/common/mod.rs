@@ -48,8 +48,12 @@ pub fn script(rig: &Rig) -> Vec<Update> {
     let segmentation = load_segmentation(&model, Some(&model)).unwrap();
     let mut perceiver = CameraPerceiver::new(devices, segmentation, PoseOptions::default());
     let look = perceiver.perceive(Stage::Scan).unwrap();
-    assert!(!look.estimates.is_empty(), "the scan sees a pepper");
-    let target = look.estimates[0].clone();
+    let target = look
+        .estimates
+        .iter()
+        .find(|e| e.cut_point.is_some())
+        .expect("a pepper with its peduncle seen")
+        .clone();
     let motions = rig
         .arms
         .iter()
