@@ -31,7 +31,6 @@ pub mod exit {
 /// VADER: dual-arm bell pepper harvesting, operator console and tools.
 #[derive(Debug, Parser)]
 #[command(name = "vader", version, about, long_about = None)]
-#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     /// Rig description (default: $VADER_RIG, else assets/rig.toml of this checkout).
     #[arg(long, global = true, value_name = "FILE")]
@@ -163,6 +162,34 @@ enum Command {
     },
 }
 
+/// Parses `args`; the console's options are refused with a subcommand (they would be ignored).
+fn parse(args: impl IntoIterator<Item = impl Into<OsString> + Clone>) -> clap::error::Result<Cli> {
+    use clap::{Args, CommandFactory, FromArgMatches};
+    let mut command = Cli::command();
+    let matches = command.try_get_matches_from_mut(args)?;
+    if let Some((name, _)) = matches.subcommand() {
+        let console = console_cli::ConsoleArgs::augment_args(clap::Command::new("console"));
+        let given: Vec<String> = console
+            .get_arguments()
+            .filter(|a| {
+                matches.value_source(a.get_id().as_str())
+                    == Some(clap::parser::ValueSource::CommandLine)
+            })
+            .map(|a| format!("--{}", a.get_long().unwrap_or(a.get_id().as_str())))
+            .collect();
+        if !given.is_empty() {
+            return Err(command.error(
+                clap::error::ErrorKind::ArgumentConflict,
+                format!(
+                    "{} belong to the console (`vader` without a subcommand), not to `{name}`",
+                    given.join(", ")
+                ),
+            ));
+        }
+    }
+    Cli::from_arg_matches(&matches)
+}
+
 /// Runs the CLI on `args` (program name first), writing results to `out` and errors to `err`;
 /// returns the process exit code.
 pub fn run(
@@ -170,7 +197,7 @@ pub fn run(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> i32 {
-    let cli = match Cli::try_parse_from(args) {
+    let cli = match parse(args) {
         Ok(cli) => cli,
         Err(e) => {
             let code = e.exit_code();

@@ -5,8 +5,8 @@ use vader_app::cli::exit;
 use vader_tests::vader;
 
 #[test]
-fn the_default_command_prints_the_rig_and_runs_the_demo() {
-    let run = vader(&[]);
+fn the_demo_prints_the_rig_and_runs_kinematics_and_planning() {
+    let run = vader(&["demo"]);
     assert_eq!(run.code, exit::OK, "{}", run.stderr);
     for needle in [
         "arm gripper with tool gripper",

@@ -140,6 +140,7 @@ fn timing(ui: &mut egui::Ui, model: &ConsoleModel) {
             });
         let mut bars = vec![
             Bar::new(0.0, completed as f64)
+                .width(0.6)
                 .name("harvested")
                 .fill(egui::Color32::from_rgb(90, 210, 120)),
         ];
@@ -147,6 +148,7 @@ fn timing(ui: &mut egui::Ui, model: &ConsoleModel) {
         for (i, (failure, n)) in failures.iter().enumerate() {
             bars.push(
                 Bar::new(i as f64 + 1.0, *n as f64)
+                    .width(0.6)
                     .name(failure.label())
                     .fill(egui::Color32::from_rgb(240, 120, 60)),
             );

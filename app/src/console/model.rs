@@ -706,3 +706,126 @@ fn source_of(outcome: &Outcome) -> Source {
         Outcome::Completed => Source::Harvester,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use nalgebra::Unit;
+    use vader_core::harvest::PhaseTimes;
+
+    use super::*;
+
+    fn model() -> ConsoleModel {
+        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+            .expect("the rig loads");
+        let settings = Settings {
+            gates: Gates::None,
+            rule: TargetRule::Centre,
+            speed_percent: 100,
+        };
+        ConsoleModel::new(Arc::new(rig), settings, 0.03)
+    }
+
+    fn pepper(y: f64) -> PepperEstimate {
+        PepperEstimate::exact(
+            Point3::new(0.9, y, 0.45),
+            Unit::new_normalize(Vector3::z()),
+            None,
+        )
+    }
+
+    fn transition(at: f64, from: Phase, to: Phase) -> Update {
+        Update::Harvest(Event::Transition {
+            at,
+            from,
+            to,
+            spent: 0.0,
+            reason: "test".into(),
+        })
+    }
+
+    #[test]
+    fn each_pepper_is_queued_once_and_follows_its_cycle() {
+        let mut m = model();
+        let look = |estimates| {
+            Update::Harvest(Event::Perceived {
+                at: 1.0,
+                stage: Stage::Scan,
+                estimates,
+                views: Vec::new(),
+                compute: Duration::ZERO,
+            })
+        };
+        m.apply(look(vec![pepper(0.1), pepper(0.3)]));
+        // Seen again a centimetre off: the same pepper.
+        m.apply(look(vec![pepper(0.11)]));
+        assert_eq!(m.queue.len(), 2);
+        assert!(m.queue.iter().all(|q| q.status == PepperStatus::Queued));
+        m.apply(Update::Harvest(Event::Target {
+            at: 2.0,
+            estimate: Box::new(pepper(0.3)),
+            reason: "test".into(),
+        }));
+        assert_eq!(m.queue[1].status, PepperStatus::Target);
+        assert!(m.has_target);
+        let record = CycleRecord {
+            index: 0,
+            target: pepper(0.3),
+            fine: None,
+            span: (0.0, 20.0),
+            times: PhaseTimes::default(),
+            outcome: Outcome::Completed,
+            last_phase: Phase::Store,
+            row: 0.0,
+        };
+        m.apply(Update::Harvest(Event::Cycle(Box::new(record))));
+        assert_eq!(m.queue[1].status, PepperStatus::Harvested);
+        assert_eq!(m.queue[0].status, PepperStatus::Queued);
+        assert!(!m.has_target && m.target.is_none() && m.plan.is_none());
+        assert_eq!(m.counters(), (1, Vec::new()));
+    }
+
+    #[test]
+    fn commands_apply_only_to_a_running_harvest_in_the_right_phase() {
+        let mut m = model();
+        assert_eq!(
+            m.admissible(Command::Approve),
+            Err("press Start first".to_string())
+        );
+        m.apply(Update::Run(RunStatus::Running));
+        assert!(m.admissible(Command::Approve).is_err());
+        m.apply(transition(0.0, Phase::Home, Phase::AwaitingApproval));
+        assert_eq!(m.admissible(Command::Approve), Ok(()));
+        m.apply(Update::Run(RunStatus::Finished("done".into())));
+        assert_eq!(
+            m.admissible(Command::EStop),
+            Err("the harvest is over".to_string())
+        );
+    }
+
+    #[test]
+    fn the_timeline_closes_each_phase_when_the_next_begins() {
+        let mut m = model();
+        m.apply(transition(0.0, Phase::Home, Phase::Scan));
+        m.apply(transition(2.0, Phase::Scan, Phase::Select));
+        m.apply(transition(2.5, Phase::Select, Phase::Scan));
+        m.apply(transition(6.5, Phase::Scan, Phase::Select));
+        let spans: Vec<_> = m.timeline.iter().map(|s| (s.phase, s.span)).collect();
+        assert_eq!(spans[0], (Phase::Scan, (0.0, Some(2.0))));
+        assert_eq!(spans[3], (Phase::Select, (6.5, None)));
+        let means = m.phase_means();
+        assert!(means.contains(&(Phase::Scan, 3.0)), "{means:?}");
+        assert!(means.contains(&(Phase::Select, 0.5)), "{means:?}");
+    }
+
+    #[test]
+    fn the_log_keeps_the_newest_lines() {
+        let mut m = model();
+        for i in 0..LOG_CAPACITY + 10 {
+            m.log(Level::Info, Source::Harvester, format!("line {i}"));
+        }
+        assert_eq!(m.log.len(), LOG_CAPACITY);
+        assert_eq!(m.log.front().map(|e| e.text.as_str()), Some("line 10"));
+    }
+}

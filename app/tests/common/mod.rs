@@ -9,7 +9,9 @@ use vader_app::console::model::{RunStatus, Update};
 use vader_app::console::session::{load_segmentation, sample};
 use vader_core::grasp::{self, GraspOptions, ToolRole};
 use vader_core::hal::RgbdCamera;
-use vader_core::harvest::{Approval, CameraPerceiver, Event, Perceiver, Phase, Stage};
+use vader_core::harvest::{
+    Approval, CameraPerceiver, CycleRecord, Event, Outcome, Perceiver, Phase, PhaseTimes, Stage,
+};
 use vader_core::perception::pose::PoseOptions;
 use vader_core::planning::{Motion, Schedule};
 use vader_core::robot::Rig;
@@ -35,7 +37,8 @@ fn model_path() -> std::path::PathBuf {
 pub fn script(rig: &Rig) -> Vec<Update> {
     let scene = Scene::generate(&paper_scene(3), 4).unwrap();
     let world = SimWorld::new(rig.clone(), scene.clone(), SimConfig::default()).unwrap();
-    let live = sample(&world);
+    let mut live = sample(&world);
+    live.time = 30.0;
     let world = Arc::new(Mutex::new(world));
     let cameras = Arc::new(Mutex::new(CameraRig::new(&world.lock().unwrap()).unwrap()));
     let devices: Vec<Box<dyn RgbdCamera>> = (0..rig.arms.len())
@@ -72,52 +75,94 @@ pub fn script(rig: &Rig) -> Vec<Update> {
     let candidates = |role| {
         let all = grasp::candidates(&target, role, &GraspOptions::default()).unwrap();
         Update::Harvest(Event::Candidates {
-            at: 0.0,
+            at: 26.2,
             role,
             targets: all.iter().map(|c| c.target).collect(),
             chosen: Some(1),
         })
     };
-    let transition = |from, to, reason: &str| {
+    let transition = |at, from, to, reason: &str| {
         Update::Harvest(Event::Transition {
-            at: 0.0,
+            at,
             from,
             to,
             spent: 0.0,
             reason: reason.into(),
         })
     };
-    vec![
+    // A first cycle that harvested its pepper, then the second cycle up to its plan's gate.
+    let first = [
+        (0.0, Phase::Home, "start of a cycle"),
+        (1.0, Phase::Scan, "survey"),
+        (4.0, Phase::Select, "peppers in view"),
+        (4.2, Phase::PreGrasp, "target selected"),
+        (6.0, Phase::FineEstimate, "at pre-grasp"),
+        (6.5, Phase::PlanHarvest, "fine estimate kept"),
+        (7.0, Phase::Approach, "grasp and cut planned"),
+        (10.0, Phase::Grasp, "at the fruit"),
+        (11.0, Phase::CutterApproach, "fruit held"),
+        (14.0, Phase::Cut, "at the peduncle"),
+        (15.0, Phase::Retract, "cut"),
+        (17.0, Phase::Store, "retracted"),
+    ];
+    let mut updates = vec![
         Update::Scene(Arc::new(scene)),
-        Update::Live(live),
         Update::Run(RunStatus::Running),
-        transition(Phase::Home, Phase::Scan, "look from home"),
+    ];
+    let mut from = Phase::Home;
+    for (at, to, reason) in first {
+        updates.push(transition(at, from, to, reason));
+        from = to;
+    }
+    let mut harvested = target.clone();
+    harvested.centre.y -= 0.2;
+    updates.push(Update::Harvest(Event::Cycle(Box::new(CycleRecord {
+        index: 0,
+        target: harvested,
+        fine: None,
+        span: (0.0, 22.0),
+        times: PhaseTimes {
+            perception_planning: 0.7,
+            scan: 4.0,
+            approach: 6.0,
+            cut: 6.0,
+            storage: 5.3,
+        },
+        outcome: Outcome::Completed,
+        last_phase: Phase::Store,
+        row: 0.0,
+    }))));
+    updates.extend([
+        transition(22.0, Phase::Store, Phase::Home, "start of a cycle"),
+        transition(23.0, Phase::Home, Phase::Scan, "look from home"),
         Update::Harvest(Event::Perceived {
-            at: 0.0,
+            at: 24.0,
             stage: Stage::Scan,
             estimates: look.estimates.clone(),
             views: look.views.clone(),
             compute: Duration::from_millis(40),
         }),
-        transition(Phase::Scan, Phase::Select, "peppers in view"),
+        transition(26.0, Phase::Scan, Phase::Select, "peppers in view"),
         Update::Harvest(Event::Target {
-            at: 0.0,
+            at: 26.0,
             estimate: Box::new(target.clone()),
             reason: "closest to the workspace centre".into(),
         }),
-        transition(Phase::Select, Phase::PreGrasp, "target selected"),
+        transition(26.2, Phase::Select, Phase::PreGrasp, "target selected"),
         candidates(ToolRole::Gripper),
         candidates(ToolRole::Cutter),
         Update::Harvest(Event::Planned {
-            at: 0.0,
+            at: 26.2,
             what: "both arms to pre-grasp".into(),
             schedule: Schedule { motions },
             compute: Duration::from_millis(12),
         }),
-        transition(Phase::PreGrasp, Phase::AwaitingApproval, "Plan gate"),
+        transition(26.2, Phase::PreGrasp, Phase::AwaitingApproval, "Plan gate"),
         Update::Harvest(Event::AwaitingApproval {
-            at: 0.0,
+            at: 26.2,
             what: Approval::Plan,
         }),
-    ]
+        Update::Live(live),
+    ]);
+    updates
 }
