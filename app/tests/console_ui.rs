@@ -197,3 +197,56 @@ fn the_escape_key_presses_the_e_stop_and_pause_resume_toggle() {
         phase(m) == Phase::EStopped
     });
 }
+
+#[test]
+fn a_gate_chosen_in_the_settings_stops_the_harvester_at_the_next_target() {
+    let mut h = console(config(1, 2, Gates::None));
+    h.step();
+    click(&mut h, "Settings");
+    click(&mut h, "approval gates");
+    h.run_steps(2);
+    click(&mut h, "each target");
+    assert_eq!(h.state().model().settings.gates, Gates::Targets);
+    click(&mut h, "Start");
+    wait_for(
+        &mut h,
+        "the target gate chosen in the settings",
+        60.0,
+        |m| phase(m) == Phase::AwaitingApproval,
+    );
+    click(&mut h, "Reject");
+    wait_for(&mut h, "the rejected target given up", 60.0, |m| {
+        m.queue.iter().any(|p| {
+            matches!(
+                &p.status,
+                PepperStatus::Skipped(Failure::Operator, _)
+                    | PepperStatus::Failed(Failure::Operator, _)
+            )
+        })
+    });
+}
+
+#[test]
+fn next_row_starts_a_fresh_session_once_the_harvest_is_over() {
+    let mut h = console(config(1, 4, Gates::None));
+    h.step();
+    assert!(
+        disabled(&h, "Next row"),
+        "not while the row is being harvested"
+    );
+    click(&mut h, "Start");
+    wait_for(&mut h, "the end of the row", 120.0, |m| {
+        matches!(m.run, RunStatus::Finished(_))
+    });
+    let seed = h.state().model().scene.as_ref().map(|s| s.seed);
+    click(&mut h, "Next row");
+    wait_for(&mut h, "the next row's scene", 30.0, |m| {
+        m.scene.as_ref().map(|s| s.seed) != seed && m.run == RunStatus::Ready
+    });
+    let m = h.state().model();
+    assert!(m.queue.is_empty() && m.cycles.is_empty());
+    click(&mut h, "Start");
+    wait_for(&mut h, "the next row's harvest", 30.0, |m| {
+        m.run == RunStatus::Running
+    });
+}

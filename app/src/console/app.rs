@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use eframe::egui;
 use vader_core::harvest::HarvestOptions;
+use vader_drivers::sim::Scene;
 
 use super::bottom::{self, LogFilter, Tab};
 use super::controls::{self, Action};
@@ -51,9 +52,31 @@ fn channel_to(ctx: &egui::Context) -> (Sink, Receiver<Update>) {
     (sink, updates)
 }
 
+/// A session of `config` reporting to a new channel of `ctx` (`None`, with the reason on the
+/// channel, when it cannot be built), started when the config says so.
+fn open(ctx: &egui::Context, config: &SessionConfig) -> (Option<Session>, Receiver<Update>) {
+    let (sink, updates) = channel_to(ctx);
+    let session = match Session::new(config.clone(), sink.clone()) {
+        Ok(s) => Some(s),
+        Err(why) => {
+            sink(Update::Run(RunStatus::Failed(why)));
+            None
+        }
+    };
+    if let (Some(session), true) = (&session, config.start)
+        && let Err(why) = session.start()
+    {
+        sink(Update::Run(RunStatus::Failed(why)));
+    }
+    (session, updates)
+}
+
 /// The operator console.
 pub struct ConsoleApp {
     session: Option<Session>,
+    /// What the live session was built from (none offline), for the next row.
+    config: Option<SessionConfig>,
+    ctx: egui::Context,
     updates: Receiver<Update>,
     model: ConsoleModel,
     scene: SceneView,
@@ -68,23 +91,38 @@ impl ConsoleApp {
     /// The console on a new session of `config`, its renderer registered with egui's wgpu
     /// state. A session that cannot be built leaves the console up, saying why.
     pub fn new(cc: &eframe::CreationContext<'_>, config: SessionConfig) -> Self {
-        let (sink, updates) = channel_to(&cc.egui_ctx);
-        let start = config.start;
-        let rig = config.rig.clone();
-        let harvest = config.harvest.clone();
-        let session = match Session::new(config, sink.clone()) {
-            Ok(s) => Some(s),
-            Err(why) => {
-                sink(Update::Run(RunStatus::Failed(why)));
-                None
-            }
+        let (session, updates) = open(&cc.egui_ctx, &config);
+        let mut app = Self::with(cc, config.rig.clone(), &config.harvest, session, updates);
+        app.config = Some(config);
+        app
+    }
+
+    /// Ends this row's session and opens one on the next simulated row (the scene's next seed),
+    /// keeping the settings and the view.
+    fn next_row(&mut self) {
+        let Some(config) = &mut self.config else {
+            return;
         };
-        if let (Some(session), true) = (&session, start)
-            && let Err(why) = session.start()
-        {
-            sink(Update::Run(RunStatus::Failed(why)));
+        let scene = &config.scene;
+        match Scene::generate(&scene.config, scene.seed + 1) {
+            Ok(next) => config.scene = next,
+            Err(why) => {
+                let why = format!("cannot make the next row: {why}");
+                self.model.log(Level::Error, Source::Harvester, why);
+                return;
+            }
         }
-        Self::with(cc, rig, &harvest, session, updates)
+        config.start = false;
+        // The old session's threads stop, and its harvester stops the arms, before the new one
+        // builds its world.
+        self.session = None;
+        let (session, updates) = open(&self.ctx, config);
+        self.session = session;
+        self.updates = updates;
+        let settings = self.model.settings;
+        self.model =
+            ConsoleModel::new(self.model.rig.clone(), settings, config.harvest.same_pepper);
+        self.feeds = Feeds::new();
     }
 
     /// A console without a pipeline, showing whatever is sent to the returned sink (a
@@ -117,6 +155,8 @@ impl ConsoleApp {
         let rig = Arc::new(rig);
         ConsoleApp {
             session,
+            config: None,
+            ctx: cc.egui_ctx.clone(),
             updates,
             model: ConsoleModel::new(rig.clone(), settings, harvest.same_pepper),
             scene: SceneView::new(&rig),
@@ -141,6 +181,10 @@ impl ConsoleApp {
     }
 
     fn act(&mut self, action: Action) {
+        if action == Action::NextRow {
+            self.next_row();
+            return;
+        }
         let Some(session) = &self.session else {
             self.model.log(
                 Level::Error,
@@ -157,6 +201,7 @@ impl ConsoleApp {
             }
             Action::Command(command) => session.command(command),
             Action::Jog(jog) => session.jog(jog),
+            Action::NextRow => {}
         }
     }
 }

@@ -20,6 +20,8 @@ pub enum Action {
     Command(Command),
     /// Jog an arm held in teleop.
     Jog(Jog),
+    /// End this row's session and start on the next simulated row.
+    NextRow,
 }
 
 fn command_button(
@@ -92,6 +94,17 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         };
         if start.clicked() {
             actions.push(Action::Start);
+        }
+        let over = matches!(model.run, RunStatus::Finished(_) | RunStatus::Failed(_));
+        let next = ui
+            .add_enabled(
+                over,
+                egui::Button::new("Next row").min_size(egui::vec2(84.0, 28.0)),
+            )
+            .on_hover_text("a new simulated row (the scene's next seed)")
+            .on_disabled_hover_text("this row's harvest is not over");
+        if next.clicked() {
+            actions.push(Action::NextRow);
         }
         if model.phase.0 == Phase::Paused {
             command_button(ui, model, "Resume", Command::Resume, &mut actions);

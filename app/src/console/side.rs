@@ -9,6 +9,9 @@ use super::controls::Action;
 use super::model::{ConsoleModel, PepperStatus};
 use super::session::Jog;
 
+/// A camera frame older than this is flagged, s of clock time.
+const STALE_FRAME: f64 = 5.0;
+
 /// Jog step of a joint, rad.
 const JOINT_STEP: f64 = 2.0 * std::f64::consts::PI / 180.0;
 /// Jog step of the tool, m.
@@ -84,10 +87,18 @@ pub fn devices(ui: &mut egui::Ui, model: &ConsoleModel) {
         for (arm, feed) in model.rig.arms.iter().zip(&model.feeds) {
             ui.label(format!("{} camera", arm.name));
             match feed {
-                Some(f) => ui.label(format!(
-                    "frame {:.1} s ago",
-                    (live.time - f.view.frame.stamp).max(0.0)
-                )),
+                Some(f) => {
+                    let age = (live.time - f.view.frame.stamp).max(0.0);
+                    let text = format!("frame {age:.1} s ago");
+                    if age > STALE_FRAME {
+                        ui.colored_label(egui::Color32::from_rgb(250, 190, 40), text)
+                            .on_hover_text(
+                                "no new frame: the camera is silent or the preview is off",
+                            )
+                    } else {
+                        ui.label(text)
+                    }
+                }
                 None => ui.weak("no frame yet"),
             };
             ui.end_row();
@@ -112,29 +123,25 @@ pub fn devices(ui: &mut egui::Ui, model: &ConsoleModel) {
 pub fn settings(ui: &mut egui::Ui, model: &mut ConsoleModel, actions: &mut Vec<Action>) {
     let before = model.settings;
     let s = &mut model.settings;
-    egui::Grid::new("settings").show(ui, |ui| {
-        ui.label("approval gates");
-        egui::ComboBox::from_id_salt("gates")
-            .selected_text(gates_label(s.gates))
-            .show_ui(ui, |ui| {
-                for g in [Gates::None, Gates::Targets, Gates::Plans] {
-                    ui.selectable_value(&mut s.gates, g, gates_label(g));
-                }
-            });
-        ui.end_row();
-        ui.label("target rule");
-        egui::ComboBox::from_id_salt("rule")
-            .selected_text(rule_label(s.rule))
-            .show_ui(ui, |ui| {
-                for r in [TargetRule::Centre, TargetRule::Highest] {
-                    ui.selectable_value(&mut s.rule, r, rule_label(r));
-                }
-            });
-        ui.end_row();
-        ui.label("arm speed");
-        ui.add(egui::Slider::new(&mut s.speed_percent, 10..=100).suffix(" %"));
-        ui.end_row();
-    });
+    egui::ComboBox::from_label("approval gates")
+        .selected_text(gates_label(s.gates))
+        .show_ui(ui, |ui| {
+            for g in [Gates::None, Gates::Targets, Gates::Plans] {
+                ui.selectable_value(&mut s.gates, g, gates_label(g));
+            }
+        });
+    egui::ComboBox::from_label("target rule")
+        .selected_text(rule_label(s.rule))
+        .show_ui(ui, |ui| {
+            for r in [TargetRule::Centre, TargetRule::Highest] {
+                ui.selectable_value(&mut s.rule, r, rule_label(r));
+            }
+        });
+    ui.add(
+        egui::Slider::new(&mut s.speed_percent, 10..=100)
+            .suffix(" %")
+            .text("arm speed"),
+    );
     let now = model.settings;
     let mut set = |setting| actions.push(Action::Command(Command::Set(setting)));
     if now.gates != before.gates {
