@@ -263,7 +263,8 @@ pub struct ConsoleModel {
     pub feeds: Vec<Option<Feed>>,
     /// Settings in force.
     pub settings: Settings,
-    /// Bumped on every change of the scene, look or plan (heavy uploads follow it).
+    /// Bumped on every change the 3D view draws: the scene, a look, the target, candidates or a
+    /// plan (its geometry is rebuilt when it moves).
     pub revision: u64,
     /// Bumped on every live sample.
     pub live_revision: u64,
@@ -378,9 +379,9 @@ impl ConsoleModel {
                 self.live_revision += 1;
             }
             Update::Feed(view) => {
+                // The feeds notice a new frame themselves; the 3D view does not draw these.
                 if let Some(slot) = self.camera_slot(&view.camera) {
                     self.feeds[slot] = Some(Feed { view, stage: None });
-                    self.revision += 1;
                 }
             }
             Update::Scene(scene) => {

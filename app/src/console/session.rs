@@ -354,7 +354,11 @@ fn spawn_periodic(
         .map_err(|e| format!("cannot start the {name} thread: {e}"))
 }
 
-/// Reports the devices at `hz`; the plant row again after the platform drove.
+/// While the platform drives, the plant row is sent again at most this often, wall s.
+const SCENE_PERIOD: Duration = Duration::from_millis(500);
+
+/// Reports the devices at `hz`; the plant row again after the platform drove (at most every
+/// [`SCENE_PERIOD`] while it drives, and where it stopped).
 fn spawn_sampler(
     world: SharedWorld,
     sink: Sink,
@@ -362,14 +366,18 @@ fn spawn_sampler(
     hz: f64,
 ) -> Result<JoinHandle<()>, String> {
     let mut last: Option<LiveSample> = None;
+    let mut scene_sent = (f64::NAN, Instant::now());
     spawn_periodic("sampler", stop, hz, move || {
         let Ok(w) = world.lock() else { return };
         let sample = sample(&w);
-        let moved = last
-            .as_ref()
-            .is_some_and(|l| l.platform.position != sample.platform.position);
-        let scene = moved.then(|| Arc::new(w.scene().clone()));
+        let position = sample.platform.position;
+        let moved = last.is_some() && position != scene_sent.0;
+        let due = !sample.platform.moving || scene_sent.1.elapsed() >= SCENE_PERIOD;
+        let scene = (moved && due).then(|| Arc::new(w.scene().clone()));
         drop(w);
+        if last.is_none() || scene.is_some() {
+            scene_sent = (position, Instant::now());
+        }
         // Only news is sent: a still rig costs the console nothing.
         let changed = last.as_ref().is_none_or(|l| !same_but_time(l, &sample));
         if let Some(scene) = scene {
