@@ -6,9 +6,6 @@
 //!
 //! `cargo bench -p vader-app --bench console_rows`
 
-#[path = "../tests/common/mod.rs"]
-mod common;
-
 use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
@@ -16,6 +13,7 @@ use egui_kittest::kittest::Queryable;
 use vader_app::console::model::RunStatus;
 use vader_app::console::{ConsoleApp, SessionConfig};
 use vader_core::harvest::HarvestOptions;
+use vader_core::robot::Rig;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
 
@@ -31,7 +29,8 @@ fn resident_mib() -> f64 {
 
 fn main() {
     let config = SessionConfig {
-        rig: common::rig(),
+        rig: Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+            .expect("the rig loads"),
         scene: Scene::generate(&paper_scene(3), 1).expect("a scene"),
         sim: SimConfig::default(),
         harvest: HarvestOptions::default(),
