@@ -18,7 +18,11 @@ struct Xvfb {
 
 impl Xvfb {
     fn start(width: u32, height: u32) -> Xvfb {
-        let number = 90 + std::process::id() % 100;
+        // The first display number from a per-process start that no other server holds.
+        let number = (0..100)
+            .map(|k| 90 + (std::process::id() + k) % 100)
+            .find(|n| !Path::new(&format!("/tmp/.X{n}-lock")).exists())
+            .expect("a free X display number");
         let display = format!(":{number}");
         let child = Command::new("Xvfb")
             .args([
