@@ -174,7 +174,7 @@ impl ConsoleApp {
     }
 
     /// Folds in every update that arrived.
-    pub fn drain(&mut self) {
+    fn drain(&mut self) {
         while let Ok(update) = self.updates.try_recv() {
             self.model.apply(update);
         }

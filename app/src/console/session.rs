@@ -199,11 +199,6 @@ impl Session {
         })
     }
 
-    /// The rig the session runs.
-    pub fn rig(&self) -> &Arc<Rig> {
-        &self.rig
-    }
-
     /// Starts the harvest; `Err` when it already started.
     pub fn start(&self) -> Result<(), String> {
         let pending = self
