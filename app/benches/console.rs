@@ -10,11 +10,8 @@ mod common;
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use egui_kittest::Harness;
-use vader_app::console::ConsoleApp;
 use vader_app::console::model::Update;
-use vader_app::console::session::Sink;
-use vader_core::harvest::{Event, HarvestOptions};
+use vader_core::harvest::Event;
 
 fn frames(c: &mut Criterion) {
     let rig = common::rig();
@@ -30,19 +27,7 @@ fn frames(c: &mut Criterion) {
         });
         (live.expect("a sample"), perceived.expect("a look"))
     };
-    let mut sink: Option<Sink> = None;
-    let mut h = Harness::builder()
-        .with_size([1600.0, 1000.0])
-        .wgpu()
-        .build_eframe(|cc| {
-            let (app, s) = ConsoleApp::offline(cc, rig.clone(), &HarvestOptions::default());
-            for update in updates {
-                s(update);
-            }
-            sink = Some(s);
-            app
-        });
-    let sink = sink.expect("made by the builder");
+    let (mut h, sink) = common::offline(&rig, updates, [1600.0, 1000.0]);
     h.run_steps(4);
     let mut k = 0u64;
     let mut moved = move || {

@@ -6,6 +6,8 @@
 //!
 //! `cargo bench -p vader-app --bench console_rows`
 
+mod support;
+
 use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
@@ -16,16 +18,6 @@ use vader_core::harvest::HarvestOptions;
 use vader_core::robot::Rig;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
-
-/// Resident memory, MiB (Linux).
-fn resident_mib() -> f64 {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
 
 fn main() {
     let config = SessionConfig {
@@ -62,7 +54,7 @@ fn main() {
             "{row:>3} | {:>7.1} min | {:>6} | {:>11.1} MiB | {:>6.1} s",
             clock / 60.0,
             m.cycles.len(),
-            resident_mib(),
+            support::resident_mib(),
             began.elapsed().as_secs_f64()
         );
         if clock >= 3600.0 {

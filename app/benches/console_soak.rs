@@ -6,27 +6,16 @@
 //!
 //! `cargo bench -p vader-app --bench console_soak`
 
+mod support;
+
 #[path = "../tests/common/mod.rs"]
 mod common;
 
 use std::sync::Arc;
 use std::time::Instant;
 
-use egui_kittest::Harness;
-use vader_app::console::ConsoleApp;
 use vader_app::console::model::Update;
-use vader_app::console::session::Sink;
-use vader_core::harvest::{CycleRecord, Event, HarvestOptions, Outcome, Phase, PhaseTimes};
-
-/// Resident memory, MiB (Linux).
-fn resident_mib() -> f64 {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
+use vader_core::harvest::{CycleRecord, Event, Outcome, Phase, PhaseTimes};
 
 fn main() {
     // `cargo bench` passes `--bench`; nothing else is taken.
@@ -44,19 +33,7 @@ fn main() {
         Update::Harvest(Event::Target { estimate, .. }) => *estimate,
         _ => unreachable!(),
     };
-    let mut sink: Option<Sink> = None;
-    let mut h = Harness::builder()
-        .with_size([1600.0, 1000.0])
-        .wgpu()
-        .build_eframe(|cc| {
-            let (app, s) = ConsoleApp::offline(cc, rig.clone(), &HarvestOptions::default());
-            for update in script.clone() {
-                s(update);
-            }
-            sink = Some(s);
-            app
-        });
-    let sink = sink.expect("made by the builder");
+    let (mut h, sink) = common::offline(&rig, script.clone(), [1600.0, 1000.0]);
     h.run_steps(4);
     let began = Instant::now();
     println!("clock time | resident memory | wall time");
@@ -121,7 +98,7 @@ fn main() {
             println!(
                 "{:>7.0} min | {:>11.1} MiB | {:>6.1} s",
                 t / 60.0,
-                resident_mib(),
+                support::resident_mib(),
                 began.elapsed().as_secs_f64()
             );
         }

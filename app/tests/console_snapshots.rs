@@ -4,25 +4,14 @@
 
 mod common;
 
-use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use vader_app::console::ConsoleApp;
-use vader_core::harvest::{HarvestOptions, Phase};
+use vader_core::harvest::Phase;
 
 #[test]
 fn the_main_views_look_as_recorded() {
     let rig = common::rig();
     let updates = common::script(&rig);
-    let mut h = Harness::builder()
-        .with_size([1400.0, 900.0])
-        .wgpu()
-        .build_eframe(move |cc| {
-            let (app, sink) = ConsoleApp::offline(cc, rig, &HarvestOptions::default());
-            for update in updates {
-                sink(update);
-            }
-            app
-        });
+    let (mut h, _sink) = common::offline(&rig, updates, [1400.0, 900.0]);
     h.run_steps(4);
     let m = h.state().model();
     assert_eq!(m.phase.0, Phase::AwaitingApproval);

@@ -366,3 +366,22 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_console_refuses_bad_options_before_opening_a_window() {
+    for (args, why) in [
+        (&["--rate", "0"][..], "--rate must be above 0"),
+        (&["--peppers", "0"][..], "--peppers must be at least 1"),
+        (&["--feed-hz", "50"][..], "--feed-hz must be 0 to 30"),
+        (
+            &["--model", "/nonexistent/m.onnx"][..],
+            "model /nonexistent/m.onnx not found",
+        ),
+    ] {
+        let run = vader(args);
+        assert_eq!(run.code, exit::FAILURE, "{args:?}");
+        assert!(run.stderr.contains(why), "{args:?}: {}", run.stderr);
+    }
+    let run = vader(&["--gates", "sometimes"]);
+    assert_eq!(run.code, exit::USAGE);
+}

@@ -115,63 +115,60 @@ fn timing(ui: &mut egui::Ui, model: &ConsoleModel) {
     let means = model.phase_means();
     let (completed, failures) = model.counters();
     ui.columns(2, |columns| {
-        let bars: Vec<Bar> = means
+        let phases: Vec<_> = means
             .iter()
-            .enumerate()
-            .map(|(i, (phase, mean))| {
-                Bar::new(i as f64, *mean)
-                    .name(phase.label())
-                    .fill(timeline_colour(*phase))
-            })
+            .map(|(phase, mean)| (phase.label(), *mean, timeline_colour(*phase), None))
             .collect();
-        let labels: Vec<String> = means.iter().map(|(p, _)| p.label().to_string()).collect();
-        Plot::new("phase times")
-            .y_axis_label("mean time, s")
-            .x_axis_formatter(move |mark, _| {
-                labels
-                    .get(mark.value.round() as usize)
-                    .filter(|_| (mark.value - mark.value.round()).abs() < 1e-6)
-                    .cloned()
-                    .unwrap_or_default()
-            })
-            .allow_scroll(false)
-            .show(&mut columns[0], |plot| {
-                plot.bar_chart(BarChart::new("mean time per phase", bars));
-            });
-        let mut bars = vec![
-            Bar::new(0.0, completed as f64)
-                .width(0.6)
-                .name("harvested")
-                .fill(egui::Color32::from_rgb(90, 210, 120)),
-        ];
-        let mut labels = vec!["harvested".to_string()];
-        for (i, (failure, n)) in failures.iter().enumerate() {
-            bars.push(
-                Bar::new(i as f64 + 1.0, *n as f64)
-                    .width(0.6)
-                    .name(failure.label())
-                    .fill(egui::Color32::from_rgb(240, 120, 60)),
-            );
-            labels.push(failure.label().to_string());
-        }
+        categories(&mut columns[0], "phase times", "mean time, s", &phases);
+        let harvested = egui::Color32::from_rgb(90, 210, 120);
+        let failed = egui::Color32::from_rgb(240, 120, 60);
+        let outcomes: Vec<_> =
+            std::iter::once(("harvested", completed as f64, harvested, Some(0.6)))
+                .chain(
+                    failures
+                        .iter()
+                        .map(|(f, n)| (f.label(), *n as f64, failed, Some(0.6))),
+                )
+                .collect();
         columns[1].label(format!(
             "{completed} of {} cycles harvested",
             model.cycles.len()
         ));
-        Plot::new("outcomes")
-            .y_axis_label("cycles")
-            .x_axis_formatter(move |mark, _| {
-                labels
-                    .get(mark.value.round() as usize)
-                    .filter(|_| (mark.value - mark.value.round()).abs() < 1e-6)
-                    .cloned()
-                    .unwrap_or_default()
-            })
-            .allow_scroll(false)
-            .show(&mut columns[1], |plot| {
-                plot.bar_chart(BarChart::new("outcomes", bars));
-            });
+        categories(&mut columns[1], "outcomes", "cycles", &outcomes);
     });
+}
+
+/// A bar chart with one bar per named category (name, value, colour, width when not the
+/// default), the names under the bars.
+fn categories(
+    ui: &mut egui::Ui,
+    name: &str,
+    unit: &str,
+    bars: &[(&str, f64, egui::Color32, Option<f64>)],
+) {
+    let labels: Vec<String> = bars.iter().map(|b| b.0.to_string()).collect();
+    let bars: Vec<Bar> = bars
+        .iter()
+        .enumerate()
+        .map(|(i, &(label, value, colour, width))| {
+            let bar = Bar::new(i as f64, value).name(label).fill(colour);
+            match width {
+                Some(w) => bar.width(w),
+                None => bar,
+            }
+        })
+        .collect();
+    Plot::new(name)
+        .y_axis_label(unit)
+        .x_axis_formatter(move |mark, _| {
+            labels
+                .get(mark.value.round() as usize)
+                .filter(|_| (mark.value - mark.value.round()).abs() < 1e-6)
+                .cloned()
+                .unwrap_or_default()
+        })
+        .allow_scroll(false)
+        .show(ui, |plot| plot.bar_chart(BarChart::new(name, bars)));
 }
 
 fn level_colour(level: Level) -> egui::Color32 {

@@ -4,7 +4,6 @@
 //! [`Update`]s through one sink; the console reaches the pipeline only through [`Session`]'s
 //! methods, none of which waits on the pipeline.
 
-use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
@@ -17,10 +16,10 @@ use vader_core::hal::{Arm, HalError, Platform, RgbdCamera, Tool, ToolKind};
 use vader_core::harvest::{
     CameraPerceiver, Command, Event, HarvestOptions, Harvester, Perceiver, Phase, View,
 };
+use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
-use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::robot::{IkOptions, IkTarget, Rig};
-use vader_drivers::sim::campaign::{NoisyPerceiver, PerceptionMode};
+use vader_drivers::sim::campaign::{NoisyPerceiver, PerceptionMode, load_segmentation};
 use vader_drivers::sim::{
     CameraRig, Pacing, Scene, SharedWorld, SimArmDevice, SimCameraDevice, SimConfig,
     SimPlatformDevice, SimToolDevice, SimWorld, harvest_devices,
@@ -304,23 +303,6 @@ fn camera_devices(
                 as Box<dyn RgbdCamera>
         })
         .collect()
-}
-
-/// The segmentation models: the fruit model on the frame and `peduncle_model` on crops.
-pub fn load_segmentation(
-    model: &Path,
-    peduncle_model: Option<&Path>,
-) -> Result<Arc<Mutex<Segmentation>>, String> {
-    let load =
-        |path: &Path| Segmenter::load(path, 1).map_err(|e| format!("{}: {e}", path.display()));
-    let models = match peduncle_model {
-        None => Models::Single(load(model)?),
-        Some(p) => Models::TwoStage {
-            fruit: load(model)?,
-            peduncle: load(p)?,
-        },
-    };
-    Ok(Arc::new(Mutex::new(Segmentation::new(models))))
 }
 
 /// Runs `tick` every `1 / hz` wall seconds until `stop`.

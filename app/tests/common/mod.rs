@@ -5,19 +5,45 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use egui_kittest::Harness;
+use vader_app::console::ConsoleApp;
 use vader_app::console::model::{RunStatus, Update};
-use vader_app::console::session::{load_segmentation, sample};
+use vader_app::console::session::{Sink, sample};
 use vader_core::grasp::{self, GraspOptions, ToolRole};
 use vader_core::hal::RgbdCamera;
 use vader_core::harvest::{
-    Approval, CameraPerceiver, CycleRecord, Event, Outcome, Perceiver, Phase, PhaseTimes, Stage,
+    Approval, CameraPerceiver, CycleRecord, Event, HarvestOptions, Outcome, Perceiver, Phase,
+    PhaseTimes, Stage,
 };
 use vader_core::perception::pose::PoseOptions;
 use vader_core::planning::{Motion, Schedule};
 use vader_core::robot::Rig;
 use vader_core::trajectory::JointTrajectory;
-use vader_drivers::sim::campaign::paper_scene;
+use vader_drivers::sim::campaign::{load_segmentation, paper_scene};
 use vader_drivers::sim::{CameraRig, Scene, SimCameraDevice, SimConfig, SimWorld};
+
+/// The console without a pipeline at `size` points, shown `updates`, and the sink that feeds it
+/// more.
+pub fn offline(
+    rig: &Rig,
+    updates: Vec<Update>,
+    size: [f32; 2],
+) -> (Harness<'static, ConsoleApp>, Sink) {
+    let mut sink: Option<Sink> = None;
+    let rig = rig.clone();
+    let harness = Harness::builder()
+        .with_size(size)
+        .wgpu()
+        .build_eframe(|cc| {
+            let (app, s) = ConsoleApp::offline(cc, rig, &HarvestOptions::default());
+            for update in updates {
+                s(update);
+            }
+            sink = Some(s);
+            app
+        });
+    (harness, sink.expect("made by the builder"))
+}
 
 /// The shipped rig.
 pub fn rig() -> Rig {

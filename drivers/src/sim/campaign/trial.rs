@@ -68,19 +68,28 @@ impl Worker {
         if let Some(s) = &self.segmentation {
             return Ok(s.clone());
         }
-        let load =
-            |path: &Path| Segmenter::load(path, 1).map_err(|e| format!("{}: {e}", path.display()));
-        let models = match peduncle_model {
-            None => Models::Single(load(model)?),
-            Some(p) => Models::TwoStage {
-                fruit: load(model)?,
-                peduncle: load(p)?,
-            },
-        };
-        let segmentation = Arc::new(Mutex::new(Segmentation::new(models)));
+        let segmentation = load_segmentation(model, peduncle_model)?;
         self.segmentation = Some(segmentation.clone());
         Ok(segmentation)
     }
+}
+
+/// The segmentation models, one thread each: `model` on the frame and, when given,
+/// `peduncle_model` on a crop around each fruit (the paper's two-model set-up).
+pub fn load_segmentation(
+    model: &Path,
+    peduncle_model: Option<&Path>,
+) -> Result<Arc<Mutex<Segmentation>>, String> {
+    let load =
+        |path: &Path| Segmenter::load(path, 1).map_err(|e| format!("{}: {e}", path.display()));
+    let models = match peduncle_model {
+        None => Models::Single(load(model)?),
+        Some(p) => Models::TwoStage {
+            fruit: load(model)?,
+            peduncle: load(p)?,
+        },
+    };
+    Ok(Arc::new(Mutex::new(Segmentation::new(models))))
 }
 
 /// Everything a trial is built from, besides its seed.
