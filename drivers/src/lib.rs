@@ -1,9 +1,10 @@
 //! vader-drivers: everything that touches a device or the simulated world, behind the device
 //! traits of `vader_core::hal`. The built-in simulator lives in [`sim`], the xArm protocol in
-//! [`xarm`]; the Dynamixel bus and the RealSense driver land here with their issues.
+//! [`xarm`], the Dynamixel bus in [`dynamixel`]; the RealSense driver lands here with its issue.
 
 #![warn(missing_docs)]
 
 pub mod device_config;
+pub mod dynamixel;
 pub mod sim;
 pub mod xarm;

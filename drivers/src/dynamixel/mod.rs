@@ -1,0 +1,11 @@
+//! Dynamixel protocol 2.0 over a serial port: the packets ([`packet`]), the control table
+//! ([`table`]), a bus master ([`bus`]) for the GELLO leaders and the tools' motors, and a
+//! protocol-level bus simulator on a pseudo-terminal ([`sim`]).
+
+pub mod bus;
+pub mod packet;
+pub mod sim;
+pub mod table;
+
+pub use bus::{Bus, BusError, BusOptions, PingReply};
+pub use sim::{Fault, Motion, SimBus, SimPort};
