@@ -315,7 +315,7 @@ impl SimBus {
         for entry in params[4..].chunks_exact(len + 1) {
             let (id, data) = (entry[0], &entry[1..]);
             if let Some(servo) = self.servos.get_mut(&id)
-                && self.faults.get(&id).is_none()
+                && !self.faults.contains_key(&id)
             {
                 let _ = servo.write(address, data);
             }
