@@ -15,4 +15,5 @@ pub mod perception;
 pub mod planning;
 pub mod robot;
 pub mod superellipsoid;
+pub mod teleop;
 pub mod trajectory;

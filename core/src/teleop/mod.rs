@@ -1,0 +1,9 @@
+//! GELLO teleoperation, the pure part: the leader-to-follower joint map and its calibration
+//! ([`map`]), and the follower's safety filter, takeover alignment and watchdog ([`follower`]).
+//! The link that carries samples and the loop that drives the arms live in drivers and app.
+
+pub mod follower;
+pub mod map;
+
+pub use follower::{ArmLimits, ArmTick, Engagement, Follower, LeaderSample, TeleopOptions};
+pub use map::{JointMap, MapError, Trigger, calibrate};
