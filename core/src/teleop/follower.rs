@@ -259,21 +259,20 @@ impl Follower {
             ));
         }
         for (a, (q, limits)) in sample.arms.iter().zip(&self.limits).enumerate() {
-            for j in 0..DOF {
+            for (j, &value) in q.iter().enumerate() {
                 let (lo, hi) = (limits.lower[j], limits.upper[j]);
-                if !q[j].is_finite() {
+                if !value.is_finite() {
                     return Err(format!(
                         "arm {}: leader joint {} is not a number",
                         a + 1,
                         j + 1
                     ));
                 }
-                if q[j] < lo || q[j] > hi {
+                if value < lo || value > hi {
                     return Err(format!(
-                        "arm {}: leader joint {} at {:.2} rad is outside the follower's range {lo:.2}..{hi:.2}",
+                        "arm {}: leader joint {} at {value:.2} rad is outside the follower's range {lo:.2}..{hi:.2}",
                         a + 1,
                         j + 1,
-                        q[j]
                     ));
                 }
             }

@@ -215,8 +215,8 @@ mod tests {
         let mut raw = raw_for(&pose, &truth);
         raw[3] += 0.05;
         let map = calibrate(IDS, SIGNS, None, &raw, &pose).unwrap();
-        for j in 0..DOF {
-            assert!((map.offsets[j] - truth[j]).abs() < 1e-9, "joint {}", j + 1);
+        for (j, (found, truth)) in map.offsets.iter().zip(truth).enumerate() {
+            assert!((found - truth).abs() < 1e-9, "joint {}", j + 1);
         }
         let q = map.joints(&raw_for(&pose, &truth)).unwrap();
         assert!((q - pose).amax() < 1e-9);
