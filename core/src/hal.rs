@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::camera::Intrinsics;
-use crate::robot::Joints;
+use crate::robot::{DOF, Joints};
 use crate::trajectory::{JointTrajectory, TrajectoryError};
 
 /// Seconds since the clock's epoch (the start of the session).
@@ -350,6 +350,24 @@ pub trait RgbdCamera: Send {
     fn intrinsics(&self) -> Intrinsics;
     /// Captures a frame now.
     fn capture(&mut self) -> Result<RgbdFrame, HalError>;
+}
+
+/// One reading of the leader arms (GELLO): each arm's joints, already mapped to the
+/// follower's, and its trigger squeeze.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaderReading {
+    /// Joints per arm, rad, in the rig's arm order.
+    pub arms: Vec<[f64; DOF]>,
+    /// Trigger squeeze per arm, 0 (open) ..= 1 (closed), where the leader has one.
+    pub triggers: Vec<Option<f64>>,
+}
+
+/// The operator's leader arms (GELLO: Dynamixel replicas of the follower arms).
+pub trait Leader: Send {
+    /// The leader's name.
+    fn name(&self) -> &str;
+    /// Reads every leader arm now.
+    fn read(&mut self) -> Result<LeaderReading, HalError>;
 }
 
 /// The source of time. The simulator's clock advances the world when a caller sleeps.

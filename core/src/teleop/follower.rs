@@ -10,7 +10,7 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::robot::{DOF, Joints};
+use crate::robot::{DOF, Joints, RigArm};
 
 /// One reading of the leader arms, as a GELLO station sends it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -131,6 +131,17 @@ pub struct ArmLimits {
     pub upper: Joints,
     /// Velocity limits, rad/s.
     pub max_velocity: Joints,
+}
+
+impl ArmLimits {
+    /// The limits of a rig's arm: its joint ranges and each joint's velocity limit.
+    pub fn of(arm: &RigArm) -> ArmLimits {
+        ArmLimits {
+            lower: arm.model.lower_limits(),
+            upper: arm.model.upper_limits(),
+            max_velocity: Joints::from_fn(|j, _| arm.model.joints()[j].max_velocity),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default)]

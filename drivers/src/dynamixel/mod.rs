@@ -3,9 +3,11 @@
 //! protocol-level bus simulator on a pseudo-terminal ([`sim`]).
 
 pub mod bus;
+pub mod gello;
 pub mod packet;
 pub mod sim;
 pub mod table;
 
 pub use bus::{Bus, BusError, BusOptions, PingReply};
+pub use gello::{GelloConfig, GelloLeader, LeaderArmConfig, LeaderScript, SimGello};
 pub use sim::{Fault, Motion, SimBus, SimPort};

@@ -5,16 +5,19 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use vader_core::camera::Intrinsics;
+use vader_core::collision::CollisionWorld;
 use vader_core::hal::{
     Arm, ArmState, Clock, HalError, Platform, PlatformState, RgbdCamera, RgbdFrame, Seconds, Tool,
     ToolKind, ToolState,
 };
 use vader_core::harvest::Devices;
 use vader_core::robot::Joints;
+use vader_core::teleop::ArmLimits;
 use vader_core::trajectory::JointTrajectory;
 
 use super::camera::{CameraRig, Exposure};
 use super::world::SimWorld;
+use crate::teleop::FollowerRig;
 
 /// The world shared by every device handle.
 pub type SharedWorld = Arc<Mutex<SimWorld>>;
@@ -205,6 +208,33 @@ pub fn harvest_devices(world: &SharedWorld, pacing: Pacing) -> Devices {
         clock: Arc::new(SimClock::new(world.clone(), pacing)),
         platform: Some(Box::new(SimPlatformDevice::new(world.clone()))),
     }
+}
+
+/// The follower's devices on one simulated world: each arm, the tool on each (driven by that
+/// leader's trigger) and a collision check of the rig against itself.
+pub fn follower_rig(world: &SharedWorld) -> Result<FollowerRig, String> {
+    let w = world.lock().map_err(|_| "the simulator is broken")?;
+    let rig = w.rig().clone();
+    let tool_arms = [ToolKind::Gripper, ToolKind::Cutter].map(|k| (w.tool_arm(k), k));
+    drop(w);
+    let collision = CollisionWorld::new(&rig);
+    Ok(FollowerRig {
+        arms: (0..rig.arms.len())
+            .map(|arm| Box::new(SimArmDevice::new(world.clone(), arm)) as Box<dyn Arm>)
+            .collect(),
+        tools: (0..rig.arms.len())
+            .map(|arm| {
+                tool_arms.iter().find(|(a, _)| *a == arm).map(|(_, kind)| {
+                    Box::new(SimToolDevice::new(world.clone(), *kind)) as Box<dyn Tool>
+                })
+            })
+            .collect(),
+        limits: rig.arms.iter().map(ArmLimits::of).collect(),
+        check: Box::new(move |q| match collision.contacts(q).first() {
+            Some(contact) => Err(format!("{} and {}", contact.a, contact.b)),
+            None => Ok(()),
+        }),
+    })
 }
 
 /// How the simulated clock relates to the wall clock.

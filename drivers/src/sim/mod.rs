@@ -19,7 +19,7 @@ pub use camera::{CameraRig, Exposure};
 pub use config::{HarvestConfig, PlatformConfig, SimConfig};
 pub use devices::{
     Pacing, SharedWorld, SimArmDevice, SimCameraDevice, SimClock, SimPlatformDevice, SimToolDevice,
-    harvest_devices,
+    follower_rig, harvest_devices,
 };
 pub use harvest::{HarvestEvent, PepperState};
 pub use lighting::Lighting;

@@ -1,0 +1,403 @@
+//! The console's end of the GELLO link: a WebSocket server (tokio + tungstenite) on its own
+//! runtime thread. A station gets in with the token; the first to ask for control has it, the
+//! others watch until it leaves. The controller's samples are checked, acknowledged and kept
+//! as the latest; a ping every [`PING_PERIOD`] measures the round trip.
+
+use std::collections::VecDeque;
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::watch;
+use tokio_tungstenite::tungstenite::Message;
+use vader_core::teleop::LeaderSample;
+
+use super::message::{ConsoleMessage, Role, StationMessage, check_sample};
+
+/// How often the controlling station is pinged.
+pub const PING_PERIOD: Duration = Duration::from_millis(250);
+/// How long a station has to say hello.
+pub const HELLO_TIMEOUT: Duration = Duration::from_secs(3);
+/// Round trips kept for the statistics.
+const RTT_WINDOW: usize = 200;
+
+/// The server's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkConfig {
+    /// Where to listen (loopback unless the operator configures otherwise).
+    pub listen: SocketAddr,
+    /// The token a station must present.
+    pub token: String,
+    /// The rig's arm count (samples must have as many).
+    pub arms: usize,
+}
+
+/// A connected station.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StationInfo {
+    /// Its connection number.
+    pub connection: u64,
+    /// Its name.
+    pub name: String,
+    /// Where it connects from.
+    pub peer: SocketAddr,
+    /// Its role.
+    pub role: Role,
+}
+
+/// The link as the console shows it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LinkStatus {
+    /// Connected stations.
+    pub stations: Vec<StationInfo>,
+    /// Samples taken from the controller.
+    pub samples: u64,
+    /// Messages rejected (malformed, out of order, from a watcher).
+    pub rejected: u64,
+    /// Connections refused (bad token, no hello).
+    pub refused: u64,
+    /// The latest round trip to the controller.
+    pub rtt: Option<Duration>,
+    /// The median of the recent round trips.
+    pub rtt_median: Option<Duration>,
+    /// The latest problem, in words.
+    pub last_problem: Option<String>,
+}
+
+impl LinkStatus {
+    /// The controlling station's name.
+    pub fn controller(&self) -> Option<&str> {
+        self.stations
+            .iter()
+            .find(|s| s.role == Role::Control)
+            .map(|s| s.name.as_str())
+    }
+}
+
+#[derive(Default)]
+struct State {
+    status: LinkStatus,
+    latest: Option<(LeaderSample, Instant)>,
+    controller: Option<u64>,
+    rtts: VecDeque<Duration>,
+    next_connection: u64,
+}
+
+struct Shared {
+    config: LinkConfig,
+    state: Mutex<State>,
+}
+
+impl Shared {
+    fn state(&self) -> MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn problem(&self, text: String) {
+        tracing::warn!("gello link: {text}");
+        self.state().status.last_problem = Some(text);
+    }
+}
+
+/// A running link server; stops when dropped (stations see the connection close).
+pub struct LinkServer {
+    addr: SocketAddr,
+    shared: Arc<Shared>,
+    shutdown: watch::Sender<bool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl LinkServer {
+    /// Binds and starts serving.
+    pub fn start(config: LinkConfig) -> Result<LinkServer, String> {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| format!("gello link: cannot start its runtime: {e}"))?;
+        let listener = runtime
+            .block_on(TcpListener::bind(config.listen))
+            .map_err(|e| format!("gello link: cannot listen on {}: {e}", config.listen))?;
+        let addr = listener
+            .local_addr()
+            .map_err(|e| format!("gello link: {e}"))?;
+        let shared = Arc::new(Shared {
+            config,
+            state: Mutex::new(State::default()),
+        });
+        let (shutdown, stopped) = watch::channel(false);
+        let serving = shared.clone();
+        let thread = std::thread::Builder::new()
+            .name("gello link".into())
+            .spawn(move || runtime.block_on(accept(listener, serving, stopped)))
+            .map_err(|e| format!("gello link: cannot start its thread: {e}"))?;
+        Ok(LinkServer {
+            addr,
+            shared,
+            shutdown,
+            thread: Some(thread),
+        })
+    }
+
+    /// Where it listens.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The controller's latest sample and when it arrived.
+    pub fn latest(&self) -> Option<(LeaderSample, Instant)> {
+        self.shared.state().latest.clone()
+    }
+
+    /// The link's state now.
+    pub fn status(&self) -> LinkStatus {
+        self.shared.state().status.clone()
+    }
+}
+
+impl Drop for LinkServer {
+    fn drop(&mut self) {
+        let _ = self.shutdown.send(true);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+async fn accept(listener: TcpListener, shared: Arc<Shared>, mut stopped: watch::Receiver<bool>) {
+    loop {
+        tokio::select! {
+            accepted = listener.accept() => match accepted {
+                Ok((stream, peer)) => {
+                    let _ = stream.set_nodelay(true);
+                    tokio::spawn(connection(stream, peer, shared.clone(), stopped.clone()));
+                }
+                Err(e) => shared.problem(format!("accept: {e}")),
+            },
+            _ = stopped.changed() => return,
+        }
+    }
+}
+
+fn send_text(message: &ConsoleMessage) -> Message {
+    Message::text(serde_json::to_string(message).expect("console messages serialise"))
+}
+
+async fn connection(
+    stream: TcpStream,
+    peer: SocketAddr,
+    shared: Arc<Shared>,
+    mut stopped: watch::Receiver<bool>,
+) {
+    let Ok(Ok(mut socket)) =
+        tokio::time::timeout(HELLO_TIMEOUT, tokio_tungstenite::accept_async(stream)).await
+    else {
+        shared.problem(format!("{peer}: no WebSocket handshake"));
+        return;
+    };
+    // Hello first, in time, with the right token.
+    let hello = tokio::time::timeout(HELLO_TIMEOUT, socket.next()).await;
+    let (name, wants_control) = match hello {
+        Ok(Some(Ok(Message::Text(text)))) => match serde_json::from_str(&text) {
+            Ok(StationMessage::Hello {
+                token,
+                station,
+                control,
+            }) if same_token(&token, &shared.config.token) => (station, control),
+            Ok(StationMessage::Hello { station, .. }) => {
+                refuse(
+                    &mut socket,
+                    &shared,
+                    format!("{station} at {peer}: wrong token"),
+                )
+                .await;
+                return;
+            }
+            _ => {
+                refuse(
+                    &mut socket,
+                    &shared,
+                    format!("{peer}: the first message must be hello"),
+                )
+                .await;
+                return;
+            }
+        },
+        _ => {
+            refuse(
+                &mut socket,
+                &shared,
+                format!("{peer}: no hello within {HELLO_TIMEOUT:?}"),
+            )
+            .await;
+            return;
+        }
+    };
+    let id = {
+        let mut state = shared.state();
+        state.next_connection += 1;
+        let id = state.next_connection;
+        let role = if wants_control && state.controller.is_none() {
+            state.controller = Some(id);
+            Role::Control
+        } else {
+            Role::Watch
+        };
+        state.status.stations.push(StationInfo {
+            connection: id,
+            name: name.clone(),
+            peer,
+            role,
+        });
+        id
+    };
+    let role = role_of(&shared, id);
+    let controller = shared.state().status.controller().map(str::to_string);
+    tracing::info!("gello link: {name} at {peer} connected ({role:?})");
+    if socket
+        .send(send_text(&ConsoleMessage::Welcome { role, controller }))
+        .await
+        .is_err()
+    {
+        leave(&shared, id, &name);
+        return;
+    }
+    let mut ping = tokio::time::interval(PING_PERIOD);
+    let mut ping_id = 0u64;
+    let mut ping_sent: Option<(u64, Instant)> = None;
+    let mut last_seq: Option<u64> = None;
+    loop {
+        tokio::select! {
+            incoming = socket.next() => {
+                let text = match incoming {
+                    Some(Ok(Message::Text(text))) => text,
+                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
+                    Some(Ok(_)) => continue,
+                };
+                let reply = match serde_json::from_str::<StationMessage>(&text) {
+                    Ok(StationMessage::Sample { sample }) => {
+                        take_sample(&shared, id, sample, &mut last_seq)
+                    }
+                    Ok(StationMessage::Pong { id: pong }) => {
+                        if let Some((_, at)) = ping_sent.take_if(|(sent, _)| *sent == pong) {
+                            record_rtt(&shared, at.elapsed());
+                        }
+                        None
+                    }
+                    Ok(StationMessage::Hello { .. }) => Some(reject(&shared, "hello twice".into())),
+                    Err(e) => Some(reject(&shared, format!("{name}: unreadable message: {e}"))),
+                };
+                if let Some(reply) = reply
+                    && socket.send(send_text(&reply)).await.is_err()
+                {
+                    break;
+                }
+            }
+            _ = ping.tick() => {
+                if role == Role::Control {
+                    ping_id += 1;
+                    ping_sent = Some((ping_id, Instant::now()));
+                    if socket.send(send_text(&ConsoleMessage::Ping { id: ping_id })).await.is_err() {
+                        break;
+                    }
+                }
+            }
+            _ = stopped.changed() => {
+                let _ = socket.close(None).await;
+                break;
+            }
+        }
+    }
+    leave(&shared, id, &name);
+}
+
+/// Compares tokens in time that does not depend on where they differ.
+fn same_token(given: &str, expected: &str) -> bool {
+    given.len() == expected.len()
+        && given
+            .bytes()
+            .zip(expected.bytes())
+            .fold(0u8, |acc, (a, b)| acc | (a ^ b))
+            == 0
+}
+
+async fn refuse(
+    socket: &mut tokio_tungstenite::WebSocketStream<TcpStream>,
+    shared: &Shared,
+    reason: String,
+) {
+    shared.problem(format!("refused {reason}"));
+    shared.state().status.refused += 1;
+    let _ = socket
+        .send(send_text(&ConsoleMessage::Refused { reason }))
+        .await;
+    let _ = socket.close(None).await;
+}
+
+fn reject(shared: &Shared, reason: String) -> ConsoleMessage {
+    shared.state().status.rejected += 1;
+    shared.problem(reason.clone());
+    ConsoleMessage::Rejected { reason }
+}
+
+fn role_of(shared: &Shared, id: u64) -> Role {
+    if shared.state().controller == Some(id) {
+        Role::Control
+    } else {
+        Role::Watch
+    }
+}
+
+fn take_sample(
+    shared: &Shared,
+    id: u64,
+    sample: LeaderSample,
+    last_seq: &mut Option<u64>,
+) -> Option<ConsoleMessage> {
+    if role_of(shared, id) != Role::Control {
+        return Some(reject(
+            shared,
+            "this station only watches: another has control".into(),
+        ));
+    }
+    if let Err(why) = check_sample(&sample, shared.config.arms) {
+        return Some(reject(shared, why));
+    }
+    if last_seq.is_some_and(|last| sample.seq <= last) {
+        return Some(reject(
+            shared,
+            format!("sample {} arrived after a later one", sample.seq),
+        ));
+    }
+    *last_seq = Some(sample.seq);
+    let seq = sample.seq;
+    let mut state = shared.state();
+    state.latest = Some((sample, Instant::now()));
+    state.status.samples += 1;
+    Some(ConsoleMessage::Ack { seq })
+}
+
+fn record_rtt(shared: &Shared, rtt: Duration) {
+    let mut state = shared.state();
+    state.rtts.push_back(rtt);
+    if state.rtts.len() > RTT_WINDOW {
+        state.rtts.pop_front();
+    }
+    let mut sorted: Vec<Duration> = state.rtts.iter().copied().collect();
+    sorted.sort_unstable();
+    state.status.rtt = Some(rtt);
+    state.status.rtt_median = Some(sorted[sorted.len() / 2]);
+}
+
+/// Forgets a station. Control is not handed to a watcher: the next station to connect and
+/// ask has it (the one that dropped, reconnecting, in the usual case).
+fn leave(shared: &Shared, id: u64, name: &str) {
+    let mut state = shared.state();
+    if state.controller == Some(id) {
+        state.controller = None;
+        tracing::info!("gello link: {name} (in control) left; the arms hold");
+    }
+    state.status.stations.retain(|s| s.connection != id);
+}

@@ -1,0 +1,268 @@
+//! The follower loop: at 100 Hz, while enabled (the operator has taken over), it takes the link's
+//! latest leader sample, runs it through `vader_core::teleop::Follower` (watchdog, alignment,
+//! safety filter) and streams the resulting joint targets to the arms in servo mode, and the
+//! trigger to the tools. It reports what it does as a [`TeleopStatus`] ten times a second.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use vader_core::hal::{Arm, Tool};
+use vader_core::robot::{DOF, Joints};
+use vader_core::teleop::{ArmLimits, Engagement, Follower, TeleopOptions};
+
+use crate::link::{LinkServer, LinkStatus};
+
+/// Loop periods kept for the jitter figures.
+const PERIODS_KEPT: usize = 1000;
+/// Ticks between two status reports.
+const REPORT_EVERY: u64 = 10;
+
+/// Checks a whole-rig configuration before it is sent: `Err` names what would touch.
+pub type ContactCheck = Box<dyn Fn(&[Joints]) -> Result<(), String> + Send>;
+
+/// The devices the follower drives, and its collision check.
+pub struct FollowerRig {
+    /// The arms, in the rig's order.
+    pub arms: Vec<Box<dyn Arm>>,
+    /// Each arm's tool, where the trigger drives one.
+    pub tools: Vec<Option<Box<dyn Tool>>>,
+    /// Each arm's limits.
+    pub limits: Vec<ArmLimits>,
+    /// Checks a whole-rig configuration before it is sent (`Err` names the contact).
+    pub check: ContactCheck,
+}
+
+/// One follower arm as the console shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmTeleop {
+    /// Where it stands with its leader.
+    pub engagement: Engagement,
+    /// Leader minus follower per joint, rad.
+    pub mismatch: [f64; DOF],
+}
+
+/// How regular the loop's period is: the deviation from the nominal period.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Jitter {
+    /// Median deviation.
+    pub p50: Duration,
+    /// 99th-percentile deviation.
+    pub p99: Duration,
+    /// Largest deviation.
+    pub max: Duration,
+}
+
+/// What teleoperation is doing.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TeleopStatus {
+    /// Whether the follower drives the arms (only while the operator has taken over).
+    pub enabled: bool,
+    /// Per arm, while enabled.
+    pub arms: Vec<ArmTeleop>,
+    /// The link.
+    pub link: LinkStatus,
+    /// Ticks run.
+    pub ticks: u64,
+    /// The loop period's regularity over the last ticks.
+    pub jitter: Jitter,
+    /// The latest device problem, in words.
+    pub problem: Option<String>,
+}
+
+impl TeleopStatus {
+    /// Whether any arm moves with its leader now (so jogging would fight it).
+    pub fn following(&self) -> bool {
+        self.enabled && self.arms.iter().any(|a| a.engagement.moving())
+    }
+}
+
+/// A running follower loop; stops when dropped.
+pub struct FollowerLoop {
+    enabled: Arc<AtomicBool>,
+    stop: Arc<AtomicBool>,
+    status: Arc<Mutex<TeleopStatus>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl FollowerLoop {
+    /// Starts the loop, disabled; `publish` gets each status report.
+    pub fn spawn(
+        server: Arc<LinkServer>,
+        rig: FollowerRig,
+        options: TeleopOptions,
+        publish: Box<dyn Fn(&TeleopStatus) + Send>,
+    ) -> Result<FollowerLoop, String> {
+        if rig.arms.len() != rig.limits.len() || rig.arms.len() != rig.tools.len() {
+            return Err("the follower needs limits and a tool slot for every arm".into());
+        }
+        let enabled = Arc::new(AtomicBool::new(false));
+        let stop = Arc::new(AtomicBool::new(false));
+        let status = Arc::new(Mutex::new(TeleopStatus::default()));
+        let follower = Follower::new(rig.limits.clone(), options);
+        let mut state = LoopState {
+            server,
+            rig,
+            follower,
+            enabled: enabled.clone(),
+            status: status.clone(),
+            publish,
+            periods: VecDeque::with_capacity(PERIODS_KEPT),
+            ticks: 0,
+            problem: None,
+        };
+        let stopping = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("teleop follower".into())
+            .spawn(move || state.run(&stopping))
+            .map_err(|e| format!("cannot start the follower thread: {e}"))?;
+        Ok(FollowerLoop {
+            enabled,
+            stop,
+            status,
+            thread: Some(thread),
+        })
+    }
+
+    /// Lets the follower drive the arms (takeover), or stops it (release, e-stop); each change
+    /// makes every arm align again before it follows.
+    pub fn enable(&self, on: bool) {
+        self.enabled.store(on, Ordering::SeqCst);
+    }
+
+    /// The latest status report.
+    pub fn status(&self) -> TeleopStatus {
+        self.status
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+}
+
+impl Drop for FollowerLoop {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+struct LoopState {
+    server: Arc<LinkServer>,
+    rig: FollowerRig,
+    follower: Follower,
+    enabled: Arc<AtomicBool>,
+    status: Arc<Mutex<TeleopStatus>>,
+    publish: Box<dyn Fn(&TeleopStatus) + Send>,
+    periods: VecDeque<Duration>,
+    ticks: u64,
+    problem: Option<String>,
+}
+
+impl LoopState {
+    fn run(&mut self, stop: &AtomicBool) {
+        let period = Duration::from_secs_f64(1.0 / self.follower.options().rate_hz);
+        let start = Instant::now();
+        let mut due = start;
+        let mut last: Option<Instant> = None;
+        let mut was_enabled = false;
+        while !stop.load(Ordering::SeqCst) {
+            let now = Instant::now();
+            if let Some(last) = last {
+                let actual = now - last;
+                let deviation = actual.abs_diff(period);
+                if self.periods.len() == PERIODS_KEPT {
+                    self.periods.pop_front();
+                }
+                self.periods.push_back(deviation);
+            }
+            last = Some(now);
+            let enabled = self.enabled.load(Ordering::SeqCst);
+            if enabled != was_enabled {
+                self.follower.reset();
+                was_enabled = enabled;
+            }
+            let arms = if enabled {
+                self.tick(now.duration_since(start).as_secs_f64(), start)
+            } else {
+                Vec::new()
+            };
+            self.ticks += 1;
+            if self.ticks % REPORT_EVERY == 1 {
+                self.report(enabled, arms);
+            }
+            due += period;
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            } else {
+                due = now;
+            }
+        }
+    }
+
+    fn tick(&mut self, now: f64, start: Instant) -> Vec<ArmTeleop> {
+        let mut current = Vec::with_capacity(self.rig.arms.len());
+        for arm in &mut self.rig.arms {
+            match arm.state() {
+                Ok(state) => current.push(state.positions),
+                Err(e) => {
+                    self.problem = Some(e.to_string());
+                    return Vec::new();
+                }
+            }
+        }
+        let latest = self.server.latest();
+        let leader = latest
+            .as_ref()
+            .map(|(sample, at)| (sample, at.saturating_duration_since(start).as_secs_f64()));
+        let ticks = self.follower.tick(now, leader, &current, &*self.rig.check);
+        for (arm, tick) in ticks.iter().enumerate() {
+            if let Some(target) = tick.target
+                && let Err(e) = self.rig.arms[arm].servo(&target)
+            {
+                self.problem = Some(e.to_string());
+            }
+            if let (Some(open), Some(tool)) = (tick.tool, self.rig.tools[arm].as_mut())
+                && let Err(e) = tool.command(open)
+            {
+                self.problem = Some(e.to_string());
+            }
+        }
+        ticks
+            .into_iter()
+            .map(|t| ArmTeleop {
+                engagement: t.engagement,
+                mismatch: t.mismatch,
+            })
+            .collect()
+    }
+
+    fn report(&mut self, enabled: bool, arms: Vec<ArmTeleop>) {
+        let mut sorted: Vec<Duration> = self.periods.iter().copied().collect();
+        sorted.sort_unstable();
+        let at = |q: f64| {
+            sorted
+                .get(((sorted.len() as f64 - 1.0) * q).round() as usize)
+                .copied()
+                .unwrap_or_default()
+        };
+        let status = TeleopStatus {
+            enabled,
+            arms,
+            link: self.server.status(),
+            ticks: self.ticks,
+            jitter: Jitter {
+                p50: at(0.5),
+                p99: at(0.99),
+                max: sorted.last().copied().unwrap_or_default(),
+            },
+            problem: self.problem.clone(),
+        };
+        (self.publish)(&status);
+        *self.status.lock().unwrap_or_else(PoisonError::into_inner) = status;
+    }
+}
