@@ -31,6 +31,7 @@ fn main() {
         sample_hz: 20.0,
         feed_hz: 2.0,
         start: true,
+        teleop: None,
     };
     let mut h = Harness::builder()
         .with_size([1600.0, 1000.0])

@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
 
-use crate::{campaign_cli, console_cli, demo, perception_cli, sim_cli};
+use crate::{campaign_cli, console_cli, demo, gello_cli, perception_cli, sim_cli};
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
@@ -132,12 +132,16 @@ enum Command {
         #[arg(long, default_value_t = 1000)]
         timeout_ms: u64,
     },
-    /// Serve a simulated device on the network: `xarm` answers the xArm private TCP protocol
-    /// as a controller does (commands on --listen, real-time reports on --report), moving one of
-    /// the rig's arms, for xArm clients and SDK scripts without an arm.
+    /// Serve a simulated device: `xarm` answers the xArm private TCP protocol as a controller
+    /// does (commands on --listen, real-time reports on --report), moving one of the rig's arms;
+    /// `dynamixel` serves a bus of XL330 servos (--ids) on a pseudo-terminal and prints its
+    /// path. For clients and SDK scripts without the hardware.
     Simulate {
-        /// The device (only `xarm`).
+        /// The device: `xarm` or `dynamixel`.
         device: String,
+        /// The servo ids of a simulated Dynamixel bus (`1-8`, `1,2,5`).
+        #[arg(long, default_value = "1-8")]
+        ids: String,
         /// Command address.
         #[arg(long, default_value = "127.0.0.1:502")]
         listen: std::net::SocketAddr,
@@ -151,6 +155,9 @@ enum Command {
         #[arg(long)]
         seconds: Option<f64>,
     },
+    /// A GELLO station: reads the leader arms and streams them to the console (or, with
+    /// --calibrate, finds the leaders' joint offsets).
+    Gello(Box<gello_cli::GelloArgs>),
     /// Simulation campaigns of the whole harvest loop (`--trials N`, `--replay SEED`) and the
     /// simulator's tools: dataset export, scenes, camera frames.
     #[command(args_conflicts_with_subcommands = true)]
@@ -358,11 +365,16 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
         }
         Command::Simulate {
             device,
+            ids,
             listen,
             report,
             arm,
             seconds,
-        } => sim_cli::simulate_device(&rig, &device, listen, report, &arm, seconds, out),
+        } => match device.as_str() {
+            "dynamixel" => gello_cli::simulate_bus(&ids, seconds, out),
+            _ => sim_cli::simulate_device(&rig, &device, listen, report, &arm, seconds, out),
+        },
+        Command::Gello(args) => gello_cli::execute(&rig, &args, out),
         Command::PlanReport {
             peppers,
             seed,

@@ -10,6 +10,7 @@ use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::{Scene, SimConfig};
 
 use crate::campaign_cli::{PerceptionArg, RuleArg, perception_mode};
+use crate::console::teleop::{self, TeleopConfig};
 use crate::console::{self, SessionConfig};
 use crate::perception_cli;
 
@@ -55,6 +56,20 @@ pub struct ConsoleArgs {
     /// Segmentation model (default: assets/models/pepper_seg.onnx).
     #[arg(long, value_name = "M.onnx")]
     pub model: Option<PathBuf>,
+    /// Where GELLO stations connect (`vader gello --connect ws://ADDR`); loopback unless set.
+    #[arg(long, value_name = "ADDR", default_value_t = std::net::SocketAddr::from(([127, 0, 0, 1], teleop::DEFAULT_PORT)))]
+    pub gello_listen: std::net::SocketAddr,
+    /// The token stations must present (default: $VADER_GELLO_TOKEN, else a random one,
+    /// shown under Devices).
+    #[arg(long, value_name = "TOKEN")]
+    pub gello_token: Option<String>,
+    /// Run a simulated GELLO station in the console: its scripted operator keeps the leaders
+    /// with the arms and waves them once the arms are taken over.
+    #[arg(long, conflicts_with = "no_gello")]
+    pub gello_sim: bool,
+    /// No GELLO link (jog is the only teleop).
+    #[arg(long)]
+    pub no_gello: bool,
 }
 
 /// The session `args` describe on `rig`.
@@ -73,6 +88,24 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
         .clone()
         .unwrap_or_else(perception_cli::default_model);
     let perception = perception_mode(args.perception, model, None, false)?;
+    let teleop = (!args.no_gello)
+        .then(|| -> Result<TeleopConfig> {
+            let token = match &args.gello_token {
+                Some(t) => t.clone(),
+                None => {
+                    std::env::var("VADER_GELLO_TOKEN").unwrap_or_else(|_| teleop::random_token())
+                }
+            };
+            if token.len() < 8 {
+                bail!("--gello-token must be at least 8 characters");
+            }
+            Ok(TeleopConfig {
+                listen: args.gello_listen,
+                token,
+                simulated_station: args.gello_sim,
+            })
+        })
+        .transpose()?;
     let scene = Scene::generate(&paper_scene(args.peppers), args.seed)?;
     Ok(SessionConfig {
         rig: rig.clone(),
@@ -92,6 +125,7 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
         sample_hz: 20.0,
         feed_hz: args.feed_hz,
         start: args.start,
+        teleop,
     })
 }
 

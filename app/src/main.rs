@@ -4,10 +4,11 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     vader_app::init_logging();
+    // Not locked for the whole run: other threads log to stderr through `tracing` meanwhile.
     let code = vader_app::cli::run(
         std::env::args_os(),
-        &mut std::io::stdout().lock(),
-        &mut std::io::stderr().lock(),
+        &mut std::io::stdout(),
+        &mut std::io::stderr(),
     );
     ExitCode::from(code as u8)
 }

@@ -199,7 +199,7 @@ pub fn simulate_device(
     use vader_drivers::xarm::controller::Controller;
     use vader_drivers::xarm::server::ControllerServer;
     if device != "xarm" {
-        anyhow::bail!("unknown device `{device}` (only `xarm` is simulated)");
+        anyhow::bail!("unknown device `{device}` (`xarm` and `dynamixel` are simulated)");
     }
     let placed = rig
         .arm(arm)

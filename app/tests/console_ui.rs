@@ -33,6 +33,7 @@ fn config(peppers: usize, seed: u64, gates: Gates) -> SessionConfig {
         sample_hz: 20.0,
         feed_hz: 0.0,
         start: false,
+        teleop: None,
     }
 }
 

@@ -40,7 +40,10 @@ fn channel_to(ctx: &egui::Context) -> (Sink, Receiver<Update>) {
     let sink: Sink = Arc::new(move |update| {
         // Device samples and camera frames come steadily: they are drawn at a capped rate;
         // everything else at once.
-        let steady = matches!(update, Update::Live(_) | Update::Feed(_));
+        let steady = matches!(
+            update,
+            Update::Live(_) | Update::Feed(_) | Update::Teleop(_)
+        );
         if sender.send(update).is_ok() {
             if steady {
                 ctx.request_repaint_after(STEADY_REPAINT);
@@ -239,7 +242,7 @@ impl eframe::App for ConsoleApp {
                     ui.selectable_value(&mut self.side, SideTab::Queue, "Queue");
                     ui.selectable_value(&mut self.side, SideTab::Devices, "Devices");
                     ui.selectable_value(&mut self.side, SideTab::Settings, "Settings");
-                    ui.selectable_value(&mut self.side, SideTab::Jog, "Jog");
+                    ui.selectable_value(&mut self.side, SideTab::Jog, "Teleop");
                 });
                 ui.separator();
                 egui::ScrollArea::vertical().show(ui, |ui| match self.side {

@@ -10,9 +10,11 @@ pub mod model;
 pub mod scene3d;
 pub mod session;
 pub mod side;
+pub mod teleop;
 
 pub use app::ConsoleApp;
 pub use session::{Session, SessionConfig};
+pub use teleop::TeleopConfig;
 
 /// Opens the console window on `config` and runs until it is closed.
 pub fn run(config: SessionConfig) -> anyhow::Result<()> {

@@ -14,7 +14,11 @@ use vader_core::harvest::{
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::Schedule;
 use vader_core::robot::{Joints, Rig};
+use vader_core::teleop::Engagement;
 use vader_drivers::sim::Scene;
+use vader_drivers::teleop::TeleopStatus;
+
+use super::teleop::LinkInfo;
 
 /// How many log entries the console keeps (older ones scroll away; the recorder keeps all).
 pub const LOG_CAPACITY: usize = 5_000;
@@ -36,6 +40,10 @@ pub enum Update {
     Log(LogEntry),
     /// Where the harvest run stands.
     Run(RunStatus),
+    /// Where the GELLO link listens (sent once, when it starts).
+    Link(LinkInfo),
+    /// What teleoperation is doing (ten times a second).
+    Teleop(Box<TeleopStatus>),
 }
 
 /// The devices at one instant.
@@ -268,6 +276,10 @@ pub struct ConsoleModel {
     pub revision: u64,
     /// Bumped on every live sample.
     pub live_revision: u64,
+    /// Where the GELLO link listens, if it runs.
+    pub link: Option<LinkInfo>,
+    /// What teleoperation is doing.
+    pub teleop: Option<TeleopStatus>,
     /// The platform's position along the row where the run began, m.
     row_start: Option<f64>,
     /// Peppers this close are one, m.
@@ -298,6 +310,8 @@ impl ConsoleModel {
             settings,
             revision: 0,
             live_revision: 0,
+            link: None,
+            teleop: None,
             row_start: None,
             same_pepper,
         }
@@ -389,6 +403,12 @@ impl ConsoleModel {
                 self.revision += 1;
             }
             Update::Log(entry) => self.push_log(entry),
+            Update::Link(info) => {
+                let text = format!("GELLO link listening on {}", info.url);
+                self.log(Level::Info, Source::Device, text);
+                self.link = Some(info);
+            }
+            Update::Teleop(status) => self.apply_teleop(*status),
             Update::Run(status) => {
                 let (level, text) = match &status {
                     RunStatus::Ready => (Level::Info, "ready: press Start".to_string()),
@@ -400,6 +420,44 @@ impl ConsoleModel {
                 self.run = status;
             }
         }
+    }
+
+    /// Takes a teleop report, logging what changed: a station in or out of control, an arm
+    /// engaged, refused or holding.
+    fn apply_teleop(&mut self, status: TeleopStatus) {
+        let before = self.teleop.take();
+        let controller =
+            |s: Option<&TeleopStatus>| s.and_then(|s| s.link.controller().map(str::to_string));
+        let (was, now) = (controller(before.as_ref()), controller(Some(&status)));
+        if was != now {
+            let text = match (&was, &now) {
+                (_, Some(name)) => format!("GELLO station {name} has control"),
+                (Some(name), None) => format!("GELLO station {name} left"),
+                (None, None) => unreachable!("they differ"),
+            };
+            self.log(Level::Info, Source::Device, text);
+        }
+        for (i, arm) in status.arms.iter().enumerate() {
+            let old = before
+                .as_ref()
+                .and_then(|b| b.arms.get(i))
+                .map(|a| std::mem::discriminant(&a.engagement));
+            if old != Some(std::mem::discriminant(&arm.engagement)) {
+                let name = self.rig.arms.get(i).map_or("?", |a| a.name.as_str());
+                let level = match arm.engagement {
+                    Engagement::Engaged | Engagement::Converging | Engagement::NoLeader => {
+                        Level::Info
+                    }
+                    _ => Level::Warn,
+                };
+                self.log(
+                    level,
+                    Source::Operator,
+                    format!("{name} arm: {}", arm.engagement),
+                );
+            }
+        }
+        self.teleop = Some(status);
     }
 
     /// The feed slot of the camera called `name` (`<arm> camera`).

@@ -26,6 +26,7 @@ use vader_drivers::sim::{
 };
 
 use super::model::{ArmStatus, Level, LiveSample, LogEntry, RunStatus, Source, Update};
+use super::teleop::{Teleop, TeleopConfig};
 
 /// Where the pipeline's updates go (the console's channel and repaint; a test's collector).
 pub type Sink = Arc<dyn Fn(Update) + Send + Sync>;
@@ -52,6 +53,8 @@ pub struct SessionConfig {
     pub feed_hz: f64,
     /// Start harvesting as soon as the console is up, without waiting for Start.
     pub start: bool,
+    /// The GELLO link, if stations may connect.
+    pub teleop: Option<TeleopConfig>,
 }
 
 /// One jog step of an arm held by the operator.
@@ -100,6 +103,8 @@ pub struct Session {
     sink: Sink,
     /// The harvester's phase, as its events tell (the jog worker's gate).
     phase: Arc<AtomicU8>,
+    /// GELLO teleoperation, when its link is up.
+    teleop: Option<Arc<Teleop>>,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
 }
@@ -147,6 +152,15 @@ impl Session {
             }
             (PerceptionMode::Full { .. }, None) => unreachable!("loaded above"),
         };
+        let teleop = config.teleop.as_ref().and_then(|t| {
+            Teleop::start(t, &world, sink.clone())
+                .map(Arc::new)
+                .map_err(|e| {
+                    let text = format!("GELLO teleop is off: {e}; jog is the fallback");
+                    log(&sink, 0.0, Level::Error, Source::Device, text);
+                })
+                .ok()
+        });
         let (commands, receiver) = channel();
         let (jogs, jog_receiver) = channel();
         let stop = Arc::new(AtomicBool::new(false));
@@ -175,6 +189,7 @@ impl Session {
                 world: world.clone(),
                 collision: CollisionWorld::new(&rig),
                 phase: phase.clone(),
+                teleop: teleop.clone(),
                 sink: sink.clone(),
             },
             jog_receiver,
@@ -193,6 +208,7 @@ impl Session {
             rate: config.rate,
             sink,
             phase,
+            teleop,
             stop,
             threads,
         })
@@ -208,9 +224,15 @@ impl Session {
             .ok_or("the harvest already started")?;
         let sink = self.sink.clone();
         let phase = self.phase.clone();
+        // Weak: the harvester thread may outlive the session by a moment, the link must not.
+        let teleop = self.teleop.as_ref().map(Arc::downgrade);
         let publish = Box::new(move |event: &Event| {
             if let Event::Transition { to, .. } = event {
                 phase.store(phase_index(*to), Ordering::SeqCst);
+                // The leaders drive the arms only while the operator holds them.
+                if let Some(teleop) = teleop.as_ref().and_then(std::sync::Weak::upgrade) {
+                    teleop.enable(*to == Phase::TakenOver);
+                }
             }
             sink(Update::Harvest(event.clone()));
         });
@@ -255,6 +277,9 @@ impl Session {
     /// Stops every arm and the platform at once, on the devices themselves: the e-stop does
     /// not wait for the harvester to read its command.
     fn stop_everything(&self) {
+        if let Some(teleop) = &self.teleop {
+            teleop.enable(false);
+        }
         for arm in 0..self.rig.arms.len() {
             let _ = SimArmDevice::new(self.world.clone(), arm).stop();
         }
@@ -281,6 +306,8 @@ impl Drop for Session {
         for thread in self.threads.drain(..) {
             let _ = thread.join();
         }
+        // The link's port is free again when the session is gone (the next row binds it).
+        self.teleop = None;
     }
 }
 
@@ -456,6 +483,7 @@ struct Jogger {
     world: SharedWorld,
     collision: CollisionWorld,
     phase: Arc<AtomicU8>,
+    teleop: Option<Arc<Teleop>>,
     sink: Sink,
 }
 
@@ -486,6 +514,9 @@ impl Jogger {
             return Err(format!(
                 "the arms belong to autonomy ({phase}); take over first"
             ));
+        }
+        if self.teleop.as_ref().is_some_and(|t| t.following()) {
+            return Err("a GELLO leader is driving the arms; put it down or release".into());
         }
         let arm = match jog {
             Jog::Joint { arm, .. } | Jog::Cartesian { arm, .. } | Jog::Tool { arm, .. } => arm,

@@ -1,9 +1,11 @@
-//! The side panel: the target and the pepper queue, the devices in plain words, the settings,
-//! and the jog controls for arms held in teleop.
+//! The side panel: the target and the pepper queue, the devices and the GELLO link in plain
+//! words, the settings, and teleop: the leaders' alignment and the jog controls.
 
 use eframe::egui;
 use nalgebra::Vector3;
 use vader_core::harvest::{Command, Gates, Phase, Setting, TargetRule};
+use vader_core::teleop::{Engagement, TeleopOptions};
+use vader_drivers::link::Role;
 
 use super::controls::Action;
 use super::model::{ConsoleModel, PepperStatus};
@@ -41,9 +43,7 @@ pub fn queue(ui: &mut egui::Ui, model: &ConsoleModel) {
             let (text, colour) = match &p.status {
                 PepperStatus::Queued => ("queued".to_string(), egui::Color32::GRAY),
                 PepperStatus::Target => ("target".into(), egui::Color32::from_rgb(255, 40, 230)),
-                PepperStatus::Harvested => {
-                    ("harvested".into(), egui::Color32::from_rgb(90, 210, 120))
-                }
+                PepperStatus::Harvested => ("harvested".into(), GREEN),
                 PepperStatus::Failed(f, _) => (
                     format!("failed: {f}"),
                     egui::Color32::from_rgb(240, 120, 60),
@@ -71,7 +71,7 @@ pub fn devices(ui: &mut egui::Ui, model: &ConsoleModel) {
         for (arm, status) in model.rig.arms.iter().zip(&live.arms) {
             ui.label(format!("{} arm", arm.name));
             match &status.fault {
-                Some(fault) => ui.colored_label(egui::Color32::from_rgb(230, 60, 60), fault),
+                Some(fault) => ui.colored_label(RED, fault),
                 None => ui.label(format!("{:?}", status.motion).to_lowercase()),
             };
             ui.end_row();
@@ -91,10 +91,9 @@ pub fn devices(ui: &mut egui::Ui, model: &ConsoleModel) {
                     let age = (live.time - f.view.frame.stamp).max(0.0);
                     let text = format!("frame {age:.1} s ago");
                     if age > STALE_FRAME {
-                        ui.colored_label(egui::Color32::from_rgb(250, 190, 40), text)
-                            .on_hover_text(
-                                "no new frame: the camera is silent or the preview is off",
-                            )
+                        ui.colored_label(AMBER, text).on_hover_text(
+                            "no new frame: the camera is silent or the preview is off",
+                        )
                     } else {
                         ui.label(text)
                     }
@@ -113,10 +112,131 @@ pub fn devices(ui: &mut egui::Ui, model: &ConsoleModel) {
             format!("at {:+.2} m along the row", live.platform.position)
         });
         ui.end_row();
-        ui.label("teleop link");
-        ui.weak("no GELLO leader connected: jog in teleop");
-        ui.end_row();
+        link_rows(ui, model);
     });
+}
+
+/// The GELLO link's rows of the devices grid: where it listens, who is connected, the round
+/// trip, and the latest problem.
+fn link_rows(ui: &mut egui::Ui, model: &ConsoleModel) {
+    ui.label("GELLO link");
+    let Some(info) = &model.link else {
+        ui.weak("off: jog is the teleop");
+        ui.end_row();
+        return;
+    };
+    ui.label(format!("listening on {}", info.url))
+        .on_hover_text(format!(
+            "vader gello --connect {} --token {}",
+            info.url, info.token
+        ));
+    ui.end_row();
+    ui.label("GELLO token");
+    ui.monospace(&info.token);
+    ui.end_row();
+    let Some(status) = &model.teleop else {
+        return;
+    };
+    let link = &status.link;
+    ui.label("GELLO stations");
+    if link.stations.is_empty() {
+        ui.weak("none connected");
+    } else {
+        ui.vertical(|ui| {
+            for s in &link.stations {
+                let role = match s.role {
+                    Role::Control => "in control",
+                    Role::Watch => "watching",
+                };
+                ui.label(format!("{} ({}) {role}", s.name, s.peer));
+            }
+        });
+    }
+    ui.end_row();
+    if let Some(rtt) = link.rtt {
+        ui.label("round trip");
+        let median = link.rtt_median.unwrap_or(rtt);
+        ui.label(format!(
+            "{:.2} ms (median {:.2} ms), {} samples",
+            rtt.as_secs_f64() * 1e3,
+            median.as_secs_f64() * 1e3,
+            link.samples
+        ));
+        ui.end_row();
+    }
+    ui.label("follower loop");
+    ui.label(format!(
+        "100 Hz, period jitter p99 {:.2} ms",
+        status.jitter.p99.as_secs_f64() * 1e3
+    ));
+    ui.end_row();
+    if let Some(problem) = link.last_problem.as_ref().or(status.problem.as_ref()) {
+        ui.label("link problem");
+        ui.colored_label(AMBER, problem).on_hover_text(format!(
+            "{} refused, {} rejected so far",
+            link.refused, link.rejected
+        ));
+        ui.end_row();
+    }
+}
+
+const GREEN: egui::Color32 = egui::Color32::from_rgb(90, 210, 120);
+const AMBER: egui::Color32 = egui::Color32::from_rgb(250, 190, 40);
+const RED: egui::Color32 = egui::Color32::from_rgb(230, 60, 60);
+
+/// The takeover alignment: for each arm, where it stands with its leader and each joint's
+/// mismatch as a bar (green: aligned; amber: converging; red: beyond 0.8 rad, refused).
+pub fn alignment(ui: &mut egui::Ui, model: &ConsoleModel) {
+    let Some(status) = model.teleop.as_ref().filter(|s| s.enabled) else {
+        if model.link.is_some() {
+            ui.weak("GELLO: the leaders drive the arms once you take over");
+        }
+        return;
+    };
+    let refuse = TeleopOptions::default().refuse_beyond;
+    let engage = TeleopOptions::default().engage_within;
+    for (arm, teleop) in model.rig.arms.iter().zip(&status.arms) {
+        let colour = match teleop.engagement {
+            Engagement::Engaged => GREEN,
+            Engagement::Converging => AMBER,
+            Engagement::NoLeader => egui::Color32::GRAY,
+            _ => RED,
+        };
+        ui.colored_label(colour, format!("{} arm: {}", arm.name, teleop.engagement));
+        if !matches!(
+            teleop.engagement,
+            Engagement::NoLeader | Engagement::Stale(_)
+        ) {
+            for (j, m) in teleop.mismatch.iter().enumerate() {
+                ui.horizontal(|ui| {
+                    ui.monospace(format!("J{} {:+.2}", j + 1, m));
+                    mismatch_bar(ui, m.abs(), engage, refuse);
+                });
+            }
+        }
+    }
+}
+
+/// One joint's mismatch as a bar on a 0..1 rad scale, with the refusal threshold marked.
+fn mismatch_bar(ui: &mut egui::Ui, mismatch: f64, engage: f64, refuse: f64) {
+    let (rect, _) = ui.allocate_exact_size(egui::vec2(140.0, 10.0), egui::Sense::hover());
+    let painter = ui.painter();
+    painter.rect_filled(rect, 2.0, egui::Color32::from_gray(45));
+    let scale = |v: f64| rect.left() + rect.width() * (v.min(1.0) as f32);
+    let colour = if mismatch <= engage {
+        GREEN
+    } else if mismatch <= refuse {
+        AMBER
+    } else {
+        RED
+    };
+    let bar = egui::Rect::from_min_max(rect.min, egui::pos2(scale(mismatch), rect.max.y));
+    painter.rect_filled(bar, 2.0, colour);
+    let x = scale(refuse);
+    painter.line_segment(
+        [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
+        egui::Stroke::new(1.5, egui::Color32::WHITE),
+    );
 }
 
 /// The settings; changes become commands.
@@ -178,6 +298,10 @@ pub fn jog(
     actions: &mut Vec<Action>,
 ) {
     let held = model.phase.0 == Phase::TakenOver && model.admissible(Command::Release).is_ok();
+    alignment(ui, model);
+    ui.separator();
+    let following = model.teleop.as_ref().is_some_and(|s| s.following());
+    let held = held && !following;
     ui.horizontal(|ui| {
         for (i, arm) in model.rig.arms.iter().enumerate() {
             ui.selectable_value(&mut state.arm, i, arm.name.as_str());
@@ -239,7 +363,9 @@ pub fn jog(
             }
         });
     });
-    if !held {
+    if following {
+        ui.weak("a GELLO leader drives the arms: jog is off");
+    } else if !held {
         ui.weak("take over first: jog drives the arms only in teleop");
     }
 }

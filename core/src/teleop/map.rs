@@ -15,6 +15,7 @@ use crate::robot::{DOF, Joints};
 
 /// The gripper trigger of a leader: one servo whose angle maps linearly to 0 (open) .. 1 (closed).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Trigger {
     /// The trigger servo's id.
     pub id: u8,
@@ -37,6 +38,7 @@ impl Trigger {
 
 /// One leader arm's map from servo readings to follower joints.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct JointMap {
     /// The servo id of each joint, joint 1 first.
     pub ids: [u8; DOF],

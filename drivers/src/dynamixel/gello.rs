@@ -22,7 +22,6 @@ pub struct LeaderArmConfig {
     /// The serial device of its U2D2 (`/dev/ttyUSB0`, or a simulator's pseudo-terminal).
     pub port: String,
     /// The joint map.
-    #[serde(flatten)]
     pub map: JointMap,
 }
 
@@ -37,6 +36,11 @@ pub struct GelloConfig {
 }
 
 impl GelloConfig {
+    /// The station file's text.
+    pub fn to_toml(&self) -> Result<String, String> {
+        toml::to_string(self).map_err(|e| format!("cannot write the station file: {e}"))
+    }
+
     /// Reads and checks a station file.
     pub fn load(path: &Path) -> Result<GelloConfig, String> {
         let text = std::fs::read_to_string(path)
