@@ -7,10 +7,12 @@ use std::time::{Duration, Instant};
 use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use vader_app::console::model::{ConsoleModel, PepperStatus, RunStatus};
-use vader_app::console::{ConsoleApp, SessionConfig};
+use vader_app::console::teleop::random_token;
+use vader_app::console::{ConsoleApp, SessionConfig, TeleopConfig};
 use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Failure, Gates, HarvestOptions, Outcome, Phase};
 use vader_core::robot::Rig;
+use vader_core::teleop::Engagement;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
 
@@ -137,7 +139,7 @@ fn approve_abort_take_over_and_the_e_stop_reach_the_harvester() {
     });
     click(&mut h, "Take over");
     wait_for(&mut h, "teleop", 30.0, |m| phase(m) == Phase::TakenOver);
-    click(&mut h, "Jog");
+    click(&mut h, "Teleop");
     let before = h.state().model().live.as_ref().unwrap().arms[0].joints[0];
     h.get_all_by_label("+").next().expect("a + button").click();
     wait_for(&mut h, "the jogged joint", 30.0, |m| {
@@ -250,4 +252,68 @@ fn next_row_starts_a_fresh_session_once_the_harvest_is_over() {
     wait_for(&mut h, "the next row's harvest", 30.0, |m| {
         m.run == RunStatus::Running
     });
+}
+
+#[test]
+fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back() {
+    let mut config = config(3, 5, Gates::Targets);
+    config.teleop = Some(TeleopConfig {
+        listen: "127.0.0.1:0".parse().unwrap(),
+        token: random_token(),
+        simulated_station: true,
+    });
+    let mut h = console(config);
+    click(&mut h, "Start");
+    wait_for(&mut h, "the target gate", 60.0, |m| {
+        phase(m) == Phase::AwaitingApproval
+    });
+    wait_for(&mut h, "the simulated station in control", 30.0, |m| {
+        m.teleop
+            .as_ref()
+            .is_some_and(|t| t.link.controller() == Some("simulated GELLO"))
+    });
+    // Autonomy has the arms: the follower is off.
+    assert!(!h.state().model().teleop.as_ref().unwrap().enabled);
+
+    click(&mut h, "Take over");
+    wait_for(&mut h, "both arms following their leaders", 60.0, |m| {
+        phase(m) == Phase::TakenOver
+            && m.teleop.as_ref().is_some_and(|t| {
+                t.enabled
+                    && t.arms.len() == 2
+                    && t.arms.iter().all(|a| a.engagement == Engagement::Engaged)
+            })
+    });
+    click(&mut h, "Teleop");
+    h.get_by_label("gripper arm: following the leader");
+    // The leader waves joint 1: the follower moves with it, and jog is off meanwhile.
+    let start = h.state().model().live.as_ref().unwrap().arms[0].joints[0];
+    wait_for(&mut h, "the follower moving with the leader", 30.0, |m| {
+        (m.live.as_ref().unwrap().arms[0].joints[0] - start).abs() > 0.03
+    });
+    assert!(
+        disabled(&h, "Open tool"),
+        "jog is off while a leader drives"
+    );
+    h.get_by_label("a GELLO leader drives the arms: jog is off");
+
+    click(&mut h, "Release");
+    wait_for(&mut h, "autonomy again, the follower off", 30.0, |m| {
+        phase(m) != Phase::TakenOver && m.teleop.as_ref().is_some_and(|t| !t.enabled)
+    });
+    let log: Vec<&str> = h
+        .state()
+        .model()
+        .log
+        .iter()
+        .map(|e| e.text.as_str())
+        .collect();
+    assert!(
+        log.contains(&"GELLO station simulated GELLO has control"),
+        "{log:?}"
+    );
+    assert!(
+        log.contains(&"gripper arm: following the leader"),
+        "{log:?}"
+    );
 }

@@ -32,3 +32,26 @@ fn the_console_without_a_display_says_so() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("error: the console window"), "{stderr}");
 }
+
+#[test]
+fn vader_simulate_dynamixel_prints_a_device_a_dynamixel_client_can_open() {
+    use std::io::{BufRead, BufReader};
+    use vader_drivers::dynamixel::{Bus, BusOptions, table};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_vader"))
+        .args(["simulate", "dynamixel", "--ids", "1-3", "--seconds", "20"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("vader runs");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let path = line.trim().rsplit(' ').next().unwrap().to_string();
+    assert!(path.starts_with("/dev/pts/"), "{line}");
+    let mut bus = Bus::open(&path, BusOptions::default()).expect("the device opens");
+    assert_eq!(bus.ping(2).unwrap().model, table::XL330_M288);
+    assert!(bus.ping(4).is_err(), "no servo 4 on a bus of 1-3");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(status(&["simulate", "dynamixel", "--ids", "3-1"]), 1);
+}

@@ -385,3 +385,132 @@ fn the_console_refuses_bad_options_before_opening_a_window() {
     let run = vader(&["--gates", "sometimes"]);
     assert_eq!(run.code, exit::USAGE);
 }
+
+/// The rig's home poses through leaders mounted a quarter turn off on some joints.
+fn leaders_at_home(rig: &vader_core::robot::Rig) -> (vader_drivers::dynamixel::SimGello, [f64; 7]) {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    use vader_core::teleop::JointMap;
+    let truth = [FRAC_PI_2, 0.0, -PI, 0.0, PI, -FRAC_PI_2, 0.0];
+    let maps: Vec<JointMap> = (0..2)
+        .map(|_| JointMap {
+            ids: [1, 2, 3, 4, 5, 6, 7],
+            offsets: truth,
+            signs: [1.0, -1.0, 1.0, 1.0, -1.0, 1.0, 1.0],
+            trigger: None,
+        })
+        .collect();
+    let homes = rig.homes();
+    let gello = vader_drivers::dynamixel::SimGello::start(
+        &maps,
+        Box::new(move |_| homes.iter().map(|h| (*h, None)).collect()),
+    )
+    .unwrap();
+    (gello, truth)
+}
+
+#[test]
+fn vader_gello_calibrates_the_leaders_and_streams_them_to_the_console() {
+    use vader_drivers::dynamixel::GelloConfig;
+    use vader_drivers::link::{LinkConfig, LinkServer};
+    let rig =
+        vader_core::robot::Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+            .unwrap();
+    let (gello, truth) = leaders_at_home(&rig);
+    let dir = vader_tests::scratch("gello");
+    std::fs::create_dir_all(&dir).unwrap();
+    // A station file that does not know the offsets yet.
+    let mut uncalibrated = gello.config.clone();
+    for arm in &mut uncalibrated.arm {
+        arm.map.offsets = [0.0; 7];
+    }
+    let file = dir.join("gello.toml");
+    std::fs::write(&file, uncalibrated.to_toml().unwrap()).unwrap();
+    let calibrated = dir.join("calibrated.toml");
+    let run = vader(&[
+        "gello",
+        "--config",
+        file.to_str().unwrap(),
+        "--calibrate",
+        calibrated.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    let config = GelloConfig::load(&calibrated).unwrap();
+    for arm in &config.arm {
+        for (found, truth) in arm.map.offsets.iter().zip(truth) {
+            assert!((found - truth).abs() < 1e-9, "{:?}", arm.map.offsets);
+        }
+    }
+    // Streamed with the calibrated file, the console receives the home poses.
+    let server = LinkServer::start(LinkConfig {
+        listen: "127.0.0.1:0".parse().unwrap(),
+        token: "a-good-token".into(),
+        arms: 2,
+    })
+    .unwrap();
+    let url = format!("ws://{}", server.addr());
+    let run = vader(&[
+        "gello",
+        "--config",
+        calibrated.to_str().unwrap(),
+        "--connect",
+        &url,
+        "--token",
+        "a-good-token",
+        "--name",
+        "bench-station",
+        "--seconds",
+        "1.5",
+    ]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    assert!(run.stdout.contains("control: read"), "{}", run.stdout);
+    assert!(server.status().samples > 50, "{:?}", server.status());
+    let (sample, _) = server.latest().unwrap();
+    for (arm, home) in sample.arms.iter().zip(rig.homes()) {
+        for (q, h) in arm.iter().zip(home.iter()) {
+            assert!((q - h).abs() < 2e-3, "{arm:?} vs {home:?}");
+        }
+    }
+    // A wrong token: the station ends with the console's reason.
+    let run = vader(&[
+        "gello",
+        "--config",
+        calibrated.to_str().unwrap(),
+        "--connect",
+        &url,
+        "--token",
+        "not-the-token",
+        "--seconds",
+        "5",
+    ]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(run.stderr.contains("wrong token"), "{}", run.stderr);
+    // One --port for a two-arm file; a file for another rig; a broken file.
+    let run = vader(&[
+        "gello",
+        "--config",
+        calibrated.to_str().unwrap(),
+        "--port",
+        "/dev/null",
+    ]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(
+        run.stderr.contains("--port given 1 times"),
+        "{}",
+        run.stderr
+    );
+    let mut one_arm = config.clone();
+    one_arm.arm.pop();
+    std::fs::write(&file, one_arm.to_toml().unwrap()).unwrap();
+    let run = vader(&["gello", "--config", file.to_str().unwrap()]);
+    assert!(
+        run.stderr
+            .contains("describes 1 leader arms; the rig has 2"),
+        "{}",
+        run.stderr
+    );
+    std::fs::write(&file, "baud = 57600\n[[arm]]\nport = 3\n").unwrap();
+    let run = vader(&["gello", "--config", file.to_str().unwrap()]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(run.stderr.contains("gello.toml"), "{}", run.stderr);
+    let _ = std::fs::remove_dir_all(&dir);
+}

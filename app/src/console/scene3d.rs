@@ -11,7 +11,8 @@ use vader_core::hal::PixelClass;
 use vader_core::harvest::Approval;
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
-use vader_core::robot::Rig;
+use vader_core::robot::{Joints, Rig};
+use vader_core::teleop::Engagement;
 use vader_drivers::sim::render::geometry::{link_material, pepper_mesh, static_mesh};
 use vader_drivers::sim::render::mesh::{Material, MeshBuilder};
 
@@ -145,6 +146,24 @@ impl Default for Layers {
             plans: true,
             bounds: true,
         }
+    }
+}
+
+/// The tint of a ghost arm where a pending plan ends.
+const PLAN_GHOST: [f32; 4] = [0.6, 0.85, 1.0, 0.3];
+/// The tint of a ghost arm where its GELLO leader is, while the arm is not following it yet.
+const LEADER_GHOST: [f32; 4] = [1.0, 0.75, 0.3, 0.35];
+
+/// Where arm `arm`'s leader is (the follower's joints plus the mismatch), while the arm is
+/// taken over and not yet following it.
+fn leader_pose(model: &ConsoleModel, arm: usize, joints: &Joints) -> Option<Joints> {
+    let teleop = model.teleop.as_ref().filter(|t| t.enabled)?;
+    let standing = teleop.arms.get(arm)?;
+    match standing.engagement {
+        Engagement::Misaligned { .. } | Engagement::Converging | Engagement::Blocked(_) => {
+            Some(joints + Joints::from_column_slice(&standing.mismatch))
+        }
+        _ => None,
     }
 }
 
@@ -286,9 +305,13 @@ impl SceneView {
             .map(|(arm, q)| arm.link_poses(q))
             .collect();
         let solid = [1.0, 1.0, 1.0, 1.0];
-        // Where each arm's shown plan ends (hidden for arms the plan does not move).
-        let ghosts: Vec<Option<Vec<Isometry3<f64>>>> = (0..model.rig.arms.len())
+        // Where each arm's shown plan ends (hidden for arms the plan does not move); while a
+        // leader is not yet followed, where the leader is instead.
+        let ghosts: Vec<Option<(Vec<Isometry3<f64>>, [f32; 4])>> = (0..model.rig.arms.len())
             .map(|arm| {
+                if let Some(leader) = leader_pose(model, arm, &joints[arm]) {
+                    return Some((model.rig.arms[arm].link_poses(&leader), LEADER_GHOST));
+                }
                 let plan = model.plan.as_ref()?;
                 let pending = model.awaiting == Some(Approval::Plan)
                     || model.now() < plan.at + plan.schedule.duration();
@@ -301,7 +324,8 @@ impl SceneView {
                     .iter()
                     .filter(|m| m.arm == arm)
                     .max_by(|a, b| a.start.total_cmp(&b.start))?;
-                Some(model.rig.arms[arm].link_poses(&last.trajectory.end()))
+                let poses = model.rig.arms[arm].link_poses(&last.trajectory.end());
+                Some((poses, PLAN_GHOST))
             })
             .collect();
         self.movers
@@ -310,7 +334,7 @@ impl SceneView {
                 Mover::Fixed => Instance::new(&Isometry3::identity(), solid),
                 Mover::Link { arm, link } => Instance::new(&links[arm][link], solid),
                 Mover::Ghost { arm, link } => match &ghosts[arm] {
-                    Some(poses) => Instance::new(&poses[link], [0.6, 0.85, 1.0, 0.3]),
+                    Some((poses, tint)) => Instance::new(&poses[link], *tint),
                     None => Instance::new(&Isometry3::identity(), [0.0; 4]),
                 },
                 Mover::Pepper(i) => {
