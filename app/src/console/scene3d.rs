@@ -149,6 +149,9 @@ impl Default for Layers {
     }
 }
 
+/// A ghost arm: its links' poses and its tint.
+type Ghost = (Vec<Isometry3<f64>>, [f32; 4]);
+
 /// The tint of a ghost arm where a pending plan ends.
 const PLAN_GHOST: [f32; 4] = [0.6, 0.85, 1.0, 0.3];
 /// The tint of a ghost arm where its GELLO leader is, while the arm is not following it yet.
@@ -307,7 +310,7 @@ impl SceneView {
         let solid = [1.0, 1.0, 1.0, 1.0];
         // Where each arm's shown plan ends (hidden for arms the plan does not move); while a
         // leader is not yet followed, where the leader is instead.
-        let ghosts: Vec<Option<(Vec<Isometry3<f64>>, [f32; 4])>> = (0..model.rig.arms.len())
+        let ghosts: Vec<Option<Ghost>> = (0..model.rig.arms.len())
             .map(|arm| {
                 if let Some(leader) = leader_pose(model, arm, &joints[arm]) {
                     return Some((model.rig.arms[arm].link_poses(&leader), LEADER_GHOST));
