@@ -85,6 +85,12 @@ fn disabled(harness: &Harness<'_, ConsoleApp>, label: &str) -> bool {
     harness.get_by_label(label).accesskit_node().is_disabled()
 }
 
+/// Every line of the console's log.
+fn log_texts(harness: &Harness<'_, ConsoleApp>) -> Vec<String> {
+    let log = &harness.state().model().log;
+    log.iter().map(|e| e.text.clone()).collect()
+}
+
 fn phase(model: &ConsoleModel) -> Phase {
     model.phase.0
 }
@@ -162,20 +168,14 @@ fn approve_abort_take_over_and_the_e_stop_reach_the_harvester() {
     assert!(disabled(&h, "Approve") && disabled(&h, "Take over"));
     click(&mut h, "Reset e-stop");
     wait_for(&mut h, "the reset", 30.0, |m| phase(m) != Phase::EStopped);
-    let log: Vec<&str> = h
-        .state()
-        .model()
-        .log
-        .iter()
-        .map(|e| e.text.as_str())
-        .collect();
+    let log = log_texts(&h);
     for taken in [
         "approve: taken",
         "abort: taken",
         "take over: taken",
         "e-stop: taken",
     ] {
-        assert!(log.contains(&taken), "{taken} is in the log");
+        assert!(log.iter().any(|l| l == taken), "{taken} is in the log");
     }
 }
 
@@ -301,19 +301,14 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back() {
     wait_for(&mut h, "autonomy again, the follower off", 30.0, |m| {
         phase(m) != Phase::TakenOver && m.teleop.as_ref().is_some_and(|t| !t.enabled)
     });
-    let log: Vec<&str> = h
-        .state()
-        .model()
-        .log
-        .iter()
-        .map(|e| e.text.as_str())
-        .collect();
+    let log = log_texts(&h);
     assert!(
-        log.contains(&"GELLO station simulated GELLO has control"),
+        log.iter()
+            .any(|l| l == "GELLO station simulated GELLO has control"),
         "{log:?}"
     );
     assert!(
-        log.contains(&"gripper arm: following the leader"),
+        log.iter().any(|l| l == "gripper arm: following the leader"),
         "{log:?}"
     );
 }

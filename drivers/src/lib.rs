@@ -7,6 +7,7 @@
 pub mod device_config;
 pub mod dynamixel;
 pub mod link;
+pub mod pace;
 pub mod sim;
 pub mod teleop;
 pub mod xarm;

@@ -14,6 +14,7 @@ use vader_core::robot::{DOF, Joints};
 use vader_core::teleop::{ArmLimits, Engagement, Follower, TeleopOptions};
 
 use crate::link::{LinkServer, LinkStatus};
+use crate::pace::Pacer;
 
 /// Loop periods kept for the jitter figures.
 const PERIODS_KEPT: usize = 1000;
@@ -166,7 +167,7 @@ impl LoopState {
     fn run(&mut self, stop: &AtomicBool) {
         let period = Duration::from_secs_f64(1.0 / self.follower.options().rate_hz);
         let start = Instant::now();
-        let mut due = start;
+        let mut pacer = Pacer::new(period);
         let mut last: Option<Instant> = None;
         let mut was_enabled = false;
         while !stop.load(Ordering::SeqCst) {
@@ -194,13 +195,7 @@ impl LoopState {
             if self.ticks % REPORT_EVERY == 1 {
                 self.report(enabled, arms);
             }
-            due += period;
-            let now = Instant::now();
-            if due > now {
-                std::thread::sleep(due - now);
-            } else {
-                due = now;
-            }
+            pacer.wait();
         }
     }
 

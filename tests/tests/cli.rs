@@ -448,19 +448,20 @@ fn vader_gello_calibrates_the_leaders_and_streams_them_to_the_console() {
     })
     .unwrap();
     let url = format!("ws://{}", server.addr());
-    let run = vader(&[
-        "gello",
-        "--config",
-        calibrated.to_str().unwrap(),
-        "--connect",
-        &url,
-        "--token",
-        "a-good-token",
-        "--name",
-        "bench-station",
-        "--seconds",
-        "1.5",
-    ]);
+    let stream = |token: &str, seconds: &str| {
+        vader(&[
+            "gello",
+            "--config",
+            calibrated.to_str().unwrap(),
+            "--connect",
+            &url,
+            "--token",
+            token,
+            "--seconds",
+            seconds,
+        ])
+    };
+    let run = stream("a-good-token", "1.5");
     assert_eq!(run.code, exit::OK, "{}", run.stderr);
     assert!(run.stdout.contains("control: read"), "{}", run.stdout);
     assert!(server.status().samples > 50, "{:?}", server.status());
@@ -471,17 +472,7 @@ fn vader_gello_calibrates_the_leaders_and_streams_them_to_the_console() {
         }
     }
     // A wrong token: the station ends with the console's reason.
-    let run = vader(&[
-        "gello",
-        "--config",
-        calibrated.to_str().unwrap(),
-        "--connect",
-        &url,
-        "--token",
-        "not-the-token",
-        "--seconds",
-        "5",
-    ]);
+    let run = stream("not-the-token", "5");
     assert_eq!(run.code, exit::FAILURE);
     assert!(run.stderr.contains("wrong token"), "{}", run.stderr);
     // One --port for a two-arm file; a file for another rig; a broken file.

@@ -19,6 +19,7 @@ use vader_core::harvest::{
 use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
 use vader_core::robot::{IkOptions, IkTarget, Rig};
+use vader_drivers::pace::Pacer;
 use vader_drivers::sim::campaign::{NoisyPerceiver, PerceptionMode, load_segmentation};
 use vader_drivers::sim::{
     CameraRig, Pacing, Scene, SharedWorld, SimArmDevice, SimCameraDevice, SimConfig,
@@ -343,16 +344,10 @@ fn spawn_periodic(
     std::thread::Builder::new()
         .name(name.into())
         .spawn(move || {
-            let mut due = Instant::now();
+            let mut pacer = Pacer::new(period);
             while !stop.load(Ordering::SeqCst) {
                 tick();
-                due += period;
-                let now = Instant::now();
-                if due > now {
-                    std::thread::sleep(due - now);
-                } else {
-                    due = now;
-                }
+                pacer.wait();
             }
         })
         .map_err(|e| format!("cannot start the {name} thread: {e}"))

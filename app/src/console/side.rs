@@ -209,7 +209,9 @@ pub fn alignment(ui: &mut egui::Ui, model: &ConsoleModel) {
         ) {
             for (j, m) in teleop.mismatch.iter().enumerate() {
                 ui.horizontal(|ui| {
-                    ui.monospace(format!("J{} {:+.2}", j + 1, m));
+                    // Rounded first, so a hair's mismatch does not read "-0.00".
+                    let shown = (m * 100.0).round() / 100.0 + 0.0;
+                    ui.monospace(format!("J{} {shown:+.2} rad", j + 1));
                     mismatch_bar(ui, m.abs(), engage, refuse);
                 });
             }

@@ -199,39 +199,24 @@ async fn connection(
     };
     // Hello first, in time, with the right token.
     let hello = tokio::time::timeout(HELLO_TIMEOUT, socket.next()).await;
-    let (name, wants_control) = match hello {
+    let admitted = match hello {
         Ok(Some(Ok(Message::Text(text)))) => match serde_json::from_str(&text) {
             Ok(StationMessage::Hello {
                 token,
                 station,
                 control,
-            }) if same_token(&token, &shared.config.token) => (station, control),
+            }) if same_token(&token, &shared.config.token) => Ok((station, control)),
             Ok(StationMessage::Hello { station, .. }) => {
-                refuse(
-                    &mut socket,
-                    &shared,
-                    format!("{station} at {peer}: wrong token"),
-                )
-                .await;
-                return;
+                Err(format!("{station} at {peer}: wrong token"))
             }
-            _ => {
-                refuse(
-                    &mut socket,
-                    &shared,
-                    format!("{peer}: the first message must be hello"),
-                )
-                .await;
-                return;
-            }
+            _ => Err(format!("{peer}: the first message must be hello")),
         },
-        _ => {
-            refuse(
-                &mut socket,
-                &shared,
-                format!("{peer}: no hello within {HELLO_TIMEOUT:?}"),
-            )
-            .await;
+        _ => Err(format!("{peer}: no hello within {HELLO_TIMEOUT:?}")),
+    };
+    let (name, wants_control) = match admitted {
+        Ok(admitted) => admitted,
+        Err(reason) => {
+            refuse(&mut socket, &shared, reason).await;
             return;
         }
     };

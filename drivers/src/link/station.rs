@@ -16,6 +16,7 @@ use vader_core::hal::Leader;
 use vader_core::teleop::LeaderSample;
 
 use super::message::{ConsoleMessage, Role, StationMessage};
+use crate::pace::Pacer;
 
 /// Round trips kept (for the percentiles).
 const RTT_KEEP: usize = 100_000;
@@ -145,7 +146,7 @@ fn spawn_reader(
         .name("gello leader".into())
         .spawn(move || {
             let start = Instant::now();
-            let mut due = start;
+            let mut pacer = Pacer::new(period);
             let mut seq = 0u64;
             while !stop.load(Ordering::SeqCst) {
                 match leader.read() {
@@ -169,13 +170,7 @@ fn spawn_reader(
                         s.last_problem = Some(format!("{}: {e}", leader.name()));
                     }
                 }
-                due += period;
-                let now = Instant::now();
-                if due > now {
-                    std::thread::sleep(due - now);
-                } else {
-                    due = now;
-                }
+                pacer.wait();
             }
         })
         .map_err(|e| format!("cannot start the leader thread: {e}"))?;
@@ -197,7 +192,8 @@ async fn stream(
     while !stop.load(Ordering::SeqCst) {
         let connected = tokio::time::timeout(
             Duration::from_secs(2),
-            tokio_tungstenite::connect_async(config.url.as_str()),
+            // Nagle off: a sample waiting for the previous one's TCP ack would add up to 40 ms.
+            tokio_tungstenite::connect_async_with_config(config.url.as_str(), None, true),
         )
         .await;
         let mut socket = match connected {
