@@ -281,7 +281,13 @@ fn vader_simulate_xarm_serves_a_controller_an_xarm_client_can_drive() {
     );
     let unknown = vader(&["simulate", "toaster", "--seconds", "0"]);
     assert_eq!(unknown.code, exit::FAILURE);
-    assert!(unknown.stderr.contains("only `xarm`"), "{}", unknown.stderr);
+    assert!(
+        unknown
+            .stderr
+            .contains("`xarm` and `dynamixel` are simulated"),
+        "{}",
+        unknown.stderr
+    );
 }
 
 #[test]
