@@ -3,6 +3,7 @@
 //! reply timeout and retries of lost or corrupt replies.
 
 use std::io::{self, Read, Write};
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use serialport::SerialPort;
@@ -120,7 +121,36 @@ impl Bus<Box<dyn SerialPort>> {
                 path: path.to_string(),
                 detail: e.to_string(),
             })?;
+        lower_latency_timer(path, Path::new(USB_SERIAL_SYSFS));
         Ok(Bus::new(port, options))
+    }
+}
+
+/// Where Linux lists USB serial adapters (a U2D2 is an FTDI one).
+const USB_SERIAL_SYSFS: &str = "/sys/bus/usb-serial/devices";
+
+/// An FTDI adapter holds received bytes up to its latency timer (16 ms by default) before
+/// handing them over: each reply waits that long, which kept VADER's GELLO loop at 15 Hz until
+/// the timer was set to 1 ms (42 Hz). Sets it to 1 ms where the adapter has one and it is
+/// higher; says how to do it by hand when that is not permitted. Nothing for other devices.
+fn lower_latency_timer(path: &str, sysfs: &Path) {
+    let device = std::fs::canonicalize(path).unwrap_or_else(|_| PathBuf::from(path));
+    let Some(name) = device.file_name() else {
+        return;
+    };
+    let timer = sysfs.join(name).join("latency_timer");
+    let Ok(current) = std::fs::read_to_string(&timer) else {
+        return;
+    };
+    if current.trim().parse::<u32>().is_ok_and(|ms| ms <= 1) {
+        return;
+    }
+    if let Err(e) = std::fs::write(&timer, "1") {
+        tracing::warn!(
+            "{path}: the adapter's latency timer is {} ms and cannot be lowered ({e}): every servo reply waits that long; run `echo 1 | sudo tee {}`",
+            current.trim(),
+            timer.display()
+        );
     }
 }
 
@@ -344,5 +374,26 @@ fn check_len(id: u8, data: &[u8], len: u16) -> Result<(), BusError> {
             id,
             detail: format!("{} bytes where {len} were asked for", data.len()),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_ftdi_latency_timer_is_lowered_to_one_millisecond() {
+        let sysfs = std::env::temp_dir().join(format!("vader-sysfs-{}", std::process::id()));
+        let adapter = sysfs.join("ttyUSB7");
+        std::fs::create_dir_all(&adapter).unwrap();
+        std::fs::write(adapter.join("latency_timer"), "16\n").unwrap();
+        lower_latency_timer("/dev/ttyUSB7", &sysfs);
+        assert_eq!(
+            std::fs::read_to_string(adapter.join("latency_timer")).unwrap(),
+            "1"
+        );
+        // A device that is not a USB adapter (a pseudo-terminal) is left alone.
+        lower_latency_timer("/dev/pts/3", &sysfs);
+        let _ = std::fs::remove_dir_all(&sysfs);
     }
 }
