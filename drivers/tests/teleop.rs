@@ -396,4 +396,22 @@ fn a_second_station_only_watches_and_bad_messages_are_rejected() {
         next_reply(&mut third),
         ConsoleMessage::Rejected { .. }
     ));
+    // A message far beyond any sample's size ends the connection.
+    let _ = second.send(Message::text("x".repeat(100_000)));
+    let closed = loop {
+        match second.read() {
+            Ok(Message::Close(_)) | Err(_) => break true,
+            Ok(_) => continue,
+        }
+    };
+    assert!(closed);
+    let start = Instant::now();
+    while server.status().stations.len() != 1 {
+        assert!(
+            start.elapsed() < Duration::from_secs(2),
+            "{:?}",
+            server.status()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }

@@ -13,6 +13,7 @@ use futures_util::{SinkExt, StreamExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
 use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use vader_core::teleop::LeaderSample;
 
 use super::message::{ConsoleMessage, Role, StationMessage, check_sample};
@@ -21,6 +22,10 @@ use super::message::{ConsoleMessage, Role, StationMessage, check_sample};
 pub const PING_PERIOD: Duration = Duration::from_millis(250);
 /// How long a station has to say hello.
 pub const HELLO_TIMEOUT: Duration = Duration::from_secs(3);
+/// The largest message a station may send, bytes.
+pub const MAX_MESSAGE: usize = 64 * 1024;
+/// Stations connected at once, at most (the rest are refused).
+pub const MAX_STATIONS: usize = 8;
 /// Round trips kept for the statistics.
 const RTT_WINDOW: usize = 200;
 
@@ -191,9 +196,12 @@ async fn connection(
     shared: Arc<Shared>,
     mut stopped: watch::Receiver<bool>,
 ) {
-    let Ok(Ok(mut socket)) =
-        tokio::time::timeout(HELLO_TIMEOUT, tokio_tungstenite::accept_async(stream)).await
-    else {
+    // A sample is a few hundred bytes: anything much larger is not a station's.
+    let config = WebSocketConfig::default()
+        .max_message_size(Some(MAX_MESSAGE))
+        .max_frame_size(Some(MAX_MESSAGE));
+    let handshake = tokio_tungstenite::accept_async_with_config(stream, Some(config));
+    let Ok(Ok(mut socket)) = tokio::time::timeout(HELLO_TIMEOUT, handshake).await else {
         shared.problem(format!("{peer}: no WebSocket handshake"));
         return;
     };
@@ -213,6 +221,13 @@ async fn connection(
         },
         _ => Err(format!("{peer}: no hello within {HELLO_TIMEOUT:?}")),
     };
+    let full = shared.state().status.stations.len() >= MAX_STATIONS;
+    let admitted = admitted.and_then(|hello| match full {
+        true => Err(format!(
+            "{peer}: {MAX_STATIONS} stations are connected already"
+        )),
+        false => Ok(hello),
+    });
     let (name, wants_control) = match admitted {
         Ok(admitted) => admitted,
         Err(reason) => {
