@@ -13,7 +13,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use vader_core::robot::{Joints, Rig};
 use vader_core::teleop::calibrate;
-use vader_drivers::dynamixel::{GelloConfig, GelloLeader, LeaderScript, SimBus, SimGello, SimPort};
+use vader_drivers::dynamixel::{
+    GelloConfig, GelloLeader, LeaderScript, LeaderTrajectory, SimBus, SimGello, SimPort,
+};
 use vader_drivers::link::{Station, StationConfig};
 
 use crate::cli::exit;
@@ -47,6 +49,10 @@ pub struct GelloArgs {
     /// instead of the file's ports.
     #[arg(long, conflicts_with = "ports")]
     pub sim: bool,
+    /// With --sim: replay this recorded leader trajectory (CSV: `t`, then `armN_j1`..`armN_j7`
+    /// in rad and optionally `armN_trigger` per arm) instead of waving around home.
+    #[arg(long, value_name = "FILE.csv", requires = "sim")]
+    pub trajectory: Option<PathBuf>,
     /// Hold the leaders in the rig's home pose: find the offsets and write the station file
     /// here, then exit.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["sim", "watch"])]
@@ -95,8 +101,17 @@ pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> 
     // The simulated leaders live as long as the station.
     let sim = if args.sim {
         let maps: Vec<_> = config.arm.iter().map(|a| a.map.clone()).collect();
-        let gello =
-            SimGello::start(&maps, waving_operator(homes.clone())).map_err(anyhow::Error::msg)?;
+        let script = match &args.trajectory {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("cannot read {}", path.display()))?;
+                LeaderTrajectory::from_csv(&text, rig.arms.len())
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+                    .script()
+            }
+            None => waving_operator(homes.clone()),
+        };
+        let gello = SimGello::start(&maps, script).map_err(anyhow::Error::msg)?;
         config = gello.config.clone();
         Some(gello)
     } else {

@@ -477,6 +477,40 @@ fn vader_gello_calibrates_the_leaders_and_streams_them_to_the_console() {
             assert!((q - h).abs() < 2e-3, "{arm:?} vs {home:?}");
         }
     }
+    // A simulated station replaying a recorded trajectory: the console gets its poses.
+    let mut csv = String::from("t");
+    for arm in 1..=2 {
+        for j in 1..=7 {
+            csv += &format!(",arm{arm}_j{j}");
+        }
+    }
+    csv += "\n0";
+    for home in rig.homes() {
+        for q in home.iter() {
+            csv += &format!(",{}", q + 0.1);
+        }
+    }
+    let recorded = dir.join("leader.csv");
+    std::fs::write(&recorded, csv + "\n").unwrap();
+    let run = vader(&[
+        "gello",
+        "--sim",
+        "--trajectory",
+        recorded.to_str().unwrap(),
+        "--connect",
+        &url,
+        "--token",
+        "a-good-token",
+        "--seconds",
+        "1",
+    ]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    let (sample, _) = server.latest().unwrap();
+    for (arm, home) in sample.arms.iter().zip(rig.homes()) {
+        for (q, h) in arm.iter().zip(home.iter()) {
+            assert!((q - h - 0.1).abs() < 2e-3, "{arm:?} vs {home:?} + 0.1");
+        }
+    }
     // A wrong token: the station ends with the console's reason.
     let run = stream("not-the-token", "5");
     assert_eq!(run.code, exit::FAILURE);

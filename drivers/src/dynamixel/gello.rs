@@ -246,3 +246,163 @@ fn leader_raw(map: &JointMap, q: &Joints, squeeze: Option<f64>) -> Vec<(u8, f64)
     }
     raw
 }
+
+/// A recorded leader trajectory: rows of time and each arm's joints (and trigger), replayed by
+/// a simulated GELLO with linear interpolation, holding the last row at the end.
+///
+/// The CSV's header names the columns: `t` (s), then per arm `armN_j1` .. `armN_j7` (rad, the
+/// follower's joints) and optionally `armN_trigger` (0..1), arms numbered from 1 in the rig's
+/// order. Times must rise.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaderTrajectory {
+    times: Vec<f64>,
+    rows: Vec<Vec<(Joints, Option<f64>)>>,
+}
+
+impl LeaderTrajectory {
+    /// Parses the CSV text for a rig of `arms` arms.
+    pub fn from_csv(text: &str, arms: usize) -> Result<LeaderTrajectory, String> {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
+        let (_, header) = lines.next().ok_or("the trajectory is empty")?;
+        let names: Vec<&str> = header.split(',').map(str::trim).collect();
+        let column = |name: &str| names.iter().position(|n| *n == name);
+        let t = column("t").ok_or("no `t` column")?;
+        let mut joints = Vec::new();
+        let mut triggers = Vec::new();
+        for arm in 1..=arms {
+            let arm_joints: Vec<usize> = (1..=DOF)
+                .map(|j| {
+                    column(&format!("arm{arm}_j{j}")).ok_or(format!("no `arm{arm}_j{j}` column"))
+                })
+                .collect::<Result<_, _>>()?;
+            joints.push(arm_joints);
+            triggers.push(column(&format!("arm{arm}_trigger")));
+        }
+        let mut times = Vec::new();
+        let mut rows = Vec::new();
+        for (index, line) in lines {
+            let at = |what: &str| format!("line {}: {what}", index + 1);
+            let values: Vec<f64> = line
+                .split(',')
+                .map(|v| v.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| at(&format!("not a number ({e})")))?;
+            if values.len() != names.len() {
+                return Err(at(&format!(
+                    "{} values for {} columns",
+                    values.len(),
+                    names.len()
+                )));
+            }
+            if values.iter().any(|v| !v.is_finite()) {
+                return Err(at("a value is not finite"));
+            }
+            if times.last().is_some_and(|&last| values[t] <= last) {
+                return Err(at("time does not rise"));
+            }
+            let row = joints
+                .iter()
+                .zip(&triggers)
+                .map(|(cols, trigger)| {
+                    let q = Joints::from_iterator(cols.iter().map(|&c| values[c]));
+                    let squeeze = trigger.map(|c| values[c]);
+                    match squeeze {
+                        Some(s) if !(0.0..=1.0).contains(&s) => {
+                            Err(at("a trigger is outside 0..1"))
+                        }
+                        _ => Ok((q, squeeze)),
+                    }
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            times.push(values[t]);
+            rows.push(row);
+        }
+        if rows.is_empty() {
+            return Err("the trajectory has a header but no rows".into());
+        }
+        Ok(LeaderTrajectory { times, rows })
+    }
+
+    /// The pose at `t` s from the start.
+    pub fn at(&self, t: f64) -> Vec<(Joints, Option<f64>)> {
+        let next = self.times.partition_point(|&time| time <= t);
+        if next == 0 {
+            return self.rows[0].clone();
+        }
+        if next == self.times.len() {
+            return self.rows[next - 1].clone();
+        }
+        let (t0, t1) = (self.times[next - 1], self.times[next]);
+        let s = (t - t0) / (t1 - t0);
+        self.rows[next - 1]
+            .iter()
+            .zip(&self.rows[next])
+            .map(|((q0, g0), (q1, g1))| {
+                let trigger = g0.zip(*g1).map(|(a, b)| a + (b - a) * s).or(*g0);
+                (q0 + (q1 - q0) * s, trigger)
+            })
+            .collect()
+    }
+
+    /// The trajectory as a simulated GELLO's script.
+    pub fn script(self) -> LeaderScript {
+        Box::new(move |t| self.at(t))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header() -> String {
+        let mut names = vec!["t".to_string()];
+        for arm in 1..=2 {
+            names.extend((1..=7).map(|j| format!("arm{arm}_j{j}")));
+        }
+        names.push("arm1_trigger".into());
+        names.join(",")
+    }
+
+    #[test]
+    fn a_recorded_trajectory_replays_interpolated() {
+        let row = |t: f64, q: f64, g: f64| {
+            let mut v = vec![t];
+            v.extend(std::iter::repeat_n(q, 14));
+            v.push(g);
+            v.iter().map(f64::to_string).collect::<Vec<_>>().join(",")
+        };
+        let text = format!(
+            "{}\n{}\n{}\n",
+            header(),
+            row(0.0, 0.0, 0.0),
+            row(2.0, 0.4, 1.0)
+        );
+        let trajectory = LeaderTrajectory::from_csv(&text, 2).unwrap();
+        let mid = trajectory.at(1.0);
+        assert!((mid[0].0[3] - 0.2).abs() < 1e-12);
+        assert_eq!(mid[0].1, Some(0.5));
+        assert_eq!(mid[1].1, None);
+        assert_eq!(trajectory.at(-1.0)[1].0[0], 0.0);
+        assert_eq!(trajectory.at(9.0)[1].0[6], 0.4);
+    }
+
+    #[test]
+    fn bad_trajectories_say_where() {
+        let bad = |text: String| LeaderTrajectory::from_csv(&text, 2).unwrap_err();
+        assert_eq!(bad(String::new()), "the trajectory is empty");
+        assert!(bad("t,arm1_j1\n".into()).contains("no `arm1_j2` column"));
+        let zeros = vec!["0"; 16].join(",");
+        assert!(
+            bad(format!("{}\n{zeros}\n{zeros}\n", header())).contains("line 3: time does not rise")
+        );
+        assert!(bad(format!("{}\n0,1\n", header())).contains("line 2: 2 values for 16 columns"));
+        let nan = format!("{},NaN", vec!["0"; 15].join(","));
+        assert!(bad(format!("{}\n{nan}\n", header())).contains("not finite"));
+        let squeezed = format!("{},3", vec!["0"; 15].join(","));
+        assert!(bad(format!("{}\n{squeezed}\n", header())).contains("trigger is outside"));
+        assert!(bad(format!("{}\n", header())).contains("no rows"));
+    }
+}

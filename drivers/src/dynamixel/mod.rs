@@ -9,5 +9,7 @@ pub mod sim;
 pub mod table;
 
 pub use bus::{Bus, BusError, BusOptions, PingReply};
-pub use gello::{GelloConfig, GelloLeader, LeaderArmConfig, LeaderScript, SimGello};
+pub use gello::{
+    GelloConfig, GelloLeader, LeaderArmConfig, LeaderScript, LeaderTrajectory, SimGello,
+};
 pub use sim::{Fault, Motion, SimBus, SimPort};
