@@ -32,6 +32,7 @@ fn main() {
         feed_hz: 2.0,
         start: true,
         teleop: None,
+        record: None,
     };
     let mut h = Harness::builder()
         .with_size([1600.0, 1000.0])

@@ -70,6 +70,12 @@ pub struct ConsoleArgs {
     /// No GELLO link (jog is the only teleop).
     #[arg(long)]
     pub no_gello: bool,
+    /// The folder each session is recorded into (an MCAP file per session).
+    #[arg(long, value_name = "DIR", default_value = "sessions")]
+    pub sessions: PathBuf,
+    /// Do not record the session.
+    #[arg(long)]
+    pub no_record: bool,
 }
 
 /// The session `args` describe on `rig`.
@@ -126,6 +132,7 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
         feed_hz: args.feed_hz,
         start: args.start,
         teleop,
+        record: (!args.no_record).then(|| args.sessions.clone()),
     })
 }
 

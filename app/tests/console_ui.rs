@@ -11,6 +11,11 @@ use vader_app::console::teleop::random_token;
 use vader_app::console::{ConsoleApp, SessionConfig, TeleopConfig};
 use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Failure, Gates, HarvestOptions, Outcome, Phase};
+use vader_core::record::Recording;
+use vader_core::record::channels;
+use vader_core::record::messages::{
+    CommandMessage, DeviceStateMessage, TeleopMessage, TransitionMessage,
+};
 use vader_core::robot::Rig;
 use vader_core::teleop::Engagement;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
@@ -36,6 +41,7 @@ fn config(peppers: usize, seed: u64, gates: Gates) -> SessionConfig {
         feed_hz: 0.0,
         start: false,
         teleop: None,
+        record: None,
     }
 }
 
@@ -255,13 +261,16 @@ fn next_row_starts_a_fresh_session_once_the_harvest_is_over() {
 }
 
 #[test]
-fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back() {
+fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_recorded() {
+    let sessions = std::env::temp_dir().join(format!("vader-sessions-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&sessions);
     let mut config = config(3, 5, Gates::Targets);
     config.teleop = Some(TeleopConfig {
         listen: "127.0.0.1:0".parse().unwrap(),
         token: random_token(),
         simulated_station: true,
     });
+    config.record = Some(sessions.clone());
     let mut h = console(config);
     click(&mut h, "Start");
     wait_for(&mut h, "the target gate", 60.0, |m| {
@@ -311,4 +320,31 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back() {
         log.iter().any(|l| l == "gripper arm: following the leader"),
         "{log:?}"
     );
+    // Closing the console closes the session's file; it holds the session as it happened.
+    drop(h);
+    let files: Vec<_> = std::fs::read_dir(&sessions).unwrap().flatten().collect();
+    assert_eq!(files.len(), 1, "one file per session");
+    let recording = Recording::open(&files[0].path()).unwrap();
+    assert!(recording.warnings.is_empty(), "{:?}", recording.warnings);
+    let (transitions, _) = recording.decode::<TransitionMessage>(&channels::TRANSITIONS);
+    assert!(transitions.iter().any(|(_, t)| t.to == Phase::TakenOver));
+    assert!(transitions.iter().any(|(_, t)| t.from == Phase::TakenOver));
+    let (commands, _) = recording.decode::<CommandMessage>(&channels::COMMANDS);
+    assert!(
+        commands
+            .iter()
+            .any(|(_, c)| c.command == "take over" && c.taken),
+        "{commands:?}"
+    );
+    let (teleop, _) = recording.decode::<TeleopMessage>(&channels::TELEOP);
+    assert!(teleop.iter().any(|(_, t)| {
+        t.enabled
+            && t.arms
+                .iter()
+                .all(|a| a.engagement == "following the leader")
+    }));
+    let (devices, _) = recording.decode::<DeviceStateMessage>(&channels::DEVICES);
+    assert!(devices.len() > 10 && devices.iter().all(|(_, d)| d.arms.len() == 2));
+    assert!(recording.count(&channels::LOG) > 0);
+    let _ = std::fs::remove_dir_all(&sessions);
 }

@@ -6,6 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
+use vader_core::harvest::Outcome;
+use vader_core::record::Recording;
+use vader_core::record::channels;
+use vader_core::record::messages::CycleMessage;
 
 use x11rb::connection::Connection;
 use x11rb::protocol::xproto::{ConnectionExt, ImageFormat};
@@ -95,9 +99,12 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
     let x = Xvfb::start(1600, 1000);
     let runtime = std::env::temp_dir().join(format!("vader-xdg-{}", std::process::id()));
     std::fs::create_dir_all(&runtime).unwrap();
+    let sessions = runtime.join("sessions");
     let mut vader = Command::new(env!("CARGO_BIN_EXE_vader"))
         .current_dir(repository())
         .args(["--start", "--rate", "4", "--peppers", "1", "--seed", "6"])
+        .arg("--sessions")
+        .arg(&sessions)
         .env("DISPLAY", &x.display)
         .env("RUST_LOG", "vader_app=info")
         .env("XDG_RUNTIME_DIR", &runtime)
@@ -135,6 +142,23 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
     let shot = screenshot(&x.display);
     let _ = vader.kill();
     let _ = vader.wait();
+    // Killed mid-session, its recording still reads up to its last complete chunk, a second
+    // or so before the kill: the harvested cycle is in it.
+    let file = std::fs::read_dir(&sessions)
+        .expect("the session was recorded")
+        .flatten()
+        .next()
+        .expect("one file")
+        .path();
+    let recording = Recording::open(&file).unwrap();
+    let (cycles, _) = recording.decode::<CycleMessage>(&channels::CYCLES);
+    if harvested {
+        assert!(
+            cycles.iter().any(|(_, c)| c.outcome == Outcome::Completed),
+            "{cycles:?} {:?}",
+            recording.warnings
+        );
+    }
     let out = std::env::temp_dir().join("vader-console-window.png");
     shot.save(&out).unwrap();
     assert!(

@@ -42,7 +42,7 @@ fn channel_to(ctx: &egui::Context) -> (Sink, Receiver<Update>) {
         // everything else at once.
         let steady = matches!(
             update,
-            Update::Live(_) | Update::Feed(_) | Update::Teleop(_)
+            Update::Live(_) | Update::Feed(_) | Update::Teleop(_) | Update::Recording(..)
         );
         if sender.send(update).is_ok() {
             if steady {
@@ -88,6 +88,8 @@ pub struct ConsoleApp {
     filter: LogFilter,
     side: SideTab,
     jog: JogState,
+    /// Log lines handed to the session's recording so far.
+    recorded_log: u64,
 }
 
 impl ConsoleApp {
@@ -125,6 +127,7 @@ impl ConsoleApp {
         let settings = self.model.settings;
         self.model =
             ConsoleModel::new(self.model.rig.clone(), settings, config.harvest.same_pepper);
+        self.recorded_log = 0;
         self.feeds = Feeds::new();
     }
 
@@ -168,6 +171,7 @@ impl ConsoleApp {
             filter: LogFilter::default(),
             side: SideTab::default(),
             jog: JogState::default(),
+            recorded_log: 0,
         }
     }
 
@@ -176,11 +180,17 @@ impl ConsoleApp {
         &self.model
     }
 
-    /// Folds in every update that arrived.
+    /// Folds in every update that arrived, and records the log lines that came of them.
     fn drain(&mut self) {
         while let Ok(update) = self.updates.try_recv() {
             self.model.apply(update);
         }
+        if let Some(session) = &self.session {
+            for entry in self.model.log_since(self.recorded_log) {
+                session.record_log(entry);
+            }
+        }
+        self.recorded_log = self.model.logged();
     }
 
     fn act(&mut self, action: Action) {

@@ -7,6 +7,7 @@ pub mod bottom;
 pub mod controls;
 pub mod feeds;
 pub mod model;
+pub mod recording;
 pub mod scene3d;
 pub mod session;
 pub mod side;

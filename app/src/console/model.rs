@@ -3,6 +3,7 @@
 //! whatever arrived before each frame, so drawing never waits on the pipeline.
 
 use std::collections::VecDeque;
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -13,6 +14,7 @@ use vader_core::harvest::{
 };
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::Schedule;
+use vader_core::record::RecorderStats;
 use vader_core::robot::{Joints, Rig};
 use vader_core::teleop::Engagement;
 use vader_drivers::sim::Scene;
@@ -44,6 +46,8 @@ pub enum Update {
     Link(LinkInfo),
     /// What teleoperation is doing (ten times a second).
     Teleop(Box<TeleopStatus>),
+    /// Where the session is recorded and how it goes (once a second).
+    Recording(PathBuf, RecorderStats),
 }
 
 /// The devices at one instant.
@@ -280,6 +284,10 @@ pub struct ConsoleModel {
     pub link: Option<LinkInfo>,
     /// What teleoperation is doing.
     pub teleop: Option<TeleopStatus>,
+    /// Where the session is recorded and how it goes.
+    pub recording: Option<(PathBuf, RecorderStats)>,
+    /// Lines logged in all.
+    logged: u64,
     /// The platform's position along the row where the run began, m.
     row_start: Option<f64>,
     /// Peppers this close are one, m.
@@ -312,6 +320,8 @@ impl ConsoleModel {
             live_revision: 0,
             link: None,
             teleop: None,
+            recording: None,
+            logged: 0,
             row_start: None,
             same_pepper,
         }
@@ -368,6 +378,19 @@ impl ConsoleModel {
             self.log.pop_front();
         }
         self.log.push_back(entry);
+        self.logged += 1;
+    }
+
+    /// The log entries added since `seen` lines had been logged in all, oldest first (as
+    /// many as the log still holds).
+    pub fn log_since(&self, seen: u64) -> impl Iterator<Item = &LogEntry> {
+        let new = self.logged.saturating_sub(seen).min(self.log.len() as u64) as usize;
+        self.log.iter().skip(self.log.len() - new)
+    }
+
+    /// Lines logged since the model was made (the log itself keeps the last [`LOG_CAPACITY`]).
+    pub fn logged(&self) -> u64 {
+        self.logged
     }
 
     fn set_status(&mut self, centre: &Point3<f64>, status: PepperStatus) {
@@ -409,6 +432,7 @@ impl ConsoleModel {
                 self.link = Some(info);
             }
             Update::Teleop(status) => self.apply_teleop(*status),
+            Update::Recording(path, stats) => self.apply_recording(path, stats),
             Update::Run(status) => {
                 let (level, text) = match &status {
                     RunStatus::Ready => (Level::Info, "ready: press Start".to_string()),
@@ -420,6 +444,30 @@ impl ConsoleModel {
                 self.run = status;
             }
         }
+    }
+
+    /// Takes a recording report; says when messages start being dropped or the writer fails.
+    fn apply_recording(&mut self, path: PathBuf, stats: RecorderStats) {
+        let before = self.recording.take().map(|(_, s)| s).unwrap_or_default();
+        if before.written == 0 && stats.written == 0 && before.dropped == 0 {
+            let text = format!("recording the session to {}", path.display());
+            self.log(Level::Info, Source::Device, text);
+        }
+        if stats.dropped > before.dropped {
+            let text = format!(
+                "recording: the disk cannot keep up; {} messages dropped so far",
+                stats.dropped
+            );
+            self.log(Level::Error, Source::Device, text);
+        }
+        if let (Some(e), None) = (&stats.error, &before.error) {
+            self.log(
+                Level::Error,
+                Source::Device,
+                format!("recording stopped: {e}"),
+            );
+        }
+        self.recording = Some((path, stats));
     }
 
     /// Takes a teleop report, logging what changed: a station in or out of control, an arm

@@ -4,6 +4,7 @@
 //! [`Update`]s through one sink; the console reaches the pipeline only through [`Session`]'s
 //! methods, none of which waits on the pipeline.
 
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
@@ -18,6 +19,8 @@ use vader_core::harvest::{
 };
 use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
+use vader_core::record::Recorder;
+use vader_core::record::channels::LOG;
 use vader_core::robot::{IkOptions, IkTarget, Rig};
 use vader_drivers::pace::Pacer;
 use vader_drivers::sim::campaign::{NoisyPerceiver, PerceptionMode, load_segmentation};
@@ -27,6 +30,7 @@ use vader_drivers::sim::{
 };
 
 use super::model::{ArmStatus, Level, LiveSample, LogEntry, RunStatus, Source, Update};
+use super::recording::{log_line, recording_sink, session_file};
 use super::teleop::{Teleop, TeleopConfig};
 
 /// Where the pipeline's updates go (the console's channel and repaint; a test's collector).
@@ -56,6 +60,8 @@ pub struct SessionConfig {
     pub start: bool,
     /// The GELLO link, if stations may connect.
     pub teleop: Option<TeleopConfig>,
+    /// The folder sessions are recorded into (`None`: not recorded).
+    pub record: Option<PathBuf>,
 }
 
 /// One jog step of an arm held by the operator.
@@ -106,6 +112,8 @@ pub struct Session {
     phase: Arc<AtomicU8>,
     /// GELLO teleoperation, when its link is up.
     teleop: Option<Arc<Teleop>>,
+    /// The session's recording, if it is recorded.
+    recorder: Option<Arc<Recorder>>,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
 }
@@ -127,6 +135,20 @@ impl Session {
     /// Builds the world, the renderer and the perception, and starts sampling the devices and
     /// the live preview; the harvester waits for [`Session::start`].
     pub fn new(config: SessionConfig, sink: Sink) -> Result<Session, String> {
+        let recorder = match &config.record {
+            Some(folder) => Some(Arc::new(Recorder::create(&session_file(
+                folder,
+                config.scene.seed,
+            ))?)),
+            None => None,
+        };
+        let sink = match &recorder {
+            Some(recorder) => {
+                let arms = config.rig.arms.iter().map(|a| a.name.clone()).collect();
+                recording_sink(sink, recorder.clone(), arms)
+            }
+            None => sink,
+        };
         let scene = Arc::new(config.scene.clone());
         let world = SimWorld::new(config.rig.clone(), config.scene, config.sim)
             .map_err(|e| format!("the simulator: {e}"))?;
@@ -210,6 +232,7 @@ impl Session {
             sink,
             phase,
             teleop,
+            recorder,
             stop,
             threads,
         })
@@ -287,6 +310,13 @@ impl Session {
         let _ = SimPlatformDevice::new(self.world.clone()).stop();
     }
 
+    /// Records a line of the console's log with the session (when it is recorded).
+    pub fn record_log(&self, entry: &LogEntry) {
+        if let Some(recorder) = &self.recorder {
+            recorder.record(&LOG, entry.at, &log_line(entry));
+        }
+    }
+
     /// Queues a jog step (carried out only while the arms are taken over).
     pub fn jog(&self, jog: Jog) {
         let _ = self.jogs.send(jog);
@@ -309,6 +339,10 @@ impl Drop for Session {
         }
         // The link's port is free again when the session is gone (the next row binds it).
         self.teleop = None;
+        // The file is complete when the window closes, whoever still holds the recorder.
+        if let Some(recorder) = self.recorder.take() {
+            recorder.close();
+        }
     }
 }
 

@@ -113,7 +113,28 @@ pub fn devices(ui: &mut egui::Ui, model: &ConsoleModel) {
         });
         ui.end_row();
         link_rows(ui, model);
+        recording_row(ui, model);
     });
+}
+
+/// Where the session is recorded, what is written, and what the disk could not keep up with.
+fn recording_row(ui: &mut egui::Ui, model: &ConsoleModel) {
+    ui.label("recording");
+    match &model.recording {
+        None => {
+            ui.weak("off");
+        }
+        Some((path, stats)) => {
+            let text = format!("{} ({} messages)", path.display(), stats.written);
+            let label = match (&stats.error, stats.dropped) {
+                (Some(e), _) => ui.colored_label(RED, format!("stopped: {e}")),
+                (None, 0) => ui.label(text),
+                (None, dropped) => ui.colored_label(AMBER, format!("{text}, {dropped} dropped")),
+            };
+            label.on_hover_text(path.display().to_string());
+        }
+    }
+    ui.end_row();
 }
 
 /// The GELLO link's rows of the devices grid: where it listens, who is connected, the round

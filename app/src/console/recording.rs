@@ -1,0 +1,211 @@
+//! The console's session recording: a sink in front of the console's own that writes what the
+//! pipeline sends into the session's MCAP file (`core::record`), then passes it on; the
+//! console's log lines are recorded as the window folds them in (`Session::record_log`).
+//! Recorded so far: phase changes, operator commands, cycles, the devices, the log and
+//! teleoperation; the camera frames, estimates and plans are not recorded yet.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use vader_core::harvest::Event;
+use vader_core::record::channels::{COMMANDS, CYCLES, DEVICES, TELEOP, TRANSITIONS};
+use vader_core::record::messages::{
+    ArmMessage, CommandMessage, CycleMessage, DeviceStateMessage, LogLine, PlatformMessage,
+    TeleopArmMessage, TeleopMessage, Timestamp, ToolMessage, TransitionMessage,
+};
+use vader_core::record::{Recorder, RecorderStats};
+
+use super::model::{Level, LiveSample, LogEntry, Update};
+use super::session::Sink;
+
+/// How often the console is told how the recording goes.
+const REPORT_PERIOD: Duration = Duration::from_secs(1);
+
+/// Where a session of `seed` started now is recorded in `folder`:
+/// `vader-YYYY-MM-DDTHH-MM-SSZ-seedN.mcap` (UTC).
+pub fn session_file(folder: &Path, seed: u64) -> PathBuf {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    folder.join(format!("vader-{}-seed{seed}.mcap", utc_stamp(secs)))
+}
+
+/// `YYYY-MM-DDTHH-MM-SSZ` of seconds since the Unix epoch (days to civil date: Howard
+/// Hinnant's algorithm).
+fn utc_stamp(secs: u64) -> String {
+    let days = (secs / 86_400) as i64;
+    let rest = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}-{:02}-{:02}Z",
+        rest / 3600,
+        rest % 3600 / 60,
+        rest % 60
+    )
+}
+
+/// What the recording sink keeps between updates.
+struct State {
+    /// The latest clock time seen (teleop reports carry none of their own).
+    clock: f64,
+    reported: Instant,
+}
+
+/// A sink that records each update with `recorder` and then hands it to `inner`; once a second
+/// it also tells `inner` how the recording goes.
+pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, arms: Vec<String>) -> Sink {
+    inner(Update::Recording(
+        recorder.path().to_path_buf(),
+        RecorderStats::default(),
+    ));
+    let state = Mutex::new(State {
+        clock: 0.0,
+        reported: Instant::now(),
+    });
+    Arc::new(move |update: Update| {
+        let report = {
+            let mut state = state.lock().unwrap_or_else(PoisonError::into_inner);
+            record(&recorder, &arms, &mut state.clock, &update);
+            let due = state.reported.elapsed() >= REPORT_PERIOD;
+            if due {
+                state.reported = Instant::now();
+            }
+            due
+        };
+        inner(update);
+        if report {
+            inner(Update::Recording(
+                recorder.path().to_path_buf(),
+                recorder.stats(),
+            ));
+        }
+    })
+}
+
+fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update) {
+    match update {
+        Update::Harvest(Event::Transition {
+            at,
+            from,
+            to,
+            spent,
+            reason,
+        }) => {
+            *clock = clock.max(*at);
+            let message = TransitionMessage {
+                at: *at,
+                from: *from,
+                to: *to,
+                spent: *spent,
+                reason: reason.clone(),
+            };
+            recorder.record(&TRANSITIONS, *at, &message);
+        }
+        Update::Harvest(Event::Command {
+            at,
+            command,
+            result,
+        }) => {
+            let message = CommandMessage {
+                at: *at,
+                command: command.to_string(),
+                taken: result.is_ok(),
+                refused: result.clone().err(),
+            };
+            recorder.record(&COMMANDS, *at, &message);
+        }
+        Update::Harvest(Event::Cycle(cycle)) => {
+            recorder.record(&CYCLES, cycle.span.1, &CycleMessage::from(cycle.as_ref()));
+        }
+        Update::Live(sample) => {
+            *clock = clock.max(sample.time);
+            recorder.record(&DEVICES, sample.time, &device_state(arms, sample));
+        }
+        Update::Teleop(status) => {
+            let message = TeleopMessage {
+                enabled: status.enabled,
+                controller: status.link.controller().map(str::to_string),
+                rtt_ms: status.link.rtt.map(|d| d.as_secs_f64() * 1e3),
+                samples: status.link.samples,
+                arms: status
+                    .arms
+                    .iter()
+                    .map(|a| TeleopArmMessage {
+                        engagement: a.engagement.to_string(),
+                        mismatch: a.mismatch.to_vec(),
+                    })
+                    .collect(),
+            };
+            recorder.record(&TELEOP, *clock, &message);
+        }
+        _ => {}
+    }
+}
+
+fn device_state(arms: &[String], sample: &LiveSample) -> DeviceStateMessage {
+    DeviceStateMessage {
+        time: sample.time,
+        arms: sample
+            .arms
+            .iter()
+            .zip(arms)
+            .map(|(a, name)| ArmMessage {
+                name: name.clone(),
+                positions: a.joints.iter().copied().collect(),
+                motion: format!("{:?}", a.motion).to_lowercase(),
+                fault: a.fault.clone(),
+            })
+            .collect(),
+        tools: sample
+            .tools
+            .iter()
+            .map(|t| ToolMessage {
+                open_percent: t.open_percent,
+                target_percent: t.target_percent,
+            })
+            .collect(),
+        platform: PlatformMessage {
+            position: sample.platform.position,
+            target: sample.platform.target,
+            moving: sample.platform.moving,
+        },
+    }
+}
+
+/// A console log line as a recorded `foxglove.Log`.
+pub fn log_line(entry: &LogEntry) -> LogLine {
+    LogLine {
+        timestamp: Timestamp::of(entry.at),
+        level: match entry.level {
+            Level::Info => 2,
+            Level::Warn => 3,
+            Level::Error => 4,
+        },
+        message: entry.text.clone(),
+        name: entry.source.label().to_string(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::utc_stamp;
+
+    #[test]
+    fn session_files_are_named_by_their_utc_start() {
+        assert_eq!(utc_stamp(0), "1970-01-01T00-00-00Z");
+        // 2026-12-15 09:58:07 UTC.
+        assert_eq!(utc_stamp(1_797_328_687), "2026-12-15T09-58-07Z");
+        assert_eq!(utc_stamp(951_782_400), "2000-02-29T00-00-00Z");
+    }
+}

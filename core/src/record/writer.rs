@@ -1,0 +1,219 @@
+//! The session recorder: messages go on a bounded queue to a writer thread that puts them in an
+//! MCAP file (uncompressed chunks of at most [`CHUNK_SIZE`], each chunk closed at least every
+//! [`FLUSH_PERIOD`]), so recording never stalls the pipeline and a session killed mid-write
+//! loses at most its last second. A full queue is counted, not hidden: [`Recorder::stats`] says
+//! how many messages the disk could not keep up with.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use super::channels::{ALL, ChannelSpec};
+use super::messages::nanoseconds;
+use crate::hal::Seconds;
+
+/// The largest chunk, bytes.
+pub const CHUNK_SIZE: u64 = 256 * 1024;
+/// A chunk is closed (and the file flushed) at least this often.
+pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+/// Messages waiting for the writer, at most.
+pub const QUEUE: usize = 4096;
+
+/// What the recorder has done.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecorderStats {
+    /// Messages written.
+    pub written: u64,
+    /// Messages dropped because the writer could not keep up.
+    pub dropped: u64,
+    /// The writer's error, if it stopped on one.
+    pub error: Option<String>,
+}
+
+struct Entry {
+    channel: usize,
+    log_time: u64,
+    data: Vec<u8>,
+}
+
+#[derive(Default)]
+struct Counters {
+    written: AtomicU64,
+    dropped: AtomicU64,
+    error: Mutex<Option<String>>,
+}
+
+/// A session being recorded; [`Recorder::close`] (or dropping it) closes the file properly.
+/// Shared between threads: every method takes `&self`.
+pub struct Recorder {
+    path: PathBuf,
+    queue: Mutex<Option<SyncSender<Entry>>>,
+    counters: Arc<Counters>,
+    thread: Mutex<Option<JoinHandle<()>>>,
+}
+
+impl Recorder {
+    /// Creates `path` (and its folder) and starts the writer.
+    pub fn create(path: &Path) -> Result<Recorder, String> {
+        if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(folder)
+                .map_err(|e| format!("cannot create {}: {e}", folder.display()))?;
+        }
+        let file =
+            File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let options = mcap::WriteOptions::new()
+            .compression(None)
+            .chunk_size(Some(CHUNK_SIZE))
+            .profile("vader")
+            .library(concat!("vader ", env!("CARGO_PKG_VERSION")));
+        let mut writer = options
+            .create(BufWriter::new(file))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut ids = Vec::with_capacity(ALL.len());
+        for spec in ALL {
+            ids.push(register(&mut writer, &spec).map_err(|e| format!("{}: {e}", path.display()))?);
+        }
+        let (queue, entries) = sync_channel(QUEUE);
+        let counters = Arc::new(Counters::default());
+        let counting = counters.clone();
+        let thread = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn(move || write_all(writer, &ids, entries, &counting))
+            .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
+        Ok(Recorder {
+            path: path.to_path_buf(),
+            queue: Mutex::new(Some(queue)),
+            counters,
+            thread: Mutex::new(Some(thread)),
+        })
+    }
+
+    /// Where it records.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Queues `message` on `channel` at clock time `at`; `false` when the writer is behind and it
+    /// was dropped (counted in [`RecorderStats::dropped`]), or the recorder is closed.
+    pub fn record<T: Serialize>(&self, channel: &ChannelSpec, at: Seconds, message: &T) -> bool {
+        let Some(index) = ALL.iter().position(|c| c.topic == channel.topic) else {
+            return false;
+        };
+        let Ok(data) = serde_json::to_vec(message) else {
+            return false;
+        };
+        let entry = Entry {
+            channel: index,
+            log_time: nanoseconds(at),
+            data,
+        };
+        let queue = self.queue.lock().unwrap_or_else(PoisonError::into_inner);
+        match queue.as_ref().map(|q| q.try_send(entry)) {
+            Some(Ok(())) => true,
+            Some(Err(TrySendError::Full(_))) => {
+                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+            _ => false,
+        }
+    }
+
+    /// What it has done so far.
+    pub fn stats(&self) -> RecorderStats {
+        RecorderStats {
+            written: self.counters.written.load(Ordering::Relaxed),
+            dropped: self.counters.dropped.load(Ordering::Relaxed),
+            error: self
+                .counters
+                .error
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .clone(),
+        }
+    }
+
+    /// Writes what is queued and the file's summary, and closes it; later messages are refused.
+    pub fn close(&self) -> RecorderStats {
+        drop(
+            self.queue
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .take(),
+        );
+        let thread = self
+            .thread
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take();
+        if let Some(thread) = thread {
+            let _ = thread.join();
+        }
+        self.stats()
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
+
+type McapWriter = mcap::Writer<BufWriter<File>>;
+
+fn register(writer: &mut McapWriter, spec: &ChannelSpec) -> mcap::McapResult<u16> {
+    let schema = writer.add_schema(spec.schema, "jsonschema", spec.schema_json.as_bytes())?;
+    let metadata = BTreeMap::from([("version".to_string(), spec.version.to_string())]);
+    writer.add_channel(schema, spec.topic, "json", &metadata)
+}
+
+/// The writer thread: messages as they come, a chunk closed at least every [`FLUSH_PERIOD`],
+/// the summary when the recorder closes.
+fn write_all(mut writer: McapWriter, ids: &[u16], entries: Receiver<Entry>, counters: &Counters) {
+    let fail = |e: String| {
+        *counters
+            .error
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner) = Some(e);
+    };
+    let mut sequence = 0u32;
+    let mut flushed = Instant::now();
+    let mut dirty = false;
+    loop {
+        match entries.recv_timeout(FLUSH_PERIOD) {
+            Ok(entry) => {
+                sequence = sequence.wrapping_add(1);
+                let header = mcap::records::MessageHeader {
+                    channel_id: ids[entry.channel],
+                    sequence,
+                    log_time: entry.log_time,
+                    publish_time: entry.log_time,
+                };
+                if let Err(e) = writer.write_to_known_channel(&header, &entry.data) {
+                    return fail(format!("writing a message: {e}"));
+                }
+                counters.written.fetch_add(1, Ordering::Relaxed);
+                dirty = true;
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+        if dirty && flushed.elapsed() >= FLUSH_PERIOD {
+            if let Err(e) = writer.flush() {
+                return fail(format!("flushing: {e}"));
+            }
+            flushed = Instant::now();
+            dirty = false;
+        }
+    }
+    if let Err(e) = writer.finish() {
+        fail(format!("closing: {e}"));
+    }
+}

@@ -1,0 +1,160 @@
+//! Session recordings: what is recorded reads back, a file cut short recovers up to its last
+//! complete chunk, and channels this build does not know do not stop a file from opening.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use vader_core::harvest::Phase;
+use vader_core::record::channels::{self, LOG, TRANSITIONS};
+use vader_core::record::messages::{CommandMessage, LogLine, Timestamp, TransitionMessage};
+use vader_core::record::{Recorder, Recording};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vader-record-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn line(i: usize) -> LogLine {
+    LogLine {
+        timestamp: Timestamp::of(i as f64 * 0.01),
+        level: 2,
+        message: format!("line {i}: {}", "x".repeat(150)),
+        name: "harvester".into(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
+#[test]
+fn what_is_recorded_reads_back_channel_by_channel() {
+    let dir = scratch("round-trip");
+    let path = dir.join("sessions/one.mcap");
+    let recorder = Recorder::create(&path).unwrap();
+    let transition = TransitionMessage {
+        at: 1.5,
+        from: Phase::Home,
+        to: Phase::Scan,
+        spent: 1.5,
+        reason: "looking".into(),
+    };
+    assert!(recorder.record(&TRANSITIONS, 1.5, &transition));
+    let command = CommandMessage {
+        at: 2.0,
+        command: "take over".into(),
+        taken: false,
+        refused: Some("nothing to take over".into()),
+    };
+    assert!(recorder.record(&channels::COMMANDS, 2.0, &command));
+    for i in 0..10 {
+        assert!(recorder.record(&LOG, i as f64 * 0.01, &line(i)));
+    }
+    let stats = recorder.close();
+    assert_eq!((stats.written, stats.dropped, stats.error), (12, 0, None));
+
+    let recording = Recording::open(&path).unwrap();
+    assert!(recording.warnings.is_empty(), "{:?}", recording.warnings);
+    assert_eq!(recording.count(&TRANSITIONS), 1);
+    assert_eq!(recording.count(&channels::COMMANDS), 1);
+    assert_eq!(recording.count(&LOG), 10);
+    let (transitions, bad) = recording.decode::<TransitionMessage>(&TRANSITIONS);
+    assert_eq!(bad, None);
+    assert_eq!(transitions, vec![(1_500_000_000, transition)]);
+    let (commands, _) = recording.decode::<CommandMessage>(&channels::COMMANDS);
+    assert_eq!(commands[0].1, command);
+    let (lines, _) = recording.decode::<LogLine>(&LOG);
+    assert_eq!(lines[7].1, line(7));
+    assert_eq!(recording.channels["/log"].schema, "foxglove.Log");
+    assert_eq!(recording.channels["/log"].version, Some(1));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_file_cut_short_recovers_up_to_its_last_complete_chunk() {
+    let dir = scratch("truncated");
+    let path = dir.join("cut.mcap");
+    let recorder = Recorder::create(&path).unwrap();
+    // About 1.3 MB of log lines: several complete chunks.
+    let total = 6000;
+    for i in 0..total {
+        while !recorder.record(&LOG, i as f64 * 0.01, &line(i)) {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+    }
+    recorder.close();
+    let whole = std::fs::read(&path).unwrap();
+    let cut = &whole[..whole.len() * 7 / 10];
+    let recording = Recording::from_bytes(cut).unwrap();
+    let read = recording.count(&LOG);
+    assert!(read > total / 3 && read < total, "{read} of {total}");
+    assert!(
+        recording.warnings.iter().any(|w| w.contains("ends early")),
+        "{:?}",
+        recording.warnings
+    );
+    // What was recovered is intact and in order.
+    let (lines, bad) = recording.decode::<LogLine>(&LOG);
+    assert_eq!(bad, None);
+    for (i, (_, l)) in lines.iter().enumerate() {
+        assert_eq!(*l, line(i));
+    }
+    // Not a recording at all: said so.
+    let e = Recording::from_bytes(b"definitely not mcap").unwrap_err();
+    assert!(e.contains("not an MCAP recording"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_file_with_a_channel_this_build_does_not_know_still_opens() {
+    let mut bytes = Vec::new();
+    {
+        let mut writer = mcap::Writer::new(std::io::Cursor::new(&mut bytes)).unwrap();
+        let schema = writer
+            .add_schema("foxglove.Log", "jsonschema", LOG.schema_json.as_bytes())
+            .unwrap();
+        let version = BTreeMap::from([("version".to_string(), "1".to_string())]);
+        let log = writer
+            .add_channel(schema, "/log", "json", &version)
+            .unwrap();
+        let other = writer
+            .add_channel(0, "/someone/elses", "json", &BTreeMap::new())
+            .unwrap();
+        let newer = BTreeMap::from([("version".to_string(), "9".to_string())]);
+        let future = writer
+            .add_channel(0, "/harvest/transitions", "json", &newer)
+            .unwrap();
+        for (channel, data) in [
+            (log, serde_json::to_vec(&line(0)).unwrap()),
+            (other, b"{\"anything\": 1}".to_vec()),
+            (future, b"{\"at\": 1}".to_vec()),
+        ] {
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: 0,
+                log_time: 5,
+                publish_time: 5,
+            };
+            writer.write_to_known_channel(&header, &data).unwrap();
+        }
+        writer.finish().unwrap();
+    }
+    let recording = Recording::from_bytes(&bytes).unwrap();
+    assert_eq!(recording.messages.len(), 3);
+    assert!(
+        recording
+            .warnings
+            .iter()
+            .any(|w| w.contains("unknown channel /someone/elses"))
+    );
+    assert!(
+        recording
+            .warnings
+            .iter()
+            .any(|w| w.contains("version 9, newer"))
+    );
+    assert_eq!(recording.decode::<LogLine>(&LOG).0[0].1, line(0));
+    // The newer transition does not decode as this build's: left out, and said so.
+    let (transitions, bad) = recording.decode::<TransitionMessage>(&TRANSITIONS);
+    assert!(transitions.is_empty());
+    assert!(bad.unwrap().contains("1 messages could not be read"));
+}
