@@ -227,7 +227,7 @@ pub enum ToolKind {
 }
 
 /// One state report of a tool.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ToolState {
     /// When the state was measured.
     pub stamp: Seconds,
@@ -255,7 +255,7 @@ pub trait Tool: Send {
 }
 
 /// One state report of the mobile platform.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PlatformState {
     /// When the state was measured.
     pub stamp: Seconds,
@@ -283,22 +283,26 @@ pub trait Platform: Send {
     fn stop(&mut self) -> Result<(), HalError>;
 }
 
-/// One frame of an RGB-D camera.
-#[derive(Debug, Clone, PartialEq)]
+/// One frame of an RGB-D camera. Serialised without its pixels (recordings keep them as
+/// images on their own channels).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RgbdFrame {
     /// When the frame was exposed.
     pub stamp: Seconds,
     /// Pinhole model shared by colour and depth (depth is aligned to colour).
     pub intrinsics: Intrinsics,
     /// Colour, sRGB 8-bit, RGB interleaved, row-major from the top-left.
+    #[serde(skip)]
     pub colour: Vec<u8>,
     /// Depth in units of `depth_scale`, row-major; 0 means no reading.
+    #[serde(skip)]
     pub depth: Vec<u16>,
     /// Metres per depth unit.
     pub depth_scale: f64,
     /// Pose of the optical frame (z forward, x right, y down) in the platform frame at `stamp`.
     pub camera_pose: Isometry3<f64>,
     /// Per-pixel truth, only from the simulator.
+    #[serde(skip)]
     pub truth: Option<FrameTruth>,
 }
 

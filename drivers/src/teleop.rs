@@ -37,7 +37,7 @@ pub struct FollowerRig {
 }
 
 /// One follower arm as the console shows it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ArmTeleop {
     /// Where it stands with its leader.
     pub engagement: Engagement,
@@ -46,7 +46,7 @@ pub struct ArmTeleop {
 }
 
 /// How regular the loop's period is: the deviation from the nominal period.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Jitter {
     /// Median deviation.
     pub p50: Duration,
@@ -57,7 +57,7 @@ pub struct Jitter {
 }
 
 /// What teleoperation is doing.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TeleopStatus {
     /// Whether the follower drives the arms (only while the operator has taken over).
     pub enabled: bool,

@@ -8,6 +8,7 @@ pub mod controls;
 pub mod feeds;
 pub mod model;
 pub mod recording;
+pub mod review;
 pub mod scene3d;
 pub mod session;
 pub mod side;

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
 use vader_core::grasp::ToolRole;
 use vader_core::hal::{ArmMotion, PlatformState, Seconds, ToolState};
 use vader_core::harvest::{
@@ -28,7 +29,7 @@ pub const LOG_CAPACITY: usize = 5_000;
 const TIMELINE_CAPACITY: usize = 2_000;
 
 /// One message from the pipeline to the console.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub enum Update {
     /// Something the harvester published.
     Harvest(Event),
@@ -51,7 +52,7 @@ pub enum Update {
 }
 
 /// The devices at one instant.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LiveSample {
     /// Clock time, s.
     pub time: Seconds,
@@ -66,7 +67,7 @@ pub struct LiveSample {
 }
 
 /// One arm's report.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmStatus {
     /// Joint positions, rad.
     pub joints: Joints,
@@ -77,7 +78,7 @@ pub struct ArmStatus {
 }
 
 /// Where the harvest run stands.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum RunStatus {
     /// Built and waiting for the operator's start.
     Ready,
@@ -90,7 +91,7 @@ pub enum RunStatus {
 }
 
 /// How much a log entry matters.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub enum Level {
     /// Routine progress.
     Info,
@@ -101,7 +102,7 @@ pub enum Level {
 }
 
 /// Where a log entry came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Source {
     /// The state machine.
     Harvester,
@@ -138,7 +139,7 @@ impl Source {
 }
 
 /// One line of the event log.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LogEntry {
     /// Clock time, s.
     pub at: Seconds,

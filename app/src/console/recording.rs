@@ -1,20 +1,24 @@
 //! The console's session recording: a sink in front of the console's own that writes what the
 //! pipeline sends into the session's MCAP file (`core::record`), then passes it on; the
 //! console's log lines are recorded as the window folds them in (`Session::record_log`).
-//! Recorded so far: phase changes, operator commands, cycles, the devices, the log and
-//! teleoperation; the camera frames, estimates and plans are not recorded yet.
+//! Every update is recorded as it was sent, for review (`/console/updates`, frames' pixels as
+//! PNG on `/camera/<camera>/colour` and `/depth`); the phase changes, commands, cycles, devices,
+//! log and teleoperation also on channels of their own, for Foxglove and for scripts.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use vader_core::harvest::Event;
-use vader_core::record::channels::{COMMANDS, CYCLES, DEVICES, TELEOP, TRANSITIONS};
-use vader_core::record::messages::{
-    ArmMessage, CommandMessage, CycleMessage, DeviceStateMessage, LogLine, PlatformMessage,
-    TeleopArmMessage, TeleopMessage, Timestamp, ToolMessage, TransitionMessage,
+use vader_core::harvest::View;
+use vader_core::record::channels::{
+    COLOUR, COMMANDS, CYCLES, DEPTH, DEVICES, TELEOP, TRANSITIONS, UPDATES,
 };
-use vader_core::record::{Recorder, RecorderStats};
+use vader_core::record::messages::{
+    ArmMessage, CommandMessage, CompressedImage, CycleMessage, DeviceStateMessage, LogLine,
+    PlatformMessage, TeleopArmMessage, TeleopMessage, Timestamp, ToolMessage, TransitionMessage,
+};
+use vader_core::record::{Out, Recorder, RecorderStats};
 
 use super::model::{Level, LiveSample, LogEntry, Update};
 use super::session::Sink;
@@ -92,6 +96,11 @@ pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, arms: Vec<String>) -
 }
 
 fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update) {
+    if !matches!(update, Update::Recording(..)) {
+        // The update itself, for review; serialised (and its frames encoded) by the writer.
+        let (at, update) = (*clock, update.clone());
+        recorder.record_with(move || replayable(at, &update));
+    }
     match update {
         Update::Harvest(Event::Transition {
             at,
@@ -149,6 +158,49 @@ fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update
         }
         _ => {}
     }
+}
+
+/// An update as review replays it: on [`UPDATES`] at clock time `at`, its frames' pixels on the
+/// camera channels at each frame's stamp.
+fn replayable(at: f64, update: &Update) -> Vec<Out> {
+    let views: Vec<&View> = match update {
+        Update::Feed(view) => vec![view.as_ref()],
+        Update::Harvest(Event::Perceived { views, .. }) => {
+            views.iter().map(|v| v.as_ref()).collect()
+        }
+        _ => Vec::new(),
+    };
+    let mut out: Vec<Out> = views.into_iter().flat_map(frame_images).collect();
+    out.extend(Out::json(&UPDATES, at, update));
+    out
+}
+
+/// A frame's colour (PNG) and depth (16-bit PNG) as `foxglove.CompressedImage`s.
+fn frame_images(view: &View) -> Vec<Out> {
+    let frame = &view.frame;
+    let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
+    let colour =
+        image::RgbImage::from_raw(w, h, frame.colour.clone()).map(image::DynamicImage::from);
+    let depth = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, frame.depth.clone())
+        .map(image::DynamicImage::from);
+    [(&COLOUR, colour), (&DEPTH, depth)]
+        .into_iter()
+        .filter_map(|(channel, image)| {
+            let mut png = Vec::new();
+            image?
+                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                .ok()?;
+            let message = CompressedImage {
+                timestamp: Timestamp::of(frame.stamp),
+                frame_id: view.camera.clone(),
+                data: png,
+                format: "png".into(),
+            };
+            let mut out = Out::json(channel, frame.stamp, &message)?;
+            out.topic = channel.topic_for(&view.camera);
+            Some(out)
+        })
+        .collect()
 }
 
 fn device_state(arms: &[String], sample: &LiveSample) -> DeviceStateMessage {

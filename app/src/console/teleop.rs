@@ -56,7 +56,7 @@ pub fn random_token() -> String {
 }
 
 /// What the console shows of the link's set-up.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LinkInfo {
     /// The address stations connect to.
     pub url: String,

@@ -227,7 +227,7 @@ impl PhaseTimes {
 }
 
 /// One attempt at one target.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CycleRecord {
     /// Cycle number from 0.
     pub index: usize,
@@ -271,7 +271,7 @@ pub enum Approval {
 }
 
 /// One published event.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub enum Event {
     /// The phase changed.
     Transition {

@@ -24,7 +24,7 @@ pub enum Stage {
 }
 
 /// One camera's frame and what was found on it.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct View {
     /// The camera's name.
     pub camera: String,

@@ -67,7 +67,7 @@ pub enum EstimateSource {
 }
 
 /// One pepper's estimate, platform frame.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PepperEstimate {
     /// Fruit centre, m.
     pub centre: Point3<f64>,

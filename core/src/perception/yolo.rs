@@ -237,8 +237,9 @@ impl Default for DecodeOptions {
     }
 }
 
-/// A binary mask over a box of the image.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// A binary mask over a box of the image. Serialised run-length encoded (see [`MaskRuns`]).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(into = "MaskRuns", try_from = "MaskRuns")]
 pub struct Mask {
     /// Where the mask lies in the image.
     pub region: PixelBox,
@@ -273,8 +274,60 @@ impl Mask {
     }
 }
 
+/// A [`Mask`] as it is written: its region and the lengths of alternating runs of outside and
+/// inside pixels in row-major order, starting with outside (COCO's uncompressed RLE).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct MaskRuns {
+    /// Where the mask lies in the image.
+    pub region: PixelBox,
+    /// Run lengths, outside first.
+    pub runs: Vec<u32>,
+}
+
+impl From<Mask> for MaskRuns {
+    fn from(mask: Mask) -> MaskRuns {
+        let mut runs = Vec::new();
+        let (mut inside, mut length) = (false, 0u32);
+        for &v in &mask.data {
+            if (v != 0) != inside {
+                runs.push(length);
+                inside = !inside;
+                length = 0;
+            }
+            length += 1;
+        }
+        runs.push(length);
+        MaskRuns {
+            region: mask.region,
+            runs,
+        }
+    }
+}
+
+impl TryFrom<MaskRuns> for Mask {
+    type Error = String;
+
+    fn try_from(runs: MaskRuns) -> Result<Mask, String> {
+        let size = runs.region.width() as usize * runs.region.height() as usize;
+        let total: usize = runs.runs.iter().map(|&r| r as usize).sum();
+        if total != size {
+            return Err(format!(
+                "mask runs cover {total} pixels of a {size}-pixel region"
+            ));
+        }
+        let mut data = Vec::with_capacity(size);
+        for (i, &run) in runs.runs.iter().enumerate() {
+            data.extend(std::iter::repeat_n((i % 2) as u8, run as usize));
+        }
+        Ok(Mask {
+            region: runs.region,
+            data,
+        })
+    }
+}
+
 /// One detected instance.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Detection {
     /// Class index (see [`ModelInfo::names`]).
     pub class: usize,

@@ -15,7 +15,7 @@ use crate::robot::Joints;
 use crate::trajectory::JointTrajectory;
 
 /// One arm's trajectory, started at `start` s into the schedule.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Motion {
     /// The arm's index in the rig.
     pub arm: usize,
@@ -26,7 +26,7 @@ pub struct Motion {
 }
 
 /// Motions of the rig's arms over one time line (at most one per arm at a time).
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Schedule {
     /// The motions, in any order.
     pub motions: Vec<Motion>,

@@ -63,12 +63,69 @@ pub const TELEOP: ChannelSpec = ChannelSpec {
     version: 1,
 };
 
+/// Everything the console was sent, in order, as it was sent (frames without their pixels,
+/// which are on the camera channels): what review replays.
+pub const UPDATES: ChannelSpec = ChannelSpec {
+    topic: "/console/updates",
+    schema: "vader.ConsoleUpdate",
+    schema_json: r#"{"title":"vader.ConsoleUpdate","type":"object","description":"vader_app::console::model::Update as serde writes it; a frame's colour and depth are on /camera/<camera>/colour and /depth at the frame's stamp"}"#,
+    version: 1,
+};
+
+const COMPRESSED_IMAGE: &str = r#"{"title":"foxglove.CompressedImage","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"frame_id":{"type":"string"},"data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"}}}"#;
+
+/// A palm camera's colour frames, PNG (`foxglove.CompressedImage`); `{}` is the camera's name.
+pub const COLOUR: ChannelSpec = ChannelSpec {
+    topic: "/camera/{}/colour",
+    schema: "foxglove.CompressedImage",
+    schema_json: COMPRESSED_IMAGE,
+    version: 1,
+};
+
+/// A palm camera's depth frames, 16-bit PNG in the frame's depth units
+/// (`foxglove.CompressedImage`); `{}` is the camera's name.
+pub const DEPTH: ChannelSpec = ChannelSpec {
+    topic: "/camera/{}/depth",
+    schema: "foxglove.CompressedImage",
+    schema_json: COMPRESSED_IMAGE,
+    version: 1,
+};
+
 /// Every channel VADER writes.
-pub const ALL: [ChannelSpec; 6] = [LOG, TRANSITIONS, COMMANDS, CYCLES, DEVICES, TELEOP];
+pub const ALL: [ChannelSpec; 9] = [
+    LOG,
+    TRANSITIONS,
+    COMMANDS,
+    CYCLES,
+    DEVICES,
+    TELEOP,
+    UPDATES,
+    COLOUR,
+    DEPTH,
+];
+
+impl ChannelSpec {
+    /// The topic for `camera` of a per-camera channel (the topic itself for the others).
+    pub fn topic_for(&self, camera: &str) -> String {
+        self.topic.replace("{}", &camera.replace(' ', "_"))
+    }
+
+    /// Whether `topic` is this channel's (any camera's, for a per-camera one).
+    pub fn matches(&self, topic: &str) -> bool {
+        match self.topic.split_once("{}") {
+            Some((head, tail)) => {
+                topic.len() > head.len() + tail.len()
+                    && topic.starts_with(head)
+                    && topic.ends_with(tail)
+            }
+            None => topic == self.topic,
+        }
+    }
+}
 
 /// The channel of `topic`, if VADER writes it.
 pub fn spec(topic: &str) -> Option<&'static ChannelSpec> {
-    ALL.iter().find(|c| c.topic == topic)
+    ALL.iter().find(|c| c.matches(topic))
 }
 
 #[cfg(test)]
@@ -82,8 +139,16 @@ mod tests {
                 serde_json::from_str(c.schema_json).unwrap_or_else(|e| panic!("{}: {e}", c.schema));
             assert_eq!(schema["title"], c.schema);
             assert_eq!(ALL.iter().filter(|o| o.topic == c.topic).count(), 1);
+            assert_eq!(
+                ALL.iter().filter(|o| o.matches(&c.topic_for("x"))).count(),
+                1
+            );
         }
         assert_eq!(spec("/log"), Some(&LOG));
         assert_eq!(spec("/nope"), None);
+        let topic = COLOUR.topic_for("gripper camera");
+        assert_eq!(topic, "/camera/gripper_camera/colour");
+        assert_eq!(spec(&topic), Some(&COLOUR));
+        assert_eq!(spec("/camera//colour"), None);
     }
 }

@@ -185,3 +185,33 @@ pub struct TeleopMessage {
     /// Each arm.
     pub arms: Vec<TeleopArmMessage>,
 }
+
+/// An image in a compressed format (`foxglove.CompressedImage`; over JSON its bytes are base64).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CompressedImage {
+    /// When the image was taken.
+    pub timestamp: Timestamp,
+    /// The camera's frame (its name).
+    pub frame_id: String,
+    /// The encoded image.
+    #[serde(with = "base64_bytes")]
+    pub data: Vec<u8>,
+    /// `png` or `jpeg`.
+    pub format: String,
+}
+
+/// Bytes as a base64 string.
+mod base64_bytes {
+    use base64::Engine;
+    use base64::engine::general_purpose::STANDARD;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&STANDARD.encode(bytes))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        let text = String::deserialize(d)?;
+        STANDARD.decode(text).map_err(serde::de::Error::custom)
+    }
+}

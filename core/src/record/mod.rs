@@ -8,4 +8,4 @@ pub mod reader;
 pub mod writer;
 
 pub use reader::{ChannelInfo, RecordedMessage, Recording};
-pub use writer::{Recorder, RecorderStats};
+pub use writer::{Out, Recorder, RecorderStats};

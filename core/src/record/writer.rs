@@ -4,7 +4,7 @@
 //! loses at most its last second. A full queue is counted, not hidden: [`Recorder::stats`] says
 //! how many messages the disk could not keep up with.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -28,7 +28,7 @@ pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 pub const QUEUE: usize = 4096;
 
 /// What the recorder has done.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct RecorderStats {
     /// Messages written.
     pub written: u64,
@@ -38,11 +38,38 @@ pub struct RecorderStats {
     pub error: Option<String>,
 }
 
-struct Entry {
-    channel: usize,
-    log_time: u64,
-    data: Vec<u8>,
+/// One message to write: its channel, its topic (the channel's, or a camera's of a per-camera
+/// channel), when it was logged (ns of clock time) and its bytes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Out {
+    /// The channel.
+    pub channel: &'static ChannelSpec,
+    /// The topic.
+    pub topic: String,
+    /// Log time, ns.
+    pub log_time: u64,
+    /// The bytes.
+    pub data: Vec<u8>,
 }
+
+impl Out {
+    /// `message` as JSON on `channel`'s own topic at clock time `at`.
+    pub fn json<T: Serialize>(
+        channel: &'static ChannelSpec,
+        at: Seconds,
+        message: &T,
+    ) -> Option<Out> {
+        Some(Out {
+            channel,
+            topic: channel.topic.to_string(),
+            log_time: nanoseconds(at),
+            data: serde_json::to_vec(message).ok()?,
+        })
+    }
+}
+
+/// Work for the writer thread: the messages to write, made there (encoding images is slow).
+type Entry = Box<dyn FnOnce() -> Vec<Out> + Send>;
 
 #[derive(Default)]
 struct Counters {
@@ -77,16 +104,19 @@ impl Recorder {
         let mut writer = options
             .create(BufWriter::new(file))
             .map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut ids = Vec::with_capacity(ALL.len());
-        for spec in ALL {
-            ids.push(register(&mut writer, &spec).map_err(|e| format!("{}: {e}", path.display()))?);
+        let mut topics = Topics::default();
+        // The fixed channels up front, so every file lists them even when they stay empty.
+        for spec in ALL.iter().filter(|c| !c.topic.contains("{}")) {
+            topics
+                .id(&mut writer, spec, spec.topic)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
         }
         let (queue, entries) = sync_channel(QUEUE);
         let counters = Arc::new(Counters::default());
         let counting = counters.clone();
         let thread = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || write_all(writer, &ids, entries, &counting))
+            .spawn(move || write_all(writer, topics, entries, &counting))
             .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
         Ok(Recorder {
             path: path.to_path_buf(),
@@ -103,18 +133,22 @@ impl Recorder {
 
     /// Queues `message` on `channel` at clock time `at`; `false` when the writer is behind and it
     /// was dropped (counted in [`RecorderStats::dropped`]), or the recorder is closed.
-    pub fn record<T: Serialize>(&self, channel: &ChannelSpec, at: Seconds, message: &T) -> bool {
-        let Some(index) = ALL.iter().position(|c| c.topic == channel.topic) else {
-            return false;
-        };
-        let Ok(data) = serde_json::to_vec(message) else {
-            return false;
-        };
-        let entry = Entry {
-            channel: index,
-            log_time: nanoseconds(at),
-            data,
-        };
+    pub fn record<T: Serialize>(
+        &self,
+        channel: &'static ChannelSpec,
+        at: Seconds,
+        message: &T,
+    ) -> bool {
+        match Out::json(channel, at, message) {
+            Some(out) => self.record_with(move || vec![out]),
+            None => false,
+        }
+    }
+
+    /// Queues work that makes messages on the writer thread (images encoded there, not on the
+    /// pipeline's); `false` as for [`Recorder::record`].
+    pub fn record_with(&self, make: impl FnOnce() -> Vec<Out> + Send + 'static) -> bool {
+        let entry: Entry = Box::new(make);
         let queue = self.queue.lock().unwrap_or_else(PoisonError::into_inner);
         match queue.as_ref().map(|q| q.try_send(entry)) {
             Some(Ok(())) => true,
@@ -168,15 +202,47 @@ impl Drop for Recorder {
 
 type McapWriter = mcap::Writer<BufWriter<File>>;
 
-fn register(writer: &mut McapWriter, spec: &ChannelSpec) -> mcap::McapResult<u16> {
-    let schema = writer.add_schema(spec.schema, "jsonschema", spec.schema_json.as_bytes())?;
-    let metadata = BTreeMap::from([("version".to_string(), spec.version.to_string())]);
-    writer.add_channel(schema, spec.topic, "json", &metadata)
+/// The file's schemas and channels, registered on first use.
+#[derive(Default)]
+struct Topics {
+    schemas: HashMap<&'static str, u16>,
+    channels: HashMap<String, u16>,
+}
+
+impl Topics {
+    fn id(
+        &mut self,
+        writer: &mut McapWriter,
+        spec: &ChannelSpec,
+        topic: &str,
+    ) -> mcap::McapResult<u16> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let schema = match self.schemas.get(spec.schema) {
+            Some(&id) => id,
+            None => {
+                let id =
+                    writer.add_schema(spec.schema, "jsonschema", spec.schema_json.as_bytes())?;
+                self.schemas.insert(spec.schema, id);
+                id
+            }
+        };
+        let metadata = BTreeMap::from([("version".to_string(), spec.version.to_string())]);
+        let id = writer.add_channel(schema, topic, "json", &metadata)?;
+        self.channels.insert(topic.to_string(), id);
+        Ok(id)
+    }
 }
 
 /// The writer thread: messages as they come, a chunk closed at least every [`FLUSH_PERIOD`],
 /// the summary when the recorder closes.
-fn write_all(mut writer: McapWriter, ids: &[u16], entries: Receiver<Entry>, counters: &Counters) {
+fn write_all(
+    mut writer: McapWriter,
+    mut topics: Topics,
+    entries: Receiver<Entry>,
+    counters: &Counters,
+) {
     let fail = |e: String| {
         *counters
             .error
@@ -188,19 +254,25 @@ fn write_all(mut writer: McapWriter, ids: &[u16], entries: Receiver<Entry>, coun
     let mut dirty = false;
     loop {
         match entries.recv_timeout(FLUSH_PERIOD) {
-            Ok(entry) => {
-                sequence = sequence.wrapping_add(1);
-                let header = mcap::records::MessageHeader {
-                    channel_id: ids[entry.channel],
-                    sequence,
-                    log_time: entry.log_time,
-                    publish_time: entry.log_time,
-                };
-                if let Err(e) = writer.write_to_known_channel(&header, &entry.data) {
-                    return fail(format!("writing a message: {e}"));
+            Ok(make) => {
+                for out in make() {
+                    sequence = sequence.wrapping_add(1);
+                    let channel_id = match topics.id(&mut writer, out.channel, &out.topic) {
+                        Ok(id) => id,
+                        Err(e) => return fail(format!("adding channel {}: {e}", out.topic)),
+                    };
+                    let header = mcap::records::MessageHeader {
+                        channel_id,
+                        sequence,
+                        log_time: out.log_time,
+                        publish_time: out.log_time,
+                    };
+                    if let Err(e) = writer.write_to_known_channel(&header, &out.data) {
+                        return fail(format!("writing a message: {e}"));
+                    }
+                    counters.written.fetch_add(1, Ordering::Relaxed);
+                    dirty = true;
                 }
-                counters.written.fetch_add(1, Ordering::Relaxed);
-                dirty = true;
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,

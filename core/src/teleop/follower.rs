@@ -62,7 +62,7 @@ impl Default for TeleopOptions {
 }
 
 /// Where one follower arm stands with its leader.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Engagement {
     /// No leader is connected.
     NoLeader,

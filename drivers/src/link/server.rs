@@ -41,7 +41,7 @@ pub struct LinkConfig {
 }
 
 /// A connected station.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StationInfo {
     /// Its connection number.
     pub connection: u64,
@@ -54,7 +54,7 @@ pub struct StationInfo {
 }
 
 /// The link as the console shows it.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LinkStatus {
     /// Connected stations.
     pub stations: Vec<StationInfo>,
