@@ -155,6 +155,12 @@ enum Command {
         #[arg(long)]
         seconds: Option<f64>,
     },
+    /// Review a recorded session (`sessions/*.mcap`) in the console: scrub, play at a speed,
+    /// jump between events; every panel shows the session at the cursor.
+    Review {
+        /// The session file.
+        session: PathBuf,
+    },
     /// A GELLO station: reads the leader arms and streams them to the console (or, with
     /// --calibrate, finds the leaders' joint offsets).
     Gello(Box<gello_cli::GelloArgs>),
@@ -375,6 +381,10 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             _ => sim_cli::simulate_device(&rig, &device, listen, report, &arm, seconds, out),
         },
         Command::Gello(args) => gello_cli::execute(&rig, &args, out),
+        Command::Review { session } => {
+            crate::console::review(rig, &session)?;
+            Ok(exit::OK)
+        }
         Command::PlanReport {
             peppers,
             seed,

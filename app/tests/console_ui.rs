@@ -6,11 +6,13 @@ use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
+use vader_app::console::model::Update;
 use vader_app::console::model::{ConsoleModel, PepperStatus, RunStatus};
+use vader_app::console::review;
 use vader_app::console::teleop::random_token;
 use vader_app::console::{ConsoleApp, SessionConfig, TeleopConfig};
 use vader_core::hal::ArmMotion;
-use vader_core::harvest::{Failure, Gates, HarvestOptions, Outcome, Phase};
+use vader_core::harvest::{Event, Failure, Gates, HarvestOptions, Outcome, Phase};
 use vader_core::record::Recording;
 use vader_core::record::channels;
 use vader_core::record::messages::{
@@ -271,6 +273,7 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
         simulated_station: true,
     });
     config.record = Some(sessions.clone());
+    config.feed_hz = 2.0;
     let mut h = console(config);
     click(&mut h, "Start");
     wait_for(&mut h, "the target gate", 60.0, |m| {
@@ -346,5 +349,65 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
     let (devices, _) = recording.decode::<DeviceStateMessage>(&channels::DEVICES);
     assert!(devices.len() > 10 && devices.iter().all(|(_, d)| d.arms.len() == 2));
     assert!(recording.count(&channels::LOG) > 0);
+
+    // Review: the console on the file shows the session at the cursor.
+    let replay = review::load(&files[0].path()).unwrap();
+    assert!(replay.warnings.is_empty(), "{:?}", replay.warnings);
+    let taken_over = replay
+        .updates
+        .iter()
+        .find_map(|(t, u)| match u {
+            Update::Harvest(Event::Transition {
+                to: Phase::TakenOver,
+                ..
+            }) => Some(*t),
+            _ => None,
+        })
+        .expect("the takeover was recorded");
+    let mut r = Harness::builder()
+        .with_size([1400.0, 900.0])
+        .wgpu()
+        .build_eframe(move |cc| ConsoleApp::review(cc, rig(), &HarvestOptions::default(), replay));
+    let seek = |r: &mut Harness<'_, ConsoleApp>, t: f64| {
+        r.state_mut().playback().unwrap().seek(t);
+        r.step();
+        r.step();
+    };
+    seek(&mut r, taken_over + 0.01);
+    let m = r.state().model();
+    assert_eq!(m.phase.0, Phase::TakenOver);
+    let frame = m.feeds[0].as_ref().expect("a recorded frame at the cursor");
+    assert!(frame.view.frame.stamp <= taken_over + 0.01);
+    assert!(
+        frame.view.frame.colour.iter().any(|&c| c > 0),
+        "its pixels are back"
+    );
+    // Back to the start: nothing has happened yet; to the end: all of it.
+    seek(&mut r, 0.0);
+    let m = r.state().model();
+    assert!(m.phase.0 != Phase::TakenOver && m.teleop.as_ref().is_none_or(|t| !t.enabled));
+    let end = r.state_mut().playback().unwrap().end();
+    seek(&mut r, end);
+    let log = log_texts(&r);
+    assert!(
+        log.iter().any(|l| l == "gripper arm: following the leader"),
+        "{log:?}"
+    );
+    assert_ne!(
+        r.state().model().phase.0,
+        Phase::TakenOver,
+        "released by the end"
+    );
+    // The jumps go from event to event.
+    seek(&mut r, 0.0);
+    click(&mut r, "Next event");
+    r.step();
+    let first = r.state_mut().playback().unwrap().time();
+    let marks = r.state_mut().playback().unwrap().marks().to_vec();
+    let next = marks
+        .iter()
+        .find(|m| m.at > 0.0)
+        .expect("events after the start");
+    assert_eq!(first, next.at, "the cursor is on the next event");
     let _ = std::fs::remove_dir_all(&sessions);
 }

@@ -545,3 +545,38 @@ fn vader_gello_calibrates_the_leaders_and_streams_them_to_the_console() {
     assert!(run.stderr.contains("gello.toml"), "{}", run.stderr);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn vader_review_refuses_what_is_not_a_session_before_opening_a_window() {
+    let run = vader(&["review", "/nonexistent/session.mcap"]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(
+        run.stderr.contains("cannot read /nonexistent/session.mcap"),
+        "{}",
+        run.stderr
+    );
+    let dir = vader_tests::scratch("review");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("not.mcap");
+    std::fs::write(&file, "plain text").unwrap();
+    let run = vader(&["review", file.to_str().unwrap()]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(
+        run.stderr.contains("not an MCAP recording"),
+        "{}",
+        run.stderr
+    );
+    // An MCAP file without console updates (another tool's) has nothing to review.
+    let empty = dir.join("empty.mcap");
+    vader_core::record::Recorder::create(&empty)
+        .unwrap()
+        .close();
+    let run = vader(&["review", empty.to_str().unwrap()]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(
+        run.stderr.contains("no console updates recorded"),
+        "{}",
+        run.stderr
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -15,6 +15,8 @@ use super::bottom::{self, LogFilter, Tab};
 use super::controls::{self, Action};
 use super::feeds::Feeds;
 use super::model::{ConsoleModel, Level, RunStatus, Settings, Source, Update};
+use super::playback::Playback;
+use super::review::Replay;
 use super::scene3d::SceneView;
 use super::session::{Session, SessionConfig, Sink};
 use super::side::{self, JogState};
@@ -90,6 +92,10 @@ pub struct ConsoleApp {
     jog: JogState,
     /// Log lines handed to the session's recording so far.
     recorded_log: u64,
+    /// Review mode: the recorded session and the cursor.
+    playback: Option<Playback>,
+    /// Estimates this close are one pepper, m (for a fresh model).
+    same_pepper: f64,
 }
 
 impl ConsoleApp {
@@ -172,7 +178,32 @@ impl ConsoleApp {
             side: SideTab::default(),
             jog: JogState::default(),
             recorded_log: 0,
+            playback: None,
+            same_pepper: harvest.same_pepper,
         }
+    }
+
+    /// The console in review mode on a recorded session: no pipeline; the panels show the
+    /// session at the review cursor.
+    pub fn review(
+        cc: &eframe::CreationContext<'_>,
+        rig: vader_core::robot::Rig,
+        harvest: &HarvestOptions,
+        replay: Replay,
+    ) -> Self {
+        let (_, updates) = channel();
+        let mut app = Self::with(cc, rig, harvest, None, updates);
+        for warning in &replay.warnings {
+            app.model
+                .log(Level::Warn, Source::Device, format!("review: {warning}"));
+        }
+        app.playback = Some(Playback::new(replay));
+        app
+    }
+
+    /// The review cursor, in review mode.
+    pub fn playback(&mut self) -> Option<&mut Playback> {
+        self.playback.as_mut()
     }
 
     /// What the console shows (for tests and benchmarks).
@@ -222,6 +253,22 @@ impl ConsoleApp {
 impl eframe::App for ConsoleApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.drain();
+        if let Some(playback) = &mut self.playback {
+            egui::Panel::top("review").show(ui, |ui| {
+                ui.add_space(4.0);
+                playback.bar(ui);
+                ui.add_space(2.0);
+            });
+            let (rig, settings, same) = (
+                self.model.rig.clone(),
+                self.model.settings,
+                self.same_pepper,
+            );
+            playback.update(&mut self.model, || ConsoleModel::new(rig, settings, same));
+            if playback.playing() {
+                ui.ctx().request_repaint_after(STEADY_REPAINT);
+            }
+        }
         let mut actions = Vec::new();
         egui::Panel::top("controls").show(ui, |ui| {
             ui.add_space(4.0);

@@ -7,6 +7,7 @@ pub mod bottom;
 pub mod controls;
 pub mod feeds;
 pub mod model;
+pub mod playback;
 pub mod recording;
 pub mod review;
 pub mod scene3d;
@@ -20,17 +21,33 @@ pub use teleop::TeleopConfig;
 
 /// Opens the console window on `config` and runs until it is closed.
 pub fn run(config: SessionConfig) -> anyhow::Result<()> {
+    open_window("VADER console", move |cc| ConsoleApp::new(cc, config))
+}
+
+/// Opens the console in review mode on the recorded session at `path`.
+pub fn review(rig: vader_core::robot::Rig, path: &std::path::Path) -> anyhow::Result<()> {
+    let replay = review::load(path).map_err(anyhow::Error::msg)?;
+    for warning in &replay.warnings {
+        tracing::warn!("{}: {warning}", path.display());
+    }
+    let title = format!("VADER review: {}", path.display());
+    let harvest = vader_core::harvest::HarvestOptions::default();
+    open_window(&title, move |cc| {
+        ConsoleApp::review(cc, rig, &harvest, replay)
+    })
+}
+
+fn open_window(
+    title: &str,
+    make: impl FnOnce(&eframe::CreationContext<'_>) -> ConsoleApp + 'static,
+) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         viewport: eframe::egui::ViewportBuilder::default()
-            .with_title("VADER console")
+            .with_title(title)
             .with_inner_size([1600.0, 1000.0]),
         renderer: eframe::Renderer::Wgpu,
         ..Default::default()
     };
-    eframe::run_native(
-        "VADER console",
-        options,
-        Box::new(move |cc| Ok(Box::new(ConsoleApp::new(cc, config)))),
-    )
-    .map_err(|e| anyhow::anyhow!("the console window: {e}"))
+    eframe::run_native(title, options, Box::new(move |cc| Ok(Box::new(make(cc)))))
+        .map_err(|e| anyhow::anyhow!("the console window: {e}"))
 }

@@ -1,0 +1,189 @@
+//! Review mode's playback: a cursor on the recorded session's clock, moved by play (at a
+//! chosen speed), the scrub bar and the jumps to events (phase changes, operator commands, cycle
+//! outcomes). The console's model is the recorded updates folded up to the cursor: forward it
+//! folds the next ones in, backward it folds again from the start (updates are in memory and
+//! cheap to fold, so a seek does not stall).
+
+use std::time::Instant;
+
+use eframe::egui;
+use vader_core::harvest::{Event, Outcome};
+
+use super::model::{ConsoleModel, Update};
+use super::review::Replay;
+
+/// Playback speeds offered.
+const SPEEDS: [f64; 6] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0];
+
+/// Something worth jumping to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mark {
+    /// Clock time, s.
+    pub at: f64,
+    /// In words.
+    pub what: String,
+}
+
+/// The review cursor and what has been folded into the model.
+pub struct Playback {
+    updates: Vec<(f64, Update)>,
+    marks: Vec<Mark>,
+    applied: usize,
+    time: f64,
+    playing: bool,
+    speed: f64,
+    last: Option<Instant>,
+}
+
+impl Playback {
+    /// Playback of `replay`, paused at its start.
+    pub fn new(replay: Replay) -> Playback {
+        let marks = replay.updates.iter().filter_map(|(_, u)| mark(u)).collect();
+        Playback {
+            updates: replay.updates,
+            marks,
+            applied: 0,
+            time: 0.0,
+            playing: false,
+            speed: 1.0,
+            last: None,
+        }
+    }
+
+    /// The cursor, s of clock time.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The session's last recorded time, s.
+    pub fn end(&self) -> f64 {
+        self.updates.last().map_or(0.0, |(t, _)| *t)
+    }
+
+    /// The events to jump to.
+    pub fn marks(&self) -> &[Mark] {
+        &self.marks
+    }
+
+    /// Moves the cursor to `t` (clamped to the session).
+    pub fn seek(&mut self, t: f64) {
+        self.time = t.clamp(0.0, self.end());
+    }
+
+    /// Starts or stops playing.
+    pub fn set_playing(&mut self, playing: bool) {
+        self.playing = playing;
+        self.last = None;
+    }
+
+    /// Advances a playing cursor by the wall time since the last call, then brings `model` to
+    /// the cursor (`fresh` makes an empty model for a seek backwards).
+    pub fn update(&mut self, model: &mut ConsoleModel, fresh: impl FnOnce() -> ConsoleModel) {
+        if self.playing {
+            let now = Instant::now();
+            if let Some(last) = self.last {
+                self.seek(self.time + (now - last).as_secs_f64() * self.speed);
+            }
+            self.last = Some(now);
+            if self.time >= self.end() {
+                self.set_playing(false);
+            }
+        }
+        let due = self.updates.partition_point(|(t, _)| *t <= self.time);
+        if due < self.applied {
+            *model = fresh();
+            self.applied = 0;
+        }
+        for (_, update) in &self.updates[self.applied..due] {
+            model.apply(update.clone());
+        }
+        self.applied = due;
+    }
+
+    /// Whether the cursor is moving (the window keeps repainting).
+    pub fn playing(&self) -> bool {
+        self.playing
+    }
+
+    /// The review bar: play/pause, speed, the jumps and the scrub bar.
+    pub fn bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.strong("REVIEW");
+            if ui.button("To start").clicked() {
+                self.seek(0.0);
+            }
+            if ui.button("Previous event").clicked() {
+                let t = self.time;
+                if let Some(m) = self.marks.iter().rev().find(|m| m.at < t - 1e-6) {
+                    self.seek(m.at);
+                }
+            }
+            let label = if self.playing { "Pause review" } else { "Play" };
+            if ui.button(label).clicked() {
+                self.set_playing(!self.playing);
+            }
+            if ui.button("Next event").clicked() {
+                let t = self.time;
+                if let Some(m) = self.marks.iter().find(|m| m.at > t + 1e-6) {
+                    self.seek(m.at);
+                }
+            }
+            egui::ComboBox::from_label("speed")
+                .selected_text(format!("{}x", self.speed))
+                .show_ui(ui, |ui| {
+                    for s in SPEEDS {
+                        ui.selectable_value(&mut self.speed, s, format!("{s}x"));
+                    }
+                });
+            let mut t = self.time;
+            let end = self.end().max(1e-3);
+            let slider = egui::Slider::new(&mut t, 0.0..=end)
+                .suffix(" s")
+                .fixed_decimals(1)
+                .text(format!("of {end:.1} s"));
+            let scrub = ui.add_sized([ui.available_width() - 120.0, 18.0], slider);
+            // Only the operator's own moves: the slider rounds what it shows, which must not
+            // move the cursor.
+            let touched = scrub.dragged() || scrub.clicked() || scrub.has_focus();
+            if scrub.changed() && touched {
+                self.seek(t);
+            }
+        });
+        let at = self.time;
+        if let Some(m) = self.marks.iter().rev().find(|m| m.at <= at + 1e-6) {
+            ui.weak(format!("last event: {:.1} s {}", m.at, m.what));
+        }
+    }
+}
+
+/// The jump mark of an update, if it is an event.
+fn mark(update: &Update) -> Option<Mark> {
+    let Update::Harvest(event) = update else {
+        return None;
+    };
+    let (at, what) = match event {
+        Event::Transition { at, to, reason, .. } => (*at, format!("{to}: {reason}")),
+        Event::Command {
+            at,
+            command,
+            result,
+        } => (
+            *at,
+            match result {
+                Ok(()) => format!("operator: {command}"),
+                Err(why) => format!("operator: {command} (refused: {why})"),
+            },
+        ),
+        Event::Cycle(c) => (
+            c.span.1,
+            match &c.outcome {
+                Outcome::Completed => format!("cycle {} harvested", c.index + 1),
+                Outcome::Failed { failure, detail } => {
+                    format!("cycle {} failed: {failure} ({detail})", c.index + 1)
+                }
+            },
+        ),
+        _ => return None,
+    };
+    Some(Mark { at, what })
+}
