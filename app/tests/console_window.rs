@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
+use vader_app::console::playback::Playback;
+use vader_app::console::review;
 use vader_core::harvest::Outcome;
 use vader_core::record::Recording;
 use vader_core::record::channels;
@@ -158,6 +160,11 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
             "{cycles:?} {:?}",
             recording.warnings
         );
+        // Review lists it among the session's harvests.
+        let playback = Playback::new(review::load(&file).unwrap());
+        let harvest = &playback.harvests()[0];
+        assert_eq!(harvest.outcome, "harvested");
+        assert!(harvest.span.0 < harvest.span.1 && harvest.span.1 <= playback.end());
     }
     let out = std::env::temp_dir().join("vader-console-window.png");
     shot.save(&out).unwrap();

@@ -24,10 +24,20 @@ pub struct Mark {
     pub what: String,
 }
 
+/// One harvest attempt of the session.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Harvest {
+    /// When it started and ended, clock time, s.
+    pub span: (f64, f64),
+    /// Its outcome in words.
+    pub outcome: String,
+}
+
 /// The review cursor and what has been folded into the model.
 pub struct Playback {
     updates: Vec<(f64, Update)>,
     marks: Vec<Mark>,
+    harvests: Vec<Harvest>,
     applied: usize,
     time: f64,
     playing: bool,
@@ -39,9 +49,24 @@ impl Playback {
     /// Playback of `replay`, paused at its start.
     pub fn new(replay: Replay) -> Playback {
         let marks = replay.updates.iter().filter_map(|(_, u)| mark(u)).collect();
+        let harvests = replay
+            .updates
+            .iter()
+            .filter_map(|(_, u)| match u {
+                Update::Harvest(Event::Cycle(c)) => Some(Harvest {
+                    span: c.span,
+                    outcome: match &c.outcome {
+                        Outcome::Completed => "harvested".to_string(),
+                        Outcome::Failed { failure, .. } => format!("failed: {failure}"),
+                    },
+                }),
+                _ => None,
+            })
+            .collect();
         Playback {
             updates: replay.updates,
             marks,
+            harvests,
             applied: 0,
             time: 0.0,
             playing: false,
@@ -63,6 +88,11 @@ impl Playback {
     /// The events to jump to.
     pub fn marks(&self) -> &[Mark] {
         &self.marks
+    }
+
+    /// The session's harvest attempts, in order.
+    pub fn harvests(&self) -> &[Harvest] {
+        &self.harvests
     }
 
     /// Moves the cursor to `t` (clamped to the session).
@@ -149,10 +179,30 @@ impl Playback {
                 self.seek(t);
             }
         });
-        let at = self.time;
-        if let Some(m) = self.marks.iter().rev().find(|m| m.at <= at + 1e-6) {
-            ui.weak(format!("last event: {:.1} s {}", m.at, m.what));
-        }
+        ui.horizontal_wrapped(|ui| {
+            let at = self.time;
+            if let Some(m) = self.marks.iter().rev().find(|m| m.at <= at + 1e-6) {
+                ui.weak(format!("last event: {:.1} s {}", m.at, m.what));
+            }
+            if !self.harvests.is_empty() {
+                ui.separator();
+                ui.label("harvests:");
+            }
+            let mut jump = None;
+            for (i, h) in self.harvests.iter().enumerate() {
+                let text = format!("{} {} ({:.1} s)", i + 1, h.outcome, h.span.1 - h.span.0);
+                if ui
+                    .small_button(text)
+                    .on_hover_text("jump to its start")
+                    .clicked()
+                {
+                    jump = Some(h.span.0);
+                }
+            }
+            if let Some(t) = jump {
+                self.seek(t);
+            }
+        });
     }
 }
 
