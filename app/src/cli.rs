@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
 
-use crate::{campaign_cli, console_cli, demo, gello_cli, perception_cli, sim_cli};
+use crate::{campaign_cli, console_cli, demo, export_cli, gello_cli, perception_cli, sim_cli};
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
@@ -160,6 +160,19 @@ enum Command {
     Review {
         /// The session file.
         session: PathBuf,
+    },
+    /// Export a recorded session: its frames and masks as a segmentation dataset (--dataset),
+    /// its harvest cycles as a CSV of metrics (--metrics).
+    Export {
+        /// The session file.
+        session: PathBuf,
+        /// Write an ultralytics dataset here (images, labels from the recorded masks,
+        /// data.yaml).
+        #[arg(long, value_name = "DIR")]
+        dataset: Option<PathBuf>,
+        /// Write one line per cycle here.
+        #[arg(long, value_name = "FILE.csv")]
+        metrics: Option<PathBuf>,
     },
     /// A GELLO station: reads the leader arms and streams them to the console (or, with
     /// --calibrate, finds the leaders' joint offsets).
@@ -381,6 +394,11 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             _ => sim_cli::simulate_device(&rig, &device, listen, report, &arm, seconds, out),
         },
         Command::Gello(args) => gello_cli::execute(&rig, &args, out),
+        Command::Export {
+            session,
+            dataset,
+            metrics,
+        } => export_cli::execute(&session, dataset.as_deref(), metrics.as_deref(), out),
         Command::Review { session } => {
             crate::console::review(rig, &session)?;
             Ok(exit::OK)

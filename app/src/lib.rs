@@ -7,6 +7,7 @@ pub mod cli;
 pub mod console;
 mod console_cli;
 mod demo;
+mod export_cli;
 mod gello_cli;
 mod perception_cli;
 mod plot;

@@ -165,6 +165,37 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
         let harvest = &playback.harvests()[0];
         assert_eq!(harvest.outcome, "harvested");
         assert!(harvest.span.0 < harvest.span.1 && harvest.span.1 <= playback.end());
+        // Exported: the cycle's metrics, and the frames with the model's masks as a dataset.
+        let (dataset, metrics) = (runtime.join("dataset"), runtime.join("metrics.csv"));
+        let export = Command::new(env!("CARGO_BIN_EXE_vader"))
+            .arg("export")
+            .arg(&file)
+            .arg("--dataset")
+            .arg(&dataset)
+            .arg("--metrics")
+            .arg(&metrics)
+            .output()
+            .expect("vader export runs");
+        let said = String::from_utf8_lossy(&export.stdout);
+        assert!(
+            export.status.success(),
+            "{said} {}",
+            String::from_utf8_lossy(&export.stderr)
+        );
+        let csv = std::fs::read_to_string(&metrics).unwrap();
+        assert!(
+            csv.lines()
+                .nth(1)
+                .is_some_and(|l| l.starts_with("1,") && l.contains(",completed,")),
+            "{csv}"
+        );
+        let labels: usize = std::fs::read_dir(dataset.join("labels/train"))
+            .unwrap()
+            .flatten()
+            .map(|f| std::fs::read_to_string(f.path()).unwrap().lines().count())
+            .sum();
+        assert!(labels > 0, "no instance labelled: {said}");
+        assert!(dataset.join("data.yaml").is_file());
     }
     let out = std::env::temp_dir().join("vader-console-window.png");
     shot.save(&out).unwrap();

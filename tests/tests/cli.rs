@@ -578,5 +578,20 @@ fn vader_review_refuses_what_is_not_a_session_before_opening_a_window() {
         "{}",
         run.stderr
     );
+    let run = vader(&["export", empty.to_str().unwrap()]);
+    assert_eq!(run.code, exit::FAILURE);
+    assert!(run.stderr.contains("nothing to export"), "{}", run.stderr);
+    let csv = dir.join("x.csv");
+    let run = vader(&[
+        "export",
+        empty.to_str().unwrap(),
+        "--metrics",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        run.stderr.contains("no console updates recorded"),
+        "{}",
+        run.stderr
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -206,7 +206,9 @@ fn label_lines(
     (text, counts)
 }
 
-fn write_line(text: &mut String, class: usize, polygon: &Polygon, region: PixelBox) {
+/// Appends one ultralytics segmentation label line: `class` and the polygon's points normalised
+/// to `region` (the image, or the crop the label is for).
+pub fn write_line(text: &mut String, class: usize, polygon: &Polygon, region: PixelBox) {
     let _ = write!(text, "{class}");
     let (w, h) = (region.width() as f64, region.height() as f64);
     for p in polygon {
@@ -220,9 +222,11 @@ fn write_line(text: &mut String, class: usize, polygon: &Polygon, region: PixelB
     text.push('\n');
 }
 
-fn data_yaml(names: &[&str]) -> String {
-    let mut s = String::from(
-        "# VADER simulated segmentation dataset (ultralytics format)\npath: .\ntrain: images/train\nval: images/val\nnames:\n",
+/// An ultralytics `data.yaml` for `images/{train,val}` with these class names, under a comment
+/// saying where the data came from.
+pub fn data_yaml(origin: &str, names: &[&str]) -> String {
+    let mut s = format!(
+        "# VADER {origin} segmentation dataset (ultralytics format)\npath: .\ntrain: images/train\nval: images/val\nnames:\n",
     );
     for (i, n) in names.iter().enumerate() {
         let _ = writeln!(s, "  {i}: {n}");
@@ -258,7 +262,7 @@ pub fn export(
             }
         }
         let path = options.out.join(layout).join("data.yaml");
-        std::fs::write(&path, data_yaml(names)).map_err(io(&path))?;
+        std::fs::write(&path, data_yaml("simulated", names)).map_err(io(&path))?;
     }
 
     let mut rng = Pcg64Mcg::seed_from_u64(options.seed);
