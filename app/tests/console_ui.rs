@@ -155,11 +155,20 @@ fn approve_abort_take_over_and_the_e_stop_reach_the_harvester() {
     wait_for(&mut h, "teleop", 30.0, |m| phase(m) == Phase::TakenOver);
     click(&mut h, "Teleop");
     let before = h.state().model().live.as_ref().unwrap().arms[0].joints[0];
-    h.get_all_by_label("+").next().expect("a + button").click();
+    let plus = h.get_all_by_label("+").next().expect("a + button");
+    assert!(!plus.accesskit_node().is_disabled(), "jog is on in teleop");
+    plus.click();
     wait_for(&mut h, "the jogged joint", 30.0, |m| {
         let now = m.live.as_ref().unwrap().arms[0].joints[0];
         (now - before - 2f64.to_radians()).abs() < 1e-3
+            || m.log.iter().any(|e| e.text.starts_with("jog refused"))
     });
+    let log = log_texts(&h);
+    assert!(
+        !log.iter().any(|l| l.starts_with("jog refused")),
+        "{:?}",
+        log.iter().rev().take(4).collect::<Vec<_>>()
+    );
     click(&mut h, "Release");
     wait_for(&mut h, "autonomy again", 30.0, |m| {
         phase(m) != Phase::TakenOver

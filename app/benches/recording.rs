@@ -1,0 +1,95 @@
+//! Session recording at camera rate: both palm cameras' frames (848x480 colour and depth,
+//! rendered once by the simulator) sent through the console's recording sink at 30 frames a
+//! second each, as a live session would, for `RECORD_SECONDS` (default 10). Prints what was
+//! written and dropped, the file's size and rate, then the time to open the file for review
+//! and to fold it to its middle (a seek).
+//!
+//! `cargo bench -p vader-app --bench recording`
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use vader_app::console::model::{ConsoleModel, Settings, Update};
+use vader_app::console::recording::recording_sink;
+use vader_app::console::review;
+use vader_core::harvest::{Gates, TargetRule, View};
+use vader_core::record::Recorder;
+use vader_core::robot::Rig;
+use vader_drivers::pace::Pacer;
+use vader_drivers::sim::campaign::paper_scene;
+use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
+
+fn main() {
+    let seconds: f64 = std::env::var("RECORD_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10.0);
+    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+        .expect("the rig loads");
+    let names: Vec<String> = rig.arms.iter().map(|a| a.name.clone()).collect();
+    let scene = Scene::generate(&paper_scene(3), 1).expect("a scene");
+    let world = SimWorld::new(rig.clone(), scene, SimConfig::default()).expect("a world");
+    let mut cameras = CameraRig::new(&world).expect("a renderer (lavapipe without a GPU)");
+    let frames: Vec<View> = names
+        .iter()
+        .enumerate()
+        .map(|(arm, name)| View {
+            camera: format!("{name} camera"),
+            frame: cameras.capture(&world, arm).expect("a frame"),
+            detections: Vec::new(),
+        })
+        .collect();
+    let dir = std::env::temp_dir().join(format!("vader-recording-bench-{}", std::process::id()));
+    let path = dir.join("bench.mcap");
+    let recorder = Arc::new(Recorder::create(&path).expect("the file"));
+    let sink = recording_sink(Arc::new(|_| {}), recorder.clone(), names);
+    let mut pacer = Pacer::new(Duration::from_secs_f64(1.0 / 30.0));
+    let start = Instant::now();
+    let mut sent = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        let t = start.elapsed().as_secs_f64();
+        for view in &frames {
+            let mut view = view.clone();
+            view.frame.stamp = t;
+            sink(Update::Feed(Arc::new(view)));
+            sent += 1;
+        }
+        pacer.wait();
+    }
+    let stats = recorder.close();
+    let elapsed = start.elapsed().as_secs_f64();
+    let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+    println!(
+        "recording, {} cores: {sent} frames ({:.0} per second, colour + depth each) in {elapsed:.1} s",
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        sent as f64 / elapsed
+    );
+    println!(
+        "  {} messages written, {} dropped (the disk or the encoder behind), {:.1} MB ({:.1} MB/s)",
+        stats.written,
+        stats.dropped,
+        bytes as f64 / 1e6,
+        bytes as f64 / 1e6 / elapsed
+    );
+    let opened = Instant::now();
+    let replay = review::load(&path).expect("the file opens");
+    let open = opened.elapsed();
+    let updates = replay.updates.len();
+    let rig = Arc::new(rig);
+    let sought = Instant::now();
+    let settings = Settings {
+        gates: Gates::None,
+        rule: TargetRule::Centre,
+        speed_percent: 100,
+    };
+    let mut model = ConsoleModel::new(rig, settings, 0.03);
+    for (_, update) in replay.updates.into_iter().take(updates / 2) {
+        model.apply(update);
+    }
+    println!(
+        "  open for review: {:.2} s ({updates} updates, frames decoded); fold to the middle: {:.1} ms",
+        open.as_secs_f64(),
+        sought.elapsed().as_secs_f64() * 1e3
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
