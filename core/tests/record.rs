@@ -158,3 +158,15 @@ fn a_file_with_a_channel_this_build_does_not_know_still_opens() {
     assert!(transitions.is_empty());
     assert!(bad.unwrap().contains("1 messages could not be read"));
 }
+
+#[test]
+fn work_beyond_the_queue_memory_is_dropped_and_counted() {
+    let dir = scratch("bounded");
+    let recorder = Recorder::create(&dir.join("b.mcap")).unwrap();
+    let huge = vader_core::record::writer::QUEUE_BYTES + 1;
+    assert!(!recorder.record_with(huge, Vec::new));
+    assert!(recorder.record(&LOG, 0.0, &line(0)));
+    let stats = recorder.close();
+    assert_eq!((stats.written, stats.dropped), (1, 1));
+    let _ = std::fs::remove_dir_all(&dir);
+}

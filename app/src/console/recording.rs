@@ -99,7 +99,8 @@ fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update
     if !matches!(update, Update::Recording(..)) {
         // The update itself, for review; serialised (and its frames encoded) by the writer.
         let (at, update) = (*clock, update.clone());
-        recorder.record_with(move || replayable(at, &update));
+        let size = frame_bytes(&update) + 1024;
+        recorder.record_with(size, move || replayable(at, &update));
     }
     match update {
         Update::Harvest(Event::Transition {
@@ -173,6 +174,16 @@ fn replayable(at: f64, update: &Update) -> Vec<Out> {
     let mut out: Vec<Out> = views.into_iter().flat_map(frame_images).collect();
     out.extend(Out::json(&UPDATES, at, update));
     out
+}
+
+/// The pixels an update's frames hold, bytes.
+fn frame_bytes(update: &Update) -> usize {
+    let size = |v: &View| v.frame.colour.len() + 2 * v.frame.depth.len();
+    match update {
+        Update::Feed(view) => size(view),
+        Update::Harvest(Event::Perceived { views, .. }) => views.iter().map(|v| size(v)).sum(),
+        _ => 0,
+    }
 }
 
 /// A frame's colour (PNG) and depth (16-bit PNG) as `foxglove.CompressedImage`s.

@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
@@ -26,6 +26,8 @@ pub const CHUNK_SIZE: u64 = 256 * 1024;
 pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 /// Messages waiting for the writer, at most.
 pub const QUEUE: usize = 4096;
+/// What the waiting messages may hold in memory, at most, bytes (frames are large).
+pub const QUEUE_BYTES: usize = 256 << 20;
 
 /// What the recorder has done.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
@@ -75,6 +77,7 @@ type Entry = Box<dyn FnOnce() -> Vec<Out> + Send>;
 struct Counters {
     written: AtomicU64,
     dropped: AtomicU64,
+    queued_bytes: AtomicUsize,
     error: Mutex<Option<String>>,
 }
 
@@ -140,23 +143,56 @@ impl Recorder {
         message: &T,
     ) -> bool {
         match Out::json(channel, at, message) {
-            Some(out) => self.record_with(move || vec![out]),
+            Some(out) => {
+                let size = out.data.len();
+                self.record_with(size, move || vec![out])
+            }
             None => false,
         }
     }
 
     /// Queues work that makes messages on the writer thread (images encoded there, not on the
-    /// pipeline's); `false` as for [`Recorder::record`].
-    pub fn record_with(&self, make: impl FnOnce() -> Vec<Out> + Send + 'static) -> bool {
-        let entry: Entry = Box::new(make);
+    /// pipeline's); `size` is what it holds in memory, bytes. `false` as for
+    /// [`Recorder::record`]; also when the work already queued holds [`QUEUE_BYTES`].
+    pub fn record_with(
+        &self,
+        size: usize,
+        make: impl FnOnce() -> Vec<Out> + Send + 'static,
+    ) -> bool {
+        let drop_it = || {
+            self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+            false
+        };
+        let queued = self
+            .counters
+            .queued_bytes
+            .fetch_add(size, Ordering::Relaxed);
+        if queued + size > QUEUE_BYTES {
+            self.counters
+                .queued_bytes
+                .fetch_sub(size, Ordering::Relaxed);
+            return drop_it();
+        }
+        let counters = self.counters.clone();
+        let entry: Entry = Box::new(move || {
+            counters.queued_bytes.fetch_sub(size, Ordering::Relaxed);
+            make()
+        });
         let queue = self.queue.lock().unwrap_or_else(PoisonError::into_inner);
         match queue.as_ref().map(|q| q.try_send(entry)) {
             Some(Ok(())) => true,
             Some(Err(TrySendError::Full(_))) => {
-                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+                self.counters
+                    .queued_bytes
+                    .fetch_sub(size, Ordering::Relaxed);
+                drop_it()
+            }
+            _ => {
+                self.counters
+                    .queued_bytes
+                    .fetch_sub(size, Ordering::Relaxed);
                 false
             }
-            _ => false,
         }
     }
 
