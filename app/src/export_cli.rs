@@ -37,17 +37,7 @@ pub fn execute(
         writeln!(out, "warning: {warning}")?;
     }
     if let Some(folder) = dataset {
-        let views: Vec<&View> = replay
-            .updates
-            .iter()
-            .flat_map(|(_, u)| match u {
-                Update::Feed(v) => vec![v.as_ref()],
-                Update::Harvest(Event::Perceived { views, .. }) => {
-                    views.iter().map(|v| v.as_ref()).collect()
-                }
-                _ => Vec::new(),
-            })
-            .collect();
+        let views: Vec<&View> = replay.updates.iter().flat_map(|(_, u)| u.views()).collect();
         let labels = write_dataset(folder, session, &views)?;
         writeln!(
             out,

@@ -17,6 +17,7 @@ use vader_drivers::dynamixel::{
     GelloConfig, GelloLeader, LeaderScript, LeaderTrajectory, SimBus, SimGello, SimPort,
 };
 use vader_drivers::link::{Station, StationConfig};
+use vader_drivers::pace::percentile;
 
 use crate::cli::exit;
 
@@ -179,10 +180,9 @@ fn report(station: &Station, out: &mut dyn Write) -> Result<()> {
     let mut rtts = s.rtts.iter().rev().take(200).copied().collect::<Vec<_>>();
     rtts.sort_unstable();
     let pick = |q: f64| {
-        rtts.get(((rtts.len() as f64 - 1.0) * q).round() as usize)
-            .map_or("-".to_string(), |d| {
-                format!("{:.2} ms", d.as_secs_f64() * 1e3)
-            })
+        percentile(&rtts, q).map_or("-".to_string(), |d| {
+            format!("{:.2} ms", d.as_secs_f64() * 1e3)
+        })
     };
     let role = s.role.map_or("not connected".to_string(), |r| {
         format!("{r:?}").to_lowercase()

@@ -15,14 +15,11 @@ use vader_core::robot::{Joints, Rig};
 use vader_core::teleop::{JointMap, TeleopOptions};
 use vader_drivers::dynamixel::{GelloLeader, SimGello};
 use vader_drivers::link::{LinkConfig, LinkServer, Station, StationConfig};
+use vader_drivers::pace::percentile;
 use vader_drivers::sim::{
     Pacing, Scene, SceneConfig, SharedWorld, SimClock, SimConfig, SimWorld, follower_rig,
 };
 use vader_drivers::teleop::FollowerLoop;
-
-fn percentile(sorted: &[Duration], q: f64) -> Duration {
-    sorted[((sorted.len() as f64 - 1.0) * q).round() as usize]
-}
 
 fn ms(d: Duration) -> String {
     format!("{:.3} ms", d.as_secs_f64() * 1e3)
@@ -119,8 +116,8 @@ fn main() {
         println!(
             "| {rate} Hz | {} | {} | {} | {} |",
             stats.acked,
-            ms(percentile(&rtts, 0.5)),
-            ms(percentile(&rtts, 0.99)),
+            ms(percentile(&rtts, 0.5).unwrap_or_default()),
+            ms(percentile(&rtts, 0.99).unwrap_or_default()),
             ms(*rtts.last().unwrap())
         );
         std::thread::sleep(Duration::from_millis(300));

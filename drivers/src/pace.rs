@@ -1,5 +1,5 @@
 //! Fixed-rate loops in wall time (the device loops: the follower, the leader reader, the
-//! console's samplers).
+//! console's samplers), and the percentiles their timings are reported by.
 
 use std::time::{Duration, Instant};
 
@@ -33,9 +33,26 @@ impl Pacer {
     }
 }
 
+/// The `q` quantile (0..=1) of durations sorted ascending, nearest rank; `None` when empty.
+pub fn percentile(sorted: &[Duration], q: f64) -> Option<Duration> {
+    let last = sorted.len().checked_sub(1)?;
+    sorted
+        .get((last as f64 * q.clamp(0.0, 1.0)).round() as usize)
+        .copied()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn percentiles_take_the_nearest_rank() {
+        let ms: Vec<Duration> = (1..=101).map(Duration::from_millis).collect();
+        assert_eq!(percentile(&ms, 0.5), Some(Duration::from_millis(51)));
+        assert_eq!(percentile(&ms, 0.99), Some(Duration::from_millis(100)));
+        assert_eq!(percentile(&ms, 1.0), Some(Duration::from_millis(101)));
+        assert_eq!(percentile(&[], 0.5), None);
+    }
 
     #[test]
     fn a_late_pass_does_not_make_the_next_ones_rush() {

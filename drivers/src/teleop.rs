@@ -14,7 +14,7 @@ use vader_core::robot::{DOF, Joints};
 use vader_core::teleop::{ArmLimits, Engagement, Follower, TeleopOptions};
 
 use crate::link::{LinkServer, LinkStatus};
-use crate::pace::Pacer;
+use crate::pace::{Pacer, percentile};
 
 /// Loop periods kept for the jitter figures.
 const PERIODS_KEPT: usize = 1000;
@@ -239,12 +239,7 @@ impl LoopState {
     fn report(&mut self, enabled: bool, arms: Vec<ArmTeleop>) {
         let mut sorted: Vec<Duration> = self.periods.iter().copied().collect();
         sorted.sort_unstable();
-        let at = |q: f64| {
-            sorted
-                .get(((sorted.len() as f64 - 1.0) * q).round() as usize)
-                .copied()
-                .unwrap_or_default()
-        };
+        let at = |q: f64| percentile(&sorted, q).unwrap_or_default();
         let status = TeleopStatus {
             enabled,
             arms,

@@ -51,6 +51,28 @@ pub enum Update {
     Recording(PathBuf, RecorderStats),
 }
 
+impl Update {
+    /// The camera frames this update carries: a preview frame, or a look's views.
+    pub fn views(&self) -> Vec<&View> {
+        match self {
+            Update::Feed(view) => vec![view.as_ref()],
+            Update::Harvest(Event::Perceived { views, .. }) => {
+                views.iter().map(Arc::as_ref).collect()
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// The same frames, to change (review puts their pixels back).
+    pub fn views_mut(&mut self) -> Vec<&mut Arc<View>> {
+        match self {
+            Update::Feed(view) => vec![view],
+            Update::Harvest(Event::Perceived { views, .. }) => views.iter_mut().collect(),
+            _ => Vec::new(),
+        }
+    }
+}
+
 /// The devices at one instant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LiveSample {

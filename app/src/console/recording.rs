@@ -164,26 +164,18 @@ fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update
 /// An update as review replays it: on [`UPDATES`] at clock time `at`, its frames' pixels on the
 /// camera channels at each frame's stamp.
 fn replayable(at: f64, update: &Update) -> Vec<Out> {
-    let views: Vec<&View> = match update {
-        Update::Feed(view) => vec![view.as_ref()],
-        Update::Harvest(Event::Perceived { views, .. }) => {
-            views.iter().map(|v| v.as_ref()).collect()
-        }
-        _ => Vec::new(),
-    };
-    let mut out: Vec<Out> = views.into_iter().flat_map(frame_images).collect();
+    let mut out: Vec<Out> = update.views().into_iter().flat_map(frame_images).collect();
     out.extend(Out::json(&UPDATES, at, update));
     out
 }
 
 /// The pixels an update's frames hold, bytes.
 fn frame_bytes(update: &Update) -> usize {
-    let size = |v: &View| v.frame.colour.len() + 2 * v.frame.depth.len();
-    match update {
-        Update::Feed(view) => size(view),
-        Update::Harvest(Event::Perceived { views, .. }) => views.iter().map(|v| size(v)).sum(),
-        _ => 0,
-    }
+    let views = update.views();
+    views
+        .iter()
+        .map(|v| v.frame.colour.len() + 2 * v.frame.depth.len())
+        .sum()
 }
 
 /// A frame's colour (PNG) and depth (16-bit PNG) as `foxglove.CompressedImage`s.

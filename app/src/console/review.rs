@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use vader_core::harvest::{Event, View};
+use vader_core::harvest::View;
 use vader_core::record::Recording;
 use vader_core::record::channels::{COLOUR, DEPTH, UPDATES};
 use vader_core::record::messages::{CompressedImage, nanoseconds};
@@ -44,12 +44,7 @@ pub fn load(path: &Path) -> Result<Replay, String> {
             unreadable += 1;
             continue;
         };
-        let views: Vec<&mut Arc<View>> = match &mut update {
-            Update::Feed(view) => vec![view],
-            Update::Harvest(Event::Perceived { views, .. }) => views.iter_mut().collect(),
-            _ => Vec::new(),
-        };
-        for view in views {
+        for view in update.views_mut() {
             if !restore_pixels(Arc::make_mut(view), &images) {
                 missing += 1;
             }

@@ -17,6 +17,7 @@ use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use vader_core::teleop::LeaderSample;
 
 use super::message::{ConsoleMessage, Role, StationMessage, check_sample};
+use crate::pace::percentile;
 
 /// How often the controlling station is pinged.
 pub const PING_PERIOD: Duration = Duration::from_millis(250);
@@ -388,7 +389,7 @@ fn record_rtt(shared: &Shared, rtt: Duration) {
     let mut sorted: Vec<Duration> = state.rtts.iter().copied().collect();
     sorted.sort_unstable();
     state.status.rtt = Some(rtt);
-    state.status.rtt_median = Some(sorted[sorted.len() / 2]);
+    state.status.rtt_median = percentile(&sorted, 0.5);
 }
 
 /// Forgets a station. Control is not handed to a watcher: the next station to connect and
