@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use vader_core::harvest::Phase;
 use vader_core::record::channels::{self, LOG, TRANSITIONS};
 use vader_core::record::messages::{CommandMessage, LogLine, Timestamp, TransitionMessage};
-use vader_core::record::{Recorder, Recording};
+use vader_core::record::reader::IN_FILE;
+use vader_core::record::{Payload, Recorder, Recording};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vader-record-{name}-{}", std::process::id()));
@@ -157,6 +158,48 @@ fn a_file_with_a_channel_this_build_does_not_know_still_opens() {
     let (transitions, bad) = recording.decode::<TransitionMessage>(&TRANSITIONS);
     assert!(transitions.is_empty());
     assert!(bad.unwrap().contains("1 messages could not be read"));
+}
+
+#[test]
+fn large_messages_stay_in_the_file_until_read_whole_or_cut_short() {
+    let dir = scratch("in-file");
+    let path = dir.join("big.mcap");
+    let recorder = Recorder::create(&path).unwrap();
+    let big = |i: usize| LogLine {
+        message: format!("{i}:{}", "y".repeat(IN_FILE + i)),
+        ..line(i)
+    };
+    for i in 0..40 {
+        assert!(recorder.record(&LOG, i as f64, &big(i)));
+        assert!(recorder.record(&LOG, i as f64 + 0.5, &line(i)));
+    }
+    recorder.close();
+    let progress = std::sync::Mutex::new(Vec::new());
+    let recording =
+        Recording::open_with_progress(&path, &|p| progress.lock().unwrap().push(p)).unwrap();
+    assert!(recording.warnings.is_empty(), "{:?}", recording.warnings);
+    let progress = progress.into_inner().unwrap();
+    assert_eq!(progress.last(), Some(&1.0));
+    assert!(progress.windows(2).all(|w| w[0] <= w[1]), "{progress:?}");
+    // Through the index: the large lines are left in the file, the small ones read, all in order.
+    assert_eq!(recording.messages.len(), 80);
+    for (i, m) in recording.messages.iter().enumerate() {
+        assert_eq!(matches!(m.payload, Payload::InFile(_)), i % 2 == 0);
+    }
+    let (lines, bad) = recording.decode::<LogLine>(&LOG);
+    assert_eq!(bad, None);
+    for (i, (t, l)) in lines.iter().enumerate() {
+        let (n, expected) = (i / 2, if i % 2 == 0 { big(i / 2) } else { line(i / 2) });
+        assert_eq!(*l, expected, "message {i}");
+        assert_eq!(*t, n as u64 * 1_000_000_000 + (i % 2) as u64 * 500_000_000);
+    }
+    // Cut short (no summary): read from the start, the same messages up to the cut.
+    let whole = std::fs::read(&path).unwrap();
+    let cut = Recording::from_bytes(&whole[..whole.len() / 2]).unwrap();
+    let (lines, _) = cut.decode::<LogLine>(&LOG);
+    assert!(lines.len() > 10 && lines.len() < 80, "{}", lines.len());
+    assert_eq!(lines[4].1, big(2));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -364,3 +364,21 @@ pub enum Event {
         reason: String,
     },
 }
+
+impl Event {
+    /// When it happened, clock time, s (a cycle: when it ended).
+    pub fn at(&self) -> Seconds {
+        match self {
+            Event::Transition { at, .. }
+            | Event::Command { at, .. }
+            | Event::Perceived { at, .. }
+            | Event::Target { at, .. }
+            | Event::Candidates { at, .. }
+            | Event::Skipped { at, .. }
+            | Event::Planned { at, .. }
+            | Event::AwaitingApproval { at, .. }
+            | Event::Finished { at, .. } => *at,
+            Event::Cycle(cycle) => cycle.span.1,
+        }
+    }
+}

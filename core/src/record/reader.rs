@@ -1,23 +1,45 @@
-//! Reading a session back: every message with its channel, in file order. A file cut short (a
-//! session killed mid-write) is read up to its last complete chunk, with a warning; channels
-//! VADER does not know, and newer versions of its own, are kept and named in a warning.
+//! Reading a session back: every message with its channel, in file order. A closed file is read
+//! through its summary (the chunk and message indexes): the file is mapped, not loaded, small
+//! messages are copied out and large ones (camera images) stay in the file until asked for, so
+//! a 1 GB session opens in the time it takes to walk its indexes. A file cut short (a session
+//! killed mid-write) has no summary: it is read from the start up to its last complete chunk,
+//! with a warning. Channels VADER does not know, and newer versions of its own, are kept and
+//! named in a warning.
+//!
+//! The message records are located by hand from the message indexes (the mcap crate's readers
+//! copy every chunk, images and all, which is what this module exists to avoid); the layout is
+//! MCAP's: opcode, u64 length, then channel id (u16), sequence (u32), log and publish times (u64).
 
 use std::collections::BTreeMap;
+use std::ops::Range;
 use std::path::Path;
+use std::sync::Arc;
 
 use serde::de::DeserializeOwned;
 
 use super::channels::{ChannelSpec, spec};
 
+/// Messages this large, bytes, or larger stay in the file until read.
+pub const IN_FILE: usize = 16 * 1024;
+
 /// One recorded message.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordedMessage {
     /// Its channel's topic.
-    pub topic: String,
+    pub topic: Arc<str>,
     /// When it was logged, ns of clock time.
     pub log_time: u64,
-    /// Its bytes (JSON on VADER's channels).
-    pub data: Vec<u8>,
+    /// Its bytes (JSON on VADER's channels), or where they are in the file.
+    pub payload: Payload,
+}
+
+/// A message's bytes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Payload {
+    /// Read into memory.
+    Loaded(Vec<u8>),
+    /// Left in the file, at these bytes.
+    InFile(Range<usize>),
 }
 
 /// A channel found in the file.
@@ -31,8 +53,22 @@ pub struct ChannelInfo {
     pub messages: usize,
 }
 
+/// The file's bytes: mapped from disk, or in memory.
+enum Source {
+    Mapped(memmap2::Mmap),
+    Memory(Vec<u8>),
+}
+
+impl Source {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            Source::Mapped(map) => map,
+            Source::Memory(bytes) => bytes,
+        }
+    }
+}
+
 /// A recorded session, read.
-#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Recording {
     /// Every message, in file order.
     pub messages: Vec<RecordedMessage>,
@@ -40,67 +76,75 @@ pub struct Recording {
     pub channels: BTreeMap<String, ChannelInfo>,
     /// What was odd about the file (cut short, unknown channels, unreadable messages).
     pub warnings: Vec<String>,
+    source: Source,
+}
+
+impl std::fmt::Debug for Recording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recording")
+            .field("messages", &self.messages.len())
+            .field("channels", &self.channels)
+            .field("warnings", &self.warnings)
+            .finish()
+    }
 }
 
 impl Recording {
     /// Reads the file at `path`.
     pub fn open(path: &Path) -> Result<Recording, String> {
-        let bytes =
-            std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        Recording::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+        Recording::open_with_progress(path, &|_| {})
+    }
+
+    /// Reads the file at `path`, telling `progress` how far it is (0..1) as it goes.
+    ///
+    /// The file is mapped: it must not be cut shorter while it is read (VADER only appends to
+    /// the file it records, and never changes a closed one).
+    pub fn open_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Recording, String> {
+        let file = std::fs::File::open(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        // SAFETY: the map is only read; see above for the file staying whole.
+        let map = unsafe { memmap2::Mmap::map(&file) }
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        Recording::read(Source::Mapped(map), progress)
+            .map_err(|e| format!("{}: {e}", path.display()))
     }
 
     /// Reads a recording from its bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Recording, String> {
+        Recording::read(Source::Memory(bytes.to_vec()), &|_| {})
+    }
+
+    fn read(source: Source, progress: &dyn Fn(f64)) -> Result<Recording, String> {
+        let bytes = source.bytes();
         if !bytes.starts_with(mcap::MAGIC) {
             return Err("not an MCAP recording (no MCAP magic at its start)".into());
         }
-        let stream =
-            mcap::MessageStream::new(bytes).map_err(|e| format!("not an MCAP recording ({e})"))?;
-        let mut recording = Recording::default();
-        for message in stream {
-            match message {
-                Ok(m) => {
-                    let channel = recording
-                        .channels
-                        .entry(m.channel.topic.clone())
-                        .or_insert_with(|| ChannelInfo {
-                            schema: m
-                                .channel
-                                .schema
-                                .as_ref()
-                                .map_or(String::new(), |s| s.name.clone()),
-                            version: m
-                                .channel
-                                .metadata
-                                .get("version")
-                                .and_then(|v| v.parse().ok()),
-                            messages: 0,
-                        });
-                    channel.messages += 1;
-                    recording.messages.push(RecordedMessage {
-                        topic: m.channel.topic.clone(),
-                        log_time: m.log_time,
-                        data: m.data.into_owned(),
-                    });
-                }
-                Err(e) => {
-                    recording.warnings.push(format!(
-                        "the file ends early or is damaged ({e}): read {} messages up to its last complete chunk",
-                        recording.messages.len()
-                    ));
-                    break;
-                }
-            }
+        let mut read = Read::default();
+        let summary = mcap::Summary::read(bytes).ok().flatten();
+        match summary.filter(|s| !s.chunk_indexes.is_empty()) {
+            Some(summary) => read.indexed(bytes, &summary, progress),
+            None => read.linear(bytes, progress)?,
         }
-        for (topic, info) in &recording.channels {
+        progress(1.0);
+        let mut recording = Recording {
+            messages: read.messages,
+            channels: read.channels,
+            warnings: read.warnings,
+            source,
+        };
+        recording.check_channels();
+        Ok(recording)
+    }
+
+    fn check_channels(&mut self) {
+        for (topic, info) in &self.channels {
             match spec(topic) {
-                None => recording.warnings.push(format!(
+                None => self.warnings.push(format!(
                     "unknown channel {topic} (schema {}): kept, not interpreted",
                     info.schema
                 )),
                 Some(known) if info.version.is_some_and(|v| v > known.version) => {
-                    recording.warnings.push(format!(
+                    self.warnings.push(format!(
                         "{topic} is version {}, newer than this build's {}: read as far as it goes",
                         info.version.unwrap_or_default(),
                         known.version
@@ -109,7 +153,14 @@ impl Recording {
                 Some(_) => {}
             }
         }
-        Ok(recording)
+    }
+
+    /// A message's bytes (read from the file if they were left there).
+    pub fn data<'a>(&'a self, message: &'a RecordedMessage) -> &'a [u8] {
+        match &message.payload {
+            Payload::Loaded(bytes) => bytes,
+            Payload::InFile(range) => self.source.bytes().get(range.clone()).unwrap_or(&[]),
+        }
     }
 
     /// How many messages `channel` has.
@@ -127,8 +178,8 @@ impl Recording {
         let decoded = self
             .messages
             .iter()
-            .filter(|m| m.topic == channel.topic)
-            .filter_map(|m| match serde_json::from_slice(&m.data) {
+            .filter(|m| &*m.topic == channel.topic)
+            .filter_map(|m| match serde_json::from_slice(self.data(m)) {
                 Ok(v) => Some((m.log_time, v)),
                 Err(_) => {
                     bad += 1;
@@ -140,4 +191,165 @@ impl Recording {
             (bad > 0).then(|| format!("{}: {bad} messages could not be read", channel.topic));
         (decoded, warning)
     }
+}
+
+/// What a read has found so far.
+#[derive(Default)]
+struct Read {
+    messages: Vec<RecordedMessage>,
+    channels: BTreeMap<String, ChannelInfo>,
+    topics: BTreeMap<String, Arc<str>>,
+    warnings: Vec<String>,
+}
+
+impl Read {
+    fn push(&mut self, channel: &mcap::Channel, log_time: u64, payload: Payload) {
+        let info = self
+            .channels
+            .entry(channel.topic.clone())
+            .or_insert_with(|| ChannelInfo {
+                schema: channel
+                    .schema
+                    .as_ref()
+                    .map_or(String::new(), |s| s.name.clone()),
+                version: channel.metadata.get("version").and_then(|v| v.parse().ok()),
+                messages: 0,
+            });
+        info.messages += 1;
+        let topic = self
+            .topics
+            .entry(channel.topic.clone())
+            .or_insert_with(|| channel.topic.as_str().into())
+            .clone();
+        self.messages.push(RecordedMessage {
+            topic,
+            log_time,
+            payload,
+        });
+    }
+
+    /// A closed file, chunk by chunk through its indexes.
+    fn indexed(&mut self, bytes: &[u8], summary: &mcap::Summary, progress: &dyn Fn(f64)) {
+        let chunks = summary.chunk_indexes.len();
+        for (i, chunk) in summary.chunk_indexes.iter().enumerate() {
+            if i % 64 == 0 {
+                progress(i as f64 / chunks as f64);
+            }
+            if let Err(e) = self.chunk(bytes, summary, chunk) {
+                self.warnings.push(format!(
+                    "the chunk at byte {} is damaged ({e}): its messages are left out",
+                    chunk.chunk_start_offset
+                ));
+            }
+        }
+    }
+
+    /// One chunk's messages, in file order; uncompressed ones located through the message index
+    /// (large messages left in the file), compressed ones (other tools' files) read whole.
+    fn chunk(
+        &mut self,
+        bytes: &[u8],
+        summary: &mcap::Summary,
+        index: &mcap::records::ChunkIndex,
+    ) -> Result<(), String> {
+        if !index.compression.is_empty() {
+            for message in summary
+                .stream_chunk(bytes, index)
+                .map_err(|e| e.to_string())?
+            {
+                let m = message.map_err(|e| e.to_string())?;
+                self.push(&m.channel, m.log_time, Payload::Loaded(m.data.into_owned()));
+            }
+            return Ok(());
+        }
+        let records = chunk_records(bytes, index)?;
+        let indexes = summary
+            .read_message_indexes(bytes, index)
+            .map_err(|e| e.to_string())?;
+        let mut found: Vec<(u64, Arc<mcap::Channel>, u64)> = indexes
+            .into_iter()
+            .flat_map(|(channel, entries)| {
+                entries
+                    .into_iter()
+                    .map(move |e| (e.offset, channel.clone(), e.log_time))
+            })
+            .collect();
+        found.sort_by_key(|(offset, ..)| *offset);
+        for (offset, channel, log_time) in found {
+            let range = message_data(bytes, records.clone(), offset)?;
+            let payload = if range.len() >= IN_FILE {
+                Payload::InFile(range)
+            } else {
+                Payload::Loaded(bytes[range].to_vec())
+            };
+            self.push(&channel, log_time, payload);
+        }
+        Ok(())
+    }
+
+    /// A file without a summary (cut short), from the start.
+    fn linear(&mut self, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<(), String> {
+        let stream =
+            mcap::MessageStream::new(bytes).map_err(|e| format!("not an MCAP recording ({e})"))?;
+        let mut read = 0usize;
+        for message in stream {
+            match message {
+                Ok(m) => {
+                    // About how far into the file (each record's header is some 31 bytes).
+                    read += m.data.len() + 31;
+                    if self.messages.len() % 1024 == 0 {
+                        progress((read as f64 / bytes.len() as f64).min(1.0));
+                    }
+                    self.push(&m.channel, m.log_time, Payload::Loaded(m.data.into_owned()));
+                }
+                Err(e) => {
+                    self.warnings.push(format!(
+                        "the file ends early or is damaged ({e}): read {} messages up to its last complete chunk",
+                        self.messages.len()
+                    ));
+                    break;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where an uncompressed chunk's records lie in the file.
+fn chunk_records(bytes: &[u8], index: &mcap::records::ChunkIndex) -> Result<Range<usize>, String> {
+    let start = usize::try_from(index.chunk_start_offset).map_err(|e| e.to_string())?;
+    let end = start
+        .checked_add(usize::try_from(index.chunk_length).map_err(|e| e.to_string())?)
+        .filter(|&end| end <= bytes.len() && start + 9 <= end)
+        .ok_or("the chunk index points past the file")?;
+    match mcap::parse_record(mcap::records::op::CHUNK, &bytes[start + 9..end]) {
+        Ok(mcap::records::Record::Chunk { data, .. }) => {
+            let at = data.as_ptr() as usize - bytes.as_ptr() as usize;
+            Ok(at..at + data.len())
+        }
+        Ok(_) => Err("the chunk index does not point at a chunk".into()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// The data of the message record at `offset` in a chunk's `records`.
+fn message_data(bytes: &[u8], records: Range<usize>, offset: u64) -> Result<Range<usize>, String> {
+    const HEADER: usize = 2 + 4 + 8 + 8;
+    let at = usize::try_from(offset)
+        .ok()
+        .and_then(|o| records.start.checked_add(o))
+        .filter(|&at| at + 9 + HEADER <= records.end)
+        .ok_or("a message index points past its chunk")?;
+    if bytes[at] != mcap::records::op::MESSAGE {
+        return Err("a message index does not point at a message".into());
+    }
+    let length: [u8; 8] = bytes[at + 1..at + 9]
+        .try_into()
+        .map_err(|_| "short record")?;
+    let end = usize::try_from(u64::from_le_bytes(length))
+        .ok()
+        .and_then(|l| (at + 9).checked_add(l))
+        .filter(|&end| end <= records.end && end >= at + 9 + HEADER)
+        .ok_or("a message runs past its chunk")?;
+    Ok(at + 9 + HEADER..end)
 }

@@ -5,7 +5,7 @@
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use super::trial::{TrialRecord, TrialSetup, Worker, run_alone};
+use super::trial::{TrialRecord, TrialSetup, Watch, Worker, run_watched};
 use crate::sim::{GOLDEN_GAMMA, splitmix};
 
 /// The seed of trial `trial` of a campaign seeded `seed` (SplitMix64 of the pair: neighbouring
@@ -18,14 +18,16 @@ pub fn trial_seed(seed: u64, trial: usize) -> u64 {
     )
 }
 
-/// Runs `trials` trials on `jobs` threads, calling `done` with the number finished after each.
-/// The first trial that cannot be set up stops the campaign with its error.
+/// Runs `trials` trials on `jobs` threads, each publishing where `watch` says, calling `done`
+/// with each record and the number finished so far. The first trial that cannot be set up stops
+/// the campaign with its error.
 pub fn run_campaign(
     setup: &TrialSetup,
     trials: usize,
     seed: u64,
     jobs: usize,
-    done: &(dyn Fn(usize) + Sync),
+    watch: &Watch,
+    done: &(dyn Fn(&TrialRecord, usize) + Sync),
 ) -> Result<Vec<TrialRecord>, String> {
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
@@ -40,12 +42,13 @@ pub fn run_campaign(
                     if trial >= trials || error.lock().is_ok_and(|e| e.is_some()) {
                         return;
                     }
-                    match run_alone(setup, trial, trial_seed(seed, trial), &mut worker) {
+                    let seed = trial_seed(seed, trial);
+                    match run_watched(setup, trial, seed, &mut worker, watch) {
                         Ok(record) => {
+                            done(&record, finished.fetch_add(1, Ordering::Relaxed) + 1);
                             if let Ok(mut r) = records.lock() {
                                 r.push(record);
                             }
-                            done(finished.fetch_add(1, Ordering::Relaxed) + 1);
                         }
                         Err(e) => {
                             if let Ok(mut slot) = error.lock() {

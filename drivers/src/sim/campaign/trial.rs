@@ -20,8 +20,8 @@ use vader_core::robot::Rig;
 
 use super::noise::{NoiseModel, NoisyPerceiver};
 use crate::sim::{
-    CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SimCameraDevice, SimConfig,
-    SimWorld, WorldEvent, harvest_devices,
+    CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SharedWorld, SimCameraDevice,
+    SimConfig, SimWorld, WorldEvent, harvest_devices,
 };
 
 /// Where a trial's estimates come from.
@@ -182,18 +182,19 @@ impl TrialRecord {
     }
 }
 
-/// Runs one trial with `seed` on `worker`'s renderer and models. `commands` and `publish` reach
-/// the harvester (a campaign sends nothing).
+/// Runs one trial with `seed` on `worker`'s renderer and models. `commands` reach the harvester
+/// (a campaign sends nothing); `publisher` makes what it publishes to, given the trial's world
+/// (an observer may look at it between events).
 pub fn run_trial(
     setup: &TrialSetup,
     trial: usize,
     seed: u64,
     worker: &mut Worker,
     commands: Receiver<vader_core::harvest::Command>,
-    publish: Publisher,
+    publisher: impl FnOnce(&SharedWorld) -> Publisher,
 ) -> Result<(TrialRecord, Summary), String> {
     let scene = Scene::generate(&setup.scene, seed).map_err(|e| e.to_string())?;
-    run_scene(setup, trial, seed, scene, worker, commands, publish)
+    run_scene(setup, trial, seed, scene, worker, commands, publisher)
 }
 
 /// Runs one trial on `scene` (its noise drawn from `seed`), as [`run_trial`] does.
@@ -204,12 +205,13 @@ pub fn run_scene(
     scene: Scene,
     worker: &mut Worker,
     commands: Receiver<vader_core::harvest::Command>,
-    publish: Publisher,
+    publisher: impl FnOnce(&SharedWorld) -> Publisher,
 ) -> Result<(TrialRecord, Summary), String> {
     let began = Instant::now();
     let world =
         SimWorld::new(setup.rig.clone(), scene, setup.sim.clone()).map_err(|e| e.to_string())?;
     let world = Arc::new(Mutex::new(world));
+    let publish = publisher(&world);
     let perceiver: Box<dyn Perceiver> = match &setup.perception {
         PerceptionMode::Noise(noise) => Box::new(NoisyPerceiver::new(world.clone(), *noise, seed)),
         PerceptionMode::Full {
@@ -264,8 +266,30 @@ pub fn run_alone(
     seed: u64,
     worker: &mut Worker,
 ) -> Result<TrialRecord, String> {
+    run_watched(setup, trial, seed, worker, &unwatched)
+}
+
+/// Makes the publisher of a campaign's trial (its number, its seed, its world).
+pub type Watch = dyn Fn(usize, u64, &SharedWorld) -> Publisher + Sync;
+
+/// The publisher of an unwatched trial: it drops every event.
+pub fn unwatched(_trial: usize, _seed: u64, _world: &SharedWorld) -> Publisher {
+    Box::new(|_| {})
+}
+
+/// A trial without commands whose events go where `watch` says.
+pub fn run_watched(
+    setup: &TrialSetup,
+    trial: usize,
+    seed: u64,
+    worker: &mut Worker,
+    watch: &Watch,
+) -> Result<TrialRecord, String> {
     let (_commands, receiver) = channel();
-    run_trial(setup, trial, seed, worker, receiver, Box::new(|_| {})).map(|(r, _)| r)
+    run_trial(setup, trial, seed, worker, receiver, |world| {
+        watch(trial, seed, world)
+    })
+    .map(|(r, _)| r)
 }
 
 /// The physical failure the world recorded for pepper `i` during `cycle`, first one first.
