@@ -2,7 +2,8 @@
 //! rendered once by the simulator) sent through the console's recording sink at 30 frames a
 //! second each, as a live session would, for `RECORD_SECONDS` (default 10). Prints what was
 //! written and dropped, the file's size and rate, then the time to open the file for review
-//! and to fold it to its middle (a seek).
+//! and to seek in it: the fold of the updates to the cursor (what the window waits for) and
+//! the frames there decoded (off the window's thread). `RECORD_SECONDS=22` makes a 1 GB file.
 //!
 //! `cargo bench -p vader-app --bench recording`
 
@@ -10,6 +11,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use vader_app::console::model::{ConsoleModel, Settings, Update};
+use vader_app::console::playback::Playback;
 use vader_app::console::recording::recording_sink;
 use vader_app::console::review;
 use vader_core::harvest::{Gates, TargetRule, View};
@@ -18,6 +20,9 @@ use vader_core::robot::Rig;
 use vader_drivers::pace::Pacer;
 use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
+
+/// Seeks measured.
+const SEEKS: usize = 20;
 
 fn main() {
     let seconds: f64 = std::env::var("RECORD_SECONDS")
@@ -75,21 +80,51 @@ fn main() {
     let replay = review::load(&path).expect("the file opens");
     let open = opened.elapsed();
     let updates = replay.updates.len();
-    let rig = Arc::new(rig);
-    let sought = Instant::now();
     let settings = Settings {
         gates: Gates::None,
         rule: TargetRule::Centre,
         speed_percent: 100,
     };
-    let mut model = ConsoleModel::new(rig, settings, 0.03);
-    for (_, update) in replay.updates.into_iter().take(updates / 2) {
-        model.apply(update);
-    }
+    let rig = Arc::new(rig);
+    let fresh = || ConsoleModel::new(rig.clone(), settings, 0.03);
+    let mut model = fresh();
+    let mut playback = Playback::new(replay);
+    let end = playback.end();
     println!(
-        "  open for review: {:.2} s ({updates} updates, frames decoded); fold to the middle: {:.1} ms",
-        open.as_secs_f64(),
-        sought.elapsed().as_secs_f64() * 1e3
+        "  open for review: {:.2} s ({updates} updates over {end:.1} s)",
+        open.as_secs_f64()
+    );
+    // Seeks to spread-out times, backwards and forwards: the fold (the window's thread) and
+    // the frames at the cursor decoded (the decoder thread).
+    let mut folds = Vec::new();
+    let mut frames = Vec::new();
+    for i in 0..SEEKS {
+        let t = end * ((i * 7) % SEEKS) as f64 / SEEKS as f64;
+        let sought = Instant::now();
+        playback.seek(t);
+        playback.update(&mut model, fresh);
+        folds.push(sought.elapsed().as_secs_f64() * 1e3);
+        assert!(playback.settle(Duration::from_secs(10)), "frames decoded");
+        playback.update(&mut model, fresh);
+        frames.push(sought.elapsed().as_secs_f64() * 1e3);
+        assert!(
+            model
+                .feeds
+                .iter()
+                .flatten()
+                .all(|f| !f.view.frame.colour.is_empty()),
+            "the frames at the cursor have their pixels"
+        );
+    }
+    let stats = |v: &[f64]| {
+        let max = v.iter().copied().fold(0.0, f64::max);
+        (v.iter().sum::<f64>() / v.len() as f64, max)
+    };
+    let (fold_mean, fold_max) = stats(&folds);
+    let (frame_mean, frame_max) = stats(&frames);
+    println!(
+        "  {SEEKS} seeks: fold {fold_mean:.1} ms mean, {fold_max:.1} ms max (the window never waits longer); \
+         frames at the cursor decoded {frame_mean:.0} ms mean, {frame_max:.0} ms max"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,6 +1,7 @@
 //! `vader sim --trials N`: a simulation campaign of the whole harvest loop, headless in
 //! simulated time, with a progress bar; prints a table like the paper's and writes every trial
-//! (CSV or JSON), a PNG of success by position along the row, and optionally a JSON report.
+//! (CSV or JSON), a PNG of success by position along the row, optionally a JSON report and a
+//! recording of every trial (`--record`, [`crate::campaign_record`]).
 //! `vader sim --replay SEED` runs one trial again from the seed in its record, printing what
 //! the harvester did.
 
@@ -14,12 +15,13 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use vader_core::harvest::{Event, HarvestOptions, TargetRule};
 use vader_core::robot::Rig;
-use vader_drivers::sim::SimConfig;
 use vader_drivers::sim::campaign::{
     CampaignSummary, NoiseModel, PerceptionMode, TrialRecord, TrialSetup, Worker, paper_scene,
-    run_campaign, run_trial, summarise,
+    run_campaign, run_trial, summarise, unwatched,
 };
+use vader_drivers::sim::{SharedWorld, SimConfig};
 
+use crate::campaign_record::CampaignRecording;
 use crate::cli::exit;
 use crate::plot;
 
@@ -103,6 +105,10 @@ pub struct CampaignArgs {
     /// Find peduncles on the whole frame only, without the crop stage.
     #[arg(long, conflicts_with = "peduncle_model")]
     pub single_stage: bool,
+    /// Record every trial into this MCAP file, end to end, for `vader review` and `vader
+    /// export`.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 /// The JSON report: the summary, how the campaign was run, and every trial.
@@ -210,12 +216,24 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         .expect("a valid template")
         .progress_chars("=> "),
     );
+    let recording = match &args.record {
+        Some(path) => Some(CampaignRecording::create(path, rig)?),
+        None => None,
+    };
+    let watch = |trial: usize, seed: u64, world: &SharedWorld| match &recording {
+        Some(r) => r.publisher(trial, seed, world),
+        None => unwatched(trial, seed, world),
+    };
     let began = Instant::now();
-    let records = run_campaign(&setup, trials, args.seed, jobs, &|done| {
+    let records = run_campaign(&setup, trials, args.seed, jobs, &watch, &|record, done| {
+        if let Some(r) = &recording {
+            r.finished(record);
+        }
         bar.set_position(done as u64)
-    })
-    .map_err(anyhow::Error::msg)?;
+    });
     bar.finish_and_clear();
+    let recorded = recording.map(|r| (r.path().to_path_buf(), r.close()));
+    let records = records.map_err(anyhow::Error::msg)?;
     let wall_time = began.elapsed().as_secs_f64();
     let summary = summarise(&records);
     let perception = match args.perception {
@@ -271,6 +289,18 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         write!(out, " and {}", path.display())?;
     }
     writeln!(out)?;
+    if let Some((path, stats)) = recorded {
+        writeln!(
+            out,
+            "recorded {}: {} messages, {} dropped{}",
+            path.display(),
+            stats.written,
+            stats.dropped,
+            stats
+                .error
+                .map_or(String::new(), |e| format!(", stopped: {e}"))
+        )?;
+    }
     Ok(exit::OK)
 }
 
@@ -423,8 +453,10 @@ fn replay(setup: &TrialSetup, seed: u64, out: &mut dyn Write) -> Result<i32> {
         };
         let _ = lines_in.send(line);
     });
-    let (record, _) = run_trial(setup, 0, seed, &mut Worker::default(), receiver, publish)
-        .map_err(anyhow::Error::msg)?;
+    let (record, _) = run_trial(setup, 0, seed, &mut Worker::default(), receiver, |_| {
+        publish
+    })
+    .map_err(anyhow::Error::msg)?;
     writeln!(out, "trial seed {seed}:")?;
     for line in lines_out.try_iter() {
         writeln!(out, "{line}")?;

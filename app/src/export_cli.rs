@@ -37,7 +37,18 @@ pub fn execute(
         writeln!(out, "warning: {warning}")?;
     }
     if let Some(folder) = dataset {
-        let views: Vec<&View> = replay.updates.iter().flat_map(|(_, u)| u.views()).collect();
+        let recorded: Vec<&View> = replay.updates.iter().flat_map(|(_, u)| u.views()).collect();
+        let views: Vec<View> = recorded
+            .iter()
+            .filter_map(|v| replay.frames.restore(v))
+            .collect();
+        if views.len() < recorded.len() {
+            writeln!(
+                out,
+                "warning: {} frames have no pixels in the file and are left out",
+                recorded.len() - views.len()
+            )?;
+        }
         let labels = write_dataset(folder, session, &views)?;
         writeln!(
             out,
@@ -64,7 +75,7 @@ pub fn execute(
 
 /// Writes `images/{train,val}`, `labels/{train,val}` and `data.yaml`; returns the instances
 /// labelled.
-fn write_dataset(folder: &Path, session: &Path, views: &[&View]) -> Result<usize> {
+fn write_dataset(folder: &Path, session: &Path, views: &[View]) -> Result<usize> {
     let stem = session
         .file_stem()
         .map_or("session".into(), |s| s.to_string_lossy().into_owned());

@@ -3,6 +3,7 @@
 #![warn(missing_docs)]
 
 mod campaign_cli;
+mod campaign_record;
 pub mod cli;
 pub mod console;
 mod console_cli;

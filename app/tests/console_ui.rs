@@ -373,6 +373,17 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
             _ => None,
         })
         .expect("the takeover was recorded");
+    // The frame the first camera showed then: the last one recorded before.
+    let camera = format!("{} camera", rig().arms[0].name);
+    let shown_then = replay
+        .updates
+        .iter()
+        .take_while(|(t, _)| *t <= taken_over + 0.01)
+        .flat_map(|(_, u)| u.views())
+        .filter(|v| v.camera == camera)
+        .last()
+        .map(|v| v.frame.stamp)
+        .expect("a frame before the takeover");
     let mut r = Harness::builder()
         .with_size([1400.0, 900.0])
         .wgpu()
@@ -380,13 +391,21 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
     let seek = |r: &mut Harness<'_, ConsoleApp>, t: f64| {
         r.state_mut().playback().unwrap().seek(t);
         r.step();
+        // The frames at the cursor are read from the file off the window's thread.
+        assert!(
+            r.state_mut()
+                .playback()
+                .unwrap()
+                .settle(Duration::from_secs(10))
+        );
+        r.step();
         r.step();
     };
     seek(&mut r, taken_over + 0.01);
     let m = r.state().model();
     assert_eq!(m.phase.0, Phase::TakenOver);
     let frame = m.feeds[0].as_ref().expect("a recorded frame at the cursor");
-    assert!(frame.view.frame.stamp <= taken_over + 0.01);
+    assert_eq!(frame.view.frame.stamp, shown_then, "the frame shown then");
     assert!(
         frame.view.frame.colour.iter().any(|&c| c > 0),
         "its pixels are back"

@@ -3,7 +3,9 @@
 //! the bottom. Each frame folds in what the pipeline sent, draws, and turns the operator's
 //! clicks into session calls.
 
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc::{Receiver, channel};
 use std::time::Duration;
 
@@ -16,7 +18,7 @@ use super::controls::{self, Action};
 use super::feeds::Feeds;
 use super::model::{ConsoleModel, Level, RunStatus, Settings, Source, Update};
 use super::playback::Playback;
-use super::review::Replay;
+use super::review::{self, Replay};
 use super::scene3d::SceneView;
 use super::session::{Session, SessionConfig, Sink};
 use super::side::{self, JogState};
@@ -94,6 +96,8 @@ pub struct ConsoleApp {
     recorded_log: u64,
     /// Review mode: the recorded session and the cursor.
     playback: Option<Playback>,
+    /// Review mode: the session being opened.
+    opening: Option<Opening>,
     /// Estimates this close are one pepper, m (for a fresh model).
     same_pepper: f64,
 }
@@ -179,6 +183,7 @@ impl ConsoleApp {
             jog: JogState::default(),
             recorded_log: 0,
             playback: None,
+            opening: None,
             same_pepper: harvest.same_pepper,
         }
     }
@@ -193,12 +198,70 @@ impl ConsoleApp {
     ) -> Self {
         let (_, updates) = channel();
         let mut app = Self::with(cc, rig, harvest, None, updates);
+        app.start_review(replay);
+        app
+    }
+
+    /// The console in review mode on the session at `path`, read on a thread of its own while
+    /// the window shows how far it has got.
+    pub fn review_file(
+        cc: &eframe::CreationContext<'_>,
+        rig: vader_core::robot::Rig,
+        harvest: &HarvestOptions,
+        path: &Path,
+    ) -> Self {
+        let (_, updates) = channel();
+        let mut app = Self::with(cc, rig, harvest, None, updates);
+        app.opening = Some(Opening::start(path.to_path_buf(), cc.egui_ctx.clone()));
+        app
+    }
+
+    fn start_review(&mut self, replay: Replay) {
         for warning in &replay.warnings {
-            app.model
+            self.model
                 .log(Level::Warn, Source::Device, format!("review: {warning}"));
         }
-        app.playback = Some(Playback::new(replay));
-        app
+        self.playback = Some(Playback::new(replay));
+    }
+
+    /// While a session is being opened, shows how far it has got (or why it failed) and
+    /// `true`; once it is open, starts reviewing it.
+    fn show_opening(&mut self, ui: &mut egui::Ui) -> bool {
+        let Some(opening) = &mut self.opening else {
+            return false;
+        };
+        if let Ok(result) = opening.done.try_recv() {
+            match result {
+                Ok(replay) => {
+                    self.opening = None;
+                    self.start_review(replay);
+                    return false;
+                }
+                Err(why) => opening.failed = Some(why),
+            }
+        }
+        egui::CentralPanel::default().show(ui, |ui| {
+            ui.add_space(ui.available_height() * 0.4);
+            ui.vertical_centered(|ui| match &opening.failed {
+                Some(why) => {
+                    ui.colored_label(
+                        egui::Color32::from_rgb(230, 90, 80),
+                        "Cannot open the session",
+                    );
+                    ui.label(why);
+                }
+                None => {
+                    let done = f32::from_bits(opening.progress.load(Ordering::Relaxed));
+                    ui.label(format!("Opening {}", opening.path.display()));
+                    ui.add(
+                        egui::ProgressBar::new(done)
+                            .show_percentage()
+                            .desired_width(420.0),
+                    );
+                }
+            });
+        });
+        true
     }
 
     /// The review cursor, in review mode.
@@ -252,6 +315,9 @@ impl ConsoleApp {
 
 impl eframe::App for ConsoleApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        if self.show_opening(ui) {
+            return;
+        }
         self.drain();
         if let Some(playback) = &mut self.playback {
             egui::Panel::top("review").show(ui, |ui| {
@@ -265,7 +331,7 @@ impl eframe::App for ConsoleApp {
                 self.same_pepper,
             );
             playback.update(&mut self.model, || ConsoleModel::new(rig, settings, same));
-            if playback.playing() {
+            if playback.busy() {
                 ui.ctx().request_repaint_after(STEADY_REPAINT);
             }
         }
@@ -314,6 +380,40 @@ impl eframe::App for ConsoleApp {
         });
         for action in actions {
             self.act(action);
+        }
+    }
+}
+
+/// A session being read for review.
+struct Opening {
+    path: PathBuf,
+    /// How far, 0..1, as an `f32`'s bits.
+    progress: Arc<AtomicU32>,
+    done: Receiver<Result<Replay, String>>,
+    failed: Option<String>,
+}
+
+impl Opening {
+    fn start(path: PathBuf, ctx: egui::Context) -> Opening {
+        let progress = Arc::new(AtomicU32::new(0));
+        let (send, done) = channel();
+        let (file, shared) = (path.clone(), progress.clone());
+        std::thread::Builder::new()
+            .name("open session".into())
+            .spawn(move || {
+                let result = review::load_with_progress(&file, &|p| {
+                    shared.store((p as f32).to_bits(), Ordering::Relaxed);
+                    ctx.request_repaint();
+                });
+                let _ = send.send(result);
+                ctx.request_repaint();
+            })
+            .expect("a thread to open the session");
+        Opening {
+            path,
+            progress,
+            done,
+            failed: None,
         }
     }
 }

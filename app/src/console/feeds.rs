@@ -244,6 +244,10 @@ impl Default for Feeds {
 pub fn compose(view: &View, masks: bool) -> egui::ColorImage {
     let k = view.frame.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
+    if view.frame.colour.len() != w * h * 3 {
+        // Pixels not there (yet): a review frame still being read from its file.
+        return egui::ColorImage::new([w, h], vec![egui::Color32::from_gray(28); w * h]);
+    }
     let mut rgba: Vec<u8> = view
         .frame
         .colour

@@ -6,6 +6,7 @@ pub mod app;
 pub mod bottom;
 pub mod controls;
 pub mod feeds;
+pub mod frame_cache;
 pub mod model;
 pub mod playback;
 pub mod recording;
@@ -24,16 +25,22 @@ pub fn run(config: SessionConfig) -> anyhow::Result<()> {
     open_window("VADER console", move |cc| ConsoleApp::new(cc, config))
 }
 
-/// Opens the console in review mode on the recorded session at `path`.
+/// Opens the console in review mode on the recorded session at `path`: the window comes up at
+/// once and shows the file being read.
 pub fn review(rig: vader_core::robot::Rig, path: &std::path::Path) -> anyhow::Result<()> {
-    let replay = review::load(path).map_err(anyhow::Error::msg)?;
-    for warning in &replay.warnings {
-        tracing::warn!("{}: {warning}", path.display());
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    if magic != *mcap::MAGIC {
+        anyhow::bail!("{}: not an MCAP recording", path.display());
     }
     let title = format!("VADER review: {}", path.display());
     let harvest = vader_core::harvest::HarvestOptions::default();
+    let path = path.to_path_buf();
     open_window(&title, move |cc| {
-        ConsoleApp::review(cc, rig, &harvest, replay)
+        ConsoleApp::review_file(cc, rig, &harvest, &path)
     })
 }
 

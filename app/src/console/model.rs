@@ -49,6 +49,20 @@ pub enum Update {
     Teleop(Box<TeleopStatus>),
     /// Where the session is recorded and how it goes (once a second).
     Recording(PathBuf, RecorderStats),
+    /// A recorded campaign's next trial begins: what came before was another scene.
+    Trial(TrialStart),
+}
+
+/// A trial of a recorded campaign (`vader sim --trials N --record FILE`), which lays its trials
+/// end to end on the file's clock.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrialStart {
+    /// The trial's number in the campaign.
+    pub index: usize,
+    /// Its seed (`vader sim --replay SEED` runs it again).
+    pub seed: u64,
+    /// Where its clock starts on the file's, s: its own times count from here.
+    pub start: Seconds,
 }
 
 impl Update {
@@ -63,7 +77,16 @@ impl Update {
         }
     }
 
-    /// The same frames, to change (review puts their pixels back).
+    /// The same frames, shared.
+    pub fn view_arcs(&self) -> Vec<&Arc<View>> {
+        match self {
+            Update::Feed(view) => vec![view],
+            Update::Harvest(Event::Perceived { views, .. }) => views.iter().collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// The same frames, to change (review moves a campaign trial's stamps).
     pub fn views_mut(&mut self) -> Vec<&mut Arc<View>> {
         match self {
             Update::Feed(view) => vec![view],
@@ -429,6 +452,24 @@ impl ConsoleModel {
         }
     }
 
+    /// Starts afresh for a campaign's next trial, keeping the log.
+    fn begin_trial(&mut self, trial: TrialStart) {
+        let mut fresh = ConsoleModel::new(self.rig.clone(), self.settings, self.same_pepper);
+        fresh.log = std::mem::take(&mut self.log);
+        fresh.logged = self.logged;
+        fresh.revision = self.revision + 1;
+        fresh.live_revision = self.live_revision + 1;
+        *self = fresh;
+        self.log(
+            Level::Info,
+            Source::Harvester,
+            format!(
+                "trial {} (seed {}) begins at {:.1} s of the campaign",
+                trial.index, trial.seed, trial.start
+            ),
+        );
+    }
+
     /// Folds one update in.
     pub fn apply(&mut self, update: Update) {
         match update {
@@ -456,6 +497,7 @@ impl ConsoleModel {
             }
             Update::Teleop(status) => self.apply_teleop(*status),
             Update::Recording(path, stats) => self.apply_recording(path, stats),
+            Update::Trial(trial) => self.begin_trial(trial),
             Update::Run(status) => {
                 let (level, text) = match &status {
                     RunStatus::Ready => (Level::Info, "ready: press Start".to_string()),

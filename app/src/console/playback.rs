@@ -1,14 +1,16 @@
 //! Review mode's playback: a cursor on the recorded session's clock, moved by play (at a
 //! chosen speed), the scrub bar and the jumps to events (phase changes, operator commands, cycle
-//! outcomes). The console's model is the recorded updates folded up to the cursor: forward it
-//! folds the next ones in, backward it folds again from the start (updates are in memory and
-//! cheap to fold, so a seek does not stall).
+//! outcomes, campaign trials), all on the file's clock. The console's model is the recorded
+//! updates folded up to the cursor: forward it folds the next ones in, backward it folds again
+//! from the start (updates are in memory without their pixels and cheap to fold); the frames
+//! shown get their pixels from the [`FrameCache`], so a seek does not stall.
 
 use std::time::Instant;
 
 use eframe::egui;
 use vader_core::harvest::{Event, Outcome};
 
+use super::frame_cache::FrameCache;
 use super::model::{ConsoleModel, Update};
 use super::review::Replay;
 
@@ -43,18 +45,25 @@ pub struct Playback {
     playing: bool,
     speed: f64,
     last: Option<Instant>,
+    frames: FrameCache,
+    /// Whether shown frames were still being decoded at the last update.
+    decoding: bool,
 }
 
 impl Playback {
     /// Playback of `replay`, paused at its start.
     pub fn new(replay: Replay) -> Playback {
-        let marks = replay.updates.iter().filter_map(|(_, u)| mark(u)).collect();
+        let marks = replay
+            .updates
+            .iter()
+            .filter_map(|(t, u)| mark(*t, u))
+            .collect();
         let harvests = replay
             .updates
             .iter()
-            .filter_map(|(_, u)| match u {
+            .filter_map(|(t, u)| match u {
                 Update::Harvest(Event::Cycle(c)) => Some(Harvest {
-                    span: c.span,
+                    span: (t - (c.span.1 - c.span.0), *t),
                     outcome: match &c.outcome {
                         Outcome::Completed => "harvested".to_string(),
                         Outcome::Failed { failure, .. } => format!("failed: {failure}"),
@@ -72,6 +81,8 @@ impl Playback {
             playing: false,
             speed: 1.0,
             last: None,
+            frames: FrameCache::new(replay.frames),
+            decoding: false,
         }
     }
 
@@ -128,11 +139,26 @@ impl Playback {
             model.apply(update.clone());
         }
         self.applied = due;
+        self.decoding = self.frames.fill(model);
+        if self.playing {
+            self.frames.prefetch_ahead(&self.updates[due..]);
+        }
     }
 
-    /// Whether the cursor is moving (the window keeps repainting).
+    /// Whether the window must keep repainting: the cursor moves, or frames are on their way.
+    pub fn busy(&self) -> bool {
+        self.playing || self.decoding
+    }
+
+    /// Whether the cursor is moving.
     pub fn playing(&self) -> bool {
         self.playing
+    }
+
+    /// Waits until the frames asked for are decoded, at most `timeout` (tests, benchmarks);
+    /// `true` when they are.
+    pub fn settle(&self, timeout: std::time::Duration) -> bool {
+        self.frames.settle(timeout)
     }
 
     /// The review bar: play/pause, speed, the jumps and the scrub bar.
@@ -206,33 +232,32 @@ impl Playback {
     }
 }
 
-/// The jump mark of an update, if it is an event.
-fn mark(update: &Update) -> Option<Mark> {
-    let Update::Harvest(event) = update else {
-        return None;
+/// The jump mark of an update at `at` on the file's clock, if it is an event.
+fn mark(at: f64, update: &Update) -> Option<Mark> {
+    let event = match update {
+        Update::Harvest(event) => event,
+        Update::Trial(trial) => {
+            return Some(Mark {
+                at,
+                what: format!("trial {} (seed {}) begins", trial.index, trial.seed),
+            });
+        }
+        _ => return None,
     };
-    let (at, what) = match event {
-        Event::Transition { at, to, reason, .. } => (*at, format!("{to}: {reason}")),
+    let what = match event {
+        Event::Transition { to, reason, .. } => format!("{to}: {reason}"),
         Event::Command {
-            at,
-            command,
-            result,
-        } => (
-            *at,
-            match result {
-                Ok(()) => format!("operator: {command}"),
-                Err(why) => format!("operator: {command} (refused: {why})"),
-            },
-        ),
-        Event::Cycle(c) => (
-            c.span.1,
-            match &c.outcome {
-                Outcome::Completed => format!("cycle {} harvested", c.index + 1),
-                Outcome::Failed { failure, detail } => {
-                    format!("cycle {} failed: {failure} ({detail})", c.index + 1)
-                }
-            },
-        ),
+            command, result, ..
+        } => match result {
+            Ok(()) => format!("operator: {command}"),
+            Err(why) => format!("operator: {command} (refused: {why})"),
+        },
+        Event::Cycle(c) => match &c.outcome {
+            Outcome::Completed => format!("cycle {} harvested", c.index + 1),
+            Outcome::Failed { failure, detail } => {
+                format!("cycle {} failed: {failure} ({detail})", c.index + 1)
+            }
+        },
         _ => return None,
     };
     Some(Mark { at, what })

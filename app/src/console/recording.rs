@@ -57,10 +57,26 @@ fn utc_stamp(secs: u64) -> String {
     )
 }
 
+/// Where recorded updates go on the file's clock.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Clock {
+    /// Where the run's own clock starts on the file's, s (0 for a console session; a campaign
+    /// lays its trials end to end).
+    pub shift: f64,
+    /// The latest time of the run's own seen (updates without a time of their own go here).
+    pub now: f64,
+}
+
+impl Clock {
+    /// A time of the run's own on the file's clock.
+    fn file(&self, t: f64) -> f64 {
+        self.shift + t
+    }
+}
+
 /// What the recording sink keeps between updates.
 struct State {
-    /// The latest clock time seen (teleop reports carry none of their own).
-    clock: f64,
+    clock: Clock,
     reported: Instant,
 }
 
@@ -72,7 +88,7 @@ pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, arms: Vec<String>) -
         RecorderStats::default(),
     ));
     let state = Mutex::new(State {
-        clock: 0.0,
+        clock: Clock::default(),
         reported: Instant::now(),
     });
     Arc::new(move |update: Update| {
@@ -95,12 +111,23 @@ pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, arms: Vec<String>) -
     })
 }
 
-fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update) {
+/// Records `update` (names the arms in `arms`) on the file's clock; `clock` follows it.
+pub fn record(recorder: &Recorder, arms: &[String], clock: &mut Clock, update: &Update) {
+    let own = match update {
+        Update::Harvest(event) => Some(event.at()),
+        Update::Live(sample) => Some(sample.time),
+        Update::Feed(view) => Some(view.frame.stamp),
+        _ => None,
+    };
+    if let Some(t) = own {
+        clock.now = clock.now.max(t);
+    }
+    let shift = clock.shift;
     if !matches!(update, Update::Recording(..)) {
         // The update itself, for review; serialised (and its frames encoded) by the writer.
-        let (at, update) = (*clock, update.clone());
+        let (at, update) = (clock.file(clock.now), update.clone());
         let size = frame_bytes(&update) + 1024;
-        recorder.record_with(size, move || replayable(at, &update));
+        recorder.record_with(size, move || replayable(at, shift, &update));
     }
     match update {
         Update::Harvest(Event::Transition {
@@ -110,7 +137,6 @@ fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update
             spent,
             reason,
         }) => {
-            *clock = clock.max(*at);
             let message = TransitionMessage {
                 at: *at,
                 from: *from,
@@ -118,7 +144,7 @@ fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update
                 spent: *spent,
                 reason: reason.clone(),
             };
-            recorder.record(&TRANSITIONS, *at, &message);
+            recorder.record(&TRANSITIONS, clock.file(*at), &message);
         }
         Update::Harvest(Event::Command {
             at,
@@ -131,14 +157,15 @@ fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update
                 taken: result.is_ok(),
                 refused: result.clone().err(),
             };
-            recorder.record(&COMMANDS, *at, &message);
+            recorder.record(&COMMANDS, clock.file(*at), &message);
         }
         Update::Harvest(Event::Cycle(cycle)) => {
-            recorder.record(&CYCLES, cycle.span.1, &CycleMessage::from(cycle.as_ref()));
+            let message = CycleMessage::from(cycle.as_ref());
+            recorder.record(&CYCLES, clock.file(cycle.span.1), &message);
         }
         Update::Live(sample) => {
-            *clock = clock.max(sample.time);
-            recorder.record(&DEVICES, sample.time, &device_state(arms, sample));
+            let message = device_state(arms, sample);
+            recorder.record(&DEVICES, clock.file(sample.time), &message);
         }
         Update::Teleop(status) => {
             let message = TeleopMessage {
@@ -155,16 +182,20 @@ fn record(recorder: &Recorder, arms: &[String], clock: &mut f64, update: &Update
                     })
                     .collect(),
             };
-            recorder.record(&TELEOP, *clock, &message);
+            recorder.record(&TELEOP, clock.file(clock.now), &message);
         }
         _ => {}
     }
 }
 
-/// An update as review replays it: on [`UPDATES`] at clock time `at`, its frames' pixels on the
-/// camera channels at each frame's stamp.
-fn replayable(at: f64, update: &Update) -> Vec<Out> {
-    let mut out: Vec<Out> = update.views().into_iter().flat_map(frame_images).collect();
+/// An update as review replays it: on [`UPDATES`] at `at` on the file's clock, its frames'
+/// pixels on the camera channels at each frame's stamp (`shift` on, on the file's clock).
+fn replayable(at: f64, shift: f64, update: &Update) -> Vec<Out> {
+    let mut out: Vec<Out> = update
+        .views()
+        .into_iter()
+        .flat_map(|view| frame_images(view, shift))
+        .collect();
     out.extend(Out::json(&UPDATES, at, update));
     out
 }
@@ -178,9 +209,11 @@ fn frame_bytes(update: &Update) -> usize {
         .sum()
 }
 
-/// A frame's colour (PNG) and depth (16-bit PNG) as `foxglove.CompressedImage`s.
-fn frame_images(view: &View) -> Vec<Out> {
+/// A frame's colour (PNG) and depth (16-bit PNG) as `foxglove.CompressedImage`s, stamped
+/// `shift` s on.
+fn frame_images(view: &View, shift: f64) -> Vec<Out> {
     let frame = &view.frame;
+    let stamp = shift + frame.stamp;
     let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
     let colour =
         image::RgbImage::from_raw(w, h, frame.colour.clone()).map(image::DynamicImage::from);
@@ -194,12 +227,12 @@ fn frame_images(view: &View) -> Vec<Out> {
                 .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
                 .ok()?;
             let message = CompressedImage {
-                timestamp: Timestamp::of(frame.stamp),
+                timestamp: Timestamp::of(stamp),
                 frame_id: view.camera.clone(),
                 data: png,
                 format: "png".into(),
             };
-            let mut out = Out::json(channel, frame.stamp, &message)?;
+            let mut out = Out::json(channel, stamp, &message)?;
             out.topic = channel.topic_for(&view.camera);
             Some(out)
         })

@@ -1,6 +1,7 @@
-//! A recorded session read back as the updates the console was sent, in order, each frame's
-//! pixels put back from the camera channels, so that folding them into a `ConsoleModel` shows
-//! the session as it looked live.
+//! A recorded session read back as the updates the console was sent, in order. Frames come
+//! back without their pixels, which stay in the file ([`Frames`]) until a panel shows them:
+//! opening a long session reads its indexes and small messages only. A campaign's trials are
+//! laid end to end: from each [`Update::Trial`] on, frame stamps are moved to the file's clock.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -15,38 +16,45 @@ use super::model::Update;
 
 /// A session to review.
 pub struct Replay {
-    /// Each update with its clock time, s, in the order it was sent.
+    /// Each update with its clock time, s, in the order it was sent; frames without pixels.
     pub updates: Vec<(f64, Update)>,
     /// What was odd about the file.
     pub warnings: Vec<String>,
+    /// The frames' pixels, in the file.
+    pub frames: Arc<Frames>,
 }
 
 /// Reads the session at `path`.
 pub fn load(path: &Path) -> Result<Replay, String> {
-    let recording = Recording::open(path)?;
+    load_with_progress(path, &|_| {})
+}
+
+/// Reads the session at `path`, telling `progress` how far it is (0..1).
+pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Replay, String> {
+    let recording = Recording::open_with_progress(path, &|p| progress(0.8 * p))?;
     let mut warnings = recording.warnings.clone();
-    // The camera images by topic and stamp.
-    let images: HashMap<(&str, u64), &[u8]> = recording
-        .messages
-        .iter()
-        .filter(|m| COLOUR.matches(&m.topic) || DEPTH.matches(&m.topic))
-        .map(|m| ((m.topic.as_str(), m.log_time), m.data.as_slice()))
-        .collect();
     let mut unreadable = 0;
-    let mut missing = 0;
     let mut updates = Vec::new();
-    for message in recording
-        .messages
-        .iter()
-        .filter(|m| m.topic == UPDATES.topic)
-    {
-        let Ok(mut update) = serde_json::from_slice::<Update>(&message.data) else {
+    // The clock the running trial's own times count from (a campaign's; 0 otherwise).
+    let mut origin = 0.0;
+    let total = recording.messages.len().max(1);
+    for (i, message) in recording.messages.iter().enumerate() {
+        if i % 4096 == 0 {
+            progress(0.8 + 0.2 * i as f64 / total as f64);
+        }
+        if &*message.topic != UPDATES.topic {
+            continue;
+        }
+        let Ok(mut update) = serde_json::from_slice::<Update>(recording.data(message)) else {
             unreadable += 1;
             continue;
         };
-        for view in update.views_mut() {
-            if !restore_pixels(Arc::make_mut(view), &images) {
-                missing += 1;
+        if let Update::Trial(trial) = &update {
+            origin = trial.start;
+        }
+        if origin != 0.0 {
+            for view in update.views_mut() {
+                Arc::make_mut(view).frame.stamp += origin;
             }
         }
         updates.push((message.log_time as f64 * 1e-9, update));
@@ -56,37 +64,72 @@ pub fn load(path: &Path) -> Result<Replay, String> {
             "{unreadable} updates could not be read and are left out"
         ));
     }
-    if missing > 0 {
-        warnings.push(format!(
-            "{missing} frames have no pixels in the file and show black"
-        ));
-    }
     if updates.is_empty() {
         return Err(format!("{}: no console updates recorded", path.display()));
     }
-    Ok(Replay { updates, warnings })
+    progress(1.0);
+    Ok(Replay {
+        updates,
+        warnings,
+        frames: Arc::new(Frames::new(recording)),
+    })
 }
 
-/// Puts a frame's colour and depth back from the images; `false` (and a black frame) when
-/// they are missing or do not decode to the frame's size.
-fn restore_pixels(view: &mut View, images: &HashMap<(&str, u64), &[u8]>) -> bool {
-    let frame = &mut view.frame;
-    let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
-    let stamp = nanoseconds(frame.stamp);
-    let decode = |topic: String| {
-        let bytes = images.get(&(topic.as_str(), stamp))?;
-        let message: CompressedImage = serde_json::from_slice(bytes).ok()?;
-        let image =
-            image::load_from_memory_with_format(&message.data, image::ImageFormat::Png).ok()?;
-        (image.width() == w && image.height() == h).then_some(image)
-    };
-    let colour = decode(COLOUR.topic_for(&view.camera)).map(|i| i.into_rgb8().into_raw());
-    let depth = decode(DEPTH.topic_for(&view.camera)).map(|i| i.into_luma16().into_raw());
-    let pixels = (w * h) as usize;
-    let restored = colour.is_some() && depth.is_some();
-    frame.colour = colour.unwrap_or_else(|| vec![0; pixels * 3]);
-    frame.depth = depth.unwrap_or_else(|| vec![0; pixels]);
-    restored
+/// Every recorded frame's colour and depth images, by camera topic and stamp, read from the
+/// file on demand.
+pub struct Frames {
+    recording: Recording,
+    images: HashMap<(Arc<str>, u64), usize>,
+}
+
+impl Frames {
+    fn new(recording: Recording) -> Frames {
+        let images = recording
+            .messages
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| COLOUR.matches(&m.topic) || DEPTH.matches(&m.topic))
+            .map(|(i, m)| ((m.topic.clone(), m.log_time), i))
+            .collect();
+        Frames { recording, images }
+    }
+
+    /// `view` with its pixels put back from the file; `None` when they are missing or do not
+    /// decode to the frame's size.
+    pub fn restore(&self, view: &View) -> Option<View> {
+        let frame = &view.frame;
+        let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
+        let stamp = nanoseconds(frame.stamp);
+        let decode = |topic: String| {
+            let &index = self.images.get(&(Arc::from(topic.as_str()), stamp))?;
+            let data = self.recording.data(&self.recording.messages[index]);
+            let message: CompressedImage = serde_json::from_slice(data).ok()?;
+            let image = image::load_from_memory(&message.data).ok()?;
+            (image.width() == w && image.height() == h).then_some(image)
+        };
+        let colour = decode(COLOUR.topic_for(&view.camera))?
+            .into_rgb8()
+            .into_raw();
+        let depth = decode(DEPTH.topic_for(&view.camera))?
+            .into_luma16()
+            .into_raw();
+        let mut restored = view.clone();
+        restored.frame.colour = colour;
+        restored.frame.depth = depth;
+        Some(restored)
+    }
+
+    /// `view` with its pixels, black where the file has none.
+    pub fn restore_or_black(&self, view: &View) -> View {
+        self.restore(view).unwrap_or_else(|| {
+            let mut black = view.clone();
+            let k = view.frame.intrinsics;
+            let pixels = (k.width * k.height) as usize;
+            black.frame.colour = vec![0; pixels * 3];
+            black.frame.depth = vec![0; pixels];
+            black
+        })
+    }
 }
 
 #[cfg(test)]
@@ -153,6 +196,9 @@ mod tests {
         let Update::Feed(back) = &replay.updates[0].1 else {
             panic!("{:?}", replay.updates[0].1)
         };
+        // The pixels stay in the file until asked for.
+        assert!(back.frame.colour.is_empty());
+        let back = replay.frames.restore(back).unwrap();
         assert_eq!(back.frame.colour, frame.frame.colour);
         assert_eq!(back.frame.depth, frame.frame.depth);
         assert_eq!(back.frame.camera_pose, frame.frame.camera_pose);

@@ -88,11 +88,23 @@ pub struct Recorder {
     queue: Mutex<Option<SyncSender<Entry>>>,
     counters: Arc<Counters>,
     thread: Mutex<Option<JoinHandle<()>>>,
+    /// Whether a full queue waits for room rather than drop (headless runs in simulated time).
+    waits: bool,
 }
 
 impl Recorder {
     /// Creates `path` (and its folder) and starts the writer.
     pub fn create(path: &Path) -> Result<Recorder, String> {
+        Recorder::start(path, false)
+    }
+
+    /// As [`Recorder::create`], for a headless run in simulated time, which can wait for the
+    /// disk: a full queue makes the caller wait instead of dropping.
+    pub fn create_waiting(path: &Path) -> Result<Recorder, String> {
+        Recorder::start(path, true)
+    }
+
+    fn start(path: &Path, waits: bool) -> Result<Recorder, String> {
         if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(folder)
                 .map_err(|e| format!("cannot create {}: {e}", folder.display()))?;
@@ -126,6 +138,7 @@ impl Recorder {
             queue: Mutex::new(Some(queue)),
             counters,
             thread: Mutex::new(Some(thread)),
+            waits,
         })
     }
 
@@ -163,11 +176,18 @@ impl Recorder {
             self.counters.dropped.fetch_add(1, Ordering::Relaxed);
             false
         };
+        if self.waits {
+            while self.counters.queued_bytes.load(Ordering::Relaxed) > 0
+                && self.counters.queued_bytes.load(Ordering::Relaxed) + size > QUEUE_BYTES
+            {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
         let queued = self
             .counters
             .queued_bytes
             .fetch_add(size, Ordering::Relaxed);
-        if queued + size > QUEUE_BYTES {
+        if queued + size > QUEUE_BYTES && !(self.waits && queued == 0) {
             self.counters
                 .queued_bytes
                 .fetch_sub(size, Ordering::Relaxed);
@@ -179,7 +199,14 @@ impl Recorder {
             make()
         });
         let queue = self.queue.lock().unwrap_or_else(PoisonError::into_inner);
-        match queue.as_ref().map(|q| q.try_send(entry)) {
+        let sent = queue.as_ref().map(|q| {
+            if self.waits {
+                q.send(entry).map_err(|e| TrySendError::Disconnected(e.0))
+            } else {
+                q.try_send(entry)
+            }
+        });
+        match sent {
             Some(Ok(())) => true,
             Some(Err(TrySendError::Full(_))) => {
                 self.counters

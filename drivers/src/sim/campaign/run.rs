@@ -26,7 +26,7 @@ pub fn run_campaign(
     trials: usize,
     seed: u64,
     jobs: usize,
-    watch: &Watch,
+    watch: &Watch<'_>,
     done: &(dyn Fn(&TrialRecord, usize) + Sync),
 ) -> Result<Vec<TrialRecord>, String> {
     let next = AtomicUsize::new(0);

@@ -270,7 +270,7 @@ pub fn run_alone(
 }
 
 /// Makes the publisher of a campaign's trial (its number, its seed, its world).
-pub type Watch = dyn Fn(usize, u64, &SharedWorld) -> Publisher + Sync;
+pub type Watch<'a> = dyn Fn(usize, u64, &SharedWorld) -> Publisher + Sync + 'a;
 
 /// The publisher of an unwatched trial: it drops every event.
 pub fn unwatched(_trial: usize, _seed: u64, _world: &SharedWorld) -> Publisher {
@@ -283,7 +283,7 @@ pub fn run_watched(
     trial: usize,
     seed: u64,
     worker: &mut Worker,
-    watch: &Watch,
+    watch: &Watch<'_>,
 ) -> Result<TrialRecord, String> {
     let (_commands, receiver) = channel();
     run_trial(setup, trial, seed, worker, receiver, |world| {
