@@ -88,6 +88,100 @@ fn a_campaign_prints_the_table_and_writes_trials_figure_and_report() {
 }
 
 #[test]
+fn a_recorded_campaign_reviews_trial_by_trial() {
+    use vader_app::console::model::Update;
+    use vader_app::console::playback::Playback;
+    use vader_app::console::review;
+    use vader_core::harvest::Event;
+    use vader_core::record::Recording;
+    use vader_core::record::channels::{CYCLES, DEVICES, TRANSITIONS};
+    use vader_core::record::messages::TransitionMessage;
+
+    let dir = scratch("campaign-record");
+    let (file, report) = (dir.join("campaign.mcap"), dir.join("report.json"));
+    let out = dir.to_str().unwrap();
+    let run = vader(&[
+        "sim",
+        "--trials",
+        "3",
+        "--jobs",
+        "2",
+        "--seed",
+        "11",
+        "--out",
+        out,
+        "--report",
+        report.to_str().unwrap(),
+        "--record",
+        file.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    assert!(run.stdout.contains(", 0 dropped"), "{}", run.stdout);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let trials = json["trials"].as_array().unwrap();
+    let cycles: u64 = trials.iter().map(|t| t["cycles"].as_u64().unwrap()).sum();
+
+    // Every channel the harvester feeds is there, on one clock that only goes forward.
+    let recording = Recording::open(&file).unwrap();
+    assert!(recording.warnings.is_empty(), "{:?}", recording.warnings);
+    assert_eq!(recording.count(&CYCLES) as u64, cycles);
+    assert!(recording.count(&DEVICES) > 3 * 10);
+    let (transitions, _) = recording.decode::<TransitionMessage>(&TRANSITIONS);
+    assert!(transitions.windows(2).all(|w| w[0].0 <= w[1].0));
+
+    // Review: the trials in order, end to end, each with the seed it replays from.
+    let replay = review::load(&file).unwrap();
+    let starts: Vec<(f64, usize, u64, f64)> = replay
+        .updates
+        .iter()
+        .filter_map(|(t, u)| match u {
+            Update::Trial(trial) => Some((*t, trial.index, trial.seed, trial.start)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(starts.len(), 3);
+    for (i, (at, index, seed, start)) in starts.iter().enumerate() {
+        assert_eq!(*index, i);
+        assert_eq!(*seed, trials[i]["seed"].as_u64().unwrap());
+        assert!((at - start).abs() < 1e-6, "trial {i} at {at} starts {start}");
+        if i > 0 {
+            let sim_time = trials[i - 1]["sim_time"].as_f64().unwrap();
+            assert!((start - starts[i - 1].3 - sim_time - 1.0).abs() < 1e-6);
+        }
+    }
+    // Each cycle lies within its trial.
+    let cycle_times: Vec<f64> = replay
+        .updates
+        .iter()
+        .filter_map(|(t, u)| matches!(u, Update::Harvest(Event::Cycle(_))).then_some(*t))
+        .collect();
+    assert_eq!(cycle_times.len() as u64, cycles);
+    let playback = Playback::new(replay);
+    assert_eq!(playback.harvests().len() as u64, cycles);
+    for h in playback.harvests() {
+        let trial = starts.iter().rposition(|s| s.3 <= h.span.0).unwrap();
+        assert!(starts.get(trial + 1).is_none_or(|next| h.span.1 < next.3));
+    }
+    let marks: Vec<&str> = playback.marks().iter().map(|m| m.what.as_str()).collect();
+    let second = format!("trial 1 (seed {}) begins", starts[1].2);
+    assert!(marks.contains(&second.as_str()), "{marks:?}");
+
+    // Its harvest metrics export like a console session's.
+    let metrics = dir.join("metrics.csv");
+    let export = vader(&[
+        "export",
+        file.to_str().unwrap(),
+        "--metrics",
+        metrics.to_str().unwrap(),
+    ]);
+    assert_eq!(export.code, exit::OK, "{}", export.stderr);
+    let csv = std::fs::read_to_string(&metrics).unwrap();
+    assert_eq!(csv.lines().count() as u64, cycles + 1, "{csv}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn bad_campaign_arguments_are_refused_with_the_reason() {
     let dir = scratch("campaign-bad");
     let out = dir.to_str().unwrap();
