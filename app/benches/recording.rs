@@ -47,7 +47,7 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("vader-recording-bench-{}", std::process::id()));
     let path = dir.join("bench.mcap");
     let recorder = Arc::new(Recorder::create(&path).expect("the file"));
-    let sink = recording_sink(Arc::new(|_| {}), recorder.clone(), names);
+    let sink = recording_sink(Arc::new(|_| {}), recorder.clone(), Arc::new(rig.clone()));
     let mut pacer = Pacer::new(Duration::from_secs_f64(1.0 / 30.0));
     let start = Instant::now();
     let mut sent = 0u64;

@@ -39,7 +39,7 @@ struct Order {
 /// A campaign being recorded.
 pub struct CampaignRecording {
     recorder: Recorder,
-    arms: Vec<String>,
+    rig: Rig,
     running: Mutex<HashMap<usize, Buffer>>,
     order: Mutex<Order>,
 }
@@ -53,7 +53,7 @@ impl CampaignRecording {
     pub fn create(path: &Path, rig: &Rig) -> Result<CampaignRecording> {
         Ok(CampaignRecording {
             recorder: Recorder::create_waiting(path).map_err(anyhow::Error::msg)?,
-            arms: rig.arms.iter().map(|a| a.name.clone()).collect(),
+            rig: rig.clone(),
             running: Mutex::new(HashMap::new()),
             order: Mutex::new(Order::default()),
         })
@@ -116,7 +116,7 @@ impl CampaignRecording {
             if let Update::Trial(t) = &mut update {
                 t.start = start;
             }
-            record(&self.recorder, &self.arms, &mut clock, &update);
+            record(&self.recorder, &self.rig, &mut clock, &update);
         }
         let harvested = trial.peppers.iter().filter(|p| p.failure.is_none()).count();
         let entry = LogEntry {
@@ -133,7 +133,7 @@ impl CampaignRecording {
         };
         let at = start + entry.at;
         self.recorder.record(&LOG, at, &log_line(&entry));
-        record(&self.recorder, &self.arms, &mut clock, &Update::Log(entry));
+        record(&self.recorder, &self.rig, &mut clock, &Update::Log(entry));
     }
 
     /// Writes what is left and closes the file.

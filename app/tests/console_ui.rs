@@ -15,6 +15,7 @@ use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Event, Failure, Gates, HarvestOptions, Outcome, Phase};
 use vader_core::record::Recording;
 use vader_core::record::channels;
+use vader_core::record::foxglove::{FrameTransforms, PointCloud, SceneUpdate};
 use vader_core::record::messages::{
     CommandMessage, DeviceStateMessage, TeleopMessage, TransitionMessage,
 };
@@ -358,6 +359,67 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
     let (devices, _) = recording.decode::<DeviceStateMessage>(&channels::DEVICES);
     assert!(devices.len() > 10 && devices.iter().all(|(_, d)| d.arms.len() == 2));
     assert!(recording.count(&channels::LOG) > 0);
+    // Every channel against the updates it was made from: one image pair, camera frame and
+    // (where the segmenter found something) point cloud per frame, one set of frames per device
+    // sample, one scene update per look, candidate set and plan.
+    let (updates, bad) = recording.decode::<Update>(&channels::UPDATES);
+    assert_eq!(bad, None);
+    let views: Vec<_> = updates.iter().flat_map(|(_, u)| u.views()).collect();
+    assert!(!views.is_empty());
+    assert_eq!(recording.count(&channels::DEVICES), devices.len());
+    let images = |spec: &channels::ChannelSpec| {
+        recording
+            .messages
+            .iter()
+            .filter(|m| spec.matches(&m.topic))
+            .count()
+    };
+    assert_eq!(images(&channels::COLOUR), views.len());
+    assert_eq!(images(&channels::DEPTH), views.len());
+    assert!(images(&channels::POINTS) <= views.len());
+    assert_eq!(
+        recording.count(&channels::TRANSFORMS),
+        devices.len() + views.len()
+    );
+    let (frames, _) = recording.decode::<FrameTransforms>(&channels::TRANSFORMS);
+    assert!(frames.iter().any(|(_, f)| {
+        f.transforms.len() == 5
+            && f.transforms
+                .iter()
+                .any(|t| t.child_frame_id == "gripper/tcp")
+    }));
+    let scene_events = updates
+        .iter()
+        .filter(|(_, u)| {
+            matches!(
+                u,
+                Update::Harvest(
+                    Event::Perceived { .. } | Event::Candidates { .. } | Event::Planned { .. }
+                )
+            )
+        })
+        .count();
+    assert!(scene_events > 0);
+    assert_eq!(recording.count(&channels::SCENE), scene_events);
+    let (scenes, _) = recording.decode::<SceneUpdate>(&channels::SCENE);
+    assert!(scenes.iter().all(|(_, s)| s.entities.len() == 1));
+    let cycles = updates
+        .iter()
+        .filter(|(_, u)| matches!(u, Update::Harvest(Event::Cycle(_))))
+        .count();
+    assert_eq!(recording.count(&channels::CYCLES), cycles);
+    for m in recording
+        .messages
+        .iter()
+        .filter(|m| channels::POINTS.matches(&m.topic))
+    {
+        let cloud: PointCloud = serde_json::from_slice(recording.data(m)).unwrap();
+        assert_eq!(cloud.point_stride, 13);
+        assert!(!cloud.data.is_empty() && cloud.data.len() % 13 == 0);
+        // Points in front of the platform, where the plants are.
+        let x = f32::from_le_bytes(cloud.data[0..4].try_into().unwrap());
+        assert!((0.2..2.0).contains(&x), "{x}");
+    }
 
     // Review: the console on the file shows the session at the cursor.
     let replay = review::load(&files[0].path()).unwrap();

@@ -144,7 +144,10 @@ fn a_recorded_campaign_reviews_trial_by_trial() {
     for (i, (at, index, seed, start)) in starts.iter().enumerate() {
         assert_eq!(*index, i);
         assert_eq!(*seed, trials[i]["seed"].as_u64().unwrap());
-        assert!((at - start).abs() < 1e-6, "trial {i} at {at} starts {start}");
+        assert!(
+            (at - start).abs() < 1e-6,
+            "trial {i} at {at} starts {start}"
+        );
         if i > 0 {
             let sim_time = trials[i - 1]["sim_time"].as_f64().unwrap();
             assert!((start - starts[i - 1].3 - sim_time - 1.0).abs() < 1e-6);

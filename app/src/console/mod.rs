@@ -6,6 +6,7 @@ pub mod app;
 pub mod bottom;
 pub mod controls;
 pub mod feeds;
+pub mod foxglove;
 pub mod frame_cache;
 pub mod model;
 pub mod playback;

@@ -12,7 +12,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use vader_core::harvest::Event;
 use vader_core::harvest::View;
 use vader_core::record::channels::{
-    COLOUR, COMMANDS, CYCLES, DEPTH, DEVICES, TELEOP, TRANSITIONS, UPDATES,
+    COLOUR, COMMANDS, CYCLES, DEPTH, DEVICES, POINTS, SCENE, TELEOP, TRANSFORMS, TRANSITIONS,
+    UPDATES,
 };
 use vader_core::record::messages::{
     ArmMessage, CommandMessage, CompressedImage, CycleMessage, DeviceStateMessage, LogLine,
@@ -20,6 +21,9 @@ use vader_core::record::messages::{
 };
 use vader_core::record::{Out, Recorder, RecorderStats};
 
+use vader_core::robot::Rig;
+
+use super::foxglove;
 use super::model::{Level, LiveSample, LogEntry, Update};
 use super::session::Sink;
 
@@ -80,9 +84,9 @@ struct State {
     reported: Instant,
 }
 
-/// A sink that records each update with `recorder` and then hands it to `inner`; once a second
-/// it also tells `inner` how the recording goes.
-pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, arms: Vec<String>) -> Sink {
+/// A sink that records each update of a session on `rig` with `recorder` and then hands it to
+/// `inner`; once a second it also tells `inner` how the recording goes.
+pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, rig: Arc<Rig>) -> Sink {
     inner(Update::Recording(
         recorder.path().to_path_buf(),
         RecorderStats::default(),
@@ -94,7 +98,7 @@ pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, arms: Vec<String>) -
     Arc::new(move |update: Update| {
         let report = {
             let mut state = state.lock().unwrap_or_else(PoisonError::into_inner);
-            record(&recorder, &arms, &mut state.clock, &update);
+            record(&recorder, &rig, &mut state.clock, &update);
             let due = state.reported.elapsed() >= REPORT_PERIOD;
             if due {
                 state.reported = Instant::now();
@@ -111,8 +115,8 @@ pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, arms: Vec<String>) -
     })
 }
 
-/// Records `update` (names the arms in `arms`) on the file's clock; `clock` follows it.
-pub fn record(recorder: &Recorder, arms: &[String], clock: &mut Clock, update: &Update) {
+/// Records `update` of a session on `rig` on the file's clock; `clock` follows it.
+pub fn record(recorder: &Recorder, rig: &Rig, clock: &mut Clock, update: &Update) {
     let own = match update {
         Update::Harvest(event) => Some(event.at()),
         Update::Live(sample) => Some(sample.time),
@@ -128,6 +132,11 @@ pub fn record(recorder: &Recorder, arms: &[String], clock: &mut Clock, update: &
         let (at, update) = (clock.file(clock.now), update.clone());
         let size = frame_bytes(&update) + 1024;
         recorder.record_with(size, move || replayable(at, shift, &update));
+    }
+    if let Update::Harvest(event) = update
+        && let Some(scene) = foxglove::scene_update(rig, event, clock.file(event.at()))
+    {
+        recorder.record(&SCENE, clock.file(event.at()), &scene);
     }
     match update {
         Update::Harvest(Event::Transition {
@@ -164,8 +173,9 @@ pub fn record(recorder: &Recorder, arms: &[String], clock: &mut Clock, update: &
             recorder.record(&CYCLES, clock.file(cycle.span.1), &message);
         }
         Update::Live(sample) => {
-            let message = device_state(arms, sample);
-            recorder.record(&DEVICES, clock.file(sample.time), &message);
+            let at = clock.file(sample.time);
+            recorder.record(&DEVICES, at, &device_state(rig, sample));
+            recorder.record(&TRANSFORMS, at, &foxglove::transforms(rig, sample, at));
         }
         Update::Teleop(status) => {
             let message = TeleopMessage {
@@ -189,13 +199,25 @@ pub fn record(recorder: &Recorder, arms: &[String], clock: &mut Clock, update: &
 }
 
 /// An update as review replays it: on [`UPDATES`] at `at` on the file's clock, its frames'
-/// pixels on the camera channels at each frame's stamp (`shift` on, on the file's clock).
+/// pixels on the camera channels at each frame's stamp (`shift` on, on the file's clock), with
+/// the camera's place and the frame's point cloud for Foxglove.
 fn replayable(at: f64, shift: f64, update: &Update) -> Vec<Out> {
-    let mut out: Vec<Out> = update
-        .views()
-        .into_iter()
-        .flat_map(|view| frame_images(view, shift))
-        .collect();
+    let mut out = Vec::new();
+    for view in update.views() {
+        let stamp = shift + view.frame.stamp;
+        out.extend(frame_images(view, stamp));
+        out.extend(Out::json(
+            &TRANSFORMS,
+            stamp,
+            &foxglove::camera_transform(view, stamp),
+        ));
+        if let Some(cloud) = foxglove::point_cloud(view, stamp)
+            && let Some(mut points) = Out::json(&POINTS, stamp, &cloud)
+        {
+            points.topic = POINTS.topic_for(&view.camera);
+            out.push(points);
+        }
+    }
     out.extend(Out::json(&UPDATES, at, update));
     out
 }
@@ -210,10 +232,9 @@ fn frame_bytes(update: &Update) -> usize {
 }
 
 /// A frame's colour (PNG) and depth (16-bit PNG) as `foxglove.CompressedImage`s, stamped
-/// `shift` s on.
-fn frame_images(view: &View, shift: f64) -> Vec<Out> {
+/// `stamp` on the file's clock.
+fn frame_images(view: &View, stamp: f64) -> Vec<Out> {
     let frame = &view.frame;
-    let stamp = shift + frame.stamp;
     let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
     let colour =
         image::RgbImage::from_raw(w, h, frame.colour.clone()).map(image::DynamicImage::from);
@@ -239,15 +260,15 @@ fn frame_images(view: &View, shift: f64) -> Vec<Out> {
         .collect()
 }
 
-fn device_state(arms: &[String], sample: &LiveSample) -> DeviceStateMessage {
+fn device_state(rig: &Rig, sample: &LiveSample) -> DeviceStateMessage {
     DeviceStateMessage {
         time: sample.time,
         arms: sample
             .arms
             .iter()
-            .zip(arms)
-            .map(|(a, name)| ArmMessage {
-                name: name.clone(),
+            .zip(&rig.arms)
+            .map(|(a, arm)| ArmMessage {
+                name: arm.name.clone(),
                 positions: a.joints.iter().copied().collect(),
                 motion: format!("{:?}", a.motion).to_lowercase(),
                 fault: a.fault.clone(),

@@ -179,7 +179,13 @@ mod tests {
         let sink = recording_sink(
             Arc::new(move |_| *counting.lock().unwrap() += 1),
             recorder.clone(),
-            vec!["gripper".into(), "cutter".into()],
+            Arc::new(
+                vader_core::robot::Rig::load(concat!(
+                    env!("CARGO_MANIFEST_DIR"),
+                    "/../assets/rig.toml"
+                ))
+                .unwrap(),
+            ),
         );
         let frame = view(1.25);
         sink(Update::Feed(Arc::new(frame.clone())));

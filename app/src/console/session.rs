@@ -143,10 +143,7 @@ impl Session {
             None => None,
         };
         let sink = match &recorder {
-            Some(recorder) => {
-                let arms = config.rig.arms.iter().map(|a| a.name.clone()).collect();
-                recording_sink(sink, recorder.clone(), arms)
-            }
+            Some(recorder) => recording_sink(sink, recorder.clone(), Arc::new(config.rig.clone())),
             None => sink,
         };
         let scene = Arc::new(config.scene.clone());

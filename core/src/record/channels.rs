@@ -1,6 +1,7 @@
-//! The channels of a session recording: topic, schema and version. Messages are JSON; the
-//! log uses Foxglove's well-known `foxglove.Log` schema, so the file opens in Foxglove; the rest
-//! are VADER's own schemas, each versioned in its channel's metadata.
+//! The channels of a session recording: topic, schema and version. Messages are JSON. The log,
+//! the camera images, the point clouds, the frames and the scene (fitted superellipsoids, grasp
+//! candidates, planned tool paths) use Foxglove's well-known schemas, so the file opens in
+//! Foxglove; the rest are VADER's own schemas, each versioned in its channel's metadata.
 
 /// One channel's definition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,8 +92,37 @@ pub const DEPTH: ChannelSpec = ChannelSpec {
     version: 1,
 };
 
+/// The fruit and peduncle pixels of each look's frames, back-projected into the platform
+/// frame (`foxglove.PointCloud`: x, y, z float32 and the class, 1 fruit 2 peduncle);
+/// `{}` is the camera's name.
+pub const POINTS: ChannelSpec = ChannelSpec {
+    topic: "/camera/{}/points",
+    schema: "foxglove.PointCloud",
+    schema_json: r#"{"title":"foxglove.PointCloud","type":"object","properties":{"timestamp":{"type":"object"},"frame_id":{"type":"string"},"pose":{"type":"object"},"point_stride":{"type":"integer"},"fields":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"offset":{"type":"integer"},"type":{"type":"integer"}}}},"data":{"type":"string","contentEncoding":"base64"}}}"#,
+    version: 1,
+};
+
+/// Where everything is (`foxglove.FrameTransforms`): the platform in the row, each arm's base
+/// and tool centre point, each camera at its latest frame.
+pub const TRANSFORMS: ChannelSpec = ChannelSpec {
+    topic: "/tf",
+    schema: "foxglove.FrameTransforms",
+    schema_json: r#"{"title":"foxglove.FrameTransforms","type":"object","properties":{"transforms":{"type":"array","items":{"type":"object","properties":{"timestamp":{"type":"object"},"parent_frame_id":{"type":"string"},"child_frame_id":{"type":"string"},"translation":{"type":"object"},"rotation":{"type":"object"}}}}}}"#,
+    version: 1,
+};
+
+/// What the harvester thinks (`foxglove.SceneUpdate`, platform frame): each look's fitted
+/// superellipsoids, the grasp and cut candidates (arrows, the chosen one brighter) and each
+/// plan's tool paths.
+pub const SCENE: ChannelSpec = ChannelSpec {
+    topic: "/scene",
+    schema: "foxglove.SceneUpdate",
+    schema_json: r#"{"title":"foxglove.SceneUpdate","type":"object","properties":{"deletions":{"type":"array"},"entities":{"type":"array","items":{"type":"object","properties":{"id":{"type":"string"},"frame_id":{"type":"string"},"arrows":{"type":"array"},"lines":{"type":"array"},"triangles":{"type":"array"}}}}}}"#,
+    version: 1,
+};
+
 /// Every channel VADER writes.
-pub const ALL: [ChannelSpec; 9] = [
+pub const ALL: [ChannelSpec; 12] = [
     LOG,
     TRANSITIONS,
     COMMANDS,
@@ -102,6 +132,9 @@ pub const ALL: [ChannelSpec; 9] = [
     UPDATES,
     COLOUR,
     DEPTH,
+    POINTS,
+    TRANSFORMS,
+    SCENE,
 ];
 
 impl ChannelSpec {

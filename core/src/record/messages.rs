@@ -201,7 +201,7 @@ pub struct CompressedImage {
 }
 
 /// Bytes as a base64 string.
-mod base64_bytes {
+pub(crate) mod base64_bytes {
     use base64::Engine;
     use base64::engine::general_purpose::STANDARD;
     use serde::{Deserialize, Deserializer, Serializer};

@@ -1,8 +1,9 @@
 //! Session recording: the channels and their versioned schemas ([`channels`]), their messages
-//! ([`messages`]), the recorder ([`writer`]: MCAP through the `mcap` crate, off the pipeline's
+//! ([`messages`], Foxglove's scene schemas in [`foxglove`]), the recorder ([`writer`]: MCAP through the `mcap` crate, off the pipeline's
 //! threads, crash-safe to the last second) and the reader ([`reader`]: indexed reads of a mapped file; recovers a file cut short).
 
 pub mod channels;
+pub mod foxglove;
 pub mod messages;
 pub mod reader;
 pub mod writer;
