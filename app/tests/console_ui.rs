@@ -415,7 +415,7 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
     {
         let cloud: PointCloud = serde_json::from_slice(recording.data(m)).unwrap();
         assert_eq!(cloud.point_stride, 13);
-        assert!(!cloud.data.is_empty() && cloud.data.len() % 13 == 0);
+        assert!(!cloud.data.is_empty() && cloud.data.len().is_multiple_of(13));
         // Points in front of the platform, where the plants are.
         let x = f32::from_le_bytes(cloud.data[0..4].try_into().unwrap());
         assert!((0.2..2.0).contains(&x), "{x}");

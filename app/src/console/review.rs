@@ -39,7 +39,7 @@ pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Replay,
     let mut origin = 0.0;
     let total = recording.messages.len().max(1);
     for (i, message) in recording.messages.iter().enumerate() {
-        if i % 4096 == 0 {
+        if i.is_multiple_of(4096) {
             progress(0.8 + 0.2 * i as f64 / total as f64);
         }
         if &*message.topic != UPDATES.topic {

@@ -232,7 +232,7 @@ impl Read {
     fn indexed(&mut self, bytes: &[u8], summary: &mcap::Summary, progress: &dyn Fn(f64)) {
         let chunks = summary.chunk_indexes.len();
         for (i, chunk) in summary.chunk_indexes.iter().enumerate() {
-            if i % 64 == 0 {
+            if i.is_multiple_of(64) {
                 progress(i as f64 / chunks as f64);
             }
             if let Err(e) = self.chunk(bytes, summary, chunk) {
@@ -297,7 +297,7 @@ impl Read {
                 Ok(m) => {
                     // About how far into the file (each record's header is some 31 bytes).
                     read += m.data.len() + 31;
-                    if self.messages.len() % 1024 == 0 {
+                    if self.messages.len().is_multiple_of(1024) {
                         progress((read as f64 / bytes.len() as f64).min(1.0));
                     }
                     self.push(&m.channel, m.log_time, Payload::Loaded(m.data.into_owned()));
