@@ -11,6 +11,7 @@ use std::time::Duration;
 
 use eframe::egui;
 use vader_core::harvest::HarvestOptions;
+use vader_core::record::Recording;
 use vader_drivers::sim::Scene;
 
 use super::bottom::{self, LogFilter, Tab};
@@ -202,17 +203,19 @@ impl ConsoleApp {
         app
     }
 
-    /// The console in review mode on the session at `path`, read on a thread of its own while
-    /// the window shows how far it has got.
-    pub fn review_file(
+    /// The console in review mode on `recording`, read from `path`: its updates are read on a
+    /// thread of their own while the window shows how far it has got.
+    pub fn review_recording(
         cc: &eframe::CreationContext<'_>,
         rig: vader_core::robot::Rig,
         harvest: &HarvestOptions,
+        recording: Recording,
         path: &Path,
     ) -> Self {
         let (_, updates) = channel();
         let mut app = Self::with(cc, rig, harvest, None, updates);
-        app.opening = Some(Opening::start(path.to_path_buf(), cc.egui_ctx.clone()));
+        let opening = Opening::start(recording, path.to_path_buf(), cc.egui_ctx.clone());
+        app.opening = Some(opening);
         app
     }
 
@@ -394,14 +397,14 @@ struct Opening {
 }
 
 impl Opening {
-    fn start(path: PathBuf, ctx: egui::Context) -> Opening {
+    fn start(recording: Recording, path: PathBuf, ctx: egui::Context) -> Opening {
         let progress = Arc::new(AtomicU32::new(0));
         let (send, done) = channel();
         let (file, shared) = (path.clone(), progress.clone());
         std::thread::Builder::new()
             .name("open session".into())
             .spawn(move || {
-                let result = review::load_with_progress(&file, &|p| {
+                let result = review::replay_of(recording, &file, &|p| {
                     shared.store((p as f32).to_bits(), Ordering::Relaxed);
                     ctx.request_repaint();
                 });

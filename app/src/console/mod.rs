@@ -26,22 +26,22 @@ pub fn run(config: SessionConfig) -> anyhow::Result<()> {
     open_window("VADER console", move |cc| ConsoleApp::new(cc, config))
 }
 
-/// Opens the console in review mode on the recorded session at `path`: the window comes up at
-/// once and shows the file being read.
+/// Opens the console in review mode on the recorded session at `path`. Its indexes are read
+/// first (a file that is no session is refused before a window opens); the window comes up and
+/// shows its updates being read.
 pub fn review(rig: vader_core::robot::Rig, path: &std::path::Path) -> anyhow::Result<()> {
-    use std::io::Read;
-    let mut magic = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut magic))
-        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
-    if magic != *mcap::MAGIC {
-        anyhow::bail!("{}: not an MCAP recording", path.display());
+    let recording = vader_core::record::Recording::open(path).map_err(anyhow::Error::msg)?;
+    if recording.count(&vader_core::record::channels::UPDATES) == 0 {
+        anyhow::bail!("{}: no console updates recorded", path.display());
+    }
+    for warning in &recording.warnings {
+        tracing::warn!("{}: {warning}", path.display());
     }
     let title = format!("VADER review: {}", path.display());
     let harvest = vader_core::harvest::HarvestOptions::default();
     let path = path.to_path_buf();
     open_window(&title, move |cc| {
-        ConsoleApp::review_file(cc, rig, &harvest, &path)
+        ConsoleApp::review_recording(cc, rig, &harvest, recording, &path)
     })
 }
 

@@ -32,6 +32,15 @@ pub fn load(path: &Path) -> Result<Replay, String> {
 /// Reads the session at `path`, telling `progress` how far it is (0..1).
 pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Replay, String> {
     let recording = Recording::open_with_progress(path, &|p| progress(0.8 * p))?;
+    replay_of(recording, path, &|p| progress(0.8 + 0.2 * p))
+}
+
+/// The session in `recording` (read from `path`), telling `progress` how far it is (0..1).
+pub fn replay_of(
+    recording: Recording,
+    path: &Path,
+    progress: &dyn Fn(f64),
+) -> Result<Replay, String> {
     let mut warnings = recording.warnings.clone();
     let mut unreadable = 0;
     let mut updates = Vec::new();
@@ -40,7 +49,7 @@ pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Replay,
     let total = recording.messages.len().max(1);
     for (i, message) in recording.messages.iter().enumerate() {
         if i.is_multiple_of(4096) {
-            progress(0.8 + 0.2 * i as f64 / total as f64);
+            progress(i as f64 / total as f64);
         }
         if &*message.topic != UPDATES.topic {
             continue;
