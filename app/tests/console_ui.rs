@@ -17,7 +17,7 @@ use vader_core::record::Recording;
 use vader_core::record::channels;
 use vader_core::record::foxglove::{FrameTransforms, PointCloud, SceneUpdate};
 use vader_core::record::messages::{
-    CommandMessage, DeviceStateMessage, TeleopMessage, TransitionMessage,
+    CommandMessage, DeviceStateMessage, TeleopMessage, TeleopTickMessage, TransitionMessage,
 };
 use vader_core::robot::Rig;
 use vader_core::teleop::Engagement;
@@ -355,6 +355,14 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
             && t.arms
                 .iter()
                 .all(|a| a.engagement == "following the leader")
+    }));
+    // The follower's every tick while the leader drove: its joints, and the targets sent.
+    let (ticks, bad) = recording.decode::<TeleopTickMessage>(&channels::TELEOP_TICKS);
+    assert_eq!(bad, None);
+    assert!(ticks.len() > 10, "{} ticks", ticks.len());
+    assert!(ticks.windows(2).all(|w| w[0].0 <= w[1].0));
+    assert!(ticks.iter().any(|(_, t)| {
+        t.leader.len() == 2 && t.leader_seq.is_some() && t.targets.iter().all(Option::is_some)
     }));
     let (devices, _) = recording.decode::<DeviceStateMessage>(&channels::DEVICES);
     assert!(devices.len() > 10 && devices.iter().all(|(_, d)| d.arms.len() == 2));

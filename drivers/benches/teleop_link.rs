@@ -80,6 +80,7 @@ fn main() {
         follower_rig(&world).expect("the follower's devices"),
         TeleopOptions::default(),
         Box::new(|_| {}),
+        None,
     )
     .expect("the follower loop");
     follower.enable(true);

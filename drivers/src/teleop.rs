@@ -1,7 +1,8 @@
 //! The follower loop: at 100 Hz, while enabled (the operator has taken over), it takes the link's
 //! latest leader sample, runs it through `vader_core::teleop::Follower` (watchdog, alignment,
 //! safety filter) and streams the resulting joint targets to the arms in servo mode, and the
-//! trigger to the tools. It reports what it does as a [`TeleopStatus`] ten times a second.
+//! trigger to the tools. It reports what it does as a [`TeleopStatus`] ten times a second, and
+//! every tick while enabled as a [`TeleopTick`] to a tap (the session's recording), if given.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -11,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use vader_core::hal::{Arm, Tool};
 use vader_core::robot::{DOF, Joints};
-use vader_core::teleop::{ArmLimits, Engagement, Follower, TeleopOptions};
+use vader_core::teleop::{ArmLimits, ArmTick, Engagement, Follower, LeaderSample, TeleopOptions};
 
 use crate::link::{LinkServer, LinkStatus};
 use crate::pace::{Pacer, percentile};
@@ -23,6 +24,18 @@ const REPORT_EVERY: u64 = 10;
 
 /// Checks a whole-rig configuration before it is sent: `Err` names what would touch.
 pub type ContactCheck = Box<dyn Fn(&[Joints]) -> Result<(), String> + Send>;
+
+/// One tick while enabled: the leader sample it followed and what it sent each arm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeleopTick {
+    /// The link's latest leader sample (none: no station has sent one).
+    pub leader: Option<LeaderSample>,
+    /// Each arm's target and tool command, and where it stands.
+    pub arms: Vec<ArmTick>,
+}
+
+/// Gets every tick while the follower is enabled (on the follower's thread: keep it short).
+pub type TickTap = Box<dyn Fn(&TeleopTick) + Send>;
 
 /// The devices the follower drives, and its collision check.
 pub struct FollowerRig {
@@ -89,12 +102,14 @@ pub struct FollowerLoop {
 }
 
 impl FollowerLoop {
-    /// Starts the loop, disabled; `publish` gets each status report.
+    /// Starts the loop, disabled; `publish` gets each status report, `tap` (if any) each tick
+    /// while enabled.
     pub fn spawn(
         server: Arc<LinkServer>,
         rig: FollowerRig,
         options: TeleopOptions,
         publish: Box<dyn Fn(&TeleopStatus) + Send>,
+        tap: Option<TickTap>,
     ) -> Result<FollowerLoop, String> {
         if rig.arms.len() != rig.limits.len() || rig.arms.len() != rig.tools.len() {
             return Err("the follower needs limits and a tool slot for every arm".into());
@@ -110,6 +125,7 @@ impl FollowerLoop {
             enabled: enabled.clone(),
             status: status.clone(),
             publish,
+            tap,
             periods: VecDeque::with_capacity(PERIODS_KEPT),
             ticks: 0,
             problem: None,
@@ -158,6 +174,7 @@ struct LoopState {
     enabled: Arc<AtomicBool>,
     status: Arc<Mutex<TeleopStatus>>,
     publish: Box<dyn Fn(&TeleopStatus) + Send>,
+    tap: Option<TickTap>,
     periods: VecDeque<Duration>,
     ticks: u64,
     problem: Option<String>,
@@ -226,6 +243,12 @@ impl LoopState {
             {
                 self.problem = Some(e.to_string());
             }
+        }
+        if let Some(tap) = &self.tap {
+            tap(&TeleopTick {
+                leader: latest.map(|(sample, _)| sample),
+                arms: ticks.clone(),
+            });
         }
         ticks
             .into_iter()

@@ -104,7 +104,14 @@ fn station(server: &LinkServer, gello: &SimGello, name: &str, token: &str) -> St
 
 fn follower(running: &Running, server: Arc<LinkServer>) -> FollowerLoop {
     let rig = follower_rig(&running.world).unwrap();
-    FollowerLoop::spawn(server, rig, TeleopOptions::default(), Box::new(|_| {})).unwrap()
+    FollowerLoop::spawn(
+        server,
+        rig,
+        TeleopOptions::default(),
+        Box::new(|_| {}),
+        None,
+    )
+    .unwrap()
 }
 
 /// Waits until `ready` holds of the status (up to `limit`), returning it.
@@ -157,10 +164,23 @@ fn the_leader_drives_the_follower_through_the_whole_path() {
     .unwrap();
     let server = Arc::new(server(2));
     let station = station(&server, &gello, "gello-1", TOKEN);
-    let follower = follower(&running, server.clone());
+    // Every tick goes to the tap too (what the session records).
+    let ticks = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let tapped = ticks.clone();
+    let follower = FollowerLoop::spawn(
+        server.clone(),
+        follower_rig(&running.world).unwrap(),
+        TeleopOptions::default(),
+        Box::new(|_| {}),
+        Some(Box::new(move |tick| {
+            tapped.lock().unwrap().push(tick.clone())
+        })),
+    )
+    .unwrap();
     // Disabled (autonomy has the arms): nothing moves however the leader moves.
     std::thread::sleep(Duration::from_millis(300));
     assert!((running.joints(0) - homes[0]).amax() < 1e-9);
+    assert!(ticks.lock().unwrap().is_empty(), "no ticks while disabled");
     follower.enable(true);
     let status = wait_for(&follower, Duration::from_secs(6), |s| {
         s.arms.len() == 2 && s.arms.iter().all(|a| a.engagement == Engagement::Engaged)
@@ -191,6 +211,27 @@ fn the_leader_drives_the_follower_through_the_whole_path() {
     let stats = station.stats();
     assert!(stats.acked > 100 && stats.read_errors == 0, "{stats:?}");
     assert_eq!(stats.role, Some(Role::Control));
+    // The tap saw the leader's samples in order and the targets that followed them.
+    let ticks = ticks.lock().unwrap();
+    assert!(
+        ticks.len() > 200,
+        "{} ticks in 2.5 s and more at 100 Hz",
+        ticks.len()
+    );
+    let seqs: Vec<u64> = ticks
+        .iter()
+        .filter_map(|t| t.leader.as_ref().map(|l| l.seq))
+        .collect();
+    assert!(seqs.windows(2).all(|w| w[0] <= w[1]));
+    let last = ticks.last().unwrap();
+    let target = last.arms[0]
+        .target
+        .expect("an engaged arm is sent a target");
+    assert!(
+        (target[0] - (homes[0][0] + 0.25)).abs() < 0.02,
+        "{target:?}"
+    );
+    assert_eq!(last.leader.as_ref().unwrap().arms.len(), 2);
 }
 
 #[test]

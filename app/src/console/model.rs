@@ -16,6 +16,7 @@ use vader_core::harvest::{
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::Schedule;
 use vader_core::record::RecorderStats;
+use vader_core::record::messages::TeleopTickMessage;
 use vader_core::robot::{Joints, Rig};
 use vader_core::teleop::Engagement;
 use vader_drivers::sim::Scene;
@@ -51,6 +52,9 @@ pub enum Update {
     Recording(PathBuf, RecorderStats),
     /// A recorded campaign's next trial begins: what came before was another scene.
     Trial(TrialStart),
+    /// A follower tick while a leader drives, for the recording only (the window is not sent
+    /// these: 100 a second).
+    TeleopTick(Box<TeleopTickMessage>),
 }
 
 /// A trial of a recorded campaign (`vader sim --trials N --record FILE`), which lays its trials
@@ -498,6 +502,7 @@ impl ConsoleModel {
             Update::Teleop(status) => self.apply_teleop(*status),
             Update::Recording(path, stats) => self.apply_recording(path, stats),
             Update::Trial(trial) => self.begin_trial(trial),
+            Update::TeleopTick(_) => {}
             Update::Run(status) => {
                 let (level, text) = match &status {
                     RunStatus::Ready => (Level::Info, "ready: press Start".to_string()),

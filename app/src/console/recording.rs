@@ -12,12 +12,13 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use vader_core::harvest::Event;
 use vader_core::harvest::View;
 use vader_core::record::channels::{
-    COLOUR, COMMANDS, CYCLES, DEPTH, DEVICES, POINTS, SCENE, TELEOP, TRANSFORMS, TRANSITIONS,
-    UPDATES,
+    COLOUR, COMMANDS, CYCLES, DEPTH, DEVICES, POINTS, SCENE, TELEOP, TELEOP_TICKS, TRANSFORMS,
+    TRANSITIONS, UPDATES,
 };
 use vader_core::record::messages::{
     ArmMessage, CommandMessage, CompressedImage, CycleMessage, DeviceStateMessage, LogLine,
-    PlatformMessage, TeleopArmMessage, TeleopMessage, Timestamp, ToolMessage, TransitionMessage,
+    PlatformMessage, TeleopArmMessage, TeleopMessage, TeleopTickMessage, Timestamp, ToolMessage,
+    TransitionMessage,
 };
 use vader_core::record::{Out, Recorder, RecorderStats};
 
@@ -99,6 +100,10 @@ pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, rig: Arc<Rig>) -> Si
         let report = {
             let mut state = state.lock().unwrap_or_else(PoisonError::into_inner);
             record(&recorder, &rig, &mut state.clock, &update);
+            if matches!(update, Update::TeleopTick(_)) {
+                // Recorded only: the window is not sent the follower's ticks.
+                return;
+            }
             let due = state.reported.elapsed() >= REPORT_PERIOD;
             if due {
                 state.reported = Instant::now();
@@ -127,6 +132,14 @@ pub fn record(recorder: &Recorder, rig: &Rig, clock: &mut Clock, update: &Update
         clock.now = clock.now.max(t);
     }
     let shift = clock.shift;
+    if let Update::TeleopTick(tick) = update {
+        let message = TeleopTickMessage {
+            time: clock.now,
+            ..tick.as_ref().clone()
+        };
+        recorder.record(&TELEOP_TICKS, clock.file(clock.now), &message);
+        return;
+    }
     if !matches!(update, Update::Recording(..)) {
         // The update itself, for review; serialised (and its frames encoded) by the writer.
         let (at, update) = (clock.file(clock.now), update.clone());

@@ -173,7 +173,7 @@ impl Session {
             (PerceptionMode::Full { .. }, None) => unreachable!("loaded above"),
         };
         let teleop = config.teleop.as_ref().and_then(|t| {
-            Teleop::start(t, &world, sink.clone())
+            Teleop::start(t, &world, sink.clone(), recorder.is_some())
                 .map(Arc::new)
                 .map_err(|e| {
                     let text = format!("GELLO teleop is off: {e}; jog is the fallback");

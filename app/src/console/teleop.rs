@@ -8,12 +8,13 @@ use std::net::SocketAddr;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
+use vader_core::record::messages::TeleopTickMessage;
 use vader_core::robot::{DOF, Joints};
 use vader_core::teleop::{JointMap, TeleopOptions, Trigger};
 use vader_drivers::dynamixel::{GelloLeader, LeaderScript, SimGello};
 use vader_drivers::link::{LinkConfig, LinkServer, Station, StationConfig};
 use vader_drivers::sim::{SharedWorld, follower_rig};
-use vader_drivers::teleop::FollowerLoop;
+use vader_drivers::teleop::{FollowerLoop, TeleopTick, TickTap};
 
 use super::model::Update;
 use super::session::Sink;
@@ -76,8 +77,15 @@ pub struct Teleop {
 }
 
 impl Teleop {
-    /// Starts the server and the follower loop on `world` (and the simulated station).
-    pub fn start(config: &TeleopConfig, world: &SharedWorld, sink: Sink) -> Result<Teleop, String> {
+    /// Starts the server and the follower loop on `world` (and the simulated station); with
+    /// `record_ticks`, every follower tick goes to `sink` too (a recording sink, which keeps
+    /// them from the window).
+    pub fn start(
+        config: &TeleopConfig,
+        world: &SharedWorld,
+        sink: Sink,
+        record_ticks: bool,
+    ) -> Result<Teleop, String> {
         let arms = world
             .lock()
             .map_err(|_| "the simulator is broken")?
@@ -96,11 +104,18 @@ impl Teleop {
             simulated_station: config.simulated_station,
         }));
         let report = sink.clone();
+        let tap = record_ticks.then(|| {
+            let sink = sink.clone();
+            Box::new(move |tick: &TeleopTick| {
+                sink(Update::TeleopTick(Box::new(tick_message(tick))))
+            }) as TickTap
+        });
         let follower = FollowerLoop::spawn(
             server.clone(),
             follower_rig(world)?,
             TeleopOptions::default(),
             Box::new(move |status| report(Update::Teleop(Box::new(status.clone())))),
+            tap,
         )?;
         let (station, gello) = if config.simulated_station {
             let maps = simulated_maps(arms);
@@ -225,4 +240,23 @@ fn wave(t: f64) -> Joints {
     let s = 0.15 * ramp * (std::f64::consts::TAU * 0.2 * t).sin();
     let shape: [f64; DOF] = [1.0, 0.0, 0.0, 0.6, 0.0, 0.8, 0.0];
     Joints::from_column_slice(&shape) * s
+}
+
+/// A follower tick as recorded (its time is the session's, set by the recording).
+fn tick_message(tick: &TeleopTick) -> TeleopTickMessage {
+    let leader = tick.leader.as_ref();
+    TeleopTickMessage {
+        time: 0.0,
+        leader_seq: leader.map(|l| l.seq),
+        leader_stamp: leader.map(|l| l.stamp),
+        leader: leader.map_or(Vec::new(), |l| l.arms.clone()),
+        triggers: leader.map_or(Vec::new(), |l| l.triggers.clone()),
+        targets: tick
+            .arms
+            .iter()
+            .map(|a| a.target.map(|q| std::array::from_fn(|i| q[i])))
+            .collect(),
+        tools: tick.arms.iter().map(|a| a.tool).collect(),
+        engagement: tick.arms.iter().map(|a| a.engagement.to_string()).collect(),
+    }
 }

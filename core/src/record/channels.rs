@@ -64,6 +64,15 @@ pub const TELEOP: ChannelSpec = ChannelSpec {
     version: 1,
 };
 
+/// Every follower tick while a leader drives: the leader's joints and trigger, the targets and
+/// tool commands sent.
+pub const TELEOP_TICKS: ChannelSpec = ChannelSpec {
+    topic: "/teleop/ticks",
+    schema: "vader.TeleopTick",
+    schema_json: r#"{"title":"vader.TeleopTick","type":"object","properties":{"time":{"type":"number"},"leader_seq":{"type":["integer","null"]},"leader_stamp":{"type":["number","null"]},"leader":{"type":"array","items":{"type":"array","items":{"type":"number"},"minItems":7,"maxItems":7}},"triggers":{"type":"array","items":{"type":["number","null"]}},"targets":{"type":"array","items":{"type":["array","null"],"items":{"type":"number"}}},"tools":{"type":"array","items":{"type":["number","null"]}},"engagement":{"type":"array","items":{"type":"string"}}}}"#,
+    version: 1,
+};
+
 /// Everything the console was sent, in order, as it was sent (frames without their pixels,
 /// which are on the camera channels): what review replays.
 pub const UPDATES: ChannelSpec = ChannelSpec {
@@ -122,13 +131,14 @@ pub const SCENE: ChannelSpec = ChannelSpec {
 };
 
 /// Every channel VADER writes.
-pub const ALL: [ChannelSpec; 12] = [
+pub const ALL: [ChannelSpec; 13] = [
     LOG,
     TRANSITIONS,
     COMMANDS,
     CYCLES,
     DEVICES,
     TELEOP,
+    TELEOP_TICKS,
     UPDATES,
     COLOUR,
     DEPTH,

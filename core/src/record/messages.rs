@@ -186,6 +186,28 @@ pub struct TeleopMessage {
     pub arms: Vec<TeleopArmMessage>,
 }
 
+/// One follower tick while a GELLO leader drives (100 Hz): the leader sample it followed and
+/// what it sent each arm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TeleopTickMessage {
+    /// Clock time, s (the session's latest, when recorded).
+    pub time: Seconds,
+    /// The leader sample's sequence number and station stamp, s (none: no sample yet).
+    pub leader_seq: Option<u64>,
+    /// The leader sample's stamp on the station's clock, s.
+    pub leader_stamp: Option<f64>,
+    /// Each leader's joints, mapped to the follower's, rad.
+    pub leader: Vec<[f64; 7]>,
+    /// Each leader's trigger squeeze, 0..1.
+    pub triggers: Vec<Option<f64>>,
+    /// Each arm's joint target sent (none: held).
+    pub targets: Vec<Option<[f64; 7]>>,
+    /// Each arm's tool opening sent, percent (none: unchanged).
+    pub tools: Vec<Option<f64>>,
+    /// Each arm's standing, in words.
+    pub engagement: Vec<String>,
+}
+
 /// An image in a compressed format (`foxglove.CompressedImage`; over JSON its bytes are base64).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct CompressedImage {
