@@ -54,6 +54,14 @@ pub enum HalError {
         /// The problem.
         error: TrajectoryError,
     },
+    /// A tool reports trouble (a servo alarm, blades that jammed) and stays as it is.
+    #[error("{device}: {fault}")]
+    ToolFault {
+        /// Device name.
+        device: String,
+        /// The trouble, in plain words.
+        fault: String,
+    },
     /// The device answered with something that does not parse.
     #[error("{device}: bad reply: {detail}")]
     Protocol {
@@ -235,12 +243,16 @@ pub struct ToolState {
     pub open_percent: f64,
     /// Commanded opening, percent.
     pub target_percent: f64,
+    /// Whether it stopped short of its commanded opening on something, pushing at its force
+    /// limit (the soft gripper on a fruit).
+    #[serde(default)]
+    pub holding: bool,
 }
 
 impl ToolState {
-    /// Whether the tool has reached its commanded opening.
+    /// Whether the tool has reached its commanded opening, or holds what stopped it.
     pub fn settled(&self) -> bool {
-        (self.open_percent - self.target_percent).abs() < 0.5
+        self.holding || (self.open_percent - self.target_percent).abs() < 0.5
     }
 }
 

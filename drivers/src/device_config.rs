@@ -14,6 +14,7 @@ use thiserror::Error;
 use vader_core::hal::Arm;
 use vader_core::robot::Rig;
 
+use crate::dynamixel::{Bus, BusOptions};
 use crate::xarm::client::{XArm, XArmAddress};
 
 /// The xArm controller's command and real-time report ports.
@@ -73,6 +74,9 @@ pub enum ToolDriver {
         port: PathBuf,
         /// The motor's id.
         id: u8,
+        /// The bus's rate (default 57 600, as the servos ship).
+        #[serde(default = "tool_baud")]
+        baud: u32,
     },
 }
 
@@ -165,6 +169,10 @@ pub struct DeviceReport {
     pub state: Result<String, String>,
 }
 
+fn tool_baud() -> u32 {
+    57_600
+}
+
 /// Tries every configured device once, waiting at most `timeout` for each.
 pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<DeviceReport> {
     let mut out = Vec::new();
@@ -218,10 +226,18 @@ pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<Device
     for (name, driver) in &config.tools {
         let (driver, state) = match driver {
             ToolDriver::Sim => ("sim".to_string(), Ok("simulated".to_string())),
-            ToolDriver::Dynamixel { port, id } => (
-                format!("dynamixel {} id {id}", port.display()),
-                Err("the Dynamixel driver is not in this build".to_string()),
-            ),
+            ToolDriver::Dynamixel { port, id, baud } => {
+                let options = BusOptions {
+                    baud: *baud,
+                    timeout: timeout.min(Duration::from_millis(200)),
+                    retries: 1,
+                };
+                let state = Bus::open(&port.to_string_lossy(), options)
+                    .and_then(|mut bus| bus.ping(*id))
+                    .map(|p| format!("answering, model {}, firmware {}", p.model, p.firmware))
+                    .map_err(|e| e.to_string());
+                (format!("dynamixel {} id {id}", port.display()), state)
+            }
         };
         out.push(DeviceReport {
             device: format!("tool {name}"),

@@ -1,12 +1,15 @@
-//! The Dynamixel bus master against the protocol-level bus simulator, over a real
-//! pseudo-terminal: what a U2D2 and a chain of servos would do.
+//! The Dynamixel bus master and the tools on it against the protocol-level bus simulator, over
+//! a real pseudo-terminal: what a U2D2 and a chain of servos would do.
 
 use std::f64::consts::PI;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use vader_core::hal::{HalError, Tool, ToolKind, ToolState};
 use vader_drivers::dynamixel::packet::ErrorKind;
-use vader_drivers::dynamixel::{Bus, BusError, BusOptions, Fault, SimBus, SimPort, table};
+use vader_drivers::dynamixel::{
+    Bus, BusError, BusOptions, DynamixelTool, Fault, SimBus, SimPort, ToolServo, table,
+};
 
 fn bus_of(ids: std::ops::RangeInclusive<u8>) -> (Arc<Mutex<SimBus>>, SimPort) {
     let bus = Arc::new(Mutex::new(SimBus::new(ids)));
@@ -140,4 +143,117 @@ fn bad_port_settings_are_refused_before_anything_is_sent() {
     };
     let e = Bus::open("/dev/null", options).err().unwrap();
     assert!(e.to_string().contains("12345 baud"), "{e}");
+}
+
+/// Reads the tool until it has settled (or `limit` passes), returning its last state.
+fn settle(tool: &mut DynamixelTool, limit: Duration) -> ToolState {
+    let start = std::time::Instant::now();
+    loop {
+        let state = tool.state().unwrap();
+        if state.settled() || start.elapsed() > limit {
+            return state;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn the_gripper_closes_on_a_fruit_and_holds_it_at_its_grip_current() {
+    let (sim, port) = bus_of(1..=1);
+    let servo = ToolServo::gripper(1);
+    sim.lock().unwrap().set_position(1, servo.open_rad);
+    let mut gripper =
+        DynamixelTool::open("gripper", ToolKind::Gripper, port.path(), servo).unwrap();
+    assert_eq!(sim.lock().unwrap().torque(1), Some(true));
+    let open = settle(&mut gripper, Duration::from_secs(2));
+    assert!(
+        (open.open_percent - 100.0).abs() < 0.5 && !open.holding,
+        "{open:?}"
+    );
+    // A fruit between the fingers 40 % of the way open: the gripper stops on it and holds.
+    let fruit = servo.closed_rad + (servo.open_rad - servo.closed_rad) * 0.4;
+    sim.lock().unwrap().set_block(1, Some(fruit));
+    gripper.command(0.0).unwrap();
+    let held = settle(&mut gripper, Duration::from_secs(3));
+    assert!(held.holding, "{held:?}");
+    assert!((held.open_percent - 40.0).abs() < 1.0, "{held:?}");
+    assert_eq!(held.target_percent, 0.0);
+    // Without a fruit it closes fully: no holding.
+    gripper.command(100.0).unwrap();
+    settle(&mut gripper, Duration::from_secs(3));
+    sim.lock().unwrap().set_block(1, None);
+    gripper.command(0.0).unwrap();
+    let closed = settle(&mut gripper, Duration::from_secs(3));
+    assert!(closed.open_percent < 0.5 && !closed.holding, "{closed:?}");
+}
+
+#[test]
+fn the_cutter_strokes_within_its_time_and_reports_jammed_blades() {
+    let (sim, port) = bus_of(1..=1);
+    let servo = ToolServo::cutter(1);
+    sim.lock().unwrap().set_position(1, servo.open_rad);
+    let mut cutter = DynamixelTool::open("cutter", ToolKind::Cutter, port.path(), servo).unwrap();
+    cutter.command(0.0).unwrap();
+    let start = std::time::Instant::now();
+    let cut = settle(&mut cutter, Duration::from_secs(2));
+    assert!(cut.open_percent < 0.5, "{cut:?}");
+    assert!(start.elapsed() < servo.stroke_time);
+    cutter.command(100.0).unwrap();
+    assert!(settle(&mut cutter, Duration::from_secs(2)).open_percent > 99.5);
+    // Something tough between the blades halfway: past the stroke time it is reported.
+    let halfway = (servo.open_rad + servo.closed_rad) / 2.0;
+    sim.lock().unwrap().set_block(1, Some(halfway));
+    cutter.command(0.0).unwrap();
+    std::thread::sleep(servo.stroke_time + Duration::from_millis(200));
+    match cutter.state() {
+        Err(HalError::ToolFault { device, fault }) => {
+            assert_eq!(device, "cutter");
+            assert!(fault.contains("stalled at 50 % open"), "{fault}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // Jammed: closing again is refused until the blades are opened.
+    let again = cutter.command(0.0).unwrap_err();
+    assert!(again.to_string().contains("jammed"), "{again}");
+    sim.lock().unwrap().set_block(1, None);
+    cutter.command(100.0).unwrap();
+    assert!(settle(&mut cutter, Duration::from_secs(2)).open_percent > 99.5);
+    cutter.command(0.0).unwrap();
+    assert!(settle(&mut cutter, Duration::from_secs(2)).open_percent < 0.5);
+}
+
+#[test]
+fn a_tool_that_is_silent_alarms_or_is_asked_the_impossible_says_so() {
+    let (sim, port) = bus_of(1..=1);
+    sim.lock().unwrap().set_fault(1, Some(Fault::Silent));
+    let silent = DynamixelTool::open(
+        "gripper",
+        ToolKind::Gripper,
+        port.path(),
+        ToolServo::gripper(1),
+    )
+    .err()
+    .expect("a silent servo is no tool");
+    assert!(
+        matches!(&silent, HalError::Disconnected { detail, .. } if detail.contains("no reply")),
+        "{silent}"
+    );
+    sim.lock().unwrap().set_fault(1, None);
+    let mut gripper = DynamixelTool::open(
+        "gripper",
+        ToolKind::Gripper,
+        port.path(),
+        ToolServo::gripper(1),
+    )
+    .unwrap();
+    let refused = gripper.command(120.0).unwrap_err();
+    assert!(refused.to_string().contains("outside 0..100"), "{refused}");
+    // An overloaded servo raises its alarm: the state read says what it is.
+    sim.lock()
+        .unwrap()
+        .set_fault(1, Some(Fault::Hardware(1 << 5)));
+    match gripper.state() {
+        Err(HalError::ToolFault { fault, .. }) => assert!(fault.contains("overload"), "{fault}"),
+        other => panic!("{other:?}"),
+    }
 }

@@ -7,9 +7,11 @@ pub mod gello;
 pub mod packet;
 pub mod sim;
 pub mod table;
+pub mod tool;
 
 pub use bus::{Bus, BusError, BusOptions, PingReply};
 pub use gello::{
     GelloConfig, GelloLeader, LeaderArmConfig, LeaderScript, LeaderTrajectory, SimGello,
 };
 pub use sim::{Fault, Motion, SimBus, SimPort};
+pub use tool::{DynamixelTool, ToolServo};

@@ -44,6 +44,10 @@ struct Servo {
     table: Vec<u8>,
     position: f64,
     velocity: f64,
+    /// Where something stops it (a fruit in the gripper, a jam), rad.
+    block: Option<f64>,
+    /// Whether it presses against its block.
+    pressing: bool,
 }
 
 impl Servo {
@@ -55,10 +59,32 @@ impl Servo {
         table[table::BAUD_RATE as usize] = 1;
         table[table::MAX_POSITION_LIMIT as usize..][..4].copy_from_slice(&4095i32.to_le_bytes());
         table[table::MIN_POSITION_LIMIT as usize..][..4].copy_from_slice(&0i32.to_le_bytes());
+        table[table::CURRENT_LIMIT as usize..][..2].copy_from_slice(&1193u16.to_le_bytes());
+        table[table::OPERATING_MODE as usize] = table::POSITION_MODE;
         Servo {
             table,
             position: 0.0,
             velocity: 0.0,
+            block: None,
+            pressing: false,
+        }
+    }
+
+    fn word(&self, address: u16) -> u16 {
+        let a = address as usize;
+        u16::from_le_bytes([self.table[a], self.table[a + 1]])
+    }
+
+    /// The current it pushes with while blocked: the Goal Current in current-based position
+    /// mode, the Current Limit otherwise; nothing when free.
+    fn current(&self) -> u16 {
+        if !self.pressing {
+            0
+        } else if self.table[table::OPERATING_MODE as usize] == table::CURRENT_POSITION_MODE {
+            self.word(table::GOAL_CURRENT)
+                .min(self.word(table::CURRENT_LIMIT))
+        } else {
+            self.word(table::CURRENT_LIMIT)
         }
     }
 
@@ -86,6 +112,8 @@ impl Servo {
         self.table[table::PRESENT_VELOCITY as usize..][..4]
             .copy_from_slice(&velocity.to_le_bytes());
         self.table[table::MOVING as usize] = (self.velocity.abs() > 1e-3) as u8;
+        let current = self.current();
+        self.table[table::PRESENT_CURRENT as usize..][..2].copy_from_slice(&current.to_le_bytes());
     }
 
     /// Checks and applies a write; the error the servo would answer with, if any.
@@ -174,6 +202,15 @@ impl SimBus {
         self.servos.get(&id).map(Servo::torque)
     }
 
+    /// Puts something in a servo's way at `rad` (a fruit between the gripper's fingers, a
+    /// jammed blade), or takes it away with `None`: turning towards larger angles (the way the
+    /// tools close), the servo stops there and pushes; it turns back freely.
+    pub fn set_block(&mut self, id: u8, block: Option<f64>) {
+        if let Some(servo) = self.servos.get_mut(&id) {
+            servo.block = block;
+        }
+    }
+
     /// Moves the servos along `motion` from now on (replacing any earlier one).
     pub fn set_motion(&mut self, motion: Motion) {
         self.motion = Some(motion);
@@ -209,10 +246,20 @@ impl SimBus {
         };
         for (id, servo) in &mut self.servos {
             let before = servo.position;
+            servo.pressing = false;
             if servo.torque() {
                 let goal = table::ticks_to_rad(servo.item(table::GOAL_POSITION));
                 let reach = TRACKING_SPEED * dt;
-                servo.position += (goal - servo.position).clamp(-reach, reach);
+                let mut next = servo.position + (goal - servo.position).clamp(-reach, reach);
+                if let Some(block) = servo.block
+                    && goal > block
+                    && servo.position <= block
+                    && next >= block
+                {
+                    next = block;
+                    servo.pressing = true;
+                }
+                servo.position = next;
             } else if let Some(&rad) = scripted.get(id) {
                 servo.position = rad;
             }

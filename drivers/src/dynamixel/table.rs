@@ -11,6 +11,10 @@ pub const FIRMWARE_VERSION: u16 = 6;
 pub const ID: u16 = 7;
 /// Baud Rate code, 1 byte, EEPROM (see [`baud_code`]).
 pub const BAUD_RATE: u16 = 8;
+/// Operating Mode, 1 byte, EEPROM (see [`POSITION_MODE`], [`CURRENT_POSITION_MODE`]).
+pub const OPERATING_MODE: u16 = 11;
+/// Current Limit, 2 bytes, EEPROM, units of [`CURRENT_UNIT_MA`].
+pub const CURRENT_LIMIT: u16 = 38;
 /// Max Position Limit, 4 bytes, EEPROM.
 pub const MAX_POSITION_LIMIT: u16 = 48;
 /// Min Position Limit, 4 bytes, EEPROM.
@@ -21,10 +25,14 @@ pub const RAM_START: u16 = 64;
 pub const TORQUE_ENABLE: u16 = 64;
 /// Hardware Error Status, 1 byte, read-only (see `packet::hardware_faults`).
 pub const HARDWARE_ERROR_STATUS: u16 = 70;
+/// Goal Current, 2 bytes, units of [`CURRENT_UNIT_MA`] (current-based position mode).
+pub const GOAL_CURRENT: u16 = 102;
 /// Goal Position, 4 bytes, ticks.
 pub const GOAL_POSITION: u16 = 116;
 /// Moving, 1 byte, read-only.
 pub const MOVING: u16 = 122;
+/// Present Current, 2 bytes, read-only, signed, units of [`CURRENT_UNIT_MA`].
+pub const PRESENT_CURRENT: u16 = 126;
 /// Present Velocity, 4 bytes, read-only, units of 0.229 rev/min.
 pub const PRESENT_VELOCITY: u16 = 128;
 /// Present Position, 4 bytes, read-only, two's complement ticks.
@@ -36,6 +44,15 @@ pub const TABLE_SIZE: u16 = 228;
 
 /// The model number of an XL330-M288 (GELLO's joints).
 pub const XL330_M288: u16 = 1200;
+
+/// Operating Mode: position control.
+pub const POSITION_MODE: u8 = 3;
+/// Operating Mode: current-based position control (goes to the goal, pushing with at most the
+/// Goal Current: a gripper that stops on the fruit).
+pub const CURRENT_POSITION_MODE: u8 = 5;
+/// mA of one unit of the current items (X-series: 2.69 mA; the XL330's 1 mA differs, the tools'
+/// XM430 use this).
+pub const CURRENT_UNIT_MA: f64 = 2.69;
 
 /// Ticks per turn of the position items.
 pub const TICKS_PER_TURN: f64 = 4096.0;

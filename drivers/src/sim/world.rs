@@ -381,6 +381,7 @@ impl SimWorld {
             stamp: self.time,
             open_percent: t.open_percent,
             target_percent: t.target_percent,
+            holding: false,
         }
     }
 
