@@ -320,6 +320,11 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
         any,
     )
     .unwrap();
+    // The cutter's servo on a simulated Dynamixel bus (a pseudo-terminal).
+    let servos = std::sync::Arc::new(std::sync::Mutex::new(
+        vader_drivers::dynamixel::SimBus::new([3]),
+    ));
+    let bus = vader_drivers::dynamixel::SimPort::spawn(servos).unwrap();
     let dir = std::env::temp_dir().join(format!("vader-devices-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("devices.toml");
@@ -328,10 +333,12 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
         format!(
             "[arms.gripper]\ndriver = \"xarm\"\naddress = \"127.0.0.1\"\ncommand_port = {}\nreport_port = {}\n\n\
              [arms.cutter]\ndriver = \"xarm\"\naddress = \"127.0.0.1\"\ncommand_port = {}\n\n\
-             [tools.gripper]\ndriver = \"sim\"\n",
+             [tools.gripper]\ndriver = \"sim\"\n\n\
+             [tools.cutter]\ndriver = \"dynamixel\"\nport = \"{}\"\nid = 3\n",
             server.command_addr().port(),
             server.report_addr().port(),
             free_port(),
+            bus.path(),
         ),
     )
     .unwrap();
@@ -346,6 +353,11 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
     assert!(run.stdout.contains("connected, Ready"), "{}", run.stdout);
     assert!(run.stdout.contains("arm cutter") && run.stdout.contains("NOT READY"));
     assert!(run.stdout.contains("tool gripper: sim: simulated"));
+    assert!(
+        run.stdout.contains("answering, model 1200, firmware 46"),
+        "{}",
+        run.stdout
+    );
 
     // Bad files: an unknown driver, an arm the rig does not have.
     std::fs::write(&file, "[arms.gripper]\ndriver = \"kuka\"\n").unwrap();
