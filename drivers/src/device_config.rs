@@ -169,6 +169,27 @@ pub struct DeviceReport {
     pub state: Result<String, String>,
 }
 
+/// Whether the RealSense camera `serial` is connected.
+#[cfg(feature = "realsense")]
+fn realsense_state(serial: &str) -> Result<String, String> {
+    let found = crate::realsense::serials()?;
+    if found.iter().any(|s| s == serial) {
+        Ok("connected".into())
+    } else {
+        Err(format!("not connected (connected: {})", found.join(", ")))
+    }
+}
+
+/// Without the `realsense` feature there is no RealSense driver: says how to get one.
+#[cfg(not(feature = "realsense"))]
+fn realsense_state(_serial: &str) -> Result<String, String> {
+    Err(
+        "this build has no RealSense driver: install librealsense2 2.56 and build with \
+         `cargo build --release -p vader-app --features realsense`"
+            .into(),
+    )
+}
+
 fn tool_baud() -> u32 {
     57_600
 }
@@ -212,10 +233,9 @@ pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<Device
     for (name, driver) in &config.cameras {
         let (driver, state) = match driver {
             CameraDriver::Sim => ("sim".to_string(), Ok("simulated".to_string())),
-            CameraDriver::Realsense { serial } => (
-                format!("realsense {serial}"),
-                Err("the RealSense driver is not in this build".to_string()),
-            ),
+            CameraDriver::Realsense { serial } => {
+                (format!("realsense {serial}"), realsense_state(serial))
+            }
         };
         out.push(DeviceReport {
             device: format!("camera {name}"),

@@ -1,6 +1,7 @@
 //! vader-drivers: everything that touches a device or the simulated world, behind the device
 //! traits of `vader_core::hal`. The built-in simulator lives in [`sim`], the xArm protocol in
-//! [`xarm`], the Dynamixel bus in [`dynamixel`]; the RealSense driver lands here with its issue.
+//! [`xarm`], the Dynamixel bus and the tools on it in [`dynamixel`], and the RealSense D405
+//! driver in `realsense` (with the `realsense` feature, which links librealsense2).
 
 #![warn(missing_docs)]
 
@@ -8,6 +9,8 @@ pub mod device_config;
 pub mod dynamixel;
 pub mod link;
 pub mod pace;
+#[cfg(feature = "realsense")]
+pub mod realsense;
 pub mod sim;
 pub mod teleop;
 pub mod xarm;

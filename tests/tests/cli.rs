@@ -334,7 +334,8 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
             "[arms.gripper]\ndriver = \"xarm\"\naddress = \"127.0.0.1\"\ncommand_port = {}\nreport_port = {}\n\n\
              [arms.cutter]\ndriver = \"xarm\"\naddress = \"127.0.0.1\"\ncommand_port = {}\n\n\
              [tools.gripper]\ndriver = \"sim\"\n\n\
-             [tools.cutter]\ndriver = \"dynamixel\"\nport = \"{}\"\nid = 3\n",
+             [tools.cutter]\ndriver = \"dynamixel\"\nport = \"{}\"\nid = 3\n\n\
+             [cameras.gripper]\ndriver = \"realsense\"\nserial = \"130322271234\"\n",
             server.command_addr().port(),
             server.report_addr().port(),
             free_port(),
@@ -355,6 +356,13 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
     assert!(run.stdout.contains("tool gripper: sim: simulated"));
     assert!(
         run.stdout.contains("answering, model 1200, firmware 46"),
+        "{}",
+        run.stdout
+    );
+    // The default build has no RealSense driver, and says how to get one.
+    assert!(
+        run.stdout.contains("camera gripper: realsense 130322271234")
+            && run.stdout.contains("--features realsense"),
         "{}",
         run.stdout
     );
