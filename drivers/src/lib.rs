@@ -11,6 +11,7 @@ pub mod link;
 pub mod pace;
 #[cfg(feature = "realsense")]
 pub mod realsense;
+pub mod rigging;
 pub mod sim;
 pub mod teleop;
 pub mod xarm;

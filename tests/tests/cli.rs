@@ -361,7 +361,8 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
     );
     // The default build has no RealSense driver, and says how to get one.
     assert!(
-        run.stdout.contains("camera gripper: realsense 130322271234")
+        run.stdout
+            .contains("camera gripper: realsense 130322271234")
             && run.stdout.contains("--features realsense"),
         "{}",
         run.stdout

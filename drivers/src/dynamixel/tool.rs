@@ -81,14 +81,25 @@ pub struct DynamixelTool {
 }
 
 impl DynamixelTool {
-    /// Opens the tool `name` of `kind` on the bus at `port` and sends it open.
+    /// Opens the tool `name` of `kind` on the bus at `port` (57 600 baud) and sends it open.
     pub fn open(
         name: &str,
         kind: ToolKind,
         port: &str,
         servo: ToolServo,
     ) -> Result<DynamixelTool, HalError> {
-        let bus = Bus::open(port, BusOptions::default()).map_err(|e| HalError::Disconnected {
+        DynamixelTool::open_with(name, kind, port, BusOptions::default(), servo)
+    }
+
+    /// As [`DynamixelTool::open`], on a bus with `options`.
+    pub fn open_with(
+        name: &str,
+        kind: ToolKind,
+        port: &str,
+        options: BusOptions,
+        servo: ToolServo,
+    ) -> Result<DynamixelTool, HalError> {
+        let bus = Bus::open(port, options).map_err(|e| HalError::Disconnected {
             device: name.into(),
             detail: e.to_string(),
         })?;

@@ -5,18 +5,17 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use vader_core::camera::Intrinsics;
-use vader_core::collision::CollisionWorld;
 use vader_core::hal::{
     Arm, ArmState, Clock, HalError, Platform, PlatformState, RgbdCamera, RgbdFrame, Seconds, Tool,
     ToolKind, ToolState,
 };
 use vader_core::harvest::Devices;
 use vader_core::robot::Joints;
-use vader_core::teleop::ArmLimits;
 use vader_core::trajectory::JointTrajectory;
 
 use super::camera::{CameraRig, Exposure};
 use super::world::SimWorld;
+use crate::rigging::Rigging;
 use crate::teleop::FollowerRig;
 
 /// The world shared by every device handle.
@@ -198,43 +197,18 @@ impl RgbdCamera for SimCameraDevice {
 /// Every device the harvester drives, on one simulated world: each arm, both tools, the
 /// platform and a clock with `pacing`.
 pub fn harvest_devices(world: &SharedWorld, pacing: Pacing) -> Devices {
-    let arms = world.lock().map_or(0, |w| w.rig().arms.len());
-    Devices {
-        arms: (0..arms)
-            .map(|arm| Box::new(SimArmDevice::new(world.clone(), arm)) as Box<dyn Arm>)
-            .collect(),
-        gripper: Box::new(SimToolDevice::new(world.clone(), ToolKind::Gripper)),
-        cutter: Box::new(SimToolDevice::new(world.clone(), ToolKind::Cutter)),
-        clock: Arc::new(SimClock::new(world.clone(), pacing)),
-        platform: Some(Box::new(SimPlatformDevice::new(world.clone()))),
-    }
+    Rigging::simulated(world, pacing).harvest_devices()
 }
 
 /// The follower's devices on one simulated world: each arm, the tool on each (driven by that
 /// leader's trigger) and a collision check of the rig against itself.
 pub fn follower_rig(world: &SharedWorld) -> Result<FollowerRig, String> {
-    let w = world.lock().map_err(|_| "the simulator is broken")?;
-    let rig = w.rig().clone();
-    let tool_arms = [ToolKind::Gripper, ToolKind::Cutter].map(|k| (w.tool_arm(k), k));
-    drop(w);
-    let collision = CollisionWorld::new(&rig);
-    Ok(FollowerRig {
-        arms: (0..rig.arms.len())
-            .map(|arm| Box::new(SimArmDevice::new(world.clone(), arm)) as Box<dyn Arm>)
-            .collect(),
-        tools: (0..rig.arms.len())
-            .map(|arm| {
-                tool_arms.iter().find(|(a, _)| *a == arm).map(|(_, kind)| {
-                    Box::new(SimToolDevice::new(world.clone(), *kind)) as Box<dyn Tool>
-                })
-            })
-            .collect(),
-        limits: rig.arms.iter().map(ArmLimits::of).collect(),
-        check: Box::new(move |q| match collision.contacts(q).first() {
-            Some(contact) => Err(format!("{} and {}", contact.a, contact.b)),
-            None => Ok(()),
-        }),
-    })
+    let rig = world
+        .lock()
+        .map_err(|_| "the simulator is broken")?
+        .rig()
+        .clone();
+    Ok(Rigging::simulated(world, Pacing::Unpaced).follower_rig(&rig))
 }
 
 /// How the simulated clock relates to the wall clock.

@@ -1,0 +1,367 @@
+//! The robot's devices, each opened once and shared by whoever drives or watches it (the
+//! harvester, the teleop follower, a console's sampler): per arm the simulator's or an xArm
+//! controller's, per tool the simulator's or a Dynamixel servo's, the simulated platform and
+//! clock. Built from a devices file ([`Rigging::configured`]), or all simulated.
+//!
+//! A device that cannot be opened (no answer at its address, a silent servo) is not fatal: it is
+//! reported, and stands in the rigging as an offline device whose every command fails with
+//! `Disconnected` and that reason, so a console stays up and the harvester stops safely.
+
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::Duration;
+
+use vader_core::collision::CollisionWorld;
+use vader_core::hal::{Arm, ArmState, HalError, Tool, ToolKind, ToolState};
+use vader_core::harvest::Devices;
+use vader_core::robot::{Joints, Rig};
+use vader_core::teleop::ArmLimits;
+use vader_core::trajectory::JointTrajectory;
+
+use crate::device_config::{ArmDriver, DeviceReport, DevicesConfig, ToolDriver};
+use crate::dynamixel::{BusOptions, DynamixelTool, ToolServo};
+use crate::sim::{Pacing, SharedWorld, SimArmDevice, SimClock, SimPlatformDevice, SimToolDevice};
+use crate::teleop::FollowerRig;
+use crate::xarm::client::{XArm, XArmAddress};
+
+/// A device shared between its users.
+type Shared<T> = Arc<Mutex<Box<T>>>;
+
+fn lock<T: ?Sized>(device: &Mutex<Box<T>>) -> MutexGuard<'_, Box<T>> {
+    device.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// One handle on a shared arm: each call holds the arm for its length only.
+pub struct SharedArm {
+    name: String,
+    arm: Shared<dyn Arm>,
+}
+
+impl Arm for SharedArm {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn state(&mut self) -> Result<ArmState, HalError> {
+        lock(&self.arm).state()
+    }
+    fn execute(&mut self, trajectory: &JointTrajectory) -> Result<(), HalError> {
+        lock(&self.arm).execute(trajectory)
+    }
+    fn servo(&mut self, target: &Joints) -> Result<(), HalError> {
+        lock(&self.arm).servo(target)
+    }
+    fn stop(&mut self) -> Result<(), HalError> {
+        lock(&self.arm).stop()
+    }
+    fn clear_fault(&mut self) -> Result<(), HalError> {
+        lock(&self.arm).clear_fault()
+    }
+}
+
+/// One handle on a shared tool.
+pub struct SharedTool {
+    kind: ToolKind,
+    tool: Shared<dyn Tool>,
+}
+
+impl Tool for SharedTool {
+    fn kind(&self) -> ToolKind {
+        self.kind
+    }
+    fn command(&mut self, open_percent: f64) -> Result<(), HalError> {
+        lock(&self.tool).command(open_percent)
+    }
+    fn state(&mut self) -> Result<ToolState, HalError> {
+        lock(&self.tool).state()
+    }
+}
+
+/// An arm that could not be opened: every call says why.
+struct OfflineArm {
+    name: String,
+    why: String,
+}
+
+impl OfflineArm {
+    fn error(&self) -> HalError {
+        HalError::Disconnected {
+            device: self.name.clone(),
+            detail: self.why.clone(),
+        }
+    }
+}
+
+impl Arm for OfflineArm {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn state(&mut self) -> Result<ArmState, HalError> {
+        Err(self.error())
+    }
+    fn execute(&mut self, _: &JointTrajectory) -> Result<(), HalError> {
+        Err(self.error())
+    }
+    fn servo(&mut self, _: &Joints) -> Result<(), HalError> {
+        Err(self.error())
+    }
+    fn stop(&mut self) -> Result<(), HalError> {
+        Err(self.error())
+    }
+    fn clear_fault(&mut self) -> Result<(), HalError> {
+        Err(self.error())
+    }
+}
+
+/// A tool that could not be opened: every call says why.
+struct OfflineTool {
+    name: String,
+    kind: ToolKind,
+    why: String,
+}
+
+impl OfflineTool {
+    fn error(&self) -> HalError {
+        HalError::Disconnected {
+            device: self.name.clone(),
+            detail: self.why.clone(),
+        }
+    }
+}
+
+impl Tool for OfflineTool {
+    fn kind(&self) -> ToolKind {
+        self.kind
+    }
+    fn command(&mut self, _: f64) -> Result<(), HalError> {
+        Err(self.error())
+    }
+    fn state(&mut self) -> Result<ToolState, HalError> {
+        Err(self.error())
+    }
+}
+
+/// Every device of the robot, shared.
+pub struct Rigging {
+    world: SharedWorld,
+    pacing: Pacing,
+    names: Vec<String>,
+    arms: Vec<Shared<dyn Arm>>,
+    /// The gripper and the cutter, each with the arm it rides on.
+    tools: Vec<(ToolKind, usize, Shared<dyn Tool>)>,
+    reports: Vec<DeviceReport>,
+}
+
+impl Rigging {
+    /// Every device on the simulated `world`.
+    pub fn simulated(world: &SharedWorld, pacing: Pacing) -> Rigging {
+        Rigging::configured(&DevicesConfig::default(), world, pacing, Duration::ZERO)
+    }
+
+    /// The devices `config` names, the rest on the simulated `world`; each real device is
+    /// opened waiting at most `timeout`, and what became of it is in [`Rigging::reports`].
+    pub fn configured(
+        config: &DevicesConfig,
+        world: &SharedWorld,
+        pacing: Pacing,
+        timeout: Duration,
+    ) -> Rigging {
+        let (rig, tool_arms) = {
+            let w = world.lock().unwrap_or_else(PoisonError::into_inner);
+            let arms = [ToolKind::Gripper, ToolKind::Cutter].map(|k| (k, w.tool_arm(k)));
+            (w.rig().clone(), arms)
+        };
+        let mut reports = Vec::new();
+        let mut arms = Vec::new();
+        for (i, arm) in rig.arms.iter().enumerate() {
+            let driver = config.arms.get(&arm.name).unwrap_or(&ArmDriver::Sim);
+            let (device, report) = open_arm(&rig, i, driver, world, timeout);
+            reports.push(report);
+            arms.push(Arc::new(Mutex::new(device)));
+        }
+        let mut tools = Vec::new();
+        for (kind, arm) in tool_arms {
+            let name = &rig.arms[arm].name;
+            let driver = config.tools.get(name).unwrap_or(&ToolDriver::Sim);
+            let (device, report) = open_tool(name, kind, driver, world);
+            reports.push(report);
+            tools.push((kind, arm, Arc::new(Mutex::new(device))));
+        }
+        Rigging {
+            world: world.clone(),
+            pacing,
+            names: rig.arms.iter().map(|a| a.name.clone()).collect(),
+            arms,
+            tools,
+            reports,
+        }
+    }
+
+    /// What became of each device: its driver and whether it answered.
+    pub fn reports(&self) -> &[DeviceReport] {
+        &self.reports
+    }
+
+    /// A handle on arm `i`.
+    pub fn arm(&self, i: usize) -> SharedArm {
+        SharedArm {
+            name: self.names[i].clone(),
+            arm: self.arms[i].clone(),
+        }
+    }
+
+    /// A handle on the tool of `kind`.
+    pub fn tool(&self, kind: ToolKind) -> SharedTool {
+        let (_, _, tool) = self
+            .tools
+            .iter()
+            .find(|(k, ..)| *k == kind)
+            .expect("the rigging has both tools");
+        SharedTool {
+            kind,
+            tool: tool.clone(),
+        }
+    }
+
+    /// The harvester's devices: handles on every arm and tool, the platform and the clock.
+    pub fn harvest_devices(&self) -> Devices {
+        Devices {
+            arms: (0..self.arms.len())
+                .map(|i| Box::new(self.arm(i)) as Box<dyn Arm>)
+                .collect(),
+            gripper: Box::new(self.tool(ToolKind::Gripper)),
+            cutter: Box::new(self.tool(ToolKind::Cutter)),
+            clock: Arc::new(SimClock::new(self.world.clone(), self.pacing)),
+            platform: Some(Box::new(SimPlatformDevice::new(self.world.clone()))),
+        }
+    }
+
+    /// The teleop follower's devices: handles on every arm and on the tool each carries, the
+    /// arms' limits, and a collision check of `rig` against itself.
+    pub fn follower_rig(&self, rig: &Rig) -> FollowerRig {
+        let collision = CollisionWorld::new(rig);
+        FollowerRig {
+            arms: (0..self.arms.len())
+                .map(|i| Box::new(self.arm(i)) as Box<dyn Arm>)
+                .collect(),
+            tools: (0..self.arms.len())
+                .map(|arm| {
+                    self.tools
+                        .iter()
+                        .find(|(_, a, _)| *a == arm)
+                        .map(|(kind, ..)| Box::new(self.tool(*kind)) as Box<dyn Tool>)
+                })
+                .collect(),
+            limits: rig.arms.iter().map(ArmLimits::of).collect(),
+            check: Box::new(move |q| match collision.contacts(q).first() {
+                Some(contact) => Err(format!("{} and {}", contact.a, contact.b)),
+                None => Ok(()),
+            }),
+        }
+    }
+}
+
+fn open_arm(
+    rig: &Rig,
+    i: usize,
+    driver: &ArmDriver,
+    world: &SharedWorld,
+    timeout: Duration,
+) -> (Box<dyn Arm>, DeviceReport) {
+    let arm = &rig.arms[i];
+    let device = format!("arm {}", arm.name);
+    match driver {
+        ArmDriver::Sim => (
+            Box::new(SimArmDevice::new(world.clone(), i)),
+            DeviceReport {
+                device,
+                driver: "sim".into(),
+                state: Ok("simulated".into()),
+            },
+        ),
+        ArmDriver::Xarm {
+            address,
+            command_port,
+            report_port,
+        } => {
+            let address = XArmAddress {
+                command: (*address, *command_port).into(),
+                report: (*address, *report_port).into(),
+                timeout,
+            };
+            let driver = format!("xarm at {}", address.command);
+            let limits = arm.joint_limits(&rig.config.motion);
+            match XArm::connect(&arm.name, address, limits) {
+                Ok(xarm) => (
+                    Box::new(xarm),
+                    DeviceReport {
+                        device,
+                        driver,
+                        state: Ok("connected".into()),
+                    },
+                ),
+                Err(e) => (
+                    Box::new(OfflineArm {
+                        name: arm.name.clone(),
+                        why: e.to_string(),
+                    }),
+                    DeviceReport {
+                        device,
+                        driver,
+                        state: Err(e.to_string()),
+                    },
+                ),
+            }
+        }
+    }
+}
+
+fn open_tool(
+    name: &str,
+    kind: ToolKind,
+    driver: &ToolDriver,
+    world: &SharedWorld,
+) -> (Box<dyn Tool>, DeviceReport) {
+    let device = format!("tool {name}");
+    match driver {
+        ToolDriver::Sim => (
+            Box::new(SimToolDevice::new(world.clone(), kind)),
+            DeviceReport {
+                device,
+                driver: "sim".into(),
+                state: Ok("simulated".into()),
+            },
+        ),
+        ToolDriver::Dynamixel { port, id, baud } => {
+            let servo = match kind {
+                ToolKind::Gripper => ToolServo::gripper(*id),
+                ToolKind::Cutter => ToolServo::cutter(*id),
+            };
+            let options = BusOptions {
+                baud: *baud,
+                ..BusOptions::default()
+            };
+            let driver = format!("dynamixel {} id {id}", port.display());
+            match DynamixelTool::open_with(name, kind, &port.to_string_lossy(), options, servo) {
+                Ok(tool) => (
+                    Box::new(tool),
+                    DeviceReport {
+                        device,
+                        driver,
+                        state: Ok("answering".into()),
+                    },
+                ),
+                Err(e) => (
+                    Box::new(OfflineTool {
+                        name: name.into(),
+                        kind,
+                        why: e.to_string(),
+                    }),
+                    DeviceReport {
+                        device,
+                        driver,
+                        state: Err(e.to_string()),
+                    },
+                ),
+            }
+        }
+    }
+}

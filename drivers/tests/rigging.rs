@@ -1,0 +1,207 @@
+//! The rigging: each configured device opened once, real drivers against their protocol-level
+//! simulators (an xArm controller on loopback, Dynamixel servos on a pseudo-terminal), shared by
+//! the harvester's and the follower's handles; a device that does not answer is reported and
+//! refuses everything, quickly.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::net::IpAddr;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::*;
+use vader_core::hal::{Arm, HalError, ToolKind};
+use vader_core::trajectory::JointLimits;
+use vader_drivers::device_config::{ArmDriver, DevicesConfig, ToolDriver};
+use vader_drivers::dynamixel::{SimBus, SimPort};
+use vader_drivers::rigging::Rigging;
+use vader_drivers::sim::{Pacing, SharedWorld};
+use vader_drivers::xarm::controller::Controller;
+use vader_drivers::xarm::server::ControllerServer;
+
+const LOOPBACK: &str = "127.0.0.1";
+
+fn shared_world() -> SharedWorld {
+    Arc::new(Mutex::new(world(bare_scene(&[], bell()))))
+}
+
+fn wait_until(what: &str, limit: Duration, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < limit, "gave up waiting for {what}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn configured_devices_are_opened_once_and_shared_by_every_user() {
+    let rig = rig();
+    let world = shared_world();
+    let (gripper_arm, cutter_arm) = {
+        let w = world.lock().unwrap();
+        (w.tool_arm(ToolKind::Gripper), w.tool_arm(ToolKind::Cutter))
+    };
+    let arm = &rig.arms[gripper_arm];
+    let limits = JointLimits {
+        max_velocity: 2.0,
+        max_acceleration: 10.0,
+        ..arm.joint_limits(&rig.config.motion)
+    };
+    let any = "127.0.0.1:0".parse().unwrap();
+    let controller = ControllerServer::start(
+        Controller::new(arm.model.clone(), arm.home, limits),
+        any,
+        any,
+    )
+    .unwrap();
+    let servos = Arc::new(Mutex::new(SimBus::new([3])));
+    let bus = SimPort::spawn(servos.clone()).unwrap();
+    let cutter_name = rig.arms[cutter_arm].name.clone();
+    let config = DevicesConfig {
+        arms: BTreeMap::from([(
+            arm.name.clone(),
+            ArmDriver::Xarm {
+                address: LOOPBACK.parse::<IpAddr>().unwrap(),
+                command_port: controller.command_addr().port(),
+                report_port: controller.report_addr().port(),
+            },
+        )]),
+        cameras: BTreeMap::new(),
+        tools: BTreeMap::from([(
+            cutter_name.clone(),
+            ToolDriver::Dynamixel {
+                port: bus.path().into(),
+                id: 3,
+                baud: 57_600,
+            },
+        )]),
+    };
+    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_secs(2));
+    let states: Vec<String> = rigging
+        .reports()
+        .iter()
+        .map(|r| format!("{}: {}: {:?}", r.device, r.driver, r.state))
+        .collect();
+    assert!(
+        rigging.reports().iter().all(|r| r.state.is_ok()),
+        "{states:?}"
+    );
+    assert!(
+        states.iter().any(|s| s.contains("xarm at 127.0.0.1")),
+        "{states:?}"
+    );
+    assert!(states.iter().any(|s| s.contains("dynamixel")), "{states:?}");
+
+    // The harvester's handle and the follower's are one xArm: a move sent through one shows in
+    // the other's state; the simulated arm stays where it was.
+    let mut harvest = rigging.harvest_devices();
+    let mut follower = rigging.follower_rig(&rig);
+    let mut goal = arm.home;
+    goal[0] += 0.2;
+    let trajectory = {
+        let w = world.lock().unwrap();
+        fastest_trajectory(&w, gripper_arm, &goal)
+    };
+    wait_until(
+        "the controller's first report",
+        Duration::from_secs(5),
+        || harvest.arms[gripper_arm].state().is_ok(),
+    );
+    harvest.arms[gripper_arm].execute(&trajectory).unwrap();
+    wait_until(
+        "the follower's handle to see the move",
+        Duration::from_secs(10),
+        || {
+            let q = follower.arms[gripper_arm].state().unwrap().positions;
+            (q[0] - goal[0]).abs() < 1e-3
+        },
+    );
+    assert_eq!(world.lock().unwrap().joints()[gripper_arm], arm.home);
+
+    // The cutter on its servo, through both handles; the simulated cutter is not touched.
+    harvest.cutter.command(0.0).unwrap();
+    wait_until("the cutter closed", Duration::from_secs(3), || {
+        follower.tools[cutter_arm]
+            .as_mut()
+            .unwrap()
+            .state()
+            .is_ok_and(|s| s.open_percent < 0.5)
+    });
+    let simulated = world.lock().unwrap().tool_state(cutter_arm);
+    assert_eq!(simulated.target_percent, 100.0);
+    // The gripper stayed simulated.
+    harvest.gripper.command(40.0).unwrap();
+    let simulated = world.lock().unwrap().tool_state(gripper_arm);
+    assert_eq!(simulated.target_percent, 40.0);
+}
+
+#[test]
+fn a_device_that_does_not_answer_is_reported_and_refuses_everything_quickly() {
+    let rig = rig();
+    let world = shared_world();
+    let nobody = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let config = DevicesConfig {
+        arms: BTreeMap::from([(
+            rig.arms[1].name.clone(),
+            ArmDriver::Xarm {
+                address: LOOPBACK.parse::<IpAddr>().unwrap(),
+                command_port: nobody,
+                report_port: nobody,
+            },
+        )]),
+        cameras: BTreeMap::new(),
+        tools: BTreeMap::from([(
+            rig.arms[0].name.clone(),
+            ToolDriver::Dynamixel {
+                port: "/dev/vader-no-such-port".into(),
+                id: 1,
+                baud: 57_600,
+            },
+        )]),
+    };
+    let start = Instant::now();
+    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_millis(300));
+    assert!(
+        start.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        start.elapsed()
+    );
+    let failed: Vec<_> = rigging
+        .reports()
+        .iter()
+        .filter(|r| r.state.is_err())
+        .collect();
+    assert_eq!(failed.len(), 2, "{:?}", rigging.reports());
+    let tool = failed
+        .iter()
+        .find(|r| r.device.starts_with("tool"))
+        .unwrap();
+    assert!(
+        tool.state
+            .as_ref()
+            .unwrap_err()
+            .contains("/dev/vader-no-such-port"),
+        "{tool:?}"
+    );
+    // Every command to them fails at once, saying why.
+    let mut harvest = rigging.harvest_devices();
+    let arm = harvest.arms[1].stop().unwrap_err();
+    assert!(matches!(arm, HalError::Disconnected { .. }), "{arm}");
+    let gripper_kind = world.lock().unwrap().tool_arm(ToolKind::Gripper);
+    let tool = if gripper_kind == 0 {
+        harvest.gripper.command(0.0)
+    } else {
+        harvest.cutter.command(0.0)
+    };
+    assert!(
+        matches!(tool, Err(HalError::Disconnected { .. })),
+        "{tool:?}"
+    );
+    // The simulated arm is still there.
+    assert!(harvest.arms[0].state().is_ok());
+}
