@@ -33,6 +33,7 @@ fn main() {
         start: true,
         teleop: None,
         record: None,
+        devices: None,
     };
     let mut h = Harness::builder()
         .with_size([1600.0, 1000.0])

@@ -6,6 +6,7 @@ use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
 use vader_core::harvest::{Gates, HarvestOptions};
 use vader_core::robot::Rig;
+use vader_drivers::device_config::DevicesConfig;
 use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::{Scene, SimConfig};
 
@@ -76,6 +77,10 @@ pub struct ConsoleArgs {
     /// Do not record the session.
     #[arg(long)]
     pub no_record: bool,
+    /// The devices file naming each device's driver (e.g. assets/config/real.toml; default: all
+    /// simulated). Devices that do not answer are reported under Devices.
+    #[arg(long, value_name = "FILE")]
+    pub devices: Option<PathBuf>,
 }
 
 /// The session `args` describe on `rig`.
@@ -112,6 +117,11 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
             })
         })
         .transpose()?;
+    let devices = args
+        .devices
+        .as_deref()
+        .map(|path| DevicesConfig::load(path, rig))
+        .transpose()?;
     let scene = Scene::generate(&paper_scene(args.peppers), args.seed)?;
     Ok(SessionConfig {
         rig: rig.clone(),
@@ -133,6 +143,7 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
         start: args.start,
         teleop,
         record: (!args.no_record).then(|| args.sessions.clone()),
+        devices,
     })
 }
 

@@ -45,6 +45,7 @@ fn config(peppers: usize, seed: u64, gates: Gates) -> SessionConfig {
         start: false,
         teleop: None,
         record: None,
+        devices: None,
     }
 }
 

@@ -55,6 +55,19 @@ pub enum Update {
     /// A follower tick while a leader drives, for the recording only (the window is not sent
     /// these: 100 a second).
     TeleopTick(Box<TeleopTickMessage>),
+    /// Each device's driver and what became of it when the session opened it.
+    Devices(Vec<DeviceLine>),
+}
+
+/// One device's driver and state as the session opened it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DeviceLine {
+    /// e.g. `arm gripper`.
+    pub device: String,
+    /// e.g. `sim`, `xarm at 192.168.1.201:502`.
+    pub driver: String,
+    /// What it said, or why it cannot be used.
+    pub state: Result<String, String>,
 }
 
 /// A trial of a recorded campaign (`vader sim --trials N --record FILE`), which lays its trials
@@ -336,6 +349,8 @@ pub struct ConsoleModel {
     pub teleop: Option<TeleopStatus>,
     /// Where the session is recorded and how it goes.
     pub recording: Option<(PathBuf, RecorderStats)>,
+    /// Each device's driver and state, as the session opened them.
+    pub devices: Vec<DeviceLine>,
     /// Lines logged in all.
     logged: u64,
     /// The platform's position along the row where the run began, m.
@@ -371,6 +386,7 @@ impl ConsoleModel {
             link: None,
             teleop: None,
             recording: None,
+            devices: Vec::new(),
             logged: 0,
             row_start: None,
             same_pepper,
@@ -503,6 +519,7 @@ impl ConsoleModel {
             Update::Recording(path, stats) => self.apply_recording(path, stats),
             Update::Trial(trial) => self.begin_trial(trial),
             Update::TeleopTick(_) => {}
+            Update::Devices(lines) => self.devices = lines,
             Update::Run(status) => {
                 let (level, text) = match &status {
                     RunStatus::Ready => (Level::Info, "ready: press Start".to_string()),

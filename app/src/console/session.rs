@@ -1,4 +1,5 @@
-//! The pipeline behind the console: the simulated rig, the harvester on its own thread, a
+//! The pipeline behind the console: the simulated world and the rig's devices (simulated, or the
+//! real drivers a devices file names, in `drivers::rigging`), the harvester on its own thread, a
 //! sampler that reports the devices at a fixed rate, a live camera preview, and the jog worker
 //! that drives the arms while the operator holds them. Everything reaches the console as
 //! [`Update`]s through one sink; the console reaches the pipeline only through [`Session`]'s
@@ -13,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use vader_core::collision::CollisionWorld;
-use vader_core::hal::{Arm, HalError, Platform, RgbdCamera, Tool, ToolKind};
+use vader_core::hal::{Arm, ArmMotion, HalError, Platform, RgbdCamera, Tool, ToolKind, ToolState};
 use vader_core::harvest::{
     CameraPerceiver, Command, Event, HarvestOptions, Harvester, Perceiver, Phase, View,
 };
@@ -22,14 +23,15 @@ use vader_core::perception::pose::PoseOptions;
 use vader_core::record::Recorder;
 use vader_core::record::channels::LOG;
 use vader_core::robot::{IkOptions, IkTarget, Rig};
+use vader_drivers::device_config::DevicesConfig;
 use vader_drivers::pace::Pacer;
+use vader_drivers::rigging::{Rigging, SharedArm, SharedTool};
 use vader_drivers::sim::campaign::{NoisyPerceiver, PerceptionMode, load_segmentation};
 use vader_drivers::sim::{
-    CameraRig, Pacing, Scene, SharedWorld, SimArmDevice, SimCameraDevice, SimConfig,
-    SimPlatformDevice, SimToolDevice, SimWorld, harvest_devices,
+    CameraRig, Pacing, Scene, SharedWorld, SimCameraDevice, SimConfig, SimPlatformDevice, SimWorld,
 };
 
-use super::model::{ArmStatus, Level, LiveSample, LogEntry, RunStatus, Source, Update};
+use super::model::{ArmStatus, DeviceLine, Level, LiveSample, LogEntry, RunStatus, Source, Update};
 use super::recording::{log_line, recording_sink, session_file};
 use super::teleop::{Teleop, TeleopConfig};
 
@@ -62,7 +64,12 @@ pub struct SessionConfig {
     pub teleop: Option<TeleopConfig>,
     /// The folder sessions are recorded into (`None`: not recorded).
     pub record: Option<PathBuf>,
+    /// Which driver runs each device (`None`: all simulated).
+    pub devices: Option<DevicesConfig>,
 }
+
+/// The longest a real device may take to answer when the session opens it.
+const DEVICE_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// One jog step of an arm held by the operator.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -98,15 +105,16 @@ struct Pending {
     perceiver: Box<dyn Perceiver>,
 }
 
-/// A running console session on the built-in simulator.
+/// A running console session: the built-in simulator, with the real drivers the devices file
+/// names.
 pub struct Session {
     world: SharedWorld,
+    rigging: Arc<Rigging>,
     rig: Arc<Rig>,
     commands: Sender<Command>,
     jogs: Sender<Jog>,
     pending: Mutex<Option<Pending>>,
     harvest: HarvestOptions,
-    rate: f64,
     sink: Sink,
     /// The harvester's phase, as its events tell (the jog worker's gate).
     phase: Arc<AtomicU8>,
@@ -150,6 +158,13 @@ impl Session {
         let world = SimWorld::new(config.rig.clone(), config.scene, config.sim)
             .map_err(|e| format!("the simulator: {e}"))?;
         let world: SharedWorld = Arc::new(Mutex::new(world));
+        let rigging = Arc::new(Rigging::configured(
+            config.devices.as_ref().unwrap_or(&DevicesConfig::default()),
+            &world,
+            Pacing::RealTime(config.rate),
+            DEVICE_TIMEOUT,
+        ));
+        report_devices(&sink, &rigging);
         let arms = config.rig.arms.len();
         let rig = Arc::new(config.rig);
         let segmentation = match &config.perception {
@@ -173,7 +188,8 @@ impl Session {
             (PerceptionMode::Full { .. }, None) => unreachable!("loaded above"),
         };
         let teleop = config.teleop.as_ref().and_then(|t| {
-            Teleop::start(t, &world, sink.clone(), recorder.is_some())
+            let follower = rigging.follower_rig(&rig);
+            Teleop::start(t, &world, follower, sink.clone(), recorder.is_some())
                 .map(Arc::new)
                 .map_err(|e| {
                     let text = format!("GELLO teleop is off: {e}; jog is the fallback");
@@ -187,7 +203,7 @@ impl Session {
         let phase = Arc::new(AtomicU8::new(phase_index(Phase::Home)));
         sink(Update::Scene(scene));
         let mut threads = vec![spawn_sampler(
-            world.clone(),
+            Watched::of(&world, &rigging, &rig),
             sink.clone(),
             stop.clone(),
             config.sample_hz,
@@ -207,6 +223,7 @@ impl Session {
             Jogger {
                 rig: rig.clone(),
                 world: world.clone(),
+                rigging: rigging.clone(),
                 collision: CollisionWorld::new(&rig),
                 phase: phase.clone(),
                 teleop: teleop.clone(),
@@ -217,6 +234,7 @@ impl Session {
         sink(Update::Run(RunStatus::Ready));
         Ok(Session {
             world,
+            rigging,
             rig,
             commands,
             jogs,
@@ -225,7 +243,6 @@ impl Session {
                 perceiver,
             })),
             harvest: config.harvest,
-            rate: config.rate,
             sink,
             phase,
             teleop,
@@ -259,7 +276,7 @@ impl Session {
         });
         let harvester = Harvester::new(
             (*self.rig).clone(),
-            harvest_devices(&self.world, Pacing::RealTime(self.rate)),
+            self.rigging.harvest_devices(),
             pending.perceiver,
             self.harvest.clone(),
             pending.commands,
@@ -302,7 +319,7 @@ impl Session {
             teleop.enable(false);
         }
         for arm in 0..self.rig.arms.len() {
-            let _ = SimArmDevice::new(self.world.clone(), arm).stop();
+            let _ = self.rigging.arm(arm).stop();
         }
         let _ = SimPlatformDevice::new(self.world.clone()).stop();
     }
@@ -387,10 +404,137 @@ fn spawn_periodic(
 /// While the platform drives, the plant row is sent again at most this often, wall s.
 const SCENE_PERIOD: Duration = Duration::from_millis(500);
 
-/// Reports the devices at `hz`; the plant row again after the platform drove (at most every
-/// [`SCENE_PERIOD`] while it drives, and where it stopped).
-fn spawn_sampler(
+/// Tells the console what became of each device the session opened, and logs the real ones.
+fn report_devices(sink: &Sink, rigging: &Rigging) {
+    let lines: Vec<DeviceLine> = rigging
+        .reports()
+        .iter()
+        .map(|r| DeviceLine {
+            device: r.device.clone(),
+            driver: r.driver.clone(),
+            state: r.state.clone(),
+        })
+        .collect();
+    for line in lines.iter().filter(|l| l.driver != "sim") {
+        let (level, text) = match &line.state {
+            Ok(state) => (
+                Level::Info,
+                format!("{}: {}: {state}", line.device, line.driver),
+            ),
+            Err(why) => (
+                Level::Error,
+                format!("{}: {}: {why}", line.device, line.driver),
+            ),
+        };
+        log(sink, 0.0, level, Source::Device, text);
+    }
+    sink(Update::Devices(lines));
+}
+
+/// What the sampler watches: the world (clock, platform, peppers, plants) and a handle on every
+/// arm and tool, whatever drives them.
+struct Watched {
     world: SharedWorld,
+    arms: Vec<SharedArm>,
+    tools: [SharedTool; 2],
+    /// The latest error of each arm and tool (logged when it changes).
+    errors: Vec<Option<String>>,
+    /// The latest report of each arm (before any: at home, not ready).
+    last: Vec<ArmStatus>,
+    /// The latest report of each tool (before any: open).
+    last_tools: [ToolState; 2],
+}
+
+impl Watched {
+    fn of(world: &SharedWorld, rigging: &Rigging, rig: &Rig) -> Watched {
+        let n = rig.arms.len();
+        let open = ToolState {
+            stamp: 0.0,
+            open_percent: 100.0,
+            target_percent: 100.0,
+            holding: false,
+        };
+        Watched {
+            world: world.clone(),
+            arms: (0..n).map(|i| rigging.arm(i)).collect(),
+            tools: [ToolKind::Gripper, ToolKind::Cutter].map(|k| rigging.tool(k)),
+            errors: vec![None; n + 2],
+            last: rig
+                .arms
+                .iter()
+                .map(|a| ArmStatus {
+                    joints: a.home,
+                    motion: ArmMotion::Stopped,
+                    fault: None,
+                })
+                .collect(),
+            last_tools: [open; 2],
+        }
+    }
+
+    /// The devices now (read before the world is locked: a simulated device locks it too), and
+    /// the errors that are new since the last sample.
+    fn sample(&mut self) -> Option<(LiveSample, Vec<String>)> {
+        let mut news = Vec::new();
+        let mut note = |slot: &mut Option<String>, error: Option<String>| {
+            if *slot != error {
+                if let Some(e) = &error {
+                    news.push(e.clone());
+                }
+                *slot = error;
+            }
+        };
+        let mut arms = Vec::with_capacity(self.arms.len());
+        for (i, arm) in self.arms.iter_mut().enumerate() {
+            match arm.state() {
+                Ok(s) => {
+                    note(&mut self.errors[i], None);
+                    self.last[i] = ArmStatus {
+                        joints: s.positions,
+                        motion: s.motion,
+                        fault: s.fault.map(|f| f.to_string()),
+                    };
+                    arms.push(self.last[i].clone());
+                }
+                Err(e) => {
+                    // Where it was last seen, with why it is not seen now.
+                    note(&mut self.errors[i], Some(e.to_string()));
+                    arms.push(ArmStatus {
+                        fault: Some(e.to_string()),
+                        ..self.last[i].clone()
+                    });
+                }
+            }
+        }
+        let n = self.arms.len();
+        for (j, tool) in self.tools.iter_mut().enumerate() {
+            match tool.state() {
+                Ok(t) => {
+                    note(&mut self.errors[n + j], None);
+                    self.last_tools[j] = t;
+                }
+                Err(e) => note(&mut self.errors[n + j], Some(e.to_string())),
+            }
+        }
+        let w = self.world.lock().ok()?;
+        let sample = LiveSample {
+            time: w.time(),
+            arms,
+            tools: self.last_tools,
+            platform: w.platform_state(),
+            peppers: (0..w.scene().peppers.len())
+                .map(|i| w.pepper_pose(i))
+                .collect(),
+        };
+        Some((sample, news))
+    }
+}
+
+/// Reports the devices at `hz`; the plant row again after the platform drove (at most every
+/// [`SCENE_PERIOD`] while it drives, and where it stopped); a device's error once, when it
+/// appears.
+fn spawn_sampler(
+    mut watched: Watched,
     sink: Sink,
     stop: Arc<AtomicBool>,
     hz: f64,
@@ -398,8 +542,13 @@ fn spawn_sampler(
     let mut last: Option<LiveSample> = None;
     let mut scene_sent = (f64::NAN, Instant::now());
     spawn_periodic("sampler", stop, hz, move || {
-        let Ok(w) = world.lock() else { return };
-        let sample = sample(&w);
+        let Some((sample, errors)) = watched.sample() else {
+            return;
+        };
+        for error in errors {
+            log(&sink, sample.time, Level::Error, Source::Device, error);
+        }
+        let Ok(w) = watched.world.lock() else { return };
         let position = sample.platform.position;
         let moved = last.is_some() && position != scene_sent.0;
         let due = !sample.platform.moving || scene_sent.1.elapsed() >= SCENE_PERIOD;
@@ -507,6 +656,7 @@ fn preview(
 struct Jogger {
     rig: Arc<Rig>,
     world: SharedWorld,
+    rigging: Arc<Rigging>,
     collision: CollisionWorld,
     phase: Arc<AtomicU8>,
     teleop: Option<Arc<Teleop>>,
@@ -548,22 +698,20 @@ impl Jogger {
             Jog::Joint { arm, .. } | Jog::Cartesian { arm, .. } | Jog::Tool { arm, .. } => arm,
         };
         let rig_arm = self.rig.arms.get(arm).ok_or("no such arm")?;
-        let (mut all, tool_kind) = {
-            let w = self.world.lock().map_err(|_| "the simulator is broken")?;
-            let all: Vec<_> = (0..self.rig.arms.len())
-                .map(|a| w.arm_state(a).positions)
-                .collect();
-            let kind = if rig_arm.model.tool() == "gripper" {
-                ToolKind::Gripper
-            } else {
-                ToolKind::Cutter
-            };
-            (all, kind)
+        let mut all = Vec::with_capacity(self.rig.arms.len());
+        for a in 0..self.rig.arms.len() {
+            let state = self.rigging.arm(a).state().map_err(|e| e.to_string())?;
+            all.push(state.positions);
+        }
+        let tool_kind = if rig_arm.model.tool() == "gripper" {
+            ToolKind::Gripper
+        } else {
+            ToolKind::Cutter
         };
         let current = all[arm];
         let target = match jog {
             Jog::Tool { open_percent, .. } => {
-                let mut tool = SimToolDevice::new(self.world.clone(), tool_kind);
+                let mut tool = self.rigging.tool(tool_kind);
                 return tool.command(open_percent).map_err(|e| e.to_string());
             }
             Jog::Joint { joint, delta, .. } => {
@@ -601,7 +749,8 @@ impl Jogger {
         if !self.collision.is_free(&all) {
             return Err("the step would bring the arm into contact".into());
         }
-        SimArmDevice::new(self.world.clone(), arm)
+        self.rigging
+            .arm(arm)
             .servo(&target)
             .map_err(|e: HalError| e.to_string())
     }

@@ -112,9 +112,23 @@ pub fn devices(ui: &mut egui::Ui, model: &ConsoleModel) {
             format!("at {:+.2} m along the row", live.platform.position)
         });
         ui.end_row();
+        driver_rows(ui, model);
         link_rows(ui, model);
         recording_row(ui, model);
     });
+}
+
+/// The real drivers' rows of the devices grid: each device's driver and whether it answered
+/// when the session opened it (simulated devices have none).
+fn driver_rows(ui: &mut egui::Ui, model: &ConsoleModel) {
+    for line in model.devices.iter().filter(|l| l.driver != "sim") {
+        ui.label(format!("{} driver", line.device));
+        match &line.state {
+            Ok(state) => ui.label(format!("{}: {state}", line.driver)),
+            Err(why) => ui.colored_label(RED, format!("{}: {why}", line.driver)),
+        };
+        ui.end_row();
+    }
 }
 
 /// Where the session is recorded, what is written, and what the disk could not keep up with.

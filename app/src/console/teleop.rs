@@ -13,8 +13,8 @@ use vader_core::robot::{DOF, Joints};
 use vader_core::teleop::{JointMap, TeleopOptions, Trigger};
 use vader_drivers::dynamixel::{GelloLeader, LeaderScript, SimGello};
 use vader_drivers::link::{LinkConfig, LinkServer, Station, StationConfig};
-use vader_drivers::sim::{SharedWorld, follower_rig};
-use vader_drivers::teleop::{FollowerLoop, TeleopTick, TickTap};
+use vader_drivers::sim::SharedWorld;
+use vader_drivers::teleop::{FollowerLoop, FollowerRig, TeleopTick, TickTap};
 
 use super::model::Update;
 use super::session::Sink;
@@ -77,12 +77,14 @@ pub struct Teleop {
 }
 
 impl Teleop {
-    /// Starts the server and the follower loop on `world` (and the simulated station); with
+    /// Starts the server and the follower loop driving `follower` (and the simulated station,
+    /// its operator shadowing the arms of `world`); with
     /// `record_ticks`, every follower tick goes to `sink` too (a recording sink, which keeps
     /// them from the window).
     pub fn start(
         config: &TeleopConfig,
         world: &SharedWorld,
+        follower: FollowerRig,
         sink: Sink,
         record_ticks: bool,
     ) -> Result<Teleop, String> {
@@ -112,7 +114,7 @@ impl Teleop {
         });
         let follower = FollowerLoop::spawn(
             server.clone(),
-            follower_rig(world)?,
+            follower,
             TeleopOptions::default(),
             Box::new(move |status| report(Update::Teleop(Box::new(status.clone())))),
             tap,
