@@ -510,3 +510,115 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
     assert_eq!(first, next.at, "the cursor is on the next event");
     let _ = std::fs::remove_dir_all(&sessions);
 }
+
+#[test]
+fn the_console_watches_and_drives_an_xarm_named_in_the_devices_file() {
+    use vader_core::hal::Arm;
+    use vader_drivers::device_config::{ArmDriver, DevicesConfig};
+    use vader_drivers::xarm::client::{XArm, XArmAddress};
+    use vader_drivers::xarm::controller::Controller;
+    use vader_drivers::xarm::server::ControllerServer;
+
+    let rig = rig();
+    let arm = &rig.arms[0];
+    let limits = arm.joint_limits(&rig.config.motion);
+    let any = "127.0.0.1:0".parse().unwrap();
+    let controller = ControllerServer::start(
+        Controller::new(arm.model.clone(), arm.home, limits),
+        any,
+        any,
+    )
+    .unwrap();
+    let nobody = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let loopback = "127.0.0.1".parse().unwrap();
+    let mut config = config(1, 3, Gates::None);
+    config.devices = Some(DevicesConfig {
+        arms: [
+            (
+                arm.name.clone(),
+                ArmDriver::Xarm {
+                    address: loopback,
+                    command_port: controller.command_addr().port(),
+                    report_port: controller.report_addr().port(),
+                },
+            ),
+            (
+                rig.arms[1].name.clone(),
+                ArmDriver::Xarm {
+                    address: loopback,
+                    command_port: nobody,
+                    report_port: nobody,
+                },
+            ),
+        ]
+        .into(),
+        ..DevicesConfig::default()
+    });
+    let mut h = console(config);
+    // Each real driver's state is under Devices: one connected, one not answering (in the log
+    // too), and the console is up all the same.
+    click(&mut h, "Devices");
+    wait_for(&mut h, "the device report", 10.0, |m| m.devices.len() == 4);
+    let lines = &h.state().model().devices;
+    assert!(lines[0].driver.starts_with("xarm at 127.0.0.1") && lines[0].state.is_ok());
+    assert!(lines[1].state.is_err(), "{lines:?}");
+    h.get_by_label(&format!("arm {} driver", arm.name));
+    let log = log_texts(&h);
+    assert!(
+        log.iter()
+            .any(|l| l.starts_with(&format!("arm {}: xarm", rig.arms[1].name))),
+        "{log:?}"
+    );
+    // The console shows the controller's arm: moved by another client, it moves on screen.
+    let mut other = XArm::connect(
+        "test client",
+        XArmAddress {
+            command: controller.command_addr(),
+            report: controller.report_addr(),
+            timeout: Duration::from_secs(2),
+        },
+        arm.joint_limits(&rig.config.motion),
+    )
+    .unwrap();
+    let start = arm.home;
+    let mut goal = start;
+    goal[0] += 0.15;
+    let motion = rig.config.motion;
+    let trajectory = vader_core::trajectory::JointTrajectory::through_waypoints(
+        &[start, goal],
+        motion.max_joint_velocity,
+        motion.max_joint_acceleration,
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    other.execute(&trajectory).unwrap();
+    wait_for(&mut h, "the xArm's move on screen", 20.0, |m| {
+        m.live
+            .as_ref()
+            .is_some_and(|l| (l.arms[0].joints[0] - goal[0]).abs() < 1e-3)
+    });
+    // The arm with no controller shows why.
+    let live = h.state().model().live.clone().unwrap();
+    assert!(
+        live.arms[1]
+            .fault
+            .as_ref()
+            .is_some_and(|f| f.contains("not connected")),
+        "{:?}",
+        live.arms[1]
+    );
+    // A harvest on an arm that is not there stops at once, saying why, and nothing hangs.
+    click(&mut h, "Start");
+    wait_for(
+        &mut h,
+        "the harvest to stop on the missing arm",
+        30.0,
+        |m| matches!(m.run, RunStatus::Finished(_) | RunStatus::Failed(_)),
+    );
+    let log = log_texts(&h);
+    assert!(log.iter().any(|l| l.contains("not connected")), "{log:?}");
+}
