@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use common::*;
-use vader_core::hal::{Arm, HalError, ToolKind};
+use vader_core::hal::{HalError, ToolKind};
 use vader_core::trajectory::JointLimits;
 use vader_drivers::device_config::{ArmDriver, DevicesConfig, ToolDriver};
 use vader_drivers::dynamixel::{SimBus, SimPort};
