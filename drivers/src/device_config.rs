@@ -180,14 +180,14 @@ fn realsense_state(serial: &str) -> Result<String, String> {
     }
 }
 
+/// What a build without the `realsense` feature says of a RealSense camera.
+pub const NO_REALSENSE: &str = "this build has no RealSense driver: install librealsense2 2.56 \
+     and build with `cargo build --release -p vader-app --features realsense`";
+
 /// Without the `realsense` feature there is no RealSense driver: says how to get one.
 #[cfg(not(feature = "realsense"))]
 fn realsense_state(_serial: &str) -> Result<String, String> {
-    Err(
-        "this build has no RealSense driver: install librealsense2 2.56 and build with \
-         `cargo build --release -p vader-app --features realsense`"
-            .into(),
-    )
+    Err(NO_REALSENSE.into())
 }
 
 fn tool_baud() -> u32 {

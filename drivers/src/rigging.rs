@@ -1,7 +1,9 @@
 //! The robot's devices, each opened once and shared by whoever drives or watches it (the
 //! harvester, the teleop follower, a console's sampler): per arm the simulator's or an xArm
-//! controller's, per tool the simulator's or a Dynamixel servo's, the simulated platform and
-//! clock. Built from a devices file ([`Rigging::configured`]), or all simulated.
+//! controller's, per tool the simulator's or a Dynamixel servo's, per palm camera a RealSense
+//! D405 where the file names one (the simulator's cameras need a renderer, which their user
+//! brings), the simulated platform and clock. Built from a devices file
+//! ([`Rigging::configured`]), or all simulated.
 //!
 //! A device that cannot be opened (no answer at its address, a silent servo) is not fatal: it is
 //! reported, and stands in the rigging as an offline device whose every command fails with
@@ -10,14 +12,15 @@
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
+use vader_core::camera::Intrinsics;
 use vader_core::collision::CollisionWorld;
-use vader_core::hal::{Arm, ArmState, HalError, Tool, ToolKind, ToolState};
+use vader_core::hal::{Arm, ArmState, HalError, RgbdCamera, RgbdFrame, Tool, ToolKind, ToolState};
 use vader_core::harvest::Devices;
 use vader_core::robot::{Joints, Rig};
 use vader_core::teleop::ArmLimits;
 use vader_core::trajectory::JointTrajectory;
 
-use crate::device_config::{ArmDriver, DeviceReport, DevicesConfig, ToolDriver};
+use crate::device_config::{ArmDriver, CameraDriver, DeviceReport, DevicesConfig, ToolDriver};
 use crate::dynamixel::{BusOptions, DynamixelTool, ToolServo};
 use crate::sim::{Pacing, SharedWorld, SimArmDevice, SimClock, SimPlatformDevice, SimToolDevice};
 use crate::teleop::FollowerRig;
@@ -72,6 +75,48 @@ impl Tool for SharedTool {
     }
     fn state(&mut self) -> Result<ToolState, HalError> {
         lock(&self.tool).state()
+    }
+}
+
+/// One handle on a shared camera.
+#[derive(Clone)]
+pub struct SharedCamera {
+    name: String,
+    intrinsics: Intrinsics,
+    camera: Shared<dyn RgbdCamera>,
+}
+
+impl RgbdCamera for SharedCamera {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn intrinsics(&self) -> Intrinsics {
+        self.intrinsics
+    }
+    fn capture(&mut self) -> Result<RgbdFrame, HalError> {
+        lock(&self.camera).capture()
+    }
+}
+
+/// A camera that could not be opened: every capture says why.
+struct OfflineCamera {
+    name: String,
+    intrinsics: Intrinsics,
+    why: String,
+}
+
+impl RgbdCamera for OfflineCamera {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn intrinsics(&self) -> Intrinsics {
+        self.intrinsics
+    }
+    fn capture(&mut self) -> Result<RgbdFrame, HalError> {
+        Err(HalError::Disconnected {
+            device: self.name.clone(),
+            detail: self.why.clone(),
+        })
     }
 }
 
@@ -147,6 +192,8 @@ pub struct Rigging {
     arms: Vec<Shared<dyn Arm>>,
     /// The gripper and the cutter, each with the arm it rides on.
     tools: Vec<(ToolKind, usize, Shared<dyn Tool>)>,
+    /// Each arm's palm camera where the file names a real one.
+    cameras: Vec<Option<SharedCamera>>,
     reports: Vec<DeviceReport>,
 }
 
@@ -177,6 +224,26 @@ impl Rigging {
             reports.push(report);
             arms.push(Arc::new(Mutex::new(device)));
         }
+        let mut cameras = Vec::new();
+        for (i, arm) in rig.arms.iter().enumerate() {
+            let camera = match config.cameras.get(&arm.name) {
+                None | Some(CameraDriver::Sim) => None,
+                Some(CameraDriver::Realsense { serial }) => {
+                    let handle = SharedArm {
+                        name: arm.name.clone(),
+                        arm: arms[i].clone(),
+                    };
+                    let (device, report) = open_realsense(&rig, i, serial, handle);
+                    reports.push(report);
+                    Some(SharedCamera {
+                        name: format!("{} camera", arm.name),
+                        intrinsics: device.intrinsics(),
+                        camera: Arc::new(Mutex::new(device)),
+                    })
+                }
+            };
+            cameras.push(camera);
+        }
         let mut tools = Vec::new();
         for (kind, arm) in tool_arms {
             let name = &rig.arms[arm].name;
@@ -191,8 +258,15 @@ impl Rigging {
             names: rig.arms.iter().map(|a| a.name.clone()).collect(),
             arms,
             tools,
+            cameras,
             reports,
         }
+    }
+
+    /// A handle on arm `i`'s palm camera, where the file names a real one (else the user
+    /// brings the simulator's).
+    pub fn camera(&self, i: usize) -> Option<SharedCamera> {
+        self.cameras.get(i)?.clone()
     }
 
     /// What became of each device: its driver and whether it answered.
@@ -364,4 +438,71 @@ fn open_tool(
             }
         }
     }
+}
+
+/// Arm `i`'s RealSense camera `serial`, placed by its arm's reported joints; offline (saying
+/// why) when it cannot be opened or this build has no RealSense driver.
+fn open_realsense(
+    rig: &Rig,
+    i: usize,
+    serial: &str,
+    arm: SharedArm,
+) -> (Box<dyn RgbdCamera>, DeviceReport) {
+    let rig_arm = &rig.arms[i];
+    let name = format!("{} camera", rig_arm.name);
+    let device = format!("camera {}", rig_arm.name);
+    let driver = format!("realsense {serial}");
+    let opened = realsense_camera(&name, serial, rig_arm, arm);
+    match opened {
+        Ok(camera) => (
+            camera,
+            DeviceReport {
+                device,
+                driver,
+                state: Ok("streaming".into()),
+            },
+        ),
+        Err(why) => (
+            Box::new(OfflineCamera {
+                name,
+                intrinsics: Intrinsics::from(&rig.config.camera),
+                why: why.clone(),
+            }),
+            DeviceReport {
+                device,
+                driver,
+                state: Err(why),
+            },
+        ),
+    }
+}
+
+#[cfg(feature = "realsense")]
+fn realsense_camera(
+    name: &str,
+    serial: &str,
+    rig_arm: &vader_core::robot::RigArm,
+    mut arm: SharedArm,
+) -> Result<Box<dyn RgbdCamera>, String> {
+    let rig_arm = rig_arm.clone();
+    let pose: crate::realsense::PoseSource = Box::new(move || {
+        let q = arm.state()?.positions;
+        rig_arm.camera_pose(&q).ok_or_else(|| HalError::Refused {
+            device: rig_arm.name.clone(),
+            reason: "the arm's tool carries no camera".into(),
+        })
+    });
+    crate::realsense::D405::open(name, serial, pose)
+        .map(|c| Box::new(c) as Box<dyn RgbdCamera>)
+        .map_err(|e| e.to_string())
+}
+
+#[cfg(not(feature = "realsense"))]
+fn realsense_camera(
+    _name: &str,
+    _serial: &str,
+    _rig_arm: &vader_core::robot::RigArm,
+    _arm: SharedArm,
+) -> Result<Box<dyn RgbdCamera>, String> {
+    Err(crate::device_config::NO_REALSENSE.into())
 }

@@ -205,3 +205,40 @@ fn a_device_that_does_not_answer_is_reported_and_refuses_everything_quickly() {
     // The simulated arm is still there.
     assert!(harvest.arms[0].state().is_ok());
 }
+
+#[test]
+fn a_realsense_camera_in_a_build_without_the_driver_is_offline_and_says_how_to_get_it() {
+    use vader_core::hal::RgbdCamera;
+    use vader_drivers::device_config::CameraDriver;
+
+    let rig = rig();
+    let world = shared_world();
+    let config = DevicesConfig {
+        cameras: BTreeMap::from([(
+            rig.arms[0].name.clone(),
+            CameraDriver::Realsense {
+                serial: "130322271234".into(),
+            },
+        )]),
+        ..DevicesConfig::default()
+    };
+    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_millis(300));
+    let report = rigging
+        .reports()
+        .iter()
+        .find(|r| r.device == format!("camera {}", rig.arms[0].name))
+        .expect("the camera is reported");
+    assert_eq!(report.driver, "realsense 130322271234");
+    assert!(cfg!(feature = "realsense") || report.state.is_err());
+    let mut camera = rigging
+        .camera(0)
+        .expect("the named camera stands in the rigging");
+    assert_eq!(camera.name(), format!("{} camera", rig.arms[0].name));
+    assert_eq!(camera.intrinsics().width, rig.config.camera.width);
+    if !cfg!(feature = "realsense") {
+        let e = camera.capture().unwrap_err().to_string();
+        assert!(e.contains("--features realsense"), "{e}");
+    }
+    // The other arm's camera is left to the simulator.
+    assert!(rigging.camera(1).is_none());
+}

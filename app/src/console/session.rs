@@ -178,7 +178,7 @@ impl Session {
         // the world: a seed replays the same harvest whatever the preview does.
         let perceiver: Box<dyn Perceiver> = match (&config.perception, &segmentation) {
             (PerceptionMode::Full { .. }, Some(segmentation)) => Box::new(CameraPerceiver::new(
-                camera_devices(&world, &camera_rig(&world)?, arms),
+                camera_devices(&world, &rigging, &camera_rig(&world)?, arms),
                 segmentation.clone(),
                 PoseOptions::default(),
             )),
@@ -211,7 +211,7 @@ impl Session {
         if config.feed_hz > 0.0 {
             threads.push(spawn_feed(
                 FeedSource {
-                    cameras: camera_devices(&world, &camera_rig(&world)?, arms),
+                    cameras: camera_devices(&world, &rigging, &camera_rig(&world)?, arms),
                     segmentation,
                 },
                 sink.clone(),
@@ -368,15 +368,18 @@ fn camera_rig(world: &SharedWorld) -> Result<Arc<Mutex<CameraRig>>, String> {
     Ok(Arc::new(Mutex::new(rig)))
 }
 
+/// Each arm's palm camera: the rigging's where the devices file names a real one, else the
+/// simulator's, rendering through `cameras`.
 fn camera_devices(
     world: &SharedWorld,
+    rigging: &Rigging,
     cameras: &Arc<Mutex<CameraRig>>,
     arms: usize,
 ) -> Vec<Box<dyn RgbdCamera>> {
     (0..arms)
-        .map(|arm| {
-            Box::new(SimCameraDevice::new(world.clone(), cameras.clone(), arm))
-                as Box<dyn RgbdCamera>
+        .map(|arm| match rigging.camera(arm) {
+            Some(real) => Box::new(real) as Box<dyn RgbdCamera>,
+            None => Box::new(SimCameraDevice::new(world.clone(), cameras.clone(), arm)),
         })
         .collect()
 }
