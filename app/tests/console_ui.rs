@@ -611,14 +611,18 @@ fn the_console_watches_and_drives_an_xarm_named_in_the_devices_file() {
         "{:?}",
         live.arms[1]
     );
-    // A harvest on an arm that is not there stops at once, saying why, and nothing hangs.
+    // A harvest on an arm that is not there latches at once, saying why, and nothing hangs.
     click(&mut h, "Start");
     wait_for(
         &mut h,
-        "the harvest to stop on the missing arm",
+        "the harvest latched on the missing arm",
         30.0,
-        |m| matches!(m.run, RunStatus::Finished(_) | RunStatus::Failed(_)),
+        |m| m.phase.0 == Phase::EStopped,
     );
     let log = log_texts(&h);
-    assert!(log.iter().any(|l| l.contains("not connected")), "{log:?}");
+    assert!(
+        log.iter()
+            .any(|l| l.contains("not connected") && l.contains("reset to reconnect")),
+        "{log:?}"
+    );
 }

@@ -242,3 +242,147 @@ fn a_realsense_camera_in_a_build_without_the_driver_is_offline_and_says_how_to_g
     // The other arm's camera is left to the simulator.
     assert!(rigging.camera(1).is_none());
 }
+
+#[test]
+fn a_link_lost_mid_motion_latches_the_harvester_until_a_reset_reconnects() {
+    use std::sync::mpsc::channel;
+    use vader_core::hal::Arm;
+    use vader_core::harvest::{Command, Event, Gates, HarvestOptions, Harvester, Phase};
+    use vader_drivers::sim::campaign::{NoiseModel, NoisyPerceiver};
+
+    let rig = rig();
+    let world = shared_world();
+    let arm = &rig.arms[0];
+    let limits = arm.joint_limits(&rig.config.motion);
+    let any = "127.0.0.1:0".parse().unwrap();
+    let controller = Arc::new(
+        ControllerServer::start(
+            Controller::new(arm.model.clone(), arm.home, limits),
+            any,
+            any,
+        )
+        .unwrap(),
+    );
+    let config = DevicesConfig {
+        arms: BTreeMap::from([(
+            arm.name.clone(),
+            ArmDriver::Xarm {
+                address: LOOPBACK.parse::<IpAddr>().unwrap(),
+                command_port: controller.command_addr().port(),
+                report_port: controller.report_addr().port(),
+            },
+        )]),
+        ..DevicesConfig::default()
+    };
+    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_secs(2));
+    assert!(
+        rigging.reports()[0].state.is_ok(),
+        "{:?}",
+        rigging.reports()
+    );
+    // Give the client its first report.
+    let mut watch = rigging.arm(0);
+    wait_until("the first report", Duration::from_secs(5), || {
+        watch.state().is_ok()
+    });
+
+    let (commands, receiver) = channel();
+    let commands = Arc::new(Mutex::new(Some(commands)));
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let (log, tx, server) = (events.clone(), commands.clone(), controller.clone());
+    let mut dropped = false;
+    let publish = Box::new(move |e: &Event| {
+        log.lock().unwrap().push(e.clone());
+        match e {
+            // The survey's first move: the xArm's link goes while it runs.
+            Event::Transition {
+                to: Phase::Scan, ..
+            } if !dropped => {
+                dropped = true;
+                let server = server.clone();
+                std::thread::spawn(move || {
+                    std::thread::sleep(Duration::from_millis(30));
+                    server.drop_connections();
+                });
+            }
+            // Latched: the operator resets a moment later (the controller is back by then).
+            Event::Transition {
+                to: Phase::EStopped,
+                ..
+            } => {
+                let tx = tx.lock().unwrap().clone();
+                std::thread::spawn(move || {
+                    std::thread::sleep(Duration::from_millis(300));
+                    if let Some(tx) = tx {
+                        let _ = tx.send(Command::ResetEStop);
+                    }
+                });
+            }
+            // Parked again after the reconnect: the test is over, the operator leaves.
+            Event::Transition {
+                from: Phase::Aborting,
+                ..
+            } => {
+                tx.lock().unwrap().take();
+            }
+            _ => {}
+        }
+    });
+    let harvester = Harvester::new(
+        rig.clone(),
+        rigging.harvest_devices(),
+        Box::new(NoisyPerceiver::new(world.clone(), NoiseModel::default(), 3)),
+        HarvestOptions {
+            gates: Gates::None,
+            ..HarvestOptions::default()
+        },
+        receiver,
+        publish,
+    )
+    .unwrap();
+    let summary = harvester.run();
+    let events = events.lock().unwrap();
+    let transitions: Vec<(Phase, Phase, String)> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Transition {
+                from, to, reason, ..
+            } => Some((*from, *to, reason.clone())),
+            _ => None,
+        })
+        .collect();
+    let latch = transitions
+        .iter()
+        .position(|t| t.1 == Phase::EStopped)
+        .unwrap_or_else(|| panic!("no latch: {transitions:#?}"));
+    assert!(
+        transitions[latch].2.contains("not connected")
+            && transitions[latch].2.contains("reset to reconnect"),
+        "{:?}",
+        transitions[latch]
+    );
+    // Nothing moved on while latched; after the reset it reconnected and parked the arms.
+    assert_eq!(transitions[latch + 1].0, Phase::EStopped);
+    assert_eq!(
+        transitions[latch + 1].1,
+        Phase::Aborting,
+        "{transitions:#?}"
+    );
+    assert!(transitions[latch + 1].2.contains("reconnected"));
+    assert!(
+        events.iter().any(|e| matches!(
+            e,
+            Event::Command {
+                command: Command::ResetEStop,
+                result: Ok(()),
+                ..
+            }
+        )),
+        "the reset was taken"
+    );
+    assert!(
+        watch.state().is_ok(),
+        "the link is back: {}",
+        summary.reason
+    );
+}

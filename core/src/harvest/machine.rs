@@ -75,6 +75,9 @@ enum Stop {
     /// The operator's command channel closed (the console is gone): the arms stop and the run
     /// ends, as nobody is left to supervise it.
     Unsupervised,
+    /// A device stopped answering (a lost link): the rig holds still, latched, until the
+    /// operator resets, which reconnects.
+    Lost(String),
 }
 
 /// A tool centre point closer than this to the workspace's near face (m, along x) is in or near
@@ -89,7 +92,10 @@ const PROVISIONAL_CUT: f64 = 0.06;
 const MIN_DRIVE: f64 = 0.08;
 
 fn device(e: HalError) -> Stop {
-    Stop::Failed(Failure::Device, e.to_string())
+    match e {
+        HalError::Disconnected { .. } => Stop::Lost(e.to_string()),
+        _ => Stop::Failed(Failure::Device, e.to_string()),
+    }
 }
 
 /// Whether any of `points` lies within `distance` of `p`.
@@ -351,6 +357,7 @@ impl Harvester {
                     Stop::TakeOver => (Failure::Operator, "taken over by the operator".into()),
                     Stop::Emergency => (Failure::Operator, "e-stop".into()),
                     Stop::Unsupervised => (Failure::Operator, "the operator's link closed".into()),
+                    Stop::Lost(detail) => (Failure::Device, detail.clone()),
                 };
                 // An aborted or failed target is given up, unless its grasp and cut could not
                 // be planned and a drive may bring it to the middle; after a take-over or an
@@ -459,6 +466,29 @@ impl Harvester {
                     return Err(format!("{failure}: {detail}"));
                 }
                 self.enter(Phase::Aborting, &format!("{failure}: {detail}"));
+                self.recover()
+            }
+            Stop::Lost(detail) => {
+                self.remembered.clear();
+                self.halt();
+                let mut why = detail;
+                // Latched: nothing is sent until the operator resets; a reset that cannot
+                // reconnect latches again.
+                loop {
+                    self.enter(Phase::EStopped, &format!("{why}; reset to reconnect"));
+                    self.wait_for(Command::ResetEStop)
+                        .map_err(|s| format!("{s:?}"))?;
+                    match self
+                        .devices
+                        .arms
+                        .iter_mut()
+                        .try_for_each(|arm| arm.clear_fault())
+                    {
+                        Ok(()) => break,
+                        Err(e) => why = e.to_string(),
+                    }
+                }
+                self.enter(Phase::Aborting, "reconnected: parking the arms");
                 self.recover()
             }
         }
