@@ -14,7 +14,7 @@ use thiserror::Error;
 use vader_core::hal::Arm;
 use vader_core::robot::Rig;
 
-use crate::dynamixel::{Bus, BusOptions};
+use crate::dynamixel::{Bus, BusOptions, ToolServo};
 use crate::xarm::client::{XArm, XArmAddress};
 
 /// The xArm controller's command and real-time report ports.
@@ -77,7 +77,40 @@ pub enum ToolDriver {
         /// The bus's rate (default 57 600, as the servos ship).
         #[serde(default = "tool_baud")]
         baud: u32,
+        /// The servo's travel and force, where they differ from the tool's defaults
+        /// (`drivers::dynamixel::ToolServo::gripper` and `cutter`).
+        #[serde(flatten)]
+        servo: ServoOverrides,
     },
+}
+
+/// A tool servo's settings that differ from its tool's defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoOverrides {
+    /// The servo's angle with the tool fully open, rad.
+    pub open_rad: Option<f64>,
+    /// The servo's angle with the tool fully closed, rad.
+    pub closed_rad: Option<f64>,
+    /// The gripper's grip current, mA.
+    pub grip_current_ma: Option<f64>,
+    /// The longest a full stroke may take, ms.
+    pub stroke_ms: Option<u64>,
+}
+
+impl ServoOverrides {
+    /// `servo` with these settings applied.
+    pub fn apply(&self, mut servo: ToolServo) -> ToolServo {
+        servo.open_rad = self.open_rad.unwrap_or(servo.open_rad);
+        servo.closed_rad = self.closed_rad.unwrap_or(servo.closed_rad);
+        if servo.grip_current_ma.is_some() {
+            servo.grip_current_ma = self.grip_current_ma.or(servo.grip_current_ma);
+        }
+        if let Some(ms) = self.stroke_ms {
+            servo.stroke_time = Duration::from_millis(ms);
+        }
+        servo
+    }
 }
 
 /// The devices file.
@@ -246,7 +279,7 @@ pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<Device
     for (name, driver) in &config.tools {
         let (driver, state) = match driver {
             ToolDriver::Sim => ("sim".to_string(), Ok("simulated".to_string())),
-            ToolDriver::Dynamixel { port, id, baud } => {
+            ToolDriver::Dynamixel { port, id, baud, .. } => {
                 let options = BusOptions {
                     baud: *baud,
                     timeout: timeout.min(Duration::from_millis(200)),
@@ -266,4 +299,36 @@ pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<Device
         });
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tool_servo_takes_its_overrides_and_refuses_unknown_fields() {
+        let text = "[tools.gripper]\ndriver = \"dynamixel\"\nport = \"/dev/ttyUSB0\"\nid = 2\n\
+                    open_rad = 0.5\ngrip_current_ma = 250.0\nstroke_ms = 900\n";
+        let config: DevicesConfig = toml::from_str(text).unwrap();
+        let ToolDriver::Dynamixel {
+            id, baud, servo, ..
+        } = &config.tools["gripper"]
+        else {
+            panic!("{config:?}")
+        };
+        assert_eq!((*id, *baud), (2, 57_600));
+        let gripper = servo.apply(ToolServo::gripper(2));
+        assert_eq!(gripper.open_rad, 0.5);
+        assert_eq!(gripper.closed_rad, ToolServo::gripper(2).closed_rad);
+        assert_eq!(gripper.grip_current_ma, Some(250.0));
+        assert_eq!(gripper.stroke_time, Duration::from_millis(900));
+        // A cutter has no grip current to set.
+        assert_eq!(servo.apply(ToolServo::cutter(2)).grip_current_ma, None);
+        let typo = "[tools.gripper]\ndriver = \"dynamixel\"\nport = \"/dev/ttyUSB0\"\nid = 2\n\
+                    open_radians = 0.5\n";
+        let e = toml::from_str::<DevicesConfig>(typo)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("open_radians"), "{e}");
+    }
 }

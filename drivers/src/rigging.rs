@@ -404,11 +404,16 @@ fn open_tool(
                 state: Ok("simulated".into()),
             },
         ),
-        ToolDriver::Dynamixel { port, id, baud } => {
-            let servo = match kind {
+        ToolDriver::Dynamixel {
+            port,
+            id,
+            baud,
+            servo,
+        } => {
+            let servo = servo.apply(match kind {
                 ToolKind::Gripper => ToolServo::gripper(*id),
                 ToolKind::Cutter => ToolServo::cutter(*id),
-            };
+            });
             let options = BusOptions {
                 baud: *baud,
                 ..BusOptions::default()

@@ -74,6 +74,7 @@ fn configured_devices_are_opened_once_and_shared_by_every_user() {
                 port: bus.path().into(),
                 id: 3,
                 baud: 57_600,
+                servo: Default::default(),
             },
         )]),
     };
@@ -161,6 +162,7 @@ fn a_device_that_does_not_answer_is_reported_and_refuses_everything_quickly() {
                 port: "/dev/vader-no-such-port".into(),
                 id: 1,
                 baud: 57_600,
+                servo: Default::default(),
             },
         )]),
     };
