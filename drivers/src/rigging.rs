@@ -216,39 +216,77 @@ impl Rigging {
             let arms = [ToolKind::Gripper, ToolKind::Cutter].map(|k| (k, w.tool_arm(k)));
             (w.rig().clone(), arms)
         };
+        // Every device at once, so that devices that do not answer cost one timeout in all.
+        let rig = &rig;
+        let (opened_arms, opened_tools) = std::thread::scope(|scope| {
+            let arms: Vec<_> = rig
+                .arms
+                .iter()
+                .enumerate()
+                .map(|(i, arm)| {
+                    let driver = config.arms.get(&arm.name).unwrap_or(&ArmDriver::Sim);
+                    scope.spawn(move || open_arm(rig, i, driver, world, timeout))
+                })
+                .collect();
+            let tools: Vec<_> = tool_arms
+                .iter()
+                .map(|&(kind, arm)| {
+                    let name = &rig.arms[arm].name;
+                    let driver = config.tools.get(name).unwrap_or(&ToolDriver::Sim);
+                    scope.spawn(move || (kind, arm, open_tool(name, kind, driver, world)))
+                })
+                .collect();
+            (
+                arms.into_iter()
+                    .map(|h| h.join().expect("opening a device does not panic"))
+                    .collect::<Vec<_>>(),
+                tools
+                    .into_iter()
+                    .map(|h| h.join().expect("opening a device does not panic"))
+                    .collect::<Vec<_>>(),
+            )
+        });
         let mut reports = Vec::new();
         let mut arms = Vec::new();
-        for (i, arm) in rig.arms.iter().enumerate() {
-            let driver = config.arms.get(&arm.name).unwrap_or(&ArmDriver::Sim);
-            let (device, report) = open_arm(&rig, i, driver, world, timeout);
+        for (device, report) in opened_arms {
             reports.push(report);
             arms.push(Arc::new(Mutex::new(device)));
         }
+        // The cameras are placed by their arms, so they open once the arms have.
+        let opened_cameras: Vec<_> = std::thread::scope(|scope| {
+            let handles: Vec<_> = rig
+                .arms
+                .iter()
+                .enumerate()
+                .map(|(i, arm)| match config.cameras.get(&arm.name) {
+                    None | Some(CameraDriver::Sim) => None,
+                    Some(CameraDriver::Realsense { serial }) => {
+                        let handle = SharedArm {
+                            name: arm.name.clone(),
+                            arm: arms[i].clone(),
+                        };
+                        Some(scope.spawn(move || open_realsense(rig, i, serial, handle)))
+                    }
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.map(|h| h.join().expect("opening a device does not panic")))
+                .collect()
+        });
         let mut cameras = Vec::new();
-        for (i, arm) in rig.arms.iter().enumerate() {
-            let camera = match config.cameras.get(&arm.name) {
-                None | Some(CameraDriver::Sim) => None,
-                Some(CameraDriver::Realsense { serial }) => {
-                    let handle = SharedArm {
-                        name: arm.name.clone(),
-                        arm: arms[i].clone(),
-                    };
-                    let (device, report) = open_realsense(&rig, i, serial, handle);
-                    reports.push(report);
-                    Some(SharedCamera {
-                        name: format!("{} camera", arm.name),
-                        intrinsics: device.intrinsics(),
-                        camera: Arc::new(Mutex::new(device)),
-                    })
+        for (arm, opened) in rig.arms.iter().zip(opened_cameras) {
+            cameras.push(opened.map(|(device, report)| {
+                reports.push(report);
+                SharedCamera {
+                    name: format!("{} camera", arm.name),
+                    intrinsics: device.intrinsics(),
+                    camera: Arc::new(Mutex::new(device)),
                 }
-            };
-            cameras.push(camera);
+            }));
         }
         let mut tools = Vec::new();
-        for (kind, arm) in tool_arms {
-            let name = &rig.arms[arm].name;
-            let driver = config.tools.get(name).unwrap_or(&ToolDriver::Sim);
-            let (device, report) = open_tool(name, kind, driver, world);
+        for (kind, arm, (device, report)) in opened_tools {
             reports.push(report);
             tools.push((kind, arm, Arc::new(Mutex::new(device))));
         }

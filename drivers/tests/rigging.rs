@@ -388,3 +388,39 @@ fn a_link_lost_mid_motion_latches_the_harvester_until_a_reset_reconnects() {
         summary.reason
     );
 }
+
+#[test]
+fn devices_that_do_not_answer_cost_one_timeout_in_all() {
+    // A listener that never accepts: each xArm connects, then waits for replies in vain.
+    let silent = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = silent.local_addr().unwrap().port();
+    let rig = rig();
+    let world = shared_world();
+    let driver = ArmDriver::Xarm {
+        address: LOOPBACK.parse::<IpAddr>().unwrap(),
+        command_port: port,
+        report_port: port,
+    };
+    let config = DevicesConfig {
+        arms: rig
+            .arms
+            .iter()
+            .map(|a| (a.name.clone(), driver.clone()))
+            .collect(),
+        ..DevicesConfig::default()
+    };
+    let timeout = Duration::from_millis(700);
+    let start = Instant::now();
+    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, timeout);
+    let took = start.elapsed();
+    assert!(
+        rigging.reports()[..2].iter().all(|r| r.state.is_err()),
+        "{:?}",
+        rigging.reports()
+    );
+    // Opened side by side: about one timeout, not one per arm.
+    assert!(
+        took >= timeout && took < timeout * 2 - Duration::from_millis(100),
+        "{took:?}"
+    );
+}
