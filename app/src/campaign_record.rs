@@ -39,7 +39,7 @@ struct Order {
 /// A campaign being recorded.
 pub struct CampaignRecording {
     recorder: Recorder,
-    rig: Rig,
+    rig: Arc<Rig>,
     running: Mutex<HashMap<usize, Buffer>>,
     order: Mutex<Order>,
 }
@@ -53,7 +53,7 @@ impl CampaignRecording {
     pub fn create(path: &Path, rig: &Rig) -> Result<CampaignRecording> {
         Ok(CampaignRecording {
             recorder: Recorder::create_waiting(path).map_err(anyhow::Error::msg)?,
-            rig: rig.clone(),
+            rig: Arc::new(rig.clone()),
             running: Mutex::new(HashMap::new()),
             order: Mutex::new(Order::default()),
         })

@@ -98,21 +98,21 @@ impl RgbdCamera for SharedCamera {
     }
 }
 
-/// A camera that could not be opened: every capture says why.
-struct OfflineCamera {
+/// A device that could not be opened, and why: every call to it fails with that.
+struct Absent {
     name: String,
-    intrinsics: Intrinsics,
     why: String,
 }
 
-impl RgbdCamera for OfflineCamera {
-    fn name(&self) -> &str {
-        &self.name
+impl Absent {
+    fn new(name: &str, why: String) -> Absent {
+        Absent {
+            name: name.into(),
+            why,
+        }
     }
-    fn intrinsics(&self) -> Intrinsics {
-        self.intrinsics
-    }
-    fn capture(&mut self) -> Result<RgbdFrame, HalError> {
+
+    fn error<T>(&self) -> Result<T, HalError> {
         Err(HalError::Disconnected {
             device: self.name.clone(),
             detail: self.why.clone(),
@@ -120,67 +120,57 @@ impl RgbdCamera for OfflineCamera {
     }
 }
 
-/// An arm that could not be opened: every call says why.
-struct OfflineArm {
-    name: String,
-    why: String,
-}
+/// A camera that could not be opened (with the intrinsics it would have had).
+struct OfflineCamera(Absent, Intrinsics);
 
-impl OfflineArm {
-    fn error(&self) -> HalError {
-        HalError::Disconnected {
-            device: self.name.clone(),
-            detail: self.why.clone(),
-        }
+impl RgbdCamera for OfflineCamera {
+    fn name(&self) -> &str {
+        &self.0.name
+    }
+    fn intrinsics(&self) -> Intrinsics {
+        self.1
+    }
+    fn capture(&mut self) -> Result<RgbdFrame, HalError> {
+        self.0.error()
     }
 }
+
+/// An arm that could not be opened.
+struct OfflineArm(Absent);
 
 impl Arm for OfflineArm {
     fn name(&self) -> &str {
-        &self.name
+        &self.0.name
     }
     fn state(&mut self) -> Result<ArmState, HalError> {
-        Err(self.error())
+        self.0.error()
     }
     fn execute(&mut self, _: &JointTrajectory) -> Result<(), HalError> {
-        Err(self.error())
+        self.0.error()
     }
     fn servo(&mut self, _: &Joints) -> Result<(), HalError> {
-        Err(self.error())
+        self.0.error()
     }
     fn stop(&mut self) -> Result<(), HalError> {
-        Err(self.error())
+        self.0.error()
     }
     fn clear_fault(&mut self) -> Result<(), HalError> {
-        Err(self.error())
+        self.0.error()
     }
 }
 
-/// A tool that could not be opened: every call says why.
-struct OfflineTool {
-    name: String,
-    kind: ToolKind,
-    why: String,
-}
-
-impl OfflineTool {
-    fn error(&self) -> HalError {
-        HalError::Disconnected {
-            device: self.name.clone(),
-            detail: self.why.clone(),
-        }
-    }
-}
+/// A tool that could not be opened (of this kind).
+struct OfflineTool(Absent, ToolKind);
 
 impl Tool for OfflineTool {
     fn kind(&self) -> ToolKind {
-        self.kind
+        self.1
     }
     fn command(&mut self, _: f64) -> Result<(), HalError> {
-        Err(self.error())
+        self.0.error()
     }
     fn state(&mut self) -> Result<ToolState, HalError> {
-        Err(self.error())
+        self.0.error()
     }
 }
 
@@ -381,14 +371,7 @@ fn open_arm(
     let arm = &rig.arms[i];
     let device = format!("arm {}", arm.name);
     match driver {
-        ArmDriver::Sim => (
-            Box::new(SimArmDevice::new(world.clone(), i)),
-            DeviceReport {
-                device,
-                driver: "sim".into(),
-                state: Ok("simulated".into()),
-            },
-        ),
+        ArmDriver::Sim => simulated(device, Box::new(SimArmDevice::new(world.clone(), i))),
         ArmDriver::Xarm {
             address,
             command_port,
@@ -401,27 +384,12 @@ fn open_arm(
             };
             let driver = format!("xarm at {}", address.command);
             let limits = arm.joint_limits(&rig.config.motion);
-            match XArm::connect(&arm.name, address, limits) {
-                Ok(xarm) => (
-                    Box::new(xarm),
-                    DeviceReport {
-                        device,
-                        driver,
-                        state: Ok("connected".into()),
-                    },
-                ),
-                Err(e) => (
-                    Box::new(OfflineArm {
-                        name: arm.name.clone(),
-                        why: e.to_string(),
-                    }),
-                    DeviceReport {
-                        device,
-                        driver,
-                        state: Err(e.to_string()),
-                    },
-                ),
-            }
+            let connected = XArm::connect(&arm.name, address, limits)
+                .map(|xarm| Box::new(xarm) as Box<dyn Arm>)
+                .map_err(|e| e.to_string());
+            opened(device, driver, "connected", connected, |why| {
+                Box::new(OfflineArm(Absent::new(&arm.name, why)))
+            })
         }
     }
 }
@@ -434,14 +402,7 @@ fn open_tool(
 ) -> (Box<dyn Tool>, DeviceReport) {
     let device = format!("tool {name}");
     match driver {
-        ToolDriver::Sim => (
-            Box::new(SimToolDevice::new(world.clone(), kind)),
-            DeviceReport {
-                device,
-                driver: "sim".into(),
-                state: Ok("simulated".into()),
-            },
-        ),
+        ToolDriver::Sim => simulated(device, Box::new(SimToolDevice::new(world.clone(), kind))),
         ToolDriver::Dynamixel {
             port,
             id,
@@ -457,28 +418,13 @@ fn open_tool(
                 ..BusOptions::default()
             };
             let driver = format!("dynamixel {} id {id}", port.display());
-            match DynamixelTool::open_with(name, kind, &port.to_string_lossy(), options, servo) {
-                Ok(tool) => (
-                    Box::new(tool),
-                    DeviceReport {
-                        device,
-                        driver,
-                        state: Ok("answering".into()),
-                    },
-                ),
-                Err(e) => (
-                    Box::new(OfflineTool {
-                        name: name.into(),
-                        kind,
-                        why: e.to_string(),
-                    }),
-                    DeviceReport {
-                        device,
-                        driver,
-                        state: Err(e.to_string()),
-                    },
-                ),
-            }
+            let answering =
+                DynamixelTool::open_with(name, kind, &port.to_string_lossy(), options, servo)
+                    .map(|tool| Box::new(tool) as Box<dyn Tool>)
+                    .map_err(|e| e.to_string());
+            opened(device, driver, "answering", answering, |why| {
+                Box::new(OfflineTool(Absent::new(name, why), kind))
+            })
         }
     }
 }
@@ -495,22 +441,43 @@ fn open_realsense(
     let name = format!("{} camera", rig_arm.name);
     let device = format!("camera {}", rig_arm.name);
     let driver = format!("realsense {serial}");
-    let opened = realsense_camera(&name, serial, rig_arm, arm);
-    match opened {
-        Ok(camera) => (
-            camera,
+    let streaming = realsense_camera(&name, serial, rig_arm, arm);
+    opened(device, driver, "streaming", streaming, |why| {
+        let intrinsics = Intrinsics::from(&rig.config.camera);
+        Box::new(OfflineCamera(Absent::new(&name, why), intrinsics))
+    })
+}
+
+/// A simulated device and its report.
+fn simulated<T: ?Sized>(device: String, simulated: Box<T>) -> (Box<T>, DeviceReport) {
+    let report = DeviceReport {
+        device,
+        driver: "sim".into(),
+        state: Ok("simulated".into()),
+    };
+    (simulated, report)
+}
+
+/// A real device as its opening went, with its report: it (in state `ok`), or the offline
+/// stand-in `offline` makes from why not.
+fn opened<T: ?Sized>(
+    device: String,
+    driver: String,
+    ok: &str,
+    result: Result<Box<T>, String>,
+    offline: impl FnOnce(String) -> Box<T>,
+) -> (Box<T>, DeviceReport) {
+    match result {
+        Ok(opened) => (
+            opened,
             DeviceReport {
                 device,
                 driver,
-                state: Ok("streaming".into()),
+                state: Ok(ok.into()),
             },
         ),
         Err(why) => (
-            Box::new(OfflineCamera {
-                name,
-                intrinsics: Intrinsics::from(&rig.config.camera),
-                why: why.clone(),
-            }),
+            offline(why.clone()),
             DeviceReport {
                 device,
                 driver,

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use vader_core::hal::{HalError, ToolKind};
+use vader_core::robot::RigArm;
 use vader_core::trajectory::JointLimits;
 use vader_drivers::device_config::{ArmDriver, DevicesConfig, ToolDriver};
 use vader_drivers::dynamixel::{SimBus, SimPort};
@@ -24,6 +25,26 @@ const LOOPBACK: &str = "127.0.0.1";
 
 fn shared_world() -> SharedWorld {
     Arc::new(Mutex::new(world(bare_scene(&[], bell()))))
+}
+
+/// A simulated xArm controller of `arm` under `limits`, on free loopback ports.
+fn served(arm: &RigArm, limits: JointLimits) -> ControllerServer {
+    let any = "127.0.0.1:0".parse().unwrap();
+    ControllerServer::start(
+        Controller::new(arm.model.clone(), arm.home, limits),
+        any,
+        any,
+    )
+    .unwrap()
+}
+
+/// The devices file's driver of the xArm `server` serves.
+fn xarm_at(server: &ControllerServer) -> ArmDriver {
+    ArmDriver::Xarm {
+        address: LOOPBACK.parse::<IpAddr>().unwrap(),
+        command_port: server.command_addr().port(),
+        report_port: server.report_addr().port(),
+    }
 }
 
 fn wait_until(what: &str, limit: Duration, mut done: impl FnMut() -> bool) {
@@ -48,25 +69,12 @@ fn configured_devices_are_opened_once_and_shared_by_every_user() {
         max_acceleration: 10.0,
         ..arm.joint_limits(&rig.config.motion)
     };
-    let any = "127.0.0.1:0".parse().unwrap();
-    let controller = ControllerServer::start(
-        Controller::new(arm.model.clone(), arm.home, limits),
-        any,
-        any,
-    )
-    .unwrap();
+    let controller = served(arm, limits);
     let servos = Arc::new(Mutex::new(SimBus::new([3])));
     let bus = SimPort::spawn(servos.clone()).unwrap();
     let cutter_name = rig.arms[cutter_arm].name.clone();
     let config = DevicesConfig {
-        arms: BTreeMap::from([(
-            arm.name.clone(),
-            ArmDriver::Xarm {
-                address: LOOPBACK.parse::<IpAddr>().unwrap(),
-                command_port: controller.command_addr().port(),
-                report_port: controller.report_addr().port(),
-            },
-        )]),
+        arms: BTreeMap::from([(arm.name.clone(), xarm_at(&controller))]),
         cameras: BTreeMap::new(),
         tools: BTreeMap::from([(
             cutter_name.clone(),
@@ -256,24 +264,9 @@ fn a_link_lost_mid_motion_latches_the_harvester_until_a_reset_reconnects() {
     let world = shared_world();
     let arm = &rig.arms[0];
     let limits = arm.joint_limits(&rig.config.motion);
-    let any = "127.0.0.1:0".parse().unwrap();
-    let controller = Arc::new(
-        ControllerServer::start(
-            Controller::new(arm.model.clone(), arm.home, limits),
-            any,
-            any,
-        )
-        .unwrap(),
-    );
+    let controller = Arc::new(served(arm, limits));
     let config = DevicesConfig {
-        arms: BTreeMap::from([(
-            arm.name.clone(),
-            ArmDriver::Xarm {
-                address: LOOPBACK.parse::<IpAddr>().unwrap(),
-                command_port: controller.command_addr().port(),
-                report_port: controller.report_addr().port(),
-            },
-        )]),
+        arms: BTreeMap::from([(arm.name.clone(), xarm_at(&controller))]),
         ..DevicesConfig::default()
     };
     let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_secs(2));

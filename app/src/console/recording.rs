@@ -121,7 +121,7 @@ pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, rig: Arc<Rig>) -> Si
 }
 
 /// Records `update` of a session on `rig` on the file's clock; `clock` follows it.
-pub fn record(recorder: &Recorder, rig: &Rig, clock: &mut Clock, update: &Update) {
+pub fn record(recorder: &Recorder, rig: &Arc<Rig>, clock: &mut Clock, update: &Update) {
     let own = match update {
         Update::Harvest(event) => Some(event.at()),
         Update::Live(sample) => Some(sample.time),
@@ -146,10 +146,15 @@ pub fn record(recorder: &Recorder, rig: &Rig, clock: &mut Clock, update: &Update
         let size = frame_bytes(&update) + 1024;
         recorder.record_with(size, move || replayable(at, shift, &update));
     }
-    if let Update::Harvest(event) = update
-        && let Some(scene) = foxglove::scene_update(rig, event, clock.file(event.at()))
-    {
-        recorder.record(&SCENE, clock.file(event.at()), &scene);
+    if let Update::Harvest(event) = update {
+        // Meshes and tool paths are built by the writer, off the pipeline's thread.
+        let (rig, event, at) = (rig.clone(), event.clone(), clock.file(event.at()));
+        recorder.record_with(1024, move || {
+            foxglove::scene_update(&rig, &event, at)
+                .and_then(|scene| Out::json(&SCENE, at, &scene))
+                .into_iter()
+                .collect()
+        });
     }
     match update {
         Update::Harvest(Event::Transition {
