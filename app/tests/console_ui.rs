@@ -72,9 +72,14 @@ fn wait_for(
         let m = harness.state().model();
         assert!(
             began.elapsed().as_secs_f64() < seconds,
-            "waited {seconds} s for {what}; the console is in {} ({:?}), last log: {:?}",
+            "waited {seconds} s for {what}; the console is in {} ({:?}), the arms {:?}, last log: {:?}",
             m.phase.0,
             m.run,
+            m.live.as_ref().map(|l| l
+                .arms
+                .iter()
+                .map(|a| (a.motion, a.joints[0]))
+                .collect::<Vec<_>>()),
             m.log
                 .iter()
                 .rev()
@@ -155,6 +160,13 @@ fn approve_abort_take_over_and_the_e_stop_reach_the_harvester() {
     });
     click(&mut h, "Take over");
     wait_for(&mut h, "teleop", 30.0, |m| phase(m) == Phase::TakenOver);
+    // The jog steps from where the arm is: read it once a sample shows the arms at rest
+    // (the takeover stops them; a sample from before may have caught them moving).
+    wait_for(&mut h, "the arms at rest in teleop", 30.0, |m| {
+        m.live
+            .as_ref()
+            .is_some_and(|l| l.arms.iter().all(|a| a.motion == ArmMotion::Ready))
+    });
     click(&mut h, "Teleop");
     let before = h.state().model().live.as_ref().unwrap().arms[0].joints[0];
     let plus = h.get_all_by_label("+").next().expect("a + button");
@@ -308,11 +320,27 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
             })
     });
     click(&mut h, "Teleop");
+    // (A leader's sample may come late on a busy machine: the panel says so until the next.)
+    wait_for(
+        &mut h,
+        "the panel showing the gripper arm following",
+        30.0,
+        |m| {
+            m.teleop
+                .as_ref()
+                .is_some_and(|t| t.arms[0].engagement == Engagement::Engaged)
+        },
+    );
     h.get_by_label("gripper arm: following the leader");
     // The leader waves joint 1: the follower moves with it, and jog is off meanwhile.
     let start = h.state().model().live.as_ref().unwrap().arms[0].joints[0];
+    let engaged_at = h.state().model().teleop.as_ref().unwrap().ticks;
+    // Long enough (20 ticks, 0.2 s at 100 Hz) for the recording to hold a run of ticks.
     wait_for(&mut h, "the follower moving with the leader", 30.0, |m| {
+        let teleop = m.teleop.as_ref().unwrap();
         (m.live.as_ref().unwrap().arms[0].joints[0] - start).abs() > 0.03
+            && teleop.ticks >= engaged_at + 20
+            && teleop.following()
     });
     assert!(
         disabled(&h, "Open tool"),

@@ -8,7 +8,7 @@ use vader_core::teleop::{Engagement, TeleopOptions};
 use vader_drivers::link::Role;
 
 use super::controls::Action;
-use super::model::{ConsoleModel, PepperStatus};
+use super::model::{ConsoleModel, LiveSample, PepperStatus};
 use super::session::Jog;
 
 /// A camera frame older than this is flagged, s of clock time.
@@ -61,61 +61,67 @@ pub fn queue(ui: &mut egui::Ui, model: &ConsoleModel) {
     });
 }
 
-/// Every device's state in plain words.
+/// Every device's state in plain words; how the drivers opened, the link and the recording
+/// show before the first device report too.
 pub fn devices(ui: &mut egui::Ui, model: &ConsoleModel) {
-    let Some(live) = &model.live else {
+    if model.live.is_none() {
         ui.weak("no device report yet");
-        return;
-    };
+    }
     egui::Grid::new("devices").striped(true).show(ui, |ui| {
-        for (arm, status) in model.rig.arms.iter().zip(&live.arms) {
-            ui.label(format!("{} arm", arm.name));
-            match &status.fault {
-                Some(fault) => ui.colored_label(RED, fault),
-                None => ui.label(format!("{:?}", status.motion).to_lowercase()),
-            };
-            ui.end_row();
+        if let Some(live) = &model.live {
+            live_rows(ui, model, live);
         }
-        for (name, tool) in ["gripper", "cutter"].iter().zip(&live.tools) {
-            ui.label(*name);
-            ui.label(format!(
-                "{:.0} % open (commanded {:.0} %)",
-                tool.open_percent, tool.target_percent
-            ));
-            ui.end_row();
-        }
-        for (arm, feed) in model.rig.arms.iter().zip(&model.feeds) {
-            ui.label(format!("{} camera", arm.name));
-            match feed {
-                Some(f) => {
-                    let age = (live.time - f.view.frame.stamp).max(0.0);
-                    let text = format!("frame {age:.1} s ago");
-                    if age > STALE_FRAME {
-                        ui.colored_label(AMBER, text).on_hover_text(
-                            "no new frame: the camera is silent or the preview is off",
-                        )
-                    } else {
-                        ui.label(text)
-                    }
-                }
-                None => ui.weak("no frame yet"),
-            };
-            ui.end_row();
-        }
-        ui.label("platform");
-        ui.label(if live.platform.moving {
-            format!(
-                "driving to {:+.2} m (at {:+.2} m)",
-                live.platform.target, live.platform.position
-            )
-        } else {
-            format!("at {:+.2} m along the row", live.platform.position)
-        });
-        ui.end_row();
         driver_rows(ui, model);
         link_rows(ui, model);
         recording_row(ui, model);
     });
+}
+
+/// The rows of the latest device report: arms, tools, cameras and the platform.
+fn live_rows(ui: &mut egui::Ui, model: &ConsoleModel, live: &LiveSample) {
+    for (arm, status) in model.rig.arms.iter().zip(&live.arms) {
+        ui.label(format!("{} arm", arm.name));
+        match &status.fault {
+            Some(fault) => ui.colored_label(RED, fault),
+            None => ui.label(format!("{:?}", status.motion).to_lowercase()),
+        };
+        ui.end_row();
+    }
+    for (name, tool) in ["gripper", "cutter"].iter().zip(&live.tools) {
+        ui.label(*name);
+        ui.label(format!(
+            "{:.0} % open (commanded {:.0} %)",
+            tool.open_percent, tool.target_percent
+        ));
+        ui.end_row();
+    }
+    for (arm, feed) in model.rig.arms.iter().zip(&model.feeds) {
+        ui.label(format!("{} camera", arm.name));
+        match feed {
+            Some(f) => {
+                let age = (live.time - f.view.frame.stamp).max(0.0);
+                let text = format!("frame {age:.1} s ago");
+                if age > STALE_FRAME {
+                    ui.colored_label(AMBER, text)
+                        .on_hover_text("no new frame: the camera is silent or the preview is off")
+                } else {
+                    ui.label(text)
+                }
+            }
+            None => ui.weak("no frame yet"),
+        };
+        ui.end_row();
+    }
+    ui.label("platform");
+    ui.label(if live.platform.moving {
+        format!(
+            "driving to {:+.2} m (at {:+.2} m)",
+            live.platform.target, live.platform.position
+        )
+    } else {
+        format!("at {:+.2} m along the row", live.platform.position)
+    });
+    ui.end_row();
 }
 
 /// The real drivers' rows of the devices grid: each device's driver and whether it answered
