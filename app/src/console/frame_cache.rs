@@ -1,6 +1,6 @@
 //! Review's frames, decoded off the window's thread: the panels ask for the pixels of the
 //! frames they show, a decoder thread reads them from the file (newest request first), and the
-//! last [`CAPACITY`] stay decoded, so seeking never waits on PNG decoding and playing ahead
+//! last [`CAPACITY`] stay decoded, so seeking never waits on image decoding and playing ahead
 //! finds its frames ready.
 
 use std::collections::{HashMap, HashSet, VecDeque};

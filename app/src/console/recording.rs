@@ -1,8 +1,8 @@
 //! The console's session recording: a sink in front of the console's own that writes what the
 //! pipeline sends into the session's MCAP file (`core::record`), then passes it on; the
 //! console's log lines are recorded as the window folds them in (`Session::record_log`).
-//! Every update is recorded as it was sent, for review (`/console/updates`, frames' pixels as
-//! PNG on `/camera/<camera>/colour` and `/depth`); the phase changes, commands, cycles, devices,
+//! Every update is recorded as it was sent, for review (`/console/updates`, frames' colour as
+//! JPEG on `/camera/<camera>/colour`, depth as 16-bit PNG on `/depth`); the phase changes, commands, cycles, devices,
 //! log and teleoperation also on channels of their own, for Foxglove and for scripts.
 
 use std::path::{Path, PathBuf};
@@ -249,27 +249,39 @@ fn frame_bytes(update: &Update) -> usize {
         .sum()
 }
 
-/// A frame's colour (PNG) and depth (16-bit PNG) as `foxglove.CompressedImage`s, stamped
-/// `stamp` on the file's clock.
+/// JPEG quality of recorded colour frames: a sixth of PNG's size, artefacts below the
+/// sensor's noise.
+const COLOUR_QUALITY: u8 = 90;
+
+/// A frame's colour (JPEG) and depth (16-bit PNG: depth must come back exact) as
+/// `foxglove.CompressedImage`s, stamped `stamp` on the file's clock.
 fn frame_images(view: &View, stamp: f64) -> Vec<Out> {
     let frame = &view.frame;
     let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
-    let colour =
-        image::RgbImage::from_raw(w, h, frame.colour.clone()).map(image::DynamicImage::from);
-    let depth = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, frame.depth.clone())
-        .map(image::DynamicImage::from);
-    [(&COLOUR, colour), (&DEPTH, depth)]
+    let colour = || {
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, COLOUR_QUALITY)
+            .encode(&frame.colour, w, h, image::ExtendedColorType::Rgb8)
+            .ok()?;
+        Some((jpeg, "jpeg"))
+    };
+    let depth = || {
+        let image = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, frame.depth.clone())?;
+        let mut png = Vec::new();
+        image::DynamicImage::from(image)
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .ok()?;
+        Some((png, "png"))
+    };
+    [(&COLOUR, colour()), (&DEPTH, depth())]
         .into_iter()
-        .filter_map(|(channel, image)| {
-            let mut png = Vec::new();
-            image?
-                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                .ok()?;
+        .filter_map(|(channel, encoded)| {
+            let (data, format) = encoded?;
             let message = CompressedImage {
                 timestamp: Timestamp::of(stamp),
                 frame_id: view.camera.clone(),
-                data: png,
-                format: "png".into(),
+                data,
+                format: format.into(),
             };
             let mut out = Out::json(channel, stamp, &message)?;
             out.topic = channel.topic_for(&view.camera);

@@ -148,14 +148,15 @@ mod tests {
     use nalgebra::Isometry3;
     use vader_core::camera::Intrinsics;
     use vader_core::hal::RgbdFrame;
-    use vader_core::record::Recorder;
+    use vader_core::record::messages::Timestamp;
+    use vader_core::record::{Out, Recorder};
 
     use super::*;
     use crate::console::model::{Level, LogEntry, Source};
     use crate::console::recording::recording_sink;
 
     fn view(stamp: f64) -> View {
-        let (w, h) = (6, 4);
+        let (w, h) = (32, 24);
         View {
             camera: "gripper camera".into(),
             frame: RgbdFrame {
@@ -168,7 +169,10 @@ mod tests {
                     cx: 3.0,
                     cy: 2.0,
                 },
-                colour: (0..w * h * 3).map(|i| (i * 7 % 256) as u8).collect(),
+                // Smooth, as a camera's frames are: red across, green down.
+                colour: (0..w * h)
+                    .flat_map(|i| [(i % w * 8) as u8, (i / w * 10) as u8, 128])
+                    .collect(),
                 depth: (0..w * h).map(|i| (i * 1000) as u16).collect(),
                 depth_scale: 1e-4,
                 camera_pose: Isometry3::translation(0.1, 0.2, 0.3),
@@ -214,10 +218,67 @@ mod tests {
         // The pixels stay in the file until asked for.
         assert!(back.frame.colour.is_empty());
         let back = replay.frames.restore(back).unwrap();
-        assert_eq!(back.frame.colour, frame.frame.colour);
+        // Colour is JPEG: close to what was shown; depth is exact.
+        let errors: Vec<i32> = (back.frame.colour.iter().zip(&frame.frame.colour))
+            .map(|(&a, &b)| (i32::from(a) - i32::from(b)).abs())
+            .collect();
+        assert_eq!(errors.len(), frame.frame.colour.len());
+        let mean = errors.iter().sum::<i32>() as f64 / errors.len() as f64;
+        assert!(mean < 2.0 && errors.iter().all(|&e| e <= 12), "{mean}");
         assert_eq!(back.frame.depth, frame.frame.depth);
         assert_eq!(back.frame.camera_pose, frame.frame.camera_pose);
         assert!(matches!(&replay.updates[1].1, Update::Log(e) if e.text == "a camera hiccup"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    #[test]
+    fn colour_recorded_as_png_by_earlier_versions_still_restores() {
+        let dir = std::env::temp_dir().join(format!("vader-review-png-{}", std::process::id()));
+        let path = dir.join("s.mcap");
+        let recorder = Recorder::create(&path).unwrap();
+        let frame = view(2.0);
+        let (w, h) = (frame.frame.intrinsics.width, frame.frame.intrinsics.height);
+        let png = |image: image::DynamicImage| {
+            let mut data = Vec::new();
+            image
+                .write_to(
+                    &mut std::io::Cursor::new(&mut data),
+                    image::ImageFormat::Png,
+                )
+                .unwrap();
+            data
+        };
+        let colour = image::RgbImage::from_raw(w, h, frame.frame.colour.clone()).unwrap();
+        let depth =
+            image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, frame.frame.depth.clone())
+                .unwrap();
+        let update = Update::Feed(Arc::new(frame.clone()));
+        let camera = frame.camera.clone();
+        recorder.record_with(1 << 16, move || {
+            let mut out: Vec<Out> = [(&COLOUR, png(colour.into())), (&DEPTH, png(depth.into()))]
+                .into_iter()
+                .filter_map(|(channel, data)| {
+                    let message = CompressedImage {
+                        timestamp: Timestamp::of(2.0),
+                        frame_id: camera.clone(),
+                        data,
+                        format: "png".into(),
+                    };
+                    let mut out = Out::json(channel, 2.0, &message)?;
+                    out.topic = channel.topic_for(&camera);
+                    Some(out)
+                })
+                .collect();
+            out.extend(Out::json(&UPDATES, 2.0, &update));
+            out
+        });
+        recorder.close();
+        let replay = load(&path).unwrap();
+        let Update::Feed(back) = &replay.updates[0].1 else {
+            panic!("{:?}", replay.updates[0].1)
+        };
+        let back = replay.frames.restore(back).unwrap();
+        assert_eq!(back.frame.colour, frame.frame.colour);
+        assert_eq!(back.frame.depth, frame.frame.depth);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

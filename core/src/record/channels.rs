@@ -84,7 +84,8 @@ pub const UPDATES: ChannelSpec = ChannelSpec {
 
 const COMPRESSED_IMAGE: &str = r#"{"title":"foxglove.CompressedImage","type":"object","properties":{"timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"frame_id":{"type":"string"},"data":{"type":"string","contentEncoding":"base64"},"format":{"type":"string"}}}"#;
 
-/// A palm camera's colour frames, PNG (`foxglove.CompressedImage`); `{}` is the camera's name.
+/// A palm camera's colour frames, JPEG (PNG in files recorded before JPEG came in: the
+/// message's `format` says which) (`foxglove.CompressedImage`); `{}` is the camera's name.
 pub const COLOUR: ChannelSpec = ChannelSpec {
     topic: "/camera/{}/colour",
     schema: "foxglove.CompressedImage",
