@@ -1,6 +1,7 @@
 //! `vader sim --trials N --record FILE.mcap`: a headless campaign recorded as the console
 //! records a session. Each trial's scene, events and device states are kept while it runs (the
-//! devices sampled at each event), then written in trial order, laid end to end on the file's
+//! devices sampled at each event, and every [`DEVICE_PERIOD`] of simulated time while they
+//! change, so arms move smoothly in review), then written in trial order, laid end to end on the file's
 //! clock, each trial opened by an [`Update::Trial`]: `vader review` replays the campaign trial by
 //! trial (a jump mark on each), `vader export` takes its frames and harvest metrics.
 
@@ -18,10 +19,13 @@ use vader_drivers::sim::campaign::TrialRecord;
 
 use crate::console::model::{Level, LogEntry, Source, TrialStart, Update};
 use crate::console::recording::{Clock, log_line, record};
-use crate::console::session::sample;
+use crate::console::session::{same_but_time, sample};
 
 /// The pause between one trial's end and the next one's start on the file's clock, s.
 const GAP: f64 = 1.0;
+
+/// How often a trial's devices are sampled, simulated s (the console's 20 Hz).
+pub const DEVICE_PERIOD: f64 = 0.05;
 
 /// A trial's updates so far.
 type Buffer = Arc<Mutex<Vec<Update>>>;
@@ -60,11 +64,13 @@ impl CampaignRecording {
     }
 
     /// The publisher of trial `trial` (seed `seed`) on `world`: it keeps the trial's scene,
-    /// every event and the devices as they were at it.
+    /// every event and the devices as they were at it, and has the world report its devices
+    /// every [`DEVICE_PERIOD`] as it steps (when they changed).
     pub fn publisher(&self, trial: usize, seed: u64, world: &SharedWorld) -> Publisher {
         let buffer: Buffer = Arc::default();
         {
-            let w = lock(world);
+            let mut w = lock(world);
+            let first = sample(&w);
             let mut b = lock(&buffer);
             b.push(Update::Trial(TrialStart {
                 index: trial,
@@ -72,7 +78,15 @@ impl CampaignRecording {
                 start: 0.0,
             }));
             b.push(Update::Scene(Arc::new(w.scene().clone())));
-            b.push(Update::Live(sample(&w)));
+            b.push(Update::Live(first.clone()));
+            let (sampled, mut last) = (buffer.clone(), first);
+            w.observe(DEVICE_PERIOD, move |w| {
+                let now = sample(w);
+                if !same_but_time(&last, &now) {
+                    last = now.clone();
+                    lock(&sampled).push(Update::Live(now));
+                }
+            });
         }
         lock(&self.running).insert(trial, buffer.clone());
         let world = world.clone();

@@ -271,3 +271,40 @@ fn the_arm_device_speaks_the_hal_trait() {
     world.lock().unwrap().advance(0.5);
     assert_eq!(arm.state().unwrap().motion, ArmMotion::Ready);
 }
+
+#[test]
+fn an_observer_sees_the_world_at_a_steady_rate_of_simulated_time() {
+    let mut world = empty_world();
+    let goal = elsewhere(&world, 0);
+    let trajectory = fastest_trajectory(&world, 0, &goal);
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let into = seen.clone();
+    world.observe(0.05, move |w| {
+        into.lock()
+            .unwrap()
+            .push((w.time(), w.arm_state(0).positions))
+    });
+    world.execute(0, &trajectory).unwrap();
+    world.advance(trajectory.duration() + 0.2);
+    let seen = seen.lock().unwrap();
+    let expected = ((trajectory.duration() + 0.2) / 0.05).floor() as usize;
+    assert!(
+        seen.len().abs_diff(expected) <= 1,
+        "{} of {expected}",
+        seen.len()
+    );
+    let step = world.config().physics_step;
+    for pair in seen.windows(2) {
+        assert!(
+            ((pair[1].0 - pair[0].0) - 0.05).abs() <= step + 1e-9,
+            "{pair:?}"
+        );
+    }
+    // In between, the arm is seen on its way, not only at the ends.
+    let on_the_way = seen
+        .iter()
+        .filter(|(_, q)| (q - trajectory.start()).amax() > 0.01 && (q - goal).amax() > 0.01)
+        .count();
+    assert!(on_the_way >= 3, "{on_the_way} samples on the way");
+    assert!((seen.last().unwrap().1 - goal).amax() < 1e-9);
+}

@@ -95,7 +95,7 @@ fn a_recorded_campaign_reviews_trial_by_trial() {
     use vader_core::harvest::Event;
     use vader_core::record::Recording;
     use vader_core::record::channels::{CYCLES, DEVICES, TRANSITIONS};
-    use vader_core::record::messages::TransitionMessage;
+    use vader_core::record::messages::{DeviceStateMessage, TransitionMessage};
 
     let dir = scratch("campaign-record");
     let (file, report) = (dir.join("campaign.mcap"), dir.join("report.json"));
@@ -153,6 +153,35 @@ fn a_recorded_campaign_reviews_trial_by_trial() {
             assert!((start - starts[i - 1].3 - sim_time - 1.0).abs() < 1e-6);
         }
     }
+    // The arms move smoothly in review: between two device samples of a trial no joint moves
+    // further than it can in one sampling period (and a step).
+    let rig =
+        vader_core::robot::Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
+            .unwrap();
+    let bound = rig.config.motion.max_joint_velocity * (0.05 + 0.01);
+    let (devices, _) = recording.decode::<DeviceStateMessage>(&DEVICES);
+    let trial_of = |t: f64| starts.iter().rposition(|s| s.3 <= t + 1e-9);
+    let mut moving = 0;
+    for pair in devices.windows(2) {
+        let [(t0, a), (t1, b)] = pair else {
+            unreachable!()
+        };
+        let (t0, t1) = (*t0 as f64 * 1e-9, *t1 as f64 * 1e-9);
+        if trial_of(t0) != trial_of(t1) {
+            continue;
+        }
+        let jump = a
+            .arms
+            .iter()
+            .zip(&b.arms)
+            .flat_map(|(p, q)| p.positions.iter().zip(&q.positions))
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(jump <= bound, "{jump} rad from {t0} s to {t1} s");
+        moving += usize::from(jump > 1e-6);
+    }
+    assert!(moving > 3 * 50, "{moving} samples of arms on the move");
+
     // Each cycle lies within its trial.
     let cycle_times: Vec<f64> = replay
         .updates

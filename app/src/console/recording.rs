@@ -249,8 +249,8 @@ fn frame_bytes(update: &Update) -> usize {
         .sum()
 }
 
-/// JPEG quality of recorded colour frames: a sixth of PNG's size, artefacts below the
-/// sensor's noise.
+/// JPEG quality of recorded colour frames: with it a session at camera rate takes a quarter of
+/// the disk PNG colour took (see the README's recording figures); depth stays lossless.
 const COLOUR_QUALITY: u8 = 90;
 
 /// A frame's colour (JPEG) and depth (16-bit PNG: depth must come back exact) as

@@ -572,7 +572,8 @@ fn spawn_sampler(
     })
 }
 
-fn same_but_time(a: &LiveSample, b: &LiveSample) -> bool {
+/// Whether two device samples differ only in their time (nothing moved or changed).
+pub fn same_but_time(a: &LiveSample, b: &LiveSample) -> bool {
     a.arms == b.arms && a.tools == b.tools && a.peppers == b.peppers && {
         let (p, q) = (a.platform, b.platform);
         p.position == q.position && p.target == q.target && p.moving == q.moving
@@ -702,8 +703,14 @@ impl Jogger {
         };
         let rig_arm = self.rig.arms.get(arm).ok_or("no such arm")?;
         let mut all = Vec::with_capacity(self.rig.arms.len());
-        for a in 0..self.rig.arms.len() {
-            let state = self.rigging.arm(a).state().map_err(|e| e.to_string())?;
+        for (a, other) in self.rig.arms.iter().enumerate() {
+            // Every arm's place is needed: a step is checked for contact with the other arm.
+            let state = self.rigging.arm(a).state().map_err(|e| {
+                format!(
+                    "the {} arm does not report where it is ({e}); no step is checked without it",
+                    other.name
+                )
+            })?;
             all.push(state.positions);
         }
         let tool_kind = if rig_arm.model.tool() == "gripper" {

@@ -67,6 +67,14 @@ pub struct SimWorld {
     cutter_armed: bool,
     /// The platform's position along the row and where it is driving to, m.
     platform: (f64, f64),
+    observer: Option<Observer>,
+}
+
+/// What is called with the world at a steady rate of simulated time as it steps.
+struct Observer {
+    period: f64,
+    next: f64,
+    call: Box<dyn FnMut(&SimWorld) + Send>,
 }
 
 /// The name the platform reports in errors.
@@ -130,7 +138,19 @@ impl SimWorld {
             gripper_closed: false,
             cutter_armed: true,
             platform: (0.0, 0.0),
+            observer: None,
         })
+    }
+
+    /// Calls `call` with the world every `period` simulated seconds from now on, after the
+    /// step that reaches each (a recorder's device sampler; one observer at a time).
+    pub fn observe(&mut self, period: f64, call: impl FnMut(&SimWorld) + Send + 'static) {
+        let period = period.max(self.config.physics_step);
+        self.observer = Some(Observer {
+            period,
+            next: self.time + period,
+            call: Box::new(call),
+        });
     }
 
     /// The rig.
@@ -416,6 +436,15 @@ impl SimWorld {
             self.check_collisions();
         }
         self.apply_harvest_rules();
+        if let Some(mut observer) = self.observer.take() {
+            if self.time >= observer.next - 1e-9 {
+                (observer.call)(self);
+                while observer.next <= self.time + 1e-9 {
+                    observer.next += observer.period;
+                }
+            }
+            self.observer = Some(observer);
+        }
     }
 
     fn check_collisions(&mut self) {
