@@ -198,6 +198,14 @@ fn large_messages_stay_in_the_file_until_read_whole_or_cut_short() {
     let cut = Recording::from_bytes(&whole[..whole.len() / 2]).unwrap();
     let (lines, _) = cut.decode::<LogLine>(&LOG);
     assert!(lines.len() > 10 && lines.len() < 80, "{}", lines.len());
+    // The large ones stay in the file there too.
+    for (i, m) in cut.messages.iter().enumerate() {
+        assert_eq!(
+            matches!(m.payload, Payload::InFile(_)),
+            i % 2 == 0,
+            "message {i}"
+        );
+    }
     assert_eq!(lines[4].1, big(2));
     let _ = std::fs::remove_dir_all(&dir);
 }

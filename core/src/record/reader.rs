@@ -2,13 +2,14 @@
 //! through its summary (the chunk and message indexes): the file is mapped, not loaded, small
 //! messages are copied out and large ones (camera images) stay in the file until asked for, so
 //! a 1 GB session opens in the time it takes to walk its indexes. A file cut short (a session
-//! killed mid-write) has no summary: it is read from the start up to its last complete chunk,
-//! with a warning. Channels VADER does not know, and newer versions of its own, are kept and
-//! named in a warning.
+//! killed mid-write) has no summary: it is walked from the start up to its last complete
+//! record, with a warning, its large messages left in the file all the same. Channels VADER
+//! does not know, and newer versions of its own, are kept and named in a warning.
 //!
-//! The message records are located by hand from the message indexes (the mcap crate's readers
-//! copy every chunk, images and all, which is what this module exists to avoid); the layout is
-//! MCAP's: opcode, u64 length, then channel id (u16), sequence (u32), log and publish times (u64).
+//! The message records are located by hand, from the message indexes or by walking the records
+//! (the mcap crate's readers copy every chunk, images and all, which is what this module exists
+//! to avoid); the layout is MCAP's: opcode, u64 length, then channel id (u16), sequence (u32),
+//! log and publish times (u64).
 
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -203,23 +204,24 @@ struct Read {
 }
 
 impl Read {
-    fn push(&mut self, channel: &mcap::Channel, log_time: u64, payload: Payload) {
-        let info = self
-            .channels
-            .entry(channel.topic.clone())
-            .or_insert_with(|| ChannelInfo {
-                schema: channel
-                    .schema
-                    .as_ref()
-                    .map_or(String::new(), |s| s.name.clone()),
-                version: channel.metadata.get("version").and_then(|v| v.parse().ok()),
-                messages: 0,
-            });
-        info.messages += 1;
+    /// A message of `topic`, whose channel `describe` describes (the first time it is seen).
+    fn push(
+        &mut self,
+        topic: &str,
+        describe: impl FnOnce() -> ChannelInfo,
+        log_time: u64,
+        payload: Payload,
+    ) {
+        if !self.channels.contains_key(topic) {
+            self.channels.insert(topic.to_string(), describe());
+        }
+        if let Some(info) = self.channels.get_mut(topic) {
+            info.messages += 1;
+        }
         let topic = self
             .topics
-            .entry(channel.topic.clone())
-            .or_insert_with(|| channel.topic.as_str().into())
+            .entry(topic.to_string())
+            .or_insert_with(|| topic.into())
             .clone();
         self.messages.push(RecordedMessage {
             topic,
@@ -258,7 +260,13 @@ impl Read {
                 .map_err(|e| e.to_string())?
             {
                 let m = message.map_err(|e| e.to_string())?;
-                self.push(&m.channel, m.log_time, Payload::Loaded(m.data.into_owned()));
+                let describe = || channel_info(&m.channel);
+                self.push(
+                    &m.channel.topic,
+                    describe,
+                    m.log_time,
+                    Payload::Loaded(m.data.into_owned()),
+                );
             }
             return Ok(());
         }
@@ -282,37 +290,151 @@ impl Read {
             } else {
                 Payload::Loaded(bytes[range].to_vec())
             };
-            self.push(&channel, log_time, payload);
+            self.push(&channel.topic, || channel_info(&channel), log_time, payload);
         }
         Ok(())
     }
 
-    /// A file without a summary (cut short), from the start.
+    /// A file without a summary (cut short), from the start, record by record up to the last
+    /// whole one. The records are walked by hand so that messages are read in place (the mcap
+    /// crate's readers copy them): large ones stay in the file, as through the indexes.
     fn linear(&mut self, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<(), String> {
-        let stream =
-            mcap::MessageStream::new(bytes).map_err(|e| format!("not an MCAP recording ({e})"))?;
-        let mut read = 0usize;
-        for message in stream {
-            match message {
-                Ok(m) => {
-                    // About how far into the file (each record's header is some 31 bytes).
-                    read += m.data.len() + 31;
-                    if self.messages.len().is_multiple_of(1024) {
-                        progress((read as f64 / bytes.len() as f64).min(1.0));
-                    }
-                    self.push(&m.channel, m.log_time, Payload::Loaded(m.data.into_owned()));
-                }
-                Err(e) => {
-                    self.warnings.push(format!(
-                        "the file ends early or is damaged ({e}): read {} messages up to its last complete chunk",
-                        self.messages.len()
-                    ));
-                    break;
-                }
+        use mcap::records::op;
+        let mut tables = Tables::default();
+        let mut at = mcap::MAGIC.len();
+        let mut records = 0usize;
+        while at < bytes.len() {
+            let Some((opcode, body)) = record_at(bytes, at, bytes.len()) else {
+                self.warnings.push(format!(
+                    "the file ends early or is damaged at byte {at}: read {} messages up to its last complete record",
+                    self.messages.len()
+                ));
+                break;
+            };
+            if matches!(opcode, op::DATA_END | op::FOOTER) {
+                break;
             }
+            if opcode == op::CHUNK {
+                if let Err(e) = self.linear_chunk(bytes, body.clone(), &mut tables) {
+                    self.warnings.push(format!(
+                        "the chunk at byte {at} {e}: its messages are left out"
+                    ));
+                }
+            } else {
+                self.record(bytes, opcode, body.clone(), &mut tables);
+            }
+            at = body.end;
+            records += 1;
+            if records.is_multiple_of(256) {
+                progress(at as f64 / bytes.len() as f64);
+            }
+        }
+        if tables.unknown > 0 {
+            self.warnings.push(format!(
+                "{} messages name a channel the file never declared: left out",
+                tables.unknown
+            ));
         }
         Ok(())
     }
+
+    /// The records of the chunk whose record body is `body`; `Err` says what is wrong with it.
+    fn linear_chunk(
+        &mut self,
+        bytes: &[u8],
+        body: Range<usize>,
+        tables: &mut Tables,
+    ) -> Result<(), String> {
+        let inner = match mcap::parse_record(mcap::records::op::CHUNK, &bytes[body]) {
+            Ok(mcap::records::Record::Chunk { header, .. }) if !header.compression.is_empty() => {
+                return Err(format!(
+                    "is compressed ({}), which VADER does not write or read",
+                    header.compression
+                ));
+            }
+            Ok(mcap::records::Record::Chunk { data, .. }) => {
+                range_in(bytes, &data).ok_or("is not in the file")?
+            }
+            Ok(_) => return Err("is not a chunk".into()),
+            Err(e) => return Err(format!("is damaged ({e})")),
+        };
+        let mut at = inner.start;
+        while at < inner.end {
+            let (opcode, body) = record_at(bytes, at, inner.end).ok_or("is damaged")?;
+            self.record(bytes, opcode, body.clone(), tables);
+            at = body.end;
+        }
+        Ok(())
+    }
+
+    /// One schema, channel or message record (others are passed over).
+    fn record(&mut self, bytes: &[u8], opcode: u8, body: Range<usize>, tables: &mut Tables) {
+        use mcap::records::Record;
+        match mcap::parse_record(opcode, &bytes[body]) {
+            Ok(Record::Schema { header, .. }) => {
+                tables.schemas.insert(header.id, header.name);
+            }
+            Ok(Record::Channel(channel)) => {
+                tables.channels.insert(channel.id, channel);
+            }
+            Ok(Record::Message { header, data }) => {
+                let Some(channel) = tables.channels.get(&header.channel_id) else {
+                    tables.unknown += 1;
+                    return;
+                };
+                let payload = match range_in(bytes, &data) {
+                    Some(range) if range.len() >= IN_FILE => Payload::InFile(range),
+                    _ => Payload::Loaded(data.into_owned()),
+                };
+                let describe = || ChannelInfo {
+                    schema: (tables.schemas.get(&channel.schema_id))
+                        .cloned()
+                        .unwrap_or_default(),
+                    version: version_of(&channel.metadata),
+                    messages: 0,
+                };
+                self.push(&channel.topic, describe, header.log_time, payload);
+            }
+            Ok(_) => {}
+            Err(e) => self
+                .warnings
+                .push(format!("a damaged record left out ({e})")),
+        }
+    }
+}
+
+/// The schemas and channels a linear read has met, by id.
+#[derive(Default)]
+struct Tables {
+    schemas: BTreeMap<u16, String>,
+    channels: BTreeMap<u16, mcap::records::Channel>,
+    /// Messages of channels never declared.
+    unknown: usize,
+}
+
+/// What a channel of the mcap crate's says of itself.
+fn channel_info(channel: &mcap::Channel) -> ChannelInfo {
+    ChannelInfo {
+        schema: (channel.schema.as_ref()).map_or(String::new(), |s| s.name.clone()),
+        version: version_of(&channel.metadata),
+        messages: 0,
+    }
+}
+
+/// A channel's schema version, from its metadata.
+fn version_of(metadata: &BTreeMap<String, String>) -> Option<u32> {
+    metadata.get("version").and_then(|v| v.parse().ok())
+}
+
+/// The opcode and body of the record at `at`, if it ends by `end`.
+fn record_at(bytes: &[u8], at: usize, end: usize) -> Option<(u8, Range<usize>)> {
+    let opcode = *bytes.get(at)?;
+    let length: [u8; 8] = bytes.get(at + 1..at + 9)?.try_into().ok()?;
+    let body_end = usize::try_from(u64::from_le_bytes(length))
+        .ok()
+        .and_then(|l| (at + 9).checked_add(l))
+        .filter(|&e| e <= end)?;
+    Some((opcode, at + 9..body_end))
 }
 
 /// Where an uncompressed chunk's records lie in the file.
@@ -324,12 +446,17 @@ fn chunk_records(bytes: &[u8], index: &mcap::records::ChunkIndex) -> Result<Rang
         .ok_or("the chunk index points past the file")?;
     match mcap::parse_record(mcap::records::op::CHUNK, &bytes[start + 9..end]) {
         Ok(mcap::records::Record::Chunk { data, .. }) => {
-            let at = data.as_ptr() as usize - bytes.as_ptr() as usize;
-            Ok(at..at + data.len())
+            range_in(bytes, &data).ok_or_else(|| "the chunk is not in the file".into())
         }
         Ok(_) => Err("the chunk index does not point at a chunk".into()),
         Err(e) => Err(e.to_string()),
     }
+}
+
+/// Where `part`, a slice borrowed from `bytes`, lies in it (`None` for bytes elsewhere).
+fn range_in(bytes: &[u8], part: &[u8]) -> Option<Range<usize>> {
+    let at = (part.as_ptr() as usize).checked_sub(bytes.as_ptr() as usize)?;
+    (at + part.len() <= bytes.len()).then(|| at..at + part.len())
 }
 
 /// The data of the message record at `offset` in a chunk's `records`.
