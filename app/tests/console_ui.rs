@@ -645,7 +645,7 @@ fn the_console_watches_and_drives_an_xarm_named_in_the_devices_file() {
         &mut h,
         "the harvest latched on the missing arm",
         30.0,
-        |m| m.phase.0 == Phase::EStopped,
+        |m| m.phase.0 == Phase::Faulted,
     );
     let log = log_texts(&h);
     assert!(
@@ -653,4 +653,22 @@ fn the_console_watches_and_drives_an_xarm_named_in_the_devices_file() {
             .any(|l| l.contains("not connected") && l.contains("reset to reconnect")),
         "{log:?}"
     );
+    // A lost device is no e-stop: the console offers the reconnect, and a reconnect that
+    // cannot reach the arm latches again, saying so.
+    assert!(h.query_by_label("E-STOPPED").is_none() && h.query_by_label("Reset e-stop").is_none());
+    assert!(!disabled(&h, "Reconnect"));
+    click(&mut h, "Reconnect");
+    wait_for(
+        &mut h,
+        "the reconnect refused by the missing arm",
+        30.0,
+        |m| {
+            m.log
+                .iter()
+                .filter(|e| e.text.contains("reset to reconnect"))
+                .count()
+                >= 2
+        },
+    );
+    assert_eq!(h.state().model().phase.0, Phase::Faulted);
 }

@@ -302,8 +302,7 @@ fn a_link_lost_mid_motion_latches_the_harvester_until_a_reset_reconnects() {
             }
             // Latched: the operator resets a moment later (the controller is back by then).
             Event::Transition {
-                to: Phase::EStopped,
-                ..
+                to: Phase::Faulted, ..
             } => {
                 let tx = tx.lock().unwrap().clone();
                 std::thread::spawn(move || {
@@ -348,7 +347,7 @@ fn a_link_lost_mid_motion_latches_the_harvester_until_a_reset_reconnects() {
         .collect();
     let latch = transitions
         .iter()
-        .position(|t| t.1 == Phase::EStopped)
+        .position(|t| t.1 == Phase::Faulted)
         .unwrap_or_else(|| panic!("no latch: {transitions:#?}"));
     assert!(
         transitions[latch].2.contains("not connected")
@@ -357,7 +356,7 @@ fn a_link_lost_mid_motion_latches_the_harvester_until_a_reset_reconnects() {
         transitions[latch]
     );
     // Nothing moved on while latched; after the reset it reconnected and parked the arms.
-    assert_eq!(transitions[latch + 1].0, Phase::EStopped);
+    assert_eq!(transitions[latch + 1].0, Phase::Faulted);
     assert_eq!(
         transitions[latch + 1].1,
         Phase::Aborting,

@@ -101,6 +101,7 @@ pub fn timeline_colour(phase: Phase) -> egui::Color32 {
         | Phase::Aborting
         | Phase::TakenOver
         | Phase::EStopped
+        | Phase::Faulted
         | Phase::Done => phase_colour(phase),
         _ => {
             let i = Phase::ALL.iter().position(|p| *p == phase).unwrap_or(0);

@@ -46,7 +46,7 @@ fn command_button(
 /// The phase's colour in the console.
 pub fn phase_colour(phase: Phase) -> egui::Color32 {
     match phase {
-        Phase::EStopped => egui::Color32::from_rgb(230, 40, 40),
+        Phase::EStopped | Phase::Faulted => egui::Color32::from_rgb(230, 40, 40),
         Phase::AwaitingApproval => egui::Color32::from_rgb(250, 190, 40),
         Phase::Paused | Phase::Aborting => egui::Color32::from_rgb(240, 140, 40),
         Phase::TakenOver => egui::Color32::from_rgb(80, 170, 255),
@@ -80,6 +80,9 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         }
         if latched {
             command_button(ui, model, "Reset e-stop", Command::ResetEStop, &mut actions);
+        } else if model.phase.0 == Phase::Faulted && model.run == RunStatus::Running {
+            // The same reset: the harvester reconnects the lost device and parks the arms.
+            command_button(ui, model, "Reconnect", Command::ResetEStop, &mut actions);
         }
         ui.separator();
         let start = ui.add_enabled(

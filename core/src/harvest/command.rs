@@ -104,6 +104,9 @@ pub fn admissible(phase: Phase, target: bool, command: Command) -> Result<(), &'
         (Phase::EStopped, EStop) => Err("the e-stop is already latched"),
         (Phase::EStopped, ResetEStop) => Ok(()),
         (Phase::EStopped, _) => Err("the e-stop is latched; reset it first"),
+        (Phase::Faulted, EStop) => Err("a device was lost: everything is stopped already"),
+        (Phase::Faulted, ResetEStop) => Ok(()),
+        (Phase::Faulted, _) => Err("a device was lost; reset to reconnect first"),
         (_, EStop) => Ok(()),
         (_, ResetEStop) => Err("the e-stop is not latched"),
         (Phase::TakenOver, TakeOver) => Err("the arms are already in teleop"),
@@ -134,12 +137,12 @@ mod tests {
             for target in [false, true] {
                 let e_stop = admissible(phase, target, Command::EStop);
                 match phase {
-                    Phase::EStopped | Phase::Done => assert!(e_stop.is_err()),
+                    Phase::EStopped | Phase::Faulted | Phase::Done => assert!(e_stop.is_err()),
                     _ => assert_eq!(e_stop, Ok(()), "{phase}"),
                 }
                 for command in Command::ALL {
                     let ok = admissible(phase, target, command).is_ok();
-                    if phase == Phase::EStopped {
+                    if matches!(phase, Phase::EStopped | Phase::Faulted) {
                         assert_eq!(ok, command == Command::ResetEStop, "{command} latched");
                     } else if command == Command::ResetEStop {
                         assert!(!ok, "reset in {phase}");

@@ -55,13 +55,16 @@ pub enum Phase {
     TakenOver,
     /// Everything stopped; latched until reset.
     EStopped,
+    /// A device stopped answering: everything stopped, nothing sent, latched until a reset,
+    /// which reconnects.
+    Faulted,
     /// No pepper left (or the harvester cannot go on).
     Done,
 }
 
 impl Phase {
     /// Every phase, in the order of a cycle, then the operator's states.
-    pub const ALL: [Phase; 19] = [
+    pub const ALL: [Phase; 20] = [
         Phase::Home,
         Phase::Scan,
         Phase::Select,
@@ -80,6 +83,7 @@ impl Phase {
         Phase::Aborting,
         Phase::TakenOver,
         Phase::EStopped,
+        Phase::Faulted,
         Phase::Done,
     ];
 
@@ -104,6 +108,7 @@ impl Phase {
             Phase::Aborting => "aborting",
             Phase::TakenOver => "teleop",
             Phase::EStopped => "e-stop",
+            Phase::Faulted => "device lost",
             Phase::Done => "done",
         }
     }

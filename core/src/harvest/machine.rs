@@ -475,7 +475,7 @@ impl Harvester {
                 // Latched: nothing is sent until the operator resets; a reset that cannot
                 // reconnect latches again.
                 loop {
-                    self.enter(Phase::EStopped, &format!("{why}; reset to reconnect"));
+                    self.enter(Phase::Faulted, &format!("{why}; reset to reconnect"));
                     self.wait_for(Command::ResetEStop)
                         .map_err(|s| format!("{s:?}"))?;
                     match self
