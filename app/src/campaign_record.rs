@@ -1,9 +1,10 @@
 //! `vader sim --trials N --record FILE.mcap`: a headless campaign recorded as the console
 //! records a session. Each trial's scene, events and device states are kept while it runs (the
 //! devices sampled at each event, and every [`DEVICE_PERIOD`] of simulated time while they
-//! change, so arms move smoothly in review), then written in trial order, laid end to end on the file's
-//! clock, each trial opened by an [`Update::Trial`]: `vader review` replays the campaign trial by
-//! trial (a jump mark on each), `vader export` takes its frames and harvest metrics.
+//! change, so arms move smoothly in review), then written in trial order, laid end to end on
+//! the file's clock, each trial opened by an [`Update::Trial`]: `vader review` replays the
+//! campaign trial by trial (a jump mark on each), `vader export` takes its frames and harvest
+//! metrics.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
