@@ -2,8 +2,9 @@
 //! pipeline sends into the session's MCAP file (`core::record`), then passes it on; the
 //! console's log lines are recorded as the window folds them in (`Session::record_log`).
 //! Every update is recorded as it was sent, for review (`/console/updates`, frames' colour as
-//! JPEG on `/camera/<camera>/colour`, depth as 16-bit PNG on `/depth`); the phase changes, commands, cycles, devices,
-//! log and teleoperation also on channels of their own, for Foxglove and for scripts.
+//! JPEG on `/camera/<camera>/colour`, depth as 16-bit PNG on `/depth`); the phase changes,
+//! commands, cycles, devices, log and teleoperation also on channels of their own, for
+//! Foxglove and for scripts.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, PoisonError};

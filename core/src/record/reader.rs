@@ -124,7 +124,7 @@ impl Recording {
         let summary = mcap::Summary::read(bytes).ok().flatten();
         match summary.filter(|s| !s.chunk_indexes.is_empty()) {
             Some(summary) => read.indexed(bytes, &summary, progress),
-            None => read.linear(bytes, progress)?,
+            None => read.linear(bytes, progress),
         }
         progress(1.0);
         let mut recording = Recording {
@@ -212,17 +212,18 @@ impl Read {
         log_time: u64,
         payload: Payload,
     ) {
-        if !self.channels.contains_key(topic) {
-            self.channels.insert(topic.to_string(), describe());
-        }
-        if let Some(info) = self.channels.get_mut(topic) {
+        let topic = match self.topics.get(topic) {
+            Some(known) => known.clone(),
+            None => {
+                self.channels.insert(topic.to_string(), describe());
+                let new: Arc<str> = topic.into();
+                self.topics.insert(topic.to_string(), new.clone());
+                new
+            }
+        };
+        if let Some(info) = self.channels.get_mut(&*topic) {
             info.messages += 1;
         }
-        let topic = self
-            .topics
-            .entry(topic.to_string())
-            .or_insert_with(|| topic.into())
-            .clone();
         self.messages.push(RecordedMessage {
             topic,
             log_time,
@@ -298,7 +299,7 @@ impl Read {
     /// A file without a summary (cut short), from the start, record by record up to the last
     /// whole one. The records are walked by hand so that messages are read in place (the mcap
     /// crate's readers copy them): large ones stay in the file, as through the indexes.
-    fn linear(&mut self, bytes: &[u8], progress: &dyn Fn(f64)) -> Result<(), String> {
+    fn linear(&mut self, bytes: &[u8], progress: &dyn Fn(f64)) {
         use mcap::records::op;
         let mut tables = Tables::default();
         let mut at = mcap::MAGIC.len();
@@ -335,7 +336,6 @@ impl Read {
                 tables.unknown
             ));
         }
-        Ok(())
     }
 
     /// The records of the chunk whose record body is `body`; `Err` says what is wrong with it.
@@ -465,18 +465,13 @@ fn message_data(bytes: &[u8], records: Range<usize>, offset: u64) -> Result<Rang
     let at = usize::try_from(offset)
         .ok()
         .and_then(|o| records.start.checked_add(o))
-        .filter(|&at| at + 9 + HEADER <= records.end)
+        .filter(|&at| at < records.end)
         .ok_or("a message index points past its chunk")?;
-    if bytes[at] != mcap::records::op::MESSAGE {
+    let (opcode, body) = record_at(bytes, at, records.end)
+        .filter(|(_, body)| body.len() >= HEADER)
+        .ok_or("a message runs past its chunk")?;
+    if opcode != mcap::records::op::MESSAGE {
         return Err("a message index does not point at a message".into());
     }
-    let length: [u8; 8] = bytes[at + 1..at + 9]
-        .try_into()
-        .map_err(|_| "short record")?;
-    let end = usize::try_from(u64::from_le_bytes(length))
-        .ok()
-        .and_then(|l| (at + 9).checked_add(l))
-        .filter(|&end| end <= records.end && end >= at + 9 + HEADER)
-        .ok_or("a message runs past its chunk")?;
-    Ok(at + 9 + HEADER..end)
+    Ok(body.start + HEADER..body.end)
 }
