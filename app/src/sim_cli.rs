@@ -110,12 +110,13 @@ pub fn execute(rig: &Rig, command: SimCommand, out: &mut dyn Write) -> Result<i3
             bar.finish_and_clear();
             writeln!(
                 out,
-                "wrote {} frames (coarse, full) and {} fruit crops (fine) to {}: {} fruit and {} peduncle polygons",
+                "wrote {} frames (coarse, full) and {} fruit crops (fine) to {}: {} fruit, {} peduncle and {} stem polygons",
                 summary.coarse_images,
                 summary.fine_images,
                 dir.display(),
                 summary.fruit_labels,
-                summary.peduncle_labels
+                summary.peduncle_labels,
+                summary.stem_labels
             )?;
             Ok(exit::OK)
         }

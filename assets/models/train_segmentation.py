@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Train the shipped pepper / peduncle segmentation model from scratch on a simulator dataset.
+"""Train the shipped pepper / peduncle / stem segmentation model from scratch on a simulator dataset.
 
 Usage (a separate virtual environment; ultralytics pulls torch, ~6 GB installed):
 
@@ -8,8 +8,9 @@ Usage (a separate virtual environment; ultralytics pulls torch, ~6 GB installed)
     yolo-venv/bin/python assets/models/train_segmentation.py --data data/sim --epochs 30
 
 It trains YOLO11n-seg from its architecture file (no pretrained weights are downloaded) on the
-dataset's `full/` frames and `fine/` fruit crops together (both label pepper = 0 and peduncle = 1),
-so one model serves both the single-model set-up and the paper's crop-based peduncle stage. Then it
+dataset's `full/` frames and `fine/` fruit crops together (both label pepper = 0, peduncle = 1 and
+stem = 2, the plant's stems and side branches), so one model serves both the single-model set-up,
+the paper's crop-based peduncle stage and the harvester's perceived plant. Then it
 exports ONNX (opset 18, fixed input size; ultralytics writes names, stride and imgsz into the
 metadata) to --out and prints mask mAP50 per class on the dataset's validation split.
 
@@ -49,11 +50,11 @@ def main() -> int:
     spec = args.project / "data.yaml"
     spec.parent.mkdir(parents=True, exist_ok=True)
     spec.write_text(
-        "# full frames and fruit crops, both classes\n"
+        "# full frames and fruit crops, all three classes\n"
         f"path: {data}\n"
         "train: [full/images/train, fine/images/train]\n"
         "val: full/images/val\n"
-        "names:\n  0: pepper\n  1: peduncle\n"
+        "names:\n  0: pepper\n  1: peduncle\n  2: stem\n"
     )
 
     model = YOLO(args.weights or "yolo11n-seg.yaml")

@@ -13,6 +13,7 @@ pub mod hal;
 pub mod harvest;
 pub mod perception;
 pub mod planning;
+pub mod plant;
 pub mod record;
 pub mod robot;
 pub mod superellipsoid;

@@ -74,12 +74,12 @@ fn dataset_export_writes_both_layouts_with_splits_and_valid_labels() {
     for layout in ["fine", "full"] {
         let yaml = std::fs::read_to_string(dir.join(layout).join("data.yaml")).unwrap();
         assert!(
-            yaml.contains("0: pepper") && yaml.contains("1: peduncle"),
+            yaml.contains("0: pepper") && yaml.contains("1: peduncle") && yaml.contains("2: stem"),
             "{layout}"
         );
     }
-    // The full layout labels the coarse frames with both classes.
-    let mut full_peduncles = 0;
+    // The full layout labels the coarse frames with all three classes.
+    let (mut full_peduncles, mut full_stems) = (0, 0);
     for split in ["train", "val"] {
         for image in files(&dir.join("full/images").join(split)) {
             let name = image.file_name().unwrap();
@@ -91,13 +91,16 @@ fn dataset_export_writes_both_layouts_with_splits_and_valid_labels() {
                 .join("full/labels")
                 .join(split)
                 .join(image.with_extension("txt").file_name().unwrap());
-            full_peduncles += check_labels(&label, &[0, 1])
-                .iter()
-                .filter(|c| **c == 1)
-                .count();
+            let classes = check_labels(&label, &[0, 1, 2]);
+            full_peduncles += classes.iter().filter(|c| **c == 1).count();
+            full_stems += classes.iter().filter(|c| **c == 2).count();
         }
     }
     assert!(full_peduncles > 0);
+    assert!(
+        full_stems >= 10,
+        "stems and branches are labelled in the full layout ({full_stems})"
+    );
 
     let mut fruit = 0;
     for split in ["train", "val"] {
@@ -113,22 +116,27 @@ fn dataset_export_writes_both_layouts_with_splits_and_valid_labels() {
     }
     assert!(fruit >= 10, "most frames show fruit ({fruit} polygons)");
 
-    let mut peduncles = 0;
+    let (mut peduncles, mut stems) = (0, 0);
     let fine_images = files(&dir.join("fine/images/train"));
     assert!(!fine_images.is_empty());
     for image in &fine_images {
         let label = dir
             .join("fine/labels/train")
             .join(image.with_extension("txt").file_name().unwrap());
-        let classes = check_labels(&label, &[0, 1]);
+        let classes = check_labels(&label, &[0, 1, 2]);
         assert!(
             classes.contains(&0),
             "every crop holds its fruit: {}",
             label.display()
         );
         peduncles += classes.iter().filter(|c| **c == 1).count();
+        stems += classes.iter().filter(|c| **c == 2).count();
     }
     assert!(peduncles > 0, "peduncles are labelled in the fine layout");
+    assert!(
+        stems > 0,
+        "the branches near each fruit are labelled in the fine layout"
+    );
 
     let manifest = std::fs::read_to_string(dir.join("manifest.toml")).unwrap();
     for lighting in ["indoor", "sunny", "shaded", "evening"] {

@@ -301,6 +301,17 @@ pub struct Settings {
     pub speed_percent: u8,
 }
 
+/// The perceived plant as the harvester last published it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PerceivedPlant {
+    /// When, clock time.
+    pub at: Seconds,
+    /// Cell edge, m.
+    pub cell: f64,
+    /// Every cell's centre, platform frame, m.
+    pub centres: Vec<[f32; 3]>,
+}
+
 /// Everything the console shows.
 #[derive(Debug, Clone)]
 pub struct ConsoleModel {
@@ -318,6 +329,8 @@ pub struct ConsoleModel {
     pub target: Option<PepperEstimate>,
     /// The latest look.
     pub look: Option<Look>,
+    /// The perceived plant after the latest look: what the robot believes stands in its way.
+    pub plant: Option<PerceivedPlant>,
     /// The latest plan.
     pub plan: Option<ShownPlan>,
     /// The gripper's and the cutter's latest candidates for the target.
@@ -371,6 +384,7 @@ impl ConsoleModel {
             awaiting: None,
             target: None,
             look: None,
+            plant: None,
             plan: None,
             candidates: [None, None],
             queue: Vec::new(),
@@ -699,6 +713,23 @@ impl ConsoleModel {
                     estimates,
                     views,
                 });
+                self.revision += 1;
+            }
+            Event::Plant {
+                at,
+                cell,
+                centres,
+                update,
+            } => {
+                if let Err(why) = &update {
+                    self.push_log(LogEntry {
+                        at,
+                        level: Level::Warn,
+                        source: Source::Harvester,
+                        text: format!("perceived plant unchanged: {why}"),
+                    });
+                }
+                self.plant = Some(PerceivedPlant { at, cell, centres });
                 self.revision += 1;
             }
             Event::Target {

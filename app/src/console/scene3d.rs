@@ -135,6 +135,8 @@ pub struct Layers {
     pub plans: bool,
     /// The wall and the workspace box.
     pub bounds: bool,
+    /// The perceived plant's cells (what the planner avoids).
+    pub perceived: bool,
 }
 
 impl Default for Layers {
@@ -145,6 +147,7 @@ impl Default for Layers {
             estimates: true,
             plans: true,
             bounds: true,
+            perceived: true,
         }
     }
 }
@@ -205,6 +208,8 @@ const PLAN_COLOURS: [[f32; 3]; 2] = [[0.1, 0.6, 1.0], [1.0, 0.45, 0.1]];
 const CANDIDATE_COLOURS: [[f32; 3]; 2] = [[0.35, 0.55, 0.8], [0.8, 0.5, 0.3]];
 const FITTED: [f32; 3] = [0.95, 0.8, 0.2];
 const TARGET: [f32; 3] = [1.0, 0.1, 0.9];
+/// The perceived plant's cells: cyan, apart from the true plant's greens and browns.
+const PERCEIVED_PLANT: [f32; 3] = [0.2, 0.85, 0.95];
 
 impl SceneView {
     /// The view of `rig` from the operator's preset.
@@ -254,6 +259,7 @@ impl SceneView {
             ui.checkbox(&mut self.layers.estimates, "Estimates");
             ui.checkbox(&mut self.layers.plans, "Plans");
             ui.checkbox(&mut self.layers.bounds, "Wall and workspace");
+            ui.checkbox(&mut self.layers.perceived, "Perceived plant");
         });
         let (rect, response) =
             ui.allocate_exact_size(ui.available_size(), egui::Sense::click_and_drag());
@@ -590,6 +596,20 @@ fn build_overlay(model: &ConsoleModel, layers: Layers, revision: u64) -> Overlay
                 line(&mut lines, p - side, p + side, [0.95, 0.95, 0.95]);
                 t += 0.5;
             }
+        }
+    }
+    if layers.perceived
+        && let Some(plant) = &model.plant
+    {
+        let h = plant.cell / 2.0;
+        for c in &plant.centres {
+            let c = [c[0] as f64, c[1] as f64, c[2] as f64];
+            box_edges(
+                &mut lines,
+                [c[0] - h, c[1] - h, c[2] - h],
+                [c[0] + h, c[1] + h, c[2] + h],
+                PERCEIVED_PLANT,
+            );
         }
     }
     if layers.clouds

@@ -128,6 +128,9 @@ pub struct CollisionWorld {
     wall: Option<ObstacleId>,
     wall_config: crate::robot::rig::WallConfig,
     next_id: u64,
+    /// The rig's own obstacles that carry the robot (platform, bin): what a camera sees of them
+    /// is the robot, not the plant.
+    rig_parts: Vec<ObstacleId>,
 }
 
 impl CollisionWorld {
@@ -145,15 +148,17 @@ impl CollisionWorld {
             wall: None,
             wall_config: rig.config.wall,
             next_id: 0,
+            rig_parts: Vec::new(),
         };
         let c = &rig.config;
         for (name, b) in [("platform", &c.platform), ("bin", &c.bin)] {
             let h = half_extents(&b.size);
-            world.add_obstacle(
+            let id = world.add_obstacle(
                 name,
                 SharedShape::cuboid(h.x, h.y, h.z),
                 Isometry3::translation(b.centre[0], b.centre[1], b.centre[2]),
             );
+            world.rig_parts.push(id);
         }
         world.add_obstacle(
             "ground",
@@ -268,6 +273,36 @@ impl CollisionWorld {
             },
         );
         found
+    }
+
+    /// Whether `point` (platform frame) lies within `within` metres of the robot in
+    /// configuration `q`: any shape of either arm and its tool, the platform or the bin. The
+    /// perceived plant's self-filter: what a camera sees there is the robot itself. A
+    /// configuration with a joint that is not finite counts as everywhere (nothing is added).
+    pub fn near_robot(&self, q: &[Joints], point: &Point3<f64>, within: f64) -> bool {
+        if self.invalid_joint(q).is_some() {
+            return true;
+        }
+        let posed = self.pose(q);
+        let on_arm = self.arms.iter().enumerate().any(|(a, arm)| {
+            arm.bodies.iter().enumerate().any(|(b, body)| {
+                if (posed.bodies[a][b] - point).norm() > body.radius + within {
+                    return false;
+                }
+                body.shapes.clone().any(|i| {
+                    arm.shapes[i]
+                        .shape
+                        .distance_to_point(&posed.shapes[a][i], point, true)
+                        <= within
+                })
+            })
+        });
+        on_arm
+            || self
+                .obstacles
+                .iter()
+                .filter(|o| self.rig_parts.contains(&o.id))
+                .any(|o| o.shape.distance_to_point(&o.pose, point, true) <= within)
     }
 
     /// The closest pair of parts over every checked pair, or `None` when nothing is checked.

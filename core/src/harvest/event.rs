@@ -15,6 +15,7 @@ use crate::grasp::ToolRole;
 use crate::hal::Seconds;
 use crate::perception::pose::PepperEstimate;
 use crate::planning::Schedule;
+use crate::plant::LookUpdate;
 
 /// Where the harvester is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -313,6 +314,17 @@ pub enum Event {
         /// Wall-clock time it took.
         compute: Duration,
     },
+    /// The perceived plant after a look folded into it.
+    Plant {
+        /// When.
+        at: Seconds,
+        /// Cell edge, m.
+        cell: f64,
+        /// Every cell's centre, platform frame, m.
+        centres: Vec<[f32; 3]>,
+        /// What the look changed, or why it was refused (the map is then unchanged).
+        update: Result<LookUpdate, String>,
+    },
     /// A target was chosen.
     Target {
         /// When.
@@ -377,6 +389,7 @@ impl Event {
             Event::Transition { at, .. }
             | Event::Command { at, .. }
             | Event::Perceived { at, .. }
+            | Event::Plant { at, .. }
             | Event::Target { at, .. }
             | Event::Candidates { at, .. }
             | Event::Skipped { at, .. }

@@ -22,13 +22,15 @@ use super::command::{Command, Gates, Setting, admissible};
 use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
 use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
-use super::perceive::{Perceiver, PlantObstacle, Stage, assumed_branch};
+use super::perceive::{Perceiver, Perception, PlantObstacle, Stage, assumed_branch};
+use super::plant::{PerceivedPlant, keep_out, keep_out_all};
 use super::scan::{SurveyViews, survey_for};
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
 use crate::hal::{Arm, ArmFault, ArmMotion, Clock, HalError, Platform, Seconds, Tool};
 use crate::perception::pose::PepperEstimate;
 use crate::planning::Schedule;
+use crate::plant::KeepOut;
 use crate::robot::rig::MotionConfig;
 use crate::robot::{Joints, Rig};
 use parry3d_f64::shape::SharedShape;
@@ -161,6 +163,11 @@ pub struct Harvester {
     remembered: Vec<PepperEstimate>,
     /// The plant obstacles in the planning world, from the latest look that reported them.
     plant: Vec<ObstacleId>,
+    /// The stems the cameras saw, when the perceiver reports no plant of its own.
+    perceived: Option<PerceivedPlant>,
+    /// Where the perceived plant must not block this cycle: the fruit and peduncles of every
+    /// pepper estimated since the cycle began.
+    keep_out: Vec<KeepOut>,
     cycles: Vec<CycleRecord>,
     skipped: Vec<Skipped>,
 }
@@ -197,6 +204,11 @@ impl Harvester {
         }
         let since = devices.clock.now();
         let world = CollisionWorld::new(&rig);
+        let perceived = options
+            .perceived_plant
+            .then(|| PerceivedPlant::new(options.plant))
+            .transpose()
+            .map_err(|e| e.to_string())?;
         let row = match &mut devices.platform {
             Some(p) => p.state().map_err(|e| e.to_string())?.position,
             None => 0.0,
@@ -228,6 +240,8 @@ impl Harvester {
             beyond_reach: Vec::new(),
             remembered: Vec::new(),
             plant: Vec::new(),
+            perceived,
+            keep_out: Vec::new(),
             cycles: Vec::new(),
             skipped: Vec::new(),
         })
@@ -310,6 +324,7 @@ impl Harvester {
         (self.cycle_began, self.compute) =
             self.carried.take().unwrap_or((self.now(), Duration::ZERO));
         self.forget_plant();
+        self.keep_out.clear();
         self.enter(Phase::Home, "start of a cycle");
         // After a take-over or an e-stop the arms (and the platform) may still be braking.
         self.settle()?;
@@ -736,10 +751,44 @@ impl Harvester {
             at,
             stage,
             estimates: perception.estimates.clone(),
-            views: perception.views,
+            views: perception.views.clone(),
             compute,
         });
+        if perception.obstacles.is_none() {
+            self.perceive_plant(&perception)?;
+        }
         Ok(perception.estimates)
+    }
+
+    /// Folds a look's stems into the perceived plant and plans around it from now on, keeping
+    /// out the fruit and peduncles seen this cycle. A look the map refuses leaves it as it was.
+    fn perceive_plant(&mut self, perception: &Perception) -> Result<(), Stop> {
+        if self.perceived.is_none() {
+            return Ok(());
+        }
+        let q = self.joints()?;
+        let started = Instant::now();
+        self.keep_out.extend(keep_out_all(&perception.estimates));
+        if let Some(attempt) = &self.attempt {
+            self.keep_out.extend(keep_out(&attempt.coarse));
+        }
+        let now = self.now();
+        let plant = self.perceived.as_mut().expect("checked above");
+        let update = plant.integrate(&perception.views, now, &self.world, &q);
+        plant.sync(&mut self.world, &self.keep_out);
+        self.compute += started.elapsed();
+        let map = plant.map();
+        let event = Event::Plant {
+            at: now,
+            cell: map.options().cell,
+            centres: map
+                .centres()
+                .map(|c| [c.x as f32, c.y as f32, c.z as f32])
+                .collect(),
+            update: update.map_err(|e| e.to_string()),
+        };
+        (self.publish)(&event);
+        Ok(())
     }
 
     /// Looks from home, then (when `survey`) from each survey view and back home; a pepper
@@ -984,6 +1033,12 @@ impl Harvester {
                 platform.drive_to(to).map_err(device)?;
             }
             let state = platform.state().map_err(device)?;
+            if state.position != self.row
+                && let Some(plant) = &mut self.perceived
+            {
+                // The map is in the platform frame: the plant moved in it.
+                plant.forget(&mut self.world);
+            }
             self.row = state.position;
             if !state.moving && (state.position - to).abs() < 1e-6 {
                 return Ok(());

@@ -12,6 +12,7 @@ mod machine;
 pub mod motion;
 pub mod options;
 pub mod perceive;
+pub mod plant;
 pub mod scan;
 
 pub use command::{Command, Gates, Setting, admissible};
@@ -22,4 +23,5 @@ pub use perceive::{
     CameraPerceiver, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,
     assumed_branch,
 };
+pub use plant::{PERCEIVED_PLANT, keep_out};
 pub use scan::{ScanOptions, SurveyViews, survey, survey_for};

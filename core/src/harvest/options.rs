@@ -10,6 +10,7 @@ use super::command::Gates;
 use super::scan::ScanOptions;
 use crate::grasp::GraspOptions;
 use crate::planning::{Budget, CartesianOptions, PlannerOptions};
+use crate::plant::PlantOptions;
 use crate::robot::IkOptions;
 
 /// Which reachable pepper goes first.
@@ -89,6 +90,11 @@ pub struct HarvestOptions {
     /// Whether, when the perceiver reports no plant, the branch the target's peduncle hangs
     /// from is assumed at the peduncle's top (leading back into the row) and planned around.
     pub assume_branch: bool,
+    /// Whether, when the perceiver reports no plant, the stems its cameras see are kept in the
+    /// perceived plant ([`crate::plant`]) and planned around.
+    pub perceived_plant: bool,
+    /// How the perceived plant is built.
+    pub plant: PlantOptions,
 }
 
 impl Default for HarvestOptions {
@@ -136,6 +142,8 @@ impl Default for HarvestOptions {
             drive_timeout: 30.0,
             blind_cut_height: Some(0.012),
             assume_branch: true,
+            perceived_plant: true,
+            plant: PlantOptions::default(),
         }
     }
 }

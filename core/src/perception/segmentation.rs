@@ -1,7 +1,8 @@
 //! The two segmentation set-ups behind one call: a single model that finds fruit and peduncles,
 //! or the paper's pair (a fruit model on the whole frame, then a peduncle model on a crop around
 //! each fruit, its box grown by 0.6 of its larger side). Detections come back with the classes
-//! [`FRUIT`] and [`PEDUNCLE`] whatever the models call theirs.
+//! [`FRUIT`] and [`PEDUNCLE`] whatever the models call theirs, and [`STEM`] (the plant's stems and
+//! side branches) when the model that sees the whole frame has a `stem` class.
 
 use crate::camera::PixelBox;
 
@@ -12,6 +13,8 @@ use super::yolo::{DecodeOptions, Detection, Mask};
 pub const FRUIT: usize = 0;
 /// Class index of peduncles in [`Segmentation::segment`]'s output.
 pub const PEDUNCLE: usize = 1;
+/// Class index of stems and branches in [`Segmentation::segment`]'s output.
+pub const STEM: usize = 2;
 /// The crop growth of the two-model set-up (the paper's).
 pub const CROP_GROWTH: f64 = 0.6;
 
@@ -36,6 +39,8 @@ pub struct Segmentation {
     pub fruit_score: f32,
     /// Lowest peduncle score kept.
     pub peduncle_score: f32,
+    /// Lowest stem score kept.
+    pub stem_score: f32,
 }
 
 fn class_of(segmenter: &Segmenter, name: &str) -> Result<usize, SegmenterError> {
@@ -47,15 +52,10 @@ fn class_of(segmenter: &Segmenter, name: &str) -> Result<usize, SegmenterError> 
     })
 }
 
-/// Score thresholds for a model: `fruit` for its fruit class, `peduncle` for its peduncle
-/// class, never for anything else.
-fn thresholds(
-    segmenter: &Segmenter,
-    fruit: Option<(usize, f32)>,
-    peduncle: Option<(usize, f32)>,
-) -> DecodeOptions {
+/// Score thresholds for a model: each `(class, score)` given, never anything else.
+fn thresholds(segmenter: &Segmenter, kept: &[Option<(usize, f32)>]) -> DecodeOptions {
     let mut min_score = vec![f32::INFINITY; segmenter.info().names.len()];
-    for (class, score) in [fruit, peduncle].into_iter().flatten() {
+    for &(class, score) in kept.iter().flatten() {
         min_score[class] = score;
     }
     DecodeOptions {
@@ -93,6 +93,9 @@ impl Segmentation {
     pub const DEFAULT_FRUIT_SCORE: f32 = 0.3;
     /// The lowest peduncle score kept by default (the paper: 0.4).
     pub const DEFAULT_PEDUNCLE_SCORE: f32 = 0.25;
+    /// The lowest stem score kept by default: a missed stretch of stem is a collision, a false
+    /// one only a detour.
+    pub const DEFAULT_STEM_SCORE: f32 = 0.25;
 
     /// These models at the default score thresholds.
     pub fn new(models: Models) -> Segmentation {
@@ -100,10 +103,11 @@ impl Segmentation {
             models,
             fruit_score: Self::DEFAULT_FRUIT_SCORE,
             peduncle_score: Self::DEFAULT_PEDUNCLE_SCORE,
+            stem_score: Self::DEFAULT_STEM_SCORE,
         }
     }
 
-    /// Fruit and peduncle detections on an RGB8 frame.
+    /// Fruit, peduncle and (with a model that knows them) stem detections on an RGB8 frame.
     pub fn segment(
         &mut self,
         rgb: &[u8],
@@ -113,26 +117,44 @@ impl Segmentation {
         match &mut self.models {
             Models::Single(model) => {
                 let (f, p) = (class_of(model, "pepper")?, class_of(model, "peduncle")?);
+                let stem = model.info().class("stem");
                 let options = thresholds(
                     model,
-                    Some((f, self.fruit_score)),
-                    Some((p, self.peduncle_score)),
+                    &[
+                        Some((f, self.fruit_score)),
+                        Some((p, self.peduncle_score)),
+                        stem.map(|s| (s, self.stem_score)),
+                    ],
                 );
                 Ok(model
                     .segment(rgb, width, height, &options)?
                     .into_iter()
                     .map(|mut d| {
-                        d.class = if d.class == f { FRUIT } else { PEDUNCLE };
+                        d.class = match d.class {
+                            c if c == f => FRUIT,
+                            c if c == p => PEDUNCLE,
+                            _ => STEM,
+                        };
                         d
                     })
                     .collect())
             }
             Models::TwoStage { fruit, peduncle } => {
                 let f = class_of(fruit, "pepper")?;
-                let options = thresholds(fruit, Some((f, self.fruit_score)), None);
-                let fruits = fruit.segment(rgb, width, height, &options)?;
+                let stem = fruit.info().class("stem");
+                let options = thresholds(
+                    fruit,
+                    &[
+                        Some((f, self.fruit_score)),
+                        stem.map(|s| (s, self.stem_score)),
+                    ],
+                );
+                let (fruits, stems): (Vec<_>, Vec<_>) = fruit
+                    .segment(rgb, width, height, &options)?
+                    .into_iter()
+                    .partition(|d| d.class == f);
                 let p = class_of(peduncle, "peduncle")?;
-                let crop_options = thresholds(peduncle, None, Some((p, self.peduncle_score)));
+                let crop_options = thresholds(peduncle, &[Some((p, self.peduncle_score))]);
                 let mut out = Vec::new();
                 for mut d in fruits {
                     let crop = d.mask.region.grown(CROP_GROWTH, width, height);
@@ -143,6 +165,10 @@ impl Segmentation {
                     out.push(d);
                     out.extend(found.into_iter().map(|s| uncrop(s, crop, PEDUNCLE)));
                 }
+                out.extend(stems.into_iter().map(|mut d| {
+                    d.class = STEM;
+                    d
+                }));
                 Ok(out)
             }
         }

@@ -3,8 +3,12 @@
 //!
 //! - `coarse/`: whole frames, one class (pepper), for the fruit model;
 //! - `fine/`: crops around each fruit (its box grown by 0.6 x its larger side, as the pipeline
-//!   crops), two classes (pepper, peduncle), for the peduncle model;
-//! - `full/`: whole frames, both classes, for one model that finds fruit and peduncles at once.
+//!   crops), three classes (pepper, peduncle, stem), for the peduncle model;
+//! - `full/`: whole frames, the same three classes, for one model that finds fruit, peduncles
+//!   and the plant's stems and branches at once.
+//!
+//! Stems and branches carry no instance of their own in the simulator's labels: each separate
+//! visible stretch of them is one `stem` instance (a branch hidden in its middle by a leaf is two).
 //!
 //! Each layout has `images/{train,val}`, `labels/{train,val}` and a `data.yaml`; `manifest.toml`
 //! records every image's scene seed, lighting and camera pose so any image can be re-rendered.
@@ -29,7 +33,7 @@ use super::render::{RawFrame, RenderError};
 use super::scene::{Scene, SceneConfig};
 use super::world::SimWorld;
 use super::{SimConfig, SimError};
-use polygon::{Polygon, mask_polygon};
+use polygon::{Polygon, mask_pieces, mask_polygon};
 
 /// Every fifth image goes to the validation split.
 const VAL_EVERY: usize = 5;
@@ -39,6 +43,14 @@ pub const FINE_CROP_GROWTH: f64 = 0.6;
 const MIN_FRUIT_PX: usize = 150;
 /// Smallest labelled peduncle, px.
 const MIN_PEDUNCLE_PX: usize = 20;
+/// Smallest labelled stretch of stem or branch, px (slivers between leaves teach nothing).
+const MIN_STEM_PX: usize = 40;
+/// Class ids of the layouts that train the shipped model (`fine` and `full`).
+const PEPPER_ID: usize = 0;
+const PEDUNCLE_ID: usize = 1;
+const STEM_ID: usize = 2;
+/// Their class names, in id order.
+const NAMES: [&str; 3] = ["pepper", "peduncle", "stem"];
 
 /// What to export.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,6 +74,17 @@ pub struct DatasetSummary {
     pub fruit_labels: usize,
     /// Peduncle polygons written (fine and full layouts).
     pub peduncle_labels: usize,
+    /// Stem and branch polygons written (fine and full layouts).
+    pub stem_labels: usize,
+}
+
+impl DatasetSummary {
+    /// Counts one image's lines of a three-class layout, by class id.
+    fn add_plant(&mut self, counts: [usize; 3]) {
+        self.fruit_labels += counts[PEPPER_ID];
+        self.peduncle_labels += counts[PEDUNCLE_ID];
+        self.stem_labels += counts[STEM_ID];
+    }
 }
 
 /// The export failed.
@@ -180,27 +203,49 @@ fn fruit_box(raw: &RawFrame, intrinsics: &Intrinsics, instance: u32) -> Option<(
     (count > 0).then_some((b, count))
 }
 
-/// YOLO label lines for every instance of `classes` (dataset class id, pixel class) in `region`.
+/// Which classes a layout labels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Labels {
+    /// Pepper only (`coarse`).
+    Fruit,
+    /// Pepper, peduncle and stem (`fine`, `full`).
+    Plant,
+}
+
+/// YOLO label lines for every pepper's fruit (and, for [`Labels::Plant`], its peduncle, and each
+/// visible stretch of stem or branch) in `region`, and how many lines of each class id.
 fn label_lines(
     raw: &RawFrame,
     intrinsics: &Intrinsics,
     region: PixelBox,
     instances: u32,
-    classes: &[(usize, PixelClass, usize)],
-) -> (String, [usize; 2]) {
+    labels: Labels,
+) -> (String, [usize; 3]) {
     let mut text = String::new();
-    let mut counts = [0; 2];
+    let mut counts = [0; 3];
     let w = intrinsics.width;
+    let at = |x: u32, y: u32| raw.label[(y * w + x) as usize];
+    let pepper_parts: &[_] = match labels {
+        Labels::Fruit => &[(PEPPER_ID, PixelClass::Pepper, MIN_FRUIT_PX)],
+        Labels::Plant => &[
+            (PEPPER_ID, PixelClass::Pepper, MIN_FRUIT_PX),
+            (PEDUNCLE_ID, PixelClass::Peduncle, MIN_PEDUNCLE_PX),
+        ],
+    };
     for instance in 1..=instances {
-        for &(id, class, min_area) in classes {
+        for &(id, class, min_area) in pepper_parts {
             let wanted = class as u32 | instance << 8;
-            let polygon = mask_polygon(region, min_area, |x, y| {
-                raw.label[(y * w + x) as usize] == wanted
-            });
-            if let Some(polygon) = polygon {
+            if let Some(polygon) = mask_polygon(region, min_area, |x, y| at(x, y) == wanted) {
                 write_line(&mut text, id, &polygon, region);
                 counts[id] += 1;
             }
+        }
+    }
+    if labels == Labels::Plant {
+        let stem = PixelClass::Stem as u32;
+        for polygon in mask_pieces(region, MIN_STEM_PX, |x, y| at(x, y) & 0xff == stem) {
+            write_line(&mut text, STEM_ID, &polygon, region);
+            counts[STEM_ID] += 1;
         }
     }
     (text, counts)
@@ -250,9 +295,9 @@ pub fn export(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<DatasetSummary, DatasetError> {
     let layouts = [
-        ("coarse", vec!["pepper"]),
-        ("fine", vec!["pepper", "peduncle"]),
-        ("full", vec!["pepper", "peduncle"]),
+        ("coarse", &NAMES[..1]),
+        ("fine", &NAMES[..]),
+        ("full", &NAMES[..]),
     ];
     for (layout, names) in &layouts {
         for kind in ["images", "labels"] {
@@ -301,13 +346,7 @@ pub fn export(
             x1: intrinsics.width,
             y1: intrinsics.height,
         };
-        let (coarse, counts) = label_lines(
-            &raw,
-            &intrinsics,
-            whole,
-            instances,
-            &[(0, PixelClass::Pepper, MIN_FRUIT_PX)],
-        );
+        let (coarse, counts) = label_lines(&raw, &intrinsics, whole, instances, Labels::Fruit);
         write_pair(
             &options.out.join("coarse"),
             split,
@@ -318,12 +357,8 @@ pub fn export(
             &coarse,
         )?;
         summary.coarse_images += 1;
-        summary.fruit_labels += counts[0];
-        let both = [
-            (0, PixelClass::Pepper, MIN_FRUIT_PX),
-            (1, PixelClass::Peduncle, MIN_PEDUNCLE_PX),
-        ];
-        let (full, counts) = label_lines(&raw, &intrinsics, whole, instances, &both);
+        summary.fruit_labels += counts[PEPPER_ID];
+        let (full, counts) = label_lines(&raw, &intrinsics, whole, instances, Labels::Plant);
         write_pair(
             &options.out.join("full"),
             split,
@@ -333,8 +368,7 @@ pub fn export(
             intrinsics.height,
             &full,
         )?;
-        summary.fruit_labels += counts[0];
-        summary.peduncle_labels += counts[1];
+        summary.add_plant(counts);
 
         for instance in 1..=instances {
             let Some((fruit, area)) = fruit_box(&raw, &intrinsics, instance) else {
@@ -344,11 +378,7 @@ pub fn export(
                 continue;
             }
             let region = fruit.grown(FINE_CROP_GROWTH, intrinsics.width, intrinsics.height);
-            let classes = [
-                (0, PixelClass::Pepper, MIN_FRUIT_PX),
-                (1, PixelClass::Peduncle, MIN_PEDUNCLE_PX),
-            ];
-            let (fine, counts) = label_lines(&raw, &intrinsics, region, instances, &classes);
+            let (fine, counts) = label_lines(&raw, &intrinsics, region, instances, Labels::Plant);
             let pixels = region.crop_rgb(&raw.colour, intrinsics.width);
             write_pair(
                 &options.out.join("fine"),
@@ -360,8 +390,7 @@ pub fn export(
                 &fine,
             )?;
             summary.fine_images += 1;
-            summary.fruit_labels += counts[0];
-            summary.peduncle_labels += counts[1];
+            summary.add_plant(counts);
         }
         manifest.images.push(ManifestEntry {
             name,

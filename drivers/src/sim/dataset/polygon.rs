@@ -21,6 +21,19 @@ pub fn mask_polygon(
     min_area: usize,
     inside: impl Fn(u32, u32) -> bool,
 ) -> Option<Polygon> {
+    let mut pieces = mask_pieces(region, min_area, inside).into_iter();
+    let first = pieces.next()?;
+    Some(pieces.fold(first, join))
+}
+
+/// Each separate piece of the pixels where `inside(column, row)` holds within `region`, as its
+/// own outline in image pixel coordinates, largest first; pieces smaller than `min_area` pixels
+/// are left out. Stems and branches are labelled this way: every visible stretch is an instance.
+pub fn mask_pieces(
+    region: PixelBox,
+    min_area: usize,
+    inside: impl Fn(u32, u32) -> bool,
+) -> Vec<Polygon> {
     let mut mask = GrayImage::new(region.width(), region.height());
     for (x, y, p) in mask.enumerate_pixels_mut() {
         if inside(region.x0 + x, region.y0 + y) {
@@ -48,9 +61,7 @@ pub fn mask_polygon(
         .filter(|(a, p)| *a >= min_area as f64 && p.len() >= 3)
         .collect();
     pieces.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let mut pieces = pieces.into_iter().map(|(_, p)| p);
-    let first = pieces.next()?;
-    Some(pieces.fold(first, join))
+    pieces.into_iter().map(|(_, p)| p).collect()
 }
 
 /// Shoelace area of a closed polygon, px².

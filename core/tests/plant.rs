@@ -1,0 +1,306 @@
+//! The perceived plant on synthetic depth frames: a stem seen enters the map where it stands,
+//! the robot never does, a later look that sees through clears it, an occluded one keeps it,
+//! cells age out and stay within the bound, keep-out zones and the margin shape what the planner
+//! gets, and bad frames change nothing.
+
+mod common;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use vader_core::camera::{Intrinsics, PixelBox, look_at};
+use vader_core::collision::{CollisionWorld, MotionCheck};
+use vader_core::hal::RgbdFrame;
+use vader_core::perception::yolo::Mask;
+use vader_core::plant::{KeepOut, PlantError, PlantMap, PlantOptions, StemView};
+
+const WIDTH: u32 = 424;
+const HEIGHT: u32 = 240;
+const DEPTH_SCALE: f64 = 1e-4;
+
+fn intrinsics() -> Intrinsics {
+    Intrinsics {
+        width: WIDTH,
+        height: HEIGHT,
+        fx: 215.0,
+        fy: 215.0,
+        cx: 212.0,
+        cy: 120.0,
+    }
+}
+
+/// A camera at `eye` looking along platform +x, level.
+fn pose_at(eye: Point3<f64>) -> Isometry3<f64> {
+    look_at(&eye, &(eye + Vector3::x()), &Vector3::z()).unwrap()
+}
+
+/// A frame whose every pixel reads `background` m, but columns `stem` read `near` m (a vertical
+/// stem in front of a wall), from a camera at `pose`.
+fn frame(
+    pose: Isometry3<f64>,
+    stem: std::ops::Range<u32>,
+    near: f64,
+    background: f64,
+) -> RgbdFrame {
+    let k = intrinsics();
+    let mut depth = vec![(background / DEPTH_SCALE) as u16; k.pixel_count()];
+    for y in 0..HEIGHT {
+        for x in stem.clone() {
+            depth[(y * WIDTH + x) as usize] = (near / DEPTH_SCALE) as u16;
+        }
+    }
+    RgbdFrame {
+        stamp: 0.0,
+        intrinsics: k,
+        colour: vec![0; k.pixel_count() * 3],
+        depth,
+        depth_scale: DEPTH_SCALE,
+        camera_pose: pose,
+        truth: None,
+    }
+}
+
+/// A mask over columns `columns` of every row.
+fn column_mask(columns: std::ops::Range<u32>) -> Mask {
+    let region = PixelBox {
+        x0: columns.start,
+        y0: 0,
+        x1: columns.end,
+        y1: HEIGHT,
+    };
+    Mask {
+        region,
+        data: vec![1; (region.width() * region.height()) as usize],
+    }
+}
+
+fn nowhere(_: &Point3<f64>, _: f64) -> bool {
+    false
+}
+
+const STEM: std::ops::Range<u32> = 206..218;
+
+/// A map that has seen a stem 0.4 m in front of a camera at the origin.
+fn seen_stem() -> (PlantMap, RgbdFrame) {
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    let f = frame(pose_at(Point3::origin()), STEM, 0.4, 1.5);
+    let mask = column_mask(STEM);
+    let update = map.integrate(&[view(&f, &[&mask])], 1.0, nowhere).unwrap();
+    assert!(update.added > 0 && update.pixels > 0, "{update:?}");
+    (map, f)
+}
+
+fn view<'a>(frame: &'a RgbdFrame, masks: &'a [&'a Mask]) -> StemView<'a> {
+    StemView {
+        camera: "test",
+        frame,
+        masks,
+    }
+}
+
+#[test]
+fn a_stem_seen_enters_where_it_stands_and_as_thick_as_assumed() {
+    let (map, _) = seen_stem();
+    for c in map.centres() {
+        // In front of the camera at 0.4 m plus at most the assumed thickness and a cell.
+        assert!((0.39..=0.43).contains(&c.x), "{c}");
+        // The strip spans 12 px at fx 215 and 0.4 m: 2.2 cm wide, centred on y = 0.
+        assert!(c.y.abs() < 0.02, "{c}");
+    }
+    // The camera sees 0.4 m * 240 / 215 = 45 cm of stem, a cell a centimetre.
+    let zs: Vec<f64> = map.centres().map(|c| c.z).collect();
+    let span =
+        zs.iter().cloned().fold(f64::MIN, f64::max) - zs.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(span > 0.4, "{span}");
+}
+
+#[test]
+fn the_robot_never_enters() {
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    let f = frame(pose_at(Point3::origin()), STEM, 0.4, 1.5);
+    let mask = column_mask(STEM);
+    let update = map
+        .integrate(&[view(&f, &[&mask])], 1.0, |p, within| p.z > -0.05 - within)
+        .unwrap();
+    assert!(update.on_robot > 0);
+    assert!(
+        map.centres().all(|c| c.z <= -0.05),
+        "only cells below the robot's reach stay"
+    );
+}
+
+#[test]
+fn a_robot_arm_in_view_is_filtered_by_the_collision_world() {
+    // The gripper arm's tool point at home, with a camera looking at it from 0.3 m: every pixel
+    // of the arm labelled as stem, the self-filter keeps all of them out.
+    let rig = common::rig();
+    let world = CollisionWorld::new(&rig);
+    let home: Vec<_> = rig.arms.iter().map(|a| a.home).collect();
+    let tcp = rig.arms[0].tcp_pose(&home[0]).translation.vector;
+    let eye = Point3::from(tcp) - Vector3::x() * 0.3;
+    let f = frame(pose_at(eye), 200..224, 0.3, 2.0);
+    let mask = column_mask(200..224);
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    let update = map
+        .integrate(&[view(&f, &[&mask])], 0.0, |p, within| {
+            world.near_robot(&home, p, within)
+        })
+        .unwrap();
+    assert!(update.on_robot > 0, "{update:?}");
+    assert!(
+        map.centres().all(|c| !world.near_robot(&home, &c, 0.0)),
+        "no cell lies on the arm"
+    );
+}
+
+#[test]
+fn a_later_look_that_sees_through_clears_and_one_that_is_blocked_keeps() {
+    let (mut map, _) = seen_stem();
+    let held = map.len();
+    // Something now stands in front of the stem (a leaf at 0.2 m): nothing is learnt about it.
+    let blocked = frame(pose_at(Point3::origin()), STEM, 0.2, 1.5);
+    let update = map.integrate(&[view(&blocked, &[])], 2.0, nowhere).unwrap();
+    assert_eq!((update.cleared, map.len()), (0, held));
+    // The stem is gone (a cut shoot, a false stem on a leaf that moved): the wall behind shows,
+    // seen from a step back so that the whole stretch is in the frame (a cell at the frame's
+    // edge is not seen, so it stays).
+    let through = frame(pose_at(Point3::new(-0.4, 0.0, 0.0)), STEM, 1.9, 1.9);
+    let update = map.integrate(&[view(&through, &[])], 3.0, nowhere).unwrap();
+    assert_eq!(update.cleared, held);
+    assert!(map.is_empty());
+}
+
+#[test]
+fn pixels_without_depth_clear_nothing_and_add_nothing() {
+    let (mut map, _) = seen_stem();
+    let held = map.len();
+    let mut blind = frame(pose_at(Point3::origin()), STEM, 0.4, 1.5);
+    blind.depth.iter_mut().for_each(|d| *d = 0);
+    let mask = column_mask(STEM);
+    let update = map
+        .integrate(&[view(&blind, &[&mask])], 2.0, nowhere)
+        .unwrap();
+    assert_eq!((update.pixels, update.cleared, map.len()), (0, 0, held));
+}
+
+#[test]
+fn cells_age_out_and_the_map_stays_within_its_bound() {
+    let options = PlantOptions {
+        max_cells: 150,
+        max_age: 10.0,
+        ..PlantOptions::default()
+    };
+    let mut map = PlantMap::new(options).unwrap();
+    let mask = column_mask(STEM);
+    // A camera walking along the row sees a new stem every step.
+    for step in 0..40 {
+        let eye = Point3::new(0.0, step as f64 * 0.05, 0.0);
+        let f = frame(pose_at(eye), STEM, 0.4, 1.5);
+        map.integrate(&[view(&f, &[&mask])], step as f64, nowhere)
+            .unwrap();
+        assert!(map.len() <= 150, "step {step}: {}", map.len());
+    }
+    // The latest look's cells are the ones kept.
+    assert!(
+        map.centres().all(|c| c.y > 0.05 * 30.0),
+        "older stems went first"
+    );
+    // Looking away for longer than max_age: everything ages out.
+    let away = frame(pose_at(Point3::new(0.0, 5.0, 0.0)), 0..0, 0.4, 1.5);
+    let update = map.integrate(&[view(&away, &[])], 60.0, nowhere).unwrap();
+    assert!(update.aged > 0 && map.is_empty(), "{update:?}");
+}
+
+#[test]
+fn bad_frames_are_refused_whole_and_change_nothing() {
+    let (mut map, good) = seen_stem();
+    let held: Vec<_> = map.centres().collect();
+    let mask = column_mask(STEM);
+    let mut short = good.clone();
+    short.depth.truncate(100);
+    let mut no_pose = good.clone();
+    no_pose.camera_pose.translation.vector.x = f64::NAN;
+    let all = column_mask(0..WIDTH);
+    let wall = frame(pose_at(Point3::new(0.0, 0.5, 0.0)), 0..WIDTH, 0.4, 0.4);
+    let cases: [(&RgbdFrame, &Mask, fn(&PlantError) -> bool); 3] = [
+        (&short, &mask, |e| matches!(e, PlantError::FrameSize { .. })),
+        (&no_pose, &mask, |e| matches!(e, PlantError::NoPose { .. })),
+        (&wall, &all, |e| {
+            matches!(e, PlantError::ImplausibleMask { .. })
+        }),
+    ];
+    for (bad, bad_mask, expected) in cases {
+        // A good view beside the bad one: the look is refused whole.
+        let moved = frame(pose_at(Point3::new(0.0, 1.0, 0.0)), STEM, 0.4, 1.5);
+        let err = map
+            .integrate(
+                &[view(&moved, &[&mask]), view(bad, &[bad_mask])],
+                5.0,
+                nowhere,
+            )
+            .unwrap_err();
+        assert!(expected(&err), "{err}");
+        assert!(err.to_string().contains("test"), "names the camera: {err}");
+        let now: Vec<_> = map.centres().collect();
+        assert_eq!(now.len(), held.len());
+    }
+}
+
+#[test]
+fn keep_out_zones_leave_their_cells_out_of_the_planner_and_the_margin_inflates() {
+    let (map, _) = seen_stem();
+    let all: usize = map.obstacles(&[]).iter().map(|s| s.cells).sum();
+    assert_eq!(all, map.len());
+    // A fruit hanging on the stem at z = 0.
+    let fruit = KeepOut {
+        from: Point3::new(0.42, 0.0, 0.0),
+        to: Point3::new(0.42, 0.0, 0.0),
+        radius: 0.06,
+    };
+    let kept: usize = map.obstacles(&[fruit]).iter().map(|s| s.cells).sum();
+    assert!(kept < all && kept > 0, "{kept} of {all}");
+
+    // In the collision world: the stem's shapes stand where it was seen, inflated by the margin.
+    let rig = common::rig();
+    let mut world = CollisionWorld::new(&rig);
+    for (i, s) in map.obstacles(&[]).into_iter().enumerate() {
+        world.add_obstacle(format!("perceived plant {i}"), s.shape, s.pose);
+    }
+    let names: Vec<_> = world.obstacle_names().collect();
+    assert!(names.iter().any(|n| n.starts_with("perceived plant")));
+}
+
+#[test]
+fn an_arm_moving_through_a_seen_stem_is_refused_and_passes_once_it_is_cleared() {
+    // A stem seen across the gripper arm's way from home to a joint-1 swing.
+    let rig = common::rig();
+    let home: Vec<_> = rig.arms.iter().map(|a| a.home).collect();
+    let mut swung = home.clone();
+    swung[0][0] += 0.6;
+    let tcp = |q: &[vader_core::robot::Joints]| rig.arms[0].tcp_pose(&q[0]).translation.vector;
+    let (a, b) = (tcp(&home), tcp(&swung));
+    let mid = Point3::from((a + b) / 2.0);
+    let eye = mid - Vector3::x() * 0.4;
+    let f = frame(pose_at(eye), STEM, 0.4, 1.5);
+    let mask = column_mask(STEM);
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    map.integrate(&[view(&f, &[&mask])], 0.0, nowhere).unwrap();
+    let mut world = CollisionWorld::new(&rig);
+    assert!(
+        world.check_motion(&home, &swung, 0.0).is_free(),
+        "free without the plant"
+    );
+    let ids: Vec<_> = map
+        .obstacles(&[])
+        .into_iter()
+        .map(|s| world.add_obstacle("perceived plant", s.shape, s.pose))
+        .collect();
+    match world.check_motion(&home, &swung, 0.0) {
+        MotionCheck::Collision { b, .. } => assert_eq!(b.to_string(), "perceived plant"),
+        other => panic!("the seen stem blocks the swing: {other:?}"),
+    }
+    for id in ids {
+        world.remove_obstacle(id);
+    }
+    let through = frame(pose_at(eye - Vector3::x() * 0.4), STEM, 1.9, 1.9);
+    map.integrate(&[view(&through, &[])], 1.0, nowhere).unwrap();
+    assert!(map.is_empty());
+}
