@@ -105,6 +105,13 @@ pub struct CampaignArgs {
     /// Find peduncles on the whole frame only, without the crop stage.
     #[arg(long, conflicts_with = "peduncle_model")]
     pub single_stage: bool,
+    /// A measuring aid for full perception: the frames' true stem pixels stand in for a stem
+    /// class the model lacks, so the perceived plant can be measured (reported as such).
+    #[arg(long)]
+    pub truth_stems: bool,
+    /// Plan without the perceived plant (to measure what it saves).
+    #[arg(long)]
+    pub no_perceived_plant: bool,
     /// Record every trial into this MCAP file, end to end, for `vader review` and `vader
     /// export`.
     #[arg(long, value_name = "FILE.mcap")]
@@ -129,14 +136,22 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
     if args.peppers == 0 {
         bail!("--peppers must be at least 1");
     }
-    let perception = perception_mode(
+    let mut perception = perception_mode(
         args.perception,
         model,
         args.peduncle_model.clone(),
         args.single_stage,
     )?;
+    match &mut perception {
+        PerceptionMode::Full { truth_stems, .. } => *truth_stems = args.truth_stems,
+        PerceptionMode::Noise(_) if args.truth_stems => {
+            bail!("--truth-stems needs --perception full")
+        }
+        PerceptionMode::Noise(_) => {}
+    }
     let harvest = HarvestOptions {
         rule: args.rule.rule(),
+        perceived_plant: !args.no_perceived_plant,
         ..HarvestOptions::default()
     };
     Ok(TrialSetup::new(
@@ -169,6 +184,7 @@ pub fn perception_mode(
             PerceptionMode::Full {
                 model,
                 peduncle_model,
+                truth_stems: false,
             }
         }
     })
@@ -236,10 +252,17 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     let records = records.map_err(anyhow::Error::msg)?;
     let wall_time = began.elapsed().as_secs_f64();
     let summary = summarise(&records);
-    let perception = match args.perception {
-        PerceptionArg::Noise => "noise",
-        PerceptionArg::Full => "full",
+    let perception = match (args.perception, args.truth_stems) {
+        (PerceptionArg::Noise, _) => "noise",
+        (PerceptionArg::Full, false) => "full",
+        (PerceptionArg::Full, true) => "full (true stem masks)",
     };
+    let perception = if args.no_perceived_plant {
+        format!("{perception}, no perceived plant")
+    } else {
+        perception.to_string()
+    };
+    let perception = perception.as_str();
     let machine = machine();
     writeln!(
         out,

@@ -240,7 +240,8 @@ impl SceneView {
 
     /// Draws the view into `ui`'s remaining space and handles the camera controls.
     pub fn show(&mut self, ui: &mut egui::Ui, model: &ConsoleModel) {
-        ui.horizontal(|ui| {
+        // Wrapped: on a narrow view the layer toggles go on a second line rather than off screen.
+        ui.horizontal_wrapped(|ui| {
             for preset in Preset::ALL {
                 if ui.button(preset.label()).clicked() {
                     self.camera = OrbitCamera::preset(&model.rig, preset);

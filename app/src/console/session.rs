@@ -172,6 +172,7 @@ impl Session {
             PerceptionMode::Full {
                 model,
                 peduncle_model,
+                ..
             } => Some(load_segmentation(model, peduncle_model.as_deref())?),
         };
         // Perception has its cameras to itself, so its frames (and their noise) depend only on

@@ -1,6 +1,6 @@
 //! What the console tests and benchmarks share: the rig, and one scripted, deterministic moment
 //! of a harvest (the row, both palm cameras' frames segmented by the shipped model, the real
-//! pose pipeline's estimates, a target and a plan awaiting approval).
+//! pose pipeline's estimates, the perceived plant, a target and a plan awaiting approval).
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -9,16 +9,21 @@ use egui_kittest::Harness;
 use vader_app::console::ConsoleApp;
 use vader_app::console::model::{RunStatus, Update};
 use vader_app::console::session::{Sink, sample};
+use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{self, GraspOptions, ToolRole};
 use vader_core::hal::RgbdCamera;
 use vader_core::harvest::{
-    Approval, CameraPerceiver, CycleRecord, Event, HarvestOptions, Outcome, Perceiver, Phase,
-    PhaseTimes, Stage,
+    Approval, CameraPerceiver, CycleRecord, Event, HarvestOptions, Outcome, Perceiver, Perception,
+    Phase, PhaseTimes, Stage, View,
 };
+use vader_core::perception::Detection;
+use vader_core::perception::pose::PepperEstimate;
 use vader_core::perception::pose::PoseOptions;
 use vader_core::planning::{Motion, Schedule};
+use vader_core::plant::{PlantMap, PlantOptions, StemView};
 use vader_core::robot::Rig;
 use vader_core::trajectory::JointTrajectory;
+use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
 use vader_drivers::sim::campaign::{load_segmentation, paper_scene};
 use vader_drivers::sim::{CameraRig, Scene, SimCameraDevice, SimConfig, SimWorld};
 
@@ -58,6 +63,99 @@ fn model_path() -> std::path::PathBuf {
     .into()
 }
 
+/// The scripted look's model output, as the shipped model gave it on the machine that made the
+/// snapshots: the masks and the fitted estimates. ONNX Runtime picks its kernels by processor
+/// (AVX-512 on one, AVX2 on another), and the last bits of its scores move mask edges by a pixel
+/// and a fit with them; the snapshots compare the console's drawing, so they draw this.
+const LOOK_FIXTURE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/snapshots/scripted_look.json"
+);
+
+/// What [`LOOK_FIXTURE`] holds: each camera's detections, and the estimates made from them.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct LookFixture {
+    detections: Vec<Vec<Detection>>,
+    estimates: Vec<PepperEstimate>,
+}
+
+/// The scan's look from `cameras`: the frames rendered now, the detections and estimates from
+/// [`LOOK_FIXTURE`]. With `UPDATE_SNAPSHOTS` set (or no fixture yet) the shipped model and the
+/// pose pipeline run for real and the fixture is written anew.
+fn scripted_look(cameras: Vec<Box<dyn RgbdCamera>>) -> Perception {
+    let update = std::env::var_os("UPDATE_SNAPSHOTS").is_some_and(|v| v != "0" && v != "false");
+    let stored = std::fs::read_to_string(LOOK_FIXTURE)
+        .ok()
+        .filter(|_| !update);
+    let Some(stored) = stored else {
+        let model = model_path();
+        let segmentation = load_segmentation(&model, Some(&model)).unwrap();
+        let mut perceiver = CameraPerceiver::new(cameras, segmentation, PoseOptions::default());
+        let look = perceiver.perceive(Stage::Scan).unwrap();
+        let fixture = LookFixture {
+            detections: look.views.iter().map(|v| v.detections.clone()).collect(),
+            estimates: look.estimates.clone(),
+        };
+        std::fs::write(LOOK_FIXTURE, serde_json::to_string(&fixture).unwrap()).unwrap();
+        return look;
+    };
+    let fixture: LookFixture = serde_json::from_str(&stored).expect("the look fixture parses");
+    assert_eq!(
+        fixture.detections.len(),
+        cameras.len(),
+        "one entry per camera"
+    );
+    let views = cameras
+        .into_iter()
+        .zip(fixture.detections)
+        .map(|(mut camera, detections)| {
+            Arc::new(View {
+                camera: camera.name().to_string(),
+                frame: camera.capture().unwrap(),
+                detections,
+            })
+        })
+        .collect();
+    Perception {
+        estimates: fixture.estimates,
+        obstacles: None,
+        views,
+    }
+}
+
+/// The perceived plant after `look`, from the frames' true stem pixels (the shipped model has no
+/// stem class), with the arms at home filtered out, as the harvester publishes it.
+fn perceived_plant(rig: &Rig, look: &Perception, at: f64) -> Update {
+    let world = CollisionWorld::new(rig);
+    let home: Vec<_> = rig.arms.iter().map(|a| a.home).collect();
+    let stems: Vec<_> = look.views.iter().map(|v| true_stem_detection(v)).collect();
+    let masks: Vec<Vec<_>> = stems
+        .iter()
+        .map(|d| d.iter().map(|d| &d.mask).collect())
+        .collect();
+    let views: Vec<StemView> = look
+        .views
+        .iter()
+        .zip(&masks)
+        .map(|(v, masks)| StemView {
+            camera: &v.camera,
+            frame: &v.frame,
+            masks,
+        })
+        .collect();
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    let update = map.integrate(&views, at, |p, within| world.near_robot(&home, p, within));
+    Update::Harvest(Event::Plant {
+        at,
+        cell: map.options().cell,
+        centres: map
+            .centres()
+            .map(|c| [c.x as f32, c.y as f32, c.z as f32])
+            .collect(),
+        update: update.map_err(|e| e.to_string()),
+    })
+}
+
 /// Every update of one scripted moment: the scan looked, a target is chosen, and both arms'
 /// motion to it waits for approval.
 pub fn script(rig: &Rig) -> Vec<Update> {
@@ -73,10 +171,7 @@ pub fn script(rig: &Rig) -> Vec<Update> {
                 as Box<dyn RgbdCamera>
         })
         .collect();
-    let model = model_path();
-    let segmentation = load_segmentation(&model, Some(&model)).unwrap();
-    let mut perceiver = CameraPerceiver::new(devices, segmentation, PoseOptions::default());
-    let look = perceiver.perceive(Stage::Scan).unwrap();
+    let look = scripted_look(devices);
     let target = look
         .estimates
         .iter()
@@ -168,6 +263,7 @@ pub fn script(rig: &Rig) -> Vec<Update> {
             views: look.views.clone(),
             compute: Duration::from_millis(40),
         }),
+        perceived_plant(rig, &look, 24.0),
         transition(26.0, Phase::Scan, Phase::Select, "peppers in view"),
         Update::Harvest(Event::Target {
             at: 26.0,

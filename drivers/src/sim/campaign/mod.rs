@@ -5,6 +5,7 @@ pub mod noise;
 pub mod run;
 pub mod summary;
 pub mod trial;
+pub mod truth_stems;
 
 pub use noise::{NoiseModel, NoisyPerceiver};
 pub use run::{run_campaign, trial_seed};

@@ -19,6 +19,7 @@ use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::robot::Rig;
 
 use super::noise::{NoiseModel, NoisyPerceiver};
+use super::truth_stems::TruthStems;
 use crate::sim::{
     CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SharedWorld, SimCameraDevice,
     SimConfig, SimWorld, WorldEvent, harvest_devices,
@@ -35,6 +36,9 @@ pub enum PerceptionMode {
         model: PathBuf,
         /// A peduncle model run on crops around each fruit, when the paper's pair is used.
         peduncle_model: Option<PathBuf>,
+        /// Whether the frames' true stem pixels stand in for a stem class
+        /// ([`super::truth_stems`]: a measuring aid, off in the product).
+        truth_stems: bool,
     },
 }
 
@@ -217,6 +221,7 @@ pub fn run_scene(
         PerceptionMode::Full {
             model,
             peduncle_model,
+            truth_stems,
         } => {
             let segmentation = worker.segmentation(model, peduncle_model.as_deref())?;
             let rig = {
@@ -229,11 +234,16 @@ pub fn run_scene(
                         as Box<dyn RgbdCamera>
                 })
                 .collect();
-            Box::new(CameraPerceiver::new(
+            let camera = Box::new(CameraPerceiver::new(
                 devices,
                 segmentation,
                 PoseOptions::default(),
-            ))
+            ));
+            if *truth_stems {
+                Box::new(TruthStems::new(camera))
+            } else {
+                camera
+            }
         }
     };
     let harvester = Harvester::new(
