@@ -431,7 +431,10 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
             matches!(
                 u,
                 Update::Harvest(
-                    Event::Perceived { .. } | Event::Candidates { .. } | Event::Planned { .. }
+                    Event::Perceived { .. }
+                        | Event::Plant { .. }
+                        | Event::Candidates { .. }
+                        | Event::Planned { .. }
                 )
             )
         })
@@ -440,6 +443,24 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
     assert_eq!(recording.count(&channels::SCENE), scene_events);
     let (scenes, _) = recording.decode::<SceneUpdate>(&channels::SCENE);
     assert!(scenes.iter().all(|(_, s)| s.entities.len() == 1));
+    // Every look's perceived plant is its own entity, replaced look by look, a box per cell.
+    let plants: Vec<_> = updates
+        .iter()
+        .filter_map(|(_, u)| match u {
+            Update::Harvest(Event::Plant { centres, .. }) => Some(centres.len()),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        !plants.is_empty(),
+        "each look publishes the perceived plant"
+    );
+    let plant_scenes: Vec<_> = scenes
+        .iter()
+        .filter(|(_, s)| s.entities[0].id == "perceived plant")
+        .map(|(_, s)| s.entities[0].cubes.len())
+        .collect();
+    assert_eq!(plant_scenes, plants);
     let cycles = updates
         .iter()
         .filter(|(_, u)| matches!(u, Update::Harvest(Event::Cycle(_))))

@@ -1,16 +1,16 @@
 //! The console's updates in Foxglove's scene schemas (`core::record::foxglove`), recorded beside
 //! VADER's own channels so that a session opens in Foxglove's 3D panel: the frames of the
 //! platform, the arms and the cameras; each look's point clouds; the fitted superellipsoids,
-//! grasp and cut candidates and planned tool paths.
+//! grasp and cut candidates, planned tool paths and the perceived plant (one box per cell).
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use vader_core::grasp::ToolRole;
 use vader_core::harvest::{Event, View};
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::record::foxglove::{
-    ArrowPrimitive, Color, FLOAT32, FrameTransform, FrameTransforms, LINE_STRIP, LinePrimitive,
-    PackedElementField, PointCloud, Pose, SceneEntity, SceneUpdate, TriangleListPrimitive, UINT8,
-    Vector3 as FoxVector,
+    ArrowPrimitive, Color, CubePrimitive, FLOAT32, FrameTransform, FrameTransforms, LINE_STRIP,
+    LinePrimitive, PackedElementField, PointCloud, Pose, SceneEntity, SceneUpdate,
+    TriangleListPrimitive, UINT8, Vector3 as FoxVector,
 };
 use vader_core::record::messages::Timestamp;
 use vader_core::robot::Rig;
@@ -30,6 +30,14 @@ const FITTED: Color = Color {
     g: 0.55,
     b: 0.1,
     a: 0.6,
+};
+
+/// The perceived plant's cells: cyan, as in the console's 3D view.
+const PERCEIVED_PLANT: Color = Color {
+    r: 0.2,
+    g: 0.85,
+    b: 0.95,
+    a: 0.5,
 };
 
 /// The platform in the row, each arm's base and tool centre point, at `at` s.
@@ -207,6 +215,26 @@ pub fn scene_update(rig: &Rig, event: &Event, at: f64) -> Option<SceneUpdate> {
                             a: 1.0,
                         },
                     })
+                })
+                .collect();
+            entity
+        }
+        Event::Plant { cell, centres, .. } => {
+            let mut entity = SceneEntity::new(at, PLATFORM, "perceived plant".into());
+            entity.cubes = centres
+                .iter()
+                .map(|c| CubePrimitive {
+                    pose: Pose::from(&Isometry3::translation(
+                        c[0].into(),
+                        c[1].into(),
+                        c[2].into(),
+                    )),
+                    size: FoxVector {
+                        x: *cell,
+                        y: *cell,
+                        z: *cell,
+                    },
+                    color: PERCEIVED_PLANT,
                 })
                 .collect();
             entity

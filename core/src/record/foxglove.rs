@@ -179,6 +179,17 @@ pub struct ArrowPrimitive {
     pub color: Color,
 }
 
+/// A box centred on its pose (`foxglove.CubePrimitive`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CubePrimitive {
+    /// Its centre and orientation.
+    pub pose: Pose,
+    /// Edge lengths along its x, y and z, m.
+    pub size: Vector3,
+    /// Its colour.
+    pub color: Color,
+}
+
 /// Foxglove's line type: a strip through every point.
 pub const LINE_STRIP: u8 = 0;
 
@@ -225,6 +236,9 @@ pub struct SceneEntity {
     /// Arrows.
     #[serde(default)]
     pub arrows: Vec<ArrowPrimitive>,
+    /// Boxes.
+    #[serde(default)]
+    pub cubes: Vec<CubePrimitive>,
     /// Lines.
     #[serde(default)]
     pub lines: Vec<LinePrimitive>,
@@ -243,6 +257,7 @@ impl SceneEntity {
             lifetime: Duration::default(),
             frame_locked: false,
             arrows: Vec::new(),
+            cubes: Vec::new(),
             lines: Vec::new(),
             triangles: Vec::new(),
         }
