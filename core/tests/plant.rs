@@ -209,6 +209,9 @@ fn cells_age_out_and_the_map_stays_within_its_bound() {
     assert!(update.aged > 0 && map.is_empty(), "{update:?}");
 }
 
+/// Whether an error is the one a bad frame should give.
+type Expected = fn(&PlantError) -> bool;
+
 #[test]
 fn bad_frames_are_refused_whole_and_change_nothing() {
     let (mut map, good) = seen_stem();
@@ -220,7 +223,7 @@ fn bad_frames_are_refused_whole_and_change_nothing() {
     no_pose.camera_pose.translation.vector.x = f64::NAN;
     let all = column_mask(0..WIDTH);
     let wall = frame(pose_at(Point3::new(0.0, 0.5, 0.0)), 0..WIDTH, 0.4, 0.4);
-    let cases: [(&RgbdFrame, &Mask, fn(&PlantError) -> bool); 3] = [
+    let cases: [(&RgbdFrame, &Mask, Expected); 3] = [
         (&short, &mask, |e| matches!(e, PlantError::FrameSize { .. })),
         (&no_pose, &mask, |e| matches!(e, PlantError::NoPose { .. })),
         (&wall, &all, |e| {

@@ -57,12 +57,14 @@ impl std::fmt::Debug for PlantShape {
     }
 }
 
+/// One tile's cells: column (x, y) -> the column's z indices.
+type Columns = BTreeMap<(i32, i32), Vec<i32>>;
+
 /// Builds the shapes of `cells`.
 pub(super) fn build(cells: impl Iterator<Item = Key>, options: &PlantOptions) -> Vec<PlantShape> {
     let c = options.cell;
     let per_tile = (options.tile / c).floor().max(1.0) as i32;
-    // Tile -> column (x, y) -> the column's z indices, sorted.
-    let mut tiles: BTreeMap<(i32, i32), BTreeMap<(i32, i32), Vec<i32>>> = BTreeMap::new();
+    let mut tiles: BTreeMap<(i32, i32), Columns> = BTreeMap::new();
     for [x, y, z] in cells {
         let tile = (x.div_euclid(per_tile), y.div_euclid(per_tile));
         tiles
