@@ -443,7 +443,8 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
     assert_eq!(recording.count(&channels::SCENE), scene_events);
     let (scenes, _) = recording.decode::<SceneUpdate>(&channels::SCENE);
     assert!(scenes.iter().all(|(_, s)| s.entities.len() == 1));
-    // Every look's perceived plant is its own entity, replaced look by look, a box per cell.
+    // Every perceived plant published (a perceiver without a plant of its own) is its own
+    // entity, replaced look by look, a box per cell.
     let plants: Vec<_> = updates
         .iter()
         .filter_map(|(_, u)| match u {
@@ -451,10 +452,6 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
             _ => None,
         })
         .collect();
-    assert!(
-        !plants.is_empty(),
-        "each look publishes the perceived plant"
-    );
     let plant_scenes: Vec<_> = scenes
         .iter()
         .filter(|(_, s)| s.entities[0].id == "perceived plant")

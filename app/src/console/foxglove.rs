@@ -246,3 +246,28 @@ pub fn scene_update(rig: &Rig, event: &Event, at: f64) -> Option<SceneUpdate> {
         entities: vec![entity],
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_perceived_plant_is_one_entity_with_a_cube_per_cell() {
+        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let event = Event::Plant {
+            at: 2.0,
+            cell: 0.01,
+            centres: vec![[0.9, 0.2, 0.4], [0.9, 0.2, 0.41]],
+            update: Ok(Default::default()),
+        };
+        let scene = scene_update(&rig, &event, 2.0).expect("the plant is drawn");
+        let [entity] = &scene.entities[..] else {
+            panic!("one entity: {scene:?}")
+        };
+        assert_eq!(entity.id, "perceived plant");
+        assert_eq!(entity.cubes.len(), 2);
+        let cube = &entity.cubes[1];
+        assert_eq!((cube.size.x, cube.size.z), (0.01, 0.01));
+        assert!((cube.pose.position.z - 0.41).abs() < 1e-6);
+    }
+}
