@@ -10,10 +10,10 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{GraspOptions, ToolRole, candidates, choose};
-use vader_core::harvest::{View, keep_out};
+use vader_core::harvest::{View, integrate_views, keep_out};
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::{ArmSpace, Budget, PlannerOptions, plan};
-use vader_core::plant::{PlantMap, PlantOptions, StemView};
+use vader_core::plant::{PlantMap, PlantOptions};
 use vader_core::robot::{IkOptions, Joints, Rig};
 use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
@@ -36,29 +36,16 @@ fn plant(c: &mut Criterion) {
             Arc::new(view)
         })
         .collect();
-    let masks: Vec<Vec<_>> = views
-        .iter()
-        .map(|v| v.detections.iter().map(|d| &d.mask).collect())
-        .collect();
-    let stem_views: Vec<StemView> = views
-        .iter()
-        .zip(&masks)
-        .map(|(v, masks)| StemView {
-            camera: &v.camera,
-            frame: &v.frame,
-            masks,
-        })
-        .collect();
     let homes = rig.homes();
     let mut collision = CollisionWorld::new(&rig);
     let robot = |p: &_, within| collision.near_robot(&homes, p, within);
     let mut map = PlantMap::new(PlantOptions::default()).expect("default options");
-    let first = map.integrate(&stem_views, 0.0, robot).expect("a good look");
+    let first = integrate_views(&mut map, &views, 0.0, robot).expect("a good look");
     eprintln!("one look: {first:?}; {} cells", map.len());
     c.bench_function("plant/update_one_look_both_cameras", |b| {
         b.iter_batched(
             || map.clone(),
-            |mut m| m.integrate(&stem_views, 1.0, robot).expect("a good look"),
+            |mut m| integrate_views(&mut m, &views, 1.0, robot).expect("a good look"),
             BatchSize::SmallInput,
         )
     });

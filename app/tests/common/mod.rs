@@ -14,13 +14,13 @@ use vader_core::grasp::{self, GraspOptions, ToolRole};
 use vader_core::hal::RgbdCamera;
 use vader_core::harvest::{
     Approval, CameraPerceiver, CycleRecord, Event, HarvestOptions, Outcome, Perceiver, Perception,
-    Phase, PhaseTimes, Stage, View,
+    Phase, PhaseTimes, Stage, View, integrate_views,
 };
 use vader_core::perception::Detection;
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::perception::pose::PoseOptions;
 use vader_core::planning::{Motion, Schedule};
-use vader_core::plant::{PlantMap, PlantOptions, StemView};
+use vader_core::plant::{PlantMap, PlantOptions};
 use vader_core::robot::Rig;
 use vader_core::trajectory::JointTrajectory;
 use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
@@ -128,32 +128,20 @@ fn scripted_look(cameras: Vec<Box<dyn RgbdCamera>>) -> Perception {
 fn perceived_plant(rig: &Rig, look: &Perception, at: f64) -> Update {
     let world = CollisionWorld::new(rig);
     let home: Vec<_> = rig.arms.iter().map(|a| a.home).collect();
-    let stems: Vec<_> = look.views.iter().map(|v| true_stem_detection(v)).collect();
-    let masks: Vec<Vec<_>> = stems
-        .iter()
-        .map(|d| d.iter().map(|d| &d.mask).collect())
-        .collect();
-    let views: Vec<StemView> = look
+    let views: Vec<Arc<View>> = look
         .views
         .iter()
-        .zip(&masks)
-        .map(|(v, masks)| StemView {
-            camera: &v.camera,
-            frame: &v.frame,
-            masks,
+        .map(|v| {
+            let mut with = View::clone(v);
+            with.detections.extend(true_stem_detection(v));
+            Arc::new(with)
         })
         .collect();
     let mut map = PlantMap::new(PlantOptions::default()).unwrap();
-    let update = map.integrate(&views, at, |p, within| world.near_robot(&home, p, within));
-    Update::Harvest(Event::Plant {
-        at,
-        cell: map.options().cell,
-        centres: map
-            .centres()
-            .map(|c| [c.x as f32, c.y as f32, c.z as f32])
-            .collect(),
-        update: update.map_err(|e| e.to_string()),
-    })
+    let update = integrate_views(&mut map, &views, at, |p, within| {
+        world.near_robot(&home, p, within)
+    });
+    Update::Harvest(Event::plant(at, &map, update))
 }
 
 /// Every update of one scripted moment: the scan looked, a target is chosen, and both arms'

@@ -15,7 +15,7 @@ use crate::grasp::ToolRole;
 use crate::hal::Seconds;
 use crate::perception::pose::PepperEstimate;
 use crate::planning::Schedule;
-use crate::plant::LookUpdate;
+use crate::plant::{LookUpdate, PlantError, PlantMap};
 
 /// Where the harvester is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -383,6 +383,20 @@ pub enum Event {
 }
 
 impl Event {
+    /// The perceived plant `map` after a look at `at`, and what the look changed (or why it was
+    /// refused).
+    pub fn plant(at: Seconds, map: &PlantMap, update: Result<LookUpdate, PlantError>) -> Event {
+        Event::Plant {
+            at,
+            cell: map.options().cell,
+            centres: map
+                .centres()
+                .map(|c| [c.x as f32, c.y as f32, c.z as f32])
+                .collect(),
+            update: update.map_err(|e| e.to_string()),
+        }
+    }
+
     /// When it happened, clock time, s (a cycle: when it ended).
     pub fn at(&self) -> Seconds {
         match self {

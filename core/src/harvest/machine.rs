@@ -777,16 +777,7 @@ impl Harvester {
         let update = plant.integrate(&perception.views, now, &self.world, &q);
         plant.sync(&mut self.world, &self.keep_out);
         self.compute += started.elapsed();
-        let map = plant.map();
-        let event = Event::Plant {
-            at: now,
-            cell: map.options().cell,
-            centres: map
-                .centres()
-                .map(|c| [c.x as f32, c.y as f32, c.z as f32])
-                .collect(),
-            update: update.map_err(|e| e.to_string()),
-        };
+        let event = Event::plant(now, plant.map(), update);
         (self.publish)(&event);
         Ok(())
     }

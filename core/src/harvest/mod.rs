@@ -23,5 +23,5 @@ pub use perceive::{
     CameraPerceiver, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,
     assumed_branch,
 };
-pub use plant::{PERCEIVED_PLANT, keep_out};
+pub use plant::{PERCEIVED_PLANT, integrate_views, keep_out};
 pub use scan::{ScanOptions, SurveyViews, survey, survey_for};

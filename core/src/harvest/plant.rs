@@ -5,6 +5,8 @@
 //! Built from perception alone: the map sees only the views' frames and the segmenter's stem
 //! detections, so the same code runs on a simulated and a real rig.
 
+use std::sync::Arc;
+
 use super::perceive::View;
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::perception::pose::PepperEstimate;
@@ -81,32 +83,14 @@ impl PerceivedPlant {
     /// tests against `world`).
     pub(super) fn integrate(
         &mut self,
-        views: &[std::sync::Arc<View>],
+        views: &[Arc<View>],
         now: f64,
         world: &CollisionWorld,
         q: &[Joints],
     ) -> Result<LookUpdate, PlantError> {
-        let masks: Vec<Vec<_>> = views
-            .iter()
-            .map(|v| {
-                v.detections
-                    .iter()
-                    .filter(|d| d.class == STEM)
-                    .map(|d| &d.mask)
-                    .collect()
-            })
-            .collect();
-        let stem_views: Vec<StemView<'_>> = views
-            .iter()
-            .zip(&masks)
-            .map(|(v, m)| StemView {
-                camera: &v.camera,
-                frame: &v.frame,
-                masks: m,
-            })
-            .collect();
-        self.map
-            .integrate(&stem_views, now, |p, within| world.near_robot(q, p, within))
+        integrate_views(&mut self.map, views, now, |p, within| {
+            world.near_robot(q, p, within)
+        })
     }
 
     /// Puts the map into `world` anew, leaving out the cells in `keep_out`.
@@ -131,6 +115,36 @@ impl PerceivedPlant {
         self.withdraw(world);
         self.map.clear();
     }
+}
+
+/// Folds the stem detections of a look's `views` into `map` at `now` ([`PlantMap::integrate`],
+/// `on_robot` its self-filter).
+pub fn integrate_views(
+    map: &mut PlantMap,
+    views: &[Arc<View>],
+    now: f64,
+    on_robot: impl Fn(&nalgebra::Point3<f64>, f64) -> bool,
+) -> Result<LookUpdate, PlantError> {
+    let masks: Vec<Vec<_>> = views
+        .iter()
+        .map(|v| {
+            v.detections
+                .iter()
+                .filter(|d| d.class == STEM)
+                .map(|d| &d.mask)
+                .collect()
+        })
+        .collect();
+    let stem_views: Vec<StemView<'_>> = views
+        .iter()
+        .zip(&masks)
+        .map(|(v, m)| StemView {
+            camera: &v.camera,
+            frame: &v.frame,
+            masks: m,
+        })
+        .collect();
+    map.integrate(&stem_views, now, on_robot)
 }
 
 /// The keep-out zones of every estimate.
