@@ -392,6 +392,19 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
             100.0 * f.count as f64 / s.peppers.max(1) as f64
         )?;
     }
+    let c = &s.candidates;
+    if c.checked > 0 {
+        writeln!(
+            out,
+            "\nCandidates checked against the true plant: {} settled, {} of them free in truth; \
+             the perceived plant ruled out {} of those ({:.1} %) and let through {} the true plant blocks.",
+            c.checked,
+            c.truly_free,
+            c.ruled_out,
+            100.0 * c.ruled_out_share(),
+            c.missed
+        )?;
+    }
     writeln!(
         out,
         "\nCycle times are simulated seconds at the rig's speeds (straight tool moves at {scaling} of the joint speed limit, as the VADER team ran them) plus perception and planning in wall-clock seconds on this machine, averaged over the harvested peppers."

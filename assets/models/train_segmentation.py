@@ -16,13 +16,101 @@ metadata) to --out and prints mask mAP50 per class on the dataset's validation s
 
 To fine-tune on real images (the VADER dataset or your own), point --data at a folder with the same
 layout and pass --weights with the .pt this script leaves under --project and --lr0 0.001.
+
+--from-onnx starts from an exported model instead (the shipped one, whose .pt is not kept), so a
+class can be added without training the rest again: the ONNX holds each convolution with its batch
+norm folded in, and `warm_start` undoes the fold. Each batch norm is given the statistics its input
+has on a batch of training images (the mean and variance the trainer's batches will show) and the
+scale and shift that map them back to the folded convolution's output, so the rebuilt network
+computes what the ONNX computes, in evaluation and at the first training step alike. A class the
+ONNX lacks starts from ultralytics' initial head rows; the others keep theirs.
 """
 
 import argparse
 import os
 import pathlib
+import random
 import shutil
 import sys
+
+
+def warm_start(onnx_path: pathlib.Path, yaml: str, nc: int, images: list[pathlib.Path], imgsz: int, out: pathlib.Path) -> None:
+    """Writes to `out` a checkpoint of the architecture `yaml` with `nc` classes whose weights are the
+    exported model's at `onnx_path`, batch norms recalibrated on `images` (see the module doc)."""
+    import numpy as np
+    import onnx
+    import torch
+    from onnx import numpy_helper
+    from PIL import Image
+    from ultralytics.nn.tasks import SegmentationModel
+
+    folded = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in onnx.load(str(onnx_path)).graph.initializer}
+    model = SegmentationModel(yaml, nc=nc, verbose=False)
+    used = set()
+
+    def take(name: str, target: torch.Tensor) -> None:
+        source = folded[name]
+        if source.shape == target.shape:
+            target.copy_(source)
+        elif source.shape[1:] == target.shape[1:] and source.shape[0] < target.shape[0]:
+            target[: source.shape[0]].copy_(source)  # a class head with fewer classes: keep the new rows
+        else:
+            raise SystemExit(f"error: {name} is {tuple(source.shape)} in the ONNX, {tuple(target.shape)} in {yaml}")
+        used.add(name)
+
+    norms = {}
+    with torch.no_grad():
+        for name, module in model.named_modules():
+            if hasattr(module, "conv") and isinstance(getattr(module, "bn", None), torch.nn.BatchNorm2d):
+                take(f"{name}.conv.weight", module.conv.weight)
+                bias = torch.zeros(module.bn.num_features)
+                take(f"{name}.conv.bias", bias)
+                bn = module.bn
+                # Neutral first: with mean 0 and variance 1 the layer outputs the folded one's result.
+                bn.running_mean.zero_()
+                bn.running_var.fill_(1.0)
+                bn.weight.fill_((1.0 + bn.eps) ** 0.5)
+                bn.bias.copy_(bias)
+                norms[name] = (bn, bias)
+        for key, value in model.state_dict().items():
+            owner = key.rsplit(".", 1)[0]
+            if owner.endswith(".bn") or (owner.endswith(".conv") and owner[: -len(".conv")] in norms):
+                continue
+            if key in folded:
+                take(key, value)
+    unused = [n for n, t in folded.items() if n.startswith("model.") and n not in used and t.ndim > 0]
+    if unused:
+        raise SystemExit(f"error: ONNX weights with no place in {yaml}: {unused[:5]}")
+
+    # Each norm's input statistics on real frames, with every layer before it already exact.
+    batch = []
+    for path in images:
+        # Letterboxed as ultralytics feeds its model: the long side to imgsz, grey (114) padding.
+        image = Image.open(path).convert("RGB")
+        scale = imgsz / max(image.size)
+        image = image.resize((round(image.width * scale), round(image.height * scale)))
+        canvas = Image.new("RGB", (imgsz, imgsz), (114, 114, 114))
+        canvas.paste(image, ((imgsz - image.width) // 2, (imgsz - image.height) // 2))
+        batch.append(torch.from_numpy(np.asarray(canvas, dtype=np.float32) / 255.0).permute(2, 0, 1))
+    stats = {}
+    hooks = [bn.register_forward_hook(lambda m, inp, _out, n=name: stats.__setitem__(n, (inp[0].mean((0, 2, 3)), inp[0].var((0, 2, 3), unbiased=False)))) for name, (bn, _) in norms.items()]
+    model.eval()
+    with torch.no_grad():
+        model(torch.stack(batch))
+    for hook in hooks:
+        hook.remove()
+    with torch.no_grad():
+        for name, (bn, bias) in norms.items():
+            mean, var = stats[name]
+            bn.running_mean.copy_(mean)
+            bn.running_var.copy_(var)
+            bn.weight.copy_((var + bn.eps).sqrt())
+            bn.bias.copy_(mean + bias)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # Ultralytics reads the task from the checkpoint's training arguments (else it guesses detect).
+    model.args = {"task": "segment", "imgsz": imgsz}
+    torch.save({"model": model, "epoch": -1, "train_args": {"task": "segment", "imgsz": imgsz}}, out)
+    print(f"warm start: {len(used)} tensors from {onnx_path.name}, {len(norms)} batch norms on {len(batch)} frames -> {out}")
 
 
 def main() -> int:
@@ -32,6 +120,7 @@ def main() -> int:
     parser.add_argument("--imgsz", type=int, default=320)
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--weights", default=None, help="start from these weights (.pt) instead of scratch")
+    parser.add_argument("--from-onnx", type=pathlib.Path, default=None, help="start from an exported model (see above)")
     parser.add_argument("--lr0", type=float, default=None, help="initial learning rate (fine-tuning: 0.001)")
     parser.add_argument("--project", type=pathlib.Path, default=pathlib.Path("runs/vader-seg"))
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path(__file__).with_name("pepper_seg.onnx"))
@@ -57,7 +146,12 @@ def main() -> int:
         "names:\n  0: pepper\n  1: peduncle\n  2: stem\n"
     )
 
-    model = YOLO(args.weights or "yolo11n-seg.yaml")
+    if args.from_onnx:
+        frames = sorted((data / "full" / "images" / "train").glob("*.png"))
+        random.Random(0).shuffle(frames)
+        args.weights = str(args.project / "warm_start.pt")
+        warm_start(args.from_onnx, "yolo11n-seg.yaml", 3, frames[:64], args.imgsz, pathlib.Path(args.weights))
+    model = YOLO(args.weights or "yolo11n-seg.yaml", task="segment")
     # Continuing from weights: a small, fixed learning rate with no warm-up keeps what was learnt.
     tuning = {"lr0": args.lr0, "lrf": 1.0, "warmup_epochs": 0, "optimizer": "AdamW"} if args.lr0 else {}
     model.train(

@@ -137,7 +137,7 @@ pub enum ToolRole {
 }
 
 /// One way for a tool to take a pepper: its tool-centre-point poses, platform frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Candidate {
     /// Angle around the stem axis from the base direction, rad.
     pub angle: f64,

@@ -9,7 +9,7 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use vader_core::camera::Intrinsics;
 use vader_core::hal::PixelClass;
-use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
+use vader_core::perception::segmentation::{FRUIT, PEDUNCLE, STEM};
 use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::robot::Rig;
 use vader_drivers::sim::dataset::{scene_config, viewpoint};
@@ -82,13 +82,35 @@ fn silhouette(pepper: &Pepper, pose: &Isometry3<f64>, k: &Intrinsics) -> (usize,
 }
 
 /// Recall of (peppers at least half visible, peduncles of at least 30 px), over `frames` frames.
-fn recall(models: Models, frames: usize) -> ((usize, usize), (usize, usize)) {
+/// What a model found on the held-out frames, as (found, there) pairs.
+struct Recall {
+    /// Peppers at least half visible, matched at mask IoU >= 0.5.
+    fruit: (usize, usize),
+    /// Peduncles with 30 pixels in view, matched at mask IoU >= 0.5.
+    peduncles: (usize, usize),
+    /// Stem and branch pixels inside a stem mask, of all stem pixels (a stem is one long
+    /// instance that leaves cross, so pixels measure what the perceived plant gets).
+    stem_pixels: (usize, usize),
+    /// Stem-mask pixels that are stem in truth, of all stem-mask pixels.
+    stem_precision: (usize, usize),
+}
+
+fn share((found, there): (usize, usize)) -> f64 {
+    found as f64 / there.max(1) as f64
+}
+
+fn recall(models: Models, frames: usize) -> Recall {
     let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
     let mut segmentation = Segmentation::new(models);
     let (fruit_class, peduncle_class) = (FRUIT, PEDUNCLE);
     let mut rng = Pcg64Mcg::seed_from_u64(7_000_001);
     let mut cameras: Option<CameraRig> = None;
-    let (mut fruit, mut peduncles) = ((0, 0), (0, 0));
+    let mut out = Recall {
+        fruit: (0, 0),
+        peduncles: (0, 0),
+        stem_pixels: (0, 0),
+        stem_precision: (0, 0),
+    };
     for index in 0..frames {
         let config = scene_config(&mut rng, index);
         let scene = Scene::generate(&config, rng.random::<u64>()).unwrap();
@@ -121,43 +143,68 @@ fn recall(models: Models, frames: usize) -> ((usize, usize), (usize, usize)) {
             let (in_frame, whole) =
                 silhouette(&world.scene().peppers[instance as usize - 1], &pose, &k);
             if in_frame >= 400 && visible.len() * 2 >= whole {
-                fruit.1 += 1;
-                fruit.0 += overlap(fruit_class, &visible) as usize;
+                out.fruit.1 += 1;
+                out.fruit.0 += overlap(fruit_class, &visible) as usize;
             }
             let stem = pixels_of(&raw, PixelClass::Peduncle, instance);
             if stem.len() >= 30 {
-                peduncles.1 += 1;
-                peduncles.0 += overlap(peduncle_class, &stem) as usize;
+                out.peduncles.1 += 1;
+                out.peduncles.0 += overlap(peduncle_class, &stem) as usize;
             }
         }
+        let is_stem = |i: usize| raw.label[i] & 0xff == PixelClass::Stem as u32;
+        let stems: Vec<_> = found.iter().filter(|d| d.class == STEM).collect();
+        let in_stem_mask = |i: usize| {
+            stems
+                .iter()
+                .any(|d| d.mask.contains(i as u32 % k.width, i as u32 / k.width))
+        };
+        for i in 0..raw.label.len() {
+            let (truth, predicted) = (is_stem(i), in_stem_mask(i));
+            out.stem_pixels.1 += truth as usize;
+            out.stem_pixels.0 += (truth && predicted) as usize;
+            out.stem_precision.1 += predicted as usize;
+            out.stem_precision.0 += (truth && predicted) as usize;
+        }
     }
-    (fruit, peduncles)
+    out
 }
 
 #[test]
 fn the_shipped_model_finds_the_visible_peppers() {
-    let (fruit, peduncles) = recall(Models::Single(load()), 40);
-    let fruit_recall = fruit.0 as f64 / fruit.1 as f64;
-    let peduncle_recall = peduncles.0 as f64 / peduncles.1.max(1) as f64;
+    let found = recall(Models::Single(load()), 40);
+    let (fruit, peduncles) = (found.fruit, found.peduncles);
+    let fruit_recall = share(fruit);
     eprintln!(
-        "pepper recall {}/{} = {fruit_recall:.3}; peduncle recall {}/{} = {peduncle_recall:.3} (mask IoU >= 0.5)",
-        fruit.0, fruit.1, peduncles.0, peduncles.1
+        "pepper recall {}/{} = {fruit_recall:.3}; peduncle recall {}/{} = {:.3} (mask IoU >= 0.5); \
+         stem pixels found {:.3} of {}, stem masks {:.3} true",
+        fruit.0,
+        fruit.1,
+        peduncles.0,
+        peduncles.1,
+        share(peduncles),
+        share(found.stem_pixels),
+        found.stem_pixels.1,
+        share(found.stem_precision),
     );
     assert!(fruit.1 >= 40, "enough peppers in view ({})", fruit.1);
     // The issue's target (measured 65/66 on these 40 frames, 125/126 on 80).
     assert!(fruit_recall >= 0.95, "pepper recall {fruit_recall}");
+    // STEM_FLOORS
 }
 
 #[test]
 fn the_two_model_set_up_finds_peduncles_on_crops() {
-    let (fruit, peduncles) = recall(
+    let Recall {
+        fruit, peduncles, ..
+    } = recall(
         Models::TwoStage {
             fruit: load(),
             peduncle: load(),
         },
         20,
     );
-    let peduncle_recall = peduncles.0 as f64 / peduncles.1.max(1) as f64;
+    let peduncle_recall = share(peduncles);
     eprintln!(
         "two-stage: pepper recall {}/{}; peduncle recall {}/{} = {peduncle_recall:.3}",
         fruit.0, fruit.1, peduncles.0, peduncles.1

@@ -150,7 +150,7 @@ pub fn scene_update(rig: &Rig, event: &Event, at: f64) -> Option<SceneUpdate> {
         }
         Event::Candidates {
             role,
-            targets,
+            candidates,
             chosen,
             ..
         } => {
@@ -162,8 +162,9 @@ pub fn scene_update(rig: &Rig, event: &Event, at: f64) -> Option<SceneUpdate> {
             // Arrows point along x; a tool approaches along its target's z.
             let along_z =
                 UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2);
-            entity.arrows = targets
+            entity.arrows = candidates
                 .iter()
+                .map(|c| &c.target)
                 .enumerate()
                 .map(|(i, target)| {
                     let picked = *chosen == Some(i);

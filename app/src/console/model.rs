@@ -752,9 +752,11 @@ impl ConsoleModel {
             Event::Candidates {
                 at,
                 role,
-                targets,
+                candidates,
                 chosen,
+                ..
             } => {
+                let targets: Vec<_> = candidates.iter().map(|c| c.target).collect();
                 if chosen.is_none() {
                     self.push_log(LogEntry {
                         at,

@@ -186,7 +186,10 @@ pub fn script(rig: &Rig) -> Vec<Update> {
         Update::Harvest(Event::Candidates {
             at: 26.2,
             role,
-            targets: all.iter().map(|c| c.target).collect(),
+            candidates: all,
+            first: 0,
+            from: rig.arms.iter().map(|a| a.home).collect(),
+            wall: Some(target.centre.y),
             chosen: Some(1),
         })
     };

@@ -6,16 +6,17 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 use super::command::Command;
 use super::perceive::{Stage, View};
-use crate::grasp::ToolRole;
+use crate::grasp::{Candidate, ToolRole};
 use crate::hal::Seconds;
 use crate::perception::pose::PepperEstimate;
 use crate::planning::Schedule;
 use crate::plant::{LookUpdate, PlantError, PlantMap};
+use crate::robot::Joints;
 
 /// Where the harvester is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -334,16 +335,24 @@ pub enum Event {
         /// Why this one.
         reason: String,
     },
-    /// The grasp or cut candidates for the target, as checked from where the arms stand.
+    /// The grasp or cut candidates for the target, as checked from where the arms stand:
+    /// everything a check needs to be repeated in another collision world (a campaign replays
+    /// it against the true plant to count what the perceived plant rules out).
     Candidates {
         /// When.
         at: Seconds,
         /// Which tool.
         role: ToolRole,
-        /// Each candidate's tool centre point pose at the fruit (or the peduncle), in the
-        /// candidate order.
-        targets: Vec<Isometry3<f64>>,
-        /// The one chosen (`None`: none is feasible).
+        /// Every candidate of the tool, in the candidate order.
+        candidates: Vec<Candidate>,
+        /// The first one checked: those before it were tried and left earlier in the cycle.
+        first: usize,
+        /// The arms' configurations the candidates were checked from, one per arm.
+        from: Vec<Joints>,
+        /// The dividing wall's centre `y` while it stood during the check, m (platform frame).
+        wall: Option<f64>,
+        /// The one chosen (`None`: none is feasible). Checked in order, so with the first
+        /// feasible selection every one from `first` up to it was infeasible.
         chosen: Option<usize>,
     },
     /// A pepper is left alone.

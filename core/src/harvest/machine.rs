@@ -1109,13 +1109,17 @@ impl Harvester {
                 .map_or(all.len(), |k| from + k)
         });
         let now = self.now();
+        let count = all.len();
         (self.publish)(&Event::Candidates {
             at: now,
             role,
-            targets: all.iter().map(|c| c.target).collect(),
-            chosen: at.filter(|&k| k < all.len()),
+            chosen: at.filter(|&k| k < count),
+            candidates: all,
+            first: from,
+            from: current.to_vec(),
+            wall: self.world.wall().map(|w| w.y),
         });
-        Ok((chosen?, at.unwrap_or(all.len())))
+        Ok((chosen?, at.unwrap_or(count)))
     }
 
     /// Plans `motion` from where the arms stand, has it approved when `gated` and plans are

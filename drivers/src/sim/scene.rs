@@ -11,6 +11,7 @@ use rand::{Rng, RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
+use vader_core::harvest::PlantObstacle;
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_core::superellipsoid::Superellipsoid;
 
@@ -229,6 +230,26 @@ impl SceneConfig {
 const PLACEMENT_TRIES: usize = 200;
 
 impl Scene {
+    /// The plant's rigid parts as capsules, platform frame: every stem and side branch (leaves
+    /// are soft and fruit are not the plant's structure). What the noise mode hands the
+    /// harvester, and what a campaign checks the perceived plant against.
+    pub fn rigid_plant(&self) -> Vec<PlantObstacle> {
+        let stems = self.stems.iter().map(|stem| {
+            let base = Point3::from(stem.base);
+            PlantObstacle {
+                from: base,
+                to: base + Vector3::z() * stem.height,
+                radius: stem.radius,
+            }
+        });
+        let branches = self.branches.iter().map(|branch| PlantObstacle {
+            from: Point3::from(branch.from),
+            to: Point3::from(branch.to),
+            radius: branch.radius,
+        });
+        stems.chain(branches).collect()
+    }
+
     /// Generates the scene for `seed` and `config`; the same pair always gives the same scene.
     pub fn generate(config: &SceneConfig, seed: u64) -> Result<Scene, SceneError> {
         config.validate()?;

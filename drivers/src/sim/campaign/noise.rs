@@ -93,8 +93,7 @@ impl Perceiver for NoisyPerceiver {
             Stage::Scan => (self.noise.coarse_position, self.noise.coarse_rotation),
             Stage::Fine => (self.noise.fine_position, self.noise.fine_rotation),
         };
-        let mut plant: Vec<PlantObstacle> = Vec::new();
-        let truths: Vec<Truth> = {
+        let (mut plant, truths): (Vec<PlantObstacle>, Vec<Truth>) = {
             let world = self.world.lock().unwrap_or_else(|p| p.into_inner());
             let camera = &world.rig().config.camera;
             let k = vader_core::camera::Intrinsics::from(camera);
@@ -112,23 +111,7 @@ impl Perceiver for NoisyPerceiver {
                         })
                 })
             };
-            let scene = world.scene();
-            for stem in &scene.stems {
-                let base = Point3::from(stem.base);
-                plant.push(PlantObstacle {
-                    from: base,
-                    to: base + Vector3::z() * stem.height,
-                    radius: stem.radius,
-                });
-            }
-            for branch in &scene.branches {
-                plant.push(PlantObstacle {
-                    from: Point3::from(branch.from),
-                    to: Point3::from(branch.to),
-                    radius: branch.radius,
-                });
-            }
-            world
+            let truths = world
                 .scene()
                 .peppers
                 .iter()
@@ -146,7 +129,8 @@ impl Perceiver for NoisyPerceiver {
                         top: stalk[n - 1],
                     }
                 })
-                .collect()
+                .collect();
+            (world.scene().rigid_plant(), truths)
         };
         let estimates = truths
             .into_iter()

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 use vader_core::harvest::{Failure, PhaseTimes};
 
+use super::audit::CandidateTally;
 use super::trial::TrialRecord;
 
 /// How often one failure happened.
@@ -42,6 +43,9 @@ pub struct CampaignSummary {
     pub sim_time: f64,
     /// Wall-clock time of all trials added up, s.
     pub trial_wall_time: f64,
+    /// Full perception: the candidate checks repeated against the true plant.
+    #[serde(default)]
+    pub candidates: CandidateTally,
 }
 
 /// The Wilson score interval of `successes` out of `n` at the 95 % level.
@@ -97,6 +101,12 @@ pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
         failures,
         sim_time: records.iter().map(|r| r.sim_time).sum(),
         trial_wall_time: records.iter().map(|r| r.wall_time).sum(),
+        candidates: records
+            .iter()
+            .fold(CandidateTally::default(), |mut all, r| {
+                all.add(&r.candidates);
+                all
+            }),
     }
 }
 

@@ -11,13 +11,14 @@ use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use vader_core::hal::RgbdCamera;
 use vader_core::harvest::{
-    CameraPerceiver, CycleRecord, Failure, HarvestOptions, Harvester, Outcome, Perceiver, Phase,
-    PhaseTimes, Publisher, Summary, SurveyViews, survey_for,
+    CameraPerceiver, CycleRecord, Event, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
+    Phase, PhaseTimes, Publisher, Summary, SurveyViews, survey_for,
 };
 use vader_core::perception::pose::PoseOptions;
 use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::robot::Rig;
 
+use super::audit::{CandidateAudit, CandidateTally};
 use super::noise::{NoiseModel, NoisyPerceiver};
 use super::truth_stems::TruthStems;
 use crate::sim::{
@@ -170,6 +171,9 @@ pub struct TrialRecord {
     pub wall_time: f64,
     /// Why the harvester stopped.
     pub reason: String,
+    /// Full perception: its candidate checks repeated against the true plant ([`super::audit`]).
+    #[serde(default)]
+    pub candidates: CandidateTally,
 }
 
 impl TrialRecord {
@@ -215,7 +219,16 @@ pub fn run_scene(
     let world =
         SimWorld::new(setup.rig.clone(), scene, setup.sim.clone()).map_err(|e| e.to_string())?;
     let world = Arc::new(Mutex::new(world));
-    let publish = publisher(&world);
+    let audit = Arc::new(Mutex::new(CandidateAudit::new(
+        setup.rig.clone(),
+        setup.harvest.grasp.clone(),
+        setup.harvest.ik,
+    )));
+    let publish = audited(
+        publisher(&world),
+        world.clone(),
+        matches!(setup.perception, PerceptionMode::Full { .. }).then(|| audit.clone()),
+    );
     let perceiver: Box<dyn Perceiver> = match &setup.perception {
         PerceptionMode::Noise(noise) => Box::new(NoisyPerceiver::new(world.clone(), *noise, seed)),
         PerceptionMode::Full {
@@ -265,8 +278,35 @@ pub fn run_scene(
         sim_time: world.time(),
         wall_time: began.elapsed().as_secs_f64(),
         reason: summary.reason.clone(),
+        candidates: audit.lock().map_err(|e| e.to_string())?.tally(),
     };
     Ok((record, summary))
+}
+
+/// `publish`, with every candidate check shown to `audit` first (when there is one) together
+/// with `world`'s true plant at the time.
+fn audited(
+    mut publish: Publisher,
+    world: SharedWorld,
+    audit: Option<Arc<Mutex<CandidateAudit>>>,
+) -> Publisher {
+    let Some(audit) = audit else {
+        return publish;
+    };
+    Box::new(move |event| {
+        if matches!(event, Event::Candidates { .. }) {
+            let plant = world
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .scene()
+                .rigid_plant();
+            audit
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .observe(event, &plant);
+        }
+        publish(event)
+    })
 }
 
 /// A trial run by itself: no commands, no observer.
