@@ -14,6 +14,7 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use vader_core::harvest::{Event, HarvestOptions, TargetRule};
+use vader_core::plant::PlantMap;
 use vader_core::robot::Rig;
 use vader_drivers::sim::campaign::{
     CampaignSummary, NoiseModel, PerceptionMode, TrialRecord, TrialSetup, Worker, paper_scene,
@@ -112,6 +113,15 @@ pub struct CampaignArgs {
     /// Plan without the perceived plant (to measure what it saves).
     #[arg(long)]
     pub no_perceived_plant: bool,
+    /// The perceived plant's cell size, m (default 0.01).
+    #[arg(long, value_name = "M")]
+    pub plant_cell: Option<f64>,
+    /// The perceived plant's margin round each run of cells, m (default 0.008).
+    #[arg(long, value_name = "M")]
+    pub plant_margin: Option<f64>,
+    /// How far behind a seen stem surface the perceived plant extends it, m (default 0.01).
+    #[arg(long, value_name = "M")]
+    pub plant_thickness: Option<f64>,
     /// Record every trial into this MCAP file, end to end, for `vader review` and `vader
     /// export`.
     #[arg(long, value_name = "FILE.mcap")]
@@ -149,11 +159,23 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
         }
         PerceptionMode::Noise(_) => {}
     }
-    let harvest = HarvestOptions {
+    let mut harvest = HarvestOptions {
         rule: args.rule.rule(),
         perceived_plant: !args.no_perceived_plant,
         ..HarvestOptions::default()
     };
+    let plant = &mut harvest.plant;
+    for (value, field) in [
+        (args.plant_cell, &mut plant.cell),
+        (args.plant_margin, &mut plant.margin),
+        (args.plant_thickness, &mut plant.thickness),
+    ] {
+        if let Some(v) = value {
+            *field = v;
+        }
+    }
+    // Refused here with the map's own message rather than in every trial.
+    PlantMap::new(harvest.plant).context("the perceived plant's options")?;
     Ok(TrialSetup::new(
         rig.clone(),
         paper_scene(args.peppers),
@@ -257,10 +279,18 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         (PerceptionArg::Full, false) => "full",
         (PerceptionArg::Full, true) => "full (true stem masks)",
     };
+    let plant = HarvestOptions::default().plant;
     let perception = if args.no_perceived_plant {
         format!("{perception}, no perceived plant")
-    } else {
+    } else if args.perception == PerceptionArg::Noise {
         perception.to_string()
+    } else {
+        format!(
+            "{perception}, plant cells {} mm, margin {} mm, thickness {} mm",
+            args.plant_cell.unwrap_or(plant.cell) * 1000.0,
+            args.plant_margin.unwrap_or(plant.margin) * 1000.0,
+            args.plant_thickness.unwrap_or(plant.thickness) * 1000.0
+        )
     };
     let perception = perception.as_str();
     let machine = machine();

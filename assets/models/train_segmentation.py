@@ -24,6 +24,10 @@ has on a batch of training images (the mean and variance the trainer's batches w
 scale and shift that map them back to the folded convolution's output, so the rebuilt network
 computes what the ONNX computes, in evaluation and at the first training step alike. A class the
 ONNX lacks starts from ultralytics' initial head rows; the others keep theirs.
+
+--export-only evaluates and exports --weights without training (a run stopped early: its
+`train/weights/best.pt` under --project); --val-data adds the mAP50 table on another dataset's
+validation frames (the README's figures are on the seed-1 export's).
 """
 
 import argparse
@@ -121,6 +125,8 @@ def main() -> int:
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--weights", default=None, help="start from these weights (.pt) instead of scratch")
     parser.add_argument("--from-onnx", type=pathlib.Path, default=None, help="start from an exported model (see above)")
+    parser.add_argument("--export-only", action="store_true", help="no training: evaluate and export --weights")
+    parser.add_argument("--val-data", type=pathlib.Path, default=None, help="report mask mAP50 on this dataset's full/ validation frames too")
     parser.add_argument("--lr0", type=float, default=None, help="initial learning rate (fine-tuning: 0.001)")
     parser.add_argument("--project", type=pathlib.Path, default=pathlib.Path("runs/vader-seg"))
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path(__file__).with_name("pepper_seg.onnx"))
@@ -152,6 +158,29 @@ def main() -> int:
         args.weights = str(args.project / "warm_start.pt")
         warm_start(args.from_onnx, "yolo11n-seg.yaml", 3, frames[:64], args.imgsz, pathlib.Path(args.weights))
     model = YOLO(args.weights or "yolo11n-seg.yaml", task="segment")
+    if not args.export_only:
+        train(model, args, spec)
+    report(model, spec, args.imgsz)
+    if args.val_data:
+        held_out = args.project / "val_data.yaml"
+        held_out.write_text(
+            f"path: {args.val_data.resolve()}\n"
+            "train: full/images/train\n"
+            "val: full/images/val\n"
+            "names:\n  0: pepper\n  1: peduncle\n  2: stem\n"
+        )
+        print(f"on {args.val_data}:")
+        report(model, held_out, args.imgsz)
+
+    exported = pathlib.Path(model.export(format="onnx", imgsz=args.imgsz, opset=18, dynamic=False, simplify=True))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(exported, args.out)
+    print(f"exported {args.out} ({args.out.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+def train(model, args, spec: pathlib.Path) -> None:
+    """Trains `model` on the dataset `spec` names, as `args` say."""
     # Continuing from weights: a small, fixed learning rate with no warm-up keeps what was learnt.
     tuning = {"lr0": args.lr0, "lrf": 1.0, "warmup_epochs": 0, "optimizer": "AdamW"} if args.lr0 else {}
     model.train(
@@ -173,17 +202,15 @@ def main() -> int:
         deterministic=True,
         verbose=False,
     )
-    metrics = model.val(data=str(spec), imgsz=args.imgsz, device="cpu", plots=False, verbose=False)
+
+
+def report(model, spec: pathlib.Path, imgsz: int) -> None:
+    """Prints mask mAP50 per class on the validation frames of the dataset `spec` names."""
+    metrics = model.val(data=str(spec), imgsz=imgsz, device="cpu", plots=False, verbose=False)
     names = model.names
     for i, ap50 in enumerate(metrics.seg.ap50):
         print(f"mask mAP50 {names[metrics.seg.ap_class_index[i]]}: {ap50:.3f}")
     print(f"mask mAP50-95 (all): {metrics.seg.map:.3f}")
-
-    exported = pathlib.Path(model.export(format="onnx", imgsz=args.imgsz, opset=18, dynamic=False, simplify=True))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(exported, args.out)
-    print(f"exported {args.out} ({args.out.stat().st_size / 1e6:.1f} MB)")
-    return 0
 
 
 if __name__ == "__main__":

@@ -221,7 +221,7 @@ pub fn run_scene(
     let world = Arc::new(Mutex::new(world));
     let audit = Arc::new(Mutex::new(CandidateAudit::new(
         setup.rig.clone(),
-        setup.harvest.grasp.clone(),
+        setup.harvest.grasp,
         setup.harvest.ik,
     )));
     let publish = audited(
