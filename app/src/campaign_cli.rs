@@ -24,6 +24,7 @@ use vader_drivers::sim::{SharedWorld, SimConfig};
 
 use crate::campaign_record::CampaignRecording;
 use crate::cli::exit;
+use crate::perception_cli;
 use crate::plot;
 
 /// Where estimates come from.
@@ -100,7 +101,8 @@ pub struct CampaignArgs {
     #[arg(long, value_name = "M.onnx")]
     pub model: Option<PathBuf>,
     /// The peduncle model run on a crop around each fruit, the paper's two-stage set-up
-    /// (default: the segmentation model, trained on such crops too).
+    /// (default: assets/models/peduncle_seg.onnx with the shipped model, else the segmentation
+    /// model, trained on such crops too).
     #[arg(long, value_name = "M.onnx")]
     pub peduncle_model: Option<PathBuf>,
     /// Find peduncles on the whole frame only, without the crop stage.
@@ -186,7 +188,7 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
 }
 
 /// The perception of `arg`: for full perception, `model` on the frame and the peduncle model
-/// (`peduncle_model`, else `model` itself) on crops unless `single_stage`; both must exist.
+/// ([`perception_cli::crop_model`]) on crops unless `single_stage`; both must exist.
 pub fn perception_mode(
     arg: PerceptionArg,
     model: PathBuf,
@@ -197,7 +199,7 @@ pub fn perception_mode(
         PerceptionArg::Noise => PerceptionMode::Noise(NoiseModel::default()),
         PerceptionArg::Full => {
             let peduncle_model =
-                (!single_stage).then(|| peduncle_model.unwrap_or_else(|| model.clone()));
+                (!single_stage).then(|| perception_cli::crop_model(&model, peduncle_model));
             for path in std::iter::once(&model).chain(&peduncle_model) {
                 if !path.is_file() {
                     bail!("model {} not found", path.display());

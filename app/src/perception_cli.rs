@@ -1,7 +1,7 @@
 //! `vader fit`: perception tools on files.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
@@ -80,12 +80,33 @@ pub fn fit_cloud(
     Ok(exit::OK)
 }
 
-/// The shipped segmentation model.
+/// The shipped segmentation model (pepper, peduncle and stem on the frame).
 pub fn default_model() -> std::path::PathBuf {
     std::path::PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../assets/models/pepper_seg.onnx"
     ))
+}
+
+/// The shipped model of the crop stage: the two-class model the shipped one was fine-tuned
+/// from, which finds more peduncles on crops (see the README's model table).
+pub fn default_peduncle_model() -> std::path::PathBuf {
+    std::path::PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../assets/models/peduncle_seg.onnx"
+    ))
+}
+
+/// The crop stage's model: `peduncle_model` when given, else the shipped crop model when
+/// `model` is the shipped one, else `model` itself (a model of one's own serves both stages).
+pub fn crop_model(model: &Path, peduncle_model: Option<PathBuf>) -> PathBuf {
+    peduncle_model.unwrap_or_else(|| {
+        if model == default_model() {
+            default_peduncle_model()
+        } else {
+            model.to_path_buf()
+        }
+    })
 }
 
 /// Overlay colours per class index (pepper red, peduncle blue, others yellow).

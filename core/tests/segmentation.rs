@@ -86,6 +86,34 @@ fn boxes_and_masks_decode_back_to_image_pixels_with_nms_and_thresholds() {
 }
 
 #[test]
+fn a_class_left_out_or_under_its_threshold_hides_no_other_class_at_its_anchor() {
+    let info = info();
+    let letterbox = Letterbox::new(64, 64, &info);
+    // One anchor whose fruit score (0.9) beats its peduncle score (0.5).
+    let ((hs, mut head), (ps, protos)) = outputs(&[(0, 0.9, 32.0, 32.0, 8.0, 16.0)]);
+    head[4 + 1] = 0.5;
+    let decode_with = |min_score: Vec<f32>| {
+        let options = DecodeOptions {
+            min_score,
+            ..DecodeOptions::default()
+        };
+        decode(&info, &letterbox, (&hs, &head), (&ps, &protos), &options).unwrap()
+    };
+    // Peduncles only (a crop stage): the stronger class that is not asked for does not hide it.
+    let found = decode_with(vec![f32::INFINITY, 0.4]);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!((found[0].class, found[0].score), (1, 0.5));
+    // Both asked for: the anchor is the better class's, once.
+    let found = decode_with(vec![0.3, 0.4]);
+    assert_eq!(found.len(), 1);
+    assert_eq!(found[0].class, 0);
+    // The fruit under its threshold: the peduncle over its own is kept.
+    let found = decode_with(vec![0.95, 0.4]);
+    assert_eq!(found.len(), 1);
+    assert_eq!(found[0].class, 1);
+}
+
+#[test]
 fn a_class_count_other_than_two_works() {
     let info = ModelInfo::from_metadata(Some("{0: 'fruit'}"), Some("[64, 64]")).unwrap();
     let rows = 4 + 1 + 32;

@@ -36,15 +36,17 @@ impl Masks {
         Masks::Model(Box::new(Segmentation::new(Models::Single(model))))
     }
 
+    /// The shipped pair: the frame model, and the crop stage's own model.
     fn two_stage() -> Masks {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../assets/models/pepper_seg.onnx"
-        );
-        let load = || Segmenter::load(std::path::Path::new(path), 2).unwrap();
+        let load = |name: &str| {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../assets/models")
+                .join(name);
+            Segmenter::load(&path, 2).unwrap()
+        };
         Masks::Model(Box::new(Segmentation::new(Models::TwoStage {
-            fruit: load(),
-            peduncle: load(),
+            fruit: load("pepper_seg.onnx"),
+            peduncle: load("peduncle_seg.onnx"),
         })))
     }
 

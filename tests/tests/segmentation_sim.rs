@@ -32,6 +32,12 @@ fn pixels_of(raw: &RawFrame, class: PixelClass, instance: u32) -> Vec<usize> {
         .collect()
 }
 
+/// The crop stage's shipped model (the two-class model the frame model was tuned from).
+const PEDUNCLE_MODEL: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../assets/models/peduncle_seg.onnx"
+);
+
 fn load() -> Segmenter {
     Segmenter::load(std::path::Path::new(MODEL), 2).unwrap()
 }
@@ -190,7 +196,18 @@ fn the_shipped_model_finds_the_visible_peppers() {
     assert!(fruit.1 >= 40, "enough peppers in view ({})", fruit.1);
     // The target (measured 65/66 on these 40 frames, 125/126 on 80).
     assert!(fruit_recall >= 0.95, "pepper recall {fruit_recall}");
-    // STEM_FLOORS
+    // Regression floors for the perceived plant's input (measured 0.789 of stem pixels found
+    // and 0.827 of stem-mask pixels true on these 40 frames; 0.791 and 0.831 on 80).
+    assert!(
+        share(found.stem_pixels) >= 0.7,
+        "stem pixels found {:?}",
+        found.stem_pixels
+    );
+    assert!(
+        share(found.stem_precision) >= 0.75,
+        "stem masks {:?}",
+        found.stem_precision
+    );
 }
 
 #[test]
@@ -200,7 +217,7 @@ fn the_two_model_set_up_finds_peduncles_on_crops() {
     } = recall(
         Models::TwoStage {
             fruit: load(),
-            peduncle: load(),
+            peduncle: Segmenter::load(std::path::Path::new(PEDUNCLE_MODEL), 2).unwrap(),
         },
         20,
     );
@@ -209,7 +226,7 @@ fn the_two_model_set_up_finds_peduncles_on_crops() {
         "two-stage: pepper recall {}/{}; peduncle recall {}/{} = {peduncle_recall:.3}",
         fruit.0, fruit.1, peduncles.0, peduncles.1
     );
-    // Regression floors (measured: pepper 26/27, peduncle 26/32): crops find nearly twice the
+    // Regression floors (measured: pepper 27/27, peduncle 25/32; 119/148 on 80 frames): crops find nearly twice the
     // peduncles the whole frame does.
     assert!(fruit.0 as f64 >= 0.9 * fruit.1 as f64);
     assert!(
@@ -222,7 +239,9 @@ fn the_two_model_set_up_finds_peduncles_on_crops() {
 fn the_model_describes_itself_and_refuses_bad_images() {
     let mut model = load();
     let info = model.info().clone();
-    assert_eq!(info.names, ["pepper", "peduncle"]);
+    assert_eq!(info.names, ["pepper", "peduncle", "stem"]);
+    let crops = Segmenter::load(std::path::Path::new(PEDUNCLE_MODEL), 1).unwrap();
+    assert_eq!(crops.info().names, ["pepper", "peduncle"]);
     assert_eq!((info.input_width, info.input_height), (320, 320));
     let options = vader_core::perception::DecodeOptions::default();
     let err = model.segment(&[0u8; 100], 848, 480, &options).unwrap_err();

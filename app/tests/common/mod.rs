@@ -55,12 +55,14 @@ pub fn rig() -> Rig {
     Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).expect("the rig loads")
 }
 
-fn model_path() -> std::path::PathBuf {
-    concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../assets/models/pepper_seg.onnx"
-    )
-    .into()
+/// The shipped models: on the frame, and on the crops round each fruit.
+fn model_paths() -> (std::path::PathBuf, std::path::PathBuf) {
+    let path = |name: &str| {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../assets/models")
+            .join(name)
+    };
+    (path("pepper_seg.onnx"), path("peduncle_seg.onnx"))
 }
 
 /// The scripted look's model output, as the shipped model gave it on the machine that made the
@@ -88,8 +90,8 @@ fn scripted_look(cameras: Vec<Box<dyn RgbdCamera>>) -> Perception {
         .ok()
         .filter(|_| !update);
     let Some(stored) = stored else {
-        let model = model_path();
-        let segmentation = load_segmentation(&model, Some(&model)).unwrap();
+        let (frame, crops) = model_paths();
+        let segmentation = load_segmentation(&frame, Some(&crops)).unwrap();
         let mut perceiver = CameraPerceiver::new(cameras, segmentation, PoseOptions::default());
         let look = perceiver.perceive(Stage::Scan).unwrap();
         let fixture = LookFixture {

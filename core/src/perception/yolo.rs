@@ -388,20 +388,28 @@ pub fn decode(
     let anchors = anchors as usize;
     let at = |row: usize, a: usize| head[row * anchors + a];
 
-    // Candidates over their class's threshold, best class per anchor.
-    let mut candidates: Vec<(usize, f32, [f32; 4], usize)> = Vec::new();
-    for a in 0..anchors {
-        let (class, score) = (0..classes)
-            .map(|c| (c, at(4 + c, a)))
-            .fold((0, f32::MIN), |best, c| if c.1 > best.1 { c } else { best });
-        let threshold = *options
+    // Per anchor, the best of the classes over their own thresholds: a class left out (an
+    // infinite threshold) or under its threshold never hides another one at the same anchor
+    // (a peduncle under a stronger stem score, when only peduncles are asked for).
+    let threshold = |class: usize| {
+        *options
             .min_score
             .get(class)
             .or(options.min_score.last())
-            .unwrap_or(&0.25);
-        if score.is_nan() || score < threshold {
+            .unwrap_or(&0.25)
+    };
+    let mut candidates: Vec<(usize, f32, [f32; 4], usize)> = Vec::new();
+    for a in 0..anchors {
+        let best = (0..classes)
+            .map(|c| (c, at(4 + c, a)))
+            .filter(|&(c, score)| !score.is_nan() && score >= threshold(c))
+            .fold(None, |best: Option<(usize, f32)>, c| match best {
+                Some(b) if b.1 >= c.1 => Some(b),
+                _ => Some(c),
+            });
+        let Some((class, score)) = best else {
             continue;
-        }
+        };
         let (cx, cy, w, h) = (at(0, a), at(1, a), at(2, a), at(3, a));
         candidates.push((
             class,
