@@ -281,24 +281,27 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         (PerceptionArg::Full, false) => "full",
         (PerceptionArg::Full, true) => "full (true stem masks)",
     };
-    let plant = HarvestOptions::default().plant;
     let perception = if args.no_perceived_plant {
         format!("{perception}, no perceived plant")
-    } else if args.perception == PerceptionArg::Noise {
+    } else {
         perception.to_string()
+    };
+    let perception = perception.as_str();
+    let plant = HarvestOptions::default().plant;
+    let map = if args.no_perceived_plant || args.perception == PerceptionArg::Noise {
+        String::new()
     } else {
         format!(
-            "{perception}, plant cells {} mm, margin {} mm, thickness {} mm",
+            " (plant cells {} mm, margin {} mm, thickness {} mm)",
             args.plant_cell.unwrap_or(plant.cell) * 1000.0,
             args.plant_margin.unwrap_or(plant.margin) * 1000.0,
             args.plant_thickness.unwrap_or(plant.thickness) * 1000.0
         )
     };
-    let perception = perception.as_str();
     let machine = machine();
     writeln!(
         out,
-        "VADER simulation campaign: {trials} trials (seed {}), perception {perception}, {} pepper(s) per scene, {jobs} jobs, {wall_time:.1} s on {machine}\n",
+        "VADER simulation campaign: {trials} trials (seed {}), perception {perception}{map}, {} pepper(s) per scene, {jobs} jobs, {wall_time:.1} s on {machine}\n",
         args.seed, args.peppers
     )?;
     print_table(&summary, rig.config.motion.velocity_scaling, out)?;
