@@ -92,6 +92,11 @@ fn colours(image: &image::RgbImage, x: std::ops::Range<u32>, y: std::ops::Range<
     seen.len()
 }
 
+/// More distinct colours than a feed's placeholder or an undrawn texture holds (about ten: its
+/// grey and the caption's anti-aliased text). A camera image holds hundreds, and a few dozen even
+/// when the camera looks at bare soil.
+const FEED_COLOURS: usize = 40;
+
 fn repository() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
@@ -139,9 +144,20 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
             break false;
         }
     };
-    // Let a frame or two be drawn with the fruit in the bin.
+    // Let a frame or two be drawn with the fruit in the bin, then look until both feeds show a
+    // camera image: a feed whose camera sweeps past the soil or the platform holds few colours for
+    // a moment, one that never draws (its placeholder) stays at a handful.
+    let feeds = [(20..420, 90..300), (20..420, 330..540)];
+    let feed_colours = |shot: &image::RgbImage| feeds.clone().map(|(xs, ys)| colours(shot, xs, ys));
     std::thread::sleep(Duration::from_secs(2));
-    let shot = screenshot(&x.display);
+    let mut shot = screenshot(&x.display);
+    for _ in 0..10 {
+        if feed_colours(&shot).iter().all(|&n| n > FEED_COLOURS) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        shot = screenshot(&x.display);
+    }
     let _ = vader.kill();
     let _ = vader.wait();
     // Killed mid-session, its recording still reads up to its last complete chunk, a second
@@ -205,13 +221,10 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
         seen.join("\n")
     );
     // The left panel holds both feeds, one above the other; the middle the 3D view. An empty
-    // feed (its placeholder) or an undrawn view holds a handful of colours; a rendered row
-    // hundreds.
-    let feeds = [(20..420, 90..300), (20..420, 330..540)];
-    for (i, (xs, ys)) in feeds.into_iter().enumerate() {
-        let n = colours(&shot, xs, ys);
+    // feed (its placeholder) or an undrawn view holds a handful of colours.
+    for (i, n) in feed_colours(&shot).into_iter().enumerate() {
         assert!(
-            n > 100,
+            n > FEED_COLOURS,
             "feed {i} looks blank ({n} colours; see {})",
             out.display()
         );
