@@ -440,6 +440,21 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
             c.missed
         )?;
     }
+    let m = &s.cells;
+    if m.cells > 0 {
+        writeln!(
+            out,
+            "Perceived plant cells over {} looks (mean {:.0} a look): {:.1} % on a stem or branch, \
+             {:.1} % on a peduncle, {:.1} % on a fruit, {:.1} % on a leaf, {:.1} % on none of them.",
+            m.maps,
+            m.cells as f64 / m.maps.max(1) as f64,
+            m.percent(m.stem),
+            m.percent(m.peduncle),
+            m.percent(m.fruit),
+            m.percent(m.leaf),
+            m.percent(m.elsewhere)
+        )?;
+    }
     writeln!(
         out,
         "\nCycle times are simulated seconds at the rig's speeds (straight tool moves at {scaling} of the joint speed limit, as the VADER team ran them) plus perception and planning in wall-clock seconds on this machine, averaged over the harvested peppers."

@@ -334,6 +334,53 @@ fn on_own_side(rig: &Rig, world: &CollisionWorld, arm: usize, q: &Joints) -> boo
         .all(|p| (p.translation.y - wall.y) * side > 0.0)
 }
 
+/// Why the IK solutions of one waypoint were rejected: each rejected configuration's contacts
+/// (or its reach past the wall), counted over the solutions, so a refusal can say what blocked
+/// the arm (a stem of the perceived plant, the other arm, the platform).
+#[derive(Default)]
+struct Blockers {
+    counts: Vec<(String, usize)>,
+    rejected: usize,
+}
+
+impl Blockers {
+    /// Counts the contacts of a configuration the world does not call free.
+    fn count_contacts(&mut self, world: &CollisionWorld, configuration: &[Joints]) {
+        let contacts = world.contacts(configuration);
+        let mut pairs: Vec<String> = contacts
+            .iter()
+            .map(|c| format!("{} against {}", c.a, c.b))
+            .collect();
+        pairs.dedup();
+        self.rejected += 1;
+        for pair in pairs {
+            self.add(pair);
+        }
+    }
+
+    /// Counts one rejection for `reason`.
+    fn count(&mut self, reason: String) {
+        self.rejected += 1;
+        self.add(reason);
+    }
+
+    fn add(&mut self, reason: String) {
+        match self.counts.iter_mut().find(|(r, _)| *r == reason) {
+            Some((_, n)) => *n += 1,
+            None => self.counts.push((reason, 1)),
+        }
+    }
+
+    /// "; most often: ... (n of m)", or nothing when no solution was rejected.
+    fn most_often(&self) -> String {
+        self.counts
+            .iter()
+            .max_by_key(|(_, n)| *n)
+            .map(|(reason, n)| format!("; most often {reason} ({n} of {})", self.rejected))
+            .unwrap_or_default()
+    }
+}
+
 /// Solves one candidate for arm `arm`, the other arms held at `current`: each waypoint by IK
 /// seeded from the one before, each free of collision; the pre-grasp also on the arm's side of
 /// the wall. A target out of reach is tried again up to `slack` m short along the tool axis (the
@@ -362,12 +409,21 @@ fn solve(
     };
     let mut reach = |name: &str, pose: &Isometry3<f64>, sided: bool| {
         let options = if sided { &nearest } else { ik };
+        let mut blockers = Blockers::default();
         let solution = model
             .solve_ik(&IkTarget::Pose(*pose), &seed, options, |q| {
                 configuration[arm] = *q;
-                world.is_free(&configuration) && (!sided || on_own_side(rig, world, arm, q))
+                if !world.is_free(&configuration) {
+                    blockers.count_contacts(world, &configuration);
+                    return false;
+                }
+                if sided && !on_own_side(rig, world, arm, q) {
+                    blockers.count("reaching past the wall".to_string());
+                    return false;
+                }
+                true
             })
-            .map_err(|e| format!("{name}: {e}"))?;
+            .map_err(|e| format!("{name}: {e}{}", blockers.most_often()))?;
         seed = solution.joints;
         Ok::<Joints, String>(solution.joints)
     };

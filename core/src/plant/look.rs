@@ -3,6 +3,7 @@
 
 use nalgebra::Point3;
 
+use super::thin::thin_part;
 use super::{PlantError, PlantOptions, StemView};
 use crate::hal::RgbdFrame;
 use crate::perception::cloud::erode;
@@ -52,7 +53,8 @@ fn depth(frame: &RgbdFrame, x: i64, y: i64) -> Option<f64> {
     frame.depth_at(x as u32, y as u32)
 }
 
-/// Calls `point` with every platform-frame point a view's stem pixels give: the masks eroded,
+/// Calls `point` with every platform-frame point a view's stem pixels give: the masks without
+/// their regions too wide for a stem, eroded,
 /// pixels without depth, beyond `max_range` or on a depth edge dropped, and each surface point
 /// repeated behind itself along the ray, a cell at a time, for the stem's assumed thickness.
 /// Returns the number of pixels used.
@@ -66,7 +68,8 @@ pub(super) fn stem_points(
     let behind = (options.thickness / options.cell).floor() as usize;
     let mut used = 0;
     for mask in view.masks {
-        let eroded = erode(mask, options.erosion_px);
+        let thin = thin_part(mask, frame, options.max_stem_width);
+        let eroded = erode(&thin, options.erosion_px);
         for (x, y) in eroded.pixels() {
             let (xi, yi) = (x as i64, y as i64);
             let Some(z) = depth(frame, xi, yi) else {

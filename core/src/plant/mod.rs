@@ -13,7 +13,8 @@
 //! Each look ([`PlantMap::integrate`]):
 //! 1. *clears* every cell a camera of this look sees through: its whole footprint in the image
 //!    reads depth beyond the cell (a leaf that moved, a fruit that was cut, a false stem);
-//! 2. *adds* the stem pixels: eroded masks, back-projected through depth (pixels on a depth edge
+//! 2. *adds* the stem pixels: masks without their regions too wide for a stem (foliage the
+//!    segmenter took for stem, [`thin`]), eroded, back-projected through depth (pixels on a depth edge
 //!    are flying pixels and dropped), each hit extended behind the surface by the stem's assumed
 //!    thickness; a new cell needs a few pixels, an old one is refreshed by any;
 //! 3. *filters the robot out*: no cell whose centre lies on the arms, tools, platform or bin at
@@ -26,6 +27,7 @@
 
 mod look;
 mod shapes;
+mod thin;
 
 use std::collections::HashMap;
 
@@ -54,6 +56,9 @@ pub struct PlantOptions {
     pub min_pixels: usize,
     /// Mask erosion, px (mask edges mix stem and background depth).
     pub erosion_px: u32,
+    /// Mask regions wider than this are foliage the segmenter took for stem and are left out,
+    /// m (stems are at most 2.4 cm thick, a leaf seen face-on 3 cm or more wide).
+    pub max_stem_width: f64,
     /// A pixel whose depth differs from a neighbour's by more than this sits on a depth edge and
     /// is dropped, m.
     pub edge_jump: f64,
@@ -81,6 +86,7 @@ impl Default for PlantOptions {
             thickness: 0.01,
             min_pixels: 3,
             erosion_px: 1,
+            max_stem_width: 0.03,
             edge_jump: 0.02,
             max_range: 0.9,
             see_through: 0.03,
@@ -188,6 +194,7 @@ impl PlantMap {
             ("max_age", options.max_age),
             ("tile", options.tile),
             ("edge_jump", options.edge_jump),
+            ("max_stem_width", options.max_stem_width),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {

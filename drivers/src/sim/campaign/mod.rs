@@ -2,6 +2,7 @@
 //! time, judged from the simulator's ground truth and summed up like the paper's evaluation.
 
 pub mod audit;
+pub mod map_truth;
 pub mod noise;
 pub mod run;
 pub mod summary;
@@ -9,6 +10,7 @@ pub mod trial;
 pub mod truth_stems;
 
 pub use audit::{CandidateAudit, CandidateTally};
+pub use map_truth::CellTally;
 pub use noise::{NoiseModel, NoisyPerceiver};
 pub use run::{run_campaign, trial_seed};
 pub use summary::{CampaignSummary, FailureCount, summarise, wilson_interval};

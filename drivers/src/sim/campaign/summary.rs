@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use vader_core::harvest::{Failure, PhaseTimes};
 
 use super::audit::CandidateTally;
+use super::map_truth::CellTally;
 use super::trial::TrialRecord;
 
 /// How often one failure happened.
@@ -46,6 +47,9 @@ pub struct CampaignSummary {
     /// Full perception: the candidate checks repeated against the true plant.
     #[serde(default)]
     pub candidates: CandidateTally,
+    /// Full perception: what the perceived plant's cells lay on, over every look.
+    #[serde(default)]
+    pub cells: CellTally,
 }
 
 /// The Wilson score interval of `successes` out of `n` at the 95 % level.
@@ -107,6 +111,10 @@ pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
                 all.add(&r.candidates);
                 all
             }),
+        cells: records.iter().fold(CellTally::default(), |mut all, r| {
+            all.add(&r.cells);
+            all
+        }),
     }
 }
 

@@ -19,6 +19,7 @@ use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::robot::Rig;
 
 use super::audit::{CandidateAudit, CandidateTally};
+use super::map_truth::CellTally;
 use super::noise::{NoiseModel, NoisyPerceiver};
 use super::truth_stems::TruthStems;
 use crate::sim::{
@@ -174,6 +175,9 @@ pub struct TrialRecord {
     /// Full perception: its candidate checks repeated against the true plant ([`super::audit`]).
     #[serde(default)]
     pub candidates: CandidateTally,
+    /// Full perception: what the perceived plant's cells lie on ([`super::map_truth`]).
+    #[serde(default)]
+    pub cells: CellTally,
 }
 
 impl TrialRecord {
@@ -219,11 +223,10 @@ pub fn run_scene(
     let world =
         SimWorld::new(setup.rig.clone(), scene, setup.sim.clone()).map_err(|e| e.to_string())?;
     let world = Arc::new(Mutex::new(world));
-    let audit = Arc::new(Mutex::new(CandidateAudit::new(
-        setup.rig.clone(),
-        setup.harvest.grasp,
-        setup.harvest.ik,
-    )));
+    let audit = Arc::new(Mutex::new(Audit {
+        candidates: CandidateAudit::new(setup.rig.clone(), setup.harvest.grasp, setup.harvest.ik),
+        cells: CellTally::default(),
+    }));
     let publish = audited(
         publisher(&world),
         world.clone(),
@@ -270,6 +273,7 @@ pub fn run_scene(
     .with_survey(setup.survey.clone());
     let summary = harvester.run();
     let world = world.lock().map_err(|e| e.to_string())?;
+    let audited = audit.lock().map_err(|e| e.to_string())?;
     let record = TrialRecord {
         trial,
         seed,
@@ -278,32 +282,36 @@ pub fn run_scene(
         sim_time: world.time(),
         wall_time: began.elapsed().as_secs_f64(),
         reason: summary.reason.clone(),
-        candidates: audit.lock().map_err(|e| e.to_string())?.tally(),
+        candidates: audited.candidates.tally(),
+        cells: audited.cells,
     };
     Ok((record, summary))
 }
 
-/// `publish`, with every candidate check shown to `audit` first (when there is one) together
-/// with `world`'s true plant at the time.
+/// A full-perception trial's measures of its perceived plant against the truth.
+struct Audit {
+    candidates: CandidateAudit,
+    cells: CellTally,
+}
+
+/// `publish`, with every candidate check and every published map shown to `audit` first (when
+/// there is one) together with `world`'s scene at the time.
 fn audited(
     mut publish: Publisher,
     world: SharedWorld,
-    audit: Option<Arc<Mutex<CandidateAudit>>>,
+    audit: Option<Arc<Mutex<Audit>>>,
 ) -> Publisher {
     let Some(audit) = audit else {
         return publish;
     };
     Box::new(move |event| {
-        if matches!(event, Event::Candidates { .. }) {
-            let plant = world
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .scene()
-                .rigid_plant();
+        if matches!(event, Event::Candidates { .. } | Event::Plant { .. }) {
+            let world = world.lock().unwrap_or_else(|p| p.into_inner());
+            let mut audit = audit.lock().unwrap_or_else(|p| p.into_inner());
             audit
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .observe(event, &plant);
+                .candidates
+                .observe(event, &world.scene().rigid_plant());
+            audit.cells.observe(event, world.scene());
         }
         publish(event)
     })

@@ -1,0 +1,123 @@
+//! What the perceived plant's cells lie on: each cell of every map the harvester publishes
+//! ([`Event::Plant`]) is set against the simulator's scene and counted as on a stem or branch
+//! (what the map is for), on a fruit or a peduncle (the peppers themselves, which the keep-out
+//! zones must let through), on a leaf (soft foliage the segmenter took for stem) or on none
+//! of them (depth noise, flying pixels, the robot).
+//!
+//! A measuring aid, like [`super::audit`]: it reads the simulator's truth, which the harvester
+//! never does.
+
+use nalgebra::{Point3, Vector3};
+use parry3d_f64::query::PointQuery;
+use parry3d_f64::shape::Segment;
+use serde::{Deserialize, Serialize};
+use vader_core::harvest::Event;
+
+use crate::sim::scene::Scene;
+
+/// Cells counted over every published map, by what they lie on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CellTally {
+    /// Maps counted (one per look).
+    pub maps: usize,
+    /// Cells over those maps.
+    pub cells: usize,
+    /// On a stem or side branch.
+    pub stem: usize,
+    /// On a peduncle.
+    pub peduncle: usize,
+    /// On a fruit.
+    pub fruit: usize,
+    /// On a leaf.
+    pub leaf: usize,
+    /// On none of them.
+    pub elsewhere: usize,
+}
+
+impl CellTally {
+    /// Both tallies together.
+    pub fn add(&mut self, other: &CellTally) {
+        self.maps += other.maps;
+        self.cells += other.cells;
+        self.stem += other.stem;
+        self.peduncle += other.peduncle;
+        self.fruit += other.fruit;
+        self.leaf += other.leaf;
+        self.elsewhere += other.elsewhere;
+    }
+
+    /// Counts `event`'s cells when it is a published map of `scene`.
+    pub fn observe(&mut self, event: &Event, scene: &Scene) {
+        let Event::Plant { cell, centres, .. } = event else {
+            return;
+        };
+        // A cell's centre lies within half its diagonal of the surface it holds, and the map
+        // extends a seen surface one cell behind itself.
+        let tolerance = cell * 3f64.sqrt() / 2.0 + cell;
+        self.maps += 1;
+        for c in centres {
+            let p = Point3::new(c[0] as f64, c[1] as f64, c[2] as f64);
+            self.cells += 1;
+            match lies_on(&p, scene, tolerance) {
+                Surface::Stem => self.stem += 1,
+                Surface::Peduncle => self.peduncle += 1,
+                Surface::Fruit => self.fruit += 1,
+                Surface::Leaf => self.leaf += 1,
+                Surface::None => self.elsewhere += 1,
+            }
+        }
+    }
+
+    /// `part`'s share of the cells, %.
+    pub fn percent(&self, part: usize) -> f64 {
+        100.0 * part as f64 / self.cells.max(1) as f64
+    }
+}
+
+/// What a point lies on, the rigid plant first.
+enum Surface {
+    Stem,
+    Peduncle,
+    Fruit,
+    Leaf,
+    None,
+}
+
+fn lies_on(p: &Point3<f64>, scene: &Scene, tolerance: f64) -> Surface {
+    if scene
+        .rigid_plant()
+        .iter()
+        .any(|o| segment_distance(p, &o.from, &o.to) <= o.radius + tolerance)
+    {
+        return Surface::Stem;
+    }
+    if scene.peppers.iter().any(|pepper| {
+        pepper
+            .peduncle_points()
+            .windows(2)
+            .any(|w| segment_distance(p, &w[0], &w[1]) <= pepper.peduncle_radius + tolerance)
+    }) {
+        return Surface::Peduncle;
+    }
+    if scene.peppers.iter().any(|pepper| {
+        let local = pepper.pose.inverse_transform_point(p);
+        let s = &pepper.shape;
+        let grown = Vector3::new(s.a, s.b, s.c).add_scalar(tolerance);
+        local.coords.component_div(&grown).norm() <= 1.0
+    }) {
+        return Surface::Fruit;
+    }
+    if scene.leaves.iter().any(|leaf| {
+        let local = leaf.pose.inverse_transform_point(p);
+        let (a, b) = (leaf.half_length + tolerance, leaf.half_width + tolerance);
+        local.z.abs() <= tolerance && (local.x / a).powi(2) + (local.y / b).powi(2) <= 1.0
+    }) {
+        return Surface::Leaf;
+    }
+    Surface::None
+}
+
+/// Distance from `p` to the segment `a`-`b`, m.
+fn segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    Segment::new(*a, *b).distance_to_local_point(p, true)
+}
