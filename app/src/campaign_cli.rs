@@ -118,10 +118,10 @@ pub struct CampaignArgs {
     /// The perceived plant's cell size, m (default 0.01).
     #[arg(long, value_name = "M")]
     pub plant_cell: Option<f64>,
-    /// The perceived plant's margin round each run of cells, m (default 0.008).
+    /// The perceived plant's margin round each run of cells, m (default 0.004).
     #[arg(long, value_name = "M")]
     pub plant_margin: Option<f64>,
-    /// How far behind a seen stem surface the perceived plant extends it, m (default 0.01).
+    /// How far behind a seen stem surface the perceived plant extends it, m (default 0)
     #[arg(long, value_name = "M")]
     pub plant_thickness: Option<f64>,
     /// Record every trial into this MCAP file, end to end, for `vader review` and `vader

@@ -98,10 +98,10 @@ fn view<'a>(frame: &'a RgbdFrame, masks: &'a [&'a Mask]) -> StemView<'a> {
 
 #[test]
 fn a_stem_seen_enters_where_it_stands_and_as_thick_as_assumed() {
-    let (map, _) = seen_stem();
+    let (map, f) = seen_stem();
     for c in map.centres() {
-        // In front of the camera at 0.4 m plus at most the assumed thickness and a cell.
-        assert!((0.39..=0.43).contains(&c.x), "{c}");
+        // In front of the camera at 0.4 m, within a cell: no thickness is assumed by default.
+        assert!((0.39..=0.42).contains(&c.x), "{c}");
         // The strip spans 12 px at fx 215 and 0.4 m: 2.2 cm wide, centred on y = 0.
         assert!(c.y.abs() < 0.02, "{c}");
     }
@@ -110,6 +110,18 @@ fn a_stem_seen_enters_where_it_stands_and_as_thick_as_assumed() {
     let span =
         zs.iter().cloned().fold(f64::MIN, f64::max) - zs.iter().cloned().fold(f64::MAX, f64::min);
     assert!(span > 0.4, "{span}");
+    // Assumed 2 cm thick, the stem reaches 2 cm further behind its surface, and no further.
+    let mut thick = PlantMap::new(PlantOptions {
+        thickness: 0.02,
+        ..PlantOptions::default()
+    })
+    .unwrap();
+    let mask = column_mask(STEM);
+    thick
+        .integrate(&[view(&f, &[&mask])], 1.0, nowhere)
+        .unwrap();
+    let deepest = thick.centres().map(|c| c.x).fold(f64::MIN, f64::max);
+    assert!((0.42..=0.44).contains(&deepest), "{deepest}");
 }
 
 #[test]
@@ -129,15 +141,15 @@ fn the_robot_never_enters() {
 
 #[test]
 fn a_robot_arm_in_view_is_filtered_by_the_collision_world() {
-    // The gripper arm's tool point at home, with a camera looking at it from 0.3 m: every pixel
-    // of the arm labelled as stem, the self-filter keeps all of them out.
+    // The gripper arm's tool point at home, with a camera looking at it from 0.3 m: a stem-wide
+    // strip (2.2 cm) of the arm labelled as stem, the self-filter keeps all of it out.
     let rig = common::rig();
     let world = CollisionWorld::new(&rig);
     let home: Vec<_> = rig.arms.iter().map(|a| a.home).collect();
     let tcp = rig.arms[0].tcp_pose(&home[0]).translation.vector;
     let eye = Point3::from(tcp) - Vector3::x() * 0.3;
-    let f = frame(pose_at(eye), 200..224, 0.3, 2.0);
-    let mask = column_mask(200..224);
+    let f = frame(pose_at(eye), 204..220, 0.3, 2.0);
+    let mask = column_mask(204..220);
     let mut map = PlantMap::new(PlantOptions::default()).unwrap();
     let update = map
         .integrate(&[view(&f, &[&mask])], 0.0, |p, within| {
@@ -198,10 +210,11 @@ fn cells_age_out_and_the_map_stays_within_its_bound() {
             .unwrap();
         assert!(map.len() <= 150, "step {step}: {}", map.len());
     }
-    // The latest look's cells are the ones kept.
+    // The latest looks' cells are the ones kept: none of the first 25 stems is left.
     assert!(
-        map.centres().all(|c| c.y > 0.05 * 30.0),
-        "older stems went first"
+        map.centres().all(|c| c.y > 0.05 * 25.0),
+        "older stems went first: {:?}",
+        map.centres().map(|c| c.y).fold(f64::MAX, f64::min)
     );
     // Looking away for longer than max_age: everything ages out.
     let away = frame(pose_at(Point3::new(0.0, 5.0, 0.0)), 0..0, 0.4, 1.5);

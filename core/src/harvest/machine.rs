@@ -23,7 +23,7 @@ use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseT
 use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
 use super::perceive::{Perceiver, Perception, PlantObstacle, Stage, assumed_branch};
-use super::plant::{PerceivedPlant, keep_out, keep_out_all};
+use super::plant::{PerceivedPlant, keep_out};
 use super::scan::{SurveyViews, survey_for};
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
@@ -165,9 +165,6 @@ pub struct Harvester {
     plant: Vec<ObstacleId>,
     /// The stems the cameras saw, when the perceiver reports no plant of its own.
     perceived: Option<PerceivedPlant>,
-    /// Where the perceived plant must not block this cycle: the fruit and peduncles of every
-    /// pepper estimated since the cycle began.
-    keep_out: Vec<KeepOut>,
     cycles: Vec<CycleRecord>,
     skipped: Vec<Skipped>,
 }
@@ -241,7 +238,6 @@ impl Harvester {
             remembered: Vec::new(),
             plant: Vec::new(),
             perceived,
-            keep_out: Vec::new(),
             cycles: Vec::new(),
             skipped: Vec::new(),
         })
@@ -324,7 +320,6 @@ impl Harvester {
         (self.cycle_began, self.compute) =
             self.carried.take().unwrap_or((self.now(), Duration::ZERO));
         self.forget_plant();
-        self.keep_out.clear();
         self.enter(Phase::Home, "start of a cycle");
         // After a take-over or an e-stop the arms (and the platform) may still be braking.
         self.settle()?;
@@ -359,6 +354,7 @@ impl Harvester {
             fine: None,
             marks: Vec::new(),
         });
+        self.resync_plant();
         match self.harvest(&target, gripper, cutter) {
             Ok(()) => {
                 self.finished.push(self.in_row(&target.centre));
@@ -768,18 +764,38 @@ impl Harvester {
         }
         let q = self.joints()?;
         let started = Instant::now();
-        self.keep_out.extend(keep_out_all(&perception.estimates));
-        if let Some(attempt) = &self.attempt {
-            self.keep_out.extend(keep_out(&attempt.coarse));
-        }
+        let zones = self.target_keep_out();
         let now = self.now();
         let plant = self.perceived.as_mut().expect("checked above");
         let update = plant.integrate(&perception.views, now, &self.world, &q);
-        plant.sync(&mut self.world, &self.keep_out);
+        plant.sync(&mut self.world, &zones);
         self.compute += started.elapsed();
         let event = Event::plant(now, plant.map(), update);
         (self.publish)(&event);
         Ok(())
+    }
+
+    /// Where the perceived plant must not block: the target's own fruit and peduncle, from its
+    /// best estimate so far (the fine one once kept). Only the target's: every other pepper's
+    /// peduncle, and the branch beyond the target's, stay obstacles.
+    fn target_keep_out(&self) -> Vec<KeepOut> {
+        self.attempt
+            .as_ref()
+            .map(|a| keep_out(a.fine.as_ref().unwrap_or(&a.coarse)).to_vec())
+            .unwrap_or_default()
+    }
+
+    /// Puts the perceived plant into the planning world anew with the target's keep-out zones
+    /// (after the target or its estimate changed).
+    fn resync_plant(&mut self) {
+        self.sync_plant(self.target_keep_out());
+    }
+
+    /// Puts the perceived plant into the planning world anew, leaving out the cells in `zones`.
+    fn sync_plant(&mut self, zones: Vec<KeepOut>) {
+        if let Some(plant) = self.perceived.as_mut() {
+            plant.sync(&mut self.world, &zones);
+        }
     }
 
     /// Looks from home, then (when `survey`) from each survey view and back home; a pepper
@@ -927,6 +943,8 @@ impl Harvester {
         for e in pool {
             self.poll()?;
             let started = Instant::now();
+            // Checked with its own fruit and peduncle kept out of the perceived plant.
+            self.sync_plant(keep_out(&e).to_vec());
             let chosen = self.pre_grasp(&e, &homes);
             self.compute += started.elapsed();
             match chosen {
@@ -1462,6 +1480,7 @@ impl Harvester {
         if let Some(a) = &mut self.attempt {
             a.fine = Some(fine.clone());
         }
+        self.resync_plant();
         self.enter(Phase::PlanHarvest, "fine estimate kept");
         self.check_harvest(&fine)?;
         self.enter(Phase::Approach, "grasp and cut both solved");

@@ -47,10 +47,13 @@ pub struct PlantOptions {
     /// Cell edge, m. Stems are 1 to 2 cm thick, side shoots 6 to 14 mm.
     pub cell: f64,
     /// Inflation of every cell in the planner's world, m (the clearance an arm keeps from a seen
-    /// stem, on top of the cell itself).
+    /// stem, on top of the cell itself, which already reaches up to a cell beyond the surface).
+    /// Measured over 40 full-perception trials, 8 mm kept 57.5 % of the peppers, 4 mm 80 %.
     pub margin: f64,
     /// Depth a seen stem surface is assumed to extend behind itself along the ray, m (the back
-    /// of a stem is never seen from one side).
+    /// of a stem is never seen from one side). None by default: the arms come from the camera's
+    /// side, the surface's cell already holds up to a cell of depth, and 1 cm more cost 10
+    /// points of success over 40 full-perception trials.
     pub thickness: f64,
     /// Pixels of one look a new cell needs (fewer are noise).
     pub min_pixels: usize,
@@ -82,8 +85,8 @@ impl Default for PlantOptions {
     fn default() -> Self {
         PlantOptions {
             cell: 0.01,
-            margin: 0.008,
-            thickness: 0.01,
+            margin: 0.004,
+            thickness: 0.0,
             min_pixels: 3,
             erosion_px: 1,
             max_stem_width: 0.03,
