@@ -222,7 +222,8 @@ fn an_unreachable_pepper_is_reported_per_candidate() {
         choose(&rig, &world, 5, &rig.homes(), &all, &options, &ik),
         Err(GraspError::NoArm(5))
     );
-    // A pepper the arm could reach, boxed in by an obstacle, is refused on collision.
+    // A pepper the arm could reach, boxed in by an obstacle, is refused on collision, and the
+    // refusal names what blocked it.
     let mut boxed = CollisionWorld::new(&rig);
     let near = estimate(Point3::new(0.92, 0.2, 0.45), Vector3::z());
     boxed.add_obstacle(
@@ -234,10 +235,15 @@ fn an_unreachable_pepper_is_reported_per_candidate() {
         ),
     );
     let all = candidates(&near, ToolRole::Gripper, &options).unwrap();
-    assert!(matches!(
-        choose(&rig, &boxed, 0, &rig.homes(), &all, &options, &ik),
-        Err(GraspError::Infeasible(_))
-    ));
+    match choose(&rig, &boxed, 0, &rig.homes(), &all, &options, &ik) {
+        Err(GraspError::Infeasible(reasons)) => assert!(
+            reasons
+                .iter()
+                .any(|r| r.contains("most often") && r.contains("against crate")),
+            "{reasons:?}"
+        ),
+        other => panic!("expected infeasible, got {other:?}"),
+    }
 }
 
 /// At the chosen pre-grasp, the arm's palm camera sees the fruit centre and the cut point inside

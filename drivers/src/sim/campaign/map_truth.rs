@@ -121,3 +121,62 @@ fn lies_on(p: &Point3<f64>, scene: &Scene, tolerance: f64) -> Surface {
 fn segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
     Segment::new(*a, *b).distance_to_local_point(p, true)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::scene::SceneConfig;
+
+    fn map_of(points: &[Point3<f64>]) -> Event {
+        Event::Plant {
+            at: 0.0,
+            cell: 0.01,
+            centres: points
+                .iter()
+                .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+                .collect(),
+            update: Err(String::new()),
+        }
+    }
+
+    #[test]
+    fn cells_are_counted_by_what_they_lie_on() {
+        let scene = Scene::generate(&SceneConfig::default(), 3).unwrap();
+        let stem = &scene.stems[1];
+        let on_stem = Point3::from(stem.base) + Vector3::new(-stem.radius, 0.0, 0.3);
+        let pepper = &scene.peppers[0];
+        let on_fruit =
+            pepper.centre() + pepper.pose.rotation * Vector3::new(0.0, 0.0, -pepper.shape.c);
+        let on_leaf = scene
+            .leaves
+            .iter()
+            .map(|l| Point3::from(l.pose.translation.vector))
+            .find(|p| matches!(lies_on(p, &scene, 0.0187), Surface::Leaf))
+            .expect("a leaf clear of stems and fruit");
+        let nowhere = Point3::new(0.0, 0.0, 5.0);
+        let mut tally = CellTally::default();
+        tally.observe(&map_of(&[on_stem, on_fruit, on_leaf, nowhere]), &scene);
+        assert_eq!(
+            (
+                tally.maps,
+                tally.cells,
+                tally.stem,
+                tally.fruit,
+                tally.leaf,
+                tally.elsewhere
+            ),
+            (1, 4, 1, 1, 1, 1),
+            "{tally:?}"
+        );
+        assert!((tally.percent(tally.stem) - 25.0).abs() < 1e-9);
+        // Other events are not maps.
+        tally.observe(
+            &Event::Finished {
+                at: 0.0,
+                reason: "done".into(),
+            },
+            &scene,
+        );
+        assert_eq!(tally.maps, 1);
+    }
+}
