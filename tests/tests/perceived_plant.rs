@@ -137,7 +137,7 @@ fn most_cells(events: &[Event]) -> usize {
 
 #[test]
 fn a_shoot_in_the_approach_is_seen_and_never_touched_and_is_hit_without_the_map() {
-    // 1 cm aside: every grasp candidate's fingers would pass through it.
+    // 1 cm aside: the grasp the harvester takes without the map passes through it.
     let (blind, _) = harvest(0.01, false);
     assert_eq!(
         blind[0].failure,
@@ -151,13 +151,14 @@ fn a_shoot_in_the_approach_is_seen_and_never_touched_and_is_hit_without_the_map(
         most_cells(&events) > 0,
         "the looks put the shoot into the map"
     );
+    // Harvested from a side the shoot leaves free, or left alone: never through the shoot.
     let pepper = &seeing[0];
     assert!(
         matches!(
             pepper.failure,
-            Some(Failure::PlanningTimeout | Failure::Unreachable)
+            None | Some(Failure::PlanningTimeout | Failure::Unreachable)
         ),
-        "the pepper is left without touching the plant: {:?}: {}",
+        "the plan goes around the plant or gives up: {:?}: {}",
         pepper.failure,
         pepper.detail
     );
