@@ -151,11 +151,12 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
     let feed_colours = |shot: &image::RgbImage| feeds.clone().map(|(xs, ys)| colours(shot, xs, ys));
     std::thread::sleep(Duration::from_secs(2));
     let mut shot = screenshot(&x.display);
-    for _ in 0..10 {
-        if feed_colours(&shot).iter().all(|&n| n > FEED_COLOURS) {
-            break;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !feed_colours(&shot).iter().all(|&n| n > FEED_COLOURS) && Instant::now() < deadline {
+        // Paced by the console's log: a new line or half a second, whichever comes first.
+        if let Ok(line) = log.recv_timeout(Duration::from_millis(500)) {
+            seen.push(line);
         }
-        std::thread::sleep(Duration::from_millis(500));
         shot = screenshot(&x.display);
     }
     let _ = vader.kill();
