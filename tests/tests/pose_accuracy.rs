@@ -443,3 +443,34 @@ fn pre_grasp_estimates_put_the_tools_where_the_simulator_grasps_and_cuts() {
         "one model {single:?}"
     );
 }
+
+/// How far each pre-grasp estimate's peduncle top lies from where the true stalk joins its
+/// branch, m (peppers without an estimated top are left out).
+fn top_errors(seeds: std::ops::Range<u64>, masks: &mut Masks) -> Vec<f64> {
+    pre_grasp_estimates(seeds, &PoseOptions::default(), 2, masks)
+        .into_iter()
+        .filter_map(|(pepper, best)| {
+            let top = best?.peduncle_top?;
+            let joint = nalgebra::Point3::from(*pepper.peduncle.last()?);
+            Some((top - joint).norm())
+        })
+        .collect()
+}
+
+#[test]
+fn peduncle_tops_from_the_shipped_models_masks_lie_at_the_branch() {
+    // The keep-out round the peduncle and the branch assumed at its top are placed here: a top
+    // that strays onto the branch moves both off the junction the cutter must not touch.
+    let mut errors = top_errors(0..24, &mut Masks::two_stage());
+    let (median, p90) = (percentile(&mut errors, 0.5), percentile(&mut errors, 0.9));
+    eprintln!(
+        "{} tops: error median {:.1} mm, p90 {:.1} mm",
+        errors.len(),
+        median * 1e3,
+        p90 * 1e3
+    );
+    // Measured 5.5 mm and 6.4 mm; the farthest stalk point alone gave 6.2 mm and 8.8 mm.
+    assert!(errors.len() >= 20, "{} of 24 tops seen", errors.len());
+    assert!(median <= 0.006, "median top error {median}");
+    assert!(p90 <= 0.0075, "p90 top error {p90}");
+}

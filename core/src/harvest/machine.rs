@@ -23,7 +23,7 @@ use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseT
 use super::motion::{Line, Move, plan_move};
 use super::options::{HarvestOptions, TargetRule};
 use super::perceive::{Perceiver, Perception, PlantObstacle, Stage, assumed_branch};
-use super::plant::{PerceivedPlant, keep_out};
+use super::plant::{PerceivedPlant, bridged_branch, keep_out};
 use super::scan::{SurveyViews, survey_for};
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
@@ -163,6 +163,13 @@ pub struct Harvester {
     remembered: Vec<PepperEstimate>,
     /// The plant obstacles in the planning world, from the latest look that reported them.
     plant: Vec<ObstacleId>,
+    /// Whether the latest look reported the plant (else the branches are assumed).
+    plant_reported: bool,
+    /// The branches assumed at the peduncle tops of the peppers in view
+    /// ([`Harvester::assume_branches`]).
+    assumed: Vec<ObstacleId>,
+    /// The peppers the last selection saw.
+    in_view: Vec<PepperEstimate>,
     /// The stems the cameras saw, when the perceiver reports no plant of its own.
     perceived: Option<PerceivedPlant>,
     cycles: Vec<CycleRecord>,
@@ -237,6 +244,9 @@ impl Harvester {
             beyond_reach: Vec::new(),
             remembered: Vec::new(),
             plant: Vec::new(),
+            plant_reported: false,
+            assumed: Vec::new(),
+            in_view: Vec::new(),
             perceived,
             cycles: Vec::new(),
             skipped: Vec::new(),
@@ -733,6 +743,7 @@ impl Harvester {
         let compute = started.elapsed();
         self.compute += compute;
         let perception = result.map_err(|e| Stop::Failed(Failure::Device, e.to_string()))?;
+        self.plant_reported = perception.obstacles.is_some();
         // Only the close look places the plant well enough to plan around: centimetres of
         // error would shut the tools out of the peduncle's own branch (whole: the cutter aims
         // lower down the peduncle where the branch is in its way).
@@ -785,10 +796,11 @@ impl Harvester {
             .unwrap_or_default()
     }
 
-    /// Puts the perceived plant into the planning world anew with the target's keep-out zones
-    /// (after the target or its estimate changed).
+    /// Puts the perceived plant into the planning world anew with the target's keep-out zones,
+    /// and the branches assumed with it (after the target or its estimate changed).
     fn resync_plant(&mut self) {
         self.sync_plant(self.target_keep_out());
+        self.assume_branches();
     }
 
     /// Puts the perceived plant into the planning world anew, leaving out the cells in `zones`.
@@ -857,9 +869,9 @@ impl Harvester {
         self.plant.push(id);
     }
 
-    /// Takes the plant obstacles out of the planning world.
+    /// Takes the plant obstacles, reported and assumed, out of the planning world.
     fn forget_plant(&mut self) {
-        for id in self.plant.drain(..) {
+        for id in self.plant.drain(..).chain(self.assumed.drain(..)) {
             self.world.remove_obstacle(id);
         }
     }
@@ -902,6 +914,8 @@ impl Harvester {
         let ws = self.rig.config.workspace;
         let mut pool = Vec::new();
         self.beyond_reach.clear();
+        self.in_view = estimates.clone();
+        self.assume_branches();
         for e in estimates {
             let at = self.in_row(&e.centre);
             let same = self.options.same_pepper;
@@ -1308,7 +1322,6 @@ impl Harvester {
                 );
             } else if fine.cut_point.is_none() {
                 if coarse.cut_point.is_some() {
-                    self.assume_branch(coarse);
                     return Ok(coarse.clone());
                 }
                 why = (
@@ -1324,24 +1337,51 @@ impl Harvester {
                     return Ok(blind);
                 }
             } else {
-                self.assume_branch(&fine);
                 return Ok(fine);
             }
         }
         Err(Stop::Failed(why.0, why.1))
     }
 
-    /// Without plant obstacles from the perceiver, plans around the branch the target's
-    /// peduncle must hang from ([`assumed_branch`]). The cutter's jaws are 12 mm thick: without
-    /// it they clip that branch on short peduncles (measured in full-perception campaigns: 16 %
-    /// of trials, 5 % with it); with it, the cut is planned lower down the peduncle when the
-    /// middle is too close.
-    fn assume_branch(&mut self, target: &PepperEstimate) {
-        if !self.options.assume_branch || !self.plant.is_empty() {
+    /// Without plant obstacles from the perceiver, plans around the branch each pepper in view
+    /// must hang from: the one assumed at its peduncle's top ([`assumed_branch`]) and the one
+    /// bridged to the perceived plant beyond its keep-out ([`bridged_branch`]); the target's
+    /// from its best estimate (the fine one once kept), every other pepper's from the scan.
+    /// The cutter's jaws are 12 mm thick: without the assumed branch they clip the target's on
+    /// short peduncles (measured in full-perception campaigns: 16 % of trials, 5 % with it);
+    /// with it, the cut is planned lower down the peduncle when the middle is too close. On
+    /// plants of three peppers, the arms moving to pre-grasp hit the neighbours' branches where
+    /// they join their peduncles (stalk pixels, not stem, so the map has no cells there) until
+    /// those were assumed too.
+    fn assume_branches(&mut self) {
+        for id in self.assumed.drain(..) {
+            self.world.remove_obstacle(id);
+        }
+        if !self.options.assume_branch || self.plant_reported {
             return;
         }
-        if let Some(o) = assumed_branch(target) {
-            self.add_plant("assumed branch".to_string(), &o);
+        let same = self.options.same_pepper;
+        let target = self
+            .attempt
+            .as_ref()
+            .map(|a| a.fine.as_ref().unwrap_or(&a.coarse));
+        // The target's scan estimate is the attempt's coarse one.
+        let coarse = self.attempt.as_ref().map(|a| a.coarse.centre);
+        let others = self
+            .in_view
+            .iter()
+            .filter(|e| coarse.is_none_or(|c| (e.centre - c).norm() >= same));
+        let map = self.perceived.as_ref().map(PerceivedPlant::map);
+        let mut branches = Vec::new();
+        for e in others.chain(target) {
+            branches.extend(assumed_branch(e).map(|o| ("assumed branch", o)));
+            let bridged = map.and_then(|m| bridged_branch(e, m.centres()));
+            branches.extend(bridged.map(|o| ("bridged branch", o)));
+        }
+        for (name, o) in branches {
+            let shape = SharedShape::capsule(o.from, o.to, o.radius);
+            let id = self.world.add_obstacle(name, shape, Isometry3::identity());
+            self.assumed.push(id);
         }
     }
 

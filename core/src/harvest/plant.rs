@@ -7,7 +7,9 @@
 
 use std::sync::Arc;
 
-use super::perceive::View;
+use nalgebra::{Point3, Vector3};
+
+use super::perceive::{PlantObstacle, View};
 use crate::collision::{CollisionWorld, ObstacleId};
 use crate::perception::pose::PepperEstimate;
 use crate::perception::segmentation::STEM;
@@ -61,6 +63,51 @@ pub fn keep_out(estimate: &PepperEstimate) -> [KeepOut; 2] {
             radius: PEDUNCLE_KEEP_OUT,
         },
     ]
+}
+
+/// How far from a peduncle's top the seen branch is looked for, m: beyond the peduncle's
+/// keep-out ([`PEDUNCLE_KEEP_OUT`], which reaches that far past the top) by one side shoot's
+/// thickness and a cell.
+const BRIDGE_REACH: f64 = 0.055;
+/// How far below the peduncle's top a cell may lie and still be the branch it hangs from, m
+/// (a branch leaves its stem and runs out level or rising to the fruit's node).
+const BRIDGE_BELOW: f64 = 0.02;
+/// Cells nearest the top averaged into the branch's direction (one cell alone may be noise).
+const BRIDGE_CELLS: usize = 6;
+/// Fewest cells that make a seen branch.
+const BRIDGE_MIN_CELLS: usize = 2;
+/// The bridge's radius, m: as thick as a side shoot gets.
+const BRIDGE_RADIUS: f64 = 0.007;
+
+/// The branch `estimate`'s peduncle hangs from, where its keep-out hides it: a rod from the
+/// peduncle's top to the seen cells nearest it outside the keep-out ([`keep_out`]). The
+/// keep-out clears every cell within 3 cm of the peduncle, and with them the branch's first
+/// centimetres, exactly where the cutter's mount passes; the cells beyond say which way the
+/// branch runs, and it runs from the top to them. `None` without a seen top or seen cells there.
+pub fn bridged_branch(
+    estimate: &PepperEstimate,
+    cells: impl Iterator<Item = Point3<f64>>,
+) -> Option<PlantObstacle> {
+    let top = estimate.peduncle_top?;
+    let zones = keep_out(estimate);
+    let mut near: Vec<(f64, Point3<f64>)> = cells
+        .filter(|c| c.z >= top.z - BRIDGE_BELOW && !zones.iter().any(|z| z.contains(c)))
+        .map(|c| ((c - top).norm(), c))
+        .filter(|(d, _)| *d <= BRIDGE_REACH)
+        .collect();
+    if near.len() < BRIDGE_MIN_CELLS {
+        return None;
+    }
+    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let nearest = &near[..near.len().min(BRIDGE_CELLS)];
+    let sum = nearest
+        .iter()
+        .fold(Vector3::zeros(), |s, (_, c)| s + c.coords);
+    Some(PlantObstacle {
+        from: top,
+        to: Point3::from(sum / nearest.len() as f64),
+        radius: BRIDGE_RADIUS,
+    })
 }
 
 /// The perceived plant as the harvester keeps it.
@@ -127,7 +174,7 @@ pub fn integrate_views(
     map: &mut PlantMap,
     views: &[Arc<View>],
     now: f64,
-    on_robot: impl Fn(&nalgebra::Point3<f64>, f64) -> bool,
+    on_robot: impl Fn(&Point3<f64>, f64) -> bool,
 ) -> Result<LookUpdate, PlantError> {
     let masks: Vec<Vec<_>> = views
         .iter()
@@ -149,4 +196,69 @@ pub fn integrate_views(
         })
         .collect();
     map.integrate(&stem_views, now, on_robot)
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Point3, Vector3};
+
+    use super::*;
+
+    /// A pepper hanging straight down from a peduncle top at (0.9, 0.25, 0.53).
+    fn hanging() -> PepperEstimate {
+        let mut e = PepperEstimate::exact(
+            Point3::new(0.9, 0.25, 0.45),
+            Vector3::z_axis(),
+            Some(Point3::new(0.9, 0.25, 0.51)),
+        );
+        e.peduncle_top = Some(Point3::new(0.9, 0.25, 0.53));
+        e
+    }
+
+    /// Cell centres every centimetre from `from` along `direction` for `n` cells.
+    fn line(from: Point3<f64>, direction: Vector3<f64>, n: usize) -> Vec<Point3<f64>> {
+        (0..n)
+            .map(|i| from + direction * (0.01 * i as f64))
+            .collect()
+    }
+
+    #[test]
+    fn the_bridge_runs_from_the_top_to_the_branch_seen_beyond_the_keep_out() {
+        let e = hanging();
+        let top = e.peduncle_top.unwrap();
+        // A branch leaving the top sideways along the row (-y) and rising a little: its first
+        // cells lie inside the keep-out, the rest beyond.
+        let direction = Vector3::new(0.0, -1.0, 0.2).normalize();
+        let cells = line(top, direction, 12);
+        let zones = keep_out(&e);
+        assert!(
+            cells.iter().any(|c| zones.iter().any(|z| z.contains(c))),
+            "the keep-out hides the branch's start"
+        );
+        let bridge = bridged_branch(&e, cells.into_iter()).expect("a branch was seen");
+        assert_eq!(bridge.from, top);
+        let along = (bridge.to - bridge.from).normalize();
+        assert!(along.dot(&direction) > 0.95, "{along:?}");
+        // It reaches past the keep-out to where the seen cells take over.
+        assert!(zones.iter().all(|z| !z.contains(&bridge.to)));
+    }
+
+    #[test]
+    fn no_bridge_without_a_top_or_without_branch_cells_near_it() {
+        let e = hanging();
+        let top = e.peduncle_top.unwrap();
+        let sideways = line(top, -Vector3::y(), 12);
+        let mut topless = e.clone();
+        topless.peduncle_top = None;
+        assert_eq!(bridged_branch(&topless, sideways.clone().into_iter()), None);
+        // Cells far from the top (a stem 15 cm behind), or below it beside the fruit, are
+        // not its branch.
+        let far = line(top + Vector3::x() * 0.15, Vector3::z(), 10);
+        assert_eq!(bridged_branch(&e, far.into_iter()), None);
+        let below = line(top + Vector3::new(0.0, -0.045, -0.05), -Vector3::z(), 5);
+        assert_eq!(bridged_branch(&e, below.into_iter()), None);
+        // A single cell is noise.
+        let one = line(top + Vector3::new(0.0, -0.045, 0.0), Vector3::z(), 1);
+        assert_eq!(bridged_branch(&e, one.into_iter()), None);
+    }
 }

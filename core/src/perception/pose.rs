@@ -82,7 +82,7 @@ pub struct PepperEstimate {
     pub peduncle: Option<Point3<f64>>,
     /// Where to cut: on the fruit axis at the peduncle, the blade plane orthogonal to `axis`.
     pub cut_point: Option<Point3<f64>>,
-    /// The peduncle point seen farthest up the fruit axis: about where it joins its branch.
+    /// Where the peduncle seen joins its branch: the top of its stalk's cloud up the fruit axis.
     pub peduncle_top: Option<Point3<f64>>,
     /// How the estimate was made.
     pub source: EstimateSource,
@@ -282,6 +282,50 @@ fn behind_surface(centre: &Point3<f64>, c_f: &Point3<f64>, eyes: &[Point3<f64>])
     })
 }
 
+/// Peduncle points more than this apart along the fruit axis belong to different things, m:
+/// a stalk's cloud is continuous, and what lies beyond a gap (a branch or a neighbour's stalk
+/// the mask ran into, flying pixels off its edge) is not this peduncle.
+const TOP_GAP: f64 = 0.01;
+/// The top is the mean of the peduncle points this close below the highest one, m (one point
+/// alone is as noisy as the depth).
+const TOP_BAND: f64 = 0.005;
+
+/// Peduncle points farther than this from the line up the fruit axis through the peduncle's
+/// centroid are not the stalk, m: the branch it hangs from leaves its top sideways, and the mask
+/// runs a little way onto it.
+const TOP_LATERAL: f64 = 0.012;
+
+/// Where the peduncle joins its branch: the top of its cloud along the fruit `axis` (points
+/// within [`TOP_LATERAL`] of the axis through `middle`, the cloud's centroid), from the
+/// cloud's middle up to the first gap of [`TOP_GAP`], averaged over the top [`TOP_BAND`]. The
+/// farthest point alone strayed onto the branch: in campaigns of three-pepper plants the cutter
+/// then hit the branch where it joins the stalk, the keep-out and the assumed branch both
+/// placed centimetres off it.
+fn peduncle_top(
+    points: &[Point3<f64>],
+    middle: &Point3<f64>,
+    axis: &Unit<Vector3<f64>>,
+) -> Option<Point3<f64>> {
+    let mut along: Vec<(f64, Point3<f64>)> = points
+        .iter()
+        .map(|p| ((p - middle).dot(axis), *p))
+        .filter(|(h, p)| (p - middle - axis.into_inner() * *h).norm() <= TOP_LATERAL)
+        .collect();
+    along.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut end = along.len().checked_sub(1)? / 2;
+    while end + 1 < along.len() && along[end + 1].0 - along[end].0 <= TOP_GAP {
+        end += 1;
+    }
+    let highest = along[end].0;
+    let band: Vec<Point3<f64>> = along[..=end]
+        .iter()
+        .rev()
+        .take_while(|(h, _)| highest - h <= TOP_BAND)
+        .map(|(_, p)| *p)
+        .collect();
+    centroid(&band)
+}
+
 fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEstimate> {
     let c_f = centroid(&evidence.fruit)?;
     let c_p = centroid(&evidence.peduncle);
@@ -350,15 +394,7 @@ fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEsti
     };
     let pose = coarse_frame(&centre, &axis);
     let cut_point = c_p.map(|p| centre + axis.into_inner() * (p - centre).dot(&axis));
-    let peduncle_top = evidence
-        .peduncle
-        .iter()
-        .max_by(|a, b| {
-            (*a - centre)
-                .dot(&axis)
-                .total_cmp(&(*b - centre).dot(&axis))
-        })
-        .copied();
+    let peduncle_top = c_p.and_then(|middle| peduncle_top(&evidence.peduncle, &middle, &axis));
     let points = evidence.fruit.len();
     let fit_quality = rms.map_or(0.5, |r| (-r / 0.004).exp());
     let quality =
