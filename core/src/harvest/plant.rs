@@ -65,13 +65,20 @@ pub fn keep_out(estimate: &PepperEstimate) -> [KeepOut; 2] {
     ]
 }
 
-/// How far from a peduncle's top the seen branch is looked for, m: beyond the peduncle's
-/// keep-out ([`PEDUNCLE_KEEP_OUT`], which reaches that far past the top) by one side shoot's
-/// thickness and a cell.
+/// How far from a peduncle's top the seen branch is looked for in any direction, m: beyond the
+/// peduncle's keep-out ([`PEDUNCLE_KEEP_OUT`], which reaches that far past the top) by one side
+/// shoot's thickness and a cell.
 const BRIDGE_REACH: f64 = 0.055;
+/// How far it is looked for back into the row (+x, where the stems stand), m: a side branch
+/// runs from its stem to the fruit's node, up to a plant spacing across.
+const BRIDGE_ROW_REACH: f64 = 0.35;
+/// How far into the row a cell must lie beyond [`BRIDGE_REACH`] to be looked at, m.
+const BRIDGE_INTO_ROW: f64 = 0.02;
 /// How far below the peduncle's top a cell may lie and still be the branch it hangs from, m
 /// (a branch leaves its stem and runs out level or rising to the fruit's node).
 const BRIDGE_BELOW: f64 = 0.02;
+/// How far above it, m (branches leave their stems a few centimetres above the node).
+const BRIDGE_ABOVE: f64 = 0.1;
 /// Cells nearest the top averaged into the branch's direction (one cell alone may be noise).
 const BRIDGE_CELLS: usize = 6;
 /// Fewest cells that make a seen branch.
@@ -79,11 +86,13 @@ const BRIDGE_MIN_CELLS: usize = 2;
 /// The bridge's radius, m: as thick as a side shoot gets.
 const BRIDGE_RADIUS: f64 = 0.007;
 
-/// The branch `estimate`'s peduncle hangs from, where its keep-out hides it: a rod from the
-/// peduncle's top to the seen cells nearest it outside the keep-out ([`keep_out`]). The
-/// keep-out clears every cell within 3 cm of the peduncle, and with them the branch's first
-/// centimetres, exactly where the cutter's mount passes; the cells beyond say which way the
-/// branch runs, and it runs from the top to them. `None` without a seen top or seen cells there.
+/// The branch `estimate`'s peduncle hangs from, where nothing shows it: a rod from the
+/// peduncle's top to the seen cells nearest it outside its keep-out ([`keep_out`]), those within
+/// [`BRIDGE_REACH`] in any direction or, beyond, back into the row up to [`BRIDGE_ROW_REACH`].
+/// The keep-out clears every cell within 3 cm of the peduncle, and with them the branch's first
+/// centimetres, exactly where the cutter's mount passes; and a branch is often seen only near
+/// its stem, its outer end hidden behind fruit and leaves. The cells beyond say which way it
+/// runs, and it runs from the top to them. `None` without a seen top or seen cells there.
 pub fn bridged_branch(
     estimate: &PepperEstimate,
     cells: impl Iterator<Item = Point3<f64>>,
@@ -91,9 +100,12 @@ pub fn bridged_branch(
     let top = estimate.peduncle_top?;
     let zones = keep_out(estimate);
     let mut near: Vec<(f64, Point3<f64>)> = cells
-        .filter(|c| c.z >= top.z - BRIDGE_BELOW && !zones.iter().any(|z| z.contains(c)))
+        .filter(|c| c.z >= top.z - BRIDGE_BELOW && c.z <= top.z + BRIDGE_ABOVE)
         .map(|c| ((c - top).norm(), c))
-        .filter(|(d, _)| *d <= BRIDGE_REACH)
+        .filter(|(d, c)| {
+            *d <= BRIDGE_REACH || (*d <= BRIDGE_ROW_REACH && c.x - top.x >= BRIDGE_INTO_ROW)
+        })
+        .filter(|(_, c)| !zones.iter().any(|z| z.contains(c)))
         .collect();
     if near.len() < BRIDGE_MIN_CELLS {
         return None;
@@ -244,6 +256,23 @@ mod tests {
     }
 
     #[test]
+    fn a_branch_seen_only_near_its_stem_is_bridged_from_the_top() {
+        let e = hanging();
+        let top = e.peduncle_top.unwrap();
+        // The branch runs 25 cm back into the row and 10 cm along it, rising 5 cm; only its
+        // last 8 cm, by the stem, were seen.
+        let stem_end = top + Vector3::new(0.25, -0.1, 0.05);
+        let direction = (stem_end - top).normalize();
+        let seen: Vec<Point3<f64>> = (0..8)
+            .map(|i| stem_end - direction * (0.01 * i as f64))
+            .collect();
+        let bridge = bridged_branch(&e, seen.into_iter()).expect("a branch was seen");
+        assert_eq!(bridge.from, top);
+        let along = (bridge.to - bridge.from).normalize();
+        assert!(along.dot(&direction) > 0.99, "{along:?}");
+    }
+
+    #[test]
     fn no_bridge_without_a_top_or_without_branch_cells_near_it() {
         let e = hanging();
         let top = e.peduncle_top.unwrap();
@@ -251,10 +280,10 @@ mod tests {
         let mut topless = e.clone();
         topless.peduncle_top = None;
         assert_eq!(bridged_branch(&topless, sideways.clone().into_iter()), None);
-        // Cells far from the top (a stem 15 cm behind), or below it beside the fruit, are
-        // not its branch.
-        let far = line(top + Vector3::x() * 0.15, Vector3::z(), 10);
-        assert_eq!(bridged_branch(&e, far.into_iter()), None);
+        // Cells far from the top in front of it or beside it (a neighbour's stem 15 cm along
+        // the row), or below it beside the fruit, are not its branch.
+        let aside = line(top + Vector3::y() * 0.15, Vector3::z(), 10);
+        assert_eq!(bridged_branch(&e, aside.into_iter()), None);
         let below = line(top + Vector3::new(0.0, -0.045, -0.05), -Vector3::z(), 5);
         assert_eq!(bridged_branch(&e, below.into_iter()), None);
         // A single cell is noise.
