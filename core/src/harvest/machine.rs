@@ -862,11 +862,16 @@ impl Harvester {
         }
     }
 
-    /// Puts a rigid part of the plant into the planning world.
+    /// Puts a rigid part of the plant, reported by the perceiver, into the planning world.
     fn add_plant(&mut self, name: String, o: &PlantObstacle) {
-        let shape = SharedShape::capsule(o.from, o.to, o.radius);
-        let id = self.world.add_obstacle(name, shape, Isometry3::identity());
+        let id = self.add_capsule(name, o);
         self.plant.push(id);
+    }
+
+    /// Puts `o` into the planning world as a capsule named `name`.
+    fn add_capsule(&mut self, name: impl Into<String>, o: &PlantObstacle) -> ObstacleId {
+        let shape = SharedShape::capsule(o.from, o.to, o.radius);
+        self.world.add_obstacle(name, shape, Isometry3::identity())
     }
 
     /// Takes the plant obstacles, reported and assumed, out of the planning world.
@@ -1379,8 +1384,7 @@ impl Harvester {
             branches.extend(bridged.map(|o| ("bridged branch", o)));
         }
         for (name, o) in branches {
-            let shape = SharedShape::capsule(o.from, o.to, o.radius);
-            let id = self.world.add_obstacle(name, shape, Isometry3::identity());
+            let id = self.add_capsule(name, &o);
             self.assumed.push(id);
         }
     }
