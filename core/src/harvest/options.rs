@@ -87,8 +87,9 @@ pub struct HarvestOptions {
     /// the fitted axis this far above the fruit's top, m (the peduncle leaves the top along the
     /// axis and is 3 cm long or more); `None` gives such a pepper up.
     pub blind_cut_height: Option<f64>,
-    /// Whether, when the perceiver reports no plant, the branch the target's peduncle hangs
-    /// from is assumed at the peduncle's top (leading back into the row) and planned around.
+    /// Whether, when the perceiver reports no plant, the branch each pepper in view hangs from
+    /// is assumed at its peduncle's top (leading back into the row, and bridged to the
+    /// perceived plant beyond its keep-out) and planned around.
     pub assume_branch: bool,
     /// Whether, when the perceiver reports no plant, the stems its cameras see are kept in the
     /// perceived plant ([`crate::plant`]) and planned around.
