@@ -433,6 +433,7 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
                 Update::Harvest(
                     Event::Perceived { .. }
                         | Event::Plant { .. }
+                        | Event::Branches { .. }
                         | Event::Candidates { .. }
                         | Event::Planned { .. }
                 )

@@ -1,11 +1,12 @@
 //! The console's updates in Foxglove's scene schemas (`core::record::foxglove`), recorded beside
 //! VADER's own channels so that a session opens in Foxglove's 3D panel: the frames of the
 //! platform, the arms and the cameras; each look's point clouds; the fitted superellipsoids,
-//! grasp and cut candidates, planned tool paths and the perceived plant (one box per cell).
+//! grasp and cut candidates, planned tool paths, the perceived plant (one box per cell) and the
+//! branches assumed with it (each a line as thick as the rod).
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use vader_core::grasp::ToolRole;
-use vader_core::harvest::{Event, View};
+use vader_core::harvest::{Event, PlantObstacle, View};
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::record::foxglove::{
     ArrowPrimitive, Color, CubePrimitive, FLOAT32, FrameTransform, FrameTransforms, LINE_STRIP,
@@ -39,6 +40,34 @@ const PERCEIVED_PLANT: Color = Color {
     b: 0.95,
     a: 0.5,
 };
+
+/// The branches assumed at peduncle tops: paler than the cells back into the row, deeper where
+/// bridged to them, as in the console's 3D view.
+const ASSUMED_BRANCH: Color = Color {
+    r: 0.6,
+    g: 0.95,
+    b: 1.0,
+    a: 0.6,
+};
+const BRIDGED_BRANCH: Color = Color {
+    r: 0.1,
+    g: 0.55,
+    b: 0.9,
+    a: 0.6,
+};
+
+/// A rod as a line of its diameter in metres (not scale invariant), so the 3D panel shows how
+/// much room it takes.
+fn rod_line(rod: &PlantObstacle, color: Color) -> LinePrimitive {
+    LinePrimitive {
+        kind: LINE_STRIP,
+        pose: Pose::from(&Isometry3::identity()),
+        thickness: rod.radius * 2.0,
+        scale_invariant: false,
+        points: vec![FoxVector::from(&rod.from), FoxVector::from(&rod.to)],
+        color,
+    }
+}
 
 /// The platform in the row, each arm's base and tool centre point, at `at` s.
 pub fn transforms(rig: &Rig, sample: &LiveSample, at: f64) -> FrameTransforms {
@@ -240,6 +269,17 @@ pub fn scene_update(rig: &Rig, event: &Event, at: f64) -> Option<SceneUpdate> {
                 .collect();
             entity
         }
+        Event::Branches {
+            assumed, bridged, ..
+        } => {
+            let mut entity = SceneEntity::new(at, PLATFORM, "assumed branches".into());
+            entity.lines = assumed
+                .iter()
+                .map(|rod| rod_line(rod, ASSUMED_BRANCH))
+                .chain(bridged.iter().map(|rod| rod_line(rod, BRIDGED_BRANCH)))
+                .collect();
+            entity
+        }
         _ => return None,
     };
     Some(SceneUpdate {
@@ -270,5 +310,38 @@ mod tests {
         let cube = &entity.cubes[1];
         assert_eq!((cube.size.x, cube.size.z), (0.01, 0.01));
         assert!((cube.pose.position.z - 0.41).abs() < 1e-6);
+    }
+
+    #[test]
+    fn assumed_branches_are_one_entity_with_a_line_as_thick_as_each_rod() {
+        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let rod = |x: f64, radius: f64| PlantObstacle {
+            from: Point3::new(x, 0.2, 0.5),
+            to: Point3::new(x + 0.04, 0.2, 0.5),
+            radius,
+        };
+        let event = Event::Branches {
+            at: 3.0,
+            assumed: vec![rod(0.9, 0.007)],
+            bridged: vec![rod(1.0, 0.007), rod(1.1, 0.005)],
+        };
+        let scene = scene_update(&rig, &event, 3.0).expect("the branches are drawn");
+        let [entity] = &scene.entities[..] else {
+            panic!("one entity: {scene:?}")
+        };
+        assert_eq!(entity.id, "assumed branches");
+        assert_eq!(entity.lines.len(), 3);
+        let last = &entity.lines[2];
+        assert!(!last.scale_invariant);
+        assert!((last.thickness - 0.010).abs() < 1e-12);
+        assert!((last.points[1].x - 1.14).abs() < 1e-12);
+        // None assumed: the entity is still written, empty, so Foxglove clears the old rods.
+        let cleared = Event::Branches {
+            at: 4.0,
+            assumed: Vec::new(),
+            bridged: Vec::new(),
+        };
+        let scene = scene_update(&rig, &cleared, 4.0).expect("an empty update is written");
+        assert!(scene.entities[0].lines.is_empty());
     }
 }

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use vader_core::grasp::ToolRole;
 use vader_core::hal::{ArmMotion, PlatformState, Seconds, ToolState};
 use vader_core::harvest::{
-    Approval, Command, CycleRecord, Event, Failure, Gates, Outcome, Phase, Stage, TargetRule, View,
+    Approval, Command, CycleRecord, Event, Failure, Gates, Outcome, Phase, PlantObstacle, Stage,
+    TargetRule, View,
 };
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::Schedule;
@@ -312,6 +313,16 @@ pub struct PerceivedPlant {
     pub centres: Vec<[f32; 3]>,
 }
 
+/// The rods the harvester plans around at peduncle tops where its map sees no branch
+/// (`Event::Branches`), platform frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AssumedBranches {
+    /// Back into the row from each peduncle's top.
+    pub assumed: Vec<PlantObstacle>,
+    /// From a peduncle's top to the nearest map cells beyond its keep-out.
+    pub bridged: Vec<PlantObstacle>,
+}
+
 /// Everything the console shows.
 #[derive(Debug, Clone)]
 pub struct ConsoleModel {
@@ -331,6 +342,8 @@ pub struct ConsoleModel {
     pub look: Option<Look>,
     /// The perceived plant after the latest look: what the robot believes stands in its way.
     pub plant: Option<PerceivedPlant>,
+    /// The branches the harvester assumes where its map cannot see them, as last published.
+    pub branches: AssumedBranches,
     /// The latest plan.
     pub plan: Option<ShownPlan>,
     /// The gripper's and the cutter's latest candidates for the target.
@@ -385,6 +398,7 @@ impl ConsoleModel {
             target: None,
             look: None,
             plant: None,
+            branches: AssumedBranches::default(),
             plan: None,
             candidates: [None, None],
             queue: Vec::new(),
@@ -730,6 +744,12 @@ impl ConsoleModel {
                     });
                 }
                 self.plant = Some(PerceivedPlant { at, cell, centres });
+                self.revision += 1;
+            }
+            Event::Branches {
+                assumed, bridged, ..
+            } => {
+                self.branches = AssumedBranches { assumed, bridged };
                 self.revision += 1;
             }
             Event::Target {

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use eframe::egui;
 use nalgebra::{Isometry3, Matrix4, Perspective3, Point3, Vector3};
 use vader_core::hal::PixelClass;
-use vader_core::harvest::Approval;
+use vader_core::harvest::{Approval, PlantObstacle};
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::robot::{Joints, Rig};
@@ -135,7 +135,8 @@ pub struct Layers {
     pub plans: bool,
     /// The wall and the workspace box.
     pub bounds: bool,
-    /// The perceived plant's cells (what the planner avoids).
+    /// The perceived plant's cells and the branches assumed with them (what the planner
+    /// avoids).
     pub perceived: bool,
 }
 
@@ -210,6 +211,10 @@ const FITTED: [f32; 3] = [0.95, 0.8, 0.2];
 const TARGET: [f32; 3] = [1.0, 0.1, 0.9];
 /// The perceived plant's cells: cyan, apart from the true plant's greens and browns.
 const PERCEIVED_PLANT: [f32; 3] = [0.2, 0.85, 0.95];
+/// The branches assumed at peduncle tops: pale cyan for those back into the row, deeper for
+/// those bridged to the map, both of the perceived plant's family.
+const ASSUMED_BRANCH: [f32; 3] = [0.6, 0.95, 1.0];
+const BRIDGED_BRANCH: [f32; 3] = [0.1, 0.55, 0.9];
 
 impl SceneView {
     /// The view of `rig` from the operator's preset.
@@ -488,6 +493,27 @@ fn box_edges(lines: &mut Vec<ColourVertex>, min: [f64; 3], max: [f64; 3], colour
     }
 }
 
+/// A capsule as wire: four lines along its side and a ring round each end of its axis.
+fn capsule_outline(lines: &mut Vec<ColourVertex>, rod: &PlantObstacle, colour: [f32; 3]) {
+    let Some(axis) = (rod.to - rod.from).try_normalize(1e-9) else {
+        return;
+    };
+    let (u, v) = across(&axis);
+    let at = |centre: Point3<f64>, a: f64| centre + (u * a.cos() + v * a.sin()) * rod.radius;
+    let quarter = std::f64::consts::FRAC_PI_2;
+    for k in 0..4 {
+        let a = k as f64 * quarter;
+        line(lines, at(rod.from, a), at(rod.to, a), colour);
+    }
+    for end in [rod.from, rod.to] {
+        for k in 0..16 {
+            let a = k as f64 / 16.0 * std::f64::consts::TAU;
+            let b = (k + 1) as f64 / 16.0 * std::f64::consts::TAU;
+            line(lines, at(end, a), at(end, b), colour);
+        }
+    }
+}
+
 /// A frame's axes: x red, y green, z blue.
 fn triad(lines: &mut Vec<ColourVertex>, pose: &Isometry3<f64>, length: f64) {
     let o = Point3::from(pose.translation.vector);
@@ -613,6 +639,18 @@ fn build_overlay(model: &ConsoleModel, layers: Layers, revision: u64) -> Overlay
             );
         }
     }
+    if layers.perceived {
+        let branches = &model.branches;
+        let kinds = [
+            (&branches.assumed, ASSUMED_BRANCH),
+            (&branches.bridged, BRIDGED_BRANCH),
+        ];
+        for (rods, colour) in kinds {
+            for rod in rods {
+                capsule_outline(&mut lines, rod, colour);
+            }
+        }
+    }
     if layers.clouds
         && let Some(look) = &model.look
     {
@@ -661,5 +699,75 @@ fn cloud(points: &mut Vec<ColourVertex>, view: &vader_core::harvest::View) {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use vader_core::harvest::{Event, Gates, TargetRule};
+
+    use super::*;
+    use crate::console::model::{Settings, Update};
+
+    #[test]
+    fn the_perceived_layer_draws_each_assumed_and_bridged_rod_in_its_colour() {
+        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let settings = Settings {
+            gates: Gates::None,
+            rule: TargetRule::Centre,
+            speed_percent: 100,
+        };
+        let mut model = ConsoleModel::new(Arc::new(rig), settings, 0.03);
+        let rod = |y: f64| PlantObstacle {
+            from: Point3::new(0.95, y, 0.45),
+            to: Point3::new(0.99, y, 0.45),
+            radius: 0.007,
+        };
+        let layers = Layers {
+            plants: false,
+            clouds: false,
+            estimates: false,
+            plans: false,
+            bounds: false,
+            perceived: true,
+        };
+        let bare = build_overlay(&model, layers, 1).lines.len();
+        model.apply(Update::Harvest(Event::Branches {
+            at: 1.0,
+            assumed: vec![rod(0.2)],
+            bridged: vec![rod(0.3), rod(0.4)],
+        }));
+        let overlay = build_overlay(&model, layers, 2);
+        // Four side lines and two 16-segment rings a rod, two vertices a line.
+        let per_rod = (4 + 2 * 16) * 2;
+        assert_eq!(overlay.lines.len(), bare + 3 * per_rod);
+        let coloured = |colour: [f32; 3]| {
+            let code = ColourVertex::new(&Point3::origin(), colour).colour;
+            overlay.lines.iter().filter(|v| v.colour == code).count()
+        };
+        assert_eq!(coloured(ASSUMED_BRANCH), per_rod);
+        assert_eq!(coloured(BRIDGED_BRANCH), 2 * per_rod);
+        // Every vertex lies on a rod's surface, 7 mm from its axis.
+        assert!(overlay.lines[bare..].iter().all(|v| {
+            let [_, y, z] = v.position.map(f64::from);
+            let off_axis = [0.2, 0.3, 0.4]
+                .iter()
+                .map(|rod_y| (y - rod_y).hypot(z - 0.45))
+                .fold(f64::INFINITY, f64::min);
+            (off_axis - 0.007).abs() < 1e-5
+        }));
+        // The layer off draws none of them.
+        let hidden = Layers {
+            perceived: false,
+            ..layers
+        };
+        assert_eq!(build_overlay(&model, hidden, 3).lines.len(), 0);
+        // A cycle's end clears them.
+        model.apply(Update::Harvest(Event::Branches {
+            at: 2.0,
+            assumed: Vec::new(),
+            bridged: Vec::new(),
+        }));
+        assert_eq!(build_overlay(&model, layers, 4).lines.len(), bare);
     }
 }

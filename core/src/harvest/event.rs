@@ -10,7 +10,7 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 use super::command::Command;
-use super::perceive::{Stage, View};
+use super::perceive::{PlantObstacle, Stage, View};
 use crate::grasp::{Candidate, ToolRole};
 use crate::hal::Seconds;
 use crate::perception::pose::PepperEstimate;
@@ -326,6 +326,18 @@ pub enum Event {
         /// What the look changed, or why it was refused (the map is then unchanged).
         update: Result<LookUpdate, String>,
     },
+    /// The branches the harvester assumes where its perceived plant cannot see them, as they
+    /// now stand in its planning world (published whenever they change; empty when none).
+    Branches {
+        /// When.
+        at: Seconds,
+        /// Rods from each pepper's peduncle top back into the row
+        /// (`perceive::assumed_branch`).
+        assumed: Vec<PlantObstacle>,
+        /// Rods from a peduncle top to the nearest map cells beyond its keep-out
+        /// (`harvest::plant::bridged_branch`).
+        bridged: Vec<PlantObstacle>,
+    },
     /// A target was chosen.
     Target {
         /// When.
@@ -413,6 +425,7 @@ impl Event {
             | Event::Command { at, .. }
             | Event::Perceived { at, .. }
             | Event::Plant { at, .. }
+            | Event::Branches { at, .. }
             | Event::Target { at, .. }
             | Event::Candidates { at, .. }
             | Event::Skipped { at, .. }

@@ -876,8 +876,17 @@ impl Harvester {
 
     /// Takes the plant obstacles, reported and assumed, out of the planning world.
     fn forget_plant(&mut self) {
+        let had_assumed = !self.assumed.is_empty();
         for id in self.plant.drain(..).chain(self.assumed.drain(..)) {
             self.world.remove_obstacle(id);
+        }
+        if had_assumed {
+            let at = self.now();
+            (self.publish)(&Event::Branches {
+                at,
+                assumed: Vec::new(),
+                bridged: Vec::new(),
+            });
         }
     }
 
@@ -1377,42 +1386,74 @@ impl Harvester {
             .iter()
             .filter(|e| coarse.is_none_or(|c| (e.centre - c).norm() >= same));
         let map = self.perceived.as_ref().map(PerceivedPlant::map);
-        let mut branches = Vec::new();
+        let (mut assumed, mut bridged) = (Vec::new(), Vec::new());
         for e in others.chain(target) {
-            branches.extend(assumed_branch(e).map(|o| ("assumed branch", o)));
-            let bridged = map.and_then(|m| bridged_branch(e, m.centres()));
-            branches.extend(bridged.map(|o| ("bridged branch", o)));
+            assumed.extend(assumed_branch(e));
+            bridged.extend(map.and_then(|m| bridged_branch(e, m.centres())));
         }
-        for (name, o) in branches {
-            let id = self.add_capsule(name, &o);
-            self.assumed.push(id);
-        }
+        let named = assumed
+            .iter()
+            .map(|o| ("assumed branch", o))
+            .chain(bridged.iter().map(|o| ("bridged branch", o)));
+        let ids: Vec<ObstacleId> = named.map(|(name, o)| self.add_capsule(name, o)).collect();
+        self.assumed = ids;
+        let at = self.now();
+        (self.publish)(&Event::Branches {
+            at,
+            assumed,
+            bridged,
+        });
     }
 
     /// Before anything touches the fruit: a grasp from where the gripper stands, and a cut with
     /// the gripper holding there, must both solve (a fruit held but not cuttable is worse than
-    /// one left alone).
-    fn check_harvest(&mut self, fine: &PepperEstimate) -> Result<(), Stop> {
+    /// one left alone). Gives the position of the grasp candidate the cut fits with.
+    fn check_harvest(&mut self, fine: &PepperEstimate) -> Result<usize, Stop> {
         self.poll()?;
-        let mut current = self.joints()?;
+        let standing = self.joints()?;
         let started = Instant::now();
-        let checked = self
-            .choose_from(fine, ToolRole::Gripper, &current, 0, true)
-            .and_then(|(grasp, _)| {
-                current[self.gripper] = grasp.target;
-                self.choose_from(fine, ToolRole::Cutter, &current, 0, true)
-            });
+        // The cut is checked with the gripper at its grasp, and which grasp decides whether
+        // the cutter's body still fits beside the gripper's palm: when no cut fits one grasp,
+        // the next feasible grasp is tried with every cut again.
+        let mut from = 0;
+        let mut why = Vec::new();
+        let checked = loop {
+            let grasp = self.choose_from(fine, ToolRole::Gripper, &standing, from, true);
+            let (grasp, at) = match grasp {
+                Ok(found) => found,
+                Err(e) => {
+                    why.push(e);
+                    break Err(why.join("; then "));
+                }
+            };
+            let mut current = standing.clone();
+            current[self.gripper] = grasp.target;
+            match self.choose_from(fine, ToolRole::Cutter, &current, 0, true) {
+                Ok(_) => break Ok(at),
+                Err(e) => {
+                    why.push(format!(
+                        "with the grasp at {}: {e}",
+                        grasp.candidate.label()
+                    ));
+                    from = at + 1;
+                }
+            }
+        };
         self.compute += started.elapsed();
-        checked
-            .map(|_| ())
-            .map_err(|e| Stop::Failed(Failure::PlanningTimeout, e))
+        checked.map_err(|e| Stop::Failed(Failure::PlanningTimeout, e))
     }
 
     /// Moves tool `role` to its candidate's approach start and straight in to its target,
-    /// trying the next feasible candidate when one cannot be planned.
-    fn approach(&mut self, estimate: &PepperEstimate, role: ToolRole) -> Result<Chosen, Stop> {
+    /// trying candidates from position `first` on and the next feasible one when one cannot
+    /// be planned.
+    fn approach(
+        &mut self,
+        estimate: &PepperEstimate,
+        role: ToolRole,
+        first: usize,
+    ) -> Result<Chosen, Stop> {
         let arm = self.arm_of(role);
-        let mut from = 0;
+        let mut from = first;
         let mut why: Vec<String> = Vec::new();
         for _ in 0..self.options.candidate_tries {
             let current = self.joints()?;
@@ -1526,14 +1567,14 @@ impl Harvester {
         }
         self.resync_plant();
         self.enter(Phase::PlanHarvest, "fine estimate kept");
-        self.check_harvest(&fine)?;
+        let grasp = self.check_harvest(&fine)?;
         self.enter(Phase::Approach, "grasp and cut both solved");
-        let held = self.approach(&fine, ToolRole::Gripper)?;
+        let held = self.approach(&fine, ToolRole::Gripper, grasp)?;
         self.enter(Phase::Grasp, "gripper at the fruit");
         self.actuate(ToolRole::Gripper, self.options.gripper_closed)?;
         self.mark();
         self.enter(Phase::CutterApproach, "gripper closed");
-        let cut = self.approach(&fine, ToolRole::Cutter)?;
+        let cut = self.approach(&fine, ToolRole::Cutter, 0)?;
         self.enter(Phase::Cut, "cutter at the peduncle");
         self.actuate(ToolRole::Cutter, self.options.cutter_closed)?;
         self.actuate(ToolRole::Cutter, self.options.cutter_open)?;
