@@ -40,29 +40,41 @@ impl Default for CloudOptions {
 }
 
 /// The mask shrunk by `radius` pixels (a pixel stays if its whole square neighbourhood is inside).
+/// Separable, and each pass in one sweep: a pixel stays when the run of inside pixels ending
+/// `radius` past it, along the row and then down the column, is a whole neighbourhood long.
 pub fn erode(mask: &Mask, radius: u32) -> Mask {
     if radius == 0 {
         return mask.clone();
     }
     let r = mask.region;
-    let (w, h) = (r.width() as i64, r.height() as i64);
-    let inside =
-        |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && mask.data[(y * w + x) as usize] != 0;
-    // Separable: a horizontal pass, then a vertical one.
-    let rad = radius as i64;
+    let (w, h) = (r.width() as usize, r.height() as usize);
+    let rad = radius as usize;
+    let span = 2 * rad + 1;
+    let mut data = vec![0u8; mask.data.len()];
+    if w < span || h < span {
+        return Mask { region: r, data };
+    }
     let mut rows = vec![0u8; mask.data.len()];
-    for y in 0..h {
-        for x in 0..w {
-            rows[(y * w + x) as usize] = (-rad..=rad).all(|d| inside(x + d, y)) as u8;
+    for (from, to) in mask.data.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        let mut run = 0;
+        for (x, &inside) in from.iter().enumerate() {
+            run = if inside != 0 { run + 1 } else { 0 };
+            if run >= span {
+                to[x - rad] = 1;
+            }
         }
     }
-    let mut data = vec![0u8; mask.data.len()];
-    for y in 0..h {
-        for x in 0..w {
-            data[(y * w + x) as usize] = (-rad..=rad).all(|d| {
-                let yy = y + d;
-                yy >= 0 && yy < h && rows[(yy * w + x) as usize] != 0
-            }) as u8;
+    // Down every column at once, a row at a time.
+    let mut runs = vec![0usize; w];
+    for (y, row) in rows.chunks_exact(w).enumerate() {
+        for (run, &inside) in runs.iter_mut().zip(row) {
+            *run = if inside != 0 { *run + 1 } else { 0 };
+        }
+        if y + 1 >= span {
+            let out = &mut data[(y - rad) * w..(y - rad + 1) * w];
+            for (o, &run) in out.iter_mut().zip(&runs) {
+                *o = (run >= span) as u8;
+            }
         }
     }
     Mask { region: r, data }
@@ -160,6 +172,38 @@ pub fn centroid(points: &[Point3<f64>]) -> Option<Point3<f64>> {
 mod tests {
     use super::*;
     use crate::camera::PixelBox;
+
+    #[test]
+    fn erosion_matches_the_square_neighbourhood_rule_on_random_masks() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        for _ in 0..40 {
+            let (w, h) = (rng.random_range(1..30u32), rng.random_range(1..30u32));
+            let region = PixelBox {
+                x0: 3,
+                y0: 7,
+                x1: 3 + w,
+                y1: 7 + h,
+            };
+            let fill = rng.random_range(0.5..0.98);
+            let data = (0..w * h).map(|_| rng.random_bool(fill) as u8).collect();
+            let mask = Mask { region, data };
+            let radius = rng.random_range(1..4u32);
+            let eroded = erode(&mask, radius);
+            let rad = radius as i64;
+            for y in region.y0..region.y1 {
+                for x in region.x0..region.x1 {
+                    let whole = (-rad..=rad).all(|dy| {
+                        (-rad..=rad).all(|dx| {
+                            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                            nx >= 0 && ny >= 0 && mask.contains(nx as u32, ny as u32)
+                        })
+                    });
+                    assert_eq!(eroded.contains(x, y), whole, "({x}, {y}), radius {radius}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn erosion_peels_the_border() {

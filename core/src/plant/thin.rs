@@ -26,15 +26,17 @@ pub(super) fn thin_part(mask: &Mask, frame: &RgbdFrame, max_width: f64) -> Mask 
         return mask.clone();
     }
     let fx = frame.intrinsics.fx;
-    // Half the widest stem, in chamfer units, at each pixel's depth (0 without depth).
-    let half_width: Vec<u32> = (0..h)
-        .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .map(|(x, y)| {
-            frame
-                .depth_at(r.x0 + x as u32, r.y0 + y as u32)
-                .map_or(0, |z| {
-                    (max_width / 2.0 * fx / z * STRAIGHT as f64).ceil() as u32
-                })
+    // Half the widest stem, in chamfer units, at each mask pixel's depth (0 without depth and
+    // off the mask, where it is never read).
+    let half_width: Vec<u32> = (0..w * h)
+        .map(|i| {
+            if mask.data[i] == 0 {
+                return 0;
+            }
+            let (x, y) = ((i % w) as u32, (i / w) as u32);
+            frame.depth_at(r.x0 + x, r.y0 + y).map_or(0, |z| {
+                (max_width / 2.0 * fx / z * STRAIGHT as f64).ceil() as u32
+            })
         })
         .collect();
     // Distance of each inside pixel to the nearest outside one (the box's border is outside).
@@ -79,38 +81,49 @@ fn chamfer_to(w: usize, h: usize, is_seed: impl Fn(usize) -> bool) -> Vec<u32> {
 }
 
 /// The two chamfer passes over `d` in place; `border` is the distance a step off the grid
-/// reaches (one step for the distance to the outside, never for the distance to seeds).
+/// reaches (one step for the distance to the outside, never for the distance to seeds). The
+/// passes run over a copy framed by one cell that holds what a step off the grid reaches, and
+/// each row takes its three neighbours across the row before (independent of each other, so
+/// the compiler can vectorise them) and then its neighbour along the row. Values stay at or
+/// below `u32::MAX / 2` plus a step, so the sums cannot overflow.
 fn sweep(d: &mut [u32], w: usize, h: usize, border: u32) {
-    let at = |d: &[u32], x: isize, y: isize| -> u32 {
-        if x < 0 || y < 0 || x >= w as isize || y >= h as isize {
-            border.saturating_sub(STRAIGHT)
-        } else {
-            d[y as usize * w + x as usize]
+    let pw = w + 2;
+    let mut p = vec![border.saturating_sub(STRAIGHT); pw * (h + 2)];
+    for (y, row) in d.chunks_exact(w).enumerate() {
+        let start = (y + 1) * pw + 1;
+        p[start..start + w].copy_from_slice(row);
+    }
+    let across = |row: &mut [u32], next: &[u32]| {
+        for (v, n) in row[1..=w].iter_mut().zip(next.windows(3)) {
+            *v = (*v)
+                .min(n[0] + DIAGONAL)
+                .min(n[1] + STRAIGHT)
+                .min(n[2] + DIAGONAL);
         }
     };
-    let forward = [
-        (-1, 0, STRAIGHT),
-        (-1, -1, DIAGONAL),
-        (0, -1, STRAIGHT),
-        (1, -1, DIAGONAL),
-    ];
-    for y in 0..h as isize {
-        for x in 0..w as isize {
-            let i = y as usize * w + x as usize;
-            for (dx, dy, step) in forward {
-                let v = at(d, x + dx, y + dy).saturating_add(step);
-                d[i] = d[i].min(v);
-            }
+    for y in 1..=h {
+        let (before, rest) = p.split_at_mut(y * pw);
+        let row = &mut rest[..pw];
+        across(row, &before[(y - 1) * pw..]);
+        let mut left = row[0];
+        for v in &mut row[1..=w] {
+            *v = (*v).min(left + STRAIGHT);
+            left = *v;
         }
     }
-    for y in (0..h as isize).rev() {
-        for x in (0..w as isize).rev() {
-            let i = y as usize * w + x as usize;
-            for (dx, dy, step) in forward {
-                let v = at(d, x - dx, y - dy).saturating_add(step);
-                d[i] = d[i].min(v);
-            }
+    for y in (1..=h).rev() {
+        let (upto, after) = p.split_at_mut((y + 1) * pw);
+        let row = &mut upto[y * pw..];
+        across(row, &after[..pw]);
+        let mut right = row[w + 1];
+        for v in row[1..=w].iter_mut().rev() {
+            *v = (*v).min(right + STRAIGHT);
+            right = *v;
         }
+    }
+    for (y, row) in d.chunks_exact_mut(w).enumerate() {
+        let start = (y + 1) * pw + 1;
+        row.copy_from_slice(&p[start..start + w]);
     }
 }
 
@@ -173,6 +186,54 @@ mod tests {
             .filter(|&(x, y)| thin.contains(x, y))
             .count();
         assert_eq!(leaf_left, 0, "the leaf is taken out, edges and all");
+    }
+
+    #[test]
+    fn the_sweeps_give_the_chamfer_metric_to_the_nearest_outside_cell() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+        // The 3-4 metric: diagonal steps as far as they go, straight ones for the rest.
+        let metric = |dx: i64, dy: i64| {
+            let (a, b) = (dx.abs().min(dy.abs()), dx.abs().max(dy.abs()));
+            (DIAGONAL as i64 * a + STRAIGHT as i64 * (b - a)) as u32
+        };
+        for _ in 0..30 {
+            let (w, h) = (rng.random_range(1..25usize), rng.random_range(1..25usize));
+            let fill = rng.random_range(0.6..1.0);
+            let inside: Vec<bool> = (0..w * h).map(|_| rng.random_bool(fill)).collect();
+            let d = chamfer(w, h, |i| inside[i]);
+            // Outside: the grid's own outside cells and the ring just off it.
+            let (wi, hi) = (w as i64, h as i64);
+            let outside: Vec<(i64, i64)> = (-1..=hi)
+                .flat_map(|y| (-1..=wi).map(move |x| (x, y)))
+                .filter(|&(x, y)| {
+                    x < 0 || y < 0 || x >= wi || y >= hi || !inside[(y * wi + x) as usize]
+                })
+                .collect();
+            for (i, &got) in d.iter().enumerate() {
+                let (x, y) = ((i % w) as i64, (i / w) as i64);
+                let want = outside
+                    .iter()
+                    .map(|&(ox, oy)| metric(ox - x, oy - y))
+                    .min()
+                    .unwrap();
+                assert_eq!(got, want, "({x}, {y}) in a {w} x {h} grid");
+            }
+            // To seeds: the seeds are the outside cells within the grid, none beyond it.
+            let to = chamfer_to(w, h, |i| !inside[i]);
+            for (i, &got) in to.iter().enumerate() {
+                let (x, y) = ((i % w) as i64, (i / w) as i64);
+                let nearest = (0..w * h)
+                    .filter(|&j| !inside[j])
+                    .map(|j| metric((j % w) as i64 - x, (j / w) as i64 - y))
+                    .min();
+                if let Some(want) = nearest {
+                    assert_eq!(got, want, "({x}, {y}) in a {w} x {h} grid");
+                } else {
+                    assert!(got >= u32::MAX / 2);
+                }
+            }
+        }
     }
 
     #[test]
