@@ -1,0 +1,221 @@
+//! One target's grasp and cut: candidates checked from where the arms stand (a grasp only with
+//! a cut that fits beside it), each tool's approach and straight-in move, and storage in the bin.
+
+use std::time::Instant;
+
+use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
+use crate::harvest::event::{Event, Failure};
+use crate::harvest::motion::{Line, Move};
+use crate::perception::pose::PepperEstimate;
+use crate::robot::Joints;
+
+use super::{Harvester, PROVISIONAL_CUT, Stop};
+
+impl Harvester {
+    /// Both tools' candidates for a target, checked by IK and collision from `current` with the
+    /// wall raised at the target. A coarse estimate without a peduncle gets a provisional cut
+    /// point (6 cm up its axis) to look from; the fine estimate must find the real one.
+    pub(super) fn pre_grasp(
+        &mut self,
+        target: &PepperEstimate,
+        current: &[Joints],
+    ) -> Result<(Chosen, Chosen), String> {
+        let mut looked_at = target.clone();
+        if looked_at.cut_point.is_none() {
+            looked_at.cut_point =
+                Some(looked_at.centre + looked_at.axis.into_inner() * PROVISIONAL_CUT);
+        }
+        self.world.set_wall(Some(target.centre.y));
+        let chosen = (|| {
+            let g = self.choose_from(&looked_at, ToolRole::Gripper, current, 0, false)?;
+            let c = self.choose_from(&looked_at, ToolRole::Cutter, current, 0, false)?;
+            Ok((g.0, c.0))
+        })();
+        self.world.set_wall(None);
+        chosen
+    }
+
+    /// The first feasible candidate of `role` at or after position `from` in the candidate
+    /// order, and its position. With `here`, the arm is past its pre-grasp: every candidate
+    /// starts from where the arm stands instead.
+    pub(super) fn choose_from(
+        &mut self,
+        estimate: &PepperEstimate,
+        role: ToolRole,
+        current: &[Joints],
+        from: usize,
+        here: bool,
+    ) -> Result<(Chosen, usize), String> {
+        let arm = self.arm_of(role);
+        let mut all: Vec<Candidate> =
+            candidates(estimate, role, &self.options.grasp).map_err(|e| e.to_string())?;
+        if here {
+            let standing = self.rig.arms[arm].tcp_pose(&current[arm]);
+            for c in &mut all {
+                c.pre_grasp = standing;
+            }
+        }
+        let rest = all.get(from..).unwrap_or_default();
+        let chosen = choose(
+            &self.rig,
+            &self.world,
+            arm,
+            current,
+            rest,
+            &self.options.grasp,
+            &self.options.ik,
+        )
+        .map_err(|e| format!("{}: {e}", self.rig.arms[arm].name));
+        let at = chosen.as_ref().ok().map(|chosen| {
+            rest.iter()
+                .position(|c| c.approach_start == chosen.candidate.approach_start)
+                .map_or(all.len(), |k| from + k)
+        });
+        let now = self.now();
+        let count = all.len();
+        (self.publish)(&Event::Candidates {
+            at: now,
+            role,
+            chosen: at.filter(|&k| k < count),
+            candidates: all,
+            first: from,
+            from: current.to_vec(),
+            wall: self.world.wall().map(|w| w.y),
+        });
+        Ok((chosen?, at.unwrap_or(count)))
+    }
+
+    /// Before anything touches the fruit: a grasp from where the gripper stands, and a cut with
+    /// the gripper holding there, must both solve (a fruit held but not cuttable is worse than
+    /// one left alone). Gives the position of the grasp candidate the cut fits with.
+    pub(super) fn check_harvest(&mut self, fine: &PepperEstimate) -> Result<usize, Stop> {
+        self.poll()?;
+        let standing = self.joints()?;
+        let started = Instant::now();
+        // The cut is checked with the gripper at its grasp, and which grasp decides whether
+        // the cutter's body still fits beside the gripper's palm: when no cut fits one grasp,
+        // the next feasible grasp is tried with every cut again.
+        let mut from = 0;
+        let mut why = Vec::new();
+        let checked = loop {
+            let grasp = self.choose_from(fine, ToolRole::Gripper, &standing, from, true);
+            let (grasp, at) = match grasp {
+                Ok(found) => found,
+                Err(e) => {
+                    why.push(e);
+                    break Err(why.join("; then "));
+                }
+            };
+            let mut current = standing.clone();
+            current[self.gripper] = grasp.target;
+            match self.choose_from(fine, ToolRole::Cutter, &current, 0, true) {
+                Ok(_) => break Ok(at),
+                Err(e) => {
+                    why.push(format!(
+                        "with the grasp at {}: {e}",
+                        grasp.candidate.label()
+                    ));
+                    from = at + 1;
+                }
+            }
+        };
+        self.compute += started.elapsed();
+        checked.map_err(|e| Stop::Failed(Failure::PlanningTimeout, e))
+    }
+
+    /// Moves tool `role` to its candidate's approach start and straight in to its target,
+    /// trying candidates from position `first` on and the next feasible one when one cannot
+    /// be planned.
+    pub(super) fn approach(
+        &mut self,
+        estimate: &PepperEstimate,
+        role: ToolRole,
+        first: usize,
+    ) -> Result<Chosen, Stop> {
+        let arm = self.arm_of(role);
+        let mut from = first;
+        let mut why: Vec<String> = Vec::new();
+        for _ in 0..self.options.candidate_tries {
+            let current = self.joints()?;
+            let started = Instant::now();
+            let chosen = self.choose_from(estimate, role, &current, from, true);
+            self.compute += started.elapsed();
+            let (chosen, at) = match chosen {
+                Ok(found) => found,
+                Err(e) => {
+                    why.push(e);
+                    break;
+                }
+            };
+            from = at + 1;
+            let name = self.rig.arms[arm].name.clone();
+            let to_start = Move::Free {
+                goals: vec![(arm, chosen.approach_start)],
+                wall: None,
+            };
+            let min_fraction = match role {
+                ToolRole::Gripper => self.options.min_approach_fraction,
+                ToolRole::Cutter => self.options.min_cut_fraction,
+            };
+            let line = Move::Lines(vec![Line {
+                arm,
+                target: chosen.candidate.target,
+                min_fraction,
+            }]);
+            let done = self
+                .execute(
+                    &format!("{name} to its approach"),
+                    &to_start,
+                    true,
+                    Failure::PlanningTimeout,
+                )
+                .and_then(|()| {
+                    self.execute(
+                        &format!("{name} straight in"),
+                        &line,
+                        true,
+                        Failure::PlanningTimeout,
+                    )
+                });
+            match done {
+                Ok(()) => return Ok(chosen),
+                Err(Stop::Failed(Failure::PlanningTimeout, e)) => {
+                    why.push(format!("{}: {e}", chosen.candidate.label()))
+                }
+                Err(other) => return Err(other),
+            }
+        }
+        Err(Stop::Failed(Failure::PlanningTimeout, why.join("; then ")))
+    }
+
+    /// Both arms home, then the gripper over the bin and open; plans are gated when `gated`.
+    pub(super) fn store(&mut self, gated: bool) -> Result<(), Stop> {
+        // Through home: the straight way from the plant to the bin can sweep the held fruit
+        // and the palm through branches; home is clear of them.
+        self.back_away()?;
+        self.go_home()?;
+        let current = self.joints()?;
+        let started = Instant::now();
+        let storage = storage_configuration(
+            &self.rig,
+            &self.world,
+            self.gripper,
+            &current,
+            &self.options.grasp,
+            &self.options.ik,
+        );
+        self.compute += started.elapsed();
+        let storage = storage.map_err(|e| Stop::Failed(Failure::StorageTimeout, e.to_string()))?;
+        let to_bin = Move::Free {
+            goals: vec![(self.gripper, storage)],
+            wall: None,
+        };
+        self.execute(
+            "gripper to the bin",
+            &to_bin,
+            gated,
+            Failure::StorageTimeout,
+        )?;
+        self.actuate(ToolRole::Gripper, self.options.gripper_open)
+    }
+}

@@ -1,0 +1,518 @@
+//! The harvester: the state machine that runs the whole loop on the device traits, honouring the
+//! operator's commands at every 10 ms tick, and publishing everything it does.
+//!
+//! Control flow is plain sequential code: every step returns `Result<_, Stop>`, and a [`Stop`]
+//! (a failure, or the operator's abort, take-over or e-stop) unwinds to the cycle loop, which
+//! closes the cycle's record and brings the rig to a safe state. A pause is handled where it
+//! arrives: the arms brake, the harvester waits, and the interrupted motion is planned again
+//! from where the arms stopped.
+//!
+//! When nothing in reach is left but a pepper lies beyond the arms' reach towards a row end,
+//! the platform (where the rig has one) drives along the row to bring it to the middle of the
+//! workspace, once per pepper and within [`HarvestOptions::row_travel`]; the harvester's memory
+//! of what it finished is kept in the row's frame, so it survives the drive.
+//!
+//! This module holds the run loop, the cycle and one target's pipeline (pre-grasp, fine
+//! estimate, grasp and cut planned together, approach, grasp, cut, retract, store), each a short
+//! script over steps that live in modules of their own: `looking` (perception, scan, fine
+//! estimate), `plant_world` (the perceived plant and the assumed branches in the collision
+//! world), `selection` (targets, giving up, drives), `grasping` (candidates, approaches,
+//! storage), `execution` (planning and running motions, tools), `operator` (commands and
+//! gates) and `recovery` (what a stop leaves the rig in).
+
+use std::sync::Arc;
+use std::sync::mpsc::Receiver;
+use std::time::Duration;
+
+use nalgebra::Point3;
+
+use super::command::{Command, Gates};
+use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
+use super::motion::{Line, Move};
+use super::options::HarvestOptions;
+use super::perceive::Perceiver;
+use super::plant::PerceivedPlant;
+use super::scan::SurveyViews;
+use crate::collision::{CollisionWorld, ObstacleId};
+use crate::grasp::{Chosen, ToolRole};
+use crate::hal::{Arm, Clock, HalError, Platform, Seconds, Tool};
+use crate::perception::pose::PepperEstimate;
+use crate::robot::Rig;
+use crate::robot::rig::MotionConfig;
+
+mod execution;
+mod grasping;
+mod looking;
+mod operator;
+mod plant_world;
+mod recovery;
+mod selection;
+
+/// The devices the harvester drives, arms in the rig's order.
+pub struct Devices {
+    /// One per rig arm.
+    pub arms: Vec<Box<dyn Arm>>,
+    /// The gripper on the gripper arm.
+    pub gripper: Box<dyn Tool>,
+    /// The cutter on the cutter arm.
+    pub cutter: Box<dyn Tool>,
+    /// The clock every wait runs on.
+    pub clock: Arc<dyn Clock>,
+    /// The mobile base, when the harvester may drive it along the row.
+    pub platform: Option<Box<dyn Platform>>,
+}
+
+/// Where the events go (the console's channel, the recorder, a test's observer).
+pub type Publisher = Box<dyn FnMut(&Event) + Send>;
+
+/// What a run did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Every cycle, in order.
+    pub cycles: Vec<CycleRecord>,
+    /// Peppers seen and left alone.
+    pub skipped: Vec<Skipped>,
+    /// Why the run ended.
+    pub reason: String,
+}
+
+/// Why a step did not finish.
+#[derive(Debug, Clone, PartialEq)]
+enum Stop {
+    /// It failed.
+    Failed(Failure, String),
+    /// The operator aborted the target.
+    Abort,
+    /// The operator took over.
+    TakeOver,
+    /// The operator pressed the e-stop.
+    Emergency,
+    /// The operator's command channel closed (the console is gone): the arms stop and the run
+    /// ends, as nobody is left to supervise it.
+    Unsupervised,
+    /// A device stopped answering (a lost link): the rig holds still, latched, until the
+    /// operator resets, which reconnects.
+    Lost(String),
+}
+
+/// A tool centre point closer than this to the workspace's near face (m, along x) is in or near
+/// the plant.
+const NEAR_PLANT: f64 = 0.1;
+
+/// A coarse estimate without a peduncle is looked at as if its cut point were this far up its
+/// axis, m.
+const PROVISIONAL_CUT: f64 = 0.06;
+/// A pepper this close to the middle of the workspace along the row gains nothing from a
+/// drive, m.
+const MIN_DRIVE: f64 = 0.08;
+
+fn device(e: HalError) -> Stop {
+    match e {
+        HalError::Disconnected { .. } => Stop::Lost(e.to_string()),
+        _ => Stop::Failed(Failure::Device, e.to_string()),
+    }
+}
+
+/// Whether any of `points` lies within `distance` of `p`.
+fn near(points: &[Point3<f64>], p: &Point3<f64>, distance: f64) -> bool {
+    points.iter().any(|q| (q - p).norm() < distance)
+}
+
+/// A pepper out of reach from where the platform stands that a drive could bring in.
+struct BeyondReach {
+    /// Its estimated centre, platform frame.
+    centre: Point3<f64>,
+    /// Where along the row the platform would bring it to the middle, m.
+    drive_to: f64,
+}
+
+/// The target being worked on.
+struct Attempt {
+    coarse: PepperEstimate,
+    fine: Option<PepperEstimate>,
+    /// Clock time at the ends of the approach and the cut.
+    marks: Vec<Seconds>,
+}
+
+/// The harvest state machine on a rig's devices.
+pub struct Harvester {
+    rig: Rig,
+    /// The rig's motion limits at 100 % speed (the rig's own are scaled by the speed setting).
+    full_speed: MotionConfig,
+    world: CollisionWorld,
+    devices: Devices,
+    perceiver: Box<dyn Perceiver>,
+    options: HarvestOptions,
+    commands: Receiver<Command>,
+    publish: Publisher,
+    gripper: usize,
+    cutter: usize,
+    /// Both arms' configurations at each survey view of the scan, solved on first use.
+    survey: Option<SurveyViews>,
+    phase: Phase,
+    since: Seconds,
+    attempt: Option<Attempt>,
+    /// Wall-clock compute of the current cycle.
+    compute: Duration,
+    /// Clock time the current cycle began and its scan ended.
+    cycle_began: Seconds,
+    /// A cycle that drove the platform hands its start and compute on to the next, so the
+    /// pepper driven for is charged for the drive.
+    carried: Option<(Seconds, Duration)>,
+    scanned: Seconds,
+    /// Centres of the targets harvested or given up, row frame: never tried again.
+    finished: Vec<Point3<f64>>,
+    /// The platform's position along the row now and where the run began, m.
+    row: f64,
+    row_start: f64,
+    /// Centres of the peppers the platform drove for, row frame: never driven for again.
+    driven_for: Vec<Point3<f64>>,
+    /// Centres of the targets whose grasp or cut could not be planned from here but might be
+    /// after a drive, row frame.
+    plan_failed: Vec<Point3<f64>>,
+    /// The last selection's estimates that were beyond reach but a drive could bring in.
+    beyond_reach: Vec<BeyondReach>,
+    /// Estimates of the last survey, for the cycles that only look from home.
+    remembered: Vec<PepperEstimate>,
+    /// The plant obstacles in the planning world, from the latest look that reported them.
+    plant: Vec<ObstacleId>,
+    /// Whether the latest look reported the plant (else the branches are assumed).
+    plant_reported: bool,
+    /// The branches assumed at the peduncle tops of the peppers in view
+    /// ([`Harvester::assume_branches`]).
+    assumed: Vec<ObstacleId>,
+    /// The peppers the last selection saw.
+    in_view: Vec<PepperEstimate>,
+    /// The stems the cameras saw, when the perceiver reports no plant of its own.
+    perceived: Option<PerceivedPlant>,
+    cycles: Vec<CycleRecord>,
+    skipped: Vec<Skipped>,
+}
+
+impl Harvester {
+    /// A harvester on `rig` with `devices` (arms in the rig's order), estimates from
+    /// `perceiver`, the operator's `commands`, and every event sent to `publish`. Fails when
+    /// the rig does not have exactly one gripper arm and one cutter arm, or the devices do not
+    /// match it.
+    pub fn new(
+        rig: Rig,
+        mut devices: Devices,
+        perceiver: Box<dyn Perceiver>,
+        options: HarvestOptions,
+        commands: Receiver<Command>,
+        publish: Publisher,
+    ) -> Result<Self, String> {
+        let find = |tool: &str| {
+            let arms: Vec<usize> = (0..rig.arms.len())
+                .filter(|&i| rig.arms[i].model.tool() == tool)
+                .collect();
+            match arms[..] {
+                [one] => Ok(one),
+                _ => Err(format!("the rig needs exactly one {tool} arm")),
+            }
+        };
+        let (gripper, cutter) = (find("gripper")?, find("cutter")?);
+        if devices.arms.len() != rig.arms.len() {
+            return Err(format!(
+                "the rig has {} arms but {} arm devices were given",
+                rig.arms.len(),
+                devices.arms.len()
+            ));
+        }
+        let since = devices.clock.now();
+        let world = CollisionWorld::new(&rig);
+        let perceived = options
+            .perceived_plant
+            .then(|| PerceivedPlant::new(options.plant))
+            .transpose()
+            .map_err(|e| e.to_string())?;
+        let row = match &mut devices.platform {
+            Some(p) => p.state().map_err(|e| e.to_string())?.position,
+            None => 0.0,
+        };
+        Ok(Harvester {
+            full_speed: rig.config.motion,
+            world,
+            survey: None,
+            rig,
+            devices,
+            perceiver,
+            options,
+            commands,
+            publish,
+            gripper,
+            cutter,
+            phase: Phase::Home,
+            since,
+            attempt: None,
+            compute: Duration::ZERO,
+            cycle_began: since,
+            carried: None,
+            scanned: since,
+            finished: Vec::new(),
+            row,
+            row_start: row,
+            driven_for: Vec::new(),
+            plan_failed: Vec::new(),
+            beyond_reach: Vec::new(),
+            remembered: Vec::new(),
+            plant: Vec::new(),
+            plant_reported: false,
+            assumed: Vec::new(),
+            in_view: Vec::new(),
+            perceived,
+            cycles: Vec::new(),
+            skipped: Vec::new(),
+        })
+    }
+
+    /// Uses `views` as the scan's survey (from [`survey_for`] on the same rig and options), so
+    /// many runs on one rig solve it once.
+    pub fn with_survey(mut self, views: SurveyViews) -> Self {
+        self.survey = Some(views);
+        self
+    }
+
+    /// Harvests until no reachable pepper is left, the cycle limit is reached, or the rig
+    /// cannot be brought back to a safe state.
+    pub fn run(mut self) -> Summary {
+        let reason = loop {
+            if self.cycles.len() >= self.options.max_cycles {
+                break format!(
+                    "the limit of {} cycles was reached",
+                    self.options.max_cycles
+                );
+            }
+            let mut pending = match self.cycle() {
+                Ok(true) => None,
+                Ok(false) => break "no reachable pepper is left".to_string(),
+                Err(stop) => Some(stop),
+            };
+            let mut fatal = None;
+            while let Some(stop) = pending.take() {
+                match self.handle(stop) {
+                    Ok(next) => pending = next,
+                    Err(reason) => fatal = Some(reason),
+                }
+            }
+            if let Some(reason) = fatal {
+                break reason;
+            }
+        };
+        self.enter(Phase::Done, &reason);
+        let at = self.now();
+        (self.publish)(&Event::Finished {
+            at,
+            reason: reason.clone(),
+        });
+        Summary {
+            cycles: self.cycles,
+            skipped: self.skipped,
+            reason,
+        }
+    }
+
+    fn now(&self) -> Seconds {
+        self.devices.clock.now()
+    }
+
+    fn enter(&mut self, to: Phase, reason: &str) {
+        let at = self.now();
+        let from = std::mem::replace(&mut self.phase, to);
+        let spent = at - std::mem::replace(&mut self.since, at);
+        (self.publish)(&Event::Transition {
+            at,
+            from,
+            to,
+            spent,
+            reason: reason.to_string(),
+        });
+    }
+
+    /// One cycle: home, scan, select, and the attempt at the chosen target. `Ok(false)` when
+    /// nothing is left to harvest. The first cycle surveys the whole workspace; later ones look
+    /// from home and remember the survey, and survey again only when that finds no target.
+    fn cycle(&mut self) -> Result<bool, Stop> {
+        (self.cycle_began, self.compute) =
+            self.carried.take().unwrap_or((self.now(), Duration::ZERO));
+        self.forget_plant();
+        self.enter(Phase::Home, "start of a cycle");
+        // After a take-over or an e-stop the arms (and the platform) may still be braking.
+        self.settle()?;
+        self.back_away()?;
+        // After an interruption a tool may still be closed: a fruit in the gripper goes to the
+        // bin before anything else.
+        let gripper = self.devices.gripper.state().map_err(device)?;
+        if gripper.open_percent < self.options.gripper_open - 1.0 {
+            self.enter(
+                Phase::Store,
+                "the gripper is closed: letting go over the bin first",
+            );
+            self.store(false)?;
+            self.enter(Phase::Home, "gripper open");
+        }
+        self.actuate(ToolRole::Cutter, self.options.cutter_open)?;
+        self.go_home()?;
+        let first_survey = self.remembered.is_empty();
+        let mut chosen = self.scan_and_select(first_survey)?;
+        if chosen.is_none() && !first_survey {
+            chosen = self.scan_and_select(true)?;
+        }
+        let Some((target, gripper, cutter)) = chosen else {
+            return self.drive_for_one_beyond_reach();
+        };
+        if self.options.gates == Gates::Targets && !self.approve(Approval::Target)? {
+            self.give_up(&target.centre, Failure::Operator, "target rejected".into());
+            return Ok(true);
+        }
+        self.attempt = Some(Attempt {
+            coarse: target.clone(),
+            fine: None,
+            marks: Vec::new(),
+        });
+        self.resync_plant();
+        match self.harvest(&target, gripper, cutter) {
+            Ok(()) => {
+                self.finished.push(self.in_row(&target.centre));
+                self.close_cycle(Outcome::Completed);
+                Ok(true)
+            }
+            Err(stop) => {
+                let (failure, detail) = match &stop {
+                    Stop::Failed(f, d) => (*f, d.clone()),
+                    Stop::Abort => (Failure::Operator, "aborted by the operator".into()),
+                    Stop::TakeOver => (Failure::Operator, "taken over by the operator".into()),
+                    Stop::Emergency => (Failure::Operator, "e-stop".into()),
+                    Stop::Unsupervised => (Failure::Operator, "the operator's link closed".into()),
+                    Stop::Lost(detail) => (Failure::Device, detail.clone()),
+                };
+                // An aborted or failed target is given up, unless its grasp and cut could not
+                // be planned and a drive may bring it to the middle; after a take-over or an
+                // e-stop the next scan decides (the operator may have picked it by hand).
+                let at = self.in_row(&target.centre);
+                if failure == Failure::PlanningTimeout
+                    && self.phase == Phase::PlanHarvest
+                    && self.drive_towards(&target).is_some()
+                {
+                    self.plan_failed.push(at);
+                } else if matches!(stop, Stop::Failed(..) | Stop::Abort) {
+                    self.finished.push(at);
+                }
+                self.close_cycle(Outcome::Failed { failure, detail });
+                Err(stop)
+            }
+        }
+    }
+
+    /// The scan (with the survey or not) and the selection of a target.
+    fn scan_and_select(
+        &mut self,
+        survey: bool,
+    ) -> Result<Option<(PepperEstimate, Chosen, Chosen)>, Stop> {
+        self.enter(
+            Phase::Scan,
+            if survey { "survey" } else { "look from home" },
+        );
+        let estimates = self.scan(survey)?;
+        self.scanned = self.now();
+        self.enter(
+            Phase::Select,
+            &format!("{} peppers in view", estimates.len()),
+        );
+        self.select(estimates)
+    }
+
+    fn close_cycle(&mut self, outcome: Outcome) {
+        let Some(attempt) = self.attempt.take() else {
+            return;
+        };
+        let end = self.now();
+        let mark = |i: usize| attempt.marks.get(i).copied().unwrap_or(end);
+        let times = PhaseTimes {
+            perception_planning: self.compute.as_secs_f64(),
+            scan: self.scanned - self.cycle_began,
+            approach: mark(0) - self.scanned,
+            cut: mark(1) - mark(0),
+            storage: end - mark(1),
+        };
+        let record = CycleRecord {
+            index: self.cycles.len(),
+            target: attempt.coarse,
+            fine: attempt.fine,
+            span: (self.cycle_began, end),
+            times,
+            outcome,
+            last_phase: self.phase,
+            row: self.row,
+        };
+        (self.publish)(&Event::Cycle(Box::new(record.clone())));
+        self.cycles.push(record);
+    }
+
+    fn mark(&mut self) {
+        let now = self.now();
+        if let Some(a) = &mut self.attempt {
+            a.marks.push(now);
+        }
+    }
+
+    /// Everything from the pre-grasp move to the fruit in the bin and the arms home.
+    fn harvest(
+        &mut self,
+        target: &PepperEstimate,
+        gripper: Chosen,
+        cutter: Chosen,
+    ) -> Result<(), Stop> {
+        self.enter(Phase::PreGrasp, "target selected");
+        let to_pre_grasp = Move::Free {
+            goals: vec![
+                (self.gripper, gripper.pre_grasp),
+                (self.cutter, cutter.pre_grasp),
+            ],
+            wall: Some(target.centre.y),
+        };
+        self.execute(
+            "both arms to pre-grasp",
+            &to_pre_grasp,
+            true,
+            Failure::PlanningTimeout,
+        )?;
+        self.enter(Phase::FineEstimate, "at pre-grasp");
+        let fine = self.fine_estimate(target)?;
+        if let Some(a) = &mut self.attempt {
+            a.fine = Some(fine.clone());
+        }
+        self.resync_plant();
+        self.enter(Phase::PlanHarvest, "fine estimate kept");
+        let grasp = self.check_harvest(&fine)?;
+        self.enter(Phase::Approach, "grasp and cut both solved");
+        let held = self.approach(&fine, ToolRole::Gripper, grasp)?;
+        self.enter(Phase::Grasp, "gripper at the fruit");
+        self.actuate(ToolRole::Gripper, self.options.gripper_closed)?;
+        self.mark();
+        self.enter(Phase::CutterApproach, "gripper closed");
+        let cut = self.approach(&fine, ToolRole::Cutter, 0)?;
+        self.enter(Phase::Cut, "cutter at the peduncle");
+        self.actuate(ToolRole::Cutter, self.options.cutter_closed)?;
+        self.actuate(ToolRole::Cutter, self.options.cutter_open)?;
+        self.enter(Phase::Retract, "cut");
+        let back = Move::Lines(vec![
+            Line {
+                arm: self.gripper,
+                target: held.candidate.retract,
+                min_fraction: 0.0,
+            },
+            Line {
+                arm: self.cutter,
+                target: cut.candidate.retract,
+                min_fraction: 0.0,
+            },
+        ]);
+        self.execute("both tools back", &back, true, Failure::PlanningTimeout)?;
+        self.mark();
+        self.enter(Phase::Store, "retracted");
+        self.store(true)?;
+        self.enter(Phase::Home, "fruit let go over the bin");
+        self.go_home()
+    }
+}
