@@ -125,3 +125,41 @@ fn shapes_stay_within_their_bounds_and_bad_points_are_skipped() {
         .is_none()
     );
 }
+
+/// Centre errors of the default fit over `views`, sorted, m.
+fn centre_errors(views: &[common::fruit::PartialView]) -> Vec<f64> {
+    let mut errors: Vec<f64> = views
+        .iter()
+        .map(|v| {
+            let f = fit(&v.points, &v.start, &FitOptions::default()).unwrap();
+            (f.pose.translation.vector - v.pose.translation.vector).norm()
+        })
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    errors
+}
+
+#[test]
+fn partial_views_with_a_leaf_across_them_fit_without_a_bad_tail() {
+    // A leaf hiding a seventh to half of what the camera would see of the fruit.
+    let errors = centre_errors(&common::fruit::partial_views(200, 2027, [0.0, 0.6]));
+    let p90 = errors[180];
+    let worst = errors[199];
+    eprintln!(
+        "200 views, a leaf over up to half: centre error median {:.1} mm, p90 {:.1} mm, worst {:.1} mm",
+        errors[100] * 1e3,
+        p90 * 1e3,
+        worst * 1e3
+    );
+    assert!(p90 < 0.005, "p90 {p90}");
+    assert!(worst < 0.015, "worst {worst}");
+    // Up to three quarters hidden: no fit runs off (the paper's options put one 13 cm away).
+    let errors = centre_errors(&common::fruit::partial_views(100, 2028, [-0.4, 0.6]));
+    eprintln!(
+        "100 views, a leaf over up to three quarters: median {:.1} mm, p90 {:.1} mm, worst {:.1} mm",
+        errors[50] * 1e3,
+        errors[90] * 1e3,
+        errors[99] * 1e3
+    );
+    assert!(errors[99] < 0.04, "worst {}", errors[99]);
+}

@@ -49,3 +49,124 @@ pub fn coarse_start() -> Isometry3<f64> {
         pose.rotation * UnitQuaternion::from_euler_angles(0.1, 0.1, 0.0),
     )
 }
+
+/// One palm-camera view of a random fruit, part of it hidden by a leaf, with its truth and the
+/// start the pipeline would give the fit.
+pub struct PartialView {
+    /// The visible points, platform frame, m.
+    pub points: Vec<Point3<f64>>,
+    /// The fruit's shape and pose.
+    pub shape: Superellipsoid,
+    pub pose: Isometry3<f64>,
+    /// Where the camera was.
+    pub eye: Point3<f64>,
+    /// Where the fit starts: the visible points' centroid pushed back along the view by half
+    /// the start radius (2 cm), axes from a fruit axis 0.15 rad off, as `perception::pose` does.
+    pub start: Isometry3<f64>,
+}
+
+/// `count` partial views drawn from `seed`: fruit of the simulator's sizes (6-10 cm wide and
+/// tall, exponents 0.35-0.7 and 0.6-1.0), tilted up to 0.5 rad; a camera 18-35 cm away on the
+/// robot's side, up to 45° off the row's normal; only the surface facing it, and a leaf's
+/// straight edge across the view hiding everything beyond it. The edge lies `edges` (a range,
+/// in fruit half-widths) from the fruit's centre: 0 hides half the visible fruit, 0.6 a
+/// seventh, -0.4 three quarters. 2,000-3,500 points with the D405's noise (1 mm along the ray
+/// at 25 cm, growing with the square of the range, and 0.3 mm across).
+pub fn partial_views(count: usize, seed: u64, edges: [f64; 2]) -> Vec<PartialView> {
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    (0..count).map(|_| partial_view(&mut rng, edges)).collect()
+}
+
+fn partial_view(rng: &mut Pcg64Mcg, edges: [f64; 2]) -> PartialView {
+    let half_width = rng.random_range(0.03..0.05);
+    let shape = Superellipsoid {
+        a: half_width * rng.random_range(0.95..1.05),
+        b: half_width * rng.random_range(0.95..1.05),
+        c: rng.random_range(0.03..0.05),
+        e1: rng.random_range(0.35..0.7),
+        e2: rng.random_range(0.6..1.0),
+    };
+    let tilt_axis = Vector3::new(
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        0.0,
+    );
+    let tilt = UnitQuaternion::from_scaled_axis(tilt_axis.normalize() * rng.random_range(0.0..0.5));
+    let yaw = UnitQuaternion::from_euler_angles(
+        0.0,
+        0.0,
+        rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+    );
+    let centre = Vector3::new(
+        rng.random_range(0.85..1.0),
+        rng.random_range(0.05..0.45),
+        rng.random_range(0.3..0.6),
+    );
+    let pose = Isometry3::from_parts(Translation3::from(centre), tilt * yaw);
+    // The camera: on the robot's side (-x), turned about z and tipped up or down.
+    let turn = UnitQuaternion::from_euler_angles(
+        0.0,
+        rng.random_range(-0.5..0.5),
+        rng.random_range(-0.8..0.8),
+    );
+    let look: Vector3<f64> = turn * -Vector3::x();
+    let eye = Point3::from(centre) + look * rng.random_range(0.18..0.35);
+    // The leaf's edge: a line across the view; beyond it (along `across`) everything is hidden.
+    let view: Vector3<f64> = (Point3::from(centre) - eye).normalize();
+    let helper = if view.z.abs() < 0.9 {
+        Vector3::z()
+    } else {
+        Vector3::x()
+    };
+    let u = view.cross(&helper).normalize();
+    let v = view.cross(&u);
+    let angle = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+    let across = u * angle.cos() + v * angle.sin();
+    let edge = rng.random_range(edges[0]..edges[1]) * half_width;
+    let wanted = rng.random_range(2000..3500);
+    let mut points = Vec::with_capacity(wanted);
+    while points.len() < wanted {
+        let eta = (rng.random_range(-1.0..1.0f64)).asin();
+        let omega = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let p = pose * shape.surface_point(eta, omega);
+        let normal = pose.rotation * shape.surface_normal(eta, omega);
+        let to_eye = eye - p;
+        if normal.dot(&to_eye) <= 0.0 {
+            continue;
+        }
+        // Hidden by the leaf: its projection lies beyond the edge (in the plane through the
+        // centre across the view).
+        let ray = (p - eye).normalize();
+        let at_centre_depth =
+            eye + ray * ((Point3::from(centre) - eye).dot(&view) / ray.dot(&view));
+        if (at_centre_depth - Point3::from(centre)).dot(&across) > edge {
+            continue;
+        }
+        let range = to_eye.norm();
+        let along = rng.sample::<f64, _>(StandardNormal) * 0.001 * (range / 0.25).powi(2);
+        let lateral = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal) * 0.0003);
+        points.push(p + ray * along + lateral);
+    }
+    let centroid = points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / points.len() as f64;
+    let back = (Point3::from(centroid) - eye).normalize();
+    let off_axis = UnitQuaternion::from_scaled_axis(
+        Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            0.0,
+        )
+        .normalize()
+            * 0.15,
+    );
+    let start = Isometry3::from_parts(
+        Translation3::from(centroid + back * 0.02),
+        pose.rotation * off_axis,
+    );
+    PartialView {
+        points,
+        shape,
+        pose,
+        eye,
+        start,
+    }
+}
