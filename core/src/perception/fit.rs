@@ -43,8 +43,8 @@ pub enum Cost {
 /// convex; the paper allows 1.9, and pinched shapes fitted hidden parts), a round cross-section
 /// prior instead of most of the isotropy prior (the height is the axis a partial view most
 /// often cuts short, and pulling it to the width moved centres sideways), and three starts
-/// along the view. Together they took that set's centre error from p90 7.2 mm, worst 22.9 mm,
-/// to p90 3.2 mm, worst 11.8 mm.
+/// along the view. Together they took the centre error on 200 such views from p90 10.9 mm,
+/// worst 43.1 mm, to p90 4.4 mm, worst 12.7 mm.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FitOptions {
     /// Data term.
@@ -363,8 +363,8 @@ fn apply(state: &State, step: &Params, options: &FitOptions) -> State {
 /// A cloud's subsample size for the fit's coarse stage.
 const COARSE_POINTS: usize = 500;
 /// ... and for screening several starts, with the iterations each start gets there.
-const SCREEN_POINTS: usize = 150;
-const SCREEN_ITERATIONS: usize = 15;
+const SCREEN_POINTS: usize = 100;
+const SCREEN_ITERATIONS: usize = 10;
 
 /// Converged when the next step would move no parameter by more than this: 0.1 mm for lengths,
 /// 1e-4 for exponents and radians.
