@@ -280,10 +280,7 @@ fn poses_from_the_shipped_models_masks_meet_the_accuracy_targets() {
         "every pepper in a pre-grasp view gets an estimate"
     );
     assert!(median <= 0.005, "median centre error {median}");
-    // The target is 10 mm: met with the model before the stem class (9.5 mm), missed by the
-    // shipped pair (10.6 mm, two of 24 fits in the tail; see the README). A floor against
-    // anything worse until the fit's tail is mended.
-    assert!(p90 <= 0.012, "p90 centre error {p90}");
+    assert!(p90 <= 0.010, "p90 centre error {p90}");
     assert!(axis_median <= 5f64.to_radians());
 }
 
