@@ -7,7 +7,8 @@ use std::sync::{Arc, Mutex};
 
 use vader_core::hal::ToolKind;
 use vader_core::harvest::{
-    Command, Event, Failure, Gates, HarvestOptions, Harvester, Outcome, Phase, Summary, admissible,
+    Command, Event, Failure, Gates, HarvestOptions, Harvester, Outcome, Phase, SetupError, Summary,
+    admissible,
 };
 use vader_core::robot::Rig;
 use vader_core::robot::rig::WorkspaceConfig;
@@ -607,4 +608,50 @@ fn a_pepper_whose_peduncle_is_never_seen_is_cut_on_its_fitted_axis_or_left() {
     let left = run_seeing(easy_scene(1, 1), careful, unseen, |_, _, _| {});
     assert_eq!(left.peppers[0].failure, Some(Failure::PeduncleNotFound));
     assert!(left.parked);
+}
+
+#[test]
+fn a_harvester_refuses_devices_that_do_not_match_its_rig() {
+    let rig = rig();
+    let world: SharedWorld = Arc::new(Mutex::new(
+        SimWorld::new(
+            rig.clone(),
+            Scene::generate(&SceneConfig::default(), 1).unwrap(),
+            SimConfig::default(),
+        )
+        .unwrap(),
+    ));
+    let build = |devices, options: HarvestOptions| {
+        let (_commands, receiver) = channel();
+        Harvester::new(
+            rig.clone(),
+            devices,
+            Box::new(NoisyPerceiver::new(world.clone(), NoiseModel::default(), 7)),
+            options,
+            receiver,
+            Box::new(|_: &Event| {}),
+        )
+    };
+    let mut devices = harvest_devices(&world, Pacing::Unpaced);
+    devices.arms.pop();
+    let refused = build(devices, HarvestOptions::default()).err();
+    assert!(
+        matches!(refused, Some(SetupError::ArmCount { rig: 2, devices: 1 })),
+        "{refused:?}"
+    );
+    // Unusable plant options are refused with the plant map's own reason kept as the source.
+    let mut options = HarvestOptions::default();
+    options.plant.cell = 0.0;
+    let refused = build(harvest_devices(&world, Pacing::Unpaced), options).err();
+    let Some(SetupError::PlantOptions(source)) = &refused else {
+        panic!("{refused:?}")
+    };
+    assert!(
+        refused
+            .as_ref()
+            .unwrap()
+            .to_string()
+            .contains(&source.to_string()),
+        "{refused:?}"
+    );
 }

@@ -282,7 +282,8 @@ impl Session {
             self.harvest.clone(),
             pending.commands,
             publish,
-        )?;
+        )
+        .map_err(|e| e.to_string())?;
         let sink = self.sink.clone();
         std::thread::Builder::new()
             .name("harvester".into())

@@ -17,7 +17,7 @@ pub mod scan;
 
 pub use command::{Command, Gates, Setting, admissible};
 pub use event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
-pub use machine::{Devices, Harvester, Publisher, Summary};
+pub use machine::{Devices, Harvester, Publisher, SetupError, Summary};
 pub use options::{HarvestOptions, TargetRule};
 pub use perceive::{
     CameraPerceiver, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,

@@ -25,6 +25,7 @@ use std::sync::mpsc::Receiver;
 use std::time::Duration;
 
 use nalgebra::Point3;
+use thiserror::Error;
 
 use super::command::{Command, Gates};
 use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
@@ -37,6 +38,7 @@ use crate::collision::{CollisionWorld, ObstacleId};
 use crate::grasp::{Chosen, ToolRole};
 use crate::hal::{Arm, Clock, HalError, Platform, Seconds, Tool};
 use crate::perception::pose::PepperEstimate;
+use crate::plant::PlantError;
 use crate::robot::Rig;
 use crate::robot::rig::MotionConfig;
 
@@ -74,6 +76,28 @@ pub struct Summary {
     pub skipped: Vec<Skipped>,
     /// Why the run ended.
     pub reason: String,
+}
+
+/// Why a harvester cannot be built on a rig and its devices.
+#[derive(Debug, Error)]
+pub enum SetupError {
+    /// The rig has none or several arms carrying this tool.
+    #[error("the rig needs exactly one {0} arm")]
+    ToolArm(&'static str),
+    /// The devices hold a different number of arms than the rig.
+    #[error("the rig has {rig} arms but {devices} arm devices were given")]
+    ArmCount {
+        /// Arms in the rig.
+        rig: usize,
+        /// Arm devices given.
+        devices: usize,
+    },
+    /// The perceived plant's options are unusable.
+    #[error("the perceived plant's options: {0}")]
+    PlantOptions(#[source] PlantError),
+    /// The platform did not say where it stands.
+    #[error("the platform's state: {0}")]
+    Platform(#[source] HalError),
 }
 
 /// Why a step did not finish.
@@ -201,23 +225,22 @@ impl Harvester {
         options: HarvestOptions,
         commands: Receiver<Command>,
         publish: Publisher,
-    ) -> Result<Self, String> {
-        let find = |tool: &str| {
+    ) -> Result<Self, SetupError> {
+        let find = |tool: &'static str| {
             let arms: Vec<usize> = (0..rig.arms.len())
                 .filter(|&i| rig.arms[i].model.tool() == tool)
                 .collect();
             match arms[..] {
                 [one] => Ok(one),
-                _ => Err(format!("the rig needs exactly one {tool} arm")),
+                _ => Err(SetupError::ToolArm(tool)),
             }
         };
         let (gripper, cutter) = (find("gripper")?, find("cutter")?);
         if devices.arms.len() != rig.arms.len() {
-            return Err(format!(
-                "the rig has {} arms but {} arm devices were given",
-                rig.arms.len(),
-                devices.arms.len()
-            ));
+            return Err(SetupError::ArmCount {
+                rig: rig.arms.len(),
+                devices: devices.arms.len(),
+            });
         }
         let since = devices.clock.now();
         let world = CollisionWorld::new(&rig);
@@ -225,9 +248,9 @@ impl Harvester {
             .perceived_plant
             .then(|| PerceivedPlant::new(options.plant))
             .transpose()
-            .map_err(|e| e.to_string())?;
+            .map_err(SetupError::PlantOptions)?;
         let row = match &mut devices.platform {
-            Some(p) => p.state().map_err(|e| e.to_string())?.position,
+            Some(p) => p.state().map_err(SetupError::Platform)?.position,
             None => 0.0,
         };
         Ok(Harvester {

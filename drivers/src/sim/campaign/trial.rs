@@ -269,7 +269,8 @@ pub fn run_scene(
         setup.harvest.clone(),
         commands,
         publish,
-    )?
+    )
+    .map_err(|e| e.to_string())?
     .with_survey(setup.survey.clone());
     let summary = harvester.run();
     let world = world.lock().map_err(|e| e.to_string())?;
