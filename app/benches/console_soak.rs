@@ -86,6 +86,9 @@ fn main() {
                 outcome: Outcome::Completed,
                 last_phase: Phase::Store,
                 row: 0.0,
+                attempt: 1,
+                looks: 1,
+                corrected: false,
             }))));
         }
         if tick % (steps_per_second / 2) == 0 {

@@ -164,6 +164,9 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
     let mut harvest = HarvestOptions {
         rule: args.rule.rule(),
         perceived_plant: !args.no_perceived_plant,
+        // Nobody watches a campaign: a target whose attempts are spent is skipped at once
+        // (and counted as a help request).
+        help_timeout: Some(0.0),
         ..HarvestOptions::default()
     };
     let plant = &mut harvest.plant;
@@ -320,10 +323,11 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     let plot_path = args.out.join("success_by_position.png");
     let ws = &rig.config.workspace;
     let title = format!(
-        "Harvest success by position: {} of {} ({:.1} %)",
+        "Harvest success by position: {} of {} ({:.1} %; first attempt {:.1} %)",
         summary.successes,
         summary.peppers,
-        summary.success_rate * 100.0
+        summary.success_rate * 100.0,
+        summary.first_attempt_rate * 100.0
     );
     plot::write(&records, [ws.min[1], ws.max[1]], &title, &plot_path)?;
     write!(
@@ -379,6 +383,33 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
             "92.3 %",
         ),
         (
+            "  by the first attempt".into(),
+            format!(
+                "{:.1} % (95 % CI {:.1}-{:.1} %), {} of {}",
+                s.first_attempt_rate * 100.0,
+                s.first_attempt_interval[0] * 100.0,
+                s.first_attempt_interval[1] * 100.0,
+                s.first_attempt_successes,
+                s.peppers
+            ),
+            "",
+        ),
+        (
+            "looks per attempted pepper".into(),
+            format!("{:.2}", s.mean_looks),
+            "1",
+        ),
+        (
+            "retries, cut corrections".into(),
+            format!("{}, {}", s.retries, s.corrections),
+            "",
+        ),
+        (
+            "help requests".into(),
+            format!("{} ({:.1} % of peppers)", s.help_requests, s.help_rate * 100.0),
+            "",
+        ),
+        (
             "mean cycle".into(),
             format!("{:.2} s", s.mean_cycle),
             "69.25 s",
@@ -427,6 +458,25 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
             100.0 * f.count as f64 / s.peppers.max(1) as f64
         )?;
     }
+    if s.by_attempt.len() > 1 {
+        writeln!(out, "\n| attempt | made | harvested | failures |")?;
+        writeln!(out, "|---|---|---|---|")?;
+        for a in &s.by_attempt {
+            let failures: Vec<String> = a
+                .failures
+                .iter()
+                .map(|f| format!("{} {}", f.label, f.count))
+                .collect();
+            writeln!(
+                out,
+                "| {} | {} | {} | {} |",
+                a.attempt,
+                a.made,
+                a.harvested,
+                failures.join(", ")
+            )?;
+        }
+    }
     let c = &s.candidates;
     if c.checked > 0 {
         writeln!(
@@ -457,7 +507,7 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
     }
     writeln!(
         out,
-        "\nCycle times are simulated seconds at the rig's speeds (straight tool moves at {scaling} of the joint speed limit, as the VADER team ran them) plus perception and planning in wall-clock seconds on this machine, averaged over the harvested peppers."
+        "\nCycle times are simulated seconds at the rig's speeds (straight tool moves at {scaling} of the joint speed limit, as the VADER team ran them) plus perception and planning in wall-clock seconds on this machine, averaged over the harvested peppers (all of a pepper's attempts together)."
     )?;
     Ok(())
 }
@@ -465,7 +515,7 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
 /// One CSV row per pepper.
 fn write_csv(records: &[TrialRecord], path: &Path) -> Result<()> {
     let mut text = String::from(
-        "trial,seed,pepper,x,y,z,harvested,failure,phase,detail,cycle_s,perception_planning_s,scan_s,approach_s,cut_s,storage_s\n",
+        "trial,seed,pepper,x,y,z,harvested,failure,phase,detail,cycle_s,perception_planning_s,scan_s,approach_s,cut_s,storage_s,attempts,first_attempt,looks,corrections,help_requests\n",
     );
     for r in records {
         for p in &r.peppers {
@@ -478,7 +528,7 @@ fn write_csv(records: &[TrialRecord], path: &Path) -> Result<()> {
                 }
             };
             text.push_str(&format!(
-                "{},{},{},{:.4},{:.4},{:.4},{},{},{},\"{}\",{},{},{},{},{},{}\n",
+                "{},{},{},{:.4},{:.4},{:.4},{},{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{}\n",
                 r.trial,
                 r.seed,
                 p.index,
@@ -495,6 +545,11 @@ fn write_csv(records: &[TrialRecord], path: &Path) -> Result<()> {
                 timed(t.approach),
                 timed(t.cut),
                 timed(t.storage),
+                p.attempts,
+                p.first_attempt(),
+                p.looks,
+                p.corrections,
+                p.help_requests,
             ));
         }
     }
@@ -534,6 +589,13 @@ fn replay(setup: &TrialSetup, seed: u64, out: &mut dyn Write) -> Result<i32> {
             } => format!(
                 "{at:8.3} s  target at ({:.3}, {:.3}, {:.3}): {reason}",
                 estimate.centre.x, estimate.centre.y, estimate.centre.z
+            ),
+            Event::CutCorrected {
+                at, shift, turned, ..
+            } => format!(
+                "{at:8.3} s  the pre-cut look moved the cut {:.1} mm, turned {:.0}°",
+                shift * 1e3,
+                turned.to_degrees()
             ),
             _ => return,
         };

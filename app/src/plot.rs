@@ -1,5 +1,7 @@
-//! The campaign's PNG figure: harvested and failed peppers by their position along the row (y),
-//! stacked bars per 5 cm bin, like the paper's figure of success by horizontal position.
+//! The campaign's PNG figure: peppers harvested by their first attempt, harvested on a retry,
+//! and failed, by their position along the row (y), stacked bars per 5 cm bin, like the
+//! paper's figure of success by horizontal position; each bar is labelled with its final and
+//! first-attempt success.
 //!
 //! Drawn with `image` and `imageproc` rectangles and lines; text uses the public-domain 8x8
 //! bitmap glyphs of `font8x8` at twice their size, so the figure needs no font file.
@@ -21,6 +23,7 @@ const BOTTOM: i32 = 90;
 const INK: Rgb<u8> = Rgb([40, 40, 40]);
 const GRID: Rgb<u8> = Rgb([225, 225, 225]);
 const HARVESTED: Rgb<u8> = Rgb([70, 160, 80]);
+const RETRIED: Rgb<u8> = Rgb([160, 215, 140]);
 const FAILED: Rgb<u8> = Rgb([210, 80, 60]);
 
 /// Text at (x, y), top-left, `scale` pixels per glyph pixel.
@@ -51,18 +54,43 @@ fn text_width(s: &str, scale: i32) -> i32 {
     s.chars().count() as i32 * 8 * scale
 }
 
-/// Harvested and failed counts per bin of `width` m over `[from, to)` along y.
-pub fn bins(records: &[TrialRecord], from: f64, to: f64, width: f64) -> Vec<(f64, usize, usize)> {
+/// Peppers in one bin along the row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bin {
+    /// Where the bin starts along y, m.
+    pub start: f64,
+    /// Harvested by the first attempt.
+    pub first: usize,
+    /// Harvested by a later attempt.
+    pub retried: usize,
+    /// Not harvested.
+    pub failed: usize,
+}
+
+impl Bin {
+    fn total(&self) -> usize {
+        self.first + self.retried + self.failed
+    }
+}
+
+/// The peppers per bin of `width` m over `[from, to)` along y.
+pub fn bins(records: &[TrialRecord], from: f64, to: f64, width: f64) -> Vec<Bin> {
     let count = ((to - from) / width).ceil().max(1.0) as usize;
-    let mut bins: Vec<(f64, usize, usize)> = (0..count)
-        .map(|i| (from + i as f64 * width, 0, 0))
+    let mut bins: Vec<Bin> = (0..count)
+        .map(|i| Bin {
+            start: from + i as f64 * width,
+            first: 0,
+            retried: 0,
+            failed: 0,
+        })
         .collect();
     for p in records.iter().flat_map(|r| &r.peppers) {
         let i = (((p.centre[1] - from) / width).floor().max(0.0) as usize).min(count - 1);
-        if p.harvested {
-            bins[i].1 += 1;
-        } else {
-            bins[i].2 += 1;
+        let bin = &mut bins[i];
+        match (p.harvested, p.first_attempt()) {
+            (true, true) => bin.first += 1,
+            (true, false) => bin.retried += 1,
+            (false, _) => bin.failed += 1,
         }
     }
     bins
@@ -74,7 +102,7 @@ pub fn write(records: &[TrialRecord], y_range: [f64; 2], title: &str, path: &Pat
     let mut image = RgbImage::from_pixel(WIDTH, HEIGHT, Rgb([255, 255, 255]));
     let plot_w = WIDTH as i32 - LEFT - RIGHT;
     let plot_h = HEIGHT as i32 - TOP - BOTTOM;
-    let tallest = bins.iter().map(|b| b.1 + b.2).max().unwrap_or(0).max(1);
+    let tallest = bins.iter().map(Bin::total).max().unwrap_or(0).max(1);
     // A round tick step giving at most 6 ticks.
     let step = [1, 2, 5, 10, 20, 25, 50, 100, 200, 250, 500, 1000]
         .into_iter()
@@ -102,38 +130,45 @@ pub fn write(records: &[TrialRecord], y_range: [f64; 2], title: &str, path: &Pat
         );
     }
     let slot = plot_w as f64 / bins.len() as f64;
-    for (i, (start, good, bad)) in bins.iter().enumerate() {
+    for (i, bin) in bins.iter().enumerate() {
         let x0 = LEFT + (i as f64 * slot + slot * 0.12) as i32;
         let w = (slot * 0.76) as u32;
-        let (y_good, y_all) = (y_of(*good), y_of(good + bad));
-        if *good > 0 {
-            draw_filled_rect_mut(
-                &mut image,
-                Rect::at(x0, y_good).of_size(w, (TOP + plot_h - y_good).max(1) as u32),
-                HARVESTED,
-            );
+        // Stacked from the axis up: first attempt, retried, failed.
+        let mut below = 0;
+        for (count, colour) in [
+            (bin.first, HARVESTED),
+            (bin.retried, RETRIED),
+            (bin.failed, FAILED),
+        ] {
+            if count > 0 {
+                let (y_top, y_bottom) = (y_of(below + count), y_of(below));
+                draw_filled_rect_mut(
+                    &mut image,
+                    Rect::at(x0, y_top).of_size(w, (y_bottom - y_top).max(1) as u32),
+                    colour,
+                );
+            }
+            below += count;
         }
-        if *bad > 0 {
-            draw_filled_rect_mut(
-                &mut image,
-                Rect::at(x0, y_all).of_size(w, (y_good - y_all).max(1) as u32),
-                FAILED,
-            );
-        }
-        let total = good + bad;
+        let total = bin.total();
         if total > 0 {
-            let rate = format!("{:.0}%", 100.0 * *good as f64 / total as f64);
+            let percent = |n: usize| 100.0 * n as f64 / total as f64;
+            let rate = format!(
+                "{:.0}/{:.0}%",
+                percent(bin.first + bin.retried),
+                percent(bin.first)
+            );
             let cx = x0 + w as i32 / 2;
             text(
                 &mut image,
                 cx - text_width(&rate, 1) / 2,
-                y_all - 12,
+                y_of(total) - 12,
                 &rate,
                 1,
                 INK,
             );
         }
-        let label = format!("{:.2}", start);
+        let label = format!("{:.2}", bin.start);
         text(
             &mut image,
             LEFT + (i as f64 * slot) as i32 - text_width(&label, 1) / 2,
@@ -175,19 +210,21 @@ pub fn write(records: &[TrialRecord], y_range: [f64; 2], title: &str, path: &Pat
         INK,
     );
     text(&mut image, 10, TOP - 24, "peppers", 2, INK);
-    let legend_x = LEFT + plot_w - 330;
-    draw_filled_rect_mut(
-        &mut image,
-        Rect::at(legend_x, 46).of_size(16, 16),
-        HARVESTED,
-    );
-    text(&mut image, legend_x + 22, 46, "harvested", 2, INK);
-    draw_filled_rect_mut(
-        &mut image,
-        Rect::at(legend_x + 190, 46).of_size(16, 16),
-        FAILED,
-    );
-    text(&mut image, legend_x + 212, 46, "failed", 2, INK);
+    let legend_x = LEFT + plot_w - 560;
+    for (k, (label, colour)) in [
+        ("first attempt", HARVESTED),
+        ("retried", RETRIED),
+        ("failed", FAILED),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let x = legend_x + k as i32 * 200;
+        draw_filled_rect_mut(&mut image, Rect::at(x, 46).of_size(16, 16), colour);
+        text(&mut image, x + 22, 46, label, 2, INK);
+    }
+    let key = "bars: final / first-attempt success";
+    text(&mut image, LEFT, HEIGHT as i32 - 24, key, 1, INK);
     image
         .save(path)
         .with_context(|| format!("cannot write {}", path.display()))

@@ -1,14 +1,18 @@
 //! The harvest loop end to end on the simulator: a whole scene harvested, every operator
 //! command in every phase (taken or refused as specified, the arms ending where they should),
-//! the e-stop's latch, the approval gates, and a failed trial replaying identically.
+//! the e-stop's latch, the approval gates, a failed trial replaying identically, and the
+//! harvest that does not give up: looks again, the closed-loop cut, retries and the
+//! operator's help.
 
 use std::sync::mpsc::{Sender, channel};
 use std::sync::{Arc, Mutex};
 
 use vader_core::hal::ToolKind;
+use nalgebra::Vector3;
+use vader_core::grasp::ToolRole;
 use vader_core::harvest::{
-    Command, Event, Failure, Gates, HarvestOptions, Harvester, Outcome, Phase, SetupError, Summary,
-    admissible,
+    Command, Event, Failure, Gates, HarvestOptions, Harvester, HelpAnswer, Outcome, Perceiver,
+    Perception, PerceptionError, Phase, SetupError, Stage, Summary, admissible,
 };
 use vader_core::robot::Rig;
 use vader_core::robot::rig::WorkspaceConfig;
@@ -117,6 +121,21 @@ fn run_seeing(
     scene: Scene,
     options: HarvestOptions,
     noise: NoiseModel,
+    react: impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static,
+) -> Run {
+    run_with(
+        scene,
+        options,
+        |world| Box::new(NoisyPerceiver::new(world, noise, 7)),
+        react,
+    )
+}
+
+/// [`run`] with the perceiver `perceiver` makes on the trial's world.
+fn run_with(
+    scene: Scene,
+    options: HarvestOptions,
+    perceiver: impl FnOnce(SharedWorld) -> Box<dyn Perceiver>,
     mut react: impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static,
 ) -> Run {
     let rig = rig();
@@ -131,7 +150,7 @@ fn run_seeing(
         react(e, &w.lock().unwrap(), &commands);
     });
     let devices = harvest_devices(&world, Pacing::Unpaced);
-    let perceiver = Box::new(NoisyPerceiver::new(world.clone(), noise, 7));
+    let perceiver = perceiver(world.clone());
     let summary = Harvester::new(
         rig.clone(),
         devices,
@@ -494,7 +513,10 @@ fn a_failed_trial_replays_identically_from_its_seed() {
             ..SceneConfig::default()
         },
         SimConfig::default(),
-        HarvestOptions::default(),
+        HarvestOptions {
+            help_timeout: Some(0.0),
+            ..HarvestOptions::default()
+        },
         PerceptionMode::Noise(NoiseModel::default()),
     );
     let mut worker = Default::default();
@@ -588,26 +610,24 @@ fn a_drive_pauses_and_resumes_and_after_an_e_stop_is_driven_again() {
 }
 
 #[test]
-fn a_pepper_whose_peduncle_is_never_seen_is_cut_on_its_fitted_axis_or_left() {
-    let unseen = NoiseModel {
-        peduncle_miss_rate: 1.0,
-        ..NoiseModel::default()
-    };
-    let blind = run_seeing(
-        easy_scene(1, 1),
-        HarvestOptions::default(),
-        unseen,
-        |_, _, _| {},
-    );
-    assert!(blind.peppers[0].harvested, "{}", blind.peppers[0].detail);
-    assert!(blind.parked);
+fn a_pepper_whose_peduncle_is_never_seen_is_left_or_cut_on_its_fitted_axis_if_allowed() {
     let careful = HarvestOptions {
-        blind_cut_height: None,
+        help_timeout: Some(0.0),
         ..HarvestOptions::default()
     };
-    let left = run_seeing(easy_scene(1, 1), careful, unseen, |_, _, _| {});
+    let left = run_seeing(easy_scene(1, 1), careful, never_seen(), |_, _, _| {});
     assert_eq!(left.peppers[0].failure, Some(Failure::PeduncleNotFound));
+    // Every look of both attempts, none of them a blind cut.
+    assert_eq!(left.entered(Phase::Cut), 0);
+    assert_eq!(left.peppers[0].looks, 6);
     assert!(left.parked);
+    let blind = HarvestOptions {
+        blind_cut_height: Some(0.012),
+        ..HarvestOptions::default()
+    };
+    let cut = run_seeing(easy_scene(1, 1), blind, never_seen(), |_, _, _| {});
+    assert!(cut.peppers[0].harvested, "{}", cut.peppers[0].detail);
+    assert!(cut.parked);
 }
 
 #[test]
@@ -654,4 +674,378 @@ fn a_harvester_refuses_devices_that_do_not_match_its_rig() {
             .contains(&source.to_string()),
         "{refused:?}"
     );
+}
+
+/// Perception that misses every peduncle in the scan and in the first close look after each
+/// scan (as if a leaf hid it from the pre-grasp views), and sees it from anywhere else.
+struct HiddenFromTheFirstView {
+    inner: NoisyPerceiver,
+    fine_looks: usize,
+}
+
+impl Perceiver for HiddenFromTheFirstView {
+    fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
+        let mut seen = self.inner.perceive(stage)?;
+        let hidden = match stage {
+            Stage::Scan => {
+                self.fine_looks = 0;
+                true
+            }
+            Stage::Fine => {
+                self.fine_looks += 1;
+                self.fine_looks == 1
+            }
+            Stage::PreCut => false,
+        };
+        if hidden {
+            for e in &mut seen.estimates {
+                e.cut_point = None;
+                e.peduncle_top = None;
+            }
+        }
+        Ok(seen)
+    }
+}
+
+#[test]
+fn a_peduncle_hidden_from_the_first_view_is_found_by_a_second_look() {
+    let hidden = |world| {
+        Box::new(HiddenFromTheFirstView {
+            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
+            fine_looks: 0,
+        }) as Box<dyn Perceiver>
+    };
+    let looked_again = run_with(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        hidden,
+        |_, _, _| {},
+    );
+    let pepper = &looked_again.peppers[0];
+    assert!(pepper.harvested, "{}", pepper.detail);
+    assert!(pepper.first_attempt(), "{:?}", pepper.attempt_failures);
+    assert_eq!(looked_again.entered(Phase::Look), 1);
+    assert_eq!(looked_again.summary.cycles[0].looks, 2);
+    assert!(looked_again.parked);
+
+    let one_look = HarvestOptions {
+        looks: 1,
+        help_timeout: Some(0.0),
+        ..HarvestOptions::default()
+    };
+    let blind = run_with(easy_scene(1, 1), one_look, hidden, |_, _, _| {});
+    let pepper = &blind.peppers[0];
+    assert!(!pepper.harvested);
+    assert_eq!(pepper.failure, Some(Failure::PeduncleNotFound));
+    assert_eq!(blind.entered(Phase::Look), 0);
+    // Both attempts were made, and the harvester asked before skipping it.
+    assert_eq!(pepper.attempts, 2);
+    assert_eq!(pepper.help_requests, 1);
+    assert!(blind.parked);
+}
+
+/// Perception whose close looks place every cut point `by` away from the truth for the first
+/// `looks` close looks (all of them when `None`); the pre-cut look sees it where it is.
+struct DisplacedCut {
+    inner: NoisyPerceiver,
+    by: Vector3<f64>,
+    looks: Option<usize>,
+}
+
+impl Perceiver for DisplacedCut {
+    fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
+        let mut seen = self.inner.perceive(stage)?;
+        let displaced = match (stage, &mut self.looks) {
+            (Stage::Fine, None) => true,
+            (Stage::Fine, Some(left)) => {
+                let now = *left > 0;
+                *left = left.saturating_sub(1);
+                now
+            }
+            _ => false,
+        };
+        if displaced {
+            for e in &mut seen.estimates {
+                e.cut_point = e.cut_point.map(|c| c + self.by);
+            }
+        }
+        Ok(seen)
+    }
+}
+
+/// 15 mm towards the cutter, which comes in from the robot's side 30° towards the gripper's
+/// end of the row: the blades, reaching 12 mm past the tool centre point, stop short of the
+/// stalk.
+fn towards_the_cutter() -> Vector3<f64> {
+    let offset = vader_core::grasp::GraspOptions::default().cutter_offset;
+    Vector3::new(-offset.cos(), -offset.sin(), 0.0) * 0.015
+}
+
+#[test]
+fn a_cut_point_15_mm_off_is_corrected_by_the_pre_cut_look_and_missed_without_it() {
+    let displaced = |looks| {
+        move |world| {
+            Box::new(DisplacedCut {
+                inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
+                by: towards_the_cutter(),
+                looks,
+            }) as Box<dyn Perceiver>
+        }
+    };
+    let corrected = run_with(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        displaced(None),
+        |_, _, _| {},
+    );
+    let pepper = &corrected.peppers[0];
+    assert!(pepper.harvested, "{}", pepper.detail);
+    assert!(pepper.first_attempt());
+    assert_eq!(pepper.corrections, 1);
+    let moves: Vec<Vector3<f64>> = corrected
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::CutCorrected { from, to, .. } => Some(to - from),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(moves.len(), 1);
+
+    // Undone within the two looks' noise (2 mm a look and axis: 10 mm holds 99 % of it).
+    let left = (moves[0] + towards_the_cutter()).norm();
+    assert!(left < 0.01, "{:?}, {left} m left", moves[0]);
+
+    let open_loop = HarvestOptions {
+        closed_loop_cut: false,
+        help_timeout: Some(0.0),
+        ..HarvestOptions::default()
+    };
+    let missed = run_with(easy_scene(1, 1), open_loop, displaced(None), |_, _, _| {});
+    let pepper = &missed.peppers[0];
+    assert!(!pepper.harvested);
+    assert_eq!(pepper.failure, Some(Failure::CutterOffset), "{}", pepper.detail);
+    assert_eq!(pepper.corrections, 0);
+    assert!(missed.parked);
+}
+
+/// The label of the last candidate of `role` chosen in each cycle (the one it moved to).
+fn chosen_per_cycle(run: &Run, role: ToolRole) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut last = None;
+    for e in &run.events {
+        match e {
+            Event::Candidates {
+                role: r,
+                candidates,
+                chosen: Some(k),
+                ..
+            } if *r == role => last = Some(candidates[*k].label()),
+            Event::Cycle(_) => out.extend(last.take()),
+            _ => {}
+        }
+    }
+    out
+}
+
+#[test]
+fn a_retry_after_a_missed_cut_moves_differently_and_harvests() {
+    let once_off = |world| {
+        Box::new(DisplacedCut {
+            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
+            by: towards_the_cutter(),
+            looks: Some(1),
+        }) as Box<dyn Perceiver>
+    };
+    let open_loop = HarvestOptions {
+        closed_loop_cut: false,
+        ..HarvestOptions::default()
+    };
+    let run = run_with(easy_scene(1, 1), open_loop, once_off, |_, _, _| {});
+    let pepper = &run.peppers[0];
+    assert!(pepper.harvested, "{}", pepper.detail);
+    assert_eq!(
+        pepper.attempt_failures,
+        vec![Some(Failure::CutterOffset), None]
+    );
+    assert_eq!(run.summary.cycles[1].attempt, 2);
+    let cuts = chosen_per_cycle(&run, ToolRole::Cutter);
+    assert_eq!(cuts.len(), 2, "{cuts:?}");
+    assert_ne!(cuts[0], cuts[1], "the retry cuts from another candidate");
+    assert!(run.summary.help.is_empty());
+    assert!(run.parked);
+}
+
+/// Options under which a pepper whose peduncle is never seen asks for help after 2 attempts.
+fn never_seen() -> NoiseModel {
+    NoiseModel {
+        peduncle_miss_rate: 1.0,
+        ..NoiseModel::default()
+    }
+}
+
+/// Clock time spent in `phase` over the run, s.
+fn time_in(run: &Run, phase: Phase) -> f64 {
+    run.events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Transition { from, spent, .. } if *from == phase => Some(*spent),
+            _ => None,
+        })
+        .sum()
+}
+
+#[test]
+fn spent_attempts_ask_for_help_and_skip_take_over_and_the_timeout_do_what_they_say() {
+    // Nobody answers: skipped when the timeout runs out, the arms at home meanwhile.
+    let waiting = HarvestOptions {
+        help_timeout: Some(5.0),
+        ..HarvestOptions::default()
+    };
+    let mut home_while_waiting = true;
+    let timed_out = run_seeing(
+        easy_scene(1, 1),
+        waiting,
+        never_seen(),
+        move |e, world, _| {
+            if let Event::NeedsHelp { .. } = e {
+                home_while_waiting &= (0..2).all(|a| {
+                    (world.arm_state(a).positions - world.rig().arms[a].home).amax() < 1e-3
+                });
+                assert!(home_while_waiting, "the arms wait at home");
+            }
+        },
+    );
+    assert_eq!(timed_out.entered(Phase::NeedsHelp), 1);
+    let waited = time_in(&timed_out, Phase::NeedsHelp);
+    assert!((5.0..5.1).contains(&waited), "{waited} s");
+    assert_eq!(timed_out.summary.help.len(), 1);
+    assert_eq!(timed_out.summary.help[0].answer, HelpAnswer::TimedOut);
+    assert_eq!(timed_out.summary.help[0].attempts, 2);
+    assert_eq!(timed_out.peppers[0].failure, Some(Failure::PeduncleNotFound));
+    assert_eq!(timed_out.summary.skipped.len(), 1);
+    assert!(timed_out.parked);
+
+    // Skip: at once, however long the timeout.
+    let patient = HarvestOptions {
+        help_timeout: None,
+        ..HarvestOptions::default()
+    };
+    let skipped = run_seeing(
+        easy_scene(1, 1),
+        patient.clone(),
+        never_seen(),
+        |e, _, tx| {
+            if let Event::NeedsHelp { skip_at, .. } = e {
+                assert_eq!(*skip_at, None);
+                tx.send(Command::Skip).unwrap();
+            }
+        },
+    );
+    assert_eq!(skipped.summary.help[0].answer, HelpAnswer::Skipped);
+    assert!(time_in(&skipped, Phase::NeedsHelp) < 0.1);
+    assert_eq!(skipped.peppers[0].attempts, 2);
+    assert!(skipped.parked);
+    // A skip anywhere else is refused.
+    assert!(
+        skipped
+            .answers()
+            .iter()
+            .all(|a| a.2 != Command::Skip || a.0 == Phase::NeedsHelp)
+    );
+
+    // Take over: teleop until release, then a fresh look and a fresh set of attempts, then
+    // help again (skipped this time).
+    let mut asked = 0;
+    let took_over = run_seeing(
+        easy_scene(1, 1),
+        patient,
+        never_seen(),
+        move |e, _, tx| match e {
+            Event::NeedsHelp { .. } => {
+                asked += 1;
+                let answer = if asked == 1 {
+                    Command::TakeOver
+                } else {
+                    Command::Skip
+                };
+                tx.send(answer).unwrap();
+            }
+            Event::Transition {
+                to: Phase::TakenOver,
+                ..
+            } => tx.send(Command::Release).unwrap(),
+            _ => {}
+        },
+    );
+    let answers: Vec<HelpAnswer> = took_over.summary.help.iter().map(|h| h.answer).collect();
+    assert_eq!(answers, vec![HelpAnswer::TakenOver, HelpAnswer::Skipped]);
+    assert_eq!(took_over.entered(Phase::TakenOver), 1);
+    let t = took_over.transitions();
+    let released = t.iter().position(|x| x.0 == Phase::TakenOver).unwrap();
+    assert_eq!(t[released].1, Phase::Home, "resumes from home");
+    assert_eq!(t[released + 1].1, Phase::Scan, "and looks again");
+    assert_eq!(took_over.peppers[0].attempts, 4);
+    assert!(took_over.parked);
+}
+
+#[test]
+fn abort_take_over_and_the_e_stop_work_in_a_look_again_and_when_help_is_needed() {
+    let hidden = |world| {
+        Box::new(HiddenFromTheFirstView {
+            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
+            fine_looks: 0,
+        }) as Box<dyn Perceiver>
+    };
+    // An abort during a look again gives the target up like anywhere else.
+    let aborted = run_with(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        hidden,
+        once_in(Phase::Look, Command::Abort),
+    );
+    assert_eq!(aborted.entered(Phase::Aborting), 1);
+    assert_eq!(aborted.summary.cycles.len(), 1);
+    assert_eq!(aborted.peppers[0].failure, Some(Failure::Operator));
+    assert!(aborted.parked);
+    // The e-stop latches in a look again and while help is awaited; after the reset the
+    // harvester goes on (harvests, or asks again).
+    let e_stop_in = |phase| {
+        let mut sent = false;
+        move |e: &Event, _: &SimWorld, tx: &Sender<Command>| match e {
+            Event::Transition { to, .. } if *to == phase && !sent => {
+                sent = true;
+                tx.send(Command::EStop).unwrap();
+            }
+            Event::Transition {
+                to: Phase::EStopped,
+                ..
+            } => tx.send(Command::ResetEStop).unwrap(),
+            Event::NeedsHelp { .. } if sent => tx.send(Command::Skip).unwrap(),
+            _ => {}
+        }
+    };
+    let looked = run_with(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        hidden,
+        e_stop_in(Phase::Look),
+    );
+    assert_eq!(looked.entered(Phase::EStopped), 1);
+    assert_eq!(harvested(&looked), 1, "harvested after the reset");
+    assert!(looked.parked);
+    let patient = HarvestOptions {
+        help_timeout: None,
+        ..HarvestOptions::default()
+    };
+    let helped = run_seeing(
+        easy_scene(1, 1),
+        patient,
+        never_seen(),
+        e_stop_in(Phase::NeedsHelp),
+    );
+    assert_eq!(helped.entered(Phase::EStopped), 1);
+    let answers: Vec<HelpAnswer> = helped.summary.help.iter().map(|h| h.answer).collect();
+    assert_eq!(answers, vec![HelpAnswer::EStopped, HelpAnswer::Skipped]);
+    assert!(helped.parked);
 }

@@ -1,5 +1,6 @@
 //! The operator's controls: the always-visible e-stop (also on Escape), start, pause and
-//! resume, approve and reject, abort, take over and release, and the e-stop's reset. A button
+//! resume, approve and reject, abort, take over and release, skip (and take over) highlighted
+//! when a target needs help, and the e-stop's reset. A button
 //! that does not apply now is disabled, and says why when hovered.
 
 use eframe::egui;
@@ -31,8 +32,23 @@ fn command_button(
     command: Command,
     actions: &mut Vec<Action>,
 ) {
+    button_for(ui, model, label, command, None, actions);
+}
+
+/// A command's button, filled with `highlight` when the harvester waits for it.
+fn button_for(
+    ui: &mut egui::Ui,
+    model: &ConsoleModel,
+    label: &str,
+    command: Command,
+    highlight: Option<egui::Color32>,
+    actions: &mut Vec<Action>,
+) {
     let admissible = model.admissible(command);
-    let button = egui::Button::new(label).min_size(egui::vec2(84.0, 28.0));
+    let mut button = egui::Button::new(label).min_size(egui::vec2(84.0, 28.0));
+    if let Some(fill) = highlight {
+        button = button.fill(fill);
+    }
     let response = ui.add_enabled(admissible.is_ok(), button);
     let response = match admissible {
         Err(why) => response.on_disabled_hover_text(why),
@@ -47,7 +63,7 @@ fn command_button(
 pub fn phase_colour(phase: Phase) -> egui::Color32 {
     match phase {
         Phase::EStopped | Phase::Faulted => egui::Color32::from_rgb(230, 40, 40),
-        Phase::AwaitingApproval => egui::Color32::from_rgb(250, 190, 40),
+        Phase::AwaitingApproval | Phase::NeedsHelp => egui::Color32::from_rgb(250, 190, 40),
         Phase::Paused | Phase::Aborting => egui::Color32::from_rgb(240, 140, 40),
         Phase::TakenOver => egui::Color32::from_rgb(80, 170, 255),
         Phase::Done => egui::Color32::from_gray(160),
@@ -117,10 +133,16 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         command_button(ui, model, "Approve", Command::Approve, &mut actions);
         command_button(ui, model, "Reject", Command::Reject, &mut actions);
         command_button(ui, model, "Abort", Command::Abort, &mut actions);
+        // A target that needs help waits for one of these two.
+        let help = (model.phase.0 == Phase::NeedsHelp && model.help.is_some())
+            .then(|| phase_colour(Phase::NeedsHelp).gamma_multiply(0.6));
         if model.phase.0 == Phase::TakenOver {
             command_button(ui, model, "Release", Command::Release, &mut actions);
         } else {
-            command_button(ui, model, "Take over", Command::TakeOver, &mut actions);
+            button_for(ui, model, "Take over", Command::TakeOver, help, &mut actions);
+        }
+        if help.is_some() {
+            button_for(ui, model, "Skip", Command::Skip, help, &mut actions);
         }
         ui.separator();
         let (phase, since) = model.phase;
@@ -145,6 +167,19 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
             ui.label(
                 egui::RichText::new(format!("approve the {}{detail}?", approval_label(what)))
                     .color(phase_colour(Phase::AwaitingApproval)),
+            );
+        }
+        if let (Phase::NeedsHelp, Some(needed)) = (phase, &model.help) {
+            let countdown = match needed.skip_at {
+                Some(at) => format!("; skipped in {:.0} s", (at - model.now()).max(0.0)),
+                None => String::new(),
+            };
+            ui.label(
+                egui::RichText::new(format!(
+                    "{} attempts failed ({}): take over or skip{countdown}",
+                    needed.attempts, needed.why
+                ))
+                .color(phase_colour(Phase::NeedsHelp)),
             );
         }
         if let RunStatus::Finished(why) | RunStatus::Failed(why) = &model.run {

@@ -218,6 +218,7 @@ impl Feeds {
         let source = match feed.stage {
             Some(Stage::Scan) => "scan look",
             Some(Stage::Fine) => "fine look",
+            Some(Stage::PreCut) => "pre-cut look",
             None => "live",
         };
         let age = (model.now() - view.frame.stamp).max(0.0);

@@ -323,6 +323,19 @@ pub struct AssumedBranches {
     pub bridged: Vec<PlantObstacle>,
 }
 
+/// A target whose attempts are spent, while the harvester waits for the operator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HelpNeeded {
+    /// Its estimated centre, platform frame, m.
+    pub centre: Point3<f64>,
+    /// Attempts made at it.
+    pub attempts: usize,
+    /// Why the last one failed.
+    pub why: String,
+    /// Clock time the harvester skips it itself (`None`: it waits).
+    pub skip_at: Option<Seconds>,
+}
+
 /// Everything the console shows.
 #[derive(Debug, Clone)]
 pub struct ConsoleModel {
@@ -336,6 +349,8 @@ pub struct ConsoleModel {
     pub has_target: bool,
     /// What awaits approval.
     pub awaiting: Option<Approval>,
+    /// The target that needs the operator's help, while the harvester waits.
+    pub help: Option<HelpNeeded>,
     /// The target being worked on.
     pub target: Option<PepperEstimate>,
     /// The latest look.
@@ -395,6 +410,7 @@ impl ConsoleModel {
             phase: (Phase::Home, 0.0),
             has_target: false,
             awaiting: None,
+            help: None,
             target: None,
             look: None,
             plant: None,
@@ -655,6 +671,9 @@ impl ConsoleModel {
                 if from == Phase::AwaitingApproval {
                     self.awaiting = None;
                 }
+                if from == Phase::NeedsHelp {
+                    self.help = None;
+                }
                 let level = if reason.contains(':') && to == Phase::Aborting {
                     Level::Warn
                 } else {
@@ -861,6 +880,42 @@ impl ConsoleModel {
                 self.candidates = [None, None];
                 self.revision += 1;
             }
+            Event::CutCorrected {
+                at, shift, turned, ..
+            } => {
+                let text = format!(
+                    "pre-cut look moved the cut {:.1} mm, turned {:.0}°",
+                    shift * 1e3,
+                    turned.to_degrees()
+                );
+                self.push_log(LogEntry {
+                    at,
+                    level: Level::Info,
+                    source: Source::Perception,
+                    text,
+                });
+            }
+            Event::NeedsHelp {
+                at,
+                centre,
+                attempts,
+                why,
+                skip_at,
+            } => {
+                self.push_log(LogEntry {
+                    at,
+                    level: Level::Warn,
+                    source: Source::Harvester,
+                    text: format!("needs help after {attempts} attempts: {why}"),
+                });
+                self.help = Some(HelpNeeded {
+                    centre,
+                    attempts,
+                    why,
+                    skip_at,
+                });
+                self.revision += 1;
+            }
             Event::Finished { at, reason } => {
                 self.push_log(LogEntry {
                     at,
@@ -1025,6 +1080,9 @@ mod tests {
             outcome: Outcome::Completed,
             last_phase: Phase::Store,
             row: 0.0,
+            attempt: 1,
+            looks: 1,
+            corrected: false,
         };
         m.apply(Update::Harvest(Event::Cycle(Box::new(record))));
         assert_eq!(m.queue[1].status, PepperStatus::Harvested);

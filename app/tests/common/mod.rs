@@ -245,6 +245,9 @@ pub fn script(rig: &Rig) -> Vec<Update> {
         outcome: Outcome::Completed,
         last_phase: Phase::Store,
         row: 0.0,
+        attempt: 1,
+        looks: 1,
+        corrected: false,
     }))));
     updates.extend([
         transition(22.0, Phase::Store, Phase::Home, "start of a cycle"),

@@ -28,6 +28,8 @@ pub enum Command {
     EStop,
     /// Unlatch the e-stop: the arms' faults are cleared and autonomy resumes from home.
     ResetEStop,
+    /// Leave the target that needs help on the plant and go on with the next.
+    Skip,
     /// Change a setting; taken in every phase until the harvest is over, and applied from the
     /// next decision (the next gate, selection or planned motion) on.
     Set(Setting),
@@ -47,7 +49,7 @@ pub enum Setting {
 
 impl Command {
     /// Every command, in the console's order.
-    pub const ALL: [Command; 9] = [
+    pub const ALL: [Command; 10] = [
         Command::Approve,
         Command::Reject,
         Command::Pause,
@@ -57,6 +59,7 @@ impl Command {
         Command::Release,
         Command::EStop,
         Command::ResetEStop,
+        Command::Skip,
     ];
 }
 
@@ -72,6 +75,7 @@ impl std::fmt::Display for Command {
             Command::Release => "release",
             Command::EStop => "e-stop",
             Command::ResetEStop => "reset e-stop",
+            Command::Skip => "skip",
             Command::Set(Setting::Gates(g)) => return write!(f, "set gates to {g:?}"),
             Command::Set(Setting::Rule(r)) => return write!(f, "set target rule to {r:?}"),
             Command::Set(Setting::SpeedPercent(p)) => return write!(f, "set speed to {p} %"),
@@ -114,12 +118,16 @@ pub fn admissible(phase: Phase, target: bool, command: Command) -> Result<(), &'
         (Phase::TakenOver, _) => Err("the arms are in teleop; release them first"),
         (_, TakeOver) => Ok(()),
         (_, Release) => Err("no teleop session to release"),
+        (Phase::NeedsHelp, Skip) => Ok(()),
+        (_, Skip) => Err("no target needs help"),
+        (Phase::NeedsHelp, Abort) => Err("the target needs help: skip it or take over"),
         (Phase::AwaitingApproval, Approve | Reject) => Ok(()),
         (_, Approve | Reject) => Err("nothing awaits approval"),
         (Phase::Paused, Pause) => Err("already paused"),
         (Phase::Paused, Resume) => Ok(()),
         (_, Resume) => Err("not paused"),
         (Phase::AwaitingApproval, Pause) => Err("nothing moves while awaiting approval"),
+        (Phase::NeedsHelp, Pause) => Err("nothing moves while the harvester waits for help"),
         (_, Pause) => Ok(()),
         (Phase::Aborting, Abort) => Err("already aborting"),
         (_, Abort) if target => Ok(()),
@@ -166,7 +174,7 @@ mod tests {
             assert_eq!(admissible(phase, true, Pause), Ok(()));
             assert_eq!(admissible(phase, true, Abort), Ok(()));
             assert_eq!(admissible(phase, true, TakeOver), Ok(()));
-            for refused in [Approve, Reject, Resume, Release, ResetEStop] {
+            for refused in [Approve, Reject, Resume, Release, ResetEStop, Skip] {
                 assert!(
                     admissible(phase, true, refused).is_err(),
                     "{refused} in {phase}"
@@ -196,6 +204,15 @@ mod tests {
                 ok,
                 matches!(command, Release | EStop),
                 "{command} in teleop"
+            );
+        }
+        // Needing help: skip, take over or the e-stop; nothing else moves the arms.
+        for command in Command::ALL {
+            let ok = admissible(Phase::NeedsHelp, false, command).is_ok();
+            assert_eq!(
+                ok,
+                matches!(command, Skip | TakeOver | EStop),
+                "{command} when help is needed"
             );
         }
         // Aborting can be paused or interrupted, not aborted twice.

@@ -62,11 +62,19 @@ pub enum Phase {
     Faulted,
     /// No pepper left (or the harvester cannot go on).
     Done,
+    /// Both cameras to another viewpoint on the target and a look fused with the ones before:
+    /// the last look missed the peduncle or the fruit, or its estimate was rejected.
+    Look,
+    /// A target's attempts are spent: the arms wait at home for the operator to take over or
+    /// skip it, and skip it themselves when nobody answers in time.
+    NeedsHelp,
 }
 
 impl Phase {
-    /// Every phase, in the order of a cycle, then the operator's states.
-    pub const ALL: [Phase; 20] = [
+    /// Every phase: those of a cycle in its order, the operator's states, then the phases
+    /// added later (at the end, so the earlier ones keep their indices in recordings and their
+    /// colours on the timeline).
+    pub const ALL: [Phase; 22] = [
         Phase::Home,
         Phase::Scan,
         Phase::Select,
@@ -87,6 +95,8 @@ impl Phase {
         Phase::EStopped,
         Phase::Faulted,
         Phase::Done,
+        Phase::Look,
+        Phase::NeedsHelp,
     ];
 
     /// The phase's name as the console shows it.
@@ -112,6 +122,8 @@ impl Phase {
             Phase::EStopped => "e-stop",
             Phase::Faulted => "device lost",
             Phase::Done => "done",
+            Phase::Look => "look again",
+            Phase::NeedsHelp => "needs help",
         }
     }
 }
@@ -231,6 +243,17 @@ impl PhaseTimes {
     pub fn total(&self) -> f64 {
         self.perception_planning + self.scan + self.approach + self.cut + self.storage
     }
+
+    /// Both cycles' times added, phase by phase (a pepper's attempts together).
+    pub fn plus(&self, other: &PhaseTimes) -> PhaseTimes {
+        PhaseTimes {
+            perception_planning: self.perception_planning + other.perception_planning,
+            scan: self.scan + other.scan,
+            approach: self.approach + other.approach,
+            cut: self.cut + other.cut,
+            storage: self.storage + other.storage,
+        }
+    }
 }
 
 /// One attempt at one target.
@@ -253,6 +276,20 @@ pub struct CycleRecord {
     /// The platform's position along the row during the cycle, m (the estimates are in the
     /// platform frame there).
     pub row: f64,
+    /// Which attempt at its target this was, from 1.
+    #[serde(default = "first_attempt")]
+    pub attempt: usize,
+    /// Looks at the target from its pre-grasp views (the first and every look again).
+    #[serde(default)]
+    pub looks: usize,
+    /// Whether the pre-cut look moved the cut ([`Event::CutCorrected`]).
+    #[serde(default)]
+    pub corrected: bool,
+}
+
+/// A cycle recorded before attempts were counted was its target's first.
+fn first_attempt() -> usize {
+    1
 }
 
 /// A pepper the harvester saw but did not attempt.
@@ -266,6 +303,34 @@ pub struct Skipped {
     pub failure: Failure,
     /// In words.
     pub detail: String,
+}
+
+/// How the operator answered a target that needed help.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum HelpAnswer {
+    /// Skipped: left on the plant.
+    Skipped,
+    /// Nobody answered within the timeout (at once in a headless campaign): skipped.
+    TimedOut,
+    /// Taken over: the operator works it by hand, and the next look decides its fate.
+    TakenOver,
+    /// The e-stop: the next look after the reset asks again.
+    EStopped,
+}
+
+/// One time a target's attempts were spent and the operator was asked.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HelpRequest {
+    /// The target's estimated centre, platform frame, m.
+    pub centre: Point3<f64>,
+    /// The platform's position along the row, m.
+    pub row: f64,
+    /// Attempts made at it.
+    pub attempts: usize,
+    /// Why the last one failed.
+    pub failure: Failure,
+    /// How the operator answered.
+    pub answer: HelpAnswer,
 }
 
 /// What awaits approval.
@@ -392,6 +457,34 @@ pub enum Event {
         /// Of what.
         what: Approval,
     },
+    /// The cutter's look from its pre-cut pose moved the cut: the straight line in now ends at
+    /// `to` instead of `from`, its blades turned with the stalk.
+    CutCorrected {
+        /// When.
+        at: Seconds,
+        /// The cut point planned from the fine estimate, platform frame, m.
+        from: Point3<f64>,
+        /// The cut point the pre-cut look saw, m.
+        to: Point3<f64>,
+        /// How far it moved, m.
+        shift: f64,
+        /// How far the blades turned to stay across the stalk, rad (0 when its direction did
+        /// not move enough to matter).
+        turned: f64,
+    },
+    /// A target's attempts are spent and the harvester asks the operator: take over, or skip.
+    NeedsHelp {
+        /// When.
+        at: Seconds,
+        /// The target's estimated centre, platform frame, m.
+        centre: Point3<f64>,
+        /// Attempts made at it.
+        attempts: usize,
+        /// Why the last attempt failed.
+        why: String,
+        /// Clock time after which the harvester skips it itself (`None`: it waits).
+        skip_at: Option<Seconds>,
+    },
     /// A cycle ended.
     Cycle(Box<CycleRecord>),
     /// The harvester stopped.
@@ -431,6 +524,8 @@ impl Event {
             | Event::Skipped { at, .. }
             | Event::Planned { at, .. }
             | Event::AwaitingApproval { at, .. }
+            | Event::CutCorrected { at, .. }
+            | Event::NeedsHelp { at, .. }
             | Event::Finished { at, .. } => *at,
             Event::Cycle(cycle) => cycle.span.1,
         }

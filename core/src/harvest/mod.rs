@@ -16,7 +16,10 @@ pub mod plant;
 pub mod scan;
 
 pub use command::{Command, Gates, Setting, admissible};
-pub use event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
+pub use event::{
+    Approval, CycleRecord, Event, Failure, HelpAnswer, HelpRequest, Outcome, Phase, PhaseTimes,
+    Skipped,
+};
 pub use machine::{Devices, Harvester, Publisher, SetupError, Summary};
 pub use options::{HarvestOptions, TargetRule};
 pub use perceive::{

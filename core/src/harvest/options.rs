@@ -83,10 +83,29 @@ pub struct HarvestOptions {
     pub row_travel: f64,
     /// A drive must end within this time, s.
     pub drive_timeout: f64,
-    /// When neither look saw the target's peduncle but the fine look fitted its fruit, cut on
-    /// the fitted axis this far above the fruit's top, m (the peduncle leaves the top along the
-    /// axis and is 3 cm long or more); `None` gives such a pepper up.
+    /// When no look saw the target's peduncle but the fine look fitted its fruit, cut on the
+    /// fitted axis this far above the fruit's top, m (the peduncle leaves the top along the
+    /// axis and is 3 cm long or more); `None` (the default) leaves the cut to the operator: the
+    /// target counts as failed, and asks for help once its attempts are spent.
     pub blind_cut_height: Option<f64>,
+    /// Looks at one target from its pre-grasp views before the fine estimate is given up (1:
+    /// the first look only). Each later look moves both cameras to another viewpoint around
+    /// the stem axis (higher when the peduncle is what is missing) and is fused with the ones
+    /// before.
+    pub looks: usize,
+    /// Whether the cutter's palm camera looks at the peduncle again from its pre-cut pose
+    /// (the start of its straight line in) and the cut is aimed at what it sees.
+    pub closed_loop_cut: bool,
+    /// The pre-cut look's cut point is believed only within this distance of the planned one,
+    /// m: farther is another peduncle, or a bad estimate.
+    pub max_cut_correction: f64,
+    /// More attempts at a target after its first one failed and left the fruit on the plant,
+    /// each from a fresh look and, where one exists, with other grasp and cut candidates.
+    pub retries: usize,
+    /// How long the harvester waits, once a target's attempts are spent, for the operator to
+    /// take over or skip it before it skips it itself, s of clock time (0: at once, as headless
+    /// campaigns do; `None`: wait for the operator however long it takes).
+    pub help_timeout: Option<f64>,
     /// Whether, when the perceiver reports no plant, the branch each pepper in view hangs from
     /// is assumed at its peduncle's top (leading back into the row, and bridged to the
     /// perceived plant beyond its keep-out) and planned around.
@@ -141,7 +160,13 @@ impl Default for HarvestOptions {
             // Half a plant spacing each way reaches every pepper of the plants in front.
             row_travel: 0.5,
             drive_timeout: 30.0,
-            blind_cut_height: Some(0.012),
+            blind_cut_height: None,
+            looks: 3,
+            closed_loop_cut: true,
+            max_cut_correction: 0.03,
+            retries: 1,
+            // A grower on a night shift glances at the console now and then: two minutes.
+            help_timeout: Some(120.0),
             assume_branch: true,
             perceived_plant: true,
             plant: PlantOptions::default(),

@@ -19,8 +19,12 @@ use crate::perception::{Detection, Segmentation, SegmenterError};
 pub enum Stage {
     /// From home: every pepper in view, coarsely.
     Scan,
-    /// From the pre-grasp poses, close to one target.
+    /// From the pre-grasp poses, close to one target; every such look at one target is fused
+    /// with the ones before it (until the next scan).
     Fine,
+    /// From the cutter's pre-cut pose, a hand's breadth from the peduncle, with the fruit held:
+    /// only this look's frames count, as the cut is aimed at what they see.
+    PreCut,
 }
 
 /// One camera's frame and what was found on it.
@@ -90,12 +94,20 @@ pub trait Perceiver: Send {
     fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError>;
 }
 
+/// The fine looks at one target fused at most: each brings two frames, and the estimate's
+/// clustering and fit grow with the points.
+const MAX_FUSED_LOOKS: usize = 4;
+
 /// The real pipeline: every palm camera captures, the segmenter finds fruit and peduncles, and
-/// the pose estimator fuses both cameras' clouds into pepper estimates.
+/// the pose estimator fuses both cameras' clouds into pepper estimates. The fine looks since
+/// the last scan are fused too (the frames carry their camera poses, so their clouds meet in
+/// the platform frame): a look again from another viewpoint adds what the first one missed.
 pub struct CameraPerceiver {
     cameras: Vec<Box<dyn RgbdCamera>>,
     segmentation: Arc<Mutex<Segmentation>>,
     options: PoseOptions,
+    /// The views of the fine looks since the last scan, oldest first.
+    fine_views: Vec<Arc<View>>,
 }
 
 impl CameraPerceiver {
@@ -110,12 +122,13 @@ impl CameraPerceiver {
             cameras,
             segmentation,
             options,
+            fine_views: Vec::new(),
         }
     }
 }
 
 impl Perceiver for CameraPerceiver {
-    fn perceive(&mut self, _stage: Stage) -> Result<Perception, PerceptionError> {
+    fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
         let mut views = Vec::with_capacity(self.cameras.len());
         let mut segmentation = self
             .segmentation
@@ -132,8 +145,24 @@ impl Perceiver for CameraPerceiver {
             }));
         }
         drop(segmentation);
-        let observations: Vec<Observation> = views
+        let earlier = match stage {
+            Stage::Scan => {
+                self.fine_views.clear();
+                0
+            }
+            Stage::Fine => {
+                let keep = (MAX_FUSED_LOOKS - 1) * self.cameras.len();
+                let drop = self.fine_views.len().saturating_sub(keep);
+                self.fine_views.drain(..drop);
+                self.fine_views.extend(views.iter().cloned());
+                self.fine_views.len() - views.len()
+            }
+            Stage::PreCut => 0,
+        };
+        let fused = &self.fine_views[..earlier];
+        let observations: Vec<Observation> = fused
             .iter()
+            .chain(&views)
             .map(|v| Observation {
                 frame: &v.frame,
                 detections: &v.detections,

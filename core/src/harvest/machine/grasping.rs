@@ -9,50 +9,75 @@ use crate::harvest::motion::{Line, Move};
 use crate::perception::pose::PepperEstimate;
 use crate::robot::Joints;
 
-use super::{Harvester, PROVISIONAL_CUT, Stop};
+use super::{Harvester, PROVISIONAL_CUT, PreGrasp, Stop};
+
+/// Where a candidate's arm looks from before its approach.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Viewpoint {
+    /// From the candidate's pre-grasp pose raised by this much, m (0: as planned).
+    Raised(f64),
+    /// From where the arm stands: it is past its pre-grasp.
+    Here,
+}
 
 impl Harvester {
     /// Both tools' candidates for a target, checked by IK and collision from `current` with the
-    /// wall raised at the target. A coarse estimate without a peduncle gets a provisional cut
-    /// point (6 cm up its axis) to look from; the fine estimate must find the real one.
+    /// wall raised at the target, each tool's from position `from` in its candidate order on.
+    /// A coarse estimate without a peduncle gets a provisional cut point (6 cm up its axis) to
+    /// look from; the fine estimate must find the real one. With `raise` (m), each pre-grasp
+    /// view is taken that much higher (towards the peduncle above the fruit).
     pub(super) fn pre_grasp(
         &mut self,
         target: &PepperEstimate,
         current: &[Joints],
-    ) -> Result<(Chosen, Chosen), String> {
+        from: [usize; 2],
+        raise: f64,
+    ) -> Result<PreGrasp, String> {
         let mut looked_at = target.clone();
         if looked_at.cut_point.is_none() {
             looked_at.cut_point =
                 Some(looked_at.centre + looked_at.axis.into_inner() * PROVISIONAL_CUT);
         }
+        let view = Viewpoint::Raised(raise);
         self.world.set_wall(Some(target.centre.y));
         let chosen = (|| {
-            let g = self.choose_from(&looked_at, ToolRole::Gripper, current, 0, false)?;
-            let c = self.choose_from(&looked_at, ToolRole::Cutter, current, 0, false)?;
-            Ok((g.0, c.0))
+            let g = self.choose_from(&looked_at, ToolRole::Gripper, current, from[0], view)?;
+            let c = self.choose_from(&looked_at, ToolRole::Cutter, current, from[1], view)?;
+            Ok(PreGrasp {
+                gripper: g.0,
+                cutter: c.0,
+                next: [g.1 + 1, c.1 + 1],
+            })
         })();
         self.world.set_wall(None);
         chosen
     }
 
     /// The first feasible candidate of `role` at or after position `from` in the candidate
-    /// order, and its position. With `here`, the arm is past its pre-grasp: every candidate
-    /// starts from where the arm stands instead.
+    /// order, and its position, each candidate's pre-grasp pose as `view` says.
     pub(super) fn choose_from(
         &mut self,
         estimate: &PepperEstimate,
         role: ToolRole,
         current: &[Joints],
         from: usize,
-        here: bool,
+        view: Viewpoint,
     ) -> Result<(Chosen, usize), String> {
         let arm = self.arm_of(role);
         let mut all: Vec<Candidate> =
             candidates(estimate, role, &self.options.grasp).map_err(|e| e.to_string())?;
-        if here {
-            let standing = self.rig.arms[arm].tcp_pose(&current[arm]);
-            for c in &mut all {
-                c.pre_grasp = standing;
+        self.untried_first(role, &mut all);
+        match view {
+            Viewpoint::Raised(raise) => {
+                for c in &mut all {
+                    c.pre_grasp.translation.vector.z += raise;
+                }
+            }
+            Viewpoint::Here => {
+                let standing = self.rig.arms[arm].tcp_pose(&current[arm]);
+                for c in &mut all {
+                    c.pre_grasp = standing;
+                }
             }
         }
         let rest = all.get(from..).unwrap_or_default();
@@ -98,7 +123,7 @@ impl Harvester {
         let mut from = 0;
         let mut why = Vec::new();
         let checked = loop {
-            let grasp = self.choose_from(fine, ToolRole::Gripper, &standing, from, true);
+            let grasp = self.choose_from(fine, ToolRole::Gripper, &standing, from, Viewpoint::Here);
             let (grasp, at) = match grasp {
                 Ok(found) => found,
                 Err(e) => {
@@ -108,7 +133,7 @@ impl Harvester {
             };
             let mut current = standing.clone();
             current[self.gripper] = grasp.target;
-            match self.choose_from(fine, ToolRole::Cutter, &current, 0, true) {
+            match self.choose_from(fine, ToolRole::Cutter, &current, 0, Viewpoint::Here) {
                 Ok(_) => break Ok(at),
                 Err(e) => {
                     why.push(format!(
@@ -138,7 +163,7 @@ impl Harvester {
         for _ in 0..self.options.candidate_tries {
             let current = self.joints()?;
             let started = Instant::now();
-            let chosen = self.choose_from(estimate, role, &current, from, true);
+            let chosen = self.choose_from(estimate, role, &current, from, Viewpoint::Here);
             self.compute += started.elapsed();
             let (chosen, at) = match chosen {
                 Ok(found) => found,
@@ -157,11 +182,8 @@ impl Harvester {
                 ToolRole::Gripper => self.options.min_approach_fraction,
                 ToolRole::Cutter => self.options.min_cut_fraction,
             };
-            let line = Move::Lines(vec![Line {
-                arm,
-                target: chosen.candidate.target,
-                min_fraction,
-            }]);
+            self.used(role, &chosen.candidate);
+            let mut chosen = chosen;
             let done = self
                 .execute(
                     &format!("{name} to its approach"),
@@ -170,6 +192,14 @@ impl Harvester {
                     Failure::PlanningTimeout,
                 )
                 .and_then(|()| {
+                    if role == ToolRole::Cutter && self.options.closed_loop_cut {
+                        chosen.candidate = self.aim_cut(estimate, &chosen.candidate)?;
+                    }
+                    let line = Move::Lines(vec![Line {
+                        arm,
+                        target: chosen.candidate.target,
+                        min_fraction,
+                    }]);
                     self.execute(
                         &format!("{name} straight in"),
                         &line,

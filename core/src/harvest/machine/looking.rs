@@ -1,8 +1,12 @@
 //! The harvester's looks: perception with both palm cameras, the scan from home and the survey
-//! views, and the fine estimate from the pre-grasp views.
+//! views, the fine estimate from the pre-grasp views (looking again from other viewpoints when
+//! one look is not enough), and the cutter's look from its pre-cut pose that aims the cut.
 
 use std::time::Instant;
 
+use nalgebra::{Translation3, UnitQuaternion};
+
+use crate::grasp::{Candidate, ToolRole};
 use crate::harvest::event::{Event, Failure, Phase};
 use crate::harvest::motion::Move;
 use crate::harvest::perceive::Stage;
@@ -10,7 +14,7 @@ use crate::harvest::scan::{SurveyViews, survey_for};
 use crate::perception::pose::PepperEstimate;
 use crate::robot::Joints;
 
-use super::{Harvester, Stop};
+use super::{Harvester, PreGrasp, Stop};
 
 impl Harvester {
     /// The survey views, solved now if not yet.
@@ -103,65 +107,216 @@ impl Harvester {
         }
     }
 
-    /// The fine estimate from the pre-grasp views: the estimate nearest the coarse one, kept
-    /// when inside the workspace and within `max_fine_shift` of it; looked at twice before
-    /// giving up. Perception slower than `fine_timeout` keeps the coarse estimate.
-    pub(super) fn fine_estimate(
+    /// Both arms to `view`'s pre-grasp poses with the wall raised at the target.
+    pub(super) fn to_view(
+        &mut self,
+        target: &PepperEstimate,
+        view: &PreGrasp,
+        what: &str,
+    ) -> Result<(), Stop> {
+        self.used(ToolRole::Gripper, &view.gripper.candidate);
+        self.used(ToolRole::Cutter, &view.cutter.candidate);
+        let motion = Move::Free {
+            goals: vec![
+                (self.gripper, view.gripper.pre_grasp),
+                (self.cutter, view.cutter.pre_grasp),
+            ],
+            wall: Some(target.centre.y),
+        };
+        self.execute(what, &motion, true, Failure::PlanningTimeout)
+    }
+
+    /// The fine estimate, from up to [`HarvestOptions::looks`] looks: the first from where
+    /// the arms stand (the pre-grasp views), each later one from the next feasible pre-grasp
+    /// views around the stem axis after `next` (higher when the peduncle is what is missing),
+    /// fused with the ones before. When no look saw the peduncle, a fitted fruit is cut on its
+    /// axis only where blind cuts are allowed.
+    ///
+    /// [`HarvestOptions::looks`]: crate::harvest::HarvestOptions::looks
+    pub(super) fn look_closely(
         &mut self,
         coarse: &PepperEstimate,
+        mut next: [usize; 2],
     ) -> Result<PepperEstimate, Stop> {
+        let looks = self.options.looks.max(1);
         let mut why = (Failure::PoseOutOfWorkspace, String::new());
-        for _ in 0..2 {
-            let started = Instant::now();
-            let estimates = self.perceive(Stage::Fine)?;
-            if started.elapsed() > self.options.fine_timeout {
-                return Ok(coarse.clone());
-            }
-            let nearest = estimates.into_iter().min_by(|a, b| {
-                let d = |e: &PepperEstimate| (e.centre - coarse.centre).norm();
-                d(a).total_cmp(&d(b))
-            });
-            let Some(fine) = nearest else {
-                why = (
-                    Failure::PoseOutOfWorkspace,
-                    "the pre-grasp views found no pepper".into(),
-                );
-                continue;
-            };
-            let shift = (fine.centre - coarse.centre).norm();
-            if shift > self.options.max_fine_shift {
-                why = (
-                    Failure::PoseOutOfWorkspace,
-                    format!(
-                        "the fine estimate is {:.0} mm from the coarse one",
-                        shift * 1e3
-                    ),
-                );
-            } else if !self.rig.config.workspace.contains(&fine.centre) {
-                why = (
-                    Failure::PoseOutOfWorkspace,
-                    "the fine estimate lies outside the workspace".into(),
-                );
-            } else if fine.cut_point.is_none() {
-                if coarse.cut_point.is_some() {
-                    return Ok(coarse.clone());
+        let mut fitted = None;
+        for look in 1..=looks {
+            if look > 1 {
+                self.enter(Phase::Look, &format!("look {look} of {looks}: {}", why.1));
+                let raise = if why.0 == Failure::PeduncleNotFound {
+                    LOOK_RAISE
+                } else {
+                    0.0
+                };
+                let current = self.joints()?;
+                let started = Instant::now();
+                // The next views around the stem axis; failing those, the first ones again,
+                // from higher up.
+                let view = self
+                    .pre_grasp(coarse, &current, next, raise)
+                    .or_else(|e| {
+                        if raise > 0.0 {
+                            Err(e)
+                        } else {
+                            self.pre_grasp(coarse, &current, [0, 0], LOOK_RAISE)
+                        }
+                    });
+                self.compute += started.elapsed();
+                let view = match view {
+                    Ok(view) => view,
+                    Err(e) => {
+                        why.1 = format!("{}; no other view: {e}", why.1);
+                        break;
+                    }
+                };
+                next = view.next;
+                match self.to_view(coarse, &view, "both arms to another view") {
+                    Ok(()) => {}
+                    Err(Stop::Failed(_, e)) => {
+                        why.1 = format!("{}; no way to another view: {e}", why.1);
+                        break;
+                    }
+                    Err(stop) => return Err(stop),
                 }
-                why = (
-                    Failure::PeduncleNotFound,
-                    "no peduncle in the pre-grasp views".into(),
-                );
-                if let (Some(above), Some((shape, _))) =
-                    (self.options.blind_cut_height, &fine.fitted)
-                {
-                    let mut blind = fine.clone();
-                    blind.cut_point =
-                        Some(fine.centre + fine.axis.into_inner() * (shape.c + above));
-                    return Ok(blind);
-                }
-            } else {
-                return Ok(fine);
             }
+            if let Some(a) = &mut self.attempt {
+                a.looks += 1;
+            }
+            match self.look_once(coarse)? {
+                Ok(fine) => return Ok(fine),
+                Err((failure, detail, fit)) => {
+                    why = (failure, detail);
+                    fitted = fit.or(fitted);
+                }
+            }
+        }
+        if let (Failure::PeduncleNotFound, Some(above), Some(fine)) =
+            (why.0, self.options.blind_cut_height, fitted)
+            && let Some((shape, _)) = &fine.fitted
+        {
+            let mut blind = fine.clone();
+            blind.cut_point = Some(fine.centre + fine.axis.into_inner() * (shape.c + above));
+            return Ok(blind);
         }
         Err(Stop::Failed(why.0, why.1))
     }
+
+    /// One look from where the cameras stand: the estimate nearest the coarse one, kept when
+    /// inside the workspace and within `max_fine_shift` of it and with its peduncle seen (or
+    /// the coarse one's). Perception slower than `fine_timeout` keeps the coarse estimate.
+    /// `Ok(Err)` says why the look was not good enough, with the fitted fruit of a look that
+    /// missed only the peduncle.
+    fn look_once(&mut self, coarse: &PepperEstimate) -> Result<Result<PepperEstimate, Miss>, Stop> {
+        let started = Instant::now();
+        let estimates = self.perceive(Stage::Fine)?;
+        if started.elapsed() > self.options.fine_timeout {
+            return Ok(Ok(coarse.clone()));
+        }
+        let nearest = estimates.into_iter().min_by(|a, b| {
+            let d = |e: &PepperEstimate| (e.centre - coarse.centre).norm();
+            d(a).total_cmp(&d(b))
+        });
+        let miss = |failure, detail: String| Ok(Err((failure, detail, None)));
+        let Some(fine) = nearest else {
+            return miss(
+                Failure::PoseOutOfWorkspace,
+                "the pre-grasp views found no pepper".into(),
+            );
+        };
+        let shift = (fine.centre - coarse.centre).norm();
+        if shift > self.options.max_fine_shift {
+            return miss(
+                Failure::PoseOutOfWorkspace,
+                format!(
+                    "the fine estimate is {:.0} mm from the coarse one",
+                    shift * 1e3
+                ),
+            );
+        }
+        if !self.rig.config.workspace.contains(&fine.centre) {
+            return miss(
+                Failure::PoseOutOfWorkspace,
+                "the fine estimate lies outside the workspace".into(),
+            );
+        }
+        if fine.cut_point.is_some() {
+            return Ok(Ok(fine));
+        }
+        if coarse.cut_point.is_some() {
+            return Ok(Ok(coarse.clone()));
+        }
+        let fit = fine.fitted.is_some().then_some(fine);
+        Ok(Err((
+            Failure::PeduncleNotFound,
+            "no peduncle in the pre-grasp views".into(),
+            fit,
+        )))
+    }
+
+    /// The cutter's look from its pre-cut pose (where it stands): the cut point nearest the
+    /// planned one, believed within [`HarvestOptions::max_cut_correction`], moves `candidate`'s
+    /// cut and retract with it when it lies more than [`CUT_TOLERANCE`] away, turned with the
+    /// stalk when its direction moved by [`MIN_TURN`] to [`MAX_TURN`]. A look that sees no
+    /// cut point, or one too far, leaves the cut as planned.
+    ///
+    /// [`HarvestOptions::max_cut_correction`]: crate::harvest::HarvestOptions::max_cut_correction
+    pub(super) fn aim_cut(
+        &mut self,
+        estimate: &PepperEstimate,
+        candidate: &Candidate,
+    ) -> Result<Candidate, Stop> {
+        let Some(planned) = estimate.cut_point else {
+            return Ok(*candidate);
+        };
+        let seen = self.perceive(Stage::PreCut)?;
+        let nearest = seen
+            .iter()
+            .filter_map(|e| e.cut_point.map(|c| (c, e.axis)))
+            .min_by(|a, b| (a.0 - planned).norm().total_cmp(&(b.0 - planned).norm()));
+        let Some((cut, axis)) = nearest else {
+            return Ok(*candidate);
+        };
+        let shift = (cut - planned).norm();
+        if shift < CUT_TOLERANCE || shift > self.options.max_cut_correction {
+            return Ok(*candidate);
+        }
+        let turn = UnitQuaternion::rotation_between(&estimate.axis, &axis)
+            .filter(|t| (MIN_TURN..=MAX_TURN).contains(&t.angle()))
+            .unwrap_or_else(UnitQuaternion::identity);
+        // About the planned cut point: turned there, then moved to the one seen.
+        let correction = Translation3::from(cut.coords)
+            * turn
+            * Translation3::from(-planned.coords);
+        let mut corrected = *candidate;
+        corrected.target = correction * candidate.target;
+        corrected.retract = correction * candidate.retract;
+        let at = self.now();
+        (self.publish)(&Event::CutCorrected {
+            at,
+            from: planned,
+            to: cut,
+            shift,
+            turned: turn.angle(),
+        });
+        if let Some(a) = &mut self.attempt {
+            a.corrected = true;
+        }
+        Ok(corrected)
+    }
 }
+
+/// Why a look was not good enough, and the fitted fruit of one that missed only the peduncle.
+type Miss = (Failure, String, Option<PepperEstimate>);
+
+/// How much higher a look again goes when the peduncle is what the looks before missed (or no
+/// other view around the stem axis can be reached), m: about where the peduncle leaves the
+/// fruit, seen from the pre-grasp distance.
+const LOOK_RAISE: f64 = 0.04;
+/// A pre-cut look closer than this to the planned cut leaves it alone, m: the blades close
+/// over 12 mm of stalk either way of the tool centre point.
+pub(super) const CUT_TOLERANCE: f64 = 0.003;
+/// The stalk's direction is corrected when it moved by at least this much, rad (5°) ...
+const MIN_TURN: f64 = 0.087;
+/// ... and at most this much (20°): farther is a bad look, not a stalk that moved.
+const MAX_TURN: f64 = 0.35;

@@ -28,7 +28,9 @@ use nalgebra::Point3;
 use thiserror::Error;
 
 use super::command::{Command, Gates};
-use super::event::{Approval, CycleRecord, Event, Failure, Outcome, Phase, PhaseTimes, Skipped};
+use super::event::{
+    Approval, CycleRecord, Event, Failure, HelpRequest, Outcome, Phase, PhaseTimes, Skipped,
+};
 use super::motion::{Line, Move};
 use super::options::HarvestOptions;
 use super::perceive::Perceiver;
@@ -48,6 +50,7 @@ mod looking;
 mod operator;
 mod plant_world;
 mod recovery;
+mod retries;
 mod selection;
 
 /// The devices the harvester drives, arms in the rig's order.
@@ -74,6 +77,8 @@ pub struct Summary {
     pub cycles: Vec<CycleRecord>,
     /// Peppers seen and left alone.
     pub skipped: Vec<Skipped>,
+    /// Every time a target's attempts were spent and the operator was asked.
+    pub help: Vec<HelpRequest>,
     /// Why the run ended.
     pub reason: String,
 }
@@ -142,6 +147,29 @@ fn near(points: &[Point3<f64>], p: &Point3<f64>, distance: f64) -> bool {
     points.iter().any(|q| (q - p).norm() < distance)
 }
 
+/// The grasp and cut candidates (by label) a target's earlier attempts moved to: a retry tries
+/// the others first.
+#[derive(Debug, Clone, Default)]
+struct Avoid {
+    grasps: Vec<String>,
+    cuts: Vec<String>,
+}
+
+/// What the harvester remembers of a target it attempted, which may still hang.
+struct Tries {
+    /// Its centre, row frame.
+    at: Point3<f64>,
+    /// Attempts made at it.
+    attempts: usize,
+    /// Attempts it may have before the operator is asked (grows by a fresh set after a
+    /// take-over, as the operator may have cleared the way).
+    allowed: usize,
+    /// The candidates its attempts moved to.
+    tried: Avoid,
+    /// Why the last attempt failed.
+    why: (Failure, String),
+}
+
 /// A pepper out of reach from where the platform stands that a drive could bring in.
 struct BeyondReach {
     /// Its estimated centre, platform frame.
@@ -156,6 +184,22 @@ struct Attempt {
     fine: Option<PepperEstimate>,
     /// Clock time at the ends of the approach and the cut.
     marks: Vec<Seconds>,
+    /// Which attempt at the target, from 1.
+    number: usize,
+    /// Looks from the pre-grasp views so far.
+    looks: usize,
+    /// Whether the pre-cut look moved the cut.
+    corrected: bool,
+    /// The candidates this attempt moved to.
+    used: Avoid,
+}
+
+/// The pre-grasp solutions of a target and where each tool's candidate order goes on from
+/// (the next viewpoints around the stem axis).
+struct PreGrasp {
+    gripper: Chosen,
+    cutter: Chosen,
+    next: [usize; 2],
 }
 
 /// The harvest state machine on a rig's devices.
@@ -209,8 +253,13 @@ pub struct Harvester {
     in_view: Vec<PepperEstimate>,
     /// The stems the cameras saw, when the perceiver reports no plant of its own.
     perceived: Option<PerceivedPlant>,
+    /// Targets attempted that may still hang, with what their attempts tried.
+    tries: Vec<Tries>,
+    /// The candidates the target being selected or worked on tried before.
+    avoid: Avoid,
     cycles: Vec<CycleRecord>,
     skipped: Vec<Skipped>,
+    help: Vec<HelpRequest>,
 }
 
 impl Harvester {
@@ -284,8 +333,11 @@ impl Harvester {
             assumed: Vec::new(),
             in_view: Vec::new(),
             perceived,
+            tries: Vec::new(),
+            avoid: Avoid::default(),
             cycles: Vec::new(),
             skipped: Vec::new(),
+            help: Vec::new(),
         })
     }
 
@@ -331,6 +383,7 @@ impl Harvester {
         Summary {
             cycles: self.cycles,
             skipped: self.skipped,
+            help: self.help,
             reason,
         }
     }
@@ -381,22 +434,30 @@ impl Harvester {
         if chosen.is_none() && !first_survey {
             chosen = self.scan_and_select(true)?;
         }
-        let Some((target, gripper, cutter)) = chosen else {
+        let Some((target, pre_grasp)) = chosen else {
             return self.drive_for_one_beyond_reach();
         };
         if self.options.gates == Gates::Targets && !self.approve(Approval::Target)? {
             self.give_up(&target.centre, Failure::Operator, "target rejected".into());
             return Ok(true);
         }
+        let at = self.in_row(&target.centre);
         self.attempt = Some(Attempt {
             coarse: target.clone(),
             fine: None,
             marks: Vec::new(),
+            number: self.attempts_at(&at) + 1,
+            looks: 0,
+            corrected: false,
+            used: Avoid::default(),
         });
         self.resync_plant();
-        match self.harvest(&target, gripper, cutter) {
+        match self.harvest(&target, pre_grasp) {
             Ok(()) => {
-                self.finished.push(self.in_row(&target.centre));
+                // In the bin, as far as the harvester can tell: a grasp or cut that missed
+                // leaves the fruit hanging where the next look finds it again, and retries.
+                self.remember_try(at, Failure::GraspFailure, "every step ran but it still hangs");
+                self.forget_estimate(&target.centre);
                 self.close_cycle(Outcome::Completed);
                 Ok(true)
             }
@@ -409,17 +470,20 @@ impl Harvester {
                     Stop::Unsupervised => (Failure::Operator, "the operator's link closed".into()),
                     Stop::Lost(detail) => (Failure::Device, detail.clone()),
                 };
-                // An aborted or failed target is given up, unless its grasp and cut could not
-                // be planned and a drive may bring it to the middle; after a take-over or an
-                // e-stop the next scan decides (the operator may have picked it by hand).
-                let at = self.in_row(&target.centre);
+                // A failed target is tried again from a fresh look (and asks for help once its
+                // attempts are spent), unless its grasp and cut could not be planned and a
+                // drive may bring it to the middle; an aborted one is given up; after a
+                // take-over or an e-stop the next scan decides (the operator may have picked
+                // it by hand).
                 if failure == Failure::PlanningTimeout
                     && self.phase == Phase::PlanHarvest
                     && self.drive_towards(&target).is_some()
                 {
                     self.plan_failed.push(at);
-                } else if matches!(stop, Stop::Failed(..) | Stop::Abort) {
+                } else if stop == Stop::Abort {
                     self.finished.push(at);
+                } else if matches!(stop, Stop::Failed(..)) {
+                    self.remember_try(at, failure, &detail);
                 }
                 self.close_cycle(Outcome::Failed { failure, detail });
                 Err(stop)
@@ -428,10 +492,7 @@ impl Harvester {
     }
 
     /// The scan (with the survey or not) and the selection of a target.
-    fn scan_and_select(
-        &mut self,
-        survey: bool,
-    ) -> Result<Option<(PepperEstimate, Chosen, Chosen)>, Stop> {
+    fn scan_and_select(&mut self, survey: bool) -> Result<Option<(PepperEstimate, PreGrasp)>, Stop> {
         self.enter(
             Phase::Scan,
             if survey { "survey" } else { "look from home" },
@@ -467,6 +528,9 @@ impl Harvester {
             outcome,
             last_phase: self.phase,
             row: self.row,
+            attempt: attempt.number,
+            looks: attempt.looks,
+            corrected: attempt.corrected,
         };
         (self.publish)(&Event::Cycle(Box::new(record.clone())));
         self.cycles.push(record);
@@ -480,28 +544,11 @@ impl Harvester {
     }
 
     /// Everything from the pre-grasp move to the fruit in the bin and the arms home.
-    fn harvest(
-        &mut self,
-        target: &PepperEstimate,
-        gripper: Chosen,
-        cutter: Chosen,
-    ) -> Result<(), Stop> {
+    fn harvest(&mut self, target: &PepperEstimate, pre_grasp: PreGrasp) -> Result<(), Stop> {
         self.enter(Phase::PreGrasp, "target selected");
-        let to_pre_grasp = Move::Free {
-            goals: vec![
-                (self.gripper, gripper.pre_grasp),
-                (self.cutter, cutter.pre_grasp),
-            ],
-            wall: Some(target.centre.y),
-        };
-        self.execute(
-            "both arms to pre-grasp",
-            &to_pre_grasp,
-            true,
-            Failure::PlanningTimeout,
-        )?;
+        self.to_view(target, &pre_grasp, "both arms to pre-grasp")?;
         self.enter(Phase::FineEstimate, "at pre-grasp");
-        let fine = self.fine_estimate(target)?;
+        let fine = self.look_closely(target, pre_grasp.next)?;
         if let Some(a) = &mut self.attempt {
             a.fine = Some(fine.clone());
         }

@@ -5,13 +5,12 @@ use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
 
-use crate::grasp::Chosen;
 use crate::harvest::event::{Event, Failure, Phase, Skipped};
 use crate::harvest::options::TargetRule;
 use crate::harvest::plant::keep_out;
 use crate::perception::pose::PepperEstimate;
 
-use super::{BeyondReach, Harvester, MIN_DRIVE, Stop, device, near};
+use super::{BeyondReach, Harvester, MIN_DRIVE, PreGrasp, Stop, device, near};
 
 impl Harvester {
     pub(super) fn give_up(&mut self, centre: &Point3<f64>, failure: Failure, detail: String) {
@@ -32,11 +31,12 @@ impl Harvester {
 
     /// The target by the rule among the estimates inside the workspace whose grasp and cut
     /// are both reachable from where the arms stand, with its pre-grasp solutions. Unreachable
-    /// ones are given up, unless a drive could bring them in (kept in `beyond_reach`).
+    /// ones are given up, unless a drive could bring them in (kept in `beyond_reach`); one
+    /// whose attempts are spent asks the operator for help first.
     pub(super) fn select(
         &mut self,
         estimates: Vec<PepperEstimate>,
-    ) -> Result<Option<(PepperEstimate, Chosen, Chosen)>, Stop> {
+    ) -> Result<Option<(PepperEstimate, PreGrasp)>, Stop> {
         let ws = self.rig.config.workspace;
         let mut pool = Vec::new();
         self.beyond_reach.clear();
@@ -82,13 +82,18 @@ impl Harvester {
         let homes = self.rig.homes();
         for e in pool {
             self.poll()?;
+            if self.spent(&e) {
+                self.ask_for_help(&e)?;
+                continue;
+            }
+            self.avoid = self.tried_at(&self.in_row(&e.centre));
             let started = Instant::now();
             // Checked with its own fruit and peduncle kept out of the perceived plant.
             self.sync_plant(keep_out(&e).to_vec());
-            let chosen = self.pre_grasp(&e, &homes);
+            let chosen = self.pre_grasp(&e, &homes, [0, 0], 0.0);
             self.compute += started.elapsed();
             match chosen {
-                Ok((gripper, cutter)) => {
+                Ok(pre_grasp) => {
                     let at = self.now();
                     let reason = match self.options.rule {
                         TargetRule::Centre => "reachable, closest to the workspace centre",
@@ -99,7 +104,7 @@ impl Harvester {
                         estimate: Box::new(e.clone()),
                         reason: reason.into(),
                     });
-                    return Ok(Some((e, gripper, cutter)));
+                    return Ok(Some((e, pre_grasp)));
                 }
                 Err(reason) => match self.drive_towards(&e) {
                     Some(drive_to) => self.beyond_reach.push(BeyondReach {

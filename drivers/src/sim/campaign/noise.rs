@@ -3,7 +3,8 @@
 //! measure grasping, cutting and planning apart from the segmenter.
 //!
 //! A pepper is seen when its centre lies in front of a palm camera, inside the image and the
-//! D405's depth range (leaves do not hide it). Each estimate is the true pepper moved rigidly by
+//! D405's depth range (leaves do not hide it); the pre-cut look sees a pepper when its cut
+//! point lies there. Each estimate is the true pepper moved rigidly by
 //! the noise: the centre, the cut point (the middle of the peduncle's centreline) and the
 //! peduncle's top shift together, the axis turns by a small random rotation, and the true shape
 //! stands for the fit. Stems and branches are reported too, whole, each shifted by noise of the
@@ -91,7 +92,7 @@ impl Perceiver for NoisyPerceiver {
     fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
         let (sigma_p, sigma_r) = match stage {
             Stage::Scan => (self.noise.coarse_position, self.noise.coarse_rotation),
-            Stage::Fine => (self.noise.fine_position, self.noise.fine_rotation),
+            Stage::Fine | Stage::PreCut => (self.noise.fine_position, self.noise.fine_rotation),
         };
         let (mut plant, truths): (Vec<PlantObstacle>, Vec<Truth>) = {
             let world = self.world.lock().unwrap_or_else(|p| p.into_inner());
@@ -116,18 +117,29 @@ impl Perceiver for NoisyPerceiver {
                 .peppers
                 .iter()
                 .zip(world.pepper_states())
-                .filter(|(p, state)| matches!(state, PepperState::Hanging) && seen(&p.centre()))
-                .map(|(p, _)| {
+                // On the plant: hanging, or held for the cut.
+                .filter(|(_, state)| {
+                    matches!(
+                        state,
+                        PepperState::Hanging | PepperState::HeldAttached { .. }
+                    )
+                })
+                .filter_map(|(p, _)| {
                     // The middle of the centreline (between its two middle samples).
                     let stalk = p.peduncle_points();
                     let n = stalk.len();
                     let cut = Point3::from((stalk[(n - 1) / 2].coords + stalk[n / 2].coords) / 2.0);
-                    Truth {
+                    // The pre-cut look is aimed at the peduncle, the others at the fruit.
+                    let looked_at = match stage {
+                        Stage::PreCut => cut,
+                        Stage::Scan | Stage::Fine => p.centre(),
+                    };
+                    seen(&looked_at).then(|| Truth {
                         pose: p.pose,
                         shape: p.shape,
                         cut,
                         top: stalk[n - 1],
-                    }
+                    })
                 })
                 .collect();
             (world.scene().rigid_plant(), truths)

@@ -1,5 +1,6 @@
-//! A campaign's figures from its trial records: harvest success with its 95 % confidence
-//! interval, mean cycle time and its split, failure modes with counts.
+//! A campaign's figures from its trial records: harvest success (final and by the first
+//! attempt) with 95 % confidence intervals, looks, retries, cut corrections and help requests,
+//! mean cycle time and its split, failure modes with counts, overall and per attempt.
 
 use serde::{Deserialize, Serialize};
 use vader_core::harvest::{Failure, PhaseTimes};
@@ -19,6 +20,34 @@ pub struct FailureCount {
     pub count: usize,
 }
 
+/// What the peppers' n-th attempts came to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AttemptSummary {
+    /// Which attempt, from 1.
+    pub attempt: usize,
+    /// Peppers that had it.
+    pub made: usize,
+    /// ... that it harvested.
+    pub harvested: usize,
+    /// How the others failed, most frequent first.
+    pub failures: Vec<FailureCount>,
+}
+
+/// `failures` counted per class, most frequent first, without the empty ones.
+fn count(failures: &[Failure]) -> Vec<FailureCount> {
+    let mut counts: Vec<FailureCount> = Failure::ALL
+        .iter()
+        .map(|f| FailureCount {
+            failure: *f,
+            label: f.label().to_string(),
+            count: failures.iter().filter(|g| *g == f).count(),
+        })
+        .filter(|c| c.count > 0)
+        .collect();
+    counts.sort_by_key(|f| std::cmp::Reverse(f.count));
+    counts
+}
+
 /// A campaign summed up.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CampaignSummary {
@@ -32,6 +61,33 @@ pub struct CampaignSummary {
     pub success_rate: f64,
     /// Wilson score 95 % interval of the success rate.
     pub success_interval: [f64; 2],
+    /// Peppers harvested by their first attempt.
+    #[serde(default)]
+    pub first_attempt_successes: usize,
+    /// `first_attempt_successes / peppers`.
+    #[serde(default)]
+    pub first_attempt_rate: f64,
+    /// Its Wilson score 95 % interval.
+    #[serde(default)]
+    pub first_attempt_interval: [f64; 2],
+    /// Mean looks from the pre-grasp views per attempted pepper.
+    #[serde(default)]
+    pub mean_looks: f64,
+    /// Attempts after the first, over all peppers.
+    #[serde(default)]
+    pub retries: usize,
+    /// Cuts the pre-cut look moved.
+    #[serde(default)]
+    pub corrections: usize,
+    /// Times the harvester asked the operator for help.
+    #[serde(default)]
+    pub help_requests: usize,
+    /// `help_requests / peppers`.
+    #[serde(default)]
+    pub help_rate: f64,
+    /// What each attempt (first, second, ...) came to.
+    #[serde(default)]
+    pub by_attempt: Vec<AttemptSummary>,
     /// Mean cycle time of the harvested peppers, s.
     pub mean_cycle: f64,
     /// Its split (perception and planning in wall-clock seconds on the machine that ran it).
@@ -80,22 +136,42 @@ pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
         cut: mean(|t| t.cut),
         storage: mean(|t| t.storage),
     };
-    let mut failures: Vec<FailureCount> = Failure::ALL
-        .iter()
-        .map(|f| FailureCount {
-            failure: *f,
-            label: f.label().to_string(),
-            count: peppers.iter().filter(|p| p.failure == Some(*f)).count(),
+    let failures = count(&peppers.iter().filter_map(|p| p.failure).collect::<Vec<_>>());
+    let most = peppers.iter().map(|p| p.attempts).max().unwrap_or(0);
+    let by_attempt = (1..=most)
+        .map(|n| {
+            let outcomes: Vec<Option<Failure>> = peppers
+                .iter()
+                .filter_map(|p| p.attempt_failures.get(n - 1).copied())
+                .collect();
+            AttemptSummary {
+                attempt: n,
+                made: outcomes.len(),
+                harvested: outcomes.iter().filter(|o| o.is_none()).count(),
+                failures: count(&outcomes.iter().flatten().copied().collect::<Vec<_>>()),
+            }
         })
-        .filter(|c| c.count > 0)
         .collect();
-    failures.sort_by_key(|f| std::cmp::Reverse(f.count));
+    let attempted: Vec<_> = peppers.iter().filter(|p| p.attempts > 0).collect();
+    let first = peppers.iter().filter(|p| p.first_attempt()).count();
+    let help_requests = peppers.iter().map(|p| p.help_requests).sum();
+    let share = |n: usize| n as f64 / peppers.len().max(1) as f64;
     CampaignSummary {
         trials: records.len(),
         peppers: peppers.len(),
         successes,
-        success_rate: successes as f64 / peppers.len().max(1) as f64,
+        success_rate: share(successes),
         success_interval: wilson_interval(successes, peppers.len()),
+        first_attempt_successes: first,
+        first_attempt_rate: share(first),
+        first_attempt_interval: wilson_interval(first, peppers.len()),
+        mean_looks: attempted.iter().map(|p| p.looks).sum::<usize>() as f64
+            / attempted.len().max(1) as f64,
+        retries: peppers.iter().map(|p| p.attempts.saturating_sub(1)).sum(),
+        corrections: peppers.iter().map(|p| p.corrections).sum(),
+        help_requests,
+        help_rate: share(help_requests),
+        by_attempt,
         mean_cycle: mean_times.total(),
         mean_times,
         max_compute: times

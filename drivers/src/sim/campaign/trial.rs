@@ -151,8 +151,30 @@ pub struct PepperResult {
     pub detail: String,
     /// The harvester's phase when its cycle for this pepper ended.
     pub phase: Option<Phase>,
-    /// The cycle that harvested it: where the time went.
+    /// Harvested: where the time of all its attempts went.
     pub times: Option<PhaseTimes>,
+    /// Cycles the harvester spent on it.
+    #[serde(default)]
+    pub attempts: usize,
+    /// Each attempt's failure, in order (`None`: the attempt that harvested it).
+    #[serde(default)]
+    pub attempt_failures: Vec<Option<Failure>>,
+    /// Looks at it from its pre-grasp views, over all attempts.
+    #[serde(default)]
+    pub looks: usize,
+    /// Cuts the pre-cut look moved.
+    #[serde(default)]
+    pub corrections: usize,
+    /// Times the harvester asked the operator for help with it.
+    #[serde(default)]
+    pub help_requests: usize,
+}
+
+impl PepperResult {
+    /// Whether its first attempt harvested it.
+    pub fn first_attempt(&self) -> bool {
+        self.harvested && self.attempts == 1
+    }
 }
 
 /// One trial's record.
@@ -394,8 +416,8 @@ fn physical_failure(world: &SimWorld, i: usize, cycle: &CycleRecord) -> Option<(
 }
 
 /// Every pepper's fate from the simulator's truth. Each cycle belongs to the pepper nearest its
-/// target; a pepper's failure is the first physical failure of its last cycle, else what the
-/// harvester reported; a pepper without a cycle was skipped (within `same` m of a skipped
+/// target (each an attempt at it); a pepper's failure is the first physical failure of its last
+/// cycle, else what the harvester reported; a harvested pepper's times are all its cycles'; a pepper without a cycle was skipped (within `same` m of a skipped
 /// estimate) or never detected. Positions are compared, and reported, in the row's frame (the
 /// platform frame where the platform started), as the platform may have driven.
 pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult> {
@@ -423,17 +445,29 @@ pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult
                 .filter(|c| owner(&in_row(&c.target.centre, c.row)) == Some(i))
                 .collect();
             let harvested = matches!(world.pepper_states()[i], PepperState::Harvested { .. });
+            // What ended one cycle: what the world saw, else what the harvester reported.
+            let ended = |cycle: &CycleRecord| {
+                physical_failure(world, i, cycle).unwrap_or_else(|| match &cycle.outcome {
+                    Outcome::Failed { failure, detail } => (*failure, detail.clone()),
+                    Outcome::Completed => (
+                        Failure::GraspFailure,
+                        "every step ran but the fruit is not in the bin".into(),
+                    ),
+                })
+            };
             let (failure, detail) = if harvested {
                 (None, "in the bin".to_string())
             } else if let Some(last) = mine.last() {
-                let (failure, detail) =
-                    physical_failure(world, i, last).unwrap_or_else(|| match &last.outcome {
-                        Outcome::Failed { failure, detail } => (*failure, detail.clone()),
-                        Outcome::Completed => (
-                            Failure::GraspFailure,
-                            "every step ran but the fruit is not in the bin".into(),
-                        ),
-                    });
+                let (failure, detail) = ended(last);
+                let asked = summary
+                    .help
+                    .iter()
+                    .any(|h| owner(&in_row(&h.centre, h.row)) == Some(i));
+                let detail = if asked {
+                    format!("skipped after {} attempts; the last: {detail}", mine.len())
+                } else {
+                    detail
+                };
                 (Some(failure), detail)
             } else if let Some(s) = summary
                 .skipped
@@ -444,7 +478,26 @@ pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult
             } else {
                 (Some(Failure::NotDetected), "never estimated".into())
             };
-            let times = harvested.then(|| mine.last().map(|c| c.times)).flatten();
+            // Every attempt before the last failed (the pepper was tried again); the last one
+            // harvested it, or failed as above.
+            let attempt_failures = mine
+                .iter()
+                .enumerate()
+                .map(|(k, c)| {
+                    let last = k + 1 == mine.len();
+                    match (last, harvested) {
+                        (true, true) => None,
+                        _ => Some(ended(c).0),
+                    }
+                })
+                .collect();
+            let times = harvested
+                .then(|| {
+                    mine.iter()
+                        .map(|c| c.times)
+                        .reduce(|all, t| all.plus(&t))
+                })
+                .flatten();
             PepperResult {
                 index: i,
                 centre: [centre.x, centre.y, centre.z],
@@ -453,6 +506,15 @@ pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult
                 detail,
                 phase: mine.last().map(|c| c.last_phase),
                 times,
+                attempts: mine.len(),
+                attempt_failures,
+                looks: mine.iter().map(|c| c.looks).sum(),
+                corrections: mine.iter().filter(|c| c.corrected).count(),
+                help_requests: summary
+                    .help
+                    .iter()
+                    .filter(|h| owner(&in_row(&h.centre, h.row)) == Some(i))
+                    .count(),
             }
         })
         .collect()
