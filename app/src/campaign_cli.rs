@@ -27,6 +27,10 @@ use crate::cli::exit;
 use crate::perception_cli;
 use crate::plot;
 
+/// How far above the fitted fruit's top `--blind-cuts` cuts, m: the peduncle leaves the top
+/// along the axis and is 3 cm long or more.
+const BLIND_CUT_HEIGHT: f64 = 0.012;
+
 /// Where estimates come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum PerceptionArg {
@@ -115,6 +119,11 @@ pub struct CampaignArgs {
     /// Plan without the perceived plant (to measure what it saves).
     #[arg(long)]
     pub no_perceived_plant: bool,
+    /// Cut a pepper whose peduncle no look saw on its fitted axis, 12 mm above the fruit,
+    /// instead of skipping it (the default leaves that cut to an operator, and a campaign has
+    /// none).
+    #[arg(long)]
+    pub blind_cuts: bool,
     /// The perceived plant's cell size, m (default 0.01).
     #[arg(long, value_name = "M")]
     pub plant_cell: Option<f64>,
@@ -167,6 +176,7 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
         // Nobody watches a campaign: a target whose attempts are spent is skipped at once
         // (and counted as a help request).
         help_timeout: Some(0.0),
+        blind_cut_height: args.blind_cuts.then_some(BLIND_CUT_HEIGHT),
         ..HarvestOptions::default()
     };
     let plant = &mut harvest.plant;
@@ -284,11 +294,14 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         (PerceptionArg::Full, false) => "full",
         (PerceptionArg::Full, true) => "full (true stem masks)",
     };
-    let perception = if args.no_perceived_plant {
+    let mut perception = if args.no_perceived_plant {
         format!("{perception}, no perceived plant")
     } else {
         perception.to_string()
     };
+    if args.blind_cuts {
+        perception.push_str(", blind cuts");
+    }
     let perception = perception.as_str();
     let plant = HarvestOptions::default().plant;
     let map = if args.no_perceived_plant || args.perception == PerceptionArg::Noise {
@@ -406,7 +419,11 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
         ),
         (
             "help requests".into(),
-            format!("{} ({:.1} % of peppers)", s.help_requests, s.help_rate * 100.0),
+            format!(
+                "{} ({:.1} % of peppers)",
+                s.help_requests,
+                s.help_rate * 100.0
+            ),
             "",
         ),
         (

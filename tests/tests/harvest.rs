@@ -7,9 +7,9 @@
 use std::sync::mpsc::{Sender, channel};
 use std::sync::{Arc, Mutex};
 
-use vader_core::hal::ToolKind;
 use nalgebra::Vector3;
 use vader_core::grasp::ToolRole;
+use vader_core::hal::ToolKind;
 use vader_core::harvest::{
     Command, Event, Failure, Gates, HarvestOptions, Harvester, HelpAnswer, Outcome, Perceiver,
     Perception, PerceptionError, Phase, SetupError, Stage, Summary, admissible,
@@ -824,7 +824,12 @@ fn a_cut_point_15_mm_off_is_corrected_by_the_pre_cut_look_and_missed_without_it(
     let missed = run_with(easy_scene(1, 1), open_loop, displaced(None), |_, _, _| {});
     let pepper = &missed.peppers[0];
     assert!(!pepper.harvested);
-    assert_eq!(pepper.failure, Some(Failure::CutterOffset), "{}", pepper.detail);
+    assert_eq!(
+        pepper.failure,
+        Some(Failure::CutterOffset),
+        "{}",
+        pepper.detail
+    );
     assert_eq!(pepper.corrections, 0);
     assert!(missed.parked);
 }
@@ -922,7 +927,10 @@ fn spent_attempts_ask_for_help_and_skip_take_over_and_the_timeout_do_what_they_s
     assert_eq!(timed_out.summary.help.len(), 1);
     assert_eq!(timed_out.summary.help[0].answer, HelpAnswer::TimedOut);
     assert_eq!(timed_out.summary.help[0].attempts, 2);
-    assert_eq!(timed_out.peppers[0].failure, Some(Failure::PeduncleNotFound));
+    assert_eq!(
+        timed_out.peppers[0].failure,
+        Some(Failure::PeduncleNotFound)
+    );
     assert_eq!(timed_out.summary.skipped.len(), 1);
     assert!(timed_out.parked);
 

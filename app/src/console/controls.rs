@@ -139,7 +139,14 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         if model.phase.0 == Phase::TakenOver {
             command_button(ui, model, "Release", Command::Release, &mut actions);
         } else {
-            button_for(ui, model, "Take over", Command::TakeOver, help, &mut actions);
+            button_for(
+                ui,
+                model,
+                "Take over",
+                Command::TakeOver,
+                help,
+                &mut actions,
+            );
         }
         if help.is_some() {
             button_for(ui, model, "Skip", Command::Skip, help, &mut actions);

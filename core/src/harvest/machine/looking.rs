@@ -108,7 +108,7 @@ impl Harvester {
     }
 
     /// Both arms to `view`'s pre-grasp poses with the wall raised at the target.
-    pub(super) fn to_view(
+    pub(super) fn move_to_view(
         &mut self,
         target: &PepperEstimate,
         view: &PreGrasp,
@@ -153,15 +153,13 @@ impl Harvester {
                 let started = Instant::now();
                 // The next views around the stem axis; failing those, the first ones again,
                 // from higher up.
-                let view = self
-                    .pre_grasp(coarse, &current, next, raise)
-                    .or_else(|e| {
-                        if raise > 0.0 {
-                            Err(e)
-                        } else {
-                            self.pre_grasp(coarse, &current, [0, 0], LOOK_RAISE)
-                        }
-                    });
+                let view = self.pre_grasp(coarse, &current, next, raise).or_else(|e| {
+                    if raise > 0.0 {
+                        Err(e)
+                    } else {
+                        self.pre_grasp(coarse, &current, [0, 0], LOOK_RAISE)
+                    }
+                });
                 self.compute += started.elapsed();
                 let view = match view {
                     Ok(view) => view,
@@ -171,7 +169,7 @@ impl Harvester {
                     }
                 };
                 next = view.next;
-                match self.to_view(coarse, &view, "both arms to another view") {
+                match self.move_to_view(coarse, &view, "both arms to another view") {
                     Ok(()) => {}
                     Err(Stop::Failed(_, e)) => {
                         why.1 = format!("{}; no way to another view: {e}", why.1);
@@ -285,9 +283,8 @@ impl Harvester {
             .filter(|t| (MIN_TURN..=MAX_TURN).contains(&t.angle()))
             .unwrap_or_else(UnitQuaternion::identity);
         // About the planned cut point: turned there, then moved to the one seen.
-        let correction = Translation3::from(cut.coords)
-            * turn
-            * Translation3::from(-planned.coords);
+        let correction =
+            Translation3::from(cut.coords) * turn * Translation3::from(-planned.coords);
         let mut corrected = *candidate;
         corrected.target = correction * candidate.target;
         corrected.retract = correction * candidate.retract;

@@ -456,7 +456,11 @@ impl Harvester {
             Ok(()) => {
                 // In the bin, as far as the harvester can tell: a grasp or cut that missed
                 // leaves the fruit hanging where the next look finds it again, and retries.
-                self.remember_try(at, Failure::GraspFailure, "every step ran but it still hangs");
+                self.remember_try(
+                    at,
+                    Failure::GraspFailure,
+                    "every step ran but it still hangs",
+                );
                 self.forget_estimate(&target.centre);
                 self.close_cycle(Outcome::Completed);
                 Ok(true)
@@ -492,7 +496,10 @@ impl Harvester {
     }
 
     /// The scan (with the survey or not) and the selection of a target.
-    fn scan_and_select(&mut self, survey: bool) -> Result<Option<(PepperEstimate, PreGrasp)>, Stop> {
+    fn scan_and_select(
+        &mut self,
+        survey: bool,
+    ) -> Result<Option<(PepperEstimate, PreGrasp)>, Stop> {
         self.enter(
             Phase::Scan,
             if survey { "survey" } else { "look from home" },
@@ -546,7 +553,7 @@ impl Harvester {
     /// Everything from the pre-grasp move to the fruit in the bin and the arms home.
     fn harvest(&mut self, target: &PepperEstimate, pre_grasp: PreGrasp) -> Result<(), Stop> {
         self.enter(Phase::PreGrasp, "target selected");
-        self.to_view(target, &pre_grasp, "both arms to pre-grasp")?;
+        self.move_to_view(target, &pre_grasp, "both arms to pre-grasp")?;
         self.enter(Phase::FineEstimate, "at pre-grasp");
         let fine = self.look_closely(target, pre_grasp.next)?;
         if let Some(a) = &mut self.attempt {

@@ -60,7 +60,8 @@ impl Harvester {
     /// Drops the survey's estimate of a target just harvested, so it is not looked for again.
     pub(super) fn forget_estimate(&mut self, centre: &Point3<f64>) {
         let same = self.options.same_pepper;
-        self.remembered.retain(|e| (e.centre - centre).norm() >= same);
+        self.remembered
+            .retain(|e| (e.centre - centre).norm() >= same);
     }
 
     /// Notes that the current attempt moved tool `role` to `candidate`.

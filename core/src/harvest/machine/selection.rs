@@ -82,6 +82,14 @@ impl Harvester {
         let homes = self.rig.homes();
         for e in pool {
             self.poll()?;
+            // Two estimates of one pepper: the first one's fate was just decided.
+            if near(
+                &self.finished,
+                &self.in_row(&e.centre),
+                self.options.same_pepper,
+            ) {
+                continue;
+            }
             if self.spent(&e) {
                 self.ask_for_help(&e)?;
                 continue;

@@ -492,11 +492,7 @@ pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult
                 })
                 .collect();
             let times = harvested
-                .then(|| {
-                    mine.iter()
-                        .map(|c| c.times)
-                        .reduce(|all, t| all.plus(&t))
-                })
+                .then(|| mine.iter().map(|c| c.times).reduce(|all, t| all.plus(&t)))
                 .flatten();
             PepperResult {
                 index: i,
