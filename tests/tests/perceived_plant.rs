@@ -95,9 +95,13 @@ fn harvest(aside: f64, perceived_plant: bool) -> (Vec<PepperResult>, Vec<Event>)
         fruit: NoisyPerceiver::new(world.clone(), noise, 7),
         cameras,
     });
+    // One attempt: what a look shows (or its absence does) is measured on the first approach,
+    // not on a retry that comes in from another side.
     let options = HarvestOptions {
         perceived_plant,
         max_cycles: 2,
+        retries: 0,
+        help_timeout: Some(0.0),
         ..HarvestOptions::default()
     };
     let events = Arc::new(Mutex::new(Vec::new()));

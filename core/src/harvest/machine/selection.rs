@@ -80,21 +80,20 @@ impl Harvester {
         // Both arms move to pre-grasp together, so each is checked with the other where it
         // starts from in the rig's design: home.
         let homes = self.rig.homes();
+        // Where help was asked this selection: a second estimate of that pepper is passed over.
+        let mut asked = Vec::new();
         for e in pool {
             self.poll()?;
-            // Two estimates of one pepper: the first one's fate was just decided.
-            if near(
-                &self.finished,
-                &self.in_row(&e.centre),
-                self.options.same_pepper,
-            ) {
+            let at = self.in_row(&e.centre);
+            if near(&asked, &at, self.options.same_pepper) {
                 continue;
             }
             if self.spent(&e) {
                 self.ask_for_help(&e)?;
+                asked.push(at);
                 continue;
             }
-            self.avoid = self.tried_at(&self.in_row(&e.centre));
+            self.avoid = self.tried_at(&at);
             let started = Instant::now();
             // Checked with its own fruit and peduncle kept out of the perceived plant.
             self.sync_plant(keep_out(&e).to_vec());
