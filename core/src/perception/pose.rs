@@ -93,6 +93,21 @@ pub struct PepperEstimate {
 }
 
 impl PepperEstimate {
+    /// Takes the peduncle `other` (another look's estimate of the same pepper) saw, when this
+    /// estimate has none: its cut point, centroid and top, placed where they lie relative to
+    /// `other`'s centre (a look's error moves a fruit and its stalk together, so the offset is
+    /// truer than the points). Whether it took them.
+    pub fn borrow_peduncle(&mut self, other: &PepperEstimate) -> bool {
+        let (None, Some(cut)) = (self.cut_point, other.cut_point) else {
+            return false;
+        };
+        let shift = self.centre - other.centre;
+        self.cut_point = Some(cut + shift);
+        self.peduncle = other.peduncle.map(|p| p + shift);
+        self.peduncle_top = other.peduncle_top.map(|p| p + shift);
+        true
+    }
+
     /// An estimate that is exactly this pepper: its centre, stem axis and cut point known (for
     /// planning from a known pose: the planning report, demos, tests). The peduncle is taken to
     /// be at the cut point; no fitted shape; full quality.
@@ -411,4 +426,34 @@ fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEsti
         quality,
         points,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_borrowed_peduncle_keeps_its_place_on_the_fruit() {
+        let axis = Vector3::z_axis();
+        let seen = PepperEstimate::exact(
+            Point3::new(0.90, 0.25, 0.45),
+            axis,
+            Some(Point3::new(0.91, 0.25, 0.51)),
+        );
+        let mut unseen = PepperEstimate::exact(Point3::new(0.92, 0.24, 0.45), axis, None);
+        assert!(unseen.borrow_peduncle(&seen));
+        let cut = unseen.cut_point.unwrap();
+        assert!(
+            (cut - Point3::new(0.93, 0.24, 0.51)).norm() < 1e-12,
+            "{cut:?}"
+        );
+        // An estimate with a peduncle of its own keeps it; nothing is borrowed from none.
+        let mut own = seen.clone();
+        assert!(!own.borrow_peduncle(&unseen));
+        assert_eq!(own.cut_point, seen.cut_point);
+        let mut bare = PepperEstimate::exact(Point3::new(0.9, 0.2, 0.4), axis, None);
+        let nothing = bare.clone();
+        assert!(!bare.borrow_peduncle(&nothing));
+        assert_eq!(bare.cut_point, None);
+    }
 }

@@ -56,18 +56,23 @@ impl Harvester {
     }
 
     /// Looks from home, then (when `survey`) from each survey view and back home; a pepper
-    /// seen twice (within `same_pepper`) keeps its first estimate. A survey view that cannot be
+    /// seen twice (within `same_pepper`) keeps its first estimate (and the other's peduncle). A survey view that cannot be
     /// planned is left out. Without a survey, the last survey's estimates are added to what home
     /// sees.
     pub(super) fn scan(&mut self, survey: bool) -> Result<Vec<PepperEstimate>, Stop> {
         let mut estimates = self.perceive(Stage::Scan)?;
+        // A pepper seen twice keeps its first estimate, with the peduncle of the second when
+        // only that one saw it.
         let add = |estimates: &mut Vec<PepperEstimate>, more: Vec<PepperEstimate>, same| {
             for e in more {
-                if !estimates
-                    .iter()
-                    .any(|k| (k.centre - e.centre).norm() < same)
+                match estimates
+                    .iter_mut()
+                    .find(|k| (k.centre - e.centre).norm() < same)
                 {
-                    estimates.push(e);
+                    Some(kept) => {
+                        kept.borrow_peduncle(&e);
+                    }
+                    None => estimates.push(e),
                 }
             }
         };
@@ -202,7 +207,7 @@ impl Harvester {
 
     /// One look from where the cameras stand: the estimate nearest the coarse one, kept when
     /// inside the workspace and within `max_fine_shift` of it and with its peduncle seen (or
-    /// the coarse one's). Perception slower than `fine_timeout` keeps the coarse estimate.
+    /// the coarse one's, borrowed). Perception slower than `fine_timeout` keeps the coarse estimate.
     /// `Ok(Err)` says why the look was not good enough, with the fitted fruit of a look that
     /// missed only the peduncle.
     fn look_once(&mut self, coarse: &PepperEstimate) -> Result<Result<PepperEstimate, Miss>, Stop> {
@@ -238,11 +243,9 @@ impl Harvester {
                 "the fine estimate lies outside the workspace".into(),
             );
         }
-        if fine.cut_point.is_some() {
+        let mut fine = fine;
+        if fine.cut_point.is_some() || fine.borrow_peduncle(coarse) {
             return Ok(Ok(fine));
-        }
-        if coarse.cut_point.is_some() {
-            return Ok(Ok(coarse.clone()));
         }
         let fit = fine.fitted.is_some().then_some(fine);
         Ok(Err((
@@ -310,9 +313,12 @@ type Miss = (Failure, String, Option<PepperEstimate>);
 /// other view around the stem axis can be reached), m: about where the peduncle leaves the
 /// fruit, seen from the pre-grasp distance.
 const LOOK_RAISE: f64 = 0.04;
-/// A pre-cut look closer than this to the planned cut leaves it alone, m: the blades close
-/// over 12 mm of stalk either way of the tool centre point.
-pub(super) const CUT_TOLERANCE: f64 = 0.003;
+/// A pre-cut look closer than this to the planned cut leaves it alone, m: an error this size
+/// still cuts (the blades reach 12 mm past the tool centre point, 15 mm inside it and 20 mm to
+/// either side), and correcting for the two looks' noise alone moves the jaws nearer the branch
+/// for nothing (at 3 mm, 83 % of the noise campaign's cuts were moved, and its first attempts
+/// fell from 97 % to 94.5 %).
+const CUT_TOLERANCE: f64 = 0.008;
 /// The stalk's direction is corrected when it moved by at least this much, rad (5°) ...
 const MIN_TURN: f64 = 0.087;
 /// ... and at most this much (20°): farther is a bad look, not a stalk that moved.
