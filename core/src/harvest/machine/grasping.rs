@@ -193,7 +193,23 @@ impl Harvester {
                 )
                 .and_then(|()| {
                     if role == ToolRole::Cutter && self.options.closed_loop_cut {
-                        chosen.candidate = self.aim_cut(estimate, &chosen.candidate)?;
+                        let aimed = self.aim_cut(estimate, &chosen.candidate)?;
+                        if aimed != chosen.candidate {
+                            // Over to the moved approach start, so the way in still runs
+                            // along the tool's axis, as the candidate was checked.
+                            let over = Move::Lines(vec![Line {
+                                arm,
+                                target: aimed.approach_start,
+                                min_fraction: 1.0,
+                            }]);
+                            self.execute(
+                                &format!("{name} over to the corrected cut"),
+                                &over,
+                                true,
+                                Failure::PlanningTimeout,
+                            )?;
+                            chosen.candidate = aimed;
+                        }
                     }
                     let line = Move::Lines(vec![Line {
                         arm,

@@ -257,7 +257,7 @@ impl Harvester {
 
     /// The cutter's look from its pre-cut pose (where it stands): the cut point nearest the
     /// planned one, believed within [`HarvestOptions::max_cut_correction`], moves `candidate`'s
-    /// cut and retract with it when it lies more than [`CUT_TOLERANCE`] away, turned with the
+    /// approach start, cut and retract with it when it lies more than [`CUT_TOLERANCE`] away, turned with the
     /// stalk when its direction moved by [`MIN_TURN`] to [`MAX_TURN`]. A look that sees no
     /// cut point, or one too far, leaves the cut as planned.
     ///
@@ -289,6 +289,7 @@ impl Harvester {
         let correction =
             Translation3::from(cut.coords) * turn * Translation3::from(-planned.coords);
         let mut corrected = *candidate;
+        corrected.approach_start = correction * candidate.approach_start;
         corrected.target = correction * candidate.target;
         corrected.retract = correction * candidate.retract;
         let at = self.now();
