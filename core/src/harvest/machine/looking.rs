@@ -206,8 +206,8 @@ impl Harvester {
     }
 
     /// One look from where the cameras stand: the estimate nearest the coarse one, kept when
-    /// inside the workspace and within `max_fine_shift` of it and with its peduncle seen (or
-    /// the coarse one's, borrowed). Perception slower than `fine_timeout` keeps the coarse estimate.
+    /// inside the workspace and within `max_fine_shift` of it and with its peduncle seen (else
+    /// the coarse estimate, when that saw it). Perception slower than `fine_timeout` keeps the coarse estimate.
     /// `Ok(Err)` says why the look was not good enough, with the fitted fruit of a look that
     /// missed only the peduncle.
     fn look_once(&mut self, coarse: &PepperEstimate) -> Result<Result<PepperEstimate, Miss>, Stop> {
@@ -243,9 +243,14 @@ impl Harvester {
                 "the fine estimate lies outside the workspace".into(),
             );
         }
-        let mut fine = fine;
-        if fine.cut_point.is_some() || fine.borrow_peduncle(coarse) {
+        if fine.cut_point.is_some() {
             return Ok(Ok(fine));
+        }
+        // The coarse estimate whole, not its peduncle moved onto the fine fruit: measured on
+        // the full campaign, the borrowed cut aimed the cutter's mount into the branch (3
+        // collisions in 200 trials, none with the coarse estimate).
+        if coarse.cut_point.is_some() {
+            return Ok(Ok(coarse.clone()));
         }
         let fit = fine.fitted.is_some().then_some(fine);
         Ok(Err((

@@ -153,7 +153,8 @@ pub struct PepperResult {
     pub phase: Option<Phase>,
     /// Harvested: where the time of all its attempts went.
     pub times: Option<PhaseTimes>,
-    /// Cycles the harvester spent on it.
+    /// Attempts the harvester made at it (its cycles, less those that ended in a drive along
+    /// the row to bring it within reach).
     #[serde(default)]
     pub attempts: usize,
     /// Each attempt's failure, in order (`None`: the attempt that harvested it).
@@ -478,17 +479,18 @@ pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult
             } else {
                 (Some(Failure::NotDetected), "never estimated".into())
             };
-            // Every attempt before the last failed (the pepper was tried again); the last one
-            // harvested it, or failed as above.
-            let attempt_failures = mine
-                .iter()
-                .enumerate()
-                .map(|(k, c)| {
-                    let last = k + 1 == mine.len();
-                    match (last, harvested) {
+            // Attempts as the harvester counted them: a cycle whose grasp and cut could not be
+            // planned where the platform stood, followed by a drive, is not one. Of the cycles
+            // of one attempt the last tells how it ended: every attempt before the last failed
+            // (the pepper was tried again); the last one harvested it, or failed as above.
+            let attempts = mine.iter().map(|c| c.attempt).max().unwrap_or(0);
+            let attempt_failures = (1..=attempts)
+                .filter_map(|n| {
+                    let k = mine.iter().rposition(|c| c.attempt == n)?;
+                    Some(match (k + 1 == mine.len(), harvested) {
                         (true, true) => None,
-                        _ => Some(ended(c).0),
-                    }
+                        _ => Some(ended(mine[k]).0),
+                    })
                 })
                 .collect();
             let times = harvested
@@ -502,7 +504,7 @@ pub fn judge(world: &SimWorld, summary: &Summary, same: f64) -> Vec<PepperResult
                 detail,
                 phase: mine.last().map(|c| c.last_phase),
                 times,
-                attempts: mine.len(),
+                attempts,
                 attempt_failures,
                 looks: mine.iter().map(|c| c.looks).sum(),
                 corrections: mine.iter().filter(|c| c.corrected).count(),
