@@ -617,9 +617,10 @@ fn a_pepper_whose_peduncle_is_never_seen_is_left_or_cut_on_its_fitted_axis_if_al
     };
     let left = run_seeing(easy_scene(1, 1), careful, never_seen(), |_, _, _| {});
     assert_eq!(left.peppers[0].failure, Some(Failure::PeduncleNotFound));
-    // Every look of both attempts, none of them a blind cut.
+    // Both attempts looked again, and the cutter from close up, and nothing was cut blind.
     assert_eq!(left.entered(Phase::Cut), 0);
-    assert_eq!(left.peppers[0].looks, 6);
+    assert_eq!(left.peppers[0].attempts, 2);
+    assert!(left.peppers[0].looks > 2, "{} looks", left.peppers[0].looks);
     assert!(left.parked);
     let blind = HarvestOptions {
         blind_cut_height: Some(0.012),
@@ -676,11 +677,13 @@ fn a_harvester_refuses_devices_that_do_not_match_its_rig() {
     );
 }
 
-/// Perception that misses every peduncle in the scan and in the first close look after each
-/// scan (as if a leaf hid it from the pre-grasp views), and sees it from anywhere else.
+/// Perception that misses every peduncle in the scan and in the first `hidden_looks` close
+/// looks after each scan (as if a leaf hid it from the pre-grasp views), and sees it from
+/// anywhere else.
 struct HiddenFromTheFirstView {
     inner: NoisyPerceiver,
     fine_looks: usize,
+    hidden_looks: usize,
 }
 
 impl Perceiver for HiddenFromTheFirstView {
@@ -693,7 +696,7 @@ impl Perceiver for HiddenFromTheFirstView {
             }
             Stage::Fine => {
                 self.fine_looks += 1;
-                self.fine_looks == 1
+                self.fine_looks <= self.hidden_looks
             }
             Stage::PreCut => false,
         };
@@ -713,6 +716,7 @@ fn a_peduncle_hidden_from_the_first_view_is_found_by_a_second_look() {
         Box::new(HiddenFromTheFirstView {
             inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
             fine_looks: 0,
+            hidden_looks: 1,
         }) as Box<dyn Perceiver>
     };
     let looked_again = run_with(
@@ -730,6 +734,7 @@ fn a_peduncle_hidden_from_the_first_view_is_found_by_a_second_look() {
 
     let one_look = HarvestOptions {
         looks: 1,
+        closed_loop_cut: false,
         help_timeout: Some(0.0),
         ..HarvestOptions::default()
     };
@@ -1003,6 +1008,7 @@ fn abort_take_over_and_the_e_stop_work_in_a_look_again_and_when_help_is_needed()
         Box::new(HiddenFromTheFirstView {
             inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
             fine_looks: 0,
+            hidden_looks: 1,
         }) as Box<dyn Perceiver>
     };
     // An abort during a look again gives the target up like anywhere else.
@@ -1056,4 +1062,30 @@ fn abort_take_over_and_the_e_stop_work_in_a_look_again_and_when_help_is_needed()
     let answers: Vec<HelpAnswer> = helped.summary.help.iter().map(|h| h.answer).collect();
     assert_eq!(answers, vec![HelpAnswer::EStopped, HelpAnswer::Skipped]);
     assert!(helped.parked);
+}
+
+#[test]
+fn a_peduncle_no_pre_grasp_view_sees_is_cut_only_where_the_cutter_finds_it() {
+    let hidden_from_every_view = |world| {
+        Box::new(HiddenFromTheFirstView {
+            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
+            fine_looks: 0,
+            hidden_looks: usize::MAX,
+        }) as Box<dyn Perceiver>
+    };
+    let found = run_with(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        hidden_from_every_view,
+        |_, _, _| {},
+    );
+    let pepper = &found.peppers[0];
+    assert!(pepper.harvested, "{}", pepper.detail);
+    assert!(pepper.first_attempt(), "{:?}", pepper.attempt_failures);
+    assert_eq!(pepper.looks, 3, "every look first");
+    assert_eq!(
+        pepper.corrections, 1,
+        "the cut is aimed at what the cutter saw"
+    );
+    assert!(found.parked);
 }

@@ -194,13 +194,25 @@ impl Harvester {
                 }
             }
         }
-        if let (Failure::PeduncleNotFound, Some(above), Some(fine)) =
-            (why.0, self.options.blind_cut_height, fitted)
+        // No look saw the peduncle: where the settings allow blind cuts, cut on the fitted
+        // axis; else, with the closed loop, aim there only for the cutter's close look, which
+        // must find the peduncle before anything is cut.
+        let above = match (self.options.blind_cut_height, self.options.closed_loop_cut) {
+            (Some(above), _) => Some(above),
+            (None, true) => Some(PROVISIONAL_ABOVE),
+            (None, false) => None,
+        };
+        if let (Failure::PeduncleNotFound, Some(above), Some(fine)) = (why.0, above, fitted)
             && let Some((shape, _)) = &fine.fitted
         {
-            let mut blind = fine.clone();
-            blind.cut_point = Some(fine.centre + fine.axis.into_inner() * (shape.c + above));
-            return Ok(blind);
+            let mut aimed = fine.clone();
+            aimed.cut_point = Some(fine.centre + fine.axis.into_inner() * (shape.c + above));
+            if self.options.blind_cut_height.is_none()
+                && let Some(a) = &mut self.attempt
+            {
+                a.unseen_peduncle = true;
+            }
+            return Ok(aimed);
         }
         Err(Stop::Failed(why.0, why.1))
     }
@@ -280,12 +292,29 @@ impl Harvester {
             .iter()
             .filter_map(|e| e.cut_point.map(|c| (c, e.axis)))
             .min_by(|a, b| (a.0 - planned).norm().total_cmp(&(b.0 - planned).norm()));
-        let Some((cut, axis)) = nearest else {
+        // A cut aimed where no look saw the peduncle is made only at one this look sees.
+        let unseen = self.attempt.as_ref().is_some_and(|a| a.unseen_peduncle);
+        let (reach, tolerance) = if unseen {
+            (UNSEEN_REACH, 0.0)
+        } else {
+            (self.options.max_cut_correction, CUT_TOLERANCE)
+        };
+        let cut = nearest.filter(|(cut, _)| (cut - planned).norm() <= reach);
+        let Some((cut, axis)) = cut else {
+            if unseen {
+                return Err(Stop::Failed(
+                    Failure::PeduncleNotFound,
+                    "no look saw the peduncle, nor did the cutter's from close up".into(),
+                ));
+            }
             return Ok(*candidate);
         };
         let shift = (cut - planned).norm();
-        if shift < CUT_TOLERANCE || shift > self.options.max_cut_correction {
+        if shift < tolerance {
             return Ok(*candidate);
+        }
+        if let Some(a) = &mut self.attempt {
+            a.unseen_peduncle = false;
         }
         let turn = UnitQuaternion::rotation_between(&estimate.axis, &axis)
             .filter(|t| (MIN_TURN..=MAX_TURN).contains(&t.angle()))
@@ -311,6 +340,13 @@ impl Harvester {
         Ok(corrected)
     }
 }
+
+/// Where the cutter aims for its close look when no look saw the peduncle, m above the fitted
+/// fruit's top along its axis: the peduncle leaves the top there.
+const PROVISIONAL_ABOVE: f64 = 0.012;
+/// How far from that aim the close look may find the peduncle, m: the fitted axis can be
+/// tilted by a few degrees, which moves a point 5 cm up it by centimetres.
+const UNSEEN_REACH: f64 = 0.04;
 
 /// Why a look was not good enough, and the fitted fruit of one that missed only the peduncle.
 type Miss = (Failure, String, Option<PepperEstimate>);

@@ -190,6 +190,9 @@ struct Attempt {
     looks: usize,
     /// Whether the pre-cut look moved the cut.
     corrected: bool,
+    /// Whether the cut is aimed where no look saw the peduncle, until the pre-cut look finds
+    /// it.
+    unseen_peduncle: bool,
     /// The candidates this attempt moved to.
     used: Avoid,
 }
@@ -449,6 +452,7 @@ impl Harvester {
             number: self.attempts_at(&at) + 1,
             looks: 0,
             corrected: false,
+            unseen_peduncle: false,
             used: Avoid::default(),
         });
         self.resync_plant();

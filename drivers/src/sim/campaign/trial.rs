@@ -174,7 +174,7 @@ pub struct PepperResult {
 impl PepperResult {
     /// Whether its first attempt harvested it.
     pub fn first_attempt(&self) -> bool {
-        self.harvested && self.attempts == 1
+        self.harvested && self.attempt_failures.first() == Some(&None)
     }
 }
 
