@@ -290,7 +290,7 @@ impl Harvester {
         let seen = self.perceive(Stage::PreCut)?;
         let nearest = seen
             .iter()
-            .filter_map(|e| e.cut_point.map(|c| (c, e.axis)))
+            .filter_map(|e| e.cut_point.map(|c| (c, e)))
             .min_by(|a, b| (a.0 - planned).norm().total_cmp(&(b.0 - planned).norm()));
         // A cut aimed where no look saw the peduncle is made only at one this look sees.
         let unseen = self.attempt.as_ref().is_some_and(|a| a.unseen_peduncle);
@@ -300,7 +300,7 @@ impl Harvester {
             (self.options.max_cut_correction, CUT_TOLERANCE)
         };
         let cut = nearest.filter(|(cut, _)| (cut - planned).norm() <= reach);
-        let Some((cut, axis)) = cut else {
+        let Some((cut, close)) = cut else {
             if unseen {
                 return Err(Stop::Failed(
                     Failure::PeduncleNotFound,
@@ -313,9 +313,17 @@ impl Harvester {
         if shift < tolerance {
             return Ok(*candidate);
         }
+        // The target's estimate takes the cut and the stalk's top seen from close up, so the
+        // branch assumed there is planned around on the way in.
         if let Some(a) = &mut self.attempt {
             a.unseen_peduncle = false;
+            if let Some(fine) = &mut a.fine {
+                fine.cut_point = Some(cut);
+                fine.peduncle_top = close.peduncle_top.or(fine.peduncle_top);
+            }
         }
+        self.resync_plant();
+        let axis = close.axis;
         let turn = UnitQuaternion::rotation_between(&estimate.axis, &axis)
             .filter(|t| (MIN_TURN..=MAX_TURN).contains(&t.angle()))
             .unwrap_or_else(UnitQuaternion::identity);
