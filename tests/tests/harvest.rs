@@ -686,6 +686,17 @@ struct HiddenFromTheFirstView {
     hidden_looks: usize,
 }
 
+/// Makes the trial's [`HiddenFromTheFirstView`] perceiver, hiding `looks` close looks.
+fn hidden_from(looks: usize) -> impl Fn(SharedWorld) -> Box<dyn Perceiver> + Copy {
+    move |world| {
+        Box::new(HiddenFromTheFirstView {
+            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
+            fine_looks: 0,
+            hidden_looks: looks,
+        })
+    }
+}
+
 impl Perceiver for HiddenFromTheFirstView {
     fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
         let mut seen = self.inner.perceive(stage)?;
@@ -712,13 +723,7 @@ impl Perceiver for HiddenFromTheFirstView {
 
 #[test]
 fn a_peduncle_hidden_from_the_first_view_is_found_by_a_second_look() {
-    let hidden = |world| {
-        Box::new(HiddenFromTheFirstView {
-            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
-            fine_looks: 0,
-            hidden_looks: 1,
-        }) as Box<dyn Perceiver>
-    };
+    let hidden = hidden_from(1);
     let looked_again = run_with(
         easy_scene(1, 1),
         HarvestOptions::default(),
@@ -1004,13 +1009,7 @@ fn spent_attempts_ask_for_help_and_skip_take_over_and_the_timeout_do_what_they_s
 
 #[test]
 fn abort_take_over_and_the_e_stop_work_in_a_look_again_and_when_help_is_needed() {
-    let hidden = |world| {
-        Box::new(HiddenFromTheFirstView {
-            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
-            fine_looks: 0,
-            hidden_looks: 1,
-        }) as Box<dyn Perceiver>
-    };
+    let hidden = hidden_from(1);
     // An abort during a look again gives the target up like anywhere else.
     let aborted = run_with(
         easy_scene(1, 1),
@@ -1066,13 +1065,7 @@ fn abort_take_over_and_the_e_stop_work_in_a_look_again_and_when_help_is_needed()
 
 #[test]
 fn a_peduncle_no_pre_grasp_view_sees_is_cut_only_where_the_cutter_finds_it() {
-    let hidden_from_every_view = |world| {
-        Box::new(HiddenFromTheFirstView {
-            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
-            fine_looks: 0,
-            hidden_looks: usize::MAX,
-        }) as Box<dyn Perceiver>
-    };
+    let hidden_from_every_view = hidden_from(usize::MAX);
     let found = run_with(
         easy_scene(1, 1),
         HarvestOptions::default(),
