@@ -3,13 +3,34 @@
 
 use std::time::Instant;
 
-use crate::grasp::{Candidate, Chosen, ToolRole, candidates, choose, storage_configuration};
+use thiserror::Error;
+
+use crate::grasp::{
+    Candidate, Chosen, GraspError, ToolRole, candidates, choose, storage_configuration,
+};
 use crate::harvest::event::{Event, Failure};
 use crate::harvest::motion::{Line, Move};
 use crate::perception::pose::PepperEstimate;
 use crate::robot::Joints;
 
 use super::{Harvester, PROVISIONAL_CUT, PreGrasp, Stop};
+
+/// Why no candidate of a tool could be chosen.
+#[derive(Debug, Error)]
+pub(super) enum CandidateError {
+    /// The candidates could not be made (no cut point, an estimate that is not finite).
+    #[error("{0}")]
+    Made(#[source] GraspError),
+    /// None of them is feasible for the named arm.
+    #[error("{arm}: {source}")]
+    Infeasible {
+        /// The arm's name.
+        arm: String,
+        /// Each candidate's reason.
+        #[source]
+        source: GraspError,
+    },
+}
 
 /// Where a candidate's arm looks from before its approach.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,7 +53,7 @@ impl Harvester {
         current: &[Joints],
         from: [usize; 2],
         raise: f64,
-    ) -> Result<PreGrasp, String> {
+    ) -> Result<PreGrasp, CandidateError> {
         let mut looked_at = target.clone();
         if looked_at.cut_point.is_none() {
             looked_at.cut_point =
@@ -62,10 +83,10 @@ impl Harvester {
         current: &[Joints],
         from: usize,
         view: Viewpoint,
-    ) -> Result<(Chosen, usize), String> {
+    ) -> Result<(Chosen, usize), CandidateError> {
         let arm = self.arm_of(role);
         let mut all: Vec<Candidate> =
-            candidates(estimate, role, &self.options.grasp).map_err(|e| e.to_string())?;
+            candidates(estimate, role, &self.options.grasp).map_err(CandidateError::Made)?;
         self.untried_first(role, &mut all);
         match view {
             Viewpoint::Raised(raise) => {
@@ -90,7 +111,10 @@ impl Harvester {
             &self.options.grasp,
             &self.options.ik,
         )
-        .map_err(|e| format!("{}: {e}", self.rig.arms[arm].name));
+        .map_err(|source| CandidateError::Infeasible {
+            arm: self.rig.arms[arm].name.clone(),
+            source,
+        });
         let at = chosen.as_ref().ok().map(|chosen| {
             rest.iter()
                 .position(|c| c.approach_start == chosen.candidate.approach_start)
@@ -127,7 +151,7 @@ impl Harvester {
             let (grasp, at) = match grasp {
                 Ok(found) => found,
                 Err(e) => {
-                    why.push(e);
+                    why.push(e.to_string());
                     break Err(why.join("; then "));
                 }
             };
@@ -168,7 +192,7 @@ impl Harvester {
             let (chosen, at) = match chosen {
                 Ok(found) => found,
                 Err(e) => {
-                    why.push(e);
+                    why.push(e.to_string());
                     break;
                 }
             };

@@ -118,7 +118,7 @@ impl Harvester {
                         centre: e.centre,
                         drive_to,
                     }),
-                    None => self.give_up(&e.centre, Failure::Unreachable, reason),
+                    None => self.give_up(&e.centre, Failure::Unreachable, reason.to_string()),
                 },
             }
         }
