@@ -277,17 +277,36 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         Some(r) => r.publisher(trial, seed, world),
         None => unwatched(trial, seed, world),
     };
+    // A signal lets the running trials finish and starts no other: the report and the
+    // recording (closed with its summary) cover the trials that ran.
+    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
     let began = Instant::now();
-    let records = run_campaign(&setup, trials, args.seed, jobs, &watch, &|record, done| {
-        if let Some(r) = &recording {
-            r.finished(record);
-        }
-        bar.set_position(done as u64)
-    });
+    let records = run_campaign(
+        &setup,
+        trials,
+        args.seed,
+        jobs,
+        stop.flag(),
+        &watch,
+        &|record, done| {
+            if let Some(r) = &recording {
+                r.finished(record);
+            }
+            bar.set_position(done as u64)
+        },
+    );
     bar.finish_and_clear();
     let recorded = recording.map(|r| (r.path().to_path_buf(), r.close()));
     let records = records.map_err(anyhow::Error::msg)?;
     let wall_time = began.elapsed().as_secs_f64();
+    let stopped = stop.signal().filter(|_| records.len() < trials);
+    if let (Some(signal), true) = (stopped, records.is_empty()) {
+        writeln!(
+            out,
+            "stopped by {signal} before any of {trials} trials finished; the recording is closed"
+        )?;
+        return Ok(stop.exit_code());
+    }
     let summary = summarise(&records);
     let perception = match (args.perception, args.truth_stems) {
         (PerceptionArg::Noise, _) => "noise",
@@ -315,9 +334,13 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         )
     };
     let machine = machine();
+    let ran = match stopped {
+        Some(signal) => format!("{} of {trials} trials (stopped by {signal})", records.len()),
+        None => format!("{trials} trials"),
+    };
     writeln!(
         out,
-        "VADER simulation campaign: {trials} trials (seed {}), perception {perception}{map}, {} pepper(s) per scene, {jobs} jobs, {wall_time:.1} s on {machine}\n",
+        "VADER simulation campaign: {ran} (seed {}), perception {perception}{map}, {} pepper(s) per scene, {jobs} jobs, {wall_time:.1} s on {machine}\n",
         args.seed, args.peppers
     )?;
     print_table(&summary, rig.config.motion.velocity_scaling, out)?;
@@ -375,6 +398,14 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
                 .error
                 .map_or(String::new(), |e| format!(", stopped: {e}"))
         )?;
+    }
+    if let Some(signal) = stopped {
+        writeln!(
+            out,
+            "stopped by {signal} after {} of {trials} trials: the report covers those, and the recording is closed",
+            records.len()
+        )?;
+        return Ok(stop.exit_code());
     }
     Ok(exit::OK)
 }

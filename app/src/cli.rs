@@ -250,8 +250,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
     let rig = Rig::load(&rig_path).with_context(|| "cannot load the rig".to_string())?;
     tracing::info!(path = %rig_path.display(), arms = rig.arms.len(), "rig loaded");
     let Some(command) = cli.command else {
-        console_cli::execute(&rig, &cli.console)?;
-        return Ok(exit::OK);
+        return console_cli::execute(&rig, &cli.console, out);
     };
     match command {
         Command::Demo => {
@@ -401,7 +400,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
         } => export_cli::execute(&session, dataset.as_deref(), metrics.as_deref(), out),
         Command::Review { session } => {
             crate::console::review(rig, &session)?;
-            Ok(exit::OK)
+            console_cli::stopped_by_signal("the review window closed", out)
         }
         Command::PlanReport {
             peppers,

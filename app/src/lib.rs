@@ -14,6 +14,7 @@ mod perception_cli;
 mod plot;
 pub mod render;
 mod sim_cli;
+pub mod stop;
 
 /// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).
 pub fn init_logging() {

@@ -115,7 +115,7 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
         .env("DISPLAY", &x.display)
         .env("RUST_LOG", "vader_app=info")
         .env("XDG_RUNTIME_DIR", &runtime)
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("vader starts");
@@ -159,17 +159,40 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
         }
         shot = screenshot(&x.display);
     }
-    let _ = vader.kill();
-    let _ = vader.wait();
-    // Killed mid-session, its recording still reads up to its last complete chunk, a second
-    // or so before the kill: the harvested cycle is in it.
+    // Stopped as the system stops a service: the window closes, the arms stop and the
+    // recording is closed with its summary, which the official MCAP library reads.
+    let term = Command::new("kill")
+        .arg("-TERM")
+        .arg(vader.id().to_string())
+        .status()
+        .expect("kill runs");
+    assert!(term.success());
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(status) = vader.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the console ignored SIGTERM");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut said = String::new();
+    std::io::Read::read_to_string(&mut vader.stdout.take().unwrap(), &mut said).unwrap();
+    assert_eq!(status.code(), Some(143), "{said}");
+    assert!(
+        said.contains("stopped by SIGTERM: the window closed"),
+        "{said}"
+    );
     let file = std::fs::read_dir(&sessions)
         .expect("the session was recorded")
         .flatten()
         .next()
         .expect("one file")
         .path();
+    let bytes = std::fs::read(&file).unwrap();
+    let summary = mcap::read::Summary::read(&bytes).unwrap();
+    assert!(summary.is_some_and(|s| s.stats.is_some_and(|s| s.message_count > 0)));
     let recording = Recording::open(&file).unwrap();
+    assert!(recording.warnings.is_empty(), "{:?}", recording.warnings);
     let (cycles, _) = recording.decode::<CycleMessage>(&channels::CYCLES);
     if harvested {
         assert!(

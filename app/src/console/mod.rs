@@ -21,7 +21,8 @@ pub use app::ConsoleApp;
 pub use session::{Session, SessionConfig};
 pub use teleop::TeleopConfig;
 
-/// Opens the console window on `config` and runs until it is closed.
+/// Opens the console window on `config` and runs until it is closed (by the operator, the
+/// window system or a stop signal, see [`crate::stop`]).
 pub fn run(config: SessionConfig) -> anyhow::Result<()> {
     open_window("VADER console", move |cc| ConsoleApp::new(cc, config))
 }
@@ -56,6 +57,35 @@ fn open_window(
         renderer: eframe::Renderer::Wgpu,
         ..Default::default()
     };
-    eframe::run_native(title, options, Box::new(move |cc| Ok(Box::new(make(cc)))))
-        .map_err(|e| anyhow::anyhow!("the console window: {e}"))
+    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+    eframe::run_native(
+        title,
+        options,
+        Box::new(move |cc| {
+            close_on_stop(stop, cc.egui_ctx.clone());
+            Ok(Box::new(make(cc)))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("the console window: {e}"))
+}
+
+/// How often the stop watcher looks at the signal flag.
+const STOP_POLL: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// Closes the window once a stop signal came. The close takes the usual way out: the session
+/// is dropped, its harvester stops the arms and its recording is closed with its summary.
+fn close_on_stop(stop: &'static crate::stop::StopRequest, ctx: eframe::egui::Context) {
+    let watch = move || {
+        while !stop.requested() {
+            std::thread::sleep(STOP_POLL);
+        }
+        ctx.send_viewport_cmd(eframe::egui::ViewportCommand::Close);
+        ctx.request_repaint();
+    };
+    if let Err(e) = std::thread::Builder::new()
+        .name("stop watch".into())
+        .spawn(watch)
+    {
+        tracing::warn!("no stop watcher ({e}): a signal ends the console only at its second");
+    }
 }

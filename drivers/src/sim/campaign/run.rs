@@ -3,7 +3,7 @@
 //! campaign seed, so any trial replays alone from the seed in its record.
 
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use super::trial::{TrialRecord, TrialSetup, Watch, Worker, run_watched};
 use crate::sim::{GOLDEN_GAMMA, splitmix};
@@ -20,12 +20,14 @@ pub fn trial_seed(seed: u64, trial: usize) -> u64 {
 
 /// Runs `trials` trials on `jobs` threads, each publishing where `watch` says, calling `done`
 /// with each record and the number finished so far. The first trial that cannot be set up stops
-/// the campaign with its error.
+/// the campaign with its error. Once `stop` is set no trial starts; the ones running finish
+/// (seconds each), and the records are those of the trials finished.
 pub fn run_campaign(
     setup: &TrialSetup,
     trials: usize,
     seed: u64,
     jobs: usize,
+    stop: &AtomicBool,
     watch: &Watch<'_>,
     done: &(dyn Fn(&TrialRecord, usize) + Sync),
 ) -> Result<Vec<TrialRecord>, String> {
@@ -39,7 +41,10 @@ pub fn run_campaign(
                 let mut worker = Worker::default();
                 loop {
                     let trial = next.fetch_add(1, Ordering::Relaxed);
-                    if trial >= trials || error.lock().is_ok_and(|e| e.is_some()) {
+                    if trial >= trials
+                        || stop.load(Ordering::SeqCst)
+                        || error.lock().is_ok_and(|e| e.is_some())
+                    {
                         return;
                     }
                     let seed = trial_seed(seed, trial);
