@@ -400,7 +400,8 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
         } => export_cli::execute(&session, dataset.as_deref(), metrics.as_deref(), out),
         Command::Review { session } => {
             crate::console::review(rig, &session)?;
-            console_cli::stopped_by_signal("the review window closed", out)
+            let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+            Ok(stop.exit("the review window closed", out)?)
         }
         Command::PlanReport {
             peppers,

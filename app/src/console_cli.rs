@@ -151,18 +151,9 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
 /// (and a line saying so) when a signal closed it.
 pub fn execute(rig: &Rig, args: &ConsoleArgs, out: &mut dyn std::io::Write) -> Result<i32> {
     console::run(session_config(rig, args)?)?;
-    stopped_by_signal(
+    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+    Ok(stop.exit(
         "the window closed, the arms stopped and the session's recording is closed",
         out,
-    )
-}
-
-/// The exit status after a window closed: a signal's, with a line saying which and `what`
-/// happened, or success.
-pub fn stopped_by_signal(what: &str, out: &mut dyn std::io::Write) -> Result<i32> {
-    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
-    if let Some(signal) = stop.signal() {
-        writeln!(out, "stopped by {signal}: {what}")?;
-    }
-    Ok(stop.exit_code())
+    )?)
 }

@@ -76,6 +76,8 @@ fn default_config() -> PathBuf {
 
 /// Runs the station (or the calibration).
 pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> {
+    // Before the first line says it serves: a signal from then on stops it cleanly.
+    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
     let path = args.config.clone().unwrap_or_else(default_config);
     let mut config = GelloConfig::load(&path).map_err(anyhow::Error::msg)?;
     if config.arm.len() != rig.arms.len() {
@@ -158,7 +160,7 @@ pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> 
         .seconds
         .is_none_or(|s| started.elapsed().as_secs_f64() < s)
     {
-        if station.finished() {
+        if station.finished() || stop.requested() {
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
@@ -168,10 +170,11 @@ pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> 
         }
     }
     drop(sim);
-    match station.stop() {
-        Ok(()) => Ok(exit::OK),
-        Err(e) => bail!(e),
-    }
+    station.stop().map_err(anyhow::Error::msg)?;
+    Ok(stop.exit(
+        "the station closed its link; the console holds the arms where they stand",
+        out,
+    )?)
 }
 
 /// One status line: the role, counts and the round trip's percentiles.
@@ -268,8 +271,10 @@ pub fn parse_ids(spec: &str) -> Result<Vec<u8>> {
 }
 
 /// `vader simulate dynamixel`: serves simulated XL330 servos on a pseudo-terminal and prints
-/// its path, until killed (or `seconds`).
+/// its path, until a stop signal (or `seconds`).
 pub fn simulate_bus(ids: &str, seconds: Option<f64>, out: &mut dyn Write) -> Result<i32> {
+    // Before the first line says it serves: a signal from then on stops it cleanly.
+    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
     let ids = parse_ids(ids)?;
     let bus = Arc::new(Mutex::new(SimBus::new(ids.iter().copied())));
     let port = SimPort::spawn(bus).context("cannot open a pseudo-terminal")?;
@@ -281,10 +286,11 @@ pub fn simulate_bus(ids: &str, seconds: Option<f64>, out: &mut dyn Write) -> Res
     )?;
     out.flush()?;
     let started = Instant::now();
-    while seconds.is_none_or(|s| started.elapsed().as_secs_f64() < s) {
+    while seconds.is_none_or(|s| started.elapsed().as_secs_f64() < s) && !stop.requested() {
         std::thread::sleep(Duration::from_millis(50));
     }
-    Ok(exit::OK)
+    drop(port);
+    Ok(stop.exit("the simulated bus closed", out)?)
 }
 
 #[cfg(test)]

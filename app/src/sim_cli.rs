@@ -187,7 +187,8 @@ pub fn execute(rig: &Rig, command: SimCommand, out: &mut dyn Write) -> Result<i3
     }
 }
 
-/// `vader simulate xarm`: serves a simulated xArm controller until killed (or for `seconds`).
+/// `vader simulate xarm`: serves a simulated xArm controller until a stop signal (or for
+/// `seconds`).
 pub fn simulate_device(
     rig: &Rig,
     device: &str,
@@ -202,6 +203,8 @@ pub fn simulate_device(
     if device != "xarm" {
         anyhow::bail!("unknown device `{device}` (`xarm` and `dynamixel` are simulated)");
     }
+    // Before the first line says it serves: a signal from then on stops it cleanly.
+    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
     let placed = rig
         .arm(arm)
         .with_context(|| format!("the rig has no arm `{arm}`"))?;
@@ -217,8 +220,9 @@ pub fn simulate_device(
     )?;
     out.flush()?;
     let started = std::time::Instant::now();
-    while seconds.is_none_or(|s| started.elapsed().as_secs_f64() < s) {
+    while seconds.is_none_or(|s| started.elapsed().as_secs_f64() < s) && !stop.requested() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
-    Ok(crate::cli::exit::OK)
+    drop(server);
+    Ok(stop.exit("the simulated controller closed its connections", out)?)
 }

@@ -65,6 +65,15 @@ impl StopRequest {
         }
     }
 
+    /// The command's exit status once it stopped: success when no signal came, else a line on
+    /// `out` naming the signal and `what` was done about it, and `128 + signal`.
+    pub fn exit(&self, what: &str, out: &mut dyn std::io::Write) -> std::io::Result<i32> {
+        if let Some(signal) = self.signal() {
+            writeln!(out, "stopped by {signal}: {what}")?;
+        }
+        Ok(self.exit_code())
+    }
+
     /// The exit status of a process stopped by the signal (`128 + signal`, as a shell reports
     /// it), or 0 when none came.
     pub fn exit_code(&self) -> i32 {

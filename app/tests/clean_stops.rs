@@ -59,17 +59,7 @@ fn signal(child: &Child, name: &str) {
 
 /// The exit status and the standard output, within `limit`.
 fn wait_for_exit(child: &mut Child, limit: Duration) -> (Option<i32>, String) {
-    let began = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        if began.elapsed() > limit {
-            let _ = child.kill();
-            panic!("still running {limit:?} after the signal");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = exit_status(child, limit);
     let mut out = String::new();
     child
         .stdout
@@ -77,7 +67,22 @@ fn wait_for_exit(child: &mut Child, limit: Duration) -> (Option<i32>, String) {
         .unwrap()
         .read_to_string(&mut out)
         .unwrap();
-    (status.code(), out)
+    (status, out)
+}
+
+/// The exit status within `limit` (killed and failed past it).
+fn exit_status(child: &mut Child, limit: Duration) -> Option<i32> {
+    let began = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status.code();
+        }
+        if began.elapsed() > limit {
+            let _ = child.kill();
+            panic!("still running {limit:?} after the signal");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 #[test]
@@ -122,8 +127,7 @@ fn a_second_signal_ends_it_at_once() {
     wait_for_recording(&dir.join("session.mcap"), 1, &mut vader);
     signal(&vader, "INT");
     signal(&vader, "INT");
-    let (status, _) = wait_for_exit(&mut vader, Duration::from_secs(5));
-    assert_eq!(status, Some(130));
+    assert_eq!(exit_status(&mut vader, Duration::from_secs(5)), Some(130));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -153,4 +157,52 @@ fn a_killed_recording_keeps_its_closed_chunks_for_standard_readers() {
     assert!(messages > 100, "{messages} messages");
     assert!(channels.len() > 2, "{channels:?}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Starts `vader ARGS`, waits for its first line (it is serving), signals it and returns the
+/// exit status and its output.
+fn served_then_signalled(args: &[&str], name: &str) -> (Option<i32>, String) {
+    use std::io::BufRead;
+    let mut vader = Command::new(env!("CARGO_BIN_EXE_vader"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("vader starts");
+    let mut lines = std::io::BufReader::new(vader.stdout.take().unwrap());
+    let mut first = String::new();
+    lines.read_line(&mut first).unwrap();
+    signal(&vader, name);
+    let mut rest = String::new();
+    lines.read_to_string(&mut rest).unwrap();
+    (
+        exit_status(&mut vader, Duration::from_secs(10)),
+        first + &rest,
+    )
+}
+
+#[test]
+fn the_device_simulators_stop_on_a_signal() {
+    let (status, said) = served_then_signalled(
+        &[
+            "simulate",
+            "xarm",
+            "--listen",
+            "127.0.0.1:0",
+            "--report",
+            "127.0.0.1:0",
+        ],
+        "TERM",
+    );
+    assert_eq!(status, Some(143), "{said}");
+    assert!(
+        said.contains("listening") && said.contains("stopped by SIGTERM: the simulated controller"),
+        "{said}"
+    );
+    let (status, said) = served_then_signalled(&["simulate", "dynamixel", "--ids", "1-2"], "INT");
+    assert_eq!(status, Some(130), "{said}");
+    assert!(
+        said.contains("stopped by SIGINT: the simulated bus closed"),
+        "{said}"
+    );
 }
