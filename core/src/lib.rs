@@ -11,6 +11,7 @@ pub mod collision;
 pub mod grasp;
 pub mod hal;
 pub mod harvest;
+pub mod panic;
 pub mod perception;
 pub mod planning;
 pub mod plant;

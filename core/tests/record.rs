@@ -221,3 +221,34 @@ fn work_beyond_the_queue_memory_is_dropped_and_counted() {
     assert_eq!((stats.written, stats.dropped), (1, 1));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_writer_that_panics_says_so_and_its_file_keeps_what_was_written() {
+    let dir = scratch("writer-panic");
+    let path = dir.join("one.mcap");
+    let recorder = Recorder::create(&path).unwrap();
+    for i in 0..5 {
+        assert!(recorder.record(&LOG, i as f64 * 0.01, &line(i)));
+    }
+    // Work queued for the writer thread that panics there, on purpose.
+    assert!(recorder.record_with(0, || panic!("a frame that cannot be encoded")));
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while !recorder.stats().writer_died {
+        assert!(std::time::Instant::now() < deadline, "the writer lives on");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let stats = recorder.stats();
+    assert_eq!(
+        stats.error.as_deref(),
+        Some("the writer thread panicked: a frame that cannot be encoded")
+    );
+    assert!(
+        !recorder.record(&LOG, 1.0, &line(9)),
+        "nothing is taken any more"
+    );
+    recorder.close();
+    // The messages before the panic are in the file, with its summary.
+    let recording = Recording::open(&path).unwrap();
+    assert_eq!(recording.count(&LOG), 5, "{:?}", recording.warnings);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -5,6 +5,7 @@
 //! every tick while enabled as a [`TeleopTick`] to a tap (the session's recording), if given.
 
 use std::collections::VecDeque;
+use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
@@ -84,6 +85,10 @@ pub struct TeleopStatus {
     pub jitter: Jitter,
     /// The latest device problem, in words.
     pub problem: Option<String>,
+    /// Why the follower's thread died (a panic), once it did: the arms were stopped and the
+    /// loop drives nothing any more.
+    #[serde(default)]
+    pub died: Option<String>,
 }
 
 impl TeleopStatus {
@@ -133,7 +138,12 @@ impl FollowerLoop {
         let stopping = stop.clone();
         let thread = std::thread::Builder::new()
             .name("teleop follower".into())
-            .spawn(move || state.run(&stopping))
+            .spawn(move || {
+                let ran = catch_unwind(AssertUnwindSafe(|| state.run(&stopping)));
+                if let Err(payload) = ran {
+                    state.died(&vader_core::panic::message(payload.as_ref()));
+                }
+            })
             .map_err(|e| format!("cannot start the follower thread: {e}"))?;
         Ok(FollowerLoop {
             enabled,
@@ -274,8 +284,24 @@ impl LoopState {
                 max: sorted.last().copied().unwrap_or_default(),
             },
             problem: self.problem.clone(),
+            died: None,
         };
         (self.publish)(&status);
         *self.status.lock().unwrap_or_else(PoisonError::into_inner) = status;
+    }
+
+    /// After the loop panicked: stops every arm, and says why in the status (a publisher that
+    /// panics again is not asked twice).
+    fn died(&mut self, message: &str) {
+        for arm in &mut self.rig.arms {
+            let _ = arm.stop();
+        }
+        let status = {
+            let mut status = self.status.lock().unwrap_or_else(PoisonError::into_inner);
+            status.enabled = false;
+            status.died = Some(format!("the teleop follower thread panicked: {message}"));
+            status.clone()
+        };
+        let _ = catch_unwind(AssertUnwindSafe(|| (self.publish)(&status)));
     }
 }

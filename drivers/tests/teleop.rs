@@ -457,3 +457,30 @@ fn a_second_station_only_watches_and_bad_messages_are_rejected() {
         std::thread::sleep(Duration::from_millis(10));
     }
 }
+
+#[test]
+fn a_follower_thread_that_panics_stops_the_arms_and_says_why() {
+    let running = Running::new();
+    let server = Arc::new(server(2));
+    let rig = follower_rig(&running.world).unwrap();
+    // The status publisher runs on the follower's thread: its first report panics, on purpose.
+    let follower = FollowerLoop::spawn(
+        server,
+        rig,
+        TeleopOptions::default(),
+        Box::new(|_| panic!("the console's status channel is broken")),
+        None,
+    )
+    .unwrap();
+    follower.enable(true);
+    let status = wait_for(&follower, Duration::from_secs(5), |s| s.died.is_some());
+    assert_eq!(
+        status.died.as_deref(),
+        Some("the teleop follower thread panicked: the console's status channel is broken")
+    );
+    assert!(!status.enabled);
+    for arm in 0..2 {
+        let state = running.world.lock().unwrap().arm_state(arm);
+        assert_eq!(state.velocities.amax(), 0.0, "arm {arm} still moves");
+    }
+}

@@ -78,7 +78,8 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         actions.push(Action::Command(Command::EStop));
     }
     ui.horizontal(|ui| {
-        let latched = model.phase.0 == Phase::EStopped && model.run == RunStatus::Running;
+        let latched = model.phase.0 == Phase::EStopped
+            && matches!(model.run, RunStatus::Running | RunStatus::Died(_));
         let e_stop = egui::Button::new(
             egui::RichText::new(if latched { "E-STOPPED" } else { "E-STOP" })
                 .strong()
@@ -94,7 +95,7 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         {
             actions.push(Action::Command(Command::EStop));
         }
-        if latched {
+        if latched && model.run == RunStatus::Running {
             command_button(ui, model, "Reset e-stop", Command::ResetEStop, &mut actions);
         } else if model.phase.0 == Phase::Faulted && model.run == RunStatus::Running {
             // The same reset: the harvester reconnects the lost device and parks the arms.
@@ -109,12 +110,17 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
             RunStatus::Ready => start,
             RunStatus::Running => start.on_disabled_hover_text("the harvest is running"),
             RunStatus::Finished(_) => start.on_disabled_hover_text("the harvest is over"),
-            RunStatus::Failed(why) => start.on_disabled_hover_text(why.as_str()),
+            RunStatus::Failed(why) | RunStatus::Died(why) => {
+                start.on_disabled_hover_text(why.as_str())
+            }
         };
         if start.clicked() {
             actions.push(Action::Start);
         }
-        let over = matches!(model.run, RunStatus::Finished(_) | RunStatus::Failed(_));
+        let over = matches!(
+            model.run,
+            RunStatus::Finished(_) | RunStatus::Failed(_) | RunStatus::Died(_)
+        );
         let next = ui
             .add_enabled(
                 over,
@@ -189,8 +195,18 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
                 .color(phase_colour(Phase::NeedsHelp)),
             );
         }
-        if let RunStatus::Finished(why) | RunStatus::Failed(why) = &model.run {
-            ui.label(why.as_str());
+        match &model.run {
+            RunStatus::Finished(why) | RunStatus::Failed(why) => {
+                ui.label(why.as_str());
+            }
+            RunStatus::Died(why) => {
+                ui.label(
+                    egui::RichText::new(format!("{why}: the arms are stopped; start the next row"))
+                        .strong()
+                        .color(phase_colour(Phase::EStopped)),
+                );
+            }
+            RunStatus::Ready | RunStatus::Running => {}
         }
     });
     actions

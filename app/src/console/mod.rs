@@ -16,6 +16,7 @@ pub mod scene3d;
 pub mod session;
 pub mod side;
 pub mod teleop;
+pub mod watchdog;
 
 pub use app::ConsoleApp;
 pub use session::{Session, SessionConfig};

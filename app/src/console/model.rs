@@ -151,6 +151,9 @@ pub enum RunStatus {
     Finished(String),
     /// It could not be started, with why.
     Failed(String),
+    /// One of the session's threads died (see [`super::watchdog`]): the arms are stopped and
+    /// the row stays e-stopped, with why. The next row starts afresh.
+    Died(String),
 }
 
 /// How much a log entry matters.
@@ -449,6 +452,7 @@ impl ConsoleModel {
             RunStatus::Ready => Err("press Start first".into()),
             RunStatus::Failed(why) => Err(format!("the run could not start: {why}")),
             RunStatus::Finished(_) => Err("the harvest is over".into()),
+            RunStatus::Died(why) => Err(format!("{why}; start the next row")),
             RunStatus::Running => {
                 vader_core::harvest::admissible(self.phase.0, self.has_target, command)
                     .map_err(str::to_string)
@@ -570,11 +574,35 @@ impl ConsoleModel {
                     RunStatus::Running => (Level::Info, "harvest started".to_string()),
                     RunStatus::Finished(why) => (Level::Info, format!("harvest over: {why}")),
                     RunStatus::Failed(why) => (Level::Error, format!("cannot start: {why}")),
+                    RunStatus::Died(why) => (
+                        Level::Error,
+                        format!("{why}: the arms are stopped and this row stays e-stopped"),
+                    ),
                 };
                 self.log(level, Source::Harvester, text);
+                if matches!(status, RunStatus::Died(_)) {
+                    let at = self.now();
+                    self.enter(Phase::EStopped, at);
+                }
                 self.run = status;
             }
         }
+    }
+
+    /// Enters phase `to` at clock time `at`: the timeline's last span ends there.
+    fn enter(&mut self, to: Phase, at: Seconds) {
+        if let Some(last) = self.timeline.back_mut() {
+            last.span.1 = Some(at);
+        }
+        if self.timeline.len() == TIMELINE_CAPACITY {
+            self.timeline.pop_front();
+        }
+        self.timeline.push_back(PhaseSpan {
+            phase: to,
+            cycle: self.cycles.len(),
+            span: (at, None),
+        });
+        self.phase = (to, at);
     }
 
     /// Takes a recording report; says when messages start being dropped or the writer fails.
@@ -656,18 +684,7 @@ impl ConsoleModel {
                 reason,
                 ..
             } => {
-                if let Some(last) = self.timeline.back_mut() {
-                    last.span.1 = Some(at);
-                }
-                if self.timeline.len() == TIMELINE_CAPACITY {
-                    self.timeline.pop_front();
-                }
-                self.timeline.push_back(PhaseSpan {
-                    phase: to,
-                    cycle: self.cycles.len(),
-                    span: (at, None),
-                });
-                self.phase = (to, at);
+                self.enter(to, at);
                 if from == Phase::AwaitingApproval {
                     self.awaiting = None;
                 }

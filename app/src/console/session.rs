@@ -34,6 +34,7 @@ use vader_drivers::sim::{
 use super::model::{ArmStatus, DeviceLine, Level, LiveSample, LogEntry, RunStatus, Source, Update};
 use super::recording::{log_line, recording_sink, session_file};
 use super::teleop::{Teleop, TeleopConfig};
+use super::watchdog::{Watchdog, watching};
 
 /// Where the pipeline's updates go (the console's channel and repaint; a test's collector).
 pub type Sink = Arc<dyn Fn(Update) + Send + Sync>;
@@ -124,6 +125,8 @@ pub struct Session {
     recorder: Option<Arc<Recorder>>,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
+    /// Latches the e-stop when one of the session's threads dies.
+    watchdog: Arc<Watchdog>,
 }
 
 fn phase_index(phase: Phase) -> u8 {
@@ -143,6 +146,8 @@ impl Session {
     /// Builds the world, the renderer and the perception, and starts sampling the devices and
     /// the live preview; the harvester waits for [`Session::start`].
     pub fn new(config: SessionConfig, sink: Sink) -> Result<Session, String> {
+        let watchdog = Arc::new(Watchdog::default());
+        let sink = watching(sink, watchdog.clone());
         let recorder = match &config.record {
             Some(folder) => Some(Arc::new(Recorder::create(&session_file(
                 folder,
@@ -203,11 +208,23 @@ impl Session {
         let stop = Arc::new(AtomicBool::new(false));
         let phase = Arc::new(AtomicU8::new(phase_index(Phase::Home)));
         sink(Update::Scene(scene));
+        let devices = Devices {
+            arms,
+            rigging: rigging.clone(),
+            world: world.clone(),
+            teleop: teleop.as_ref().map(Arc::downgrade),
+        };
+        watchdog.arm(
+            Arc::new(move || devices.stop()),
+            commands.clone(),
+            sink.clone(),
+        );
         let mut threads = vec![spawn_sampler(
             Watched::of(&world, &rigging, &rig),
             sink.clone(),
             stop.clone(),
             config.sample_hz,
+            watchdog.clone(),
         )?];
         if config.feed_hz > 0.0 {
             threads.push(spawn_feed(
@@ -218,6 +235,7 @@ impl Session {
                 sink.clone(),
                 stop.clone(),
                 config.feed_hz,
+                watchdog.clone(),
             )?);
         }
         threads.push(spawn_jogger(
@@ -231,6 +249,7 @@ impl Session {
                 sink: sink.clone(),
             },
             jog_receiver,
+            watchdog.clone(),
         )?);
         sink(Update::Run(RunStatus::Ready));
         Ok(Session {
@@ -250,6 +269,7 @@ impl Session {
             recorder,
             stop,
             threads,
+            watchdog,
         })
     }
 
@@ -285,12 +305,15 @@ impl Session {
         )
         .map_err(|e| e.to_string())?;
         let sink = self.sink.clone();
+        let watchdog = self.watchdog.clone();
         std::thread::Builder::new()
             .name("harvester".into())
             .spawn(move || {
-                sink(Update::Run(RunStatus::Running));
-                let summary = harvester.run();
-                sink(Update::Run(RunStatus::Finished(summary.reason)));
+                watchdog.guard("harvester", || {
+                    sink(Update::Run(RunStatus::Running));
+                    let summary = harvester.run();
+                    sink(Update::Run(RunStatus::Finished(summary.reason)));
+                })
             })
             .map_err(|e| format!("cannot start the harvester thread: {e}"))?;
         Ok(())
@@ -299,6 +322,14 @@ impl Session {
     /// Sends an operator command to the harvester (it says, in its event stream, whether it
     /// took it). Never blocks; a command sent before the start waits for it.
     pub fn command(&self, command: Command) {
+        if let Some(why) = self.watchdog.died()
+            && command != Command::EStop
+        {
+            let at = self.time();
+            let text = format!("{command} refused: {why}; start the next row");
+            log(&self.sink, at, Level::Warn, Source::Operator, text);
+            return;
+        }
         if self.commands.send(command).is_err() {
             let at = self.time();
             log(
@@ -310,20 +341,16 @@ impl Session {
             );
         }
         if command == Command::EStop {
-            self.stop_everything();
+            // On the devices themselves: the e-stop does not wait for the harvester to read
+            // its command.
+            Devices {
+                arms: self.rig.arms.len(),
+                rigging: self.rigging.clone(),
+                world: self.world.clone(),
+                teleop: self.teleop.as_ref().map(Arc::downgrade),
+            }
+            .stop();
         }
-    }
-
-    /// Stops every arm and the platform at once, on the devices themselves: the e-stop does
-    /// not wait for the harvester to read its command.
-    fn stop_everything(&self) {
-        if let Some(teleop) = &self.teleop {
-            teleop.enable(false);
-        }
-        for arm in 0..self.rig.arms.len() {
-            let _ = self.rigging.arm(arm).stop();
-        }
-        let _ = SimPlatformDevice::new(self.world.clone()).stop();
     }
 
     /// Records a line of the console's log with the session (when it is recorded).
@@ -347,6 +374,7 @@ impl Drop for Session {
     /// Stops the sampler and the preview; the harvester sees its command channel close, stops
     /// the arms and ends its run.
     fn drop(&mut self) {
+        self.watchdog.disarm();
         self.stop.store(true, Ordering::SeqCst);
         let (closed, _) = channel();
         self.jogs = closed;
@@ -386,22 +414,47 @@ fn camera_devices(
         .collect()
 }
 
-/// Runs `tick` every `1 / hz` wall seconds until `stop`.
+/// What an e-stop stops: every arm and the platform, and the leaders' hold on the arms.
+struct Devices {
+    arms: usize,
+    rigging: Arc<Rigging>,
+    world: SharedWorld,
+    /// Weak: the link must not outlive the session.
+    teleop: Option<std::sync::Weak<Teleop>>,
+}
+
+impl Devices {
+    fn stop(&self) {
+        if let Some(teleop) = self.teleop.as_ref().and_then(std::sync::Weak::upgrade) {
+            teleop.enable(false);
+        }
+        for arm in 0..self.arms {
+            let _ = self.rigging.arm(arm).stop();
+        }
+        let _ = SimPlatformDevice::new(self.world.clone()).stop();
+    }
+}
+
+/// Runs `tick` every `1 / hz` wall seconds until `stop`, under `watchdog`.
 fn spawn_periodic(
     name: &str,
     stop: Arc<AtomicBool>,
     hz: f64,
+    watchdog: Arc<Watchdog>,
     mut tick: impl FnMut() + Send + 'static,
 ) -> Result<JoinHandle<()>, String> {
     let period = Duration::from_secs_f64(1.0 / hz.max(0.1));
+    let thread = name.to_string();
     std::thread::Builder::new()
         .name(name.into())
         .spawn(move || {
-            let mut pacer = Pacer::new(period);
-            while !stop.load(Ordering::SeqCst) {
-                tick();
-                pacer.wait();
-            }
+            watchdog.guard(&thread, || {
+                let mut pacer = Pacer::new(period);
+                while !stop.load(Ordering::SeqCst) {
+                    tick();
+                    pacer.wait();
+                }
+            })
         })
         .map_err(|e| format!("cannot start the {name} thread: {e}"))
 }
@@ -543,10 +596,11 @@ fn spawn_sampler(
     sink: Sink,
     stop: Arc<AtomicBool>,
     hz: f64,
+    watchdog: Arc<Watchdog>,
 ) -> Result<JoinHandle<()>, String> {
     let mut last: Option<LiveSample> = None;
     let mut scene_sent = (f64::NAN, Instant::now());
-    spawn_periodic("sampler", stop, hz, move || {
+    spawn_periodic("sampler", stop, hz, watchdog, move || {
         let Some((sample, errors)) = watched.sample() else {
             return;
         };
@@ -617,9 +671,10 @@ fn spawn_feed(
     sink: Sink,
     stop: Arc<AtomicBool>,
     hz: f64,
+    watchdog: Arc<Watchdog>,
 ) -> Result<JoinHandle<()>, String> {
     let mut reported = false;
-    spawn_periodic("camera preview", stop, hz, move || {
+    spawn_periodic("camera preview", stop, hz, watchdog, move || {
         for camera in &mut source.cameras {
             match preview(camera.as_mut(), source.segmentation.as_ref()) {
                 Ok(view) => sink(Update::Feed(Arc::new(view))),
@@ -669,22 +724,28 @@ struct Jogger {
     sink: Sink,
 }
 
-fn spawn_jogger(mut jogger: Jogger, jogs: Receiver<Jog>) -> Result<JoinHandle<()>, String> {
+fn spawn_jogger(
+    mut jogger: Jogger,
+    jogs: Receiver<Jog>,
+    watchdog: Arc<Watchdog>,
+) -> Result<JoinHandle<()>, String> {
     std::thread::Builder::new()
         .name("jog".into())
         .spawn(move || {
-            while let Ok(jog) = jogs.recv() {
-                if let Err(why) = jogger.step(jog) {
-                    let at = jogger.world.lock().map(|w| w.time()).unwrap_or_default();
-                    log(
-                        &jogger.sink,
-                        at,
-                        Level::Warn,
-                        Source::Operator,
-                        format!("jog refused: {why}"),
-                    );
+            watchdog.guard("jog", || {
+                while let Ok(jog) = jogs.recv() {
+                    if let Err(why) = jogger.step(jog) {
+                        let at = jogger.world.lock().map(|w| w.time()).unwrap_or_default();
+                        log(
+                            &jogger.sink,
+                            at,
+                            Level::Warn,
+                            Source::Operator,
+                            format!("jog refused: {why}"),
+                        );
+                    }
                 }
-            }
+            })
         })
         .map_err(|e| format!("cannot start the jog thread: {e}"))
 }

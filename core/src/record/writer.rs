@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
@@ -38,6 +38,10 @@ pub struct RecorderStats {
     pub dropped: u64,
     /// The writer's error, if it stopped on one.
     pub error: Option<String>,
+    /// Whether the writer's thread died of a panic (the error holds its message): a fault of
+    /// the recorder itself, which the console treats as a dead worker and stops the robot for.
+    #[serde(default)]
+    pub writer_died: bool,
 }
 
 /// One message to write: its channel, its topic (the channel's, or a camera's of a per-camera
@@ -79,6 +83,7 @@ struct Counters {
     dropped: AtomicU64,
     queued_bytes: AtomicUsize,
     error: Mutex<Option<String>>,
+    writer_died: AtomicBool,
 }
 
 /// A session being recorded; [`Recorder::close`] (or dropping it) closes the file properly.
@@ -131,7 +136,22 @@ impl Recorder {
         let counting = counters.clone();
         let thread = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || write_all(writer, topics, entries, &counting))
+            .spawn(move || {
+                // The writer is dropped while unwinding, which still writes the file's summary.
+                let written = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    write_all(writer, topics, entries, &counting)
+                }));
+                if let Err(payload) = written {
+                    counting.writer_died.store(true, Ordering::SeqCst);
+                    *counting
+                        .error
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner) = Some(format!(
+                        "the writer thread panicked: {}",
+                        crate::panic::message(payload.as_ref())
+                    ));
+                }
+            })
             .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
         Ok(Recorder {
             path: path.to_path_buf(),
@@ -234,6 +254,7 @@ impl Recorder {
                 .lock()
                 .unwrap_or_else(PoisonError::into_inner)
                 .clone(),
+            writer_died: self.counters.writer_died.load(Ordering::SeqCst),
         }
     }
 
