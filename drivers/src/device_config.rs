@@ -166,7 +166,13 @@ impl DevicesConfig {
             path: path.to_owned(),
             error,
         })?;
-        let config: DevicesConfig = toml::from_str(&text).map_err(|e| DevicesError::Invalid {
+        DevicesConfig::parse(&text, path, rig)
+    }
+
+    /// Checks a devices file's `text` against the rig's arm names; `path` only names it in
+    /// errors.
+    pub fn parse(text: &str, path: &Path, rig: &Rig) -> Result<DevicesConfig, DevicesError> {
+        let config: DevicesConfig = toml::from_str(text).map_err(|e| DevicesError::Invalid {
             path: path.to_owned(),
             message: e.message().to_string()
                 + &e.span()

@@ -3,6 +3,8 @@
 
 #![warn(missing_docs)]
 
+pub mod decoders;
+
 /// What one `vader` invocation produced.
 #[derive(Debug)]
 pub struct CliRun {

@@ -50,18 +50,26 @@ fn one_line(text: &str) -> String {
 
 /// Reads the vertices of a PLY file as points; every vertex needs finite numeric x, y and z.
 pub fn read_points(path: &Path) -> Result<Vec<Point3<f64>>, PlyError> {
-    let shown = path.display().to_string();
     let file = std::fs::File::open(path).map_err(|error| PlyError::Io {
-        path: shown.clone(),
+        path: path.display().to_string(),
         error,
     })?;
+    parse_points(&mut std::io::BufReader::new(file), path)
+}
+
+/// The vertices of the PLY data `reader` gives, as [`read_points`] reads a file; `path` only
+/// names it in errors.
+pub fn parse_points(
+    reader: &mut impl std::io::BufRead,
+    path: &Path,
+) -> Result<Vec<Point3<f64>>, PlyError> {
+    let shown = path.display().to_string();
     let format = |problem: String| PlyError::Format {
         path: shown.clone(),
         problem,
     };
-    let mut reader = std::io::BufReader::new(file);
     let ply = Parser::<DefaultElement>::new()
-        .read_ply(&mut reader)
+        .read_ply(reader)
         .map_err(|e| format(one_line(&e.to_string())))?;
     let vertices = ply
         .payload

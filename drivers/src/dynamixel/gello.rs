@@ -45,8 +45,13 @@ impl GelloConfig {
     pub fn load(path: &Path) -> Result<GelloConfig, String> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        GelloConfig::parse(&text, path)
+    }
+
+    /// Checks a station file's `text`; `path` only names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<GelloConfig, String> {
         let config: GelloConfig =
-            toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+            toml::from_str(text).map_err(|e| format!("{}: {e}", path.display()))?;
         if config.arm.is_empty() {
             return Err(format!("{}: no [[arm]]", path.display()));
         }
