@@ -6,6 +6,7 @@
 pub mod decoders;
 
 /// What one `vader` invocation produced.
+#[cfg(feature = "cli")]
 #[derive(Debug)]
 pub struct CliRun {
     /// Exit code.
@@ -17,6 +18,7 @@ pub struct CliRun {
 }
 
 /// Runs the `vader` command line in-process with `args` (without the program name).
+#[cfg(feature = "cli")]
 pub fn vader(args: &[&str]) -> CliRun {
     let mut out = Vec::new();
     let mut err = Vec::new();
