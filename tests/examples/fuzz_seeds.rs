@@ -15,7 +15,12 @@ fn main() -> std::io::Result<()> {
         for (i, seed) in seeds.iter().enumerate() {
             std::fs::write(folder.join(format!("seed-{i}")), seed)?;
         }
-        println!("{}: {} seeds in {}", decoder.name, seeds.len(), folder.display());
+        println!(
+            "{}: {} seeds in {}",
+            decoder.name,
+            seeds.len(),
+            folder.display()
+        );
     }
     Ok(())
 }

@@ -21,8 +21,16 @@ use crate::pace::percentile;
 
 /// How often the controlling station is pinged.
 pub const PING_PERIOD: Duration = Duration::from_millis(250);
-/// How long a station has to say hello.
+/// How long a connection has, from its first byte, to finish the WebSocket handshake and say
+/// hello with the token; then it is closed.
 pub const HELLO_TIMEOUT: Duration = Duration::from_secs(3);
+/// Connections waiting for their hello, at most: beyond, new ones are closed at once (a flood
+/// of silent connections costs the console no more than this many sockets for
+/// [`HELLO_TIMEOUT`]).
+pub const MAX_PENDING: usize = 32;
+/// Messages an admitted station may have rejected in a row before it is disconnected (a
+/// station with the token that sends only garbage is broken or hostile either way).
+pub const MAX_REJECTED_IN_A_ROW: usize = 16;
 /// The largest message a station may send, bytes.
 pub const MAX_MESSAGE: usize = 64 * 1024;
 /// Stations connected at once, at most (the rest are refused).
@@ -90,6 +98,8 @@ struct State {
     controller: Option<u64>,
     rtts: VecDeque<Duration>,
     next_connection: u64,
+    /// Connections that have not said hello yet.
+    pending: usize,
 }
 
 struct Shared {
@@ -177,6 +187,20 @@ async fn accept(listener: TcpListener, shared: Arc<Shared>, mut stopped: watch::
         tokio::select! {
             accepted = listener.accept() => match accepted {
                 Ok((stream, peer)) => {
+                    let admitted = {
+                        let mut state = shared.state();
+                        let room = state.pending < MAX_PENDING;
+                        state.pending += room as usize;
+                        room
+                    };
+                    if !admitted {
+                        shared.problem(format!(
+                            "{peer}: {MAX_PENDING} connections are waiting for their hello already"
+                        ));
+                        shared.state().status.refused += 1;
+                        drop(stream);
+                        continue;
+                    }
                     let _ = stream.set_nodelay(true);
                     tokio::spawn(connection(stream, peer, shared.clone(), stopped.clone()));
                 }
@@ -201,13 +225,17 @@ async fn connection(
     let config = WebSocketConfig::default()
         .max_message_size(Some(MAX_MESSAGE))
         .max_frame_size(Some(MAX_MESSAGE));
+    let deadline = tokio::time::Instant::now() + HELLO_TIMEOUT;
     let handshake = tokio_tungstenite::accept_async_with_config(stream, Some(config));
-    let Ok(Ok(mut socket)) = tokio::time::timeout(HELLO_TIMEOUT, handshake).await else {
+    let Ok(Ok(mut socket)) = tokio::time::timeout_at(deadline, handshake).await else {
+        shared.state().pending -= 1;
+        shared.state().status.refused += 1;
         shared.problem(format!("{peer}: no WebSocket handshake"));
         return;
     };
     // Hello first, in time, with the right token.
-    let hello = tokio::time::timeout(HELLO_TIMEOUT, socket.next()).await;
+    let hello = tokio::time::timeout_at(deadline, socket.next()).await;
+    shared.state().pending -= 1;
     let admitted = match hello {
         Ok(Some(Ok(Message::Text(text)))) => match serde_json::from_str(&text) {
             Ok(StationMessage::Hello {
@@ -269,27 +297,38 @@ async fn connection(
     let mut ping_id = 0u64;
     let mut ping_sent: Option<(u64, Instant)> = None;
     let mut last_seq: Option<u64> = None;
+    let mut rejected_in_a_row = 0;
     loop {
         tokio::select! {
             incoming = socket.next() => {
-                let text = match incoming {
-                    Some(Ok(Message::Text(text))) => text,
-                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
-                    Some(Ok(_)) => continue,
-                };
-                let reply = match serde_json::from_str::<StationMessage>(&text) {
-                    Ok(StationMessage::Sample { sample }) => {
-                        take_sample(&shared, id, sample, &mut last_seq)
-                    }
-                    Ok(StationMessage::Pong { id: pong }) => {
-                        if let Some((_, at)) = ping_sent.take_if(|(sent, _)| *sent == pong) {
-                            record_rtt(&shared, at.elapsed());
+                let reply = match incoming {
+                    Some(Ok(Message::Text(text))) => match serde_json::from_str::<StationMessage>(&text) {
+                        Ok(StationMessage::Sample { sample }) => {
+                            take_sample(&shared, id, sample, &mut last_seq)
                         }
-                        None
+                        Ok(StationMessage::Pong { id: pong }) => {
+                            if let Some((_, at)) = ping_sent.take_if(|(sent, _)| *sent == pong) {
+                                record_rtt(&shared, at.elapsed());
+                            }
+                            None
+                        }
+                        Ok(StationMessage::Hello { .. }) => Some(reject(&shared, "hello twice".into())),
+                        Err(e) => Some(reject(&shared, format!("{name}: unreadable message: {e}"))),
+                    },
+                    Some(Ok(Message::Binary(_))) => {
+                        Some(reject(&shared, format!("{name}: a binary frame")))
                     }
-                    Ok(StationMessage::Hello { .. }) => Some(reject(&shared, "hello twice".into())),
-                    Err(e) => Some(reject(&shared, format!("{name}: unreadable message: {e}"))),
+                    // Transport-level frames; the socket answers pings itself.
+                    Some(Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_))) => continue,
+                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
                 };
+                let refused = matches!(reply, Some(ConsoleMessage::Rejected { .. }));
+                rejected_in_a_row = if refused { rejected_in_a_row + 1 } else { 0 };
+                if rejected_in_a_row >= MAX_REJECTED_IN_A_ROW {
+                    let reason = format!("{name}: {MAX_REJECTED_IN_A_ROW} messages rejected in a row");
+                    refuse(&mut socket, &shared, reason).await;
+                    break;
+                }
                 if let Some(reply) = reply
                     && socket.send(send_text(&reply)).await.is_err()
                 {
@@ -314,14 +353,11 @@ async fn connection(
     leave(&shared, id, &name);
 }
 
-/// Compares tokens in time that does not depend on where they differ.
+/// Compares tokens in time that does not depend on where they differ (`subtle`; only the
+/// length is not hidden).
 fn same_token(given: &str, expected: &str) -> bool {
-    given.len() == expected.len()
-        && given
-            .bytes()
-            .zip(expected.bytes())
-            .fold(0u8, |acc, (a, b)| acc | (a ^ b))
-            == 0
+    use subtle::ConstantTimeEq;
+    bool::from(given.as_bytes().ct_eq(expected.as_bytes()))
 }
 
 async fn refuse(
