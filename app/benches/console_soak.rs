@@ -36,7 +36,7 @@ fn main() {
     let (mut h, sink) = common::offline(&rig, script.clone(), [1600.0, 1000.0]);
     h.run_steps(4);
     let began = Instant::now();
-    println!("clock time | resident memory | wall time");
+    println!("clock time | resident memory | threads | wall time");
     let steps_per_second = 20;
     let phases = [Phase::PreGrasp, Phase::Approach, Phase::Cut, Phase::Store];
     for tick in 0..=3600 * steps_per_second {
@@ -99,11 +99,13 @@ fn main() {
         }
         if tick % (300 * steps_per_second) == 0 {
             println!(
-                "{:>7.0} min | {:>11.1} MiB | {:>6.1} s",
+                "{:>7.0} min | {:>11.1} MiB | {:>7} | {:>6.1} s",
                 t / 60.0,
                 support::resident_mib(),
+                support::threads(),
                 began.elapsed().as_secs_f64()
             );
         }
     }
+    println!("peak resident memory {:.1} MiB", support::peak_mib());
 }
