@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 
 use mcap::read::{MessageStream, Options, Summary};
 
+mod signals;
+
 /// A fresh folder for one test's files.
 fn folder(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vader-stops-{name}-{}", std::process::id()));
@@ -48,15 +50,6 @@ fn wait_for_recording(file: &Path, bytes: u64, child: &mut Child) {
     }
 }
 
-fn signal(child: &Child, name: &str) {
-    let sent = Command::new("kill")
-        .arg(format!("-{name}"))
-        .arg(child.id().to_string())
-        .status()
-        .expect("kill runs");
-    assert!(sent.success());
-}
-
 /// The exit status and the standard output, within `limit`.
 fn wait_for_exit(child: &mut Child, limit: Duration) -> (Option<i32>, String) {
     let status = exit_status(child, limit);
@@ -92,7 +85,7 @@ fn a_signal_stops_a_recording_campaign_cleanly() {
         let file = dir.join("session.mcap");
         let mut vader = recording_campaign(&dir);
         wait_for_recording(&file, 64 * 1024, &mut vader);
-        signal(&vader, name);
+        signals::send(&vader, name);
         let (status, out) = wait_for_exit(&mut vader, Duration::from_secs(60));
         assert_eq!(status, Some(code), "{out}");
         let last = out.lines().last().unwrap_or_default();
@@ -125,8 +118,8 @@ fn a_second_signal_ends_it_at_once() {
     let dir = folder("twice");
     let mut vader = recording_campaign(&dir);
     wait_for_recording(&dir.join("session.mcap"), 1, &mut vader);
-    signal(&vader, "INT");
-    signal(&vader, "INT");
+    signals::send(&vader, "INT");
+    signals::send(&vader, "INT");
     assert_eq!(exit_status(&mut vader, Duration::from_secs(5)), Some(130));
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -172,7 +165,7 @@ fn served_then_signalled(args: &[&str], name: &str) -> (Option<i32>, String) {
     let mut lines = std::io::BufReader::new(vader.stdout.take().unwrap());
     let mut first = String::new();
     lines.read_line(&mut first).unwrap();
-    signal(&vader, name);
+    signals::send(&vader, name);
     let mut rest = String::new();
     lines.read_to_string(&mut rest).unwrap();
     (

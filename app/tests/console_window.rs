@@ -17,6 +17,8 @@ use x11rb::connection::Connection;
 use x11rb::protocol::xproto::{ConnectionExt, ImageFormat};
 
 /// An X server of its own, stopped on drop.
+mod signals;
+
 struct Xvfb {
     child: Child,
     display: String,
@@ -161,12 +163,7 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
     }
     // Stopped as the system stops a service: the window closes, the arms stop and the
     // recording is closed with its summary, which the official MCAP library reads.
-    let term = Command::new("kill")
-        .arg("-TERM")
-        .arg(vader.id().to_string())
-        .status()
-        .expect("kill runs");
-    assert!(term.success());
+    signals::send(&vader, "TERM");
     let deadline = Instant::now() + Duration::from_secs(30);
     let status = loop {
         if let Some(status) = vader.try_wait().unwrap() {
