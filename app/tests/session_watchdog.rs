@@ -111,3 +111,27 @@ fn a_worker_that_panics_stops_the_arms_and_latches_the_e_stop() {
     });
     assert!(refused.contains(WHY), "{refused}");
 }
+
+#[test]
+fn a_session_whose_worker_died_before_the_start_does_not_start() {
+    let seen = Arc::new(Mutex::new(Vec::<Update>::new()));
+    let keep = seen.clone();
+    // The sampler's first report to the window panics, before anyone pressed Start.
+    let sink: Sink = Arc::new(move |update: Update| {
+        let live = matches!(update, Update::Live(_));
+        keep.lock().unwrap().push(update);
+        if live {
+            panic!("the window is gone");
+        }
+    });
+    let session = Session::new(config(), sink).unwrap();
+    let why = wait_for(&seen, 30, "death", |u| match u {
+        Update::Run(RunStatus::Died(why)) => Some(why.clone()),
+        _ => None,
+    });
+    assert_eq!(why, "the sampler thread panicked: the window is gone");
+    let refused = session
+        .start()
+        .expect_err("a latched session does not start");
+    assert!(refused.contains(&why), "{refused}");
+}

@@ -273,8 +273,11 @@ impl Session {
         })
     }
 
-    /// Starts the harvest; `Err` when it already started.
+    /// Starts the harvest; `Err` when it already started, or one of the session's threads died.
     pub fn start(&self) -> Result<(), String> {
+        if let Some(why) = self.watchdog.died() {
+            return Err(format!("{why}; start the next row"));
+        }
         let pending = self
             .pending
             .lock()
