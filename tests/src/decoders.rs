@@ -3,7 +3,6 @@
 //! bounded mutation run on stable (`tests/tests/hostile_input.rs`). A decoder may refuse its
 //! input with an error; it must never panic, hang or allocate without bound.
 
-use std::io::Cursor;
 use std::path::Path;
 use std::sync::{Mutex, OnceLock, PoisonError};
 
@@ -363,7 +362,7 @@ fn mcap_seeds() -> Vec<Vec<u8>> {
 
 /// A point cloud file as `vader fit` reads it.
 fn ply_cloud(bytes: &[u8]) -> bool {
-    parse_points(&mut Cursor::new(bytes), Path::new("fuzz.ply")).is_ok()
+    parse_points(bytes, Path::new("fuzz.ply")).is_ok()
 }
 
 fn ply_seeds() -> Vec<Vec<u8>> {

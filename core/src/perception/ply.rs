@@ -48,28 +48,58 @@ fn one_line(text: &str) -> String {
     text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
+/// Refuses a header whose element counts cannot fit the data after it. The header ends at the
+/// first line that is `end_header`, as the parser reads it.
+fn check_counts(bytes: &[u8]) -> Result<(), String> {
+    let mut declared = 0u64;
+    let mut at = 0;
+    for line in bytes.split(|&b| b == b'\n') {
+        at += line.len() + 1;
+        let line = String::from_utf8_lossy(line);
+        let line = line.trim();
+        if line == "end_header" {
+            let body = bytes.len().saturating_sub(at) as u64;
+            if declared > body {
+                return Err(format!(
+                    "the header declares {declared} elements, and only {body} bytes follow it"
+                ));
+            }
+            return Ok(());
+        }
+        if let Some(count) = line
+            .strip_prefix("element ")
+            .and_then(|rest| rest.split_whitespace().last()?.parse::<u64>().ok())
+        {
+            declared = declared.saturating_add(count);
+        }
+    }
+    // No header end: the parser says what is wrong.
+    Ok(())
+}
+
 /// Reads the vertices of a PLY file as points; every vertex needs finite numeric x, y and z.
 pub fn read_points(path: &Path) -> Result<Vec<Point3<f64>>, PlyError> {
-    let file = std::fs::File::open(path).map_err(|error| PlyError::Io {
+    let bytes = std::fs::read(path).map_err(|error| PlyError::Io {
         path: path.display().to_string(),
         error,
     })?;
-    parse_points(&mut std::io::BufReader::new(file), path)
+    parse_points(&bytes, path)
 }
 
-/// The vertices of the PLY data `reader` gives, as [`read_points`] reads a file; `path` only
-/// names it in errors.
-pub fn parse_points(
-    reader: &mut impl std::io::BufRead,
-    path: &Path,
-) -> Result<Vec<Point3<f64>>, PlyError> {
+/// The vertices of PLY data, as [`read_points`] reads a file; `path` only names it in errors.
+/// Every element count in the header must fit the bytes after it (each element takes at least
+/// one): the parser reserves room for what a header declares, and a 600-byte file declaring half
+/// a billion vertices took it past 2 GB (found by fuzzing, `tests/fuzz-regressions/ply_cloud/`).
+pub fn parse_points(bytes: &[u8], path: &Path) -> Result<Vec<Point3<f64>>, PlyError> {
     let shown = path.display().to_string();
     let format = |problem: String| PlyError::Format {
         path: shown.clone(),
         problem,
     };
+    check_counts(bytes).map_err(format)?;
+    let mut reader = std::io::Cursor::new(bytes);
     let ply = Parser::<DefaultElement>::new()
-        .read_ply(reader)
+        .read_ply(&mut reader)
         .map_err(|e| format(one_line(&e.to_string())))?;
     let vertices = ply
         .payload
@@ -93,4 +123,31 @@ pub fn parse_points(
         return Err(format("no vertices".into()));
     }
     Ok(points)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Vec<Point3<f64>>, PlyError> {
+        parse_points(text.as_bytes(), Path::new("t.ply"))
+    }
+
+    const HEADER: &str = "ply\nformat ascii 1.0\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+
+    #[test]
+    fn a_header_declaring_more_than_follows_is_refused_before_parsing() {
+        let text = HEADER.replace("{n}", "4000000000") + "0 0 0\n";
+        let problem = match parse(&text) {
+            Err(PlyError::Format { problem, .. }) => problem,
+            other => panic!("{other:?}"),
+        };
+        assert!(problem.contains("declares 4000000000 elements"), "{problem}");
+        // An `end_header` inside a comment does not end the header early.
+        let hidden = text.replace("ply\n", "ply\ncomment end_header\n");
+        assert!(parse(&hidden).is_err());
+        // What fits is read.
+        let fine = HEADER.replace("{n}", "2") + "0 0 0.5\n1 2 3\n";
+        assert_eq!(parse(&fine).unwrap()[1], Point3::new(1.0, 2.0, 3.0));
+    }
 }

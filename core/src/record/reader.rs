@@ -121,7 +121,7 @@ impl Recording {
             return Err("not an MCAP recording (no MCAP magic at its start)".into());
         }
         let mut read = Read::default();
-        let summary = mcap::Summary::read(bytes).ok().flatten();
+        let summary = summary_of(bytes);
         match summary.filter(|s| !s.chunk_indexes.is_empty()) {
             Some(summary) => read.indexed(bytes, &summary, progress),
             None => read.linear(bytes, progress),
@@ -413,6 +413,17 @@ struct Tables {
 }
 
 /// What a channel of the mcap crate's says of itself.
+/// The file's summary, when it has one the `mcap` crate reads. A summary it cannot read is
+/// none: the file is then read from the start, as one cut short. Its panics count as unreadable
+/// too: fuzzing found mcap 0.26 subtracting past zero on a record that claims to run beyond its
+/// chunk (`tests/fuzz-regressions/mcap_session/`; a panic with overflow checks on, a wrapped
+/// length without).
+fn summary_of(bytes: &[u8]) -> Option<mcap::Summary> {
+    std::panic::catch_unwind(|| mcap::Summary::read(bytes))
+        .ok()
+        .and_then(|read| read.ok().flatten())
+}
+
 fn channel_info(channel: &mcap::Channel) -> ChannelInfo {
     ChannelInfo {
         schema: (channel.schema.as_ref()).map_or(String::new(), |s| s.name.clone()),
