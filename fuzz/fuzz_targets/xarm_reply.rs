@@ -1,6 +1,6 @@
 //! cargo-fuzz target: `vader_tests::decoders`' `xarm_reply`.
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+libfuzzer_sys::fuzz_target!(init: vader_tests::decoders::panics_as_in_production(), |data: &[u8]| {
     (vader_tests::decoders::decoder("xarm_reply").run)(data);
 });

@@ -92,6 +92,14 @@ pub const DECODERS: [Decoder; 11] = [
     },
 ];
 
+/// Puts back Rust's own panic hook. libFuzzer's aborts on every panic, even one the code
+/// catches on purpose (the session reader catches the `mcap` crate's panic on a corrupt summary,
+/// see `vader_core::record::reader`); a panic that escapes still aborts the run, through the
+/// fuzz target's own `catch_unwind`, and counts as a crash.
+pub fn panics_as_in_production() {
+    drop(std::panic::take_hook());
+}
+
 /// The decoder called `name`.
 pub fn decoder(name: &str) -> &'static Decoder {
     DECODERS
