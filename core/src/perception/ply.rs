@@ -142,7 +142,10 @@ mod tests {
             Err(PlyError::Format { problem, .. }) => problem,
             other => panic!("{other:?}"),
         };
-        assert!(problem.contains("declares 4000000000 elements"), "{problem}");
+        assert!(
+            problem.contains("declares 4000000000 elements"),
+            "{problem}"
+        );
         // An `end_header` inside a comment does not end the header early.
         let hidden = text.replace("ply\n", "ply\ncomment end_header\n");
         assert!(parse(&hidden).is_err());
