@@ -238,7 +238,13 @@ impl Read {
             if i.is_multiple_of(64) {
                 progress(i as f64 / chunks as f64);
             }
-            if let Err(e) = self.chunk(bytes, summary, chunk) {
+            // The mcap crate's chunk readers have panicked on hostile indexes (see
+            // `summary_of`); such a chunk is one more damaged chunk.
+            let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                self.chunk(bytes, summary, chunk)
+            }))
+            .unwrap_or_else(|_| Err("the mcap crate panicked on its index".into()));
+            if let Err(e) = read {
                 self.warnings.push(format!(
                     "the chunk at byte {} is damaged ({e}): its messages are left out",
                     chunk.chunk_start_offset
@@ -272,6 +278,7 @@ impl Read {
             return Ok(());
         }
         let records = chunk_records(bytes, index)?;
+        message_indexes_in_file(bytes, index)?;
         let indexes = summary
             .read_message_indexes(bytes, index)
             .map_err(|e| e.to_string())?;
@@ -462,6 +469,23 @@ fn chunk_records(bytes: &[u8], index: &mcap::records::ChunkIndex) -> Result<Rang
         Ok(_) => Err("the chunk index does not point at a chunk".into()),
         Err(e) => Err(e.to_string()),
     }
+}
+
+/// Refuses a chunk index whose message indexes lie beyond the file: mcap 0.26 adds to such an
+/// offset before it compares (fuzzing found the overflow, `tests/fuzz-regressions/`), then
+/// slices at it.
+fn message_indexes_in_file(bytes: &[u8], index: &mcap::records::ChunkIndex) -> Result<(), String> {
+    /// Opcode, record length, channel id and the entries' length.
+    const SMALLEST: u64 = 1 + 8 + 2 + 4;
+    let beyond = index.message_index_offsets.values().any(|&offset| {
+        offset
+            .checked_add(SMALLEST)
+            .is_none_or(|end| end > bytes.len() as u64)
+    });
+    if beyond {
+        return Err("a message index lies beyond the file's end".into());
+    }
+    Ok(())
 }
 
 /// Where `part`, a slice borrowed from `bytes`, lies in it (`None` for bytes elsewhere).
