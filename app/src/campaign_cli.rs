@@ -279,7 +279,7 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     };
     // A signal lets the running trials finish and starts no other: the report and the
     // recording (closed with its summary) cover the trials that ran.
-    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+    let stop = crate::stop::install()?;
     let began = Instant::now();
     let records = run_campaign(
         &setup,

@@ -400,7 +400,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
         } => export_cli::execute(&session, dataset.as_deref(), metrics.as_deref(), out),
         Command::Review { session } => {
             crate::console::review(rig, &session)?;
-            let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+            let stop = crate::stop::install()?;
             Ok(stop.exit("the review window closed", out)?)
         }
         Command::PlanReport {

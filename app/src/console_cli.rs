@@ -151,7 +151,7 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
 /// (and a line saying so) when a signal closed it.
 pub fn execute(rig: &Rig, args: &ConsoleArgs, out: &mut dyn std::io::Write) -> Result<i32> {
     console::run(session_config(rig, args)?)?;
-    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+    let stop = crate::stop::install()?;
     Ok(stop.exit(
         "the window closed, the arms stopped and the session's recording is closed",
         out,

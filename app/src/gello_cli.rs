@@ -77,7 +77,7 @@ fn default_config() -> PathBuf {
 /// Runs the station (or the calibration).
 pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> {
     // Before the first line says it serves: a signal from then on stops it cleanly.
-    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+    let stop = crate::stop::install()?;
     let path = args.config.clone().unwrap_or_else(default_config);
     let mut config = GelloConfig::load(&path).map_err(anyhow::Error::msg)?;
     if config.arm.len() != rig.arms.len() {
@@ -274,7 +274,7 @@ pub fn parse_ids(spec: &str) -> Result<Vec<u8>> {
 /// its path, until a stop signal (or `seconds`).
 pub fn simulate_bus(ids: &str, seconds: Option<f64>, out: &mut dyn Write) -> Result<i32> {
     // Before the first line says it serves: a signal from then on stops it cleanly.
-    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+    let stop = crate::stop::install()?;
     let ids = parse_ids(ids)?;
     let bus = Arc::new(Mutex::new(SimBus::new(ids.iter().copied())));
     let port = SimPort::spawn(bus).context("cannot open a pseudo-terminal")?;

@@ -204,7 +204,7 @@ pub fn simulate_device(
         anyhow::bail!("unknown device `{device}` (`xarm` and `dynamixel` are simulated)");
     }
     // Before the first line says it serves: a signal from then on stops it cleanly.
-    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+    let stop = crate::stop::install()?;
     let placed = rig
         .arm(arm)
         .with_context(|| format!("the rig has no arm `{arm}`"))?;

@@ -22,10 +22,11 @@ pub struct StopRequest {
     signal: Arc<AtomicUsize>,
 }
 
-static INSTALLED: OnceLock<Result<StopRequest, String>> = OnceLock::new();
+static INSTALLED: OnceLock<Result<StopRequest, (std::io::ErrorKind, String)>> = OnceLock::new();
 
-/// Installs the handlers (once per process; later calls return the same request).
-pub fn install() -> Result<&'static StopRequest, String> {
+/// Installs the handlers (once per process; later calls return the same request, or the same
+/// error).
+pub fn install() -> std::io::Result<&'static StopRequest> {
     INSTALLED
         .get_or_init(|| {
             let requested = Arc::new(AtomicBool::new(false));
@@ -36,12 +37,12 @@ pub fn install() -> Result<&'static StopRequest, String> {
                 flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&requested))
                     .and_then(|_| flag::register_usize(sig, Arc::clone(&signal), sig as usize))
                     .and_then(|_| flag::register(sig, Arc::clone(&requested)))
-                    .map_err(|e| format!("cannot handle signal {sig}: {e}"))?;
+                    .map_err(|e| (e.kind(), format!("cannot handle signal {sig}: {e}")))?;
             }
             Ok(StopRequest { requested, signal })
         })
         .as_ref()
-        .map_err(Clone::clone)
+        .map_err(|(kind, message)| std::io::Error::new(*kind, message.clone()))
 }
 
 impl StopRequest {

@@ -46,6 +46,20 @@ fn hello(socket: &mut Socket, token: &str) {
         .unwrap();
 }
 
+/// A station with the token, admitted in control.
+fn in_control(server: &LinkServer) -> Socket {
+    let mut station = connect(server);
+    hello(&mut station, TOKEN);
+    assert!(matches!(
+        next(&mut station),
+        Some(ConsoleMessage::Welcome {
+            role: Role::Control,
+            ..
+        })
+    ));
+    station
+}
+
 /// The console's next message that is not a ping; `None` once the connection is closed.
 fn next(socket: &mut Socket) -> Option<ConsoleMessage> {
     loop {
@@ -92,19 +106,21 @@ fn silent_connections_are_capped_and_dropped_in_bounded_time() {
         );
     }
     assert!(began.elapsed() < HELLO_TIMEOUT + Duration::from_secs(4));
+    // Each is counted as it is closed (a timed-out handshake drops its socket first).
+    let counted = Instant::now();
+    while (server.status().refused as usize) < MAX_PENDING + 20 {
+        assert!(
+            counted.elapsed() < Duration::from_secs(2),
+            "{:?}",
+            server.status()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let status = server.status();
     assert!(status.stations.is_empty());
     assert_eq!(status.refused as usize, MAX_PENDING + 20);
     // Afterwards a good station gets in.
-    let mut good = connect(&server);
-    hello(&mut good, TOKEN);
-    assert!(matches!(
-        next(&mut good),
-        Some(ConsoleMessage::Welcome {
-            role: Role::Control,
-            ..
-        })
-    ));
+    in_control(&server);
 }
 
 #[test]
@@ -164,15 +180,7 @@ fn bad_hellos_are_refused_and_closed() {
 #[test]
 fn an_admitted_controller_cannot_slip_a_bad_sample_in_and_is_dropped_for_garbage() {
     let server = server();
-    let mut station = connect(&server);
-    hello(&mut station, TOKEN);
-    assert!(matches!(
-        next(&mut station),
-        Some(ConsoleMessage::Welcome {
-            role: Role::Control,
-            ..
-        })
-    ));
+    let mut station = in_control(&server);
     let good = serde_json::json!([0.1, -0.4, 0.0, 0.7, 0.0, 1.0, 0.0]);
     station
         .send(Message::text(sample(10, good.clone())))
@@ -237,13 +245,5 @@ fn an_admitted_controller_cannot_slip_a_bad_sample_in_and_is_dropped_for_garbage
         std::thread::sleep(Duration::from_millis(10));
     }
     // And the next good station has control.
-    let mut next_station = connect(&server);
-    hello(&mut next_station, TOKEN);
-    assert!(matches!(
-        next(&mut next_station),
-        Some(ConsoleMessage::Welcome {
-            role: Role::Control,
-            ..
-        })
-    ));
+    in_control(&server);
 }

@@ -58,7 +58,7 @@ fn open_window(
         renderer: eframe::Renderer::Wgpu,
         ..Default::default()
     };
-    let stop = crate::stop::install().map_err(anyhow::Error::msg)?;
+    let stop = crate::stop::install()?;
     eframe::run_native(
         title,
         options,
