@@ -85,18 +85,27 @@ fn a_worker_that_panics_stops_the_arms_and_latches_the_e_stop() {
         )
         .then_some(())
     });
-    // Both arms stand still from then on (once they have braked, within half a second).
-    std::thread::sleep(Duration::from_millis(500));
+    // Both arms stand still from then on, once they have braked: of the next 40 device samples
+    // (2 s at 20 Hz), the last 30 all hold the same joints.
     let after = seen.lock().unwrap().len();
-    std::thread::sleep(Duration::from_millis(1500));
-    let later: Vec<Update> = seen.lock().unwrap()[after..].to_vec();
-    let samples: Vec<_> = later
-        .iter()
-        .filter_map(|u| match u {
-            Update::Live(l) => Some(l.clone()),
-            _ => None,
-        })
-        .collect();
+    let live = || -> Vec<_> {
+        seen.lock().unwrap()[after..]
+            .iter()
+            .filter_map(|u| match u {
+                Update::Live(l) => Some(l.clone()),
+                _ => None,
+            })
+            .collect()
+    };
+    let began = Instant::now();
+    while live().len() < 40 {
+        assert!(
+            began.elapsed() < Duration::from_secs(10),
+            "the sampler stopped reporting"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let samples = live().split_off(10);
     assert!(samples.len() > 5, "the sampler still reports");
     let (first, last) = (&samples[0], samples.last().unwrap());
     for (a, b) in first.arms.iter().zip(&last.arms) {
