@@ -125,7 +125,7 @@ impl CampaignRecording {
     fn write(&self, trial: &TrialRecord, updates: Vec<Update>, start: f64) {
         let mut clock = Clock {
             shift: start,
-            now: 0.0,
+            ..Clock::default()
         };
         for mut update in updates {
             if let Update::Trial(t) = &mut update {
@@ -147,7 +147,7 @@ impl CampaignRecording {
             ),
         };
         let at = start + entry.at;
-        self.recorder.record(&LOG, at, &log_line(&entry));
+        self.recorder.record_foxglove(&LOG, at, &log_line(&entry));
         record(&self.recorder, &self.rig, &mut clock, &Update::Log(entry));
     }
 

@@ -6,6 +6,8 @@ use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
+use foxglove::messages::{FrameTransforms, JointStates, PointCloud, SceneUpdate};
+use prost::Message as _;
 use vader_app::console::model::Update;
 use vader_app::console::model::{ConsoleModel, PepperStatus, RunStatus};
 use vader_app::console::review;
@@ -15,7 +17,6 @@ use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Event, Failure, Gates, HarvestOptions, Outcome, Phase};
 use vader_core::record::Recording;
 use vader_core::record::channels;
-use vader_core::record::foxglove::{FrameTransforms, PointCloud, SceneUpdate};
 use vader_core::record::messages::{
     CommandMessage, DeviceStateMessage, TeleopMessage, TeleopTickMessage, TransitionMessage,
 };
@@ -418,13 +419,42 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
         recording.count(&channels::TRANSFORMS),
         devices.len() + views.len()
     );
-    let (frames, _) = recording.decode::<FrameTransforms>(&channels::TRANSFORMS);
+    let (frames, bad) = recording.decode_foxglove::<FrameTransforms>(&channels::TRANSFORMS);
+    assert_eq!(bad, None);
+    // A device sample places every link of both arms, so Foxglove draws the arms moving.
+    let the_rig = rig();
+    let links: usize = the_rig.arms.iter().map(|a| a.model.links().len()).sum();
     assert!(frames.iter().any(|(_, f)| {
-        f.transforms.len() == 5
-            && f.transforms
-                .iter()
-                .any(|t| t.child_frame_id == "gripper/tcp")
+        let has = |frame: &str| f.transforms.iter().any(|t| t.child_frame_id == frame);
+        f.transforms.len() == 1 + links + 2 * the_rig.arms.len()
+            && has("gripper/tcp")
+            && has("cutter/link4")
     }));
+    // The links drawn, locked to those frames; each arm's joints on a channel of its own.
+    let (robots, _) = recording.decode_foxglove::<SceneUpdate>(&channels::ROBOT);
+    let shapes =
+        |e: &foxglove::messages::SceneEntity| e.cylinders.len() + e.spheres.len() + e.cubes.len();
+    assert!(!robots.is_empty());
+    assert!(robots.iter().all(|(_, r)| {
+        r.entities
+            .iter()
+            .all(|e| e.frame_locked && e.frame_id == e.id && shapes(e) > 0)
+    }));
+    for arm in &the_rig.arms {
+        let topic = channels::JOINTS.topic_for(&arm.name);
+        let joints: Vec<_> = recording
+            .messages
+            .iter()
+            .filter(|m| *m.topic == *topic)
+            .map(|m| JointStates::decode(recording.data(m)).unwrap())
+            .collect();
+        assert_eq!(joints.len(), devices.len());
+        assert!(
+            joints
+                .iter()
+                .all(|j| j.joints.len() == 7 && j.joints[6].name == "joint7")
+        );
+    }
     let scene_events = updates
         .iter()
         .filter(|(_, u)| {
@@ -436,14 +466,43 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
                         | Event::Branches { .. }
                         | Event::Candidates { .. }
                         | Event::Planned { .. }
+                        | Event::Cycle(_)
                 )
             )
         })
         .count();
     assert!(scene_events > 0);
     assert_eq!(recording.count(&channels::SCENE), scene_events);
-    let (scenes, _) = recording.decode::<SceneUpdate>(&channels::SCENE);
-    assert!(scenes.iter().all(|(_, s)| s.entities.len() == 1));
+    let (scenes, bad) = recording.decode_foxglove::<SceneUpdate>(&channels::SCENE);
+    assert_eq!(bad, None);
+    // Stable ids, each at most once an update: entities are replaced, not duplicated.
+    let ids = [
+        "estimates",
+        "candidates/gripper",
+        "candidates/cutter",
+        "wall",
+        "plan",
+        "perceived plant",
+        "assumed branches",
+    ];
+    for (_, scene) in &scenes {
+        assert!(!scene.entities.is_empty() || !scene.deletions.is_empty());
+        for (i, e) in scene.entities.iter().enumerate() {
+            assert!(ids.contains(&e.id.as_str()), "{}", e.id);
+            assert!(scene.entities[..i].iter().all(|o| o.id != e.id));
+            assert!(e.metadata.iter().any(|kv| kv.key == "kind"));
+        }
+    }
+    // A cycle's end deletes what belonged to it.
+    let ended = updates
+        .iter()
+        .filter(|(_, u)| matches!(u, Update::Harvest(Event::Cycle(_))))
+        .count();
+    let deleted = scenes
+        .iter()
+        .filter(|(_, s)| s.deletions.iter().any(|d| d.id == "plan"))
+        .count();
+    assert_eq!(deleted, ended);
     // Every perceived plant published (a perceiver without a plant of its own) is its own
     // entity, replaced look by look, a box per cell.
     let plants: Vec<_> = updates
@@ -455,8 +514,9 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
         .collect();
     let plant_scenes: Vec<_> = scenes
         .iter()
-        .filter(|(_, s)| s.entities[0].id == "perceived plant")
-        .map(|(_, s)| s.entities[0].cubes.len())
+        .flat_map(|(_, s)| &s.entities)
+        .filter(|e| e.id == "perceived plant")
+        .map(|e| e.cubes.len())
         .collect();
     assert_eq!(plant_scenes, plants);
     let cycles = updates
@@ -469,7 +529,7 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
         .iter()
         .filter(|m| channels::POINTS.matches(&m.topic))
     {
-        let cloud: PointCloud = serde_json::from_slice(recording.data(m)).unwrap();
+        let cloud = PointCloud::decode(recording.data(m)).unwrap();
         assert_eq!(cloud.point_stride, 13);
         assert!(!cloud.data.is_empty() && cloud.data.len().is_multiple_of(13));
         // Points in front of the platform, where the plants are.

@@ -4,9 +4,11 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use foxglove::messages::Log;
+use foxglove::messages::log::Level;
 use vader_core::harvest::Phase;
 use vader_core::record::channels::{self, LOG, TRANSITIONS};
-use vader_core::record::messages::{CommandMessage, LogLine, Timestamp, TransitionMessage};
+use vader_core::record::messages::{CommandMessage, TransitionMessage, timestamp};
 use vader_core::record::reader::IN_FILE;
 use vader_core::record::{Payload, Recorder, Recording};
 
@@ -16,14 +18,23 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-fn line(i: usize) -> LogLine {
-    LogLine {
-        timestamp: Timestamp::of(i as f64 * 0.01),
-        level: 2,
+fn line(i: usize) -> Log {
+    Log {
+        timestamp: Some(timestamp(i as f64 * 0.01)),
+        level: Level::Info as i32,
         message: format!("line {i}: {}", "x".repeat(150)),
         name: "harvester".into(),
         file: String::new(),
         line: 0,
+    }
+}
+
+fn command() -> CommandMessage {
+    CommandMessage {
+        at: 2.0,
+        command: "take over".into(),
+        taken: false,
+        refused: Some("nothing to take over".into()),
     }
 }
 
@@ -40,15 +51,9 @@ fn what_is_recorded_reads_back_channel_by_channel() {
         reason: "looking".into(),
     };
     assert!(recorder.record(&TRANSITIONS, 1.5, &transition));
-    let command = CommandMessage {
-        at: 2.0,
-        command: "take over".into(),
-        taken: false,
-        refused: Some("nothing to take over".into()),
-    };
-    assert!(recorder.record(&channels::COMMANDS, 2.0, &command));
+    assert!(recorder.record(&channels::COMMANDS, 2.0, &command()));
     for i in 0..10 {
-        assert!(recorder.record(&LOG, i as f64 * 0.01, &line(i)));
+        assert!(recorder.record_foxglove(&LOG, i as f64 * 0.01, &line(i)));
     }
     let stats = recorder.close();
     assert_eq!((stats.written, stats.dropped, stats.error), (12, 0, None));
@@ -62,11 +67,13 @@ fn what_is_recorded_reads_back_channel_by_channel() {
     assert_eq!(bad, None);
     assert_eq!(transitions, vec![(1_500_000_000, transition)]);
     let (commands, _) = recording.decode::<CommandMessage>(&channels::COMMANDS);
-    assert_eq!(commands[0].1, command);
-    let (lines, _) = recording.decode::<LogLine>(&LOG);
+    assert_eq!(commands[0].1, command());
+    let (lines, _) = recording.decode_foxglove::<Log>(&LOG);
     assert_eq!(lines[7].1, line(7));
     assert_eq!(recording.channels["/log"].schema, "foxglove.Log");
-    assert_eq!(recording.channels["/log"].version, Some(1));
+    assert_eq!(recording.channels["/log"].version, Some(2));
+    assert_eq!(recording.channels["/log"].encoding, "protobuf");
+    assert_eq!(recording.channels[TRANSITIONS.topic].encoding, "json");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -78,7 +85,7 @@ fn a_file_cut_short_recovers_up_to_its_last_complete_chunk() {
     // About 1.3 MB of log lines: several complete chunks.
     let total = 6000;
     for i in 0..total {
-        while !recorder.record(&LOG, i as f64 * 0.01, &line(i)) {
+        while !recorder.record_foxglove(&LOG, i as f64 * 0.01, &line(i)) {
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
     }
@@ -94,7 +101,7 @@ fn a_file_cut_short_recovers_up_to_its_last_complete_chunk() {
         recording.warnings
     );
     // What was recovered is intact and in order.
-    let (lines, bad) = recording.decode::<LogLine>(&LOG);
+    let (lines, bad) = recording.decode_foxglove::<Log>(&LOG);
     assert_eq!(bad, None);
     for (i, (_, l)) in lines.iter().enumerate() {
         assert_eq!(*l, line(i));
@@ -110,12 +117,13 @@ fn a_file_with_a_channel_this_build_does_not_know_still_opens() {
     let mut bytes = Vec::new();
     {
         let mut writer = mcap::Writer::new(std::io::Cursor::new(&mut bytes)).unwrap();
+        let (encoding, data) = channels::COMMANDS.schema_record().unwrap();
         let schema = writer
-            .add_schema("foxglove.Log", "jsonschema", LOG.schema_json.as_bytes())
+            .add_schema(channels::COMMANDS.schema, encoding, &data)
             .unwrap();
         let version = BTreeMap::from([("version".to_string(), "1".to_string())]);
-        let log = writer
-            .add_channel(schema, "/log", "json", &version)
+        let commands = writer
+            .add_channel(schema, channels::COMMANDS.topic, "json", &version)
             .unwrap();
         let other = writer
             .add_channel(0, "/someone/elses", "json", &BTreeMap::new())
@@ -125,7 +133,7 @@ fn a_file_with_a_channel_this_build_does_not_know_still_opens() {
             .add_channel(0, "/harvest/transitions", "json", &newer)
             .unwrap();
         for (channel, data) in [
-            (log, serde_json::to_vec(&line(0)).unwrap()),
+            (commands, serde_json::to_vec(&command()).unwrap()),
             (other, b"{\"anything\": 1}".to_vec()),
             (future, b"{\"at\": 1}".to_vec()),
         ] {
@@ -153,7 +161,10 @@ fn a_file_with_a_channel_this_build_does_not_know_still_opens() {
             .iter()
             .any(|w| w.contains("version 9, newer"))
     );
-    assert_eq!(recording.decode::<LogLine>(&LOG).0[0].1, line(0));
+    assert_eq!(
+        recording.decode::<CommandMessage>(&channels::COMMANDS).0[0].1,
+        command()
+    );
     // The newer transition does not decode as this build's: left out, and said so.
     let (transitions, bad) = recording.decode::<TransitionMessage>(&TRANSITIONS);
     assert!(transitions.is_empty());
@@ -165,13 +176,13 @@ fn large_messages_stay_in_the_file_until_read_whole_or_cut_short() {
     let dir = scratch("in-file");
     let path = dir.join("big.mcap");
     let recorder = Recorder::create(&path).unwrap();
-    let big = |i: usize| LogLine {
+    let big = |i: usize| Log {
         message: format!("{i}:{}", "y".repeat(IN_FILE + i)),
         ..line(i)
     };
     for i in 0..40 {
-        assert!(recorder.record(&LOG, i as f64, &big(i)));
-        assert!(recorder.record(&LOG, i as f64 + 0.5, &line(i)));
+        assert!(recorder.record_foxglove(&LOG, i as f64, &big(i)));
+        assert!(recorder.record_foxglove(&LOG, i as f64 + 0.5, &line(i)));
     }
     recorder.close();
     let progress = std::sync::Mutex::new(Vec::new());
@@ -186,7 +197,7 @@ fn large_messages_stay_in_the_file_until_read_whole_or_cut_short() {
     for (i, m) in recording.messages.iter().enumerate() {
         assert_eq!(matches!(m.payload, Payload::InFile(_)), i % 2 == 0);
     }
-    let (lines, bad) = recording.decode::<LogLine>(&LOG);
+    let (lines, bad) = recording.decode_foxglove::<Log>(&LOG);
     assert_eq!(bad, None);
     for (i, (t, l)) in lines.iter().enumerate() {
         let (n, expected) = (i / 2, if i % 2 == 0 { big(i / 2) } else { line(i / 2) });
@@ -196,7 +207,7 @@ fn large_messages_stay_in_the_file_until_read_whole_or_cut_short() {
     // Cut short (no summary): read from the start, the same messages up to the cut.
     let whole = std::fs::read(&path).unwrap();
     let cut = Recording::from_bytes(&whole[..whole.len() / 2]).unwrap();
-    let (lines, _) = cut.decode::<LogLine>(&LOG);
+    let (lines, _) = cut.decode_foxglove::<Log>(&LOG);
     assert!(lines.len() > 10 && lines.len() < 80, "{}", lines.len());
     // The large ones stay in the file there too.
     for (i, m) in cut.messages.iter().enumerate() {
@@ -216,7 +227,7 @@ fn work_beyond_the_queue_memory_is_dropped_and_counted() {
     let recorder = Recorder::create(&dir.join("b.mcap")).unwrap();
     let huge = vader_core::record::writer::QUEUE_BYTES + 1;
     assert!(!recorder.record_with(huge, Vec::new));
-    assert!(recorder.record(&LOG, 0.0, &line(0)));
+    assert!(recorder.record_foxglove(&LOG, 0.0, &line(0)));
     let stats = recorder.close();
     assert_eq!((stats.written, stats.dropped), (1, 1));
     let _ = std::fs::remove_dir_all(&dir);
@@ -228,7 +239,7 @@ fn a_writer_that_panics_says_so_and_its_file_keeps_what_was_written() {
     let path = dir.join("one.mcap");
     let recorder = Recorder::create(&path).unwrap();
     for i in 0..5 {
-        assert!(recorder.record(&LOG, i as f64 * 0.01, &line(i)));
+        assert!(recorder.record_foxglove(&LOG, i as f64 * 0.01, &line(i)));
     }
     // Work queued for the writer thread that panics there, on purpose.
     assert!(recorder.record_with(0, || panic!("a frame that cannot be encoded")));
@@ -243,7 +254,7 @@ fn a_writer_that_panics_says_so_and_its_file_keeps_what_was_written() {
         Some("the writer thread panicked: a frame that cannot be encoded")
     );
     assert!(
-        !recorder.record(&LOG, 1.0, &line(9)),
+        !recorder.record_foxglove(&LOG, 1.0, &line(9)),
         "nothing is taken any more"
     );
     recorder.close();

@@ -6,10 +6,11 @@
 use std::path::Path;
 use std::sync::{Mutex, OnceLock, PoisonError};
 
+use foxglove::messages::Log;
 use vader_core::perception::ply::parse_points;
 use vader_core::perception::yolo::ModelInfo;
 use vader_core::record::channels::{LOG, TRANSITIONS};
-use vader_core::record::messages::{LogLine, Timestamp, TransitionMessage};
+use vader_core::record::messages::{TransitionMessage, timestamp};
 use vader_core::record::{Recorder, Recording};
 use vader_core::robot::{ArmModel, Rig};
 use vader_core::teleop::LeaderSample;
@@ -329,7 +330,7 @@ fn mcap_session(bytes: &[u8]) -> bool {
         return false;
     };
     let (_, bad_transition) = recording.decode::<TransitionMessage>(&TRANSITIONS);
-    let (_, bad_line) = recording.decode::<LogLine>(&LOG);
+    let (_, bad_line) = recording.decode_foxglove::<Log>(&LOG);
     bad_transition.is_none() && bad_line.is_none()
 }
 
@@ -348,12 +349,12 @@ fn mcap_seeds() -> Vec<Vec<u8>> {
                 reason: "survey".into(),
             },
         );
-        recorder.record(
+        recorder.record_foxglove(
             &LOG,
             i as f64,
-            &LogLine {
-                timestamp: Timestamp::of(i as f64),
-                level: 2,
+            &Log {
+                timestamp: Some(timestamp(i as f64)),
+                level: foxglove::messages::log::Level::Info as i32,
                 message: format!("line {i}"),
                 name: "harvester".into(),
                 file: String::new(),

@@ -10,16 +10,16 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use ::foxglove::messages::{CompressedImage, Log, log};
 use vader_core::harvest::Event;
 use vader_core::harvest::View;
 use vader_core::record::channels::{
-    COLOUR, COMMANDS, CYCLES, DEPTH, DEVICES, POINTS, SCENE, TELEOP, TELEOP_TICKS, TRANSFORMS,
-    TRANSITIONS, UPDATES,
+    COLOUR, COMMANDS, CYCLES, DEPTH, DEVICES, JOINTS, POINTS, ROBOT, SCENE, TELEOP, TELEOP_TICKS,
+    TRANSFORMS, TRANSITIONS, UPDATES,
 };
 use vader_core::record::messages::{
-    ArmMessage, CommandMessage, CompressedImage, CycleMessage, DeviceStateMessage, LogLine,
-    PlatformMessage, TeleopArmMessage, TeleopMessage, TeleopTickMessage, Timestamp, ToolMessage,
-    TransitionMessage,
+    ArmMessage, CommandMessage, CycleMessage, DeviceStateMessage, PlatformMessage,
+    TeleopArmMessage, TeleopMessage, TeleopTickMessage, ToolMessage, TransitionMessage, timestamp,
 };
 use vader_core::record::{Out, Recorder, RecorderStats};
 
@@ -31,6 +31,9 @@ use super::session::Sink;
 
 /// How often the console is told how the recording goes.
 const REPORT_PERIOD: Duration = Duration::from_secs(1);
+/// How often the robot's links are written again on [`ROBOT`], file time, s: a viewer that
+/// seeks or joins late has them within this long.
+const ROBOT_PERIOD: f64 = 1.0;
 
 /// Where a session of `seed` started now is recorded in `folder`:
 /// `vader-YYYY-MM-DDTHH-MM-SSZ-seedN.mcap` (UTC).
@@ -71,6 +74,8 @@ pub struct Clock {
     pub shift: f64,
     /// The latest time of the run's own seen (updates without a time of their own go here).
     pub now: f64,
+    /// When the robot's links were last written, on the file's clock.
+    pub robot: Option<f64>,
 }
 
 impl Clock {
@@ -152,7 +157,7 @@ pub fn record(recorder: &Recorder, rig: &Arc<Rig>, clock: &mut Clock, update: &U
         let (rig, event, at) = (rig.clone(), event.clone(), clock.file(event.at()));
         recorder.record_with(1024, move || {
             foxglove::scene_update(&rig, &event, at)
-                .and_then(|scene| Out::json(&SCENE, at, &scene))
+                .and_then(|scene| Out::foxglove(&SCENE, at, &scene))
                 .into_iter()
                 .collect()
         });
@@ -194,7 +199,17 @@ pub fn record(recorder: &Recorder, rig: &Arc<Rig>, clock: &mut Clock, update: &U
         Update::Live(sample) => {
             let at = clock.file(sample.time);
             recorder.record(&DEVICES, at, &device_state(rig, sample));
-            recorder.record(&TRANSFORMS, at, &foxglove::transforms(rig, sample, at));
+            recorder.record_foxglove(&TRANSFORMS, at, &foxglove::transforms(rig, sample, at));
+            for (arm, joints) in foxglove::joint_states(rig, sample, at) {
+                if let Some(out) = Out::foxglove(&JOINTS, at, &joints) {
+                    let out = out.on(JOINTS.topic_for(arm));
+                    recorder.record_with(out.data.len(), move || vec![out]);
+                }
+            }
+            if clock.robot.is_none_or(|last| at - last >= ROBOT_PERIOD) {
+                clock.robot = Some(at);
+                recorder.record_foxglove(&ROBOT, at, &foxglove::robot(rig, at));
+            }
         }
         Update::Teleop(status) => {
             let message = TeleopMessage {
@@ -225,16 +240,15 @@ fn replayable(at: f64, shift: f64, update: &Update) -> Vec<Out> {
     for view in update.views() {
         let stamp = shift + view.frame.stamp;
         out.extend(frame_images(view, stamp));
-        out.extend(Out::json(
+        out.extend(Out::foxglove(
             &TRANSFORMS,
             stamp,
             &foxglove::camera_transform(view, stamp),
         ));
         if let Some(cloud) = foxglove::point_cloud(view, stamp)
-            && let Some(mut points) = Out::json(&POINTS, stamp, &cloud)
+            && let Some(points) = Out::foxglove(&POINTS, stamp, &cloud)
         {
-            points.topic = POINTS.topic_for(&view.camera);
-            out.push(points);
+            out.push(points.on(POINTS.topic_for(&view.camera)));
         }
     }
     out.extend(Out::json(&UPDATES, at, update));
@@ -279,14 +293,12 @@ fn frame_images(view: &View, stamp: f64) -> Vec<Out> {
         .filter_map(|(channel, encoded)| {
             let (data, format) = encoded?;
             let message = CompressedImage {
-                timestamp: Timestamp::of(stamp),
+                timestamp: Some(timestamp(stamp)),
                 frame_id: view.camera.clone(),
-                data,
+                data: data.into(),
                 format: format.into(),
             };
-            let mut out = Out::json(channel, stamp, &message)?;
-            out.topic = channel.topic_for(&view.camera);
-            Some(out)
+            Some(Out::foxglove(channel, stamp, &message)?.on(channel.topic_for(&view.camera)))
         })
         .collect()
 }
@@ -322,14 +334,15 @@ fn device_state(rig: &Rig, sample: &LiveSample) -> DeviceStateMessage {
 }
 
 /// A console log line as a recorded `foxglove.Log`.
-pub fn log_line(entry: &LogEntry) -> LogLine {
-    LogLine {
-        timestamp: Timestamp::of(entry.at),
-        level: match entry.level {
-            Level::Info => 2,
-            Level::Warn => 3,
-            Level::Error => 4,
-        },
+pub fn log_line(entry: &LogEntry) -> Log {
+    let level = match entry.level {
+        Level::Info => log::Level::Info,
+        Level::Warn => log::Level::Warning,
+        Level::Error => log::Level::Error,
+    };
+    Log {
+        timestamp: Some(timestamp(entry.at)),
+        level: level as i32,
         message: entry.text.clone(),
         name: entry.source.label().to_string(),
         file: String::new(),

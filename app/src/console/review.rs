@@ -7,10 +7,12 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
+use foxglove::messages::CompressedImage;
+use prost::Message as _;
 use vader_core::harvest::View;
 use vader_core::record::Recording;
 use vader_core::record::channels::{COLOUR, DEPTH, UPDATES};
-use vader_core::record::messages::{CompressedImage, nanoseconds};
+use vader_core::record::messages::{JsonCompressedImage, nanoseconds};
 
 use super::model::Update;
 
@@ -111,9 +113,18 @@ impl Frames {
         let stamp = nanoseconds(frame.stamp);
         let decode = |topic: String| {
             let &index = self.images.get(&(Arc::from(topic.as_str()), stamp))?;
-            let data = self.recording.data(&self.recording.messages[index]);
-            let message: CompressedImage = serde_json::from_slice(data).ok()?;
-            let image = image::load_from_memory(&message.data).ok()?;
+            let message = &self.recording.messages[index];
+            let data = self.recording.data(message);
+            // Protobuf through Foxglove's SDK; JSON in files recorded before it (version 1).
+            let encoded = match self.recording.encoding(&message.topic) {
+                "protobuf" => CompressedImage::decode(data).ok()?.data.to_vec(),
+                _ => {
+                    serde_json::from_slice::<JsonCompressedImage>(data)
+                        .ok()?
+                        .data
+                }
+            };
+            let image = image::load_from_memory(&encoded).ok()?;
             (image.width() == w && image.height() == h).then_some(image)
         };
         let colour = decode(COLOUR.topic_for(&view.camera))?
@@ -148,7 +159,7 @@ mod tests {
     use nalgebra::Isometry3;
     use vader_core::camera::Intrinsics;
     use vader_core::hal::RgbdFrame;
-    use vader_core::record::messages::Timestamp;
+    use vader_core::record::messages::timestamp;
     use vader_core::record::{Out, Recorder};
 
     use super::*;
@@ -258,14 +269,12 @@ mod tests {
                 .into_iter()
                 .filter_map(|(channel, data)| {
                     let message = CompressedImage {
-                        timestamp: Timestamp::of(2.0),
+                        timestamp: Some(timestamp(2.0)),
                         frame_id: camera.clone(),
-                        data,
+                        data: data.into(),
                         format: "png".into(),
                     };
-                    let mut out = Out::json(channel, 2.0, &message)?;
-                    out.topic = channel.topic_for(&camera);
-                    Some(out)
+                    Some(Out::foxglove(channel, 2.0, &message)?.on(channel.topic_for(&camera)))
                 })
                 .collect();
             out.extend(Out::json(&UPDATES, 2.0, &update));

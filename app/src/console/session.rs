@@ -359,7 +359,7 @@ impl Session {
     /// Records a line of the console's log with the session (when it is recorded).
     pub fn record_log(&self, entry: &LogEntry) {
         if let Some(recorder) = &self.recorder {
-            recorder.record(&LOG, entry.at, &log_line(entry));
+            recorder.record_foxglove(&LOG, entry.at, &log_line(entry));
         }
     }
 

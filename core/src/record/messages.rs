@@ -1,28 +1,17 @@
-//! The messages of each recorded channel, as they are written (JSON) and read back.
+//! VADER's own messages of each recorded channel (JSON), as they are written and read back; the
+//! Foxglove channels' messages are the SDK's (`foxglove::messages`).
 
+use foxglove::messages::Timestamp;
 use serde::{Deserialize, Serialize};
 
 use crate::hal::Seconds;
 use crate::harvest::{CycleRecord, Outcome, Phase, PhaseTimes};
 
-/// Foxglove's timestamp: seconds and nanoseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Timestamp {
-    /// Whole seconds.
-    pub sec: u64,
-    /// Nanoseconds within the second.
-    pub nsec: u32,
-}
-
-impl Timestamp {
-    /// The timestamp of `t` s (negative and non-finite times are 0).
-    pub fn of(t: Seconds) -> Timestamp {
-        let ns = nanoseconds(t);
-        Timestamp {
-            sec: ns / 1_000_000_000,
-            nsec: (ns % 1_000_000_000) as u32,
-        }
-    }
+/// Foxglove's timestamp of `t` s (negative and non-finite times are 0; past 2106 it saturates).
+pub fn timestamp(t: Seconds) -> Timestamp {
+    let ns = nanoseconds(t);
+    let sec = u32::try_from(ns / 1_000_000_000).unwrap_or(u32::MAX);
+    Timestamp::new(sec, (ns % 1_000_000_000) as u32)
 }
 
 /// `t` s in whole nanoseconds (an MCAP log time); negative and non-finite times are 0.
@@ -32,23 +21,6 @@ pub fn nanoseconds(t: Seconds) -> u64 {
     } else {
         0
     }
-}
-
-/// A log line (`foxglove.Log`).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct LogLine {
-    /// When.
-    pub timestamp: Timestamp,
-    /// 1 debug, 2 info, 3 warning, 4 error, 5 fatal.
-    pub level: u8,
-    /// The text.
-    pub message: String,
-    /// Who said it (harvester, operator, perception, planner, device).
-    pub name: String,
-    /// Source file (unused: empty).
-    pub file: String,
-    /// Source line (unused: 0).
-    pub line: u32,
 }
 
 /// A phase change.
@@ -208,13 +180,11 @@ pub struct TeleopTickMessage {
     pub engagement: Vec<String>,
 }
 
-/// An image in a compressed format (`foxglove.CompressedImage`; over JSON its bytes are base64).
+/// A camera image as files recorded before Foxglove's SDK came in hold it (version 1 of the
+/// camera channels: `foxglove.CompressedImage` in JSON, its bytes in base64); review still reads
+/// them.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct CompressedImage {
-    /// When the image was taken.
-    pub timestamp: Timestamp,
-    /// The camera's frame (its name).
-    pub frame_id: String,
+pub struct JsonCompressedImage {
     /// The encoded image.
     #[serde(with = "base64_bytes")]
     pub data: Vec<u8>,
@@ -223,7 +193,7 @@ pub struct CompressedImage {
 }
 
 /// Bytes as a base64 string.
-pub(crate) mod base64_bytes {
+mod base64_bytes {
     use base64::Engine;
     use base64::engine::general_purpose::STANDARD;
     use serde::{Deserialize, Deserializer, Serializer};

@@ -50,6 +50,8 @@ pub struct ChannelInfo {
     pub schema: String,
     /// Its schema version (metadata `version`), if given.
     pub version: Option<u32>,
+    /// Its message encoding (`json`; `protobuf` for Foxglove's schemas from version 2 on).
+    pub encoding: String,
     /// How many messages it has.
     pub messages: usize,
 }
@@ -169,20 +171,52 @@ impl Recording {
         self.channels.get(channel.topic).map_or(0, |c| c.messages)
     }
 
-    /// Every message of `channel` decoded, with its log time in ns; undecodable ones are left
-    /// out and counted in the returned warning.
+    /// Every message of `channel`, a JSON one (VADER's own), decoded, with its log time in ns;
+    /// undecodable ones are left out and counted in the returned warning.
     pub fn decode<T: DeserializeOwned>(
         &self,
         channel: &ChannelSpec,
     ) -> (Vec<(u64, T)>, Option<String>) {
+        self.decode_with(channel, |_, bytes| serde_json::from_slice(bytes).ok())
+    }
+
+    /// Every message of `channel`, a Foxglove one written through the SDK (protobuf), decoded
+    /// into its SDK type, with its log time in ns; as [`Recording::decode`] otherwise. Messages
+    /// of a file that holds the channel in JSON (version 1) count as undecodable.
+    pub fn decode_foxglove<T: prost::Message + Default>(
+        &self,
+        channel: &ChannelSpec,
+    ) -> (Vec<(u64, T)>, Option<String>) {
+        self.decode_with(channel, |topic, bytes| {
+            (self.encoding(topic) == "protobuf")
+                .then(|| T::decode(bytes).ok())
+                .flatten()
+        })
+    }
+
+    /// The messages of every topic of `channel` (each device's of a per-device one).
+    pub fn of<'a>(&'a self, channel: &'a ChannelSpec) -> impl Iterator<Item = &'a RecordedMessage> {
+        self.messages.iter().filter(|m| channel.matches(&m.topic))
+    }
+
+    /// The encoding of `topic`'s messages in this file (`json` when the file does not say).
+    pub fn encoding(&self, topic: &str) -> &str {
+        self.channels
+            .get(topic)
+            .map_or("json", |c| c.encoding.as_str())
+    }
+
+    fn decode_with<T>(
+        &self,
+        channel: &ChannelSpec,
+        decode: impl Fn(&str, &[u8]) -> Option<T>,
+    ) -> (Vec<(u64, T)>, Option<String>) {
         let mut bad = 0;
         let decoded = self
-            .messages
-            .iter()
-            .filter(|m| &*m.topic == channel.topic)
-            .filter_map(|m| match serde_json::from_slice(self.data(m)) {
-                Ok(v) => Some((m.log_time, v)),
-                Err(_) => {
+            .of(channel)
+            .filter_map(|m| match decode(&m.topic, self.data(m)) {
+                Some(v) => Some((m.log_time, v)),
+                None => {
                     bad += 1;
                     None
                 }
@@ -398,6 +432,7 @@ impl Read {
                         .cloned()
                         .unwrap_or_default(),
                     version: version_of(&channel.metadata),
+                    encoding: channel.message_encoding.clone(),
                     messages: 0,
                 };
                 self.push(&channel.topic, describe, header.log_time, payload);
@@ -419,7 +454,6 @@ struct Tables {
     unknown: usize,
 }
 
-/// What a channel of the mcap crate's says of itself.
 /// The file's summary, when it has one the `mcap` crate reads. A summary it cannot read is
 /// none: the file is then read from the start, as one cut short. Its panics count as unreadable
 /// too: fuzzing found mcap 0.26 subtracting past zero on a record that claims to run beyond its
@@ -431,10 +465,12 @@ fn summary_of(bytes: &[u8]) -> Option<mcap::Summary> {
         .and_then(|read| read.ok().flatten())
 }
 
+/// What a channel of the mcap crate's says of itself.
 fn channel_info(channel: &mcap::Channel) -> ChannelInfo {
     ChannelInfo {
         schema: (channel.schema.as_ref()).map_or(String::new(), |s| s.name.clone()),
         version: version_of(&channel.metadata),
+        encoding: channel.message_encoding.clone(),
         messages: 0,
     }
 }

@@ -14,9 +14,10 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use foxglove::Encode;
 use serde::Serialize;
 
-use super::channels::{ALL, ChannelSpec};
+use super::channels::{ALL, ChannelSpec, Encoding};
 use super::messages::nanoseconds;
 use crate::hal::Seconds;
 
@@ -59,18 +60,51 @@ pub struct Out {
 }
 
 impl Out {
-    /// `message` as JSON on `channel`'s own topic at clock time `at`.
+    /// `message` as JSON on `channel`'s own topic at clock time `at`; `None` when `channel` is
+    /// not a JSON one.
     pub fn json<T: Serialize>(
         channel: &'static ChannelSpec,
         at: Seconds,
         message: &T,
     ) -> Option<Out> {
+        if !matches!(channel.encoding, Encoding::Json(_)) {
+            debug_assert!(false, "{} is not a JSON channel", channel.topic);
+            return None;
+        }
         Some(Out {
             channel,
             topic: channel.topic.to_string(),
             log_time: nanoseconds(at),
             data: serde_json::to_vec(message).ok()?,
         })
+    }
+
+    /// `message`, one of Foxglove's well-known messages, in protobuf through Foxglove's SDK on
+    /// `channel`'s own topic at clock time `at`; `None` when `channel` is not of `T`'s schema.
+    pub fn foxglove<T: Encode>(
+        channel: &'static ChannelSpec,
+        at: Seconds,
+        message: &T,
+    ) -> Option<Out> {
+        let schema = T::get_schema()?;
+        if channel.encoding != Encoding::Protobuf || schema.name != channel.schema {
+            debug_assert!(false, "{} is not a {} channel", channel.topic, schema.name);
+            return None;
+        }
+        let mut data = Vec::with_capacity(message.encoded_len().unwrap_or(64));
+        message.encode(&mut data).ok()?;
+        Some(Out {
+            channel,
+            topic: channel.topic.to_string(),
+            log_time: nanoseconds(at),
+            data,
+        })
+    }
+
+    /// The same message on `topic` (a device's topic of a per-device channel).
+    pub fn on(mut self, topic: String) -> Out {
+        self.topic = topic;
+        self
     }
 }
 
@@ -176,6 +210,23 @@ impl Recorder {
         message: &T,
     ) -> bool {
         match Out::json(channel, at, message) {
+            Some(out) => {
+                let size = out.data.len();
+                self.record_with(size, move || vec![out])
+            }
+            None => false,
+        }
+    }
+
+    /// Queues `message`, one of Foxglove's well-known messages, on `channel` at clock time `at`
+    /// (encoded here: protobuf is quick); `false` as for [`Recorder::record`].
+    pub fn record_foxglove<T: Encode>(
+        &self,
+        channel: &'static ChannelSpec,
+        at: Seconds,
+        message: &T,
+    ) -> bool {
+        match Out::foxglove(channel, at, message) {
             Some(out) => {
                 let size = out.data.len();
                 self.record_with(size, move || vec![out])
@@ -299,21 +350,27 @@ impl Topics {
         writer: &mut McapWriter,
         spec: &ChannelSpec,
         topic: &str,
-    ) -> mcap::McapResult<u16> {
+    ) -> Result<u16, String> {
         if let Some(&id) = self.channels.get(topic) {
             return Ok(id);
         }
         let schema = match self.schemas.get(spec.schema) {
             Some(&id) => id,
             None => {
-                let id =
-                    writer.add_schema(spec.schema, "jsonschema", spec.schema_json.as_bytes())?;
+                let (encoding, data) = spec
+                    .schema_record()
+                    .ok_or_else(|| format!("Foxglove's SDK has no schema {}", spec.schema))?;
+                let id = writer
+                    .add_schema(spec.schema, encoding, &data)
+                    .map_err(|e| e.to_string())?;
                 self.schemas.insert(spec.schema, id);
                 id
             }
         };
         let metadata = BTreeMap::from([("version".to_string(), spec.version.to_string())]);
-        let id = writer.add_channel(schema, topic, "json", &metadata)?;
+        let id = writer
+            .add_channel(schema, topic, spec.message_encoding(), &metadata)
+            .map_err(|e| e.to_string())?;
         self.channels.insert(topic.to_string(), id);
         Ok(id)
     }
