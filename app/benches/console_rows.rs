@@ -42,6 +42,7 @@ fn main() {
             simulated_station: true,
         }),
         record: Some(sessions.clone()),
+        live: None,
         devices: None,
     };
     let mut h = Harness::builder()

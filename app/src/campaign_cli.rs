@@ -24,6 +24,7 @@ use vader_drivers::sim::{SharedWorld, SimConfig};
 
 use crate::campaign_record::CampaignRecording;
 use crate::cli::exit;
+use crate::live::LiveServer;
 use crate::perception_cli;
 use crate::plot;
 
@@ -137,6 +138,10 @@ pub struct CampaignArgs {
     /// export`.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Serve the campaign live to Foxglove on this address (HOST:PORT, or a port on loopback):
+    /// every channel a recording holds, each trial as it is written.
+    #[arg(long, value_name = "ADDR", value_parser = crate::live::listen_addr)]
+    pub foxglove_listen: Option<std::net::SocketAddr>,
 }
 
 /// The JSON report: the summary, how the campaign was run, and every trial.
@@ -269,9 +274,21 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         .expect("a valid template")
         .progress_chars("=> "),
     );
-    let recording = match &args.record {
-        Some(path) => Some(CampaignRecording::create(path, rig)?),
+    let live = match args.foxglove_listen {
+        Some(addr) => {
+            let server = LiveServer::start(addr, rig)?;
+            writeln!(out, "{}", server.announcement())?;
+            Some(server)
+        }
         None => None,
+    };
+    let recording = match (&args.record, &live) {
+        (None, None) => None,
+        (path, live) => Some(CampaignRecording::start(
+            path.as_deref(),
+            live.as_ref().map(LiveServer::mirror),
+            rig,
+        )?),
     };
     let watch = |trial: usize, seed: u64, world: &SharedWorld| match &recording {
         Some(r) => r.publisher(trial, seed, world),
@@ -296,7 +313,7 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         },
     );
     bar.finish_and_clear();
-    let recorded = recording.map(|r| (r.path().to_path_buf(), r.close()));
+    let recorded = recording.and_then(|r| Some((r.path()?.to_path_buf(), r.close())));
     let records = records.map_err(anyhow::Error::msg)?;
     let wall_time = began.elapsed().as_secs_f64();
     let stopped = stop.signal().filter(|_| records.len() < trials);

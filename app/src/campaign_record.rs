@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use anyhow::Result;
 use vader_core::harvest::Publisher;
 use vader_core::record::channels::LOG;
-use vader_core::record::{Recorder, RecorderStats};
+use vader_core::record::{Mirror, Recorder, RecorderStats};
 use vader_core::robot::Rig;
 use vader_drivers::sim::SharedWorld;
 use vader_drivers::sim::campaign::TrialRecord;
@@ -54,10 +54,15 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 impl CampaignRecording {
-    /// Starts recording into `path` the campaign of `rig`.
-    pub fn create(path: &Path, rig: &Rig) -> Result<CampaignRecording> {
+    /// Starts recording the campaign of `rig`: into `path` when given, and to `mirror` (the
+    /// live server) when given.
+    pub fn start(
+        path: Option<&Path>,
+        mirror: Option<Mirror>,
+        rig: &Rig,
+    ) -> Result<CampaignRecording> {
         Ok(CampaignRecording {
-            recorder: Recorder::create_waiting(path).map_err(anyhow::Error::msg)?,
+            recorder: Recorder::start(path, true, mirror).map_err(anyhow::Error::msg)?,
             rig: Arc::new(rig.clone()),
             running: Mutex::new(HashMap::new()),
             order: Mutex::new(Order::default()),
@@ -156,8 +161,8 @@ impl CampaignRecording {
         self.recorder.close()
     }
 
-    /// Where it records.
-    pub fn path(&self) -> &Path {
+    /// Where it records (none: only to the live server).
+    pub fn path(&self) -> Option<&Path> {
         self.recorder.path()
     }
 }

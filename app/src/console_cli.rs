@@ -60,6 +60,10 @@ pub struct ConsoleArgs {
     /// Where GELLO stations connect (`vader gello --connect ws://ADDR`); loopback unless set.
     #[arg(long, value_name = "ADDR", default_value_t = std::net::SocketAddr::from(([127, 0, 0, 1], teleop::DEFAULT_PORT)))]
     pub gello_listen: std::net::SocketAddr,
+    /// Serve the session live to Foxglove on this address (HOST:PORT, or a port on loopback):
+    /// every channel its recording holds, as it is written; viewers only watch.
+    #[arg(long, value_name = "ADDR", value_parser = crate::live::listen_addr)]
+    pub foxglove_listen: Option<std::net::SocketAddr>,
     /// The token stations must present (default: $VADER_GELLO_TOKEN, else a random one,
     /// shown under Devices).
     #[arg(long, value_name = "TOKEN")]
@@ -143,6 +147,7 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
         start: args.start,
         teleop,
         record: (!args.no_record).then(|| args.sessions.clone()),
+        live: None,
         devices,
     })
 }
@@ -150,7 +155,19 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
 /// Opens the console; returns when its window is closed, with the exit status: `128 + signal`
 /// (and a line saying so) when a signal closed it.
 pub fn execute(rig: &Rig, args: &ConsoleArgs, out: &mut dyn std::io::Write) -> Result<i32> {
-    console::run(session_config(rig, args)?)?;
+    let mut config = session_config(rig, args)?;
+    // Held until the window closes: dropping it stops the server.
+    let live = match args.foxglove_listen {
+        Some(addr) => {
+            let server = crate::live::LiveServer::start(addr, rig)?;
+            writeln!(out, "{}", server.announcement())?;
+            config.live = Some(server.mirror());
+            Some(server)
+        }
+        None => None,
+    };
+    console::run(config)?;
+    drop(live);
     let stop = crate::stop::install()?;
     Ok(stop.exit(
         "the window closed, the arms stopped and the session's recording is closed",

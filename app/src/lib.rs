@@ -10,6 +10,7 @@ mod console_cli;
 mod demo;
 mod export_cli;
 mod gello_cli;
+pub mod live;
 mod perception_cli;
 mod plot;
 pub mod render;

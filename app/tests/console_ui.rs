@@ -46,6 +46,7 @@ fn config(peppers: usize, seed: u64, gates: Gates) -> SessionConfig {
         start: false,
         teleop: None,
         record: None,
+        live: None,
         devices: None,
     }
 }

@@ -29,6 +29,7 @@ fn config() -> SessionConfig {
         start: false,
         teleop: None,
         record: None,
+        live: None,
         devices: None,
     }
 }

@@ -4,6 +4,7 @@
 #![warn(missing_docs)]
 
 pub mod decoders;
+pub mod foxglove_client;
 
 /// What one `vader` invocation produced.
 #[cfg(feature = "cli")]

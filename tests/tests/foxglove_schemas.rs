@@ -192,3 +192,65 @@ fn every_recorded_message_matches_its_channels_schema() {
         );
     }
 }
+
+/// Every panel `layout` places, by id.
+fn placed(layout: &serde_json::Value, into: &mut Vec<String>) {
+    match layout {
+        serde_json::Value::String(id) => into.push(id.clone()),
+        serde_json::Value::Object(split) => {
+            for side in ["first", "second"] {
+                placed(&split[side], into);
+            }
+        }
+        other => panic!("not a layout node: {other}"),
+    }
+}
+
+#[test]
+fn the_foxglove_layout_places_every_panel_on_topics_vader_writes() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../assets/foxglove/vader-layout.json"
+    ))
+    .unwrap();
+    let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let configs = layout["configById"].as_object().unwrap();
+    let mut panels = Vec::new();
+    placed(&layout["layout"], &mut panels);
+    panels.sort();
+    let mut configured: Vec<String> = configs.keys().cloned().collect();
+    configured.sort();
+    assert_eq!(panels, configured, "every configured panel placed once");
+    // Every topic a panel names is one VADER writes (message paths: the topic before the
+    // first field).
+    let mut topics = Vec::new();
+    for config in configs.values() {
+        if let Some(topic) = config["imageMode"]["imageTopic"].as_str() {
+            topics.push(topic.to_string());
+        }
+        topics.extend(
+            config["topics"]
+                .as_object()
+                .into_iter()
+                .flatten()
+                .map(|(t, _)| t.clone()),
+        );
+        for path in config["paths"].as_array().into_iter().flatten() {
+            let value = path["value"].as_str().unwrap();
+            topics.push(value.split('.').next().unwrap().to_string());
+        }
+    }
+    for kind in ["Image", "3D", "Plot", "StateTransitions", "RosOut"] {
+        assert!(
+            panels.iter().any(|p| p.starts_with(&format!("{kind}!"))),
+            "no {kind} panel"
+        );
+    }
+    for topic in &topics {
+        assert!(
+            spec(topic).is_some(),
+            "{topic} is not a channel VADER writes"
+        );
+    }
+    assert!(topics.iter().any(|t| t == "/robot"));
+}

@@ -92,12 +92,15 @@ struct State {
 }
 
 /// A sink that records each update of a session on `rig` with `recorder` and then hands it to
-/// `inner`; once a second it also tells `inner` how the recording goes.
+/// `inner`; once a second it also tells `inner` how the recording goes (when it records into a
+/// file, not only to a live server).
 pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, rig: Arc<Rig>) -> Sink {
-    inner(Update::Recording(
-        recorder.path().to_path_buf(),
-        RecorderStats::default(),
-    ));
+    if let Some(path) = recorder.path() {
+        inner(Update::Recording(
+            path.to_path_buf(),
+            RecorderStats::default(),
+        ));
+    }
     let state = Mutex::new(State {
         clock: Clock::default(),
         reported: Instant::now(),
@@ -117,11 +120,8 @@ pub fn recording_sink(inner: Sink, recorder: Arc<Recorder>, rig: Arc<Rig>) -> Si
             due
         };
         inner(update);
-        if report {
-            inner(Update::Recording(
-                recorder.path().to_path_buf(),
-                recorder.stats(),
-            ));
+        if report && let Some(path) = recorder.path() {
+            inner(Update::Recording(path.to_path_buf(), recorder.stats()));
         }
     })
 }

@@ -20,8 +20,8 @@ use vader_core::harvest::{
 };
 use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
-use vader_core::record::Recorder;
 use vader_core::record::channels::LOG;
+use vader_core::record::{Mirror, Recorder};
 use vader_core::robot::{IkOptions, IkTarget, Rig};
 use vader_drivers::device_config::DevicesConfig;
 use vader_drivers::pace::Pacer;
@@ -65,6 +65,9 @@ pub struct SessionConfig {
     pub teleop: Option<TeleopConfig>,
     /// The folder sessions are recorded into (`None`: not recorded).
     pub record: Option<PathBuf>,
+    /// Where else every recorded message goes, as it is written: the live Foxglove server
+    /// (`--foxglove-listen`); it is served even when nothing is recorded into a file.
+    pub live: Option<Mirror>,
     /// Which driver runs each device (`None`: all simulated).
     pub devices: Option<DevicesConfig>,
 }
@@ -148,12 +151,14 @@ impl Session {
     pub fn new(config: SessionConfig, sink: Sink) -> Result<Session, String> {
         let watchdog = Arc::new(Watchdog::default());
         let sink = watching(sink, watchdog.clone());
-        let recorder = match &config.record {
-            Some(folder) => Some(Arc::new(Recorder::create(&session_file(
-                folder,
-                config.scene.seed,
-            ))?)),
-            None => None,
+        let file = (config.record.as_ref()).map(|folder| session_file(folder, config.scene.seed));
+        let recorder = match (&file, &config.live) {
+            (None, None) => None,
+            (file, live) => Some(Arc::new(Recorder::start(
+                file.as_deref(),
+                false,
+                live.clone(),
+            )?)),
         };
         let sink = match &recorder {
             Some(recorder) => recording_sink(sink, recorder.clone(), Arc::new(config.rig.clone())),

@@ -1,7 +1,8 @@
 //! The session recorder: messages go on a bounded queue to a writer thread that puts them in an
 //! MCAP file (uncompressed chunks of at most [`CHUNK_SIZE`], each chunk closed at least every
 //! [`FLUSH_PERIOD`]), so recording never stalls the pipeline and a session killed mid-write
-//! loses at most its last second. A full queue is counted, not hidden: [`Recorder::stats`] says
+//! loses at most its last second; a [`Mirror`] (the live server) gets every message as it is
+//! written. A full queue is counted, not hidden: [`Recorder::stats`] says
 //! how many messages the disk could not keep up with.
 
 use std::collections::{BTreeMap, HashMap};
@@ -120,10 +121,15 @@ struct Counters {
     writer_died: AtomicBool,
 }
 
+/// Where else every message goes as the writer thread writes it (a live server): called on
+/// that thread, after the message is in the file, so it must not block.
+pub type Mirror = Arc<dyn Fn(&Out) + Send + Sync>;
+
 /// A session being recorded; [`Recorder::close`] (or dropping it) closes the file properly.
 /// Shared between threads: every method takes `&self`.
 pub struct Recorder {
-    path: PathBuf,
+    /// The file (none: the messages only go to the mirror).
+    path: Option<PathBuf>,
     queue: Mutex<Option<SyncSender<Entry>>>,
     counters: Arc<Counters>,
     thread: Mutex<Option<JoinHandle<()>>>,
@@ -134,37 +140,23 @@ pub struct Recorder {
 impl Recorder {
     /// Creates `path` (and its folder) and starts the writer.
     pub fn create(path: &Path) -> Result<Recorder, String> {
-        Recorder::start(path, false)
+        Recorder::start(Some(path), false, None)
     }
 
     /// As [`Recorder::create`], for a headless run in simulated time, which can wait for the
     /// disk: a full queue makes the caller wait instead of dropping.
     pub fn create_waiting(path: &Path) -> Result<Recorder, String> {
-        Recorder::start(path, true)
+        Recorder::start(Some(path), true, None)
     }
 
-    fn start(path: &Path, waits: bool) -> Result<Recorder, String> {
-        if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(folder)
-                .map_err(|e| format!("cannot create {}: {e}", folder.display()))?;
-        }
-        let file =
-            File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-        let options = mcap::WriteOptions::new()
-            .compression(None)
-            .chunk_size(Some(CHUNK_SIZE))
-            .profile("vader")
-            .library(concat!("vader ", env!("CARGO_PKG_VERSION")));
-        let mut writer = options
-            .create(BufWriter::new(file))
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut topics = Topics::default();
-        // The fixed channels up front, so every file lists them even when they stay empty.
-        for spec in ALL.iter().filter(|c| !c.topic.contains("{}")) {
-            topics
-                .id(&mut writer, spec, spec.topic)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
-        }
+    /// Starts the writer: into `path` when given, and every message also to `mirror` as it is
+    /// written; `waits` as for [`Recorder::create_waiting`].
+    pub fn start(
+        path: Option<&Path>,
+        waits: bool,
+        mirror: Option<Mirror>,
+    ) -> Result<Recorder, String> {
+        let file = path.map(open_file).transpose()?;
         let (queue, entries) = sync_channel(QUEUE);
         let counters = Arc::new(Counters::default());
         let counting = counters.clone();
@@ -173,7 +165,7 @@ impl Recorder {
             .spawn(move || {
                 // The writer is dropped while unwinding, which still writes the file's summary.
                 let written = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    write_all(writer, topics, entries, &counting)
+                    write_all(file, mirror, entries, &counting)
                 }));
                 if let Err(payload) = written {
                     counting.writer_died.store(true, Ordering::SeqCst);
@@ -188,7 +180,7 @@ impl Recorder {
             })
             .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
         Ok(Recorder {
-            path: path.to_path_buf(),
+            path: path.map(Path::to_path_buf),
             queue: Mutex::new(Some(queue)),
             counters,
             thread: Mutex::new(Some(thread)),
@@ -196,9 +188,9 @@ impl Recorder {
         })
     }
 
-    /// Where it records.
-    pub fn path(&self) -> &Path {
-        &self.path
+    /// Where it records (none: only to its mirror).
+    pub fn path(&self) -> Option<&Path> {
+        self.path.as_deref()
     }
 
     /// Queues `message` on `channel` at clock time `at`; `false` when the writer is behind and it
@@ -337,6 +329,31 @@ impl Drop for Recorder {
 
 type McapWriter = mcap::Writer<BufWriter<File>>;
 
+/// Creates `path` (and its folder) as an MCAP file with every fixed channel declared.
+fn open_file(path: &Path) -> Result<(McapWriter, Topics), String> {
+    if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(folder)
+            .map_err(|e| format!("cannot create {}: {e}", folder.display()))?;
+    }
+    let file = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let options = mcap::WriteOptions::new()
+        .compression(None)
+        .chunk_size(Some(CHUNK_SIZE))
+        .profile("vader")
+        .library(concat!("vader ", env!("CARGO_PKG_VERSION")));
+    let mut writer = options
+        .create(BufWriter::new(file))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut topics = Topics::default();
+    // The fixed channels up front, so every file lists them even when they stay empty.
+    for spec in ALL.iter().filter(|c| !c.topic.contains("{}")) {
+        topics
+            .id(&mut writer, spec, spec.topic)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok((writer, topics))
+}
+
 /// The file's schemas and channels, registered on first use.
 #[derive(Default)]
 struct Topics {
@@ -376,11 +393,11 @@ impl Topics {
     }
 }
 
-/// The writer thread: messages as they come, a chunk closed at least every [`FLUSH_PERIOD`],
-/// the summary when the recorder closes.
+/// The writer thread: messages as they come, into the file (a chunk closed at least every
+/// [`FLUSH_PERIOD`], the summary when the recorder closes) and to the mirror.
 fn write_all(
-    mut writer: McapWriter,
-    mut topics: Topics,
+    mut file: Option<(McapWriter, Topics)>,
+    mirror: Option<Mirror>,
     entries: Receiver<Entry>,
     counters: &Counters,
 ) {
@@ -398,27 +415,35 @@ fn write_all(
             Ok(make) => {
                 for out in make() {
                     sequence = sequence.wrapping_add(1);
-                    let channel_id = match topics.id(&mut writer, out.channel, &out.topic) {
-                        Ok(id) => id,
-                        Err(e) => return fail(format!("adding channel {}: {e}", out.topic)),
-                    };
-                    let header = mcap::records::MessageHeader {
-                        channel_id,
-                        sequence,
-                        log_time: out.log_time,
-                        publish_time: out.log_time,
-                    };
-                    if let Err(e) = writer.write_to_known_channel(&header, &out.data) {
-                        return fail(format!("writing a message: {e}"));
+                    if let Some((writer, topics)) = &mut file {
+                        let channel_id = match topics.id(writer, out.channel, &out.topic) {
+                            Ok(id) => id,
+                            Err(e) => return fail(format!("adding channel {}: {e}", out.topic)),
+                        };
+                        let header = mcap::records::MessageHeader {
+                            channel_id,
+                            sequence,
+                            log_time: out.log_time,
+                            publish_time: out.log_time,
+                        };
+                        if let Err(e) = writer.write_to_known_channel(&header, &out.data) {
+                            return fail(format!("writing a message: {e}"));
+                        }
+                        dirty = true;
+                    }
+                    if let Some(mirror) = &mirror {
+                        mirror(&out);
                     }
                     counters.written.fetch_add(1, Ordering::Relaxed);
-                    dirty = true;
                 }
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
-        if dirty && flushed.elapsed() >= FLUSH_PERIOD {
+        if let Some((writer, _)) = &mut file
+            && dirty
+            && flushed.elapsed() >= FLUSH_PERIOD
+        {
             if let Err(e) = writer.flush() {
                 return fail(format!("flushing: {e}"));
             }
@@ -426,6 +451,9 @@ fn write_all(
             dirty = false;
         }
     }
+    let Some((mut writer, _)) = file else {
+        return;
+    };
     if let Err(e) = writer.finish() {
         fail(format!("closing: {e}"));
     }

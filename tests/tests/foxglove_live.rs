@@ -1,0 +1,193 @@
+//! `vader sim --foxglove-listen`: viewers speaking Foxglove's WebSocket protocol watch a
+//! running campaign. A good viewer subscribes to every channel and receives well-formed
+//! messages of a camera, `/tf` and the scene; a viewer that subscribes to everything and then stops reading
+//! does not stop the campaign; a viewer that sends garbage or tries to publish is answered with
+//! an error and changes nothing; and none of them can command anything (the server offers no
+//! capability to publish, call services or set parameters).
+
+use std::net::{SocketAddr, TcpListener};
+use std::time::{Duration, Instant};
+
+use foxglove::messages::{CompressedImage, FrameTransforms, SceneUpdate};
+use prost::Message as _;
+use tokio_tungstenite::tungstenite::Message;
+use vader_app::cli::exit;
+use vader_tests::foxglove_client::{Heard, Viewer, ViewerError};
+use vader_tests::vader;
+
+/// A loopback port free a moment ago.
+fn free_port() -> SocketAddr {
+    let listener = TcpListener::bind("127.0.0.1:0").expect("a free port");
+    listener.local_addr().unwrap()
+}
+
+/// Connects once the server is up (it starts before the first trial).
+fn connect(addr: SocketAddr, read_timeout: Duration) -> Viewer {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        match Viewer::connect(addr, read_timeout) {
+            Ok(viewer) => return viewer,
+            Err(e) if Instant::now() > deadline => panic!("no server on {addr}: {e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    }
+}
+
+#[test]
+fn viewers_watch_a_campaign_and_none_can_stall_or_steer_it() {
+    let addr = free_port();
+    let listen = addr.to_string();
+    let campaign = std::thread::spawn(move || {
+        let dir = vader_tests::scratch("foxglove-live");
+        vader(&[
+            "sim",
+            "--trials",
+            "6",
+            "--jobs",
+            "1",
+            "--seed",
+            "4",
+            "--perception",
+            "full",
+            "--out",
+            dir.to_str().unwrap(),
+            "--foxglove-listen",
+            &listen,
+        ])
+    });
+
+    let mut good = connect(addr, Duration::from_secs(5));
+    let mut stalled = connect(addr, Duration::from_millis(200));
+    let mut garbage = connect(addr, Duration::from_millis(200));
+
+    // The server says who it is and offers nothing a viewer could act with.
+    let info = loop {
+        match good.hear().expect("the server talks") {
+            Some(Heard::ServerInfo(info)) => break info,
+            _ => continue,
+        }
+    };
+    let capabilities = info["capabilities"].as_array().cloned().unwrap_or_default();
+    for forbidden in [
+        "clientPublish",
+        "services",
+        "parameters",
+        "parametersSubscribe",
+    ] {
+        assert!(
+            !capabilities.iter().any(|c| c == forbidden),
+            "{forbidden} offered: {info}"
+        );
+    }
+
+    // Garbage and an attempt to publish: answered with errors, and the viewer stays harmless.
+    for junk in [
+        Message::text("not json at all"),
+        Message::text(r#"{"op":"subscribe","subscriptions":"nope"}"#),
+        Message::binary(vec![0xff, 1, 2, 3]),
+        Message::text(
+            r#"{"op":"advertise","channels":[{"id":1,"topic":"/harvest/commands","encoding":"json","schemaName":"vader.Command"}]}"#,
+        ),
+    ] {
+        garbage.send(junk).expect("the server reads it");
+    }
+    let mut errors = 0;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while errors < 2 && Instant::now() < deadline {
+        if let Ok(Some(Heard::Status(level, _))) = garbage.hear() {
+            errors += usize::from(level == 2);
+        }
+    }
+    assert!(errors >= 2, "garbage went unanswered");
+
+    // The good viewer subscribes to a camera, the frames and the scene as they are advertised;
+    // the stalled one to everything, then it stops reading.
+    let wanted = ["/camera/gripper_camera/colour", "/tf", "/scene"];
+    let mut subscribed = Vec::new();
+    let mut stalled_subscribed = false;
+    let mut got: Vec<(String, u64, Vec<u8>)> = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(300);
+    while Instant::now() < deadline
+        && !wanted
+            .iter()
+            .all(|topic| got.iter().any(|(t, _, _)| t == topic))
+    {
+        match good.hear() {
+            Ok(Some(Heard::Advertise(channels))) => {
+                // Everything, as a layout with every panel open asks for.
+                let ids: Vec<u64> = channels.iter().map(|c| c.id).collect();
+                good.subscribe(&ids).unwrap();
+                subscribed.extend(ids);
+            }
+            Ok(Some(Heard::Message {
+                topic,
+                log_time,
+                data,
+            })) => got.push((topic, log_time, data)),
+            Ok(_) => {}
+            Err(e) => panic!(
+                "the good viewer was dropped: {e}; subscribed to {subscribed:?} of {:?}; got {:?}",
+                good.channels,
+                got.iter()
+                    .map(|(t, _, _)| t)
+                    .collect::<std::collections::BTreeSet<_>>()
+            ),
+        }
+        if !stalled_subscribed {
+            while let Ok(Some(heard)) = stalled.hear() {
+                if matches!(heard, Heard::Advertise(_)) {
+                    break;
+                }
+            }
+            let all: Vec<u64> = stalled.channels.keys().copied().collect();
+            if all.len() >= wanted.len() {
+                stalled.subscribe(&all).unwrap();
+                stalled_subscribed = true;
+            }
+        }
+    }
+    for topic in wanted {
+        assert!(
+            got.iter().any(|(t, _, _)| t == topic),
+            "nothing on {topic}: {:?}",
+            got.iter().map(|(t, _, _)| t).collect::<Vec<_>>()
+        );
+    }
+    for (topic, _, data) in &got {
+        match topic.as_str() {
+            "/tf" => assert!(
+                !FrameTransforms::decode(&data[..])
+                    .unwrap()
+                    .transforms
+                    .is_empty()
+            ),
+            "/scene" => {
+                let scene = SceneUpdate::decode(&data[..]).unwrap();
+                assert!(!scene.entities.is_empty() || !scene.deletions.is_empty());
+            }
+            "/camera/gripper_camera/colour" => {
+                let image = CompressedImage::decode(&data[..]).unwrap();
+                assert_eq!(image.format, "jpeg");
+                assert!(image::load_from_memory(&image.data).is_ok());
+            }
+            _ => {}
+        }
+    }
+    assert!(stalled_subscribed, "the stalled viewer never subscribed");
+
+    // Every trial runs to the end with a viewer that stopped reading.
+    let run = campaign.join().expect("the campaign thread");
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    assert!(
+        run.stdout.contains("serving Foxglove live on ws://"),
+        "{}",
+        run.stdout
+    );
+    assert!(run.stdout.contains("6 trials (seed 4)"), "{}", run.stdout);
+    // And the server is gone with it.
+    drop(stalled);
+    assert!(matches!(
+        Viewer::connect(addr, Duration::from_millis(200)),
+        Err(ViewerError::Connect(_) | ViewerError::Socket(_))
+    ));
+}
