@@ -581,6 +581,24 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
         r.step();
     };
     seek(&mut r, taken_over + 0.01);
+    // Review reads as review: the file and the cursor, and none of the live controls.
+    assert!(r.query_by_label("E-STOP").is_none() && r.query_by_label("E-STOPPED").is_none());
+    for live in [
+        "Take over",
+        "Release",
+        "Pause",
+        "Start",
+        "Next row",
+        "Teleop",
+    ] {
+        assert!(r.query_by_label(live).is_none(), "{live} in review");
+    }
+    assert!(
+        r.query_by_label_contains("close this window and run `vader`")
+            .is_some()
+    );
+    assert!(r.query_by_label_contains(".mcap").is_some(), "which file");
+    assert!(r.query_by_label_contains("at ").is_some());
     let m = r.state().model();
     assert_eq!(m.phase.0, Phase::TakenOver);
     let frame = m.feeds[0].as_ref().expect("a recorded frame at the cursor");

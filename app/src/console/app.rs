@@ -339,9 +339,15 @@ impl eframe::App for ConsoleApp {
             }
         }
         let mut actions = Vec::new();
+        let reviewing = self.playback.is_some();
         egui::Panel::top("controls").show(ui, |ui| {
             ui.add_space(4.0);
-            actions.extend(controls::bar(ui, &self.model));
+            if reviewing {
+                // A recording commands nothing: only where the harvest stood at the cursor.
+                ui.horizontal(|ui| controls::status(ui, &self.model));
+            } else {
+                actions.extend(controls::bar(ui, &self.model));
+            }
             ui.add_space(4.0);
         });
         egui::Panel::bottom("history")
@@ -368,7 +374,9 @@ impl eframe::App for ConsoleApp {
                     ui.selectable_value(&mut self.side, SideTab::Queue, "Queue");
                     ui.selectable_value(&mut self.side, SideTab::Devices, "Devices");
                     ui.selectable_value(&mut self.side, SideTab::Settings, "Settings");
-                    ui.selectable_value(&mut self.side, SideTab::Jog, "Teleop");
+                    if !reviewing {
+                        ui.selectable_value(&mut self.side, SideTab::Jog, "Teleop");
+                    }
                 });
                 ui.separator();
                 egui::ScrollArea::vertical().show(ui, |ui| match self.side {

@@ -158,56 +158,62 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
             button_for(ui, model, "Skip", Command::Skip, help, &mut actions);
         }
         ui.separator();
-        let (phase, since) = model.phase;
-        ui.label(
-            egui::RichText::new(phase.label())
-                .strong()
-                .size(16.0)
-                .color(phase_colour(phase)),
-        );
-        ui.label(format!("{:.1} s", (model.now() - since).max(0.0)));
-        if let Some(what) = model.awaiting {
-            let detail = match (&model.plan, what) {
-                (Some(plan), vader_core::harvest::Approval::Plan) => {
-                    format!(
-                        ": {} ({:.1} s, shown in 3D)",
-                        plan.what,
-                        plan.schedule.duration()
-                    )
-                }
-                _ => String::new(),
-            };
-            ui.label(
-                egui::RichText::new(format!("approve the {}{detail}?", approval_label(what)))
-                    .color(phase_colour(Phase::AwaitingApproval)),
-            );
-        }
-        if let (Phase::NeedsHelp, Some(needed)) = (phase, &model.help) {
-            let countdown = match needed.skip_at {
-                Some(at) => format!("; skipped in {:.0} s", (at - model.now()).max(0.0)),
-                None => String::new(),
-            };
-            ui.label(
-                egui::RichText::new(format!(
-                    "{} attempts failed ({}): take over or skip{countdown}",
-                    needed.attempts, needed.why
-                ))
-                .color(phase_colour(Phase::NeedsHelp)),
-            );
-        }
-        match &model.run {
-            RunStatus::Finished(why) | RunStatus::Failed(why) => {
-                ui.label(why.as_str());
-            }
-            RunStatus::Died(why) => {
-                ui.label(
-                    egui::RichText::new(format!("{why}: the arms are stopped; start the next row"))
-                        .strong()
-                        .color(phase_colour(Phase::EStopped)),
-                );
-            }
-            RunStatus::Ready | RunStatus::Running => {}
-        }
+        status(ui, model);
     });
     actions
+}
+
+/// Where the harvest stands: the phase and how long it has lasted, what awaits approval or
+/// help, and how the run ended; the whole bar in review, where nothing can be commanded.
+pub fn status(ui: &mut egui::Ui, model: &ConsoleModel) {
+    let (phase, since) = model.phase;
+    ui.label(
+        egui::RichText::new(phase.label())
+            .strong()
+            .size(16.0)
+            .color(phase_colour(phase)),
+    );
+    ui.label(format!("{:.1} s", (model.now() - since).max(0.0)));
+    if let Some(what) = model.awaiting {
+        let detail = match (&model.plan, what) {
+            (Some(plan), vader_core::harvest::Approval::Plan) => {
+                format!(
+                    ": {} ({:.1} s, shown in 3D)",
+                    plan.what,
+                    plan.schedule.duration()
+                )
+            }
+            _ => String::new(),
+        };
+        ui.label(
+            egui::RichText::new(format!("approve the {}{detail}?", approval_label(what)))
+                .color(phase_colour(Phase::AwaitingApproval)),
+        );
+    }
+    if let (Phase::NeedsHelp, Some(needed)) = (phase, &model.help) {
+        let countdown = match needed.skip_at {
+            Some(at) => format!("; skipped in {:.0} s", (at - model.now()).max(0.0)),
+            None => String::new(),
+        };
+        ui.label(
+            egui::RichText::new(format!(
+                "{} attempts failed ({}): take over or skip{countdown}",
+                needed.attempts, needed.why
+            ))
+            .color(phase_colour(Phase::NeedsHelp)),
+        );
+    }
+    match &model.run {
+        RunStatus::Finished(why) | RunStatus::Failed(why) => {
+            ui.label(why.as_str());
+        }
+        RunStatus::Died(why) => {
+            ui.label(
+                egui::RichText::new(format!("{why}: the arms are stopped; start the next row"))
+                    .strong()
+                    .color(phase_colour(Phase::EStopped)),
+            );
+        }
+        RunStatus::Ready | RunStatus::Running => {}
+    }
 }

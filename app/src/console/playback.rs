@@ -37,6 +37,8 @@ pub struct Harvest {
 
 /// The review cursor and what has been folded into the model.
 pub struct Playback {
+    /// The session file.
+    path: std::path::PathBuf,
     updates: Vec<(f64, Update)>,
     marks: Vec<Mark>,
     harvests: Vec<Harvest>,
@@ -73,6 +75,7 @@ impl Playback {
             })
             .collect();
         Playback {
+            path: replay.path,
             updates: replay.updates,
             marks,
             harvests,
@@ -161,10 +164,21 @@ impl Playback {
         self.frames.settle(timeout)
     }
 
-    /// The review bar: play/pause, speed, the jumps and the scrub bar.
+    /// The review bar: which file, where the cursor stands and how to get back to live; then
+    /// play/pause, speed, the jumps and the scrub bar.
     pub fn bar(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
             ui.strong("REVIEW");
+            let name = self.path.file_name().map_or_else(
+                || self.path.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            ui.label(egui::RichText::new(name).monospace())
+                .on_hover_text(self.path.display().to_string());
+            ui.label(format!("at {:.1} s of {:.1} s", self.time, self.end()));
+            ui.weak("a recording: nothing here moves the robot. For the live robot, close this window and run `vader`.");
+        });
+        ui.horizontal(|ui| {
             if ui.button("To start").clicked() {
                 self.seek(0.0);
             }

@@ -202,8 +202,7 @@ pub fn record(recorder: &Recorder, rig: &Arc<Rig>, clock: &mut Clock, update: &U
             recorder.record_foxglove(&TRANSFORMS, at, &foxglove::transforms(rig, sample, at));
             for (arm, joints) in foxglove::joint_states(rig, sample, at) {
                 if let Some(out) = Out::foxglove(&JOINTS, at, &joints) {
-                    let out = out.on(JOINTS.topic_for(arm));
-                    recorder.record_with(out.data.len(), move || vec![out]);
+                    recorder.record_out(out.on(JOINTS.topic_for(arm)));
                 }
             }
             if clock.robot.is_none_or(|last| at - last >= ROBOT_PERIOD) {

@@ -4,7 +4,7 @@
 //! laid end to end: from each [`Update::Trial`] on, frame stamps are moved to the file's clock.
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use foxglove::messages::CompressedImage;
@@ -18,6 +18,8 @@ use super::model::Update;
 
 /// A session to review.
 pub struct Replay {
+    /// The session file.
+    pub path: PathBuf,
     /// Each update with its clock time, s, in the order it was sent; frames without pixels.
     pub updates: Vec<(f64, Update)>,
     /// What was odd about the file.
@@ -80,6 +82,7 @@ pub fn replay_of(
     }
     progress(1.0);
     Ok(Replay {
+        path: path.to_path_buf(),
         updates,
         warnings,
         frames: Arc::new(Frames::new(recording)),

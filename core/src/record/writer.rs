@@ -201,13 +201,7 @@ impl Recorder {
         at: Seconds,
         message: &T,
     ) -> bool {
-        match Out::json(channel, at, message) {
-            Some(out) => {
-                let size = out.data.len();
-                self.record_with(size, move || vec![out])
-            }
-            None => false,
-        }
+        Out::json(channel, at, message).is_some_and(|out| self.record_out(out))
     }
 
     /// Queues `message`, one of Foxglove's well-known messages, on `channel` at clock time `at`
@@ -218,13 +212,12 @@ impl Recorder {
         at: Seconds,
         message: &T,
     ) -> bool {
-        match Out::foxglove(channel, at, message) {
-            Some(out) => {
-                let size = out.data.len();
-                self.record_with(size, move || vec![out])
-            }
-            None => false,
-        }
+        Out::foxglove(channel, at, message).is_some_and(|out| self.record_out(out))
+    }
+
+    /// Queues a message already made; `false` as for [`Recorder::record`].
+    pub fn record_out(&self, out: Out) -> bool {
+        self.record_with(out.data.len(), move || vec![out])
     }
 
     /// Queues work that makes messages on the writer thread (images encoded there, not on the

@@ -1,0 +1,59 @@
+//! Live viewers for measuring `--foxglove-listen`: `cargo run --release -p vader-tests --example
+//! foxglove_viewers -- ADDR N` connects N viewers to a running `vader` (retrying until it
+//! listens), subscribes each to every channel as it is advertised, reads until the server goes,
+//! and prints, per viewer, the time from connecting to its first message and what it received.
+
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+use vader_tests::foxglove_client::{Heard, Viewer};
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let addr: SocketAddr = args
+        .next()
+        .and_then(|a| a.parse().ok())
+        .expect("usage: foxglove_viewers HOST:PORT N");
+    let viewers: usize = args.next().and_then(|n| n.parse().ok()).unwrap_or(4);
+    let threads: Vec<_> = (0..viewers)
+        .map(|i| {
+            std::thread::spawn(move || {
+                let deadline = Instant::now() + Duration::from_secs(60);
+                let mut viewer = loop {
+                    match Viewer::connect(addr, Duration::from_millis(500)) {
+                        Ok(v) => break v,
+                        Err(e) if Instant::now() > deadline => panic!("viewer {i}: {e}"),
+                        Err(_) => std::thread::sleep(Duration::from_millis(20)),
+                    }
+                };
+                let connected = Instant::now();
+                let (mut first, mut messages, mut bytes) = (None, 0u64, 0u64);
+                loop {
+                    match viewer.hear() {
+                        Ok(Some(Heard::Advertise(channels))) => {
+                            let ids: Vec<u64> = channels.iter().map(|c| c.id).collect();
+                            if viewer.subscribe(&ids).is_err() {
+                                break;
+                            }
+                        }
+                        Ok(Some(Heard::Message { data, .. })) => {
+                            first.get_or_insert_with(|| connected.elapsed());
+                            messages += 1;
+                            bytes += data.len() as u64;
+                        }
+                        Ok(_) => {}
+                        Err(_) => break,
+                    }
+                }
+                println!(
+                    "viewer {i}: first message {} ms after connecting; {messages} messages, {:.1} MB",
+                    first.map_or("never".to_string(), |d| format!("{:.0}", d.as_secs_f64() * 1e3)),
+                    bytes as f64 / 1e6
+                );
+            })
+        })
+        .collect();
+    for thread in threads {
+        let _ = thread.join();
+    }
+}
