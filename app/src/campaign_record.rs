@@ -62,7 +62,7 @@ impl CampaignRecording {
         rig: &Rig,
     ) -> Result<CampaignRecording> {
         Ok(CampaignRecording {
-            recorder: Recorder::start(path, true, mirror).map_err(anyhow::Error::msg)?,
+            recorder: Recorder::start(path, true, mirror)?,
             rig: Arc::new(rig.clone()),
             running: Mutex::new(HashMap::new()),
             order: Mutex::new(Order::default()),

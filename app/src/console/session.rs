@@ -154,11 +154,9 @@ impl Session {
         let file = (config.record.as_ref()).map(|folder| session_file(folder, config.scene.seed));
         let recorder = match (&file, &config.live) {
             (None, None) => None,
-            (file, live) => Some(Arc::new(Recorder::start(
-                file.as_deref(),
-                false,
-                live.clone(),
-            )?)),
+            (file, live) => Some(Arc::new(
+                Recorder::start(file.as_deref(), false, live.clone()).map_err(|e| e.to_string())?,
+            )),
         };
         let sink = match &recorder {
             Some(recorder) => recording_sink(sink, recorder.clone(), Arc::new(config.rig.clone())),

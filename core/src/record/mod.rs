@@ -8,4 +8,4 @@ pub mod reader;
 pub mod writer;
 
 pub use reader::{ChannelInfo, Payload, RecordedMessage, Recording};
-pub use writer::{Mirror, Out, Recorder, RecorderStats};
+pub use writer::{Mirror, Out, Recorder, RecorderError, RecorderStats};

@@ -31,6 +31,31 @@ pub const QUEUE: usize = 4096;
 /// What the waiting messages may hold in memory, at most, bytes (frames are large).
 pub const QUEUE_BYTES: usize = 256 << 20;
 
+/// Why a recording did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    /// The file or its folder could not be created.
+    #[error("cannot create {path}: {source}")]
+    Create {
+        /// The file or folder.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file's header or its channels could not be written.
+    #[error("{path}: {why}")]
+    Header {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        why: String,
+    },
+    /// The writer thread could not be started.
+    #[error("cannot start the recorder thread: {0}")]
+    Thread(#[source] std::io::Error),
+}
+
 /// What the recorder has done.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct RecorderStats {
@@ -139,13 +164,13 @@ pub struct Recorder {
 
 impl Recorder {
     /// Creates `path` (and its folder) and starts the writer.
-    pub fn create(path: &Path) -> Result<Recorder, String> {
+    pub fn create(path: &Path) -> Result<Recorder, RecorderError> {
         Recorder::start(Some(path), false, None)
     }
 
     /// As [`Recorder::create`], for a headless run in simulated time, which can wait for the
     /// disk: a full queue makes the caller wait instead of dropping.
-    pub fn create_waiting(path: &Path) -> Result<Recorder, String> {
+    pub fn create_waiting(path: &Path) -> Result<Recorder, RecorderError> {
         Recorder::start(Some(path), true, None)
     }
 
@@ -155,7 +180,7 @@ impl Recorder {
         path: Option<&Path>,
         waits: bool,
         mirror: Option<Mirror>,
-    ) -> Result<Recorder, String> {
+    ) -> Result<Recorder, RecorderError> {
         let file = path.map(open_file).transpose()?;
         let (queue, entries) = sync_channel(QUEUE);
         let counters = Arc::new(Counters::default());
@@ -178,7 +203,7 @@ impl Recorder {
                     ));
                 }
             })
-            .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
+            .map_err(RecorderError::Thread)?;
         Ok(Recorder {
             path: path.map(Path::to_path_buf),
             queue: Mutex::new(Some(queue)),
@@ -323,12 +348,19 @@ impl Drop for Recorder {
 type McapWriter = mcap::Writer<BufWriter<File>>;
 
 /// Creates `path` (and its folder) as an MCAP file with every fixed channel declared.
-fn open_file(path: &Path) -> Result<(McapWriter, Topics), String> {
+fn open_file(path: &Path) -> Result<(McapWriter, Topics), RecorderError> {
+    let create = |at: &Path| {
+        let at = at.to_path_buf();
+        move |source| RecorderError::Create { path: at, source }
+    };
     if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(folder)
-            .map_err(|e| format!("cannot create {}: {e}", folder.display()))?;
+        std::fs::create_dir_all(folder).map_err(create(folder))?;
     }
-    let file = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let file = File::create(path).map_err(create(path))?;
+    let header = |why: String| RecorderError::Header {
+        path: path.to_path_buf(),
+        why,
+    };
     let options = mcap::WriteOptions::new()
         .compression(None)
         .chunk_size(Some(CHUNK_SIZE))
@@ -336,13 +368,11 @@ fn open_file(path: &Path) -> Result<(McapWriter, Topics), String> {
         .library(concat!("vader ", env!("CARGO_PKG_VERSION")));
     let mut writer = options
         .create(BufWriter::new(file))
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(|e| header(e.to_string()))?;
     let mut topics = Topics::default();
     // The fixed channels up front, so every file lists them even when they stay empty.
     for spec in ALL.iter().filter(|c| !c.topic.contains("{}")) {
-        topics
-            .id(&mut writer, spec, spec.topic)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+        topics.id(&mut writer, spec, spec.topic).map_err(header)?;
     }
     Ok((writer, topics))
 }
