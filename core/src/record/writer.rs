@@ -372,9 +372,22 @@ fn open_file(path: &Path) -> Result<(McapWriter, Topics), RecorderError> {
     let mut topics = Topics::default();
     // The fixed channels up front, so every file lists them even when they stay empty.
     for spec in ALL.iter().filter(|c| !c.topic.contains("{}")) {
-        topics.id(&mut writer, spec, spec.topic).map_err(header)?;
+        topics
+            .id(&mut writer, spec, spec.topic)
+            .map_err(|e| header(e.to_string()))?;
     }
     Ok((writer, topics))
+}
+
+/// Why a channel could not be declared in the file.
+#[derive(Debug, thiserror::Error)]
+enum ChannelError {
+    /// A Foxglove channel whose schema Foxglove's SDK lacks.
+    #[error("Foxglove's SDK has no schema {0}")]
+    NoSchema(&'static str),
+    /// The file's writer.
+    #[error(transparent)]
+    Mcap(#[from] mcap::McapError),
 }
 
 /// The file's schemas and channels, registered on first use.
@@ -390,7 +403,7 @@ impl Topics {
         writer: &mut McapWriter,
         spec: &ChannelSpec,
         topic: &str,
-    ) -> Result<u16, String> {
+    ) -> Result<u16, ChannelError> {
         if let Some(&id) = self.channels.get(topic) {
             return Ok(id);
         }
@@ -399,18 +412,14 @@ impl Topics {
             None => {
                 let (encoding, data) = spec
                     .schema_record()
-                    .ok_or_else(|| format!("Foxglove's SDK has no schema {}", spec.schema))?;
-                let id = writer
-                    .add_schema(spec.schema, encoding, &data)
-                    .map_err(|e| e.to_string())?;
+                    .ok_or(ChannelError::NoSchema(spec.schema))?;
+                let id = writer.add_schema(spec.schema, encoding, &data)?;
                 self.schemas.insert(spec.schema, id);
                 id
             }
         };
         let metadata = BTreeMap::from([("version".to_string(), spec.version.to_string())]);
-        let id = writer
-            .add_channel(schema, topic, spec.message_encoding(), &metadata)
-            .map_err(|e| e.to_string())?;
+        let id = writer.add_channel(schema, topic, spec.message_encoding(), &metadata)?;
         self.channels.insert(topic.to_string(), id);
         Ok(id)
     }
