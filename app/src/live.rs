@@ -64,7 +64,7 @@ pub struct LiveServer {
 
 impl LiveServer {
     /// Serves the channels of a session on `rig` on `addr` (port 0: any free port; see
-    /// [`LiveServer::addr`]). Every channel is advertised at once, each camera's and arm's
+    /// [`LiveServer::announcement`]). Every channel is advertised at once, each camera's and arm's
     /// included, so a viewer can subscribe before the first message.
     pub fn start(addr: SocketAddr, rig: &Rig) -> Result<Arc<LiveServer>, LiveError> {
         let context = Context::new();
@@ -105,22 +105,13 @@ impl LiveServer {
         Ok(Arc::new(live))
     }
 
-    /// Where it serves.
-    pub fn addr(&self) -> SocketAddr {
-        self.addr
-    }
-
-    /// The line a command prints when it starts serving.
+    /// The line a command prints when it starts serving, with the address bound (the port
+    /// chosen, for port 0).
     pub fn announcement(&self) -> String {
         format!(
             "serving Foxglove live on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
             self.addr
         )
-    }
-
-    /// Viewers connected now.
-    pub fn viewers(&self) -> usize {
-        self.server.as_ref().map_or(0, |s| s.client_count())
     }
 
     /// Sends `out` to every viewer subscribed to its topic (a channel is advertised on its

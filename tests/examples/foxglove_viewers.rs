@@ -1,6 +1,6 @@
 //! Live viewers for measuring `--foxglove-listen`: `cargo run --release -p vader-tests --example
-//! foxglove_viewers -- ADDR N` connects N viewers to a running `vader` (retrying until it
-//! listens), subscribes each to every channel as it is advertised, reads until the server goes,
+//! foxglove_viewers -- ADDR N` connects N viewers to a running `vader` (start it first: it
+//! prints where it serves), subscribes each to every channel as it is advertised, reads until the server goes,
 //! and prints, per viewer, the time from connecting to its first message and what it received.
 
 use std::net::SocketAddr;
@@ -18,14 +18,8 @@ fn main() {
     let threads: Vec<_> = (0..viewers)
         .map(|i| {
             std::thread::spawn(move || {
-                let deadline = Instant::now() + Duration::from_secs(60);
-                let mut viewer = loop {
-                    match Viewer::connect(addr, Duration::from_millis(500)) {
-                        Ok(v) => break v,
-                        Err(e) if Instant::now() > deadline => panic!("viewer {i}: {e}"),
-                        Err(_) => std::thread::sleep(Duration::from_millis(20)),
-                    }
-                };
+                let mut viewer = Viewer::connect(addr, Duration::from_millis(500))
+                    .unwrap_or_else(|e| panic!("viewer {i}: no server on {addr}: {e}"));
                 let connected = Instant::now();
                 let (mut first, mut messages, mut bytes) = (None, 0u64, 0u64);
                 loop {

@@ -22,14 +22,22 @@ pub struct CliRun {
 #[cfg(feature = "cli")]
 pub fn vader(args: &[&str]) -> CliRun {
     let mut out = Vec::new();
-    let mut err = Vec::new();
-    let argv = std::iter::once("vader").chain(args.iter().copied());
-    let code = vader_app::cli::run(argv, &mut out, &mut err);
+    let (code, stderr) = vader_into(args, &mut out);
     CliRun {
         code,
         stdout: String::from_utf8(out).expect("utf-8 output"),
-        stderr: String::from_utf8(err).expect("utf-8 errors"),
+        stderr,
     }
+}
+
+/// As [`vader`], its standard output written to `out` as it goes (a test that must act on a
+/// line the command prints while it runs); returns the exit code and standard error.
+#[cfg(feature = "cli")]
+pub fn vader_into(args: &[&str], out: &mut dyn std::io::Write) -> (i32, String) {
+    let mut err = Vec::new();
+    let argv = std::iter::once("vader").chain(args.iter().copied());
+    let code = vader_app::cli::run(argv, out, &mut err);
+    (code, String::from_utf8(err).expect("utf-8 errors"))
 }
 
 /// An empty scratch folder for one test (named after it and the process), removed first if a

@@ -5,7 +5,8 @@
 //! an error and changes nothing; and none of them can command anything (the server offers no
 //! capability to publish, call services or set parameters).
 
-use std::net::{SocketAddr, TcpListener};
+use std::io::{BufRead, BufReader, Read};
+use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
 use foxglove::messages::{CompressedImage, FrameTransforms, SceneUpdate};
@@ -13,52 +14,56 @@ use prost::Message as _;
 use tokio_tungstenite::tungstenite::Message;
 use vader_app::cli::exit;
 use vader_tests::foxglove_client::{Heard, Viewer, ViewerError};
-use vader_tests::vader;
+use vader_tests::vader_into;
 
-/// A loopback port free a moment ago.
-fn free_port() -> SocketAddr {
-    let listener = TcpListener::bind("127.0.0.1:0").expect("a free port");
-    listener.local_addr().unwrap()
-}
-
-/// Connects once the server is up (it starts before the first trial).
-fn connect(addr: SocketAddr, read_timeout: Duration) -> Viewer {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        match Viewer::connect(addr, read_timeout) {
-            Ok(viewer) => return viewer,
-            Err(e) if Instant::now() > deadline => panic!("no server on {addr}: {e}"),
-            Err(_) => std::thread::sleep(Duration::from_millis(50)),
-        }
-    }
-}
+/// What the campaign printed first: where it serves.
+const SERVING: &str = "serving Foxglove live on ws://";
 
 #[test]
 fn viewers_watch_a_campaign_and_none_can_stall_or_steer_it() {
-    let addr = free_port();
-    let listen = addr.to_string();
+    // Any free port: the campaign says which it bound before its first trial.
+    let (stdout, mut writer) = std::io::pipe().expect("a pipe");
     let campaign = std::thread::spawn(move || {
         let dir = vader_tests::scratch("foxglove-live");
-        vader(&[
-            "sim",
-            "--trials",
-            "6",
-            "--jobs",
-            "1",
-            "--seed",
-            "4",
-            "--perception",
-            "full",
-            "--out",
-            dir.to_str().unwrap(),
-            "--foxglove-listen",
-            &listen,
-        ])
+        vader_into(
+            &[
+                "sim",
+                "--trials",
+                "6",
+                "--jobs",
+                "1",
+                "--seed",
+                "4",
+                "--perception",
+                "full",
+                "--out",
+                dir.to_str().unwrap(),
+                "--foxglove-listen",
+                "127.0.0.1:0",
+            ],
+            &mut writer,
+        )
     });
+    let mut stdout = BufReader::new(stdout);
+    let mut first = String::new();
+    stdout
+        .read_line(&mut first)
+        .expect("the campaign's first line");
+    let addr: SocketAddr = first
+        .strip_prefix(SERVING)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|a| a.parse().ok())
+        .unwrap_or_else(|| panic!("not the announcement: {first:?}"));
+    // The rest of its output, read as it comes so the pipe never fills.
+    let rest = std::thread::spawn(move || {
+        let mut text = String::new();
+        stdout.read_to_string(&mut text).map(|_| text)
+    });
+    let connect = |read_timeout| Viewer::connect(addr, read_timeout).expect("the server listens");
 
-    let mut good = connect(addr, Duration::from_secs(5));
-    let mut stalled = connect(addr, Duration::from_millis(200));
-    let mut garbage = connect(addr, Duration::from_millis(200));
+    let mut good = connect(Duration::from_secs(5));
+    let mut stalled = connect(Duration::from_millis(200));
+    let mut garbage = connect(Duration::from_millis(200));
 
     // The server says who it is and offers nothing a viewer could act with.
     let info = loop {
@@ -176,14 +181,10 @@ fn viewers_watch_a_campaign_and_none_can_stall_or_steer_it() {
     assert!(stalled_subscribed, "the stalled viewer never subscribed");
 
     // Every trial runs to the end with a viewer that stopped reading.
-    let run = campaign.join().expect("the campaign thread");
-    assert_eq!(run.code, exit::OK, "{}", run.stderr);
-    assert!(
-        run.stdout.contains("serving Foxglove live on ws://"),
-        "{}",
-        run.stdout
-    );
-    assert!(run.stdout.contains("6 trials (seed 4)"), "{}", run.stdout);
+    let (code, stderr) = campaign.join().expect("the campaign thread");
+    assert_eq!(code, exit::OK, "{stderr}");
+    let stdout = rest.join().unwrap().expect("utf-8 output");
+    assert!(stdout.contains("6 trials (seed 4)"), "{stdout}");
     // And the server is gone with it.
     drop(stalled);
     assert!(matches!(
