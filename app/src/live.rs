@@ -9,6 +9,14 @@
 //! viewer can command the robot. A slow viewer cannot slow the pipeline: the recorder's thread
 //! only queues each message for each subscribed viewer, and a viewer's full queue sheds its
 //! oldest messages (the SDK's backlog, [`BACKLOG`] messages a viewer).
+//!
+//! Viewers reach the SDK's server only through the [`gate`], which drops a viewer that sends
+//! what is not of the protocol and admits a bounded number; the SDK's server itself listens on
+//! loopback at a port of its own.
+
+mod gate;
+
+pub use gate::{MAX_VIEWER_MESSAGE, MAX_VIEWERS};
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -32,14 +40,17 @@ pub enum LiveError {
     /// The address given is none.
     #[error("`{0}` is not an address to serve on (HOST:PORT, or a port for loopback)")]
     Address(String),
-    /// The address could not be bound.
+    /// The SDK's server did not start (on loopback, any free port).
+    #[error("cannot start Foxglove's server: {0}")]
+    Sdk(#[source] foxglove::FoxgloveError),
+    /// The viewers' address could not be bound.
     #[error("cannot serve Foxglove on {addr}: {source}")]
     Bind {
         /// Where.
         addr: SocketAddr,
-        /// The SDK's error.
+        /// Why.
         #[source]
-        source: foxglove::FoxgloveError,
+        source: std::io::Error,
     },
 }
 
@@ -57,9 +68,10 @@ pub fn listen_addr(text: &str) -> Result<SocketAddr, LiveError> {
 pub struct LiveServer {
     context: Arc<Context>,
     server: Option<foxglove::WebSocketServerHandle>,
-    /// Every topic's channel, made on its first message.
+    /// Every topic's channel: all advertised at start, any other made on its first message.
     channels: Mutex<HashMap<String, Arc<RawChannel>>>,
-    addr: SocketAddr,
+    /// Where viewers connect; dropped after the SDK's server, so viewers hear it close.
+    gate: gate::Gate,
 }
 
 impl LiveServer {
@@ -71,16 +83,18 @@ impl LiveServer {
         let server = WebSocketServer::new()
             .name(concat!("vader ", env!("CARGO_PKG_VERSION")))
             .context(&context)
-            .bind(addr.ip().to_string(), addr.port())
+            .bind("127.0.0.1", 0)
             .message_backlog_size(BACKLOG)
             .start_blocking()
-            .map_err(|source| LiveError::Bind { addr, source })?;
-        let bound = SocketAddr::new(addr.ip(), server.port());
+            .map_err(LiveError::Sdk)?;
+        let inner = SocketAddr::from(([127, 0, 0, 1], server.port()));
+        let gate =
+            gate::Gate::start(addr, inner).map_err(|source| LiveError::Bind { addr, source })?;
         let live = LiveServer {
             context,
             server: Some(server),
             channels: Mutex::new(HashMap::new()),
-            addr: bound,
+            gate,
         };
         {
             let mut channels = live.channels.lock().unwrap_or_else(PoisonError::into_inner);
@@ -110,12 +124,11 @@ impl LiveServer {
     pub fn announcement(&self) -> String {
         format!(
             "serving Foxglove live on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
-            self.addr
+            self.gate.addr()
         )
     }
 
-    /// Sends `out` to every viewer subscribed to its topic (a channel is advertised on its
-    /// topic's first message).
+    /// Sends `out` to every viewer subscribed to its topic.
     pub fn publish(&self, out: &Out) {
         let channel = {
             let mut channels = self.channels.lock().unwrap_or_else(PoisonError::into_inner);

@@ -190,6 +190,11 @@ impl Viewer {
         self.send(Message::text(text.to_string()))
     }
 
+    /// The TCP stream under the WebSocket, for a test to write what no WebSocket would.
+    pub fn raw(&mut self) -> &mut TcpStream {
+        self.socket.get_mut()
+    }
+
     /// Sends `message` as it is (a test's garbage too).
     pub fn send(&mut self, message: Message) -> Result<(), ViewerError> {
         self.socket.send(message)?;

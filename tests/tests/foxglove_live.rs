@@ -1,18 +1,20 @@
 //! `vader sim --foxglove-listen`: viewers speaking Foxglove's WebSocket protocol watch a
 //! running campaign. A good viewer subscribes to every channel and receives well-formed
-//! messages of a camera, `/tf` and the scene; a viewer that subscribes to everything and then stops reading
-//! does not stop the campaign; a viewer that sends garbage or tries to publish is answered with
-//! an error and changes nothing; and none of them can command anything (the server offers no
-//! capability to publish, call services or set parameters).
+//! messages of a camera, `/tf` and the scene; a viewer that subscribes to everything and then
+//! stops reading does not stop the campaign; a viewer that sends garbage is told why and dropped;
+//! one that tries to publish is refused; no more than the room's viewers get in; and none of
+//! them can command anything (the server offers no capability to publish, call services or set
+//! parameters).
 
-use std::io::{BufRead, BufReader, Read};
-use std::net::SocketAddr;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
 
 use foxglove::messages::{CompressedImage, FrameTransforms, SceneUpdate};
 use prost::Message as _;
-use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::{self, Message};
 use vader_app::cli::exit;
+use vader_app::live::MAX_VIEWERS;
 use vader_tests::foxglove_client::{Heard, Viewer, ViewerError};
 use vader_tests::vader_into;
 
@@ -63,7 +65,6 @@ fn viewers_watch_a_campaign_and_none_can_stall_or_steer_it() {
 
     let mut good = connect(Duration::from_secs(5));
     let mut stalled = connect(Duration::from_millis(200));
-    let mut garbage = connect(Duration::from_millis(200));
 
     // The server says who it is and offers nothing a viewer could act with.
     let info = loop {
@@ -85,25 +86,83 @@ fn viewers_watch_a_campaign_and_none_can_stall_or_steer_it() {
         );
     }
 
-    // Garbage and an attempt to publish: answered with errors, and the viewer stays harmless.
+    // Garbage ends its connection: a message that is not of the protocol (after an error
+    // status that says why), a broken WebSocket frame, bytes that are no WebSocket at all.
     for junk in [
         Message::text("not json at all"),
         Message::text(r#"{"op":"subscribe","subscriptions":"nope"}"#),
         Message::binary(vec![0xff, 1, 2, 3]),
-        Message::text(
-            r#"{"op":"advertise","channels":[{"id":1,"topic":"/harvest/commands","encoding":"json","schemaName":"vader.Command"}]}"#,
-        ),
     ] {
-        garbage.send(junk).expect("the server reads it");
+        let mut garbage = connect(Duration::from_millis(200));
+        garbage.send(junk.clone()).expect("the server reads it");
+        let said = until_dropped(&mut garbage).unwrap_or_else(|| panic!("{junk:?} was kept"));
+        assert!(
+            said.iter()
+                .any(|(level, text)| *level == 2 && text.contains("dropped")),
+            "{junk:?}: dropped without saying why: {said:?}"
+        );
     }
-    let mut errors = 0;
+    let mut broken = connect(Duration::from_millis(200));
+    // FIN, reserved opcode 3, masked, empty.
+    broken
+        .raw()
+        .write_all(&[0x83, 0x80, 0, 0, 0, 0])
+        .expect("the server reads it");
+    assert!(
+        until_dropped(&mut broken).is_some(),
+        "a broken frame was kept"
+    );
+    let mut stranger = TcpStream::connect(addr).expect("the server listens");
+    stranger
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    stranger.write_all(b"\x16\x03\x01 hello?\r\n\r\n").unwrap();
+    let mut reply = Vec::new();
+    let ended = stranger.read_to_end(&mut reply);
+    assert!(
+        ended.as_ref().map_or_else(
+            |e| e.kind() == std::io::ErrorKind::ConnectionReset,
+            |_| true
+        ),
+        "bytes that are no WebSocket were kept: {ended:?}"
+    );
+
+    // An attempt to publish is of the protocol: refused, as the server offers no publishing.
+    let mut publisher = connect(Duration::from_millis(200));
+    publisher
+        .send(Message::text(
+            r#"{"op":"advertise","channels":[{"id":1,"topic":"/harvest/commands","encoding":"json","schemaName":"vader.Command"}]}"#,
+        ))
+        .expect("the server reads it");
     let deadline = Instant::now() + Duration::from_secs(10);
-    while errors < 2 && Instant::now() < deadline {
-        if let Ok(Some(Heard::Status(level, _))) = garbage.hear() {
-            errors += usize::from(level == 2);
+    let mut refused = false;
+    while !refused && Instant::now() < deadline {
+        if let Ok(Some(Heard::Status(level, _))) = publisher.hear() {
+            refused = level == 2;
         }
     }
-    assert!(errors >= 2, "garbage went unanswered");
+    assert!(refused, "publishing went unanswered");
+
+    // Viewers are bounded: with good, stalled and publisher in, the rest fill the room (the
+    // dropped ones may not have been counted out yet) and the next is turned away.
+    let mut extras = Vec::new();
+    let turned_away = loop {
+        match Viewer::connect(addr, Duration::from_millis(200)) {
+            Ok(viewer) if extras.len() < MAX_VIEWERS => extras.push(viewer),
+            Ok(_) => break None,
+            Err(e) => break Some(e),
+        }
+    };
+    assert!(
+        matches!(&turned_away, Some(ViewerError::Socket(tungstenite::Error::Http(r))) if r.status() == 503),
+        "{turned_away:?}"
+    );
+    assert!(
+        (MAX_VIEWERS - 3..=MAX_VIEWERS).contains(&(3 + extras.len())),
+        "{} admitted",
+        3 + extras.len()
+    );
+    drop(extras);
 
     // The good viewer subscribes to a camera, the frames and the scene as they are advertised;
     // the stalled one to everything, then it stops reading.
@@ -191,4 +250,19 @@ fn viewers_watch_a_campaign_and_none_can_stall_or_steer_it() {
         Viewer::connect(addr, Duration::from_millis(200)),
         Err(ViewerError::Connect(_) | ViewerError::Socket(_))
     ));
+}
+
+/// What `viewer` heard (level, text of each status) until the server closed its connection;
+/// `None` when it was still open 10 s on.
+fn until_dropped(viewer: &mut Viewer) -> Option<Vec<(u64, String)>> {
+    let mut said = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < deadline {
+        match viewer.hear() {
+            Ok(Some(Heard::Status(level, text))) => said.push((level, text)),
+            Ok(_) => {}
+            Err(_) => return Some(said),
+        }
+    }
+    None
 }
