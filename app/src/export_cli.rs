@@ -32,7 +32,7 @@ pub fn execute(
     if dataset.is_none() && metrics.is_none() {
         bail!("nothing to export: give --dataset DIR and/or --metrics FILE.csv");
     }
-    let replay = review::load(session).map_err(anyhow::Error::msg)?;
+    let replay = review::load(session)?;
     for warning in &replay.warnings {
         writeln!(out, "warning: {warning}")?;
     }

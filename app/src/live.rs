@@ -40,6 +40,9 @@ pub enum LiveError {
     /// The address given is none.
     #[error("`{0}` is not an address to serve on (HOST:PORT, or a port for loopback)")]
     Address(String),
+    /// The server's threads did not start.
+    #[error("cannot start the live server's threads: {0}")]
+    Runtime(#[source] std::io::Error),
     /// The SDK's server did not start (on loopback, any free port).
     #[error("cannot start Foxglove's server: {0}")]
     Sdk(#[source] foxglove::FoxgloveError),
@@ -64,14 +67,24 @@ pub fn listen_addr(text: &str) -> Result<SocketAddr, LiveError> {
         .map_err(|_| LiveError::Address(text.to_string()))
 }
 
+/// The live server's threads: the SDK's server and the gate run on one worker, at the lowest
+/// priority the scheduler gives a normal thread (nice 19), so that serving viewers takes only
+/// the CPU time the pipeline leaves. On a busy machine viewers then fall behind and shed their
+/// oldest messages; the pipeline never waits for them.
+const WORKERS: usize = 1;
+
 /// A running live server; dropping it stops it.
 pub struct LiveServer {
     context: Arc<Context>,
     server: Option<foxglove::WebSocketServerHandle>,
     /// Every topic's channel: all advertised at start, any other made on its first message.
     channels: Mutex<HashMap<String, Arc<RawChannel>>>,
-    /// Where viewers connect; dropped after the SDK's server, so viewers hear it close.
-    gate: gate::Gate,
+    /// Where viewers connect; closed after the SDK's server, so viewers hear it close.
+    gate: Option<gate::Gate>,
+    /// The gate's address.
+    addr: SocketAddr,
+    /// The threads both run on, shut down last.
+    runtime: Option<tokio::runtime::Runtime>,
 }
 
 impl LiveServer {
@@ -79,22 +92,32 @@ impl LiveServer {
     /// [`LiveServer::announcement`]). Every channel is advertised at once, each camera's and arm's
     /// included, so a viewer can subscribe before the first message.
     pub fn start(addr: SocketAddr, rig: &Rig) -> Result<Arc<LiveServer>, LiveError> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(WORKERS)
+            .thread_name("foxglove live")
+            .on_thread_start(yield_to_the_pipeline)
+            .enable_all()
+            .build()
+            .map_err(LiveError::Runtime)?;
         let context = Context::new();
         let server = WebSocketServer::new()
             .name(concat!("vader ", env!("CARGO_PKG_VERSION")))
             .context(&context)
+            .tokio_runtime(runtime.handle())
             .bind("127.0.0.1", 0)
             .message_backlog_size(BACKLOG)
             .start_blocking()
             .map_err(LiveError::Sdk)?;
         let inner = SocketAddr::from(([127, 0, 0, 1], server.port()));
-        let gate =
-            gate::Gate::start(addr, inner).map_err(|source| LiveError::Bind { addr, source })?;
+        let gate = gate::Gate::start(addr, inner, runtime.handle())
+            .map_err(|source| LiveError::Bind { addr, source })?;
         let live = LiveServer {
             context,
             server: Some(server),
             channels: Mutex::new(HashMap::new()),
-            gate,
+            addr: gate.addr(),
+            gate: Some(gate),
+            runtime: Some(runtime),
         };
         {
             let mut channels = live.channels.lock().unwrap_or_else(PoisonError::into_inner);
@@ -124,7 +147,7 @@ impl LiveServer {
     pub fn announcement(&self) -> String {
         format!(
             "serving Foxglove live on ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
-            self.gate.addr()
+            self.addr
         )
     }
 
@@ -176,6 +199,19 @@ impl Drop for LiveServer {
         if let Some(server) = self.server.take() {
             server.stop().detach_all();
         }
+        drop(self.gate.take());
+        if let Some(runtime) = self.runtime.take() {
+            runtime.shutdown_background();
+        }
+    }
+}
+
+/// Lowers the calling thread to the lowest normal priority; a machine that refuses keeps it
+/// at the usual one (said once in the log).
+fn yield_to_the_pipeline() {
+    use thread_priority::{ThreadPriority, set_current_thread_priority};
+    if let Err(e) = set_current_thread_priority(ThreadPriority::Min) {
+        tracing::warn!("live: the server's thread keeps its priority: {e:?}");
     }
 }
 

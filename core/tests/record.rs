@@ -10,7 +10,7 @@ use vader_core::harvest::Phase;
 use vader_core::record::channels::{self, LOG, TRANSITIONS};
 use vader_core::record::messages::{CommandMessage, TransitionMessage, timestamp};
 use vader_core::record::reader::IN_FILE;
-use vader_core::record::{Payload, Recorder, Recording};
+use vader_core::record::{OpenError, Payload, Recorder, Recording};
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vader-record-{name}-{}", std::process::id()));
@@ -108,7 +108,13 @@ fn a_file_cut_short_recovers_up_to_its_last_complete_chunk() {
     }
     // Not a recording at all: said so.
     let e = Recording::from_bytes(b"definitely not mcap").unwrap_err();
-    assert!(e.contains("not an MCAP recording"), "{e}");
+    assert!(matches!(e, OpenError::NotMcap { path: None }), "{e}");
+    // Nor is a file that is not there.
+    let gone = dir.join("never-written.mcap");
+    assert!(matches!(
+        Recording::open(&gone),
+        Err(OpenError::Io { path, .. }) if path == gone
+    ));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

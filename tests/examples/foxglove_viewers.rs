@@ -1,7 +1,8 @@
 //! Live viewers for measuring `--foxglove-listen`: `cargo run --release -p vader-tests --example
 //! foxglove_viewers -- ADDR N` connects N viewers to a running `vader` (start it first: it
 //! prints where it serves), subscribes each to every channel as it is advertised, reads until the server goes,
-//! and prints, per viewer, the time from connecting to its first message and what it received.
+//! and prints, per viewer, the time from connecting to its first message and to its first camera
+//! frame, and what it received.
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
@@ -21,7 +22,8 @@ fn main() {
                 let mut viewer = Viewer::connect(addr, Duration::from_millis(500))
                     .unwrap_or_else(|e| panic!("viewer {i}: no server on {addr}: {e}"));
                 let connected = Instant::now();
-                let (mut first, mut messages, mut bytes) = (None, 0u64, 0u64);
+                let (mut first, mut first_frame, mut messages, mut bytes) =
+                    (None, None, 0u64, 0u64);
                 loop {
                     match viewer.hear() {
                         Ok(Some(Heard::Advertise(channels))) => {
@@ -30,8 +32,11 @@ fn main() {
                                 break;
                             }
                         }
-                        Ok(Some(Heard::Message { data, .. })) => {
+                        Ok(Some(Heard::Message { topic, data, .. })) => {
                             first.get_or_insert_with(|| connected.elapsed());
+                            if topic.ends_with("/colour") {
+                                first_frame.get_or_insert_with(|| connected.elapsed());
+                            }
                             messages += 1;
                             bytes += data.len() as u64;
                         }
@@ -39,9 +44,16 @@ fn main() {
                         Err(_) => break,
                     }
                 }
+                let ms = |d: Option<Duration>| {
+                    d.map_or("never".to_string(), |d| {
+                        format!("{:.0} ms", d.as_secs_f64() * 1e3)
+                    })
+                };
                 println!(
-                    "viewer {i}: first message {} ms after connecting; {messages} messages, {:.1} MB",
-                    first.map_or("never".to_string(), |d| format!("{:.0}", d.as_secs_f64() * 1e3)),
+                    "viewer {i}: first message {}, first camera frame {} after connecting; \
+                     {messages} messages, {:.1} MB",
+                    ms(first),
+                    ms(first_frame),
                     bytes as f64 / 1e6
                 );
             })

@@ -2,9 +2,9 @@
 //! running campaign. A good viewer subscribes to every channel and receives well-formed
 //! messages of a camera, `/tf` and the scene; a viewer that subscribes to everything and then
 //! stops reading does not stop the campaign; a viewer that sends garbage is told why and dropped;
-//! one that tries to publish is refused; no more than the room's viewers get in; and none of
-//! them can command anything (the server offers no capability to publish, call services or set
-//! parameters).
+//! one that tries to publish is refused; no more than the room's viewers get in; the server's
+//! thread runs at the lowest priority; and none of them can command anything (the server offers
+//! no capability to publish, call services or set parameters).
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -62,6 +62,13 @@ fn viewers_watch_a_campaign_and_none_can_stall_or_steer_it() {
         stdout.read_to_string(&mut text).map(|_| text)
     });
     let connect = |read_timeout| Viewer::connect(addr, read_timeout).expect("the server listens");
+
+    // The server's thread (in this process: the campaign runs in it) yields to the pipeline.
+    assert_eq!(
+        niceness_of("foxglove live"),
+        Some(19),
+        "the live server's thread does not yield to the pipeline"
+    );
 
     let mut good = connect(Duration::from_secs(5));
     let mut stalled = connect(Duration::from_millis(200));
@@ -265,4 +272,16 @@ fn until_dropped(viewer: &mut Viewer) -> Option<Vec<(u64, String)>> {
         }
     }
     None
+}
+
+/// The niceness of this process's thread named `name` (Linux: /proc/self/task/*/stat, field 19).
+fn niceness_of(name: &str) -> Option<i64> {
+    std::fs::read_dir("/proc/self/task").ok()?.find_map(|task| {
+        let dir = task.ok()?.path();
+        let comm = std::fs::read_to_string(dir.join("comm")).ok()?;
+        (comm.trim() == name).then_some(())?;
+        let stat = std::fs::read_to_string(dir.join("stat")).ok()?;
+        let after_name = &stat[stat.rfind(')')? + 1..];
+        after_name.split_whitespace().nth(16)?.parse().ok()
+    })
 }

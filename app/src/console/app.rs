@@ -240,7 +240,7 @@ impl ConsoleApp {
                     self.start_review(replay);
                     return false;
                 }
-                Err(why) => opening.failed = Some(why),
+                Err(why) => opening.failed = Some(why.to_string()),
             }
         }
         egui::CentralPanel::default().show(ui, |ui| {
@@ -400,7 +400,7 @@ struct Opening {
     path: PathBuf,
     /// How far, 0..1, as an `f32`'s bits.
     progress: Arc<AtomicU32>,
-    done: Receiver<Result<Replay, String>>,
+    done: Receiver<Result<Replay, review::ReviewError>>,
     failed: Option<String>,
 }
 

@@ -32,9 +32,9 @@ pub fn run(config: SessionConfig) -> anyhow::Result<()> {
 /// first (a file that is no session is refused before a window opens); the window comes up and
 /// shows its updates being read.
 pub fn review(rig: vader_core::robot::Rig, path: &std::path::Path) -> anyhow::Result<()> {
-    let recording = vader_core::record::Recording::open(path).map_err(anyhow::Error::msg)?;
+    let recording = vader_core::record::Recording::open(path)?;
     if recording.count(&vader_core::record::channels::UPDATES) == 0 {
-        anyhow::bail!("{}: no console updates recorded", path.display());
+        return Err(review::ReviewError::NoUpdates(path.to_path_buf()).into());
     }
     for warning in &recording.warnings {
         tracing::warn!("{}: {warning}", path.display());

@@ -10,11 +10,23 @@ use std::sync::Arc;
 use foxglove::messages::CompressedImage;
 use prost::Message as _;
 use vader_core::harvest::View;
-use vader_core::record::Recording;
 use vader_core::record::channels::{COLOUR, DEPTH, UPDATES};
 use vader_core::record::messages::{JsonCompressedImage, nanoseconds};
+use vader_core::record::{OpenError, Recording};
 
 use super::model::Update;
+
+/// Why a session cannot be reviewed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReviewError {
+    /// The file could not be read as a recording.
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// The file is a recording with no console updates (another tool's, or a session that ended
+    /// before its first).
+    #[error("{}: no console updates recorded", .0.display())]
+    NoUpdates(PathBuf),
+}
 
 /// A session to review.
 pub struct Replay {
@@ -29,12 +41,12 @@ pub struct Replay {
 }
 
 /// Reads the session at `path`.
-pub fn load(path: &Path) -> Result<Replay, String> {
+pub fn load(path: &Path) -> Result<Replay, ReviewError> {
     load_with_progress(path, &|_| {})
 }
 
 /// Reads the session at `path`, telling `progress` how far it is (0..1).
-pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Replay, String> {
+pub fn load_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Replay, ReviewError> {
     let recording = Recording::open_with_progress(path, &|p| progress(0.8 * p))?;
     replay_of(recording, path, &|p| progress(0.8 + 0.2 * p))
 }
@@ -44,7 +56,7 @@ pub fn replay_of(
     recording: Recording,
     path: &Path,
     progress: &dyn Fn(f64),
-) -> Result<Replay, String> {
+) -> Result<Replay, ReviewError> {
     let mut warnings = recording.warnings.clone();
     let mut unreadable = 0;
     let mut updates = Vec::new();
@@ -78,7 +90,7 @@ pub fn replay_of(
         ));
     }
     if updates.is_empty() {
-        return Err(format!("{}: no console updates recorded", path.display()));
+        return Err(ReviewError::NoUpdates(path.to_path_buf()));
     }
     progress(1.0);
     Ok(Replay {

@@ -15,15 +15,15 @@
 
 use std::io;
 use std::net::SocketAddr;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::thread::JoinHandle;
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 use foxglove::websocket::ws_protocol::client::ClientMessage;
 use foxglove::websocket::ws_protocol::server::Status;
 use futures_util::{SinkExt, StreamExt};
 use tokio::net::{TcpListener, TcpStream};
+use tokio::runtime::Handle;
 use tokio::sync::watch;
 use tokio::task::JoinSet;
 use tokio_tungstenite::tungstenite::handshake::server::{ErrorResponse, Request, Response};
@@ -55,26 +55,31 @@ const SUBPROTOCOLS: [&str; 2] = ["foxglove.sdk.v1.1", "foxglove.sdk.v1"];
 pub struct Gate {
     addr: SocketAddr,
     shutdown: watch::Sender<bool>,
-    thread: Option<JoinHandle<()>>,
+    /// Hears when the gate's task has said goodbye to every viewer.
+    finished: Mutex<std::sync::mpsc::Receiver<()>>,
 }
 
 impl Gate {
     /// Listens on `listen` (port 0: any free port) and relays each viewer to the SDK's server on
-    /// `inner`.
-    pub fn start(listen: SocketAddr, inner: SocketAddr) -> io::Result<Gate> {
-        let runtime = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()?;
-        let listener = runtime.block_on(TcpListener::bind(listen))?;
+    /// `inner`, on `runtime`.
+    pub fn start(listen: SocketAddr, inner: SocketAddr, runtime: &Handle) -> io::Result<Gate> {
+        let listener = std::net::TcpListener::bind(listen)?;
+        listener.set_nonblocking(true)?;
         let addr = listener.local_addr()?;
+        let listener = {
+            let _inside = runtime.enter();
+            TcpListener::from_std(listener)?
+        };
         let (shutdown, stopped) = watch::channel(false);
-        let thread = std::thread::Builder::new()
-            .name("foxglove gate".into())
-            .spawn(move || runtime.block_on(accept(listener, inner, stopped)))?;
+        let (done, finished) = std::sync::mpsc::channel();
+        runtime.spawn(async move {
+            accept(listener, inner, stopped).await;
+            let _ = done.send(());
+        });
         Ok(Gate {
             addr,
             shutdown,
-            thread: Some(thread),
+            finished: Mutex::new(finished),
         })
     }
 
@@ -87,9 +92,8 @@ impl Gate {
 impl Drop for Gate {
     fn drop(&mut self) {
         let _ = self.shutdown.send(true);
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
+        let finished = self.finished.lock().unwrap_or_else(PoisonError::into_inner);
+        let _ = finished.recv_timeout(2 * GOODBYE_TIMEOUT);
     }
 }
 

@@ -7,5 +7,5 @@ pub mod messages;
 pub mod reader;
 pub mod writer;
 
-pub use reader::{ChannelInfo, Payload, RecordedMessage, Recording};
+pub use reader::{ChannelInfo, OpenError, Payload, RecordedMessage, Recording};
 pub use writer::{Mirror, Out, Recorder, RecorderError, RecorderStats};

@@ -13,12 +13,62 @@
 
 use std::collections::BTreeMap;
 use std::ops::Range;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use serde::de::DeserializeOwned;
 
 use super::channels::{ChannelSpec, spec};
+
+/// Why a session file could not be read at all. Damage inside a file that starts as MCAP is not
+/// an error: what can be read is, and [`Recording::warnings`] says what was left out.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// The file could not be opened or mapped.
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The system's reason.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The bytes do not start with MCAP's magic.
+    #[error("{}not an MCAP recording (no MCAP magic at its start)", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
+    NotMcap {
+        /// The file, when the bytes came from one.
+        path: Option<PathBuf>,
+    },
+}
+
+/// What is wrong with one chunk of a file; its messages are left out with a warning.
+#[derive(Debug, thiserror::Error)]
+enum Damage {
+    #[error("compressed with {0}, which VADER does not write or read")]
+    Compressed(String),
+    #[error("its bytes are not in the file")]
+    OutsideFile,
+    #[error("its index does not point at a chunk")]
+    NotAChunk,
+    #[error("{0}")]
+    Unparsable(#[source] mcap::McapError),
+    #[error("a record inside it is cut short")]
+    CutShort,
+    #[error("its index points past the file")]
+    IndexPastFile,
+    #[error("an offset does not fit this machine's memory")]
+    Offset(#[source] std::num::TryFromIntError),
+    #[error("a message index lies beyond the file's end")]
+    MessageIndexPastFile,
+    #[error("a message index points past its chunk")]
+    MessageIndexPastChunk,
+    #[error("a message runs past its chunk")]
+    MessageRunsPastChunk,
+    #[error("a message index does not point at a message")]
+    NotAMessage,
+    #[error("the mcap crate panicked on its index")]
+    McapPanicked,
+}
 
 /// Messages this large, bytes, or larger stay in the file until read.
 pub const IN_FILE: usize = 16 * 1024;
@@ -94,7 +144,7 @@ impl std::fmt::Debug for Recording {
 
 impl Recording {
     /// Reads the file at `path`.
-    pub fn open(path: &Path) -> Result<Recording, String> {
+    pub fn open(path: &Path) -> Result<Recording, OpenError> {
         Recording::open_with_progress(path, &|_| {})
     }
 
@@ -102,25 +152,30 @@ impl Recording {
     ///
     /// The file is mapped: it must not be cut shorter while it is read (VADER only appends to
     /// the file it records, and never changes a closed one).
-    pub fn open_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Recording, String> {
-        let file = std::fs::File::open(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    pub fn open_with_progress(path: &Path, progress: &dyn Fn(f64)) -> Result<Recording, OpenError> {
+        let io = |source| OpenError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
         // SAFETY: the map is only read; see above for the file staying whole.
-        let map = unsafe { memmap2::Mmap::map(&file) }
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        Recording::read(Source::Mapped(map), progress)
-            .map_err(|e| format!("{}: {e}", path.display()))
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        Recording::read(Source::Mapped(map), progress).ok_or_else(|| OpenError::NotMcap {
+            path: Some(path.to_path_buf()),
+        })
     }
 
     /// Reads a recording from its bytes.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Recording, String> {
+    pub fn from_bytes(bytes: &[u8]) -> Result<Recording, OpenError> {
         Recording::read(Source::Memory(bytes.to_vec()), &|_| {})
+            .ok_or(OpenError::NotMcap { path: None })
     }
 
-    fn read(source: Source, progress: &dyn Fn(f64)) -> Result<Recording, String> {
+    /// The recording in `source`; `None` when it does not start as MCAP does.
+    fn read(source: Source, progress: &dyn Fn(f64)) -> Option<Recording> {
         let bytes = source.bytes();
         if !bytes.starts_with(mcap::MAGIC) {
-            return Err("not an MCAP recording (no MCAP magic at its start)".into());
+            return None;
         }
         let mut read = Read::default();
         let summary = summary_of(bytes);
@@ -136,7 +191,7 @@ impl Recording {
             source,
         };
         recording.check_channels();
-        Ok(recording)
+        Some(recording)
     }
 
     fn check_channels(&mut self) {
@@ -277,7 +332,7 @@ impl Read {
             let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 self.chunk(bytes, summary, chunk)
             }))
-            .unwrap_or_else(|_| Err("the mcap crate panicked on its index".into()));
+            .unwrap_or(Err(Damage::McapPanicked));
             if let Err(e) = read {
                 self.warnings.push(format!(
                     "the chunk at byte {} is damaged ({e}): its messages are left out",
@@ -294,13 +349,13 @@ impl Read {
         bytes: &[u8],
         summary: &mcap::Summary,
         index: &mcap::records::ChunkIndex,
-    ) -> Result<(), String> {
+    ) -> Result<(), Damage> {
         if !index.compression.is_empty() {
             for message in summary
                 .stream_chunk(bytes, index)
-                .map_err(|e| e.to_string())?
+                .map_err(Damage::Unparsable)?
             {
-                let m = message.map_err(|e| e.to_string())?;
+                let m = message.map_err(Damage::Unparsable)?;
                 let describe = || channel_info(&m.channel);
                 self.push(
                     &m.channel.topic,
@@ -315,7 +370,7 @@ impl Read {
         message_indexes_in_file(bytes, index)?;
         let indexes = summary
             .read_message_indexes(bytes, index)
-            .map_err(|e| e.to_string())?;
+            .map_err(Damage::Unparsable)?;
         let mut found: Vec<(u64, Arc<mcap::Channel>, u64)> = indexes
             .into_iter()
             .flat_map(|(channel, entries)| {
@@ -359,7 +414,7 @@ impl Read {
             if opcode == op::CHUNK {
                 if let Err(e) = self.linear_chunk(bytes, body.clone(), &mut tables) {
                     self.warnings.push(format!(
-                        "the chunk at byte {at} {e}: its messages are left out"
+                        "the chunk at byte {at} is damaged ({e}): its messages are left out"
                     ));
                 }
             } else {
@@ -385,23 +440,20 @@ impl Read {
         bytes: &[u8],
         body: Range<usize>,
         tables: &mut Tables,
-    ) -> Result<(), String> {
+    ) -> Result<(), Damage> {
         let inner = match mcap::parse_record(mcap::records::op::CHUNK, &bytes[body]) {
             Ok(mcap::records::Record::Chunk { header, .. }) if !header.compression.is_empty() => {
-                return Err(format!(
-                    "is compressed ({}), which VADER does not write or read",
-                    header.compression
-                ));
+                return Err(Damage::Compressed(header.compression));
             }
             Ok(mcap::records::Record::Chunk { data, .. }) => {
-                range_in(bytes, &data).ok_or("is not in the file")?
+                range_in(bytes, &data).ok_or(Damage::OutsideFile)?
             }
-            Ok(_) => return Err("is not a chunk".into()),
-            Err(e) => return Err(format!("is damaged ({e})")),
+            Ok(_) => return Err(Damage::NotAChunk),
+            Err(e) => return Err(Damage::Unparsable(e)),
         };
         let mut at = inner.start;
         while at < inner.end {
-            let (opcode, body) = record_at(bytes, at, inner.end).ok_or("is damaged")?;
+            let (opcode, body) = record_at(bytes, at, inner.end).ok_or(Damage::CutShort)?;
             self.record(bytes, opcode, body.clone(), tables);
             at = body.end;
         }
@@ -492,25 +544,25 @@ fn record_at(bytes: &[u8], at: usize, end: usize) -> Option<(u8, Range<usize>)> 
 }
 
 /// Where an uncompressed chunk's records lie in the file.
-fn chunk_records(bytes: &[u8], index: &mcap::records::ChunkIndex) -> Result<Range<usize>, String> {
-    let start = usize::try_from(index.chunk_start_offset).map_err(|e| e.to_string())?;
+fn chunk_records(bytes: &[u8], index: &mcap::records::ChunkIndex) -> Result<Range<usize>, Damage> {
+    let start = usize::try_from(index.chunk_start_offset).map_err(Damage::Offset)?;
     let end = start
-        .checked_add(usize::try_from(index.chunk_length).map_err(|e| e.to_string())?)
+        .checked_add(usize::try_from(index.chunk_length).map_err(Damage::Offset)?)
         .filter(|&end| end <= bytes.len() && start + 9 <= end)
-        .ok_or("the chunk index points past the file")?;
+        .ok_or(Damage::IndexPastFile)?;
     match mcap::parse_record(mcap::records::op::CHUNK, &bytes[start + 9..end]) {
         Ok(mcap::records::Record::Chunk { data, .. }) => {
-            range_in(bytes, &data).ok_or_else(|| "the chunk is not in the file".into())
+            range_in(bytes, &data).ok_or(Damage::OutsideFile)
         }
-        Ok(_) => Err("the chunk index does not point at a chunk".into()),
-        Err(e) => Err(e.to_string()),
+        Ok(_) => Err(Damage::NotAChunk),
+        Err(e) => Err(Damage::Unparsable(e)),
     }
 }
 
 /// Refuses a chunk index whose message indexes lie beyond the file: mcap 0.26 adds to such an
 /// offset before it compares (fuzzing found the overflow, `tests/fuzz-regressions/`), then
 /// slices at it.
-fn message_indexes_in_file(bytes: &[u8], index: &mcap::records::ChunkIndex) -> Result<(), String> {
+fn message_indexes_in_file(bytes: &[u8], index: &mcap::records::ChunkIndex) -> Result<(), Damage> {
     /// Opcode, record length, channel id and the entries' length.
     const SMALLEST: u64 = 1 + 8 + 2 + 4;
     let beyond = index.message_index_offsets.values().any(|&offset| {
@@ -519,7 +571,7 @@ fn message_indexes_in_file(bytes: &[u8], index: &mcap::records::ChunkIndex) -> R
             .is_none_or(|end| end > bytes.len() as u64)
     });
     if beyond {
-        return Err("a message index lies beyond the file's end".into());
+        return Err(Damage::MessageIndexPastFile);
     }
     Ok(())
 }
@@ -531,18 +583,18 @@ fn range_in(bytes: &[u8], part: &[u8]) -> Option<Range<usize>> {
 }
 
 /// The data of the message record at `offset` in a chunk's `records`.
-fn message_data(bytes: &[u8], records: Range<usize>, offset: u64) -> Result<Range<usize>, String> {
+fn message_data(bytes: &[u8], records: Range<usize>, offset: u64) -> Result<Range<usize>, Damage> {
     const HEADER: usize = 2 + 4 + 8 + 8;
     let at = usize::try_from(offset)
         .ok()
         .and_then(|o| records.start.checked_add(o))
         .filter(|&at| at < records.end)
-        .ok_or("a message index points past its chunk")?;
+        .ok_or(Damage::MessageIndexPastChunk)?;
     let (opcode, body) = record_at(bytes, at, records.end)
         .filter(|(_, body)| body.len() >= HEADER)
-        .ok_or("a message runs past its chunk")?;
+        .ok_or(Damage::MessageRunsPastChunk)?;
     if opcode != mcap::records::op::MESSAGE {
-        return Err("a message index does not point at a message".into());
+        return Err(Damage::NotAMessage);
     }
     Ok(body.start + HEADER..body.end)
 }
