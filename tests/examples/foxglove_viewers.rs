@@ -1,7 +1,7 @@
 //! Live viewers for measuring `--foxglove-listen`: `cargo run --release -p vader-tests --example
-//! foxglove_viewers -- ADDR N` connects N viewers to a running `vader` (start it first: it
-//! prints where it serves), subscribes each to every channel as it is advertised, reads until the server goes,
-//! and prints, per viewer, the time from connecting to its first message and to its first camera
+//! foxglove_viewers -- ADDR N [SECONDS]` connects N viewers to a running `vader` (start it first:
+//! it prints where it serves), subscribes each to every channel as it is advertised, reads until
+//! the server goes (or for SECONDS), and prints, per viewer, the time from connecting to its first message and to its first camera
 //! frame, and what it received.
 
 use std::net::SocketAddr;
@@ -16,6 +16,10 @@ fn main() {
         .and_then(|a| a.parse().ok())
         .expect("usage: foxglove_viewers HOST:PORT N");
     let viewers: usize = args.next().and_then(|n| n.parse().ok()).unwrap_or(4);
+    let watch = args
+        .next()
+        .and_then(|s| s.parse().ok())
+        .map(Duration::from_secs_f64);
     let threads: Vec<_> = (0..viewers)
         .map(|i| {
             std::thread::spawn(move || {
@@ -24,7 +28,7 @@ fn main() {
                 let connected = Instant::now();
                 let (mut first, mut first_frame, mut messages, mut bytes) =
                     (None, None, 0u64, 0u64);
-                loop {
+                while watch.is_none_or(|w| connected.elapsed() < w) {
                     match viewer.hear() {
                         Ok(Some(Heard::Advertise(channels))) => {
                             let ids: Vec<u64> = channels.iter().map(|c| c.id).collect();

@@ -236,7 +236,12 @@ async fn viewer(
         let _ = tokio::time::timeout(GOODBYE_TIMEOUT, to_viewer.send(Message::Close(Some(frame))))
             .await;
     }
-    let _ = to_sdk.close().await;
+    // Hang up on the SDK the way a client does, and read what it still sends until it lets go:
+    // dropping the socket at once would have it write its backlog into a closed socket, one
+    // logged error a message.
+    let _ = to_sdk.send(Message::Close(None)).await;
+    let drain = async { while let Some(Ok(_)) = from_sdk.next().await {} };
+    let _ = tokio::time::timeout(GOODBYE_TIMEOUT, drain).await;
     drop(admitted);
 }
 
