@@ -19,15 +19,13 @@ use vader_app::console::model::RunStatus;
 use vader_app::console::teleop::random_token;
 use vader_app::console::{ConsoleApp, SessionConfig, TeleopConfig};
 use vader_core::harvest::HarvestOptions;
-use vader_core::robot::Rig;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
 
 fn main() {
     let sessions = std::env::temp_dir().join(format!("vader-soak-{}", std::process::id()));
     let config = SessionConfig {
-        rig: Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-            .expect("the rig loads"),
+        rig: vader_testkit::rig(),
         scene: Scene::generate(&paper_scene(3), 1).expect("a scene"),
         sim: SimConfig::default(),
         harvest: HarvestOptions::default(),

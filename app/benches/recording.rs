@@ -16,7 +16,6 @@ use vader_app::console::recording::recording_sink;
 use vader_app::console::review;
 use vader_core::harvest::{Gates, TargetRule, View};
 use vader_core::record::Recorder;
-use vader_core::robot::Rig;
 use vader_drivers::pace::Pacer;
 use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
@@ -29,8 +28,7 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(10.0);
-    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-        .expect("the rig loads");
+    let rig = vader_testkit::rig();
     let names: Vec<String> = rig.arms.iter().map(|a| a.name.clone()).collect();
     let scene = Scene::generate(&paper_scene(3), 1).expect("a scene");
     let world = SimWorld::new(rig.clone(), scene, SimConfig::default()).expect("a world");

@@ -13,8 +13,7 @@ mod signals;
 
 /// A fresh folder for one test's files.
 fn folder(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vader-stops-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = vader_testkit::scratch(&format!("stops-{name}"));
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }

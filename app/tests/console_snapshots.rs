@@ -57,7 +57,7 @@ fn a_feed_without_its_masks_fails_the_overview() {
     h.run_steps(4);
     let image = h.render().expect("the console renders");
     // Compared in a folder of its own, so the stored image and its neighbours stay untouched.
-    let dir = std::env::temp_dir().join(format!("vader-broken-snapshot-{}", std::process::id()));
+    let dir = vader_testkit::scratch("broken-snapshot");
     std::fs::create_dir_all(&dir).unwrap();
     let stored = concat!(
         env!("CARGO_MANIFEST_DIR"),

@@ -20,14 +20,11 @@ use vader_core::record::channels;
 use vader_core::record::messages::{
     CommandMessage, DeviceStateMessage, TeleopMessage, TeleopTickMessage, TransitionMessage,
 };
-use vader_core::robot::Rig;
 use vader_core::teleop::Engagement;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
 
-fn rig() -> Rig {
-    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).expect("the rig loads")
-}
+use vader_testkit::rig;
 
 /// A fast session: noise perception, no live preview, simulated time 8x the wall clock.
 fn config(peppers: usize, seed: u64, gates: Gates) -> SessionConfig {
@@ -289,8 +286,7 @@ fn next_row_starts_a_fresh_session_once_the_harvest_is_over() {
 
 #[test]
 fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_recorded() {
-    let sessions = std::env::temp_dir().join(format!("vader-sessions-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&sessions);
+    let sessions = vader_testkit::scratch("sessions");
     let mut config = config(3, 5, Gates::Targets);
     config.teleop = Some(TeleopConfig {
         listen: "127.0.0.1:0".parse().unwrap(),

@@ -106,7 +106,7 @@ fn repository() -> &'static Path {
 #[test]
 fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
     let x = Xvfb::start(1600, 1000);
-    let runtime = std::env::temp_dir().join(format!("vader-xdg-{}", std::process::id()));
+    let runtime = vader_testkit::scratch("xdg");
     std::fs::create_dir_all(&runtime).unwrap();
     let sessions = runtime.join("sessions");
     let mut vader = Command::new(env!("CARGO_BIN_EXE_vader"))

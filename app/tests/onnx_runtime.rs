@@ -4,7 +4,7 @@ use std::process::Command;
 
 #[test]
 fn a_missing_onnx_runtime_is_reported_with_the_fix() {
-    let dir = std::env::temp_dir().join(format!("vader-ort-{}", std::process::id()));
+    let dir = vader_testkit::scratch("ort");
     std::fs::create_dir_all(&dir).unwrap();
     let image = dir.join("frame.png");
     image::save_buffer(

@@ -10,7 +10,6 @@ use vader_app::console::session::Sink;
 use vader_app::console::{Session, SessionConfig};
 use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Command, Event, HarvestOptions, Phase};
-use vader_core::robot::Rig;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
 
@@ -18,7 +17,7 @@ const WHY: &str = "the camera preview thread panicked: the window's feed is brok
 
 fn config() -> SessionConfig {
     SessionConfig {
-        rig: Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap(),
+        rig: vader_testkit::rig(),
         scene: Scene::generate(&paper_scene(1), 3).unwrap(),
         sim: SimConfig::default(),
         harvest: HarvestOptions::default(),

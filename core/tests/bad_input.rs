@@ -317,7 +317,7 @@ fn missing_files_name_the_path() {
         "{err}"
     );
 
-    let dir = std::env::temp_dir().join(format!("vader-rig-test-{}", std::process::id()));
+    let dir = vader_testkit::scratch("rig-test");
     std::fs::create_dir_all(&dir).unwrap();
     let rig = dir.join("rig.toml");
     std::fs::write(

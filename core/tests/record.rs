@@ -13,9 +13,7 @@ use vader_core::record::reader::IN_FILE;
 use vader_core::record::{OpenError, Payload, Recorder, Recording};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vader-record-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    vader_testkit::scratch(&format!("record-{name}"))
 }
 
 fn line(i: usize) -> Log {

@@ -231,7 +231,7 @@ fn missing_and_corrupt_models_fail_with_the_path() {
         matches!(err, SegmenterError::Model { .. }) && err.to_string().contains("no such file"),
         "{err}"
     );
-    let dir = std::env::temp_dir().join(format!("vader-seg-{}", std::process::id()));
+    let dir = vader_testkit::scratch("seg");
     std::fs::create_dir_all(&dir).unwrap();
     let corrupt = dir.join("corrupt.onnx");
     std::fs::write(&corrupt, b"this is not a protobuf").unwrap();

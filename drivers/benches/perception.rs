@@ -7,7 +7,6 @@ use vader_core::camera::look_at;
 use vader_core::perception::pose::{Observation, PoseOptions, estimate};
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::perception::{Models, Segmentation, Segmenter};
-use vader_core::robot::Rig;
 use vader_drivers::sim::{CameraRig, Scene, SceneConfig, SimConfig, SimWorld};
 
 const MODEL: &str = concat!(
@@ -22,8 +21,7 @@ fn segmentation(threads: usize) -> Segmentation {
 }
 
 fn perception(c: &mut Criterion) {
-    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-        .expect("the shipped rig");
+    let rig = vader_testkit::rig();
     let scene = Scene::generate(&SceneConfig::default(), 5).expect("a scene");
     let world = SimWorld::new(rig, scene, SimConfig::default()).expect("a world");
     let mut cameras = CameraRig::new(&world).expect("a graphics adapter");

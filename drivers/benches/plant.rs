@@ -14,14 +14,13 @@ use vader_core::harvest::{View, integrate_views, keep_out};
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::{ArmSpace, Budget, PlannerOptions, plan};
 use vader_core::plant::{PlantMap, PlantOptions};
-use vader_core::robot::{IkOptions, Joints, Rig};
+use vader_core::robot::{IkOptions, Joints};
 use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
 
 fn plant(c: &mut Criterion) {
-    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-        .expect("the shipped rig loads");
+    let rig = vader_testkit::rig();
     let scene = Scene::generate(&paper_scene(3), 4).expect("the scene generates");
     let world = SimWorld::new(rig.clone(), scene.clone(), SimConfig::default()).expect("builds");
     let mut cameras = CameraRig::new(&world).expect("a graphics adapter (lavapipe without a GPU)");

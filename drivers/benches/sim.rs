@@ -2,13 +2,11 @@
 //! one simulated second of both arms moving (physics, collision checks, harvest rules).
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use vader_core::robot::Rig;
 use vader_core::trajectory::JointTrajectory;
 use vader_drivers::sim::{CameraRig, Scene, SceneConfig, SimConfig, SimWorld};
 
 fn world() -> SimWorld {
-    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-        .expect("the shipped rig loads");
+    let rig = vader_testkit::rig();
     let scene = Scene::generate(&SceneConfig::default(), 1).expect("the default scene generates");
     SimWorld::new(rig, scene, SimConfig::default()).expect("the world builds")
 }

@@ -3,13 +3,12 @@
 //! positions, encoded and its eight replies parsed.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use vader_core::robot::{Joints, Rig};
+use vader_core::robot::Joints;
 use vader_core::teleop::{ArmLimits, Follower, LeaderSample, TeleopOptions};
 use vader_drivers::dynamixel::packet::{self, Instruction, Packet, Parsed};
 
 fn follower_tick(c: &mut Criterion) {
-    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-        .expect("the shipped rig loads");
+    let rig = vader_testkit::rig();
     let homes = rig.homes();
     let mut follower = Follower::new(
         rig.arms.iter().map(ArmLimits::of).collect(),

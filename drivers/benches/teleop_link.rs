@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use vader_core::hal::Clock;
-use vader_core::robot::{Joints, Rig};
+use vader_core::robot::Joints;
 use vader_core::teleop::{JointMap, TeleopOptions};
 use vader_drivers::dynamixel::{GelloLeader, SimGello};
 use vader_drivers::link::{LinkConfig, LinkServer, Station, StationConfig};
@@ -30,8 +30,7 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(20.0);
-    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-        .expect("the shipped rig loads");
+    let rig = vader_testkit::rig();
     let scene = Scene::generate(&SceneConfig::default(), 1).expect("a scene");
     let world: SharedWorld = Arc::new(Mutex::new(
         SimWorld::new(rig.clone(), scene, SimConfig::default()).expect("a world"),

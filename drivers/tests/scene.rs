@@ -83,7 +83,7 @@ fn the_same_seed_gives_the_same_scene_and_another_seed_does_not() {
 
 #[test]
 fn a_saved_scene_loads_back_identically() {
-    let dir = std::env::temp_dir().join(format!("vader-scene-{}", std::process::id()));
+    let dir = vader_testkit::scratch("scene");
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("scene.toml");
     let c = SceneConfig {

@@ -22,6 +22,7 @@ use vader_drivers::link::message::check_sample;
 use vader_drivers::link::{ConsoleMessage, Role, StationMessage};
 use vader_drivers::xarm::controller::Controller;
 use vader_drivers::xarm::protocol::{Register, Reply, Report, Request, Status, floats};
+use vader_testkit::{assets, shared_rig as rig};
 
 /// One decoder under attack.
 pub struct Decoder {
@@ -109,17 +110,8 @@ pub fn decoder(name: &str) -> &'static Decoder {
         .unwrap_or_else(|| panic!("no decoder `{name}`"))
 }
 
-fn assets() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets"))
-}
-
 fn text(path: &str) -> String {
     std::fs::read_to_string(assets().join(path)).expect("a shipped asset")
-}
-
-fn rig() -> &'static Rig {
-    static RIG: OnceLock<Rig> = OnceLock::new();
-    RIG.get_or_init(|| Rig::load(assets().join("rig.toml")).expect("the shipped rig"))
 }
 
 /// Requests as the simulated controller serves them: every frame of a stream, in order.

@@ -40,10 +40,4 @@ pub fn vader_into(args: &[&str], out: &mut dyn std::io::Write) -> (i32, String) 
     (code, String::from_utf8(err).expect("utf-8 errors"))
 }
 
-/// An empty scratch folder for one test (named after it and the process), removed first if a
-/// previous run left it.
-pub fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("vader-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
+pub use vader_testkit::scratch;

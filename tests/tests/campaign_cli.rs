@@ -155,9 +155,7 @@ fn a_recorded_campaign_reviews_trial_by_trial() {
     }
     // The arms move smoothly in review: between two device samples of a trial no joint moves
     // further than it can in one sampling period (and a step).
-    let rig =
-        vader_core::robot::Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-            .unwrap();
+    let rig = vader_testkit::rig();
     let bound = rig.config.motion.max_joint_velocity * (0.05 + 0.01);
     let (devices, _) = recording.decode::<DeviceStateMessage>(&DEVICES);
     let trial_of = |t: f64| starts.iter().rposition(|s| s.3 <= t + 1e-9);

@@ -158,7 +158,7 @@ fn a_missing_or_broken_rig_names_the_file() {
         run.stderr
     );
 
-    let dir = std::env::temp_dir().join(format!("vader-cli-rig-{}", std::process::id()));
+    let dir = vader_testkit::scratch("cli-rig");
     std::fs::create_dir_all(&dir).unwrap();
     let assets = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets");
     let text = std::fs::read_to_string(format!("{assets}/rig.toml")).unwrap();
@@ -232,9 +232,7 @@ fn vader_simulate_xarm_serves_a_controller_an_xarm_client_can_drive() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         vader(&args)
     });
-    let rig =
-        vader_core::robot::Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-            .unwrap();
+    let rig = vader_testkit::rig();
     let gripper = &rig.arms[0];
     let limits = vader_core::trajectory::JointLimits {
         max_velocity: 2.0,
@@ -304,9 +302,7 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
     );
 
     // A simulated controller for the gripper; nothing listens for the cutter.
-    let rig =
-        vader_core::robot::Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-            .unwrap();
+    let rig = vader_testkit::rig();
     let arm = &rig.arms[0];
     let limits = vader_core::trajectory::JointLimits {
         max_velocity: 2.0,
@@ -325,7 +321,7 @@ fn vader_devices_reports_each_device_and_refuses_a_bad_file() {
         vader_drivers::dynamixel::SimBus::new([3]),
     ));
     let bus = vader_drivers::dynamixel::SimPort::spawn(servos).unwrap();
-    let dir = std::env::temp_dir().join(format!("vader-devices-{}", std::process::id()));
+    let dir = vader_testkit::scratch("devices");
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("devices.toml");
     std::fs::write(
@@ -439,9 +435,7 @@ fn leaders_at_home(rig: &vader_core::robot::Rig) -> (vader_drivers::dynamixel::S
 fn vader_gello_calibrates_the_leaders_and_streams_them_to_the_console() {
     use vader_drivers::dynamixel::GelloConfig;
     use vader_drivers::link::{LinkConfig, LinkServer};
-    let rig =
-        vader_core::robot::Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-            .unwrap();
+    let rig = vader_testkit::rig();
     let (gello, truth) = leaders_at_home(&rig);
     let dir = vader_tests::scratch("gello");
     std::fs::create_dir_all(&dir).unwrap();

@@ -6,7 +6,7 @@ use vader_app::cli::exit;
 use vader_tests::vader;
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("vader-fit-{name}-{}", std::process::id()));
+    let dir = vader_testkit::scratch(&format!("fit-{name}"));
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }

@@ -14,7 +14,6 @@ use vader_core::harvest::{
     Command, Event, Failure, Gates, HarvestOptions, Harvester, HelpAnswer, Outcome, Perceiver,
     Perception, PerceptionError, Phase, SetupError, Stage, Summary, admissible,
 };
-use vader_core::robot::Rig;
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_drivers::sim::campaign::{
     NoiseModel, NoisyPerceiver, PepperResult, PerceptionMode, TrialSetup, judge, run_alone,
@@ -24,9 +23,7 @@ use vader_drivers::sim::{
     Pacing, Scene, SceneConfig, SharedWorld, SimConfig, SimWorld, harvest_devices,
 };
 
-fn rig() -> Rig {
-    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap()
-}
+use vader_testkit::rig;
 
 /// Peppers in the middle of the workspace, gently tilted: every one harvestable.
 fn easy_scene(peppers: usize, seed: u64) -> Scene {

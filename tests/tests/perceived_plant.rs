@@ -11,7 +11,6 @@ use vader_core::hal::RgbdCamera;
 use vader_core::harvest::{
     Event, Failure, HarvestOptions, Harvester, Perceiver, Perception, PerceptionError, Stage, View,
 };
-use vader_core::robot::Rig;
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
 use vader_drivers::sim::campaign::{NoiseModel, NoisyPerceiver, PepperResult, judge};
@@ -21,9 +20,7 @@ use vader_drivers::sim::{
     harvest_devices,
 };
 
-fn rig() -> Rig {
-    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap()
-}
+use vader_testkit::rig;
 
 /// One pepper in the middle of the workspace, gently tilted, and an upright 6 mm shoot 3 cm in
 /// front of its fruit, `aside` m along the row from the straight line from the robot's side to

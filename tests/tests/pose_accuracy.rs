@@ -13,7 +13,6 @@ use vader_core::perception::pose::{Observation, PepperEstimate, PoseOptions, est
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::perception::yolo::{Detection, Mask};
 use vader_core::perception::{Models, Segmentation, Segmenter};
-use vader_core::robot::Rig;
 use vader_drivers::sim::dataset::viewpoint;
 use vader_drivers::sim::scene::Pepper;
 use vader_drivers::sim::{CameraRig, Scene, SceneConfig, SimConfig, SimWorld};
@@ -61,9 +60,7 @@ impl Masks {
     }
 }
 
-fn rig() -> Rig {
-    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap()
-}
+use vader_testkit::rig;
 
 /// Estimates from one frame per camera pose.
 fn estimates_from(

@@ -11,7 +11,6 @@ use vader_core::camera::Intrinsics;
 use vader_core::hal::PixelClass;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE, STEM};
 use vader_core::perception::{Models, Segmentation, Segmenter};
-use vader_core::robot::Rig;
 use vader_drivers::sim::dataset::{scene_config, viewpoint};
 use vader_drivers::sim::render::RawFrame;
 use vader_drivers::sim::scene::Pepper;
@@ -106,7 +105,7 @@ fn share((found, there): (usize, usize)) -> f64 {
 }
 
 fn recall(models: Models, frames: usize) -> Recall {
-    let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+    let rig = vader_testkit::rig();
     let mut segmentation = Segmentation::new(models);
     let (fruit_class, peduncle_class) = (FRUIT, PEDUNCLE);
     let mut rng = Pcg64Mcg::seed_from_u64(7_000_001);

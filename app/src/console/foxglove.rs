@@ -499,7 +499,7 @@ mod tests {
 
     #[test]
     fn the_perceived_plant_is_one_entity_with_a_cube_per_cell() {
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let rig = vader_testkit::rig();
         let event = Event::Plant {
             at: 2.0,
             cell: 0.01,
@@ -520,7 +520,7 @@ mod tests {
 
     #[test]
     fn assumed_branches_are_one_entity_with_a_line_as_thick_as_each_rod() {
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let rig = vader_testkit::rig();
         let rod = |x: f64, radius: f64| PlantObstacle {
             from: Point3::new(x, 0.2, 0.5),
             to: Point3::new(x + 0.04, 0.2, 0.5),

@@ -1036,8 +1036,7 @@ mod tests {
     use super::*;
 
     fn model() -> ConsoleModel {
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-            .expect("the rig loads");
+        let rig = vader_testkit::rig();
         let settings = Settings {
             gates: Gates::None,
             rule: TargetRule::Centre,

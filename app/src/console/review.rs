@@ -218,13 +218,7 @@ mod tests {
         let sink = recording_sink(
             Arc::new(move |_| *counting.lock().unwrap() += 1),
             recorder.clone(),
-            Arc::new(
-                vader_core::robot::Rig::load(concat!(
-                    env!("CARGO_MANIFEST_DIR"),
-                    "/../assets/rig.toml"
-                ))
-                .unwrap(),
-            ),
+            Arc::new(vader_testkit::rig()),
         );
         let frame = view(1.25);
         sink(Update::Feed(Arc::new(frame.clone())));

@@ -711,7 +711,7 @@ mod tests {
 
     #[test]
     fn the_perceived_layer_draws_each_assumed_and_bridged_rod_in_its_colour() {
-        let rig = Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap();
+        let rig = vader_testkit::rig();
         let settings = Settings {
             gates: Gates::None,
             rule: TargetRule::Centre,

@@ -50,10 +50,7 @@ pub fn offline(
     (harness, sink.expect("made by the builder"))
 }
 
-/// The shipped rig.
-pub fn rig() -> Rig {
-    Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).expect("the rig loads")
-}
+pub use vader_testkit::rig;
 
 /// The shipped models: on the frame, and on the crops round each fruit.
 fn model_paths() -> (std::path::PathBuf, std::path::PathBuf) {

@@ -1,24 +1,14 @@
 //! Shared helpers of the core integration tests.
-#![allow(dead_code)]
+#![allow(dead_code, unused_imports)]
 
 pub mod fruit;
-
-use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use vader_core::robot::{IkOptions, Joints, Rig, RigArm};
 
-/// The shipped assets folder.
-pub fn assets() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets")
-}
-
-/// The shipped rig.
-pub fn rig() -> Rig {
-    Rig::load(assets().join("rig.toml")).expect("the shipped rig loads")
-}
+pub use vader_testkit::{assets, rig};
 
 /// A seeded generator.
 pub fn rng(seed: u64) -> Pcg64Mcg {

@@ -423,9 +423,7 @@ pub(crate) mod fixture {
     use crate::xarm::server::ControllerServer;
 
     /// The shipped rig.
-    pub fn rig() -> Rig {
-        Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap()
-    }
+    pub use vader_testkit::rig;
 
     /// The gripper arm's limits at these speed and acceleration limits.
     pub fn limits(rig: &Rig, max_velocity: f64, max_acceleration: f64) -> JointLimits {

@@ -130,9 +130,7 @@ mod tests {
 
     use super::*;
 
-    fn rig() -> Rig {
-        Rig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml")).unwrap()
-    }
+    use vader_testkit::rig;
 
     /// The gripper's candidate check for a pepper in easy reach, as the harvester publishes it
     /// from home with the wall at the pepper, and `chosen` as its verdict.

@@ -1,0 +1,46 @@
+//! The test kit: what the test crates (`core/tests`, `drivers/tests`, `app/tests`, `tests/`)
+//! share, so that none rebuilds the world by hand: the shipped assets and rig, scratch folders,
+//! the simplest scenes, and waiting for a condition with a deadline instead of sleeping a fixed
+//! time.
+//!
+//! Unit tests inside `vader-core` cannot use it (it depends on the core: the core would be built
+//! twice, with two `Rig` types); everything else can.
+
+#![warn(missing_docs)]
+
+pub mod scenes;
+pub mod wait;
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use vader_core::robot::Rig;
+
+/// The checkout's `assets/` folder.
+pub fn assets() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets"))
+}
+
+/// The shipped rig's file, `assets/rig.toml`.
+pub fn rig_file() -> PathBuf {
+    assets().join("rig.toml")
+}
+
+/// The shipped rig, parsed once per test binary.
+pub fn shared_rig() -> &'static Rig {
+    static RIG: OnceLock<Rig> = OnceLock::new();
+    RIG.get_or_init(|| Rig::load(rig_file()).expect("the shipped rig loads"))
+}
+
+/// The shipped rig, a copy of its own for a test to change.
+pub fn rig() -> Rig {
+    shared_rig().clone()
+}
+
+/// An empty scratch folder for one test (named after it and the process), removed first if a
+/// previous run left it.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vader-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
