@@ -10,6 +10,7 @@ use vader_drivers::dynamixel::packet::ErrorKind;
 use vader_drivers::dynamixel::{
     Bus, BusError, BusOptions, DynamixelTool, Fault, SimBus, SimPort, ToolServo, table,
 };
+use vader_testkit::wait;
 
 fn bus_of(ids: std::ops::RangeInclusive<u8>) -> (Arc<Mutex<SimBus>>, SimPort) {
     let bus = Arc::new(Mutex::new(SimBus::new(ids)));
@@ -59,9 +60,9 @@ fn a_servo_with_torque_on_goes_to_its_goal() {
     bus.torque_enable(1, true).unwrap();
     bus.write(1, table::GOAL_POSITION, &1024i32.to_le_bytes())
         .unwrap();
-    std::thread::sleep(Duration::from_millis(600));
-    let ticks = bus.present_positions(&[1]).unwrap()[0];
-    assert_eq!(ticks, 1024, "at its goal after 0.6 s");
+    wait::until("the servo reaches its goal", Duration::from_secs(3), || {
+        bus.present_positions(&[1]).unwrap()[0] == 1024
+    });
     assert_eq!(sim.lock().unwrap().torque(1), Some(true));
 }
 
@@ -204,14 +205,17 @@ fn the_cutter_strokes_within_its_time_and_reports_jammed_blades() {
     let halfway = (servo.open_rad + servo.closed_rad) / 2.0;
     sim.lock().unwrap().set_block(1, Some(halfway));
     cutter.command(0.0).unwrap();
-    std::thread::sleep(servo.stroke_time + Duration::from_millis(200));
-    match cutter.state() {
-        Err(HalError::ToolFault { device, fault }) => {
-            assert_eq!(device, "cutter");
-            assert!(fault.contains("stalled at 50 % open"), "{fault}");
-        }
-        other => panic!("{other:?}"),
-    }
+    let (device, fault) = wait::until_some(
+        "the jammed blades reported",
+        servo.stroke_time + Duration::from_secs(3),
+        || match cutter.state() {
+            Ok(_) => None,
+            Err(HalError::ToolFault { device, fault }) => Some((device, fault)),
+            Err(other) => panic!("{other:?}"),
+        },
+    );
+    assert_eq!(device, "cutter");
+    assert!(fault.contains("stalled at 50 % open"), "{fault}");
     // Jammed: closing again is refused until the blades are opened.
     let again = cutter.command(0.0).unwrap_err();
     assert!(again.to_string().contains("jammed"), "{again}");

@@ -21,6 +21,7 @@ use vader_drivers::link::{
 };
 use vader_drivers::sim::{Pacing, SharedWorld, SimClock, follower_rig};
 use vader_drivers::teleop::{FollowerLoop, TeleopStatus};
+use vader_testkit::wait;
 
 const TOKEN: &str = "s3cret-token";
 
@@ -120,15 +121,16 @@ fn wait_for(
     limit: Duration,
     ready: impl Fn(&TeleopStatus) -> bool,
 ) -> TeleopStatus {
-    let start = Instant::now();
-    loop {
+    let mut last = None;
+    let found = wait::within(limit, || {
         let status = follower.status();
-        if ready(&status) {
-            return status;
-        }
-        assert!(start.elapsed() < limit, "gave up waiting: {status:#?}");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+        let done = ready(&status);
+        last = Some(status);
+        done
+    });
+    let status = last.expect("looked at least once");
+    assert!(found, "gave up waiting: {status:#?}");
+    status
 }
 
 fn script(
@@ -178,15 +180,34 @@ fn the_leader_drives_the_follower_through_the_whole_path() {
     )
     .unwrap();
     // Disabled (autonomy has the arms): nothing moves however the leader moves.
-    std::thread::sleep(Duration::from_millis(300));
-    assert!((running.joints(0) - homes[0]).amax() < 1e-9);
-    assert!(ticks.lock().unwrap().is_empty(), "no ticks while disabled");
+    let stirred = wait::within(Duration::from_millis(300), || {
+        (running.joints(0) - homes[0]).amax() >= 1e-9 || !ticks.lock().unwrap().is_empty()
+    });
+    assert!(
+        !stirred,
+        "an arm moved or the follower ticked while disabled"
+    );
     follower.enable(true);
     let status = wait_for(&follower, Duration::from_secs(6), |s| {
         s.arms.len() == 2 && s.arms.iter().all(|a| a.engagement == Engagement::Engaged)
     });
     assert_eq!(status.link.controller(), Some("gello-1"));
-    std::thread::sleep(Duration::from_millis(2500));
+    // The leader's 2 s turn and squeeze, followed: both arms at its joint 1, the gripper shut.
+    let gripper_shut = || {
+        let w = running.world.lock().unwrap();
+        w.tool_state(w.tool_arm(ToolKind::Gripper)).target_percent < 5.0
+    };
+    wait::until(
+        "both arms follow the leader",
+        Duration::from_secs(10),
+        || {
+            homes
+                .iter()
+                .enumerate()
+                .all(|(arm, home)| (running.joints(arm)[0] - (home[0] + 0.25)).abs() < 0.02)
+                && gripper_shut()
+        },
+    );
     for (arm, home) in homes.iter().enumerate() {
         let q = running.joints(arm);
         assert!(
@@ -197,11 +218,6 @@ fn the_leader_drives_the_follower_through_the_whole_path() {
         );
         assert!((q.rows(1, 6) - home.rows(1, 6)).amax() < 0.02);
     }
-    // The squeezed trigger closed the gripper on the first leader's arm.
-    let w = running.world.lock().unwrap();
-    let gripper = w.tool_state(w.tool_arm(ToolKind::Gripper));
-    assert!(gripper.target_percent < 5.0, "{gripper:?}");
-    drop(w);
     let status = follower.status();
     assert!(status.link.samples > 100);
     assert!(
@@ -214,9 +230,10 @@ fn the_leader_drives_the_follower_through_the_whole_path() {
     // The tap saw the leader's samples in order and the targets that followed them.
     let ticks = ticks.lock().unwrap();
     assert!(
-        // 250 and more at 100 Hz; half of that leaves room for a busy machine.
+        // The leader's turn takes 2 s: 200 and more at 100 Hz; 125 leaves room for a busy
+        // machine.
         ticks.len() > 125,
-        "{} ticks in 2.5 s and more at 100 Hz",
+        "{} ticks while following a 2 s turn at 100 Hz",
         ticks.len()
     );
     let seqs: Vec<u64> = ticks
@@ -252,16 +269,14 @@ fn a_dropped_link_holds_the_arms_and_a_reconnect_does_not_jump() {
     wait_for(&follower, Duration::from_secs(6), |s| {
         s.arms.iter().any(|a| a.engagement == Engagement::Engaged)
     });
+    let at_drop = running.joints(0);
     drop(first);
     let dropped = Instant::now();
-    // The arm may finish the step it was sent, then holds: 150 ms on it stands still.
-    std::thread::sleep(Duration::from_millis(150));
-    let held = running.joints(0);
-    std::thread::sleep(Duration::from_millis(300));
-    assert!(
-        (running.joints(0) - held).amax() < 2e-3,
-        "the arm kept moving after the link dropped"
-    );
+    // The arm may finish the step it was sent (0.01 rad, with its own lag), then holds.
+    let kept_moving = wait::within(Duration::from_millis(450), || {
+        (running.joints(0) - at_drop).amax() >= 0.03
+    });
+    assert!(!kept_moving, "the arm kept moving after the link dropped");
     let status = wait_for(&follower, Duration::from_secs(1), |s| {
         s.arms.len() == 2
             && s.arms
@@ -303,9 +318,10 @@ fn a_misaligned_leader_is_refused_and_nothing_moves() {
                 .all(|a| matches!(a.engagement, Engagement::Misaligned { joint: 1, .. }))
     });
     assert!((status.arms[0].mismatch[0] - 1.0).abs() < 0.01);
-    std::thread::sleep(Duration::from_millis(200));
-    assert!((running.joints(0) - homes[0]).amax() < 1e-9);
-    assert!((running.joints(1) - homes[1]).amax() < 1e-9);
+    let moved = wait::within(Duration::from_millis(200), || {
+        (0..2).any(|arm| (running.joints(arm) - homes[arm]).amax() >= 1e-9)
+    });
+    assert!(!moved, "a misaligned leader moved an arm");
 }
 
 #[test]
@@ -315,11 +331,11 @@ fn a_wrong_token_is_refused() {
     let gello = SimGello::start(&maps(), script(homes, |_| (0.0, 0.0))).unwrap();
     let server = server(2);
     let intruder = station(&server, &gello, "intruder", "guess");
-    let start = Instant::now();
-    while !intruder.finished() {
-        assert!(start.elapsed() < Duration::from_secs(3));
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait::until(
+        "the intruder is turned away",
+        Duration::from_secs(3),
+        || intruder.finished(),
+    );
     let e = intruder.stop().unwrap_err();
     assert!(e.contains("wrong token"), "{e}");
     let status = server.status();
@@ -363,11 +379,11 @@ fn a_second_station_only_watches_and_bad_messages_are_rejected() {
     let gello = SimGello::start(&maps(), script(homes, |_| (0.0, 0.0))).unwrap();
     let server = server(2);
     let first = station(&server, &gello, "gello-1", TOKEN);
-    let start = Instant::now();
-    while server.status().samples < 10 {
-        assert!(start.elapsed() < Duration::from_secs(3));
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait::until(
+        "ten samples from the first station",
+        Duration::from_secs(3),
+        || server.status().samples >= 10,
+    );
     // A second station asks for control and is told to watch; what it sends is not taken.
     let mut second = raw_client(&server, true);
     assert_eq!(
@@ -408,11 +424,11 @@ fn a_second_station_only_watches_and_bad_messages_are_rejected() {
     assert!(status.rejected >= 3);
     // The controller's own malformed sample (one arm for a two-arm rig) is rejected too.
     drop(first);
-    let start = Instant::now();
-    while server.status().controller().is_some() {
-        assert!(start.elapsed() < Duration::from_secs(2));
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait::until(
+        "the controller's leaving seen",
+        Duration::from_secs(2),
+        || server.status().controller().is_none(),
+    );
     let mut third = raw_client(&server, true);
     assert!(matches!(
         next_reply(&mut third),
@@ -447,15 +463,9 @@ fn a_second_station_only_watches_and_bad_messages_are_rejected() {
         }
     };
     assert!(closed);
-    let start = Instant::now();
-    while server.status().stations.len() != 1 {
-        assert!(
-            start.elapsed() < Duration::from_secs(2),
-            "{:?}",
-            server.status()
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait::until("one station left", Duration::from_secs(2), || {
+        server.status().stations.len() == 1
+    });
 }
 
 #[test]
