@@ -239,10 +239,28 @@ pub fn run(
     match execute(cli, out) {
         Ok(code) => code,
         Err(e) => {
-            let _ = writeln!(err, "error: {e:#}");
+            let _ = writeln!(err, "error: {}", one_line(&e));
             exit::FAILURE
         }
     }
+}
+
+/// `e` and its causes on one line, `what failed: why: why deeper`, leaving out a cause whose
+/// words the line already holds (the library errors name their source in their own message, as
+/// a reader of one of them alone needs).
+fn one_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }
 
 fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {

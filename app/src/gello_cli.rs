@@ -170,7 +170,7 @@ pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> 
         }
     }
     drop(sim);
-    station.stop().map_err(anyhow::Error::msg)?;
+    station.stop()?;
     Ok(stop.exit(
         "the station closed its link; the console holds the arms where they stand",
         out,

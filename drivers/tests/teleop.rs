@@ -17,7 +17,8 @@ use vader_core::robot::Joints;
 use vader_core::teleop::{Engagement, JointMap, TeleopOptions, Trigger};
 use vader_drivers::dynamixel::{GelloLeader, LeaderScript, SimGello};
 use vader_drivers::link::{
-    ConsoleMessage, LinkConfig, LinkServer, Role, Station, StationConfig, StationMessage,
+    ConsoleMessage, LinkConfig, LinkServer, Role, Station, StationConfig, StationError,
+    StationMessage,
 };
 use vader_drivers::sim::{Pacing, SharedWorld, SimClock, follower_rig};
 use vader_drivers::teleop::{FollowerLoop, TeleopStatus};
@@ -337,7 +338,10 @@ fn a_wrong_token_is_refused() {
         || intruder.finished(),
     );
     let e = intruder.stop().unwrap_err();
-    assert!(e.contains("wrong token"), "{e}");
+    assert!(
+        matches!(&e, StationError::Refused(reason) if reason.contains("wrong token")),
+        "{e}"
+    );
     let status = server.status();
     assert_eq!(status.refused, 1);
     assert!(status.stations.is_empty() && server.latest().is_none());

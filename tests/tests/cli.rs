@@ -565,8 +565,18 @@ fn vader_gello_calibrates_the_leaders_and_streams_them_to_the_console() {
 fn vader_review_refuses_what_is_not_a_session_before_opening_a_window() {
     let run = vader(&["review", "/nonexistent/session.mcap"]);
     assert_eq!(run.code, exit::FAILURE);
+    // One line, each reason once: the file's error names the system's, and the chain does not
+    // repeat it.
+    assert_eq!(run.stderr.lines().count(), 1, "{}", run.stderr);
     assert!(
-        run.stderr.contains("cannot read /nonexistent/session.mcap"),
+        run.stderr
+            .starts_with("error: cannot read /nonexistent/session.mcap: "),
+        "{}",
+        run.stderr
+    );
+    assert_eq!(
+        run.stderr.matches("os error 2").count(),
+        1,
         "{}",
         run.stderr
     );

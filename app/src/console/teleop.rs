@@ -133,7 +133,8 @@ impl Teleop {
                     retry: Duration::from_millis(500),
                 },
                 Box::new(leader),
-            )?;
+            )
+            .map_err(|e| e.to_string())?;
             (Some(station), Some(gello))
         } else {
             (None, None)

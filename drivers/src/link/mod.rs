@@ -8,4 +8,4 @@ pub mod station;
 
 pub use message::{ConsoleMessage, Role, StationMessage};
 pub use server::{LinkConfig, LinkServer, LinkStatus, StationInfo};
-pub use station::{Station, StationConfig, StationStats};
+pub use station::{Station, StationConfig, StationError, StationStats};

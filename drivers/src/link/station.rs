@@ -63,11 +63,34 @@ pub struct StationStats {
     pub last_problem: Option<String>,
 }
 
+/// Why a station did not start, or how it ended.
+#[derive(Debug, thiserror::Error)]
+pub enum StationError {
+    /// The leader read rate is not one a station can keep.
+    #[error("rate {0} Hz is outside (0, 1000]")]
+    Rate(f64),
+    /// One of its threads (or its runtime) could not be started.
+    #[error("cannot start the station's {part}: {source}")]
+    Start {
+        /// Which: `leader thread`, `thread` or `runtime`.
+        part: &'static str,
+        /// The system's reason.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The console turned the station away (a wrong token, a full room), in its own words.
+    #[error("the console refused the station: {0}")]
+    Refused(String),
+    /// The streaming thread panicked.
+    #[error("the station thread panicked")]
+    Panicked,
+}
+
 /// A running station; [`Station::stop`] ends it.
 pub struct Station {
     stop: Arc<AtomicBool>,
     stats: Arc<Mutex<StationStats>>,
-    thread: Option<JoinHandle<Result<(), String>>>,
+    thread: Option<JoinHandle<Result<(), StationError>>>,
 }
 
 fn lock(stats: &Mutex<StationStats>) -> MutexGuard<'_, StationStats> {
@@ -76,9 +99,9 @@ fn lock(stats: &Mutex<StationStats>) -> MutexGuard<'_, StationStats> {
 
 impl Station {
     /// Starts reading `leader` and streaming to the console.
-    pub fn spawn(config: StationConfig, leader: Box<dyn Leader>) -> Result<Station, String> {
+    pub fn spawn(config: StationConfig, leader: Box<dyn Leader>) -> Result<Station, StationError> {
         if !(config.rate_hz.is_finite() && config.rate_hz > 0.0 && config.rate_hz <= 1000.0) {
-            return Err(format!("rate {} Hz is outside (0, 1000]", config.rate_hz));
+            return Err(StationError::Rate(config.rate_hz));
         }
         let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::new(Mutex::new(StationStats::default()));
@@ -91,10 +114,16 @@ impl Station {
                 let runtime = tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()
-                    .map_err(|e| format!("cannot start the station's runtime: {e}"))?;
+                    .map_err(|source| StationError::Start {
+                        part: "runtime",
+                        source,
+                    })?;
                 runtime.block_on(stream(config, received, stopping, counting))
             })
-            .map_err(|e| format!("cannot start the station thread: {e}"))?;
+            .map_err(|source| StationError::Start {
+                part: "thread",
+                source,
+            })?;
         Ok(Station {
             stop,
             stats,
@@ -113,11 +142,11 @@ impl Station {
     }
 
     /// Stops streaming and closes the connection; `Err` if it had ended with an error.
-    pub fn stop(mut self) -> Result<(), String> {
+    pub fn stop(mut self) -> Result<(), StationError> {
         self.stop.store(true, Ordering::SeqCst);
         match self.thread.take().map(JoinHandle::join) {
             Some(Ok(result)) => result,
-            Some(Err(_)) => Err("the station thread panicked".into()),
+            Some(Err(_)) => Err(StationError::Panicked),
             None => Ok(()),
         }
     }
@@ -140,7 +169,7 @@ fn spawn_reader(
     samples: mpsc::Sender<LeaderSample>,
     stop: Arc<AtomicBool>,
     stats: Arc<Mutex<StationStats>>,
-) -> Result<(), String> {
+) -> Result<(), StationError> {
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     std::thread::Builder::new()
         .name("gello leader".into())
@@ -173,7 +202,10 @@ fn spawn_reader(
                 pacer.wait();
             }
         })
-        .map_err(|e| format!("cannot start the leader thread: {e}"))?;
+        .map_err(|source| StationError::Start {
+            part: "leader thread",
+            source,
+        })?;
     Ok(())
 }
 
@@ -187,7 +219,7 @@ async fn stream(
     mut samples: mpsc::Receiver<LeaderSample>,
     stop: Arc<AtomicBool>,
     stats: Arc<Mutex<StationStats>>,
-) -> Result<(), String> {
+) -> Result<(), StationError> {
     let problem = |text: String| lock(&stats).last_problem = Some(text);
     while !stop.load(Ordering::SeqCst) {
         let connected = tokio::time::timeout(
@@ -221,7 +253,7 @@ async fn stream(
                 Ok(ConsoleMessage::Welcome { role, .. }) => role,
                 Ok(ConsoleMessage::Refused { reason }) => {
                     problem(format!("refused: {reason}"));
-                    return Err(format!("the console refused the station: {reason}"));
+                    return Err(StationError::Refused(reason));
                 }
                 other => {
                     problem(format!("unexpected answer to hello: {other:?}"));
