@@ -79,7 +79,7 @@ pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> 
     // Before the first line says it serves: a signal from then on stops it cleanly.
     let stop = crate::stop::install()?;
     let path = args.config.clone().unwrap_or_else(default_config);
-    let mut config = GelloConfig::load(&path).map_err(anyhow::Error::msg)?;
+    let mut config = GelloConfig::load(&path)?;
     if config.arm.len() != rig.arms.len() {
         bail!(
             "{} describes {} leader arms; the rig has {}",
@@ -114,18 +114,17 @@ pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> 
             }
             None => waving_operator(homes.clone()),
         };
-        let gello = SimGello::start(&maps, script).map_err(anyhow::Error::msg)?;
+        let gello = SimGello::start(&maps, script)?;
         config = gello.config.clone();
         Some(gello)
     } else {
         None
     };
-    let mut leader =
-        GelloLeader::open(&args.name, &config, args.bus_timeout_ms).map_err(anyhow::Error::msg)?;
+    let mut leader = GelloLeader::open(&args.name, &config, args.bus_timeout_ms)?;
     if let Some(target) = &args.calibrate {
         return write_calibration(&mut leader, &config, &homes, target, out);
     }
-    leader.resolve_near(&homes).map_err(anyhow::Error::msg)?;
+    leader.resolve_near(&homes)?;
     let token = match &args.token {
         Some(t) => t.clone(),
         None => std::env::var("VADER_GELLO_TOKEN")
@@ -213,7 +212,7 @@ fn write_calibration(
     target: &Path,
     out: &mut dyn Write,
 ) -> Result<i32> {
-    let raw = leader.raw().map_err(anyhow::Error::msg)?;
+    let raw = leader.raw()?;
     let mut calibrated = config.clone();
     for (i, ((arm, raw), home)) in calibrated.arm.iter_mut().zip(&raw).zip(homes).enumerate() {
         let map = &arm.map;
@@ -221,7 +220,7 @@ fn write_calibration(
             .with_context(|| format!("leader arm {}", i + 1))?;
         writeln!(out, "arm {}: offsets {:?} rad", i + 1, arm.map.offsets)?;
     }
-    let text = calibrated.to_toml().map_err(anyhow::Error::msg)?;
+    let text = calibrated.to_toml()?;
     std::fs::write(target, text).with_context(|| format!("cannot write {}", target.display()))?;
     writeln!(out, "wrote {}", target.display())?;
     Ok(exit::OK)

@@ -121,8 +121,10 @@ impl Teleop {
         )?;
         let (station, gello) = if config.simulated_station {
             let maps = simulated_maps(arms);
-            let gello = SimGello::start(&maps, shadowing_operator(world.clone()))?;
-            let leader = GelloLeader::open("simulated GELLO", &gello.config, 20)?;
+            let gello = SimGello::start(&maps, shadowing_operator(world.clone()))
+                .map_err(|e| e.to_string())?;
+            let leader = GelloLeader::open("simulated GELLO", &gello.config, 20)
+                .map_err(|e| e.to_string())?;
             let station = Station::spawn(
                 StationConfig {
                     url,

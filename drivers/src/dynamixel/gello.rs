@@ -2,18 +2,106 @@
 //! per arm and mapped to follower joints by each arm's [`JointMap`]; and a simulated GELLO, the
 //! same driver on [`SimBus`]es whose servos follow a scripted leader trajectory.
 
-use std::path::Path;
-use std::sync::{Arc, Mutex};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, PoisonError};
 
 use serde::{Deserialize, Serialize};
 use serialport::SerialPort;
 use vader_core::hal::{HalError, Leader, LeaderReading};
 use vader_core::robot::{DOF, Joints};
-use vader_core::teleop::{JointMap, Trigger};
+use vader_core::teleop::{JointMap, MapError, Trigger};
 
 use super::bus::{Bus, BusError, BusOptions};
 use super::sim::{SimBus, SimPort};
 use super::table;
+
+/// Why a station file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum GelloFileError {
+    /// The file could not be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The system's reason.
+        #[source]
+        source: std::io::Error,
+    },
+    /// It is not a station file's TOML.
+    #[error("{}: {source}", path.display())]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// Where and why the parser stopped.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// It names no leader arm.
+    #[error("{}: no [[arm]]", path.display())]
+    NoArms {
+        /// The file.
+        path: PathBuf,
+    },
+    /// An arm's joint map cannot be used.
+    #[error("{}: arm {arm}: {source}", path.display())]
+    Map {
+        /// The file.
+        path: PathBuf,
+        /// Which arm, from 1.
+        arm: usize,
+        /// What is wrong with its map.
+        #[source]
+        source: MapError,
+    },
+    /// The bus rate is not one Dynamixel servos run at.
+    #[error("{}: {baud} baud is not a Dynamixel rate", path.display())]
+    Baud {
+        /// The file.
+        path: PathBuf,
+        /// The rate given.
+        baud: u32,
+    },
+    /// The configuration could not be written as TOML.
+    #[error("cannot write the station file: {0}")]
+    Write(#[source] toml::ser::Error),
+}
+
+/// Why the leader arms cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum GelloError {
+    /// An arm's bus did not open, or one of its servos did not answer.
+    #[error("leader arm {arm} on {port}: {source}")]
+    Bus {
+        /// Which arm, from 1.
+        arm: usize,
+        /// Its serial device.
+        port: String,
+        /// The bus's error.
+        #[source]
+        source: BusError,
+    },
+    /// An arm's servos could not be read.
+    #[error("leader arm {arm}: {source}")]
+    Read {
+        /// Which arm, from 1.
+        arm: usize,
+        /// The bus's error.
+        #[source]
+        source: BusError,
+    },
+    /// An arm's map could not be turned to read near the start pose.
+    #[error("leader arm {arm}: {source}")]
+    Map {
+        /// Which arm, from 1.
+        arm: usize,
+        /// Why.
+        #[source]
+        source: MapError,
+    },
+    /// A simulated arm's pseudo-terminal could not be opened.
+    #[error("cannot open a pseudo-terminal: {0}")]
+    Terminal(#[source] std::io::Error),
+}
 
 /// One leader arm in the station's file: its port and its map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -37,35 +125,43 @@ pub struct GelloConfig {
 
 impl GelloConfig {
     /// The station file's text.
-    pub fn to_toml(&self) -> Result<String, String> {
-        toml::to_string(self).map_err(|e| format!("cannot write the station file: {e}"))
+    pub fn to_toml(&self) -> Result<String, GelloFileError> {
+        toml::to_string(self).map_err(GelloFileError::Write)
     }
 
     /// Reads and checks a station file.
-    pub fn load(path: &Path) -> Result<GelloConfig, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    pub fn load(path: &Path) -> Result<GelloConfig, GelloFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| GelloFileError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
         GelloConfig::parse(&text, path)
     }
 
     /// Checks a station file's `text`; `path` only names it in errors.
-    pub fn parse(text: &str, path: &Path) -> Result<GelloConfig, String> {
-        let config: GelloConfig =
-            toml::from_str(text).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn parse(text: &str, path: &Path) -> Result<GelloConfig, GelloFileError> {
+        let path = path.to_path_buf();
+        let config: GelloConfig = match toml::from_str(text) {
+            Ok(config) => config,
+            Err(source) => return Err(GelloFileError::Syntax { path, source }),
+        };
         if config.arm.is_empty() {
-            return Err(format!("{}: no [[arm]]", path.display()));
+            return Err(GelloFileError::NoArms { path });
         }
         for (i, arm) in config.arm.iter().enumerate() {
-            arm.map
-                .validate()
-                .map_err(|e| format!("{}: arm {}: {e}", path.display(), i + 1))?;
+            if let Err(source) = arm.map.validate() {
+                return Err(GelloFileError::Map {
+                    path,
+                    arm: i + 1,
+                    source,
+                });
+            }
         }
         if table::baud_code(config.baud).is_none() {
-            return Err(format!(
-                "{}: {} baud is not a Dynamixel rate",
-                path.display(),
-                config.baud
-            ));
+            return Err(GelloFileError::Baud {
+                path,
+                baud: config.baud,
+            });
         }
         Ok(config)
     }
@@ -95,7 +191,7 @@ pub struct GelloLeader {
 impl GelloLeader {
     /// Opens every arm's bus, checks each servo answers, and turns their torque off (the
     /// operator moves them by hand).
-    pub fn open(name: &str, config: &GelloConfig, timeout_ms: u64) -> Result<Self, String> {
+    pub fn open(name: &str, config: &GelloConfig, timeout_ms: u64) -> Result<Self, GelloError> {
         let options = BusOptions {
             baud: config.baud,
             timeout: std::time::Duration::from_millis(timeout_ms),
@@ -103,7 +199,11 @@ impl GelloLeader {
         };
         let mut arms = Vec::new();
         for (i, arm) in config.arm.iter().enumerate() {
-            let fail = |e: BusError| format!("leader arm {} on {}: {e}", i + 1, arm.port);
+            let fail = |source: BusError| GelloError::Bus {
+                arm: i + 1,
+                port: arm.port.clone(),
+                source,
+            };
             let mut bus = Bus::open(&arm.port, options).map_err(fail)?;
             let mut ids = arm.map.ids.to_vec();
             ids.extend(arm.map.trigger.map(|t: Trigger| t.id));
@@ -126,14 +226,14 @@ impl GelloLeader {
     /// Shifts each map's offsets by whole turns so the leaders read nearest `start` (the pose
     /// they were put in before streaming), as a servo's absolute reading can wrap after a
     /// power cycle.
-    pub fn resolve_near(&mut self, start: &[Joints]) -> Result<(), String> {
+    pub fn resolve_near(&mut self, start: &[Joints]) -> Result<(), GelloError> {
         for (i, (arm, start)) in self.arms.iter_mut().zip(start).enumerate() {
             let (raw, _) = arm
                 .raw()
-                .map_err(|e| format!("leader arm {}: {e}", i + 1))?;
+                .map_err(|source| GelloError::Read { arm: i + 1, source })?;
             arm.map
                 .resolve_near(&raw, start)
-                .map_err(|e| format!("leader arm {}: {e}", i + 1))?;
+                .map_err(|source| GelloError::Map { arm: i + 1, source })?;
         }
         Ok(())
     }
@@ -144,14 +244,14 @@ impl GelloLeader {
     }
 
     /// Each arm's raw servo angles now, rad (for calibration).
-    pub fn raw(&mut self) -> Result<Vec<[f64; DOF]>, String> {
+    pub fn raw(&mut self) -> Result<Vec<[f64; DOF]>, GelloError> {
         self.arms
             .iter_mut()
             .enumerate()
             .map(|(i, a)| {
                 a.raw()
                     .map(|(q, _)| q)
-                    .map_err(|e| format!("leader arm {}: {e}", i + 1))
+                    .map_err(|source| GelloError::Read { arm: i + 1, source })
             })
             .collect()
     }
@@ -202,7 +302,7 @@ pub struct SimGello {
 
 impl SimGello {
     /// Starts the buses for `maps` (one per arm), moving along `script`.
-    pub fn start(maps: &[JointMap], script: LeaderScript) -> Result<SimGello, String> {
+    pub fn start(maps: &[JointMap], script: LeaderScript) -> Result<SimGello, GelloError> {
         let script = Arc::new(script);
         let mut buses = Vec::new();
         let mut ports = Vec::new();
@@ -213,13 +313,12 @@ impl SimGello {
             let bus = Arc::new(Mutex::new(SimBus::new(ids)));
             let (map_for_motion, script) = (map.clone(), script.clone());
             bus.lock()
-                .map_err(|_| "the simulated bus is broken")?
+                .unwrap_or_else(PoisonError::into_inner)
                 .set_motion(Box::new(move |t| {
                     let (q, squeeze) = script(t).get(arm).copied().unwrap_or_default();
                     leader_raw(&map_for_motion, &q, squeeze)
                 }));
-            let port = SimPort::spawn(bus.clone())
-                .map_err(|e| format!("cannot open a pseudo-terminal: {e}"))?;
+            let port = SimPort::spawn(bus.clone()).map_err(GelloError::Terminal)?;
             arms.push(LeaderArmConfig {
                 port: port.path().to_string(),
                 map: map.clone(),

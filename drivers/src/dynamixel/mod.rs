@@ -11,7 +11,8 @@ pub mod tool;
 
 pub use bus::{Bus, BusError, BusOptions, PingReply};
 pub use gello::{
-    GelloConfig, GelloLeader, LeaderArmConfig, LeaderScript, LeaderTrajectory, SimGello,
+    GelloConfig, GelloError, GelloFileError, GelloLeader, LeaderArmConfig, LeaderScript,
+    LeaderTrajectory, SimGello,
 };
 pub use sim::{Fault, Motion, SimBus, SimPort};
 pub use tool::{DynamixelTool, ToolServo};
