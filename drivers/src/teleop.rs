@@ -98,6 +98,17 @@ impl TeleopStatus {
     }
 }
 
+/// Why the follower loop did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum FollowerError {
+    /// The rig lacks limits or a tool slot for some arm.
+    #[error("the follower needs limits and a tool slot for every arm")]
+    Incomplete,
+    /// Its thread could not be started.
+    #[error("cannot start the follower thread: {0}")]
+    Start(#[source] std::io::Error),
+}
+
 /// A running follower loop; stops when dropped.
 pub struct FollowerLoop {
     enabled: Arc<AtomicBool>,
@@ -115,9 +126,9 @@ impl FollowerLoop {
         options: TeleopOptions,
         publish: Box<dyn Fn(&TeleopStatus) + Send>,
         tap: Option<TickTap>,
-    ) -> Result<FollowerLoop, String> {
+    ) -> Result<FollowerLoop, FollowerError> {
         if rig.arms.len() != rig.limits.len() || rig.arms.len() != rig.tools.len() {
-            return Err("the follower needs limits and a tool slot for every arm".into());
+            return Err(FollowerError::Incomplete);
         }
         let enabled = Arc::new(AtomicBool::new(false));
         let stop = Arc::new(AtomicBool::new(false));
@@ -144,7 +155,7 @@ impl FollowerLoop {
                     state.died(&vader_core::panic::message(payload.as_ref()));
                 }
             })
-            .map_err(|e| format!("cannot start the follower thread: {e}"))?;
+            .map_err(FollowerError::Start)?;
         Ok(FollowerLoop {
             enabled,
             stop,

@@ -11,10 +11,12 @@ use std::time::Duration;
 use vader_core::record::messages::TeleopTickMessage;
 use vader_core::robot::{DOF, Joints};
 use vader_core::teleop::{JointMap, TeleopOptions, Trigger};
-use vader_drivers::dynamixel::{GelloLeader, LeaderScript, SimGello};
-use vader_drivers::link::{LinkConfig, LinkServer, Station, StationConfig};
+use vader_drivers::dynamixel::{GelloError, GelloLeader, LeaderScript, SimGello};
+use vader_drivers::link::{
+    LinkConfig, LinkError, LinkServer, Station, StationConfig, StationError,
+};
 use vader_drivers::sim::SharedWorld;
-use vader_drivers::teleop::{FollowerLoop, FollowerRig, TeleopTick, TickTap};
+use vader_drivers::teleop::{FollowerError, FollowerLoop, FollowerRig, TeleopTick, TickTap};
 
 use super::model::Update;
 use super::session::Sink;
@@ -67,6 +69,23 @@ pub struct LinkInfo {
     pub simulated_station: bool,
 }
 
+/// Why a session's teleoperation did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum TeleopError {
+    /// The link the stations connect to.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The follower loop.
+    #[error(transparent)]
+    Follower(#[from] FollowerError),
+    /// The simulated GELLO's leaders.
+    #[error("the simulated GELLO: {0}")]
+    Gello(#[from] GelloError),
+    /// The simulated GELLO's station.
+    #[error("the simulated GELLO: {0}")]
+    Station(#[from] StationError),
+}
+
 /// The running teleoperation of a session.
 pub struct Teleop {
     // Dropped in this order: the station, its buses, the loop, then the server.
@@ -87,10 +106,10 @@ impl Teleop {
         follower: FollowerRig,
         sink: Sink,
         record_ticks: bool,
-    ) -> Result<Teleop, String> {
+    ) -> Result<Teleop, TeleopError> {
         let arms = world
             .lock()
-            .map_err(|_| "the simulator is broken")?
+            .unwrap_or_else(PoisonError::into_inner)
             .rig()
             .arms
             .len();
@@ -121,10 +140,8 @@ impl Teleop {
         )?;
         let (station, gello) = if config.simulated_station {
             let maps = simulated_maps(arms);
-            let gello = SimGello::start(&maps, shadowing_operator(world.clone()))
-                .map_err(|e| e.to_string())?;
-            let leader = GelloLeader::open("simulated GELLO", &gello.config, 20)
-                .map_err(|e| e.to_string())?;
+            let gello = SimGello::start(&maps, shadowing_operator(world.clone()))?;
+            let leader = GelloLeader::open("simulated GELLO", &gello.config, 20)?;
             let station = Station::spawn(
                 StationConfig {
                     url,
@@ -135,8 +152,7 @@ impl Teleop {
                     retry: Duration::from_millis(500),
                 },
                 Box::new(leader),
-            )
-            .map_err(|e| e.to_string())?;
+            )?;
             (Some(station), Some(gello))
         } else {
             (None, None)

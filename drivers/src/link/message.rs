@@ -73,22 +73,73 @@ pub enum ConsoleMessage {
     },
 }
 
+/// What is wrong with a leader sample's shape; sent back to the station as the rejection's
+/// reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SampleError {
+    /// It does not carry one joint vector per arm of the rig.
+    #[error("sample {seq} has {got} arms; the rig has {arms}")]
+    Arms {
+        /// The sample's number.
+        seq: u64,
+        /// Arms in the sample.
+        got: usize,
+        /// Arms of the rig.
+        arms: usize,
+    },
+    /// It carries more triggers than arms.
+    #[error("sample {seq} has {got} triggers for {arms} arms")]
+    Triggers {
+        /// The sample's number.
+        seq: u64,
+        /// Triggers in the sample.
+        got: usize,
+        /// Arms of the rig.
+        arms: usize,
+    },
+    /// A joint is NaN or infinite.
+    #[error("sample {seq}: arm {arm} joint {joint} is not a number")]
+    Joint {
+        /// The sample's number.
+        seq: u64,
+        /// Which arm, from 1.
+        arm: usize,
+        /// Which joint, from 1.
+        joint: usize,
+    },
+    /// A trigger's squeeze is outside 0..=1.
+    #[error("sample {seq}: trigger {value} is outside 0..1")]
+    Trigger {
+        /// The sample's number.
+        seq: u64,
+        /// The squeeze sent.
+        value: f64,
+    },
+    /// The stamp is NaN or infinite.
+    #[error("sample {seq}: the stamp is not a number")]
+    Stamp {
+        /// The sample's number.
+        seq: u64,
+    },
+}
+
 /// Checks a sample's shape before anything looks at its numbers: the rig's arm count, finite
 /// joints and triggers within 0..=1.
-pub fn check_sample(sample: &LeaderSample, arms: usize) -> Result<(), String> {
+pub fn check_sample(sample: &LeaderSample, arms: usize) -> Result<(), SampleError> {
+    let seq = sample.seq;
     if sample.arms.len() != arms {
-        return Err(format!(
-            "sample {} has {} arms; the rig has {arms}",
-            sample.seq,
-            sample.arms.len()
-        ));
+        return Err(SampleError::Arms {
+            seq,
+            got: sample.arms.len(),
+            arms,
+        });
     }
     if sample.triggers.len() > arms {
-        return Err(format!(
-            "sample {} has {} triggers for {arms} arms",
-            sample.seq,
-            sample.triggers.len()
-        ));
+        return Err(SampleError::Triggers {
+            seq,
+            got: sample.triggers.len(),
+            arms,
+        });
     }
     if let Some((a, j)) = sample
         .arms
@@ -96,26 +147,22 @@ pub fn check_sample(sample: &LeaderSample, arms: usize) -> Result<(), String> {
         .enumerate()
         .find_map(|(a, q)| q.iter().position(|v| !v.is_finite()).map(|j| (a, j)))
     {
-        return Err(format!(
-            "sample {}: arm {} joint {} is not a number",
-            sample.seq,
-            a + 1,
-            j + 1
-        ));
+        return Err(SampleError::Joint {
+            seq,
+            arm: a + 1,
+            joint: j + 1,
+        });
     }
-    if let Some(t) = sample
+    if let Some(&value) = sample
         .triggers
         .iter()
         .flatten()
         .find(|t| !(0.0..=1.0).contains(*t))
     {
-        return Err(format!(
-            "sample {}: trigger {t} is outside 0..1",
-            sample.seq
-        ));
+        return Err(SampleError::Trigger { seq, value });
     }
     if !sample.stamp.is_finite() {
-        return Err(format!("sample {}: the stamp is not a number", sample.seq));
+        return Err(SampleError::Stamp { seq });
     }
     Ok(())
 }

@@ -6,6 +6,6 @@ pub mod message;
 pub mod server;
 pub mod station;
 
-pub use message::{ConsoleMessage, Role, StationMessage};
-pub use server::{LinkConfig, LinkServer, LinkStatus, StationInfo};
+pub use message::{ConsoleMessage, Role, SampleError, StationMessage};
+pub use server::{LinkConfig, LinkError, LinkServer, LinkStatus, StationInfo};
 pub use station::{Station, StationConfig, StationError, StationStats};

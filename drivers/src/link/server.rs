@@ -118,6 +118,29 @@ impl Shared {
     }
 }
 
+/// Why the link server did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// Its thread or its runtime could not be started.
+    #[error("gello link: cannot start its {part}: {source}")]
+    Start {
+        /// Which: `thread` or `runtime`.
+        part: &'static str,
+        /// The system's reason.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The address could not be listened on.
+    #[error("gello link: cannot listen on {addr}: {source}")]
+    Listen {
+        /// Where.
+        addr: SocketAddr,
+        /// The system's reason.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
 /// A running link server; stops when dropped (stations see the connection close).
 pub struct LinkServer {
     addr: SocketAddr,
@@ -128,17 +151,22 @@ pub struct LinkServer {
 
 impl LinkServer {
     /// Binds and starts serving.
-    pub fn start(config: LinkConfig) -> Result<LinkServer, String> {
+    pub fn start(config: LinkConfig) -> Result<LinkServer, LinkError> {
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
-            .map_err(|e| format!("gello link: cannot start its runtime: {e}"))?;
+            .map_err(|source| LinkError::Start {
+                part: "runtime",
+                source,
+            })?;
+        let bind = |source| LinkError::Listen {
+            addr: config.listen,
+            source,
+        };
         let listener = runtime
             .block_on(TcpListener::bind(config.listen))
-            .map_err(|e| format!("gello link: cannot listen on {}: {e}", config.listen))?;
-        let addr = listener
-            .local_addr()
-            .map_err(|e| format!("gello link: {e}"))?;
+            .map_err(bind)?;
+        let addr = listener.local_addr().map_err(bind)?;
         let shared = Arc::new(Shared {
             config,
             state: Mutex::new(State::default()),
@@ -148,7 +176,10 @@ impl LinkServer {
         let thread = std::thread::Builder::new()
             .name("gello link".into())
             .spawn(move || runtime.block_on(accept(listener, serving, stopped)))
-            .map_err(|e| format!("gello link: cannot start its thread: {e}"))?;
+            .map_err(|source| LinkError::Start {
+                part: "thread",
+                source,
+            })?;
         Ok(LinkServer {
             addr,
             shared,
@@ -400,7 +431,7 @@ fn take_sample(
         ));
     }
     if let Err(why) = check_sample(&sample, shared.config.arms) {
-        return Some(reject(shared, why));
+        return Some(reject(shared, why.to_string()));
     }
     if last_seq.is_some_and(|last| sample.seq <= last) {
         return Some(reject(
