@@ -314,7 +314,7 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     );
     bar.finish_and_clear();
     let recorded = recording.and_then(|r| Some((r.path()?.to_path_buf(), r.close())));
-    let records = records.map_err(anyhow::Error::msg)?;
+    let records = records?;
     let wall_time = began.elapsed().as_secs_f64();
     let stopped = stop.signal().filter(|_| records.len() < trials);
     if let (Some(signal), true) = (stopped, records.is_empty()) {
@@ -668,8 +668,7 @@ fn replay(setup: &TrialSetup, seed: u64, out: &mut dyn Write) -> Result<i32> {
     });
     let (record, _) = run_trial(setup, 0, seed, &mut Worker::default(), receiver, |_| {
         publish
-    })
-    .map_err(anyhow::Error::msg)?;
+    })?;
     writeln!(out, "trial seed {seed}:")?;
     for line in lines_out.try_iter() {
         writeln!(out, "{line}")?;

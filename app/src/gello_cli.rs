@@ -140,8 +140,7 @@ pub fn execute(rig: &Rig, args: &GelloArgs, out: &mut dyn Write) -> Result<i32> 
             retry: Duration::from_millis(500),
         },
         Box::new(leader),
-    )
-    .map_err(anyhow::Error::msg)?;
+    )?;
     let ports: Vec<&str> = config.arm.iter().map(|a| a.port.as_str()).collect();
     writeln!(
         out,

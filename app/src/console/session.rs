@@ -181,7 +181,9 @@ impl Session {
                 model,
                 peduncle_model,
                 ..
-            } => Some(load_segmentation(model, peduncle_model.as_deref())?),
+            } => Some(
+                load_segmentation(model, peduncle_model.as_deref()).map_err(|e| e.to_string())?,
+            ),
         };
         // Perception has its cameras to itself, so its frames (and their noise) depend only on
         // the world: a seed replays the same harvest whatever the preview does.

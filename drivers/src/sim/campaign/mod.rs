@@ -12,11 +12,11 @@ pub mod truth_stems;
 pub use audit::{CandidateAudit, CandidateTally};
 pub use map_truth::CellTally;
 pub use noise::{NoiseModel, NoisyPerceiver};
-pub use run::{run_campaign, trial_seed};
+pub use run::{CampaignError, run_campaign, trial_seed};
 pub use summary::{CampaignSummary, FailureCount, summarise, wilson_interval};
 pub use trial::{
-    PepperResult, PerceptionMode, TrialRecord, TrialSetup, Watch, Worker, judge, load_segmentation,
-    run_alone, run_scene, run_trial, run_watched, unwatched,
+    PepperResult, PerceptionMode, TrialError, TrialRecord, TrialSetup, Watch, Worker, judge,
+    load_segmentation, run_alone, run_scene, run_trial, run_watched, unwatched,
 };
 
 /// Scenes of `peppers` fruit drawn as in the paper's simulation: x 0.82..1.05, y 0..0.5,

@@ -5,7 +5,18 @@
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use super::trial::{TrialRecord, TrialSetup, Watch, Worker, run_watched};
+use super::trial::{TrialError, TrialRecord, TrialSetup, Watch, Worker, run_watched};
+
+/// The first trial of a campaign that could not be run, and why.
+#[derive(Debug, thiserror::Error)]
+#[error("trial {trial}: {source}")]
+pub struct CampaignError {
+    /// Its number.
+    pub trial: usize,
+    /// Why.
+    #[source]
+    pub source: TrialError,
+}
 use crate::sim::{GOLDEN_GAMMA, splitmix};
 
 /// The seed of trial `trial` of a campaign seeded `seed` (SplitMix64 of the pair: neighbouring
@@ -30,7 +41,7 @@ pub fn run_campaign(
     stop: &AtomicBool,
     watch: &Watch<'_>,
     done: &(dyn Fn(&TrialRecord, usize) + Sync),
-) -> Result<Vec<TrialRecord>, String> {
+) -> Result<Vec<TrialRecord>, CampaignError> {
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
     let records = Mutex::new(Vec::with_capacity(trials));
@@ -57,7 +68,7 @@ pub fn run_campaign(
                         }
                         Err(e) => {
                             if let Ok(mut slot) = error.lock() {
-                                slot.get_or_insert(format!("trial {trial}: {e}"));
+                                slot.get_or_insert(CampaignError { trial, source: e });
                             }
                             return;
                         }

@@ -12,19 +12,20 @@ use serde::{Deserialize, Serialize};
 use vader_core::hal::RgbdCamera;
 use vader_core::harvest::{
     CameraPerceiver, CycleRecord, Event, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
-    Phase, PhaseTimes, Publisher, Summary, SurveyViews, survey_for,
+    Phase, PhaseTimes, Publisher, SetupError, Summary, SurveyViews, survey_for,
 };
 use vader_core::perception::pose::PoseOptions;
-use vader_core::perception::{Models, Segmentation, Segmenter};
+use vader_core::perception::{Models, Segmentation, Segmenter, SegmenterError};
 use vader_core::robot::Rig;
 
 use super::audit::{CandidateAudit, CandidateTally};
 use super::map_truth::CellTally;
 use super::noise::{NoiseModel, NoisyPerceiver};
 use super::truth_stems::TruthStems;
+use crate::sim::render::RenderError;
 use crate::sim::{
-    CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SharedWorld, SimCameraDevice,
-    SimConfig, SimWorld, WorldEvent, harvest_devices,
+    CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SceneError, SharedWorld,
+    SimCameraDevice, SimConfig, SimError, SimWorld, WorldEvent, harvest_devices,
 };
 
 /// Where a trial's estimates come from.
@@ -44,6 +45,35 @@ pub enum PerceptionMode {
     },
 }
 
+/// Why a trial could not be run (a failed harvest is a result, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum TrialError {
+    /// Its scene could not be generated.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// Its world could not be built.
+    #[error(transparent)]
+    World(#[from] SimError),
+    /// The palm cameras' renderer could not be made.
+    #[error("camera renderer: {0}")]
+    Renderer(#[from] RenderError),
+    /// A segmentation model did not load.
+    #[error("{}: {source}", path.display())]
+    Model {
+        /// The model file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: SegmenterError,
+    },
+    /// The harvester refused its devices or options.
+    #[error(transparent)]
+    Harvester(#[from] SetupError),
+    /// A panic elsewhere left the simulated world or the camera renderer half-changed.
+    #[error("the simulated {0} was left broken by a panic")]
+    Poisoned(&'static str),
+}
+
 /// What one worker thread keeps between trials: the renderer and the loaded models, made on
 /// first use.
 #[derive(Default)]
@@ -54,11 +84,14 @@ pub struct Worker {
 
 impl Worker {
     /// The renderer, made for `world` or reloaded with its scene.
-    fn cameras(&mut self, world: &SimWorld) -> Result<Arc<Mutex<CameraRig>>, String> {
+    fn cameras(&mut self, world: &SimWorld) -> Result<Arc<Mutex<CameraRig>>, TrialError> {
         match &self.cameras {
-            Some(c) => c.lock().map_err(|e| e.to_string())?.reload(world),
+            Some(c) => c
+                .lock()
+                .map_err(|_| TrialError::Poisoned("camera renderer"))?
+                .reload(world),
             None => {
-                let rig = CameraRig::new(world).map_err(|e| format!("camera renderer: {e}"))?;
+                let rig = CameraRig::new(world)?;
                 self.cameras = Some(Arc::new(Mutex::new(rig)));
             }
         }
@@ -70,7 +103,7 @@ impl Worker {
         &mut self,
         model: &Path,
         peduncle_model: Option<&Path>,
-    ) -> Result<Arc<Mutex<Segmentation>>, String> {
+    ) -> Result<Arc<Mutex<Segmentation>>, TrialError> {
         if let Some(s) = &self.segmentation {
             return Ok(s.clone());
         }
@@ -85,9 +118,13 @@ impl Worker {
 pub fn load_segmentation(
     model: &Path,
     peduncle_model: Option<&Path>,
-) -> Result<Arc<Mutex<Segmentation>>, String> {
-    let load =
-        |path: &Path| Segmenter::load(path, 1).map_err(|e| format!("{}: {e}", path.display()));
+) -> Result<Arc<Mutex<Segmentation>>, TrialError> {
+    let load = |path: &Path| {
+        Segmenter::load(path, 1).map_err(|source| TrialError::Model {
+            path: path.to_path_buf(),
+            source,
+        })
+    };
     let models = match peduncle_model {
         None => Models::Single(load(model)?),
         Some(p) => Models::TwoStage {
@@ -227,8 +264,8 @@ pub fn run_trial(
     worker: &mut Worker,
     commands: Receiver<vader_core::harvest::Command>,
     publisher: impl FnOnce(&SharedWorld) -> Publisher,
-) -> Result<(TrialRecord, Summary), String> {
-    let scene = Scene::generate(&setup.scene, seed).map_err(|e| e.to_string())?;
+) -> Result<(TrialRecord, Summary), TrialError> {
+    let scene = Scene::generate(&setup.scene, seed)?;
     run_scene(setup, trial, seed, scene, worker, commands, publisher)
 }
 
@@ -241,10 +278,9 @@ pub fn run_scene(
     worker: &mut Worker,
     commands: Receiver<vader_core::harvest::Command>,
     publisher: impl FnOnce(&SharedWorld) -> Publisher,
-) -> Result<(TrialRecord, Summary), String> {
+) -> Result<(TrialRecord, Summary), TrialError> {
     let began = Instant::now();
-    let world =
-        SimWorld::new(setup.rig.clone(), scene, setup.sim.clone()).map_err(|e| e.to_string())?;
+    let world = SimWorld::new(setup.rig.clone(), scene, setup.sim.clone())?;
     let world = Arc::new(Mutex::new(world));
     let audit = Arc::new(Mutex::new(Audit {
         candidates: CandidateAudit::new(setup.rig.clone(), setup.harvest.grasp, setup.harvest.ik),
@@ -264,7 +300,7 @@ pub fn run_scene(
         } => {
             let segmentation = worker.segmentation(model, peduncle_model.as_deref())?;
             let rig = {
-                let w = world.lock().map_err(|e| e.to_string())?;
+                let w = world.lock().map_err(|_| TrialError::Poisoned("world"))?;
                 worker.cameras(&w)?
             };
             let devices: Vec<Box<dyn RgbdCamera>> = (0..setup.rig.arms.len())
@@ -292,12 +328,13 @@ pub fn run_scene(
         setup.harvest.clone(),
         commands,
         publish,
-    )
-    .map_err(|e| e.to_string())?
+    )?
     .with_survey(setup.survey.clone());
     let summary = harvester.run();
-    let world = world.lock().map_err(|e| e.to_string())?;
-    let audited = audit.lock().map_err(|e| e.to_string())?;
+    let world = world.lock().map_err(|_| TrialError::Poisoned("world"))?;
+    let audited = audit
+        .lock()
+        .map_err(|_| TrialError::Poisoned("candidate audit"))?;
     let record = TrialRecord {
         trial,
         seed,
@@ -347,7 +384,7 @@ pub fn run_alone(
     trial: usize,
     seed: u64,
     worker: &mut Worker,
-) -> Result<TrialRecord, String> {
+) -> Result<TrialRecord, TrialError> {
     run_watched(setup, trial, seed, worker, &unwatched)
 }
 
@@ -366,7 +403,7 @@ pub fn run_watched(
     seed: u64,
     worker: &mut Worker,
     watch: &Watch<'_>,
-) -> Result<TrialRecord, String> {
+) -> Result<TrialRecord, TrialError> {
     let (_commands, receiver) = channel();
     run_trial(setup, trial, seed, worker, receiver, |world| {
         watch(trial, seed, world)
