@@ -26,8 +26,10 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::runtime::Handle;
 use tokio::sync::watch;
 use tokio::task::JoinSet;
+use tokio_tungstenite::WebSocketStream;
+use tokio_tungstenite::tungstenite;
 use tokio_tungstenite::tungstenite::handshake::server::{ErrorResponse, Request, Response};
-use tokio_tungstenite::tungstenite::http::HeaderValue;
+use tokio_tungstenite::tungstenite::http::{HeaderValue, StatusCode};
 use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use tokio_tungstenite::tungstenite::protocol::frame::CloseFrame;
 use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
@@ -47,6 +49,12 @@ const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
 /// How long stopping waits to tell each viewer goodbye; a viewer that stopped reading is then
 /// left to its TCP timeout.
 const GOODBYE_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// A viewer's or the SDK's sending half.
+type Sink = futures_util::stream::SplitSink<WebSocketStream<TcpStream>, Message>;
+
+/// A viewer's or the SDK's receiving half.
+type Stream = futures_util::stream::SplitStream<WebSocketStream<TcpStream>>;
 
 /// Foxglove's subprotocols, newest first, as the SDK prefers them.
 const SUBPROTOCOLS: [&str; 2] = ["foxglove.sdk.v1.1", "foxglove.sdk.v1"];
@@ -133,17 +141,68 @@ async fn viewer(
     peer: SocketAddr,
     inner: SocketAddr,
     viewers: Arc<AtomicUsize>,
-    mut stopped: watch::Receiver<bool>,
+    stopped: watch::Receiver<bool>,
 ) {
     let admitted = Admitted(viewers.clone());
     let room = viewers.fetch_add(1, Ordering::SeqCst) < MAX_VIEWERS;
+    let (outer, subprotocol) =
+        match tokio::time::timeout(HANDSHAKE_TIMEOUT, admit(stream, room)).await {
+            Ok(Ok(admitted)) => admitted,
+            Ok(Err(e)) => return tracing::info!("live: {peer} refused: {e}"),
+            Err(_) => return tracing::info!("live: {peer} refused: no handshake in time"),
+        };
+    let inner = match connect_inner(inner, subprotocol).await {
+        Ok(socket) => socket,
+        Err(e) => return tracing::warn!("live: cannot reach the SDK's server for {peer}: {e}"),
+    };
+    tracing::info!("live: {peer} is watching");
+    let (mut to_viewer, mut from_viewer) = outer.split();
+    let (mut to_sdk, mut from_sdk) = inner.split();
+    let ending = relay(
+        (&mut to_viewer, &mut from_viewer),
+        (&mut to_sdk, &mut from_sdk),
+        stopped,
+    )
+    .await;
+    let goodbye = match ending {
+        Ending::Left => None,
+        Ending::Stopped => Some(CloseCode::Away),
+        Ending::Garbage(reason) => {
+            tracing::info!("live: {peer} dropped: {reason}");
+            let status = Status::error(format!("vader dropped this connection: {reason}"));
+            let told = to_viewer.send(Message::from(&status));
+            let _ = tokio::time::timeout(GOODBYE_TIMEOUT, told).await;
+            Some(CloseCode::Policy)
+        }
+    };
+    if let Some(code) = goodbye {
+        let frame = CloseFrame {
+            code,
+            reason: "".into(),
+        };
+        let closed = to_viewer.send(Message::Close(Some(frame)));
+        let _ = tokio::time::timeout(GOODBYE_TIMEOUT, closed).await;
+    }
+    // Hang up on the SDK the way a client does, and read what it still sends until it lets go:
+    // dropping the socket at once would have it write its backlog into a closed socket, one
+    // logged error a message.
+    let _ = to_sdk.send(Message::Close(None)).await;
+    let drain = async { while let Some(Ok(_)) = from_sdk.next().await {} };
+    let _ = tokio::time::timeout(GOODBYE_TIMEOUT, drain).await;
+    drop(admitted);
+}
+
+/// The viewer's WebSocket handshake: refused (HTTP 503) when there is no `room`, and (HTTP 400)
+/// unless it offers one of Foxglove's subprotocols, the newest of which it is given.
+async fn admit(
+    stream: TcpStream,
+    room: bool,
+) -> Result<(WebSocketStream<TcpStream>, &'static str), tungstenite::Error> {
     let mut chosen = None;
     let negotiate = |request: &Request, mut response: Response| {
         if !room {
-            return Err(refusal(
-                503,
-                format!("{MAX_VIEWERS} viewers are watching already"),
-            ));
+            let full = format!("{MAX_VIEWERS} viewers are watching already");
+            return Err(refusal(StatusCode::SERVICE_UNAVAILABLE, full));
         }
         let offered: Vec<&str> = request
             .headers()
@@ -153,7 +212,8 @@ async fn viewer(
             .map(str::trim)
             .collect();
         let Some(subprotocol) = SUBPROTOCOLS.into_iter().find(|p| offered.contains(p)) else {
-            return Err(refusal(400, format!("offer one of {SUBPROTOCOLS:?}")));
+            let wanted = format!("offer one of {SUBPROTOCOLS:?}");
+            return Err(refusal(StatusCode::BAD_REQUEST, wanted));
         };
         response.headers_mut().insert(
             "sec-websocket-protocol",
@@ -165,91 +225,74 @@ async fn viewer(
     let config = WebSocketConfig::default()
         .max_message_size(Some(MAX_VIEWER_MESSAGE))
         .max_frame_size(Some(MAX_VIEWER_MESSAGE));
-    let handshake =
-        tokio_tungstenite::accept_hdr_async_with_config(stream, negotiate, Some(config));
-    let outer = match tokio::time::timeout(HANDSHAKE_TIMEOUT, handshake).await {
-        Ok(Ok(socket)) => socket,
-        Ok(Err(e)) => return tracing::info!("live: {peer} refused: {e}"),
-        Err(_) => return tracing::info!("live: {peer} refused: no handshake in time"),
-    };
-    let Some(subprotocol) = chosen else { return };
-    let inner = match connect_inner(inner, subprotocol).await {
-        Ok(socket) => socket,
-        Err(e) => return tracing::warn!("live: cannot reach the SDK's server for {peer}: {e}"),
-    };
-    tracing::info!("live: {peer} is watching");
-    let (mut to_viewer, mut from_viewer) = outer.split();
-    let (mut to_sdk, mut from_sdk) = inner.split();
+    let socket =
+        tokio_tungstenite::accept_hdr_async_with_config(stream, negotiate, Some(config)).await?;
+    // A handshake that succeeded went through `negotiate`, which chose.
+    Ok((socket, chosen.unwrap_or(SUBPROTOCOLS[1])))
+}
 
-    // The relay's two directions, borrowed in a block of their own so that the goodbye below
-    // can write to the viewer again.
-    let (garbage, goodbye) = {
-        let downstream = async {
-            while let Some(Ok(message)) = from_sdk.next().await {
-                let closing = message.is_close();
-                if to_viewer.send(message).await.is_err() || closing {
-                    break;
-                }
+/// How a relay ended.
+enum Ending {
+    /// The viewer or the SDK closed the connection.
+    Left,
+    /// The server is stopping.
+    Stopped,
+    /// The viewer sent something that is not of the protocol (said why).
+    Garbage(String),
+}
+
+/// Relays the SDK's messages to the viewer as they are, and the viewer's to the SDK once they
+/// parse as Foxglove's client messages, until one side closes, the viewer sends garbage or the
+/// server stops.
+async fn relay(
+    (to_viewer, from_viewer): (&mut Sink, &mut Stream),
+    (to_sdk, from_sdk): (&mut Sink, &mut Stream),
+    mut stopped: watch::Receiver<bool>,
+) -> Ending {
+    let downstream = async {
+        while let Some(Ok(message)) = from_sdk.next().await {
+            let closing = message.is_close();
+            if to_viewer.send(message).await.is_err() || closing {
+                break;
             }
-        };
-        let upstream = async {
-            while let Some(received) = from_viewer.next().await {
-                let message = match received {
-                    Ok(message) => message,
-                    Err(e) => return Some(format!("not a WebSocket: {e}")),
-                };
-                match &message {
-                    Message::Text(_) | Message::Binary(_) => {
-                        if let Err(e) = ClientMessage::try_from(&message) {
-                            return Some(format!("not a message of Foxglove's protocol: {e}"));
-                        }
-                    }
-                    Message::Close(_) => {
-                        let _ = to_sdk.send(message).await;
-                        return None;
-                    }
-                    Message::Ping(_) | Message::Pong(_) | Message::Frame(_) => continue,
-                }
-                if to_sdk.send(message).await.is_err() {
-                    return None;
-                }
-            }
-            None
-        };
-        tokio::select! {
-            () = downstream => (None, None),
-            garbage = upstream => (garbage, None),
-            _ = stopped.changed() => (None, Some(CloseCode::Away)),
         }
+        Ending::Left
     };
-    if let Some(reason) = &garbage {
-        tracing::info!("live: {peer} dropped: {reason}");
-        let status = Status::error(format!("vader dropped this connection: {reason}"));
-        let _ = tokio::time::timeout(GOODBYE_TIMEOUT, to_viewer.send(Message::from(&status))).await;
+    let upstream = async {
+        while let Some(received) = from_viewer.next().await {
+            let message = match received {
+                Ok(message) => message,
+                Err(e) => return Ending::Garbage(format!("not a WebSocket: {e}")),
+            };
+            match &message {
+                Message::Text(_) | Message::Binary(_) => {
+                    if let Err(e) = ClientMessage::try_from(&message) {
+                        return Ending::Garbage(format!(
+                            "not a message of Foxglove's protocol: {e}"
+                        ));
+                    }
+                }
+                // The hang-up after the relay tells the SDK.
+                Message::Close(_) => return Ending::Left,
+                Message::Ping(_) | Message::Pong(_) | Message::Frame(_) => continue,
+            }
+            if to_sdk.send(message).await.is_err() {
+                break;
+            }
+        }
+        Ending::Left
+    };
+    tokio::select! {
+        ending = downstream => ending,
+        ending = upstream => ending,
+        _ = stopped.changed() => Ending::Stopped,
     }
-    let code = goodbye.or(garbage.map(|_| CloseCode::Policy));
-    if let Some(code) = code {
-        let frame = CloseFrame {
-            code,
-            reason: "".into(),
-        };
-        let _ = tokio::time::timeout(GOODBYE_TIMEOUT, to_viewer.send(Message::Close(Some(frame))))
-            .await;
-    }
-    // Hang up on the SDK the way a client does, and read what it still sends until it lets go:
-    // dropping the socket at once would have it write its backlog into a closed socket, one
-    // logged error a message.
-    let _ = to_sdk.send(Message::Close(None)).await;
-    let drain = async { while let Some(Ok(_)) = from_sdk.next().await {} };
-    let _ = tokio::time::timeout(GOODBYE_TIMEOUT, drain).await;
-    drop(admitted);
 }
 
 /// An HTTP refusal of a handshake, with its reason as the body.
-fn refusal(status: u16, reason: String) -> ErrorResponse {
+fn refusal(status: StatusCode, reason: String) -> ErrorResponse {
     let mut response = ErrorResponse::new(Some(reason));
-    *response.status_mut() = tokio_tungstenite::tungstenite::http::StatusCode::from_u16(status)
-        .unwrap_or(tokio_tungstenite::tungstenite::http::StatusCode::BAD_REQUEST);
+    *response.status_mut() = status;
     response
 }
 
@@ -257,12 +300,12 @@ fn refusal(status: u16, reason: String) -> ErrorResponse {
 async fn connect_inner(
     inner: SocketAddr,
     subprotocol: &'static str,
-) -> Result<tokio_tungstenite::WebSocketStream<TcpStream>, tokio_tungstenite::tungstenite::Error> {
+) -> Result<WebSocketStream<TcpStream>, tungstenite::Error> {
     let stream = TcpStream::connect(inner).await?;
     let _ = stream.set_nodelay(true);
     let uri = format!("ws://{inner}/")
         .parse()
-        .map_err(tokio_tungstenite::tungstenite::http::Error::from)?;
+        .map_err(tungstenite::http::Error::from)?;
     let request = ClientRequestBuilder::new(uri).with_sub_protocol(subprotocol);
     // The SDK's frames are as large as a camera image: no limit on this side.
     let config = WebSocketConfig::default()
