@@ -76,7 +76,7 @@ fn main() {
     );
     let follower = FollowerLoop::spawn(
         server.clone(),
-        follower_rig(&world).expect("the follower's devices"),
+        follower_rig(&world),
         TeleopOptions::default(),
         Box::new(|_| {}),
         None,

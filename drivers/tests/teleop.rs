@@ -105,7 +105,7 @@ fn station(server: &LinkServer, gello: &SimGello, name: &str, token: &str) -> St
 }
 
 fn follower(running: &Running, server: Arc<LinkServer>) -> FollowerLoop {
-    let rig = follower_rig(&running.world).unwrap();
+    let rig = follower_rig(&running.world);
     FollowerLoop::spawn(
         server,
         rig,
@@ -172,7 +172,7 @@ fn the_leader_drives_the_follower_through_the_whole_path() {
     let tapped = ticks.clone();
     let follower = FollowerLoop::spawn(
         server.clone(),
-        follower_rig(&running.world).unwrap(),
+        follower_rig(&running.world),
         TeleopOptions::default(),
         Box::new(|_| {}),
         Some(Box::new(move |tick| {
@@ -481,7 +481,7 @@ fn a_second_station_only_watches_and_bad_messages_are_rejected() {
 fn a_follower_thread_that_panics_stops_the_arms_and_says_why() {
     let running = Running::new();
     let server = Arc::new(server(2));
-    let rig = follower_rig(&running.world).unwrap();
+    let rig = follower_rig(&running.world);
     // The status publisher runs on the follower's thread: its first report panics, on purpose.
     let follower = FollowerLoop::spawn(
         server,

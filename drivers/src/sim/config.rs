@@ -105,24 +105,50 @@ impl Default for HarvestConfig {
     }
 }
 
+/// A simulator parameter that cannot be used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SimConfigError {
+    /// The physics step is not in (0, 10 ms].
+    #[error("physics_step must be in (0, 0.01] s (100 Hz state at least)")]
+    PhysicsStep,
+    /// Collisions would never be checked.
+    #[error("collision_every must be at least 1")]
+    CollisionEvery,
+    /// A tool's stroke time is not positive.
+    #[error("tool stroke_time must be positive")]
+    StrokeTime,
+    /// The platform's speed is not positive or its travel negative.
+    #[error("platform speed must be positive and travel not negative")]
+    Platform,
+    /// A harvest tolerance is not a positive length.
+    #[error("harvest tolerances must be positive lengths")]
+    Tolerance,
+    /// A harvest threshold is not a percentage.
+    #[error("harvest thresholds must be percentages")]
+    Threshold,
+    /// A close threshold is not below its open threshold.
+    #[error("close thresholds must sit below open thresholds")]
+    ThresholdOrder,
+}
+
 impl SimConfig {
     /// Checks that every parameter is usable.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SimConfigError> {
         let positive = |v: f64| v.is_finite() && v > 0.0;
         let h = &self.harvest;
         let percent = |v: f64| (0.0..=100.0).contains(&v);
         if !positive(self.physics_step) || self.physics_step > 0.01 {
-            return Err("physics_step must be in (0, 0.01] s (100 Hz state at least)".into());
+            return Err(SimConfigError::PhysicsStep);
         }
         if self.collision_every == 0 {
-            return Err("collision_every must be at least 1".into());
+            return Err(SimConfigError::CollisionEvery);
         }
         if !positive(self.gripper.stroke_time) || !positive(self.cutter.stroke_time) {
-            return Err("tool stroke_time must be positive".into());
+            return Err(SimConfigError::StrokeTime);
         }
         let p = &self.platform;
         if !(positive(p.speed) && p.travel.is_finite() && p.travel >= 0.0) {
-            return Err("platform speed must be positive and travel not negative".into());
+            return Err(SimConfigError::Platform);
         }
         let lengths = [
             h.grasp_lateral,
@@ -133,7 +159,7 @@ impl SimConfig {
             h.slip_distance,
         ];
         if !lengths.iter().all(|&v| positive(v)) {
-            return Err("harvest tolerances must be positive lengths".into());
+            return Err(SimConfigError::Tolerance);
         }
         let percents = [
             h.grasp_closed_percent,
@@ -142,13 +168,56 @@ impl SimConfig {
             h.cut_closed_percent,
         ];
         if !percents.iter().all(|&v| percent(v)) {
-            return Err("harvest thresholds must be percentages".into());
+            return Err(SimConfigError::Threshold);
         }
         if h.grasp_closed_percent >= h.release_open_percent
             || h.cut_closed_percent >= h.cut_armed_percent
         {
-            return Err("close thresholds must sit below open thresholds".into());
+            return Err(SimConfigError::ThresholdOrder);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_usable_and_each_broken_parameter_is_named() {
+        assert_eq!(SimConfig::default().validate(), Ok(()));
+        let broken = |change: fn(&mut SimConfig)| {
+            let mut config = SimConfig::default();
+            change(&mut config);
+            config.validate().unwrap_err()
+        };
+        assert_eq!(
+            broken(|c| c.physics_step = 0.02),
+            SimConfigError::PhysicsStep
+        );
+        assert_eq!(
+            broken(|c| c.collision_every = 0),
+            SimConfigError::CollisionEvery
+        );
+        assert_eq!(
+            broken(|c| c.cutter.stroke_time = f64::NAN),
+            SimConfigError::StrokeTime
+        );
+        assert_eq!(
+            broken(|c| c.platform.travel = -1.0),
+            SimConfigError::Platform
+        );
+        assert_eq!(
+            broken(|c| c.harvest.blade_tip = 0.0),
+            SimConfigError::Tolerance
+        );
+        assert_eq!(
+            broken(|c| c.harvest.cut_armed_percent = 120.0),
+            SimConfigError::Threshold
+        );
+        assert_eq!(
+            broken(|c| c.harvest.grasp_closed_percent = c.harvest.release_open_percent),
+            SimConfigError::ThresholdOrder
+        );
     }
 }

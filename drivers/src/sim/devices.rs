@@ -202,13 +202,13 @@ pub fn harvest_devices(world: &SharedWorld, pacing: Pacing) -> Devices {
 
 /// The follower's devices on one simulated world: each arm, the tool on each (driven by that
 /// leader's trigger) and a collision check of the rig against itself.
-pub fn follower_rig(world: &SharedWorld) -> Result<FollowerRig, String> {
+pub fn follower_rig(world: &SharedWorld) -> FollowerRig {
     let rig = world
         .lock()
-        .map_err(|_| "the simulator is broken")?
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
         .rig()
         .clone();
-    Ok(Rigging::simulated(world, Pacing::Unpaced).follower_rig(&rig))
+    Rigging::simulated(world, Pacing::Unpaced).follower_rig(&rig)
 }
 
 /// How the simulated clock relates to the wall clock.

@@ -16,7 +16,7 @@ pub mod tool;
 pub mod world;
 
 pub use camera::{CameraRig, Exposure};
-pub use config::{HarvestConfig, PlatformConfig, SimConfig};
+pub use config::{HarvestConfig, PlatformConfig, SimConfig, SimConfigError};
 pub use devices::{
     Pacing, SharedWorld, SimArmDevice, SimCameraDevice, SimClock, SimPlatformDevice, SimToolDevice,
     follower_rig, harvest_devices,

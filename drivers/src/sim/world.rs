@@ -16,9 +16,9 @@ use vader_core::robot::{Joints, Rig};
 use vader_core::trajectory::JointTrajectory;
 
 use super::arm::{ArmCommand, SimArm};
-use super::config::SimConfig;
+use super::config::{SimConfig, SimConfigError};
 use super::harvest::{self, HarvestEvent, PepperState};
-use super::scene::Scene;
+use super::scene::{Scene, SceneError};
 use super::tool::SimTool;
 
 /// A trajectory may start this far (rad, any joint) from where the arm stands.
@@ -29,10 +29,21 @@ pub const START_TOLERANCE: f64 = 0.01;
 pub enum SimError {
     /// The simulator configuration is unusable.
     #[error("simulator config: {0}")]
-    Config(String),
-    /// The rig lacks what the simulator needs.
-    #[error("rig: {0}")]
-    Rig(String),
+    Config(#[from] SimConfigError),
+    /// The scene is unusable.
+    #[error("scene: {0}")]
+    Scene(#[from] SceneError),
+    /// An arm carries a tool the simulator does not know.
+    #[error("rig: arm {arm}: unknown tool {tool:?}")]
+    UnknownTool {
+        /// The arm's name.
+        arm: String,
+        /// The tool it names.
+        tool: String,
+    },
+    /// The rig does not have exactly one arm with this tool.
+    #[error("rig: the simulator needs exactly one {0:?} arm")]
+    ToolCount(ToolKind),
 }
 
 /// Something the world reports, with the simulated time it happened.
@@ -83,20 +94,18 @@ const PLATFORM: &str = "platform";
 impl SimWorld {
     /// Builds the world with every arm at home, tools open and every pepper hanging.
     pub fn new(rig: Rig, scene: Scene, config: SimConfig) -> Result<Self, SimError> {
-        config.validate().map_err(SimError::Config)?;
-        scene
-            .validate()
-            .map_err(|e| SimError::Config(e.to_string()))?;
+        config.validate()?;
+        scene.validate()?;
         let mut tools = Vec::new();
         for arm in &rig.config.arms {
             let kind = match arm.tool.as_str() {
                 "gripper" => ToolKind::Gripper,
                 "cutter" => ToolKind::Cutter,
                 other => {
-                    return Err(SimError::Rig(format!(
-                        "arm {}: unknown tool {other:?}",
-                        arm.name
-                    )));
+                    return Err(SimError::UnknownTool {
+                        arm: arm.name.clone(),
+                        tool: other.to_string(),
+                    });
                 }
             };
             let tool_config = match kind {
@@ -107,9 +116,7 @@ impl SimWorld {
         }
         for kind in [ToolKind::Gripper, ToolKind::Cutter] {
             if tools.iter().filter(|(k, _)| *k == kind).count() != 1 {
-                return Err(SimError::Rig(format!(
-                    "the simulator needs exactly one {kind:?} arm"
-                )));
+                return Err(SimError::ToolCount(kind));
             }
         }
         let motion = rig.config.motion;
