@@ -17,6 +17,7 @@ pub enum PlyError {
         /// The file.
         path: String,
         /// The OS error.
+        #[source]
         error: std::io::Error,
     },
     /// The file is not PLY or has no usable vertices.

@@ -304,16 +304,34 @@ impl From<Mask> for MaskRuns {
     }
 }
 
-impl TryFrom<MaskRuns> for Mask {
-    type Error = String;
+/// Mask runs that are no mask (a damaged or hostile recording).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum MaskRunsError {
+    /// The region ends before it starts.
+    #[error("a mask region that ends before it starts: {0:?}")]
+    Region(PixelBox),
+    /// The run lengths do not add up to the region's pixels.
+    #[error("mask runs cover {covered} pixels of a {size}-pixel region")]
+    Coverage {
+        /// Pixels the runs add up to.
+        covered: usize,
+        /// Pixels of the region.
+        size: usize,
+    },
+}
 
-    fn try_from(runs: MaskRuns) -> Result<Mask, String> {
-        let size = runs.region.width() as usize * runs.region.height() as usize;
-        let total: usize = runs.runs.iter().map(|&r| r as usize).sum();
-        if total != size {
-            return Err(format!(
-                "mask runs cover {total} pixels of a {size}-pixel region"
-            ));
+impl TryFrom<MaskRuns> for Mask {
+    type Error = MaskRunsError;
+
+    fn try_from(runs: MaskRuns) -> Result<Mask, MaskRunsError> {
+        let r = runs.region;
+        let (Some(width), Some(height)) = (r.x1.checked_sub(r.x0), r.y1.checked_sub(r.y0)) else {
+            return Err(MaskRunsError::Region(r));
+        };
+        let size = width as usize * height as usize;
+        let covered: usize = runs.runs.iter().map(|&r| r as usize).sum();
+        if covered != size {
+            return Err(MaskRunsError::Coverage { covered, size });
         }
         let mut data = Vec::with_capacity(size);
         for (i, &run) in runs.runs.iter().enumerate() {
@@ -519,4 +537,42 @@ fn instance_mask(
         }
     }
     Mask { region, data }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn region(x0: u32, y0: u32, x1: u32, y1: u32) -> PixelBox {
+        PixelBox { x0, y0, x1, y1 }
+    }
+
+    #[test]
+    fn mask_runs_read_back_and_damaged_ones_say_what_is_wrong() {
+        let mask = Mask {
+            region: region(2, 3, 5, 5),
+            data: vec![0, 1, 1, 1, 0, 0],
+        };
+        let written = serde_json::to_string(&mask).unwrap();
+        assert_eq!(serde_json::from_str::<Mask>(&written).unwrap(), mask);
+        let short = MaskRuns {
+            region: region(2, 3, 5, 5),
+            runs: vec![1, 3],
+        };
+        assert_eq!(
+            Mask::try_from(short),
+            Err(MaskRunsError::Coverage {
+                covered: 4,
+                size: 6
+            })
+        );
+        let backwards = MaskRuns {
+            region: region(5, 3, 2, 5),
+            runs: vec![6],
+        };
+        assert_eq!(
+            Mask::try_from(backwards),
+            Err(MaskRunsError::Region(region(5, 3, 2, 5)))
+        );
+    }
 }
