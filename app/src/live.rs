@@ -49,9 +49,9 @@ pub enum LiveError {
     /// The viewers' address could not be bound.
     #[error("cannot serve Foxglove on {addr}: {source}")]
     Bind {
-        /// Where.
+        /// The address given to `--foxglove-listen`.
         addr: SocketAddr,
-        /// Why.
+        /// The system's reason (in use, not an address of this machine).
         #[source]
         source: std::io::Error,
     },

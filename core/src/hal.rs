@@ -43,7 +43,7 @@ pub enum HalError {
     Refused {
         /// Device name.
         device: String,
-        /// Why.
+        /// The device's or the driver's reason, in words.
         reason: String,
     },
     /// A trajectory was malformed or broke a limit.

@@ -134,15 +134,15 @@ pub enum DevicesError {
     /// The file cannot be read.
     #[error("{path}: {error}")]
     Io {
-        /// The file.
+        /// The file, as given.
         path: PathBuf,
-        /// Why.
+        /// The system's reason.
         error: std::io::Error,
     },
     /// The file is not valid: bad TOML, an unknown field or driver, a bad address.
     #[error("{path}: {message}")]
     Invalid {
-        /// The file.
+        /// The file, as given.
         path: PathBuf,
         /// What is wrong, with the field.
         message: String,
@@ -150,7 +150,7 @@ pub enum DevicesError {
     /// A device names an arm the rig does not have.
     #[error("{path}: {section}.{name}: the rig has no arm `{name}`")]
     UnknownArm {
-        /// The file.
+        /// The file, as given.
         path: PathBuf,
         /// `arms`, `cameras` or `tools`.
         section: &'static str,

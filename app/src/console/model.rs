@@ -123,7 +123,7 @@ pub struct LiveSample {
     pub arms: Vec<ArmStatus>,
     /// The gripper and the cutter.
     pub tools: [ToolState; 2],
-    /// The platform.
+    /// The platform's position and motion.
     pub platform: PlatformState,
     /// Every simulated pepper's pose, platform frame (empty on a real rig).
     pub peppers: Vec<Isometry3<f64>>,
@@ -342,7 +342,7 @@ pub struct HelpNeeded {
 /// Everything the console shows.
 #[derive(Debug, Clone)]
 pub struct ConsoleModel {
-    /// The rig.
+    /// The rig the session runs.
     pub rig: Arc<Rig>,
     /// Where the run stands.
     pub run: RunStatus,

@@ -194,7 +194,7 @@ enum Mover {
 /// The view's state kept between frames: the camera, the layers, and the geometry built for
 /// the model's latest revision.
 pub struct SceneView {
-    /// The camera.
+    /// The 3D view's orbit camera.
     pub camera: OrbitCamera,
     /// What is drawn.
     pub layers: Layers,

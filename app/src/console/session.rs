@@ -42,7 +42,7 @@ pub type Sink = Arc<dyn Fn(Update) + Send + Sync>;
 /// What a console session runs.
 #[derive(Clone)]
 pub struct SessionConfig {
-    /// The rig.
+    /// The rig the session runs.
     pub rig: Rig,
     /// The plant row.
     pub scene: Scene,

@@ -299,7 +299,7 @@ pub struct Skipped {
     pub centre: Point3<f64>,
     /// The platform's position along the row when it was seen, m.
     pub row: f64,
-    /// Why.
+    /// The failure that ended its attempt.
     pub failure: Failure,
     /// In words.
     pub detail: String,
@@ -355,12 +355,12 @@ pub enum Event {
         to: Phase,
         /// Clock time spent in `from`, s.
         spent: Seconds,
-        /// Why.
+        /// The machine's reason for the transition, as the console shows it.
         reason: String,
     },
     /// A command arrived: taken, or refused with the reason.
     Command {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// The command.
         command: Command,
@@ -369,7 +369,7 @@ pub enum Event {
     },
     /// The cameras looked and perception ran.
     Perceived {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// Which look.
         stage: Stage,
@@ -382,7 +382,7 @@ pub enum Event {
     },
     /// The perceived plant after a look folded into it.
     Plant {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// Cell edge, m.
         cell: f64,
@@ -394,7 +394,7 @@ pub enum Event {
     /// The branches the harvester assumes where its perceived plant cannot see them, as they
     /// now stand in its planning world (published whenever they change; empty when none).
     Branches {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// Rods from each pepper's peduncle top back into the row
         /// (`perceive::assumed_branch`).
@@ -405,7 +405,7 @@ pub enum Event {
     },
     /// A target was chosen.
     Target {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// Its estimate.
         estimate: Box<PepperEstimate>,
@@ -416,7 +416,7 @@ pub enum Event {
     /// everything a check needs to be repeated in another collision world (a campaign replays
     /// it against the true plant to count what the perceived plant rules out).
     Candidates {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// Which tool.
         role: ToolRole,
@@ -434,14 +434,14 @@ pub enum Event {
     },
     /// A pepper is left alone.
     Skipped {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// Which and why.
         skipped: Skipped,
     },
     /// A motion was planned and is about to run (or awaits approval).
     Planned {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// What it does.
         what: String,
@@ -452,7 +452,7 @@ pub enum Event {
     },
     /// The operator's approval is awaited.
     AwaitingApproval {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// Of what.
         what: Approval,
@@ -460,7 +460,7 @@ pub enum Event {
     /// The cutter's look from its pre-cut pose moved the cut: the straight line in now ends at
     /// `to` instead of `from`, its blades turned with the stalk.
     CutCorrected {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// The cut point planned from the fine estimate, platform frame, m.
         from: Point3<f64>,
@@ -474,7 +474,7 @@ pub enum Event {
     },
     /// A target's attempts are spent and the harvester asks the operator: take over, or skip.
     NeedsHelp {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
         /// The target's estimated centre, platform frame, m.
         centre: Point3<f64>,
@@ -489,9 +489,9 @@ pub enum Event {
     Cycle(Box<CycleRecord>),
     /// The harvester stopped.
     Finished {
-        /// When.
+        /// Clock time of the event, s.
         at: Seconds,
-        /// Why.
+        /// What ended the run (the row done, a stop, a fault), in words.
         reason: String,
     },
 }

@@ -32,7 +32,7 @@ pub enum Stage {
 pub struct View {
     /// The camera's name.
     pub camera: String,
-    /// The frame.
+    /// The colour and depth frame the look saw.
     pub frame: RgbdFrame,
     /// Fruit and peduncle detections on it.
     pub detections: Vec<Detection>,

@@ -14,7 +14,7 @@ pub enum PlyError {
     /// The file cannot be read.
     #[error("{path}: {error}")]
     Io {
-        /// The file.
+        /// The point cloud file, as given.
         path: String,
         /// The OS error.
         #[source]
@@ -23,7 +23,7 @@ pub enum PlyError {
     /// The file is not PLY or has no usable vertices.
     #[error("{path}: not a usable PLY point cloud: {problem}")]
     Format {
-        /// The file.
+        /// The point cloud file, as given.
         path: String,
         /// What was wrong.
         problem: String,

@@ -134,7 +134,7 @@ impl PepperEstimate {
 /// One camera's frame and the detections on it.
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {
-    /// The frame.
+    /// The colour and depth frame the detections were made on.
     pub frame: &'a RgbdFrame,
     /// Detections on it.
     pub detections: &'a [Detection],

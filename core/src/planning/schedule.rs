@@ -40,7 +40,7 @@ pub struct Conflict {
     pub time: f64,
     /// One part.
     pub a: Part,
-    /// The other.
+    /// The other part of the pair.
     pub b: Part,
 }
 

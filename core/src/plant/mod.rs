@@ -117,7 +117,7 @@ pub enum PlantError {
     /// A frame's depth buffer does not match its intrinsics.
     #[error("camera `{camera}`: depth has {got} pixels, the intrinsics say {want}")]
     FrameSize {
-        /// The camera.
+        /// The camera's name.
         camera: String,
         /// Pixels in the depth buffer.
         got: usize,
@@ -127,13 +127,13 @@ pub enum PlantError {
     /// A frame's camera pose or depth scale is not finite (no pose, or a broken one).
     #[error("camera `{camera}`: no usable camera pose or depth scale")]
     NoPose {
-        /// The camera.
+        /// The camera's name.
         camera: String,
     },
     /// A view's stem masks cover more of the frame than a plant can.
     #[error("camera `{camera}`: stems cover {share:.0} % of the frame, more than a plant can")]
     ImplausibleMask {
-        /// The camera.
+        /// The camera's name.
         camera: String,
         /// The share covered, %.
         share: f64,

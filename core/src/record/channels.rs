@@ -25,7 +25,7 @@ pub enum Encoding {
 /// One channel's definition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ChannelSpec {
-    /// The topic.
+    /// Its MCAP topic; `{}` stands for the device on per-device channels.
     pub topic: &'static str,
     /// The schema's name.
     pub schema: &'static str,

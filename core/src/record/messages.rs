@@ -34,7 +34,7 @@ pub struct TransitionMessage {
     pub to: Phase,
     /// Time spent in `from`, s.
     pub spent: Seconds,
-    /// Why.
+    /// The machine's reason for the transition.
     pub reason: String,
 }
 
@@ -130,7 +130,7 @@ pub struct DeviceStateMessage {
     pub arms: Vec<ArmMessage>,
     /// The gripper and the cutter.
     pub tools: Vec<ToolMessage>,
-    /// The platform.
+    /// The platform's position and motion.
     pub platform: PlatformMessage,
 }
 

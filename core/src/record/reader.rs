@@ -27,7 +27,7 @@ pub enum OpenError {
     /// The file could not be opened or mapped.
     #[error("cannot read {}: {source}", path.display())]
     Io {
-        /// The file.
+        /// The session file asked for.
         path: PathBuf,
         /// The system's reason.
         #[source]

@@ -39,14 +39,14 @@ pub enum RecorderError {
     Create {
         /// The file or folder.
         path: PathBuf,
-        /// Why.
+        /// The system's reason.
         #[source]
         source: std::io::Error,
     },
     /// The file's header or its channels could not be written.
     #[error("{path}: {why}")]
     Header {
-        /// The file.
+        /// The session file.
         path: PathBuf,
         /// What failed.
         why: String,
@@ -77,7 +77,7 @@ pub struct RecorderStats {
 pub struct Out {
     /// The channel.
     pub channel: &'static ChannelSpec,
-    /// The topic.
+    /// The MCAP topic it goes to.
     pub topic: String,
     /// Log time, ns.
     pub log_time: u64,

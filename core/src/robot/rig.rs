@@ -20,7 +20,7 @@ pub enum RigError {
     /// The file could not be read.
     #[error("{path}: cannot read: {error}")]
     Io {
-        /// The file.
+        /// The file, as given.
         path: PathBuf,
         /// The I/O failure.
         error: std::io::Error,
@@ -28,7 +28,7 @@ pub enum RigError {
     /// The file is not valid TOML or does not match the rig schema.
     #[error("{path}: {message}")]
     Parse {
-        /// The file.
+        /// The file, as given.
         path: PathBuf,
         /// What the parser reported, with line and column.
         message: String,
@@ -36,7 +36,7 @@ pub enum RigError {
     /// A field holds a value the rig cannot use.
     #[error("{path}: field `{field}`: {problem}")]
     Invalid {
-        /// The file.
+        /// The file, as given.
         path: PathBuf,
         /// Dotted path of the field, e.g. `arms[1].home_deg[3]`.
         field: String,

@@ -77,7 +77,7 @@ pub enum MapError {
     Reading {
         /// 1-based joint.
         joint: usize,
-        /// The reading.
+        /// The servo angle read, rad.
         value: f64,
     },
     /// The leader is too far from the calibration pose for any quarter-turn offset to fit.

@@ -62,7 +62,7 @@ pub enum BusError {
     /// The servo refused the instruction.
     #[error("servo {id}: {error}")]
     Device {
-        /// The servo.
+        /// The servo's bus id.
         id: u8,
         /// What it said.
         error: DeviceError,
@@ -70,7 +70,7 @@ pub enum BusError {
     /// The servo reports a hardware fault.
     #[error("servo {id}: hardware error: {}", faults.join(", "))]
     Hardware {
-        /// The servo.
+        /// The servo's bus id.
         id: u8,
         /// Its faults in plain words.
         faults: Vec<&'static str>,
@@ -78,7 +78,7 @@ pub enum BusError {
     /// A reply that parses but is not the answer asked for.
     #[error("servo {id}: unexpected reply: {detail}")]
     Reply {
-        /// The servo.
+        /// The servo's bus id.
         id: u8,
         /// What was wrong.
         detail: String,

@@ -21,7 +21,7 @@ pub enum GelloFileError {
     /// The file could not be read.
     #[error("cannot read {}: {source}", path.display())]
     Read {
-        /// The file.
+        /// The station file (`gello.toml`).
         path: PathBuf,
         /// The system's reason.
         #[source]
@@ -30,7 +30,7 @@ pub enum GelloFileError {
     /// It is not a station file's TOML.
     #[error("{}: {source}", path.display())]
     Syntax {
-        /// The file.
+        /// The station file (`gello.toml`).
         path: PathBuf,
         /// Where and why the parser stopped.
         #[source]
@@ -39,13 +39,13 @@ pub enum GelloFileError {
     /// It names no leader arm.
     #[error("{}: no [[arm]]", path.display())]
     NoArms {
-        /// The file.
+        /// The station file (`gello.toml`).
         path: PathBuf,
     },
     /// An arm's joint map cannot be used.
     #[error("{}: arm {arm}: {source}", path.display())]
     Map {
-        /// The file.
+        /// The station file (`gello.toml`).
         path: PathBuf,
         /// Which arm, from 1.
         arm: usize,
@@ -56,7 +56,7 @@ pub enum GelloFileError {
     /// The bus rate is not one Dynamixel servos run at.
     #[error("{}: {baud} baud is not a Dynamixel rate", path.display())]
     Baud {
-        /// The file.
+        /// The station file (`gello.toml`).
         path: PathBuf,
         /// The rate given.
         baud: u32,
@@ -94,7 +94,7 @@ pub enum GelloError {
     Map {
         /// Which arm, from 1.
         arm: usize,
-        /// Why.
+        /// The map's refusal (an offset that no whole turn brings near the start).
         #[source]
         source: MapError,
     },

@@ -19,7 +19,7 @@ pub enum StationMessage {
     },
     /// A leader reading.
     Sample {
-        /// The reading.
+        /// The leaders' joints and triggers at one instant.
         sample: LeaderSample,
     },
     /// The answer to a [`ConsoleMessage::Ping`].
@@ -53,7 +53,7 @@ pub enum ConsoleMessage {
     },
     /// The station is not let in (the connection closes after this).
     Refused {
-        /// Why.
+        /// The console's words: a wrong token, a full room, no hello in time.
         reason: String,
     },
     /// A sample was taken.
@@ -63,7 +63,7 @@ pub enum ConsoleMessage {
     },
     /// A message was not taken (the connection stays).
     Rejected {
-        /// Why.
+        /// The console's words: a malformed sample, one out of order, a watcher sending.
         reason: String,
     },
     /// Asks for a [`StationMessage::Pong`], to measure the round trip.

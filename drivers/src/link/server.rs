@@ -133,7 +133,7 @@ pub enum LinkError {
     /// The address could not be listened on.
     #[error("gello link: cannot listen on {addr}: {source}")]
     Listen {
-        /// Where.
+        /// The address asked for (`LinkConfig::listen`).
         addr: SocketAddr,
         /// The system's reason.
         #[source]

@@ -157,7 +157,7 @@ pub enum SceneError {
     /// Reading or writing failed.
     #[error("{path}: {error}")]
     Io {
-        /// The file.
+        /// The file, as given.
         path: String,
         /// The OS error.
         error: std::io::Error,
@@ -165,7 +165,7 @@ pub enum SceneError {
     /// The file is not a scene.
     #[error("{path}: not a scene file: {message}")]
     Parse {
-        /// The file.
+        /// The file, as given.
         path: String,
         /// What the parser said.
         message: String,

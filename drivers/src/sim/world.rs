@@ -160,7 +160,7 @@ impl SimWorld {
         });
     }
 
-    /// The rig.
+    /// The rig the world simulates.
     pub fn rig(&self) -> &Rig {
         &self.rig
     }

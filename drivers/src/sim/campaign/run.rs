@@ -11,9 +11,9 @@ use super::trial::{TrialError, TrialRecord, TrialSetup, Watch, Worker, run_watch
 #[derive(Debug, thiserror::Error)]
 #[error("trial {trial}: {source}")]
 pub struct CampaignError {
-    /// Its number.
+    /// Its number in the campaign, from 0.
     pub trial: usize,
-    /// Why.
+    /// What stopped it from running.
     #[source]
     pub source: TrialError,
 }

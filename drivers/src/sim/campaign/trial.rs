@@ -60,9 +60,9 @@ pub enum TrialError {
     /// A segmentation model did not load.
     #[error("{}: {source}", path.display())]
     Model {
-        /// The model file.
+        /// The ONNX model file.
         path: PathBuf,
-        /// Why.
+        /// ONNX Runtime's or the model format's refusal.
         #[source]
         source: SegmenterError,
     },
@@ -138,7 +138,7 @@ pub fn load_segmentation(
 /// Everything a trial is built from, besides its seed.
 #[derive(Clone)]
 pub struct TrialSetup {
-    /// The rig.
+    /// The rig the trials run on.
     pub rig: Rig,
     /// How scenes are randomised.
     pub scene: SceneConfig,

@@ -93,7 +93,7 @@ pub enum DatasetError {
     /// A file or folder could not be written.
     #[error("{path}: {error}")]
     Io {
-        /// The path.
+        /// The file, as given.
         path: PathBuf,
         /// The OS error.
         error: std::io::Error,
@@ -101,7 +101,7 @@ pub enum DatasetError {
     /// An image could not be encoded.
     #[error("{path}: {error}")]
     Image {
-        /// The path.
+        /// The file, as given.
         path: PathBuf,
         /// The encoder's error.
         error: image::ImageError,
