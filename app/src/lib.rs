@@ -1,6 +1,7 @@
 //! vader-app: the `vader` command line and the operator console.
 
-#![warn(missing_docs)]
+// Library code reports what failed; it does not unwrap (its unit tests may: clippy.toml).
+#![warn(clippy::unwrap_used)]
 
 mod campaign_cli;
 mod campaign_record;

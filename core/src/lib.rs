@@ -4,7 +4,8 @@
 //! the *platform* frame (x towards the plant row, z up), an arm's *base* frame (at its mount),
 //! and link frames from the URDF.
 
-#![warn(missing_docs)]
+// Library code reports what failed; it does not unwrap (its unit tests may: clippy.toml).
+#![warn(clippy::unwrap_used)]
 
 pub mod camera;
 pub mod collision;

@@ -3,7 +3,8 @@
 //! [`xarm`], the Dynamixel bus and the tools on it in [`dynamixel`], and the RealSense D405
 //! driver in `realsense` (with the `realsense` feature, which links librealsense2).
 
-#![warn(missing_docs)]
+// Library code reports what failed; it does not unwrap (its unit tests may: clippy.toml).
+#![warn(clippy::unwrap_used)]
 
 pub mod device_config;
 pub mod dynamixel;

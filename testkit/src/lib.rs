@@ -6,7 +6,8 @@
 //! Unit tests inside `vader-core` cannot use it (it depends on the core: the core would be built
 //! twice, with two `Rig` types); everything else can.
 
-#![warn(missing_docs)]
+// Library code reports what failed; it does not unwrap (its unit tests may: clippy.toml).
+#![warn(clippy::unwrap_used)]
 
 pub mod scenes;
 pub mod wait;

@@ -1,7 +1,8 @@
 //! vader-tests: end-to-end tests across VADER's crates. This library holds the helpers the test
 //! files share.
 
-#![warn(missing_docs)]
+// Library code reports what failed; it does not unwrap (its unit tests may: clippy.toml).
+#![warn(clippy::unwrap_used)]
 
 pub mod decoders;
 pub mod foxglove_client;

@@ -1,17 +1,17 @@
 //! Sending a signal to a child process, as a shell's `kill -NAME` does (without needing the
-//! `kill` program, which a bare Debian image lacks).
+//! `kill` program, which a bare Debian image lacks), through rustix's safe kill(2).
 
 use std::process::Child;
+
+use rustix::process::{Pid, Signal, kill_process};
 
 /// Sends the signal `name` (`INT` or `TERM`) to `child`.
 pub fn send(child: &Child, name: &str) {
     let signal = match name {
-        "INT" => libc::SIGINT,
-        "TERM" => libc::SIGTERM,
+        "INT" => Signal::INT,
+        "TERM" => Signal::TERM,
         _ => panic!("no signal {name} here"),
     };
-    let pid = i32::try_from(child.id()).expect("a pid fits an i32");
-    // SAFETY: kill(2) takes two integers and touches no memory of this process.
-    let sent = unsafe { libc::kill(pid, signal) };
-    assert_eq!(sent, 0, "kill -{name} {pid} failed");
+    kill_process(Pid::from_child(child), signal)
+        .unwrap_or_else(|e| panic!("kill -{name} {}: {e}", child.id()));
 }

@@ -159,6 +159,7 @@ impl Recording {
         };
         let file = std::fs::File::open(path).map_err(io)?;
         // SAFETY: the map is only read; see above for the file staying whole.
+        #[allow(unsafe_code)]
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
         Recording::read(Source::Mapped(map), progress).ok_or_else(|| OpenError::NotMcap {
             path: Some(path.to_path_buf()),
