@@ -3,19 +3,10 @@
 // Library code reports what failed; it does not unwrap (its unit tests may: clippy.toml).
 #![warn(clippy::unwrap_used)]
 
-mod campaign_cli;
-mod campaign_record;
 pub mod cli;
 pub mod console;
-mod console_cli;
-mod demo;
-mod export_cli;
-mod gello_cli;
 pub mod live;
-mod perception_cli;
-mod plot;
 pub mod render;
-mod sim_cli;
 pub mod stop;
 
 /// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).

@@ -10,7 +10,7 @@ use vader_core::robot::Rig;
 use vader_drivers::sim::dataset::{DatasetOptions, export};
 use vader_drivers::sim::{CameraRig, Lighting, Scene, SceneConfig, SimConfig, SimWorld};
 
-use crate::cli::exit;
+use super::exit;
 
 /// Lighting names on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -10,10 +10,10 @@ use vader_drivers::device_config::DevicesConfig;
 use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::{Scene, SimConfig};
 
-use crate::campaign_cli::{PerceptionArg, RuleArg, perception_mode};
+use super::campaign::{PerceptionArg, RuleArg, perception_mode};
+use super::perception;
 use crate::console::teleop::{self, TeleopConfig};
 use crate::console::{self, SessionConfig};
-use crate::perception_cli;
 
 /// Where the harvester waits for the operator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -98,10 +98,7 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
     if !(0.0..=30.0).contains(&args.feed_hz) {
         bail!("--feed-hz must be 0 to 30");
     }
-    let model = args
-        .model
-        .clone()
-        .unwrap_or_else(perception_cli::default_model);
+    let model = args.model.clone().unwrap_or_else(perception::default_model);
     let perception = perception_mode(args.perception, model, None, false)?;
     let teleop = (!args.no_gello)
         .then(|| -> Result<TeleopConfig> {

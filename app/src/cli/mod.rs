@@ -14,7 +14,15 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
 
-use crate::{campaign_cli, console_cli, demo, export_cli, gello_cli, perception_cli, sim_cli};
+mod campaign;
+mod campaign_record;
+mod console;
+mod export;
+mod gello;
+mod perception;
+mod plot;
+mod robot;
+mod sim;
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
@@ -37,7 +45,7 @@ struct Cli {
     rig: Option<PathBuf>,
     /// Without a subcommand: the operator console on the built-in simulator.
     #[command(flatten)]
-    console: console_cli::ConsoleArgs,
+    console: console::ConsoleArgs,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -85,8 +93,8 @@ enum Command {
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
         axis_hint: Option<Vec<f64>>,
         /// The fit's data term.
-        #[arg(long, value_enum, default_value_t = perception_cli::CostArg::Radial)]
-        cost: perception_cli::CostArg,
+        #[arg(long, value_enum, default_value_t = perception::CostArg::Radial)]
+        cost: perception::CostArg,
     },
     /// Segment an image with the YOLO model (and estimate pepper poses, with a depth PNG in mm);
     /// prints detections as JSON and writes an overlay PNG.
@@ -176,15 +184,15 @@ enum Command {
     },
     /// A GELLO station: reads the leader arms and streams them to the console (or, with
     /// --calibrate, finds the leaders' joint offsets).
-    Gello(Box<gello_cli::GelloArgs>),
+    Gello(Box<gello::GelloArgs>),
     /// Simulation campaigns of the whole harvest loop (`--trials N`, `--replay SEED`) and the
     /// simulator's tools: dataset export, scenes, camera frames.
     #[command(args_conflicts_with_subcommands = true)]
     Sim {
         #[command(subcommand)]
-        command: Option<sim_cli::SimCommand>,
+        command: Option<sim::SimCommand>,
         #[command(flatten)]
-        campaign: campaign_cli::CampaignArgs,
+        campaign: campaign::CampaignArgs,
     },
 }
 
@@ -194,7 +202,7 @@ fn parse(args: impl IntoIterator<Item = impl Into<OsString> + Clone>) -> clap::e
     let mut command = Cli::command();
     let matches = command.try_get_matches_from_mut(args)?;
     if let Some((name, _)) = matches.subcommand() {
-        let console = console_cli::ConsoleArgs::augment_args(clap::Command::new("console"));
+        let console = console::ConsoleArgs::augment_args(clap::Command::new("console"));
         let given: Vec<String> = console
             .get_arguments()
             .filter(|a| {
@@ -268,17 +276,17 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
     let rig = Rig::load(&rig_path).with_context(|| "cannot load the rig".to_string())?;
     tracing::info!(path = %rig_path.display(), arms = rig.arms.len(), "rig loaded");
     let Some(command) = cli.command else {
-        return console_cli::execute(&rig, &cli.console, out);
+        return console::execute(&rig, &cli.console, out);
     };
     match command {
         Command::Demo => {
-            demo::print_rig(&rig, &rig_path, out)?;
-            demo::kinematics_demo(&rig, out)?;
-            demo::planning_demo(&rig, out)?;
+            robot::print_rig(&rig, &rig_path, out)?;
+            robot::kinematics_demo(&rig, out)?;
+            robot::planning_demo(&rig, out)?;
             Ok(exit::OK)
         }
         Command::Rig => {
-            demo::print_rig(&rig, &rig_path, out)?;
+            robot::print_rig(&rig, &rig_path, out)?;
             Ok(exit::OK)
         }
         Command::Fk { arm, joints_deg } => {
@@ -290,7 +298,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
                     arm.name
                 );
             }
-            demo::print_fk(arm, &q, out)?;
+            robot::print_fk(arm, &q, out)?;
             Ok(exit::OK)
         }
         Command::Ik {
@@ -334,7 +342,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
                         sol.position_error * 1e3,
                         sol.orientation_error.to_degrees()
                     )?;
-                    writeln!(out, "joints_deg = {}", demo::degrees(&sol.joints))?;
+                    writeln!(out, "joints_deg = {}", robot::degrees(&sol.joints))?;
                     Ok(exit::OK)
                 }
                 Err(e) => {
@@ -358,20 +366,20 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
                 q[index] = joints_arg(&format!("--arm {name}"), &values)?;
             }
             let world = CollisionWorld::new(&rig);
-            Ok(if demo::print_check(&rig, &world, &q, out)? {
+            Ok(if robot::print_check(&rig, &world, &q, out)? {
                 exit::OK
             } else {
                 exit::NEGATIVE
             })
         }
         Command::Sim { command, campaign } => match command {
-            Some(command) => sim_cli::execute(&rig, command, out),
+            Some(command) => sim::execute(&rig, command, out),
             None => {
                 let model = campaign
                     .model
                     .clone()
-                    .unwrap_or_else(perception_cli::default_model);
-                campaign_cli::execute(&rig, campaign, model, out)
+                    .unwrap_or_else(perception::default_model);
+                campaign::execute(&rig, campaign, model, out)
             }
         },
         Command::Devices { config, timeout_ms } => {
@@ -407,15 +415,15 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             arm,
             seconds,
         } => match device.as_str() {
-            "dynamixel" => gello_cli::simulate_bus(&ids, seconds, out),
-            _ => sim_cli::simulate_device(&rig, &device, listen, report, &arm, seconds, out),
+            "dynamixel" => gello::simulate_bus(&ids, seconds, out),
+            _ => sim::simulate_device(&rig, &device, listen, report, &arm, seconds, out),
         },
-        Command::Gello(args) => gello_cli::execute(&rig, &args, out),
+        Command::Gello(args) => gello::execute(&rig, &args, out),
         Command::Export {
             session,
             dataset,
             metrics,
-        } => export_cli::execute(&session, dataset.as_deref(), metrics.as_deref(), out),
+        } => export::execute(&session, dataset.as_deref(), metrics.as_deref(), out),
         Command::Review { session } => {
             crate::console::review(rig, &session)?;
             let stop = crate::stop::install()?;
@@ -448,11 +456,11 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             model,
             peduncle_model,
             overlay,
-        } => perception_cli::detect(
+        } => perception::detect(
             &rig,
             &image,
             depth.as_deref(),
-            &model.unwrap_or_else(perception_cli::default_model),
+            &model.unwrap_or_else(perception::default_model),
             peduncle_model.as_deref(),
             overlay.as_deref(),
             out,
@@ -461,7 +469,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             cloud,
             axis_hint,
             cost,
-        } => perception_cli::fit_cloud(&cloud, axis_hint.as_deref(), cost, out),
+        } => perception::fit_cloud(&cloud, axis_hint.as_deref(), cost, out),
     }
 }
 

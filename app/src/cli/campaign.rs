@@ -1,7 +1,7 @@
 //! `vader sim --trials N`: a simulation campaign of the whole harvest loop, headless in
 //! simulated time, with a progress bar; prints a table like the paper's and writes every trial
 //! (CSV or JSON), a PNG of success by position along the row, optionally a JSON report and a
-//! recording of every trial (`--record`, [`crate::campaign_record`]).
+//! recording of every trial (`--record`, [`super::campaign_record`]).
 //! `vader sim --replay SEED` runs one trial again from the seed in its record, printing what
 //! the harvester did.
 
@@ -22,11 +22,11 @@ use vader_drivers::sim::campaign::{
 };
 use vader_drivers::sim::{SharedWorld, SimConfig};
 
-use crate::campaign_record::CampaignRecording;
-use crate::cli::exit;
+use super::campaign_record::CampaignRecording;
+use super::exit;
+use super::perception;
+use super::plot;
 use crate::live::LiveServer;
-use crate::perception_cli;
-use crate::plot;
 
 /// How far above the fitted fruit's top `--blind-cuts` cuts, m: the peduncle leaves the top
 /// along the axis and is 3 cm long or more.
@@ -206,7 +206,7 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
 }
 
 /// The perception of `arg`: for full perception, `model` on the frame and the peduncle model
-/// ([`perception_cli::crop_model`]) on crops unless `single_stage`; both must exist.
+/// ([`perception::crop_model`]) on crops unless `single_stage`; both must exist.
 pub fn perception_mode(
     arg: PerceptionArg,
     model: PathBuf,
@@ -217,7 +217,7 @@ pub fn perception_mode(
         PerceptionArg::Noise => PerceptionMode::Noise(NoiseModel::default()),
         PerceptionArg::Full => {
             let peduncle_model =
-                (!single_stage).then(|| perception_cli::crop_model(&model, peduncle_model));
+                (!single_stage).then(|| perception::crop_model(&model, peduncle_model));
             for path in std::iter::once(&model).chain(&peduncle_model) {
                 if !path.is_file() {
                     bail!("model {} not found", path.display());

@@ -19,7 +19,7 @@ use vader_drivers::dynamixel::{
 use vader_drivers::link::{Station, StationConfig};
 use vader_drivers::pace::percentile;
 
-use crate::cli::exit;
+use super::exit;
 
 /// The station's options.
 #[derive(Debug, Args)]

@@ -13,7 +13,7 @@ use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_drivers::sim::dataset::polygon::mask_polygon;
 use vader_drivers::sim::dataset::{data_yaml, write_line};
 
-use crate::cli::exit;
+use super::exit;
 use crate::console::model::Update;
 use crate::console::review;
 

@@ -12,7 +12,7 @@ use vader_core::perception::fit::{Cost, FitOptions, fit};
 use vader_core::perception::ply::read_points;
 use vader_core::perception::pose::coarse_frame;
 
-use crate::cli::exit;
+use super::exit;
 
 /// The fit's data term on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
