@@ -3,7 +3,7 @@
 //! e-stop with the panic's message, and refuses a reset for the rest of the row.
 
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use vader_app::console::model::{LogEntry, RunStatus, Update};
 use vader_app::console::session::Sink;
@@ -12,6 +12,7 @@ use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Command, Event, HarvestOptions, Phase};
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
+use vader_testkit::wait;
 
 const WHY: &str = "the camera preview thread panicked: the window's feed is broken";
 
@@ -40,14 +41,9 @@ fn wait_for<T>(
     what: &str,
     found: impl Fn(&Update) -> Option<T>,
 ) -> T {
-    let began = Instant::now();
-    loop {
-        if let Some(t) = seen.lock().unwrap().iter().find_map(&found) {
-            return t;
-        }
-        assert!(began.elapsed() < Duration::from_secs(seconds), "no {what}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait::until_some(what, Duration::from_secs(seconds), || {
+        seen.lock().unwrap().iter().find_map(&found)
+    })
 }
 
 #[test]
@@ -97,14 +93,9 @@ fn a_worker_that_panics_stops_the_arms_and_latches_the_e_stop() {
             })
             .collect()
     };
-    let began = Instant::now();
-    while live().len() < 40 {
-        assert!(
-            began.elapsed() < Duration::from_secs(10),
-            "the sampler stopped reporting"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait::until("the sampler's 40 reports", Duration::from_secs(10), || {
+        live().len() >= 40
+    });
     let samples = live().split_off(10);
     assert!(samples.len() > 5, "the sampler still reports");
     let (first, last) = (&samples[0], samples.last().unwrap());

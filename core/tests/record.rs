@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use foxglove::messages::Log;
 use foxglove::messages::log::Level;
@@ -11,6 +12,7 @@ use vader_core::record::channels::{self, LOG, TRANSITIONS};
 use vader_core::record::messages::{CommandMessage, TransitionMessage, timestamp};
 use vader_core::record::reader::IN_FILE;
 use vader_core::record::{OpenError, Payload, Recorder, Recording};
+use vader_testkit::wait;
 
 fn scratch(name: &str) -> PathBuf {
     vader_testkit::scratch(&format!("record-{name}"))
@@ -247,11 +249,9 @@ fn a_writer_that_panics_says_so_and_its_file_keeps_what_was_written() {
     }
     // Work queued for the writer thread that panics there, on purpose.
     assert!(recorder.record_with(0, || panic!("a frame that cannot be encoded")));
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
-    while !recorder.stats().writer_died {
-        assert!(std::time::Instant::now() < deadline, "the writer lives on");
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
+    wait::until("the writer's death seen", Duration::from_secs(10), || {
+        recorder.stats().writer_died
+    });
     let stats = recorder.stats();
     assert_eq!(
         stats.error.as_deref(),

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::{self, Message};
 use vader_drivers::link::server::{HELLO_TIMEOUT, MAX_PENDING, MAX_REJECTED_IN_A_ROW};
 use vader_drivers::link::{ConsoleMessage, LinkConfig, LinkServer, Role, StationMessage};
+use vader_testkit::wait;
 
 const TOKEN: &str = "a-long-enough-shared-secret";
 
@@ -107,15 +108,9 @@ fn silent_connections_are_capped_and_dropped_in_bounded_time() {
     }
     assert!(began.elapsed() < HELLO_TIMEOUT + Duration::from_secs(4));
     // Each is counted as it is closed (a timed-out handshake drops its socket first).
-    let counted = Instant::now();
-    while (server.status().refused as usize) < MAX_PENDING + 20 {
-        assert!(
-            counted.elapsed() < Duration::from_secs(2),
-            "{:?}",
-            server.status()
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait::until("the flood refused", Duration::from_secs(2), || {
+        server.status().refused as usize >= MAX_PENDING + 20
+    });
     let status = server.status();
     assert!(status.stations.is_empty());
     assert_eq!(status.refused as usize, MAX_PENDING + 20);
@@ -239,11 +234,11 @@ fn an_admitted_controller_cannot_slip_a_bad_sample_in_and_is_dropped_for_garbage
         }
     }
     assert!(next(&mut station).is_none(), "still connected");
-    let began = Instant::now();
-    while server.status().controller().is_some() {
-        assert!(began.elapsed() < Duration::from_secs(2), "still in control");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait::until(
+        "the garbage station out of control",
+        Duration::from_secs(2),
+        || server.status().controller().is_none(),
+    );
     // And the next good station has control.
     in_control(&server);
 }

@@ -20,6 +20,7 @@ use vader_drivers::rigging::Rigging;
 use vader_drivers::sim::{Pacing, SharedWorld};
 use vader_drivers::xarm::controller::Controller;
 use vader_drivers::xarm::server::ControllerServer;
+use vader_testkit::wait::until as wait_until;
 
 const LOOPBACK: &str = "127.0.0.1";
 
@@ -44,14 +45,6 @@ fn xarm_at(server: &ControllerServer) -> ArmDriver {
         address: LOOPBACK.parse::<IpAddr>().unwrap(),
         command_port: server.command_addr().port(),
         report_port: server.report_addr().port(),
-    }
-}
-
-fn wait_until(what: &str, limit: Duration, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < limit, "gave up waiting for {what}");
-        std::thread::sleep(Duration::from_millis(10));
     }
 }
 
