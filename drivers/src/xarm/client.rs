@@ -20,7 +20,7 @@ use vader_core::robot::Joints;
 use vader_core::trajectory::{JointLimits, JointTrajectory};
 
 use super::controller::state;
-use super::protocol::{Register, Reply, Report, Request, floats};
+use super::protocol::{ProtocolError, Register, Reply, Report, Request, floats};
 
 /// Servo streaming period (the protocol's recommended 100 Hz at most).
 const SERVO_PERIOD: Duration = Duration::from_millis(10);
@@ -36,6 +36,35 @@ pub struct XArmAddress {
     pub report: SocketAddr,
     /// Connect and reply timeout.
     pub timeout: Duration,
+}
+
+/// Why a command got no answer; the link is lost after any of these.
+#[derive(Debug, Clone, thiserror::Error)]
+enum CallError {
+    /// The link was never made.
+    #[error("not connected")]
+    NotConnected,
+    /// The link was lost before, for this reason.
+    #[error("{0}")]
+    Lost(Arc<CallError>),
+    /// The request cannot be put in a frame.
+    #[error("{0}")]
+    Encode(ProtocolError),
+    /// The connection failed (a timeout included).
+    #[error("{0}")]
+    Io(Arc<io::Error>),
+    /// A reply that is not a frame of the protocol.
+    #[error("bad reply: {0}")]
+    Reply(ProtocolError),
+    /// The controller hung up.
+    #[error("the controller closed the connection")]
+    Closed,
+}
+
+impl From<io::Error> for CallError {
+    fn from(e: io::Error) -> CallError {
+        CallError::Io(Arc::new(e))
+    }
 }
 
 /// The command connection.
@@ -59,7 +88,7 @@ impl Link {
     }
 
     /// Sends one command and waits for its reply (replies to older transactions are skipped).
-    fn call(&mut self, register: Register, payload: Vec<u8>) -> Result<Reply, String> {
+    fn call(&mut self, register: Register, payload: Vec<u8>) -> Result<Reply, CallError> {
         let transaction = self.next;
         self.next = self.next.wrapping_add(1);
         let request = Request {
@@ -67,11 +96,11 @@ impl Link {
             register,
             payload,
         };
-        let bytes = request.encode().map_err(|e| e.to_string())?;
-        self.stream.write_all(&bytes).map_err(|e| e.to_string())?;
+        let bytes = request.encode().map_err(CallError::Encode)?;
+        self.stream.write_all(&bytes)?;
         let mut chunk = [0u8; 512];
         loop {
-            match Reply::decode(&self.buffer).map_err(|e| format!("bad reply: {e}"))? {
+            match Reply::decode(&self.buffer).map_err(CallError::Reply)? {
                 Some((reply, used)) => {
                     self.buffer.drain(..used);
                     if reply.transaction == transaction {
@@ -79,9 +108,9 @@ impl Link {
                     }
                 }
                 None => {
-                    let n = self.stream.read(&mut chunk).map_err(|e| e.to_string())?;
+                    let n = self.stream.read(&mut chunk)?;
                     if n == 0 {
-                        return Err("the controller closed the connection".into());
+                        return Err(CallError::Closed);
                     }
                     self.buffer.extend_from_slice(&chunk[..n]);
                 }
@@ -102,7 +131,7 @@ struct Shared {
     link: Mutex<Option<Link>>,
     reports: Mutex<Reports>,
     /// Why the link was lost, if it was.
-    lost: Mutex<Option<String>>,
+    lost: Mutex<Option<Arc<CallError>>>,
     /// The controller's error code, once seen.
     error: Mutex<Option<u8>>,
 }
@@ -114,12 +143,12 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 impl Shared {
     /// One command over the link; a transport failure loses the link, an error flag records the
     /// controller's error.
-    fn call(&self, register: Register, payload: Vec<u8>) -> Result<Reply, String> {
+    fn call(&self, register: Register, payload: Vec<u8>) -> Result<Reply, CallError> {
         let mut link = lock(&self.link);
         let Some(l) = link.as_mut() else {
             return Err(lock(&self.lost)
                 .clone()
-                .unwrap_or_else(|| "not connected".into()));
+                .map_or(CallError::NotConnected, CallError::Lost));
         };
         let answer = l.call(register, payload).and_then(|reply| {
             if reply.status.error() && register != Register::GetError {
@@ -132,7 +161,7 @@ impl Shared {
             Ok(reply) => Ok(reply),
             Err(e) => {
                 *link = None;
-                *lock(&self.lost) = Some(e.clone());
+                *lock(&self.lost) = Some(Arc::new(e.clone()));
                 Err(e)
             }
         }
@@ -235,7 +264,7 @@ impl XArm {
         let reply = self
             .shared
             .call(register, payload)
-            .map_err(|e| self.disconnected(e))?;
+            .map_err(|e| self.disconnected(e.to_string()))?;
         if let Some(code) = *lock(&self.shared.error) {
             return Err(HalError::Faulted {
                 device: self.name.clone(),
@@ -284,7 +313,7 @@ impl XArm {
 
     fn state_now(&self) -> Result<ArmState, HalError> {
         if let Some(why) = lock(&self.shared.lost).clone() {
-            return Err(self.disconnected(why));
+            return Err(self.disconnected(why.to_string()));
         }
         let reports = lock(&self.shared.reports);
         if let Some(why) = reports.lost.clone() {
@@ -441,10 +470,10 @@ impl Arm for XArm {
         }
         self.shared
             .call(Register::CleanError, vec![])
-            .map_err(|e| self.disconnected(e))?;
+            .map_err(|e| self.disconnected(e.to_string()))?;
         self.shared
             .call(Register::CleanWarning, vec![])
-            .map_err(|e| self.disconnected(e))?;
+            .map_err(|e| self.disconnected(e.to_string()))?;
         *lock(&self.shared.error) = None;
         self.command(Register::MotionEnable, vec![8, 1])?;
         let mode = if self.servo_mode { 1 } else { 0 };
