@@ -11,7 +11,7 @@ use crate::harvest::motion::{Move, plan_move};
 use crate::planning::Schedule;
 use crate::robot::Joints;
 
-use super::{Harvester, Stop, device};
+use super::{Harvester, PlanGate, Stop, device};
 
 impl Harvester {
     pub(super) fn joints(&mut self) -> Result<Vec<Joints>, Stop> {
@@ -29,19 +29,19 @@ impl Harvester {
         self.execute(
             "both arms home",
             &Move::Free { goals, wall: None },
-            false,
+            PlanGate::Open,
             Failure::PlanningTimeout,
         )
     }
 
-    /// Plans `motion` from where the arms stand, has it approved when `gated` and plans are
-    /// gated, and runs it; after a pause it is planned again. A plan that cannot be made fails
-    /// as `fails_as`.
+    /// Plans `motion` from where the arms stand, has it approved when `gate` asks the operator
+    /// and plans are gated, and runs it; after a pause it is planned again. A plan that cannot
+    /// be made fails as `fails_as`.
     pub(super) fn execute(
         &mut self,
         what: &str,
         motion: &Move,
-        gated: bool,
+        gate: PlanGate,
         fails_as: Failure,
     ) -> Result<(), Stop> {
         loop {
@@ -62,7 +62,10 @@ impl Harvester {
                 schedule: schedule.clone(),
                 compute,
             });
-            if gated && self.options.gates == Gates::Plans && !self.approve(Approval::Plan)? {
+            if gate == PlanGate::Operator
+                && self.options.gates == Gates::Plans
+                && !self.approve(Approval::Plan)?
+            {
                 return Err(Stop::Failed(
                     Failure::Operator,
                     format!("{what}: plan rejected"),

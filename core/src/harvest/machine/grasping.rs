@@ -13,7 +13,7 @@ use crate::harvest::motion::{Line, Move};
 use crate::perception::pose::PepperEstimate;
 use crate::robot::Joints;
 
-use super::{Harvester, PROVISIONAL_CUT, PreGrasp, Stop};
+use super::{Harvester, PROVISIONAL_CUT, PlanGate, PreGrasp, Stop};
 
 /// Why no candidate of a tool could be chosen.
 #[derive(Debug, Error)]
@@ -212,7 +212,7 @@ impl Harvester {
                 .execute(
                     &format!("{name} to its approach"),
                     &to_start,
-                    true,
+                    PlanGate::Operator,
                     Failure::PlanningTimeout,
                 )
                 .and_then(|()| {
@@ -229,7 +229,7 @@ impl Harvester {
                             self.execute(
                                 &format!("{name} over to the corrected cut"),
                                 &over,
-                                true,
+                                PlanGate::Operator,
                                 Failure::PlanningTimeout,
                             )?;
                             chosen.candidate = aimed;
@@ -243,7 +243,7 @@ impl Harvester {
                     self.execute(
                         &format!("{name} straight in"),
                         &line,
-                        true,
+                        PlanGate::Operator,
                         Failure::PlanningTimeout,
                     )
                 });
@@ -258,8 +258,9 @@ impl Harvester {
         Err(Stop::Failed(Failure::PlanningTimeout, why.join("; then ")))
     }
 
-    /// Both arms home, then the gripper over the bin and open; plans are gated when `gated`.
-    pub(super) fn store(&mut self, gated: bool) -> Result<(), Stop> {
+    /// Both arms home, then the gripper over the bin and open; the bin's plan is approved as
+    /// `gate` says.
+    pub(super) fn store(&mut self, gate: PlanGate) -> Result<(), Stop> {
         // Through home: the straight way from the plant to the bin can sweep the held fruit
         // and the palm through branches; home is clear of them.
         self.back_away()?;
@@ -280,12 +281,7 @@ impl Harvester {
             goals: vec![(self.gripper, storage)],
             wall: None,
         };
-        self.execute(
-            "gripper to the bin",
-            &to_bin,
-            gated,
-            Failure::StorageTimeout,
-        )?;
+        self.execute("gripper to the bin", &to_bin, gate, Failure::StorageTimeout)?;
         self.actuate(ToolRole::Gripper, self.options.gripper_open)
     }
 }

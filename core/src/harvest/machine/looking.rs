@@ -14,7 +14,7 @@ use crate::harvest::scan::{SurveyViews, survey_for};
 use crate::perception::pose::PepperEstimate;
 use crate::robot::Joints;
 
-use super::{Harvester, PreGrasp, Stop};
+use super::{Harvester, Look, PlanGate, PreGrasp, Stop};
 
 impl Harvester {
     /// The survey views, solved now if not yet.
@@ -55,11 +55,11 @@ impl Harvester {
         Ok(perception.estimates)
     }
 
-    /// Looks from home, then (when `survey`) from each survey view and back home; a pepper
+    /// Looks from home, then (for [`Look::Survey`]) from each survey view and back home; a pepper
     /// seen twice (within `same_pepper`) keeps its first estimate (and the other's peduncle). A survey view that cannot be
     /// planned is left out. Without a survey, the last survey's estimates are added to what home
     /// sees.
-    pub(super) fn scan(&mut self, survey: bool) -> Result<Vec<PepperEstimate>, Stop> {
+    pub(super) fn scan(&mut self, look: Look) -> Result<Vec<PepperEstimate>, Stop> {
         let mut estimates = self.perceive(Stage::Scan)?;
         // A pepper seen twice keeps its first estimate, with the peduncle of the second when
         // only that one saw it.
@@ -77,7 +77,7 @@ impl Harvester {
             }
         };
         let same = self.options.same_pepper;
-        if !survey {
+        if look == Look::FromHome {
             add(&mut estimates, self.remembered.clone(), same);
             return Ok(estimates);
         }
@@ -105,7 +105,12 @@ impl Harvester {
             goals: view.to_vec(),
             wall: None,
         };
-        match self.execute("survey view", &motion, false, Failure::PlanningTimeout) {
+        match self.execute(
+            "survey view",
+            &motion,
+            PlanGate::Open,
+            Failure::PlanningTimeout,
+        ) {
             Ok(()) => Ok(true),
             Err(Stop::Failed(..)) => Ok(false),
             Err(stop) => Err(stop),
@@ -128,7 +133,7 @@ impl Harvester {
             ],
             wall: Some(target.centre.y),
         };
-        self.execute(what, &motion, true, Failure::PlanningTimeout)
+        self.execute(what, &motion, PlanGate::Operator, Failure::PlanningTimeout)
     }
 
     /// The fine estimate, from up to [`HarvestOptions::looks`] looks: the first from where

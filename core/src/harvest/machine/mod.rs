@@ -46,6 +46,25 @@ use crate::robot::rig::MotionConfig;
 
 mod execution;
 mod grasping;
+
+/// Whether a motion's plan waits for the operator when plans are gated ([`Gates::Plans`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PlanGate {
+    /// A harvesting motion (an approach, a cut, the way to the bin with a fruit): shown and
+    /// approved before it runs.
+    Operator,
+    /// A motion the operator does not approve: a survey view, the way home, backing away.
+    Open,
+}
+
+/// Where the scan looks from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Look {
+    /// From home, then from each survey view and back home.
+    Survey,
+    /// From home only, adding what the last survey saw.
+    FromHome,
+}
 mod looking;
 mod operator;
 mod plant_world;
@@ -427,15 +446,18 @@ impl Harvester {
                 Phase::Store,
                 "the gripper is closed: letting go over the bin first",
             );
-            self.store(false)?;
+            self.store(PlanGate::Open)?;
             self.enter(Phase::Home, "gripper open");
         }
         self.actuate(ToolRole::Cutter, self.options.cutter_open)?;
         self.go_home()?;
-        let first_survey = self.remembered.is_empty();
-        let mut chosen = self.scan_and_select(first_survey)?;
-        if chosen.is_none() && !first_survey {
-            chosen = self.scan_and_select(true)?;
+        let first = match self.remembered.is_empty() {
+            true => Look::Survey,
+            false => Look::FromHome,
+        };
+        let mut chosen = self.scan_and_select(first)?;
+        if chosen.is_none() && first == Look::FromHome {
+            chosen = self.scan_and_select(Look::Survey)?;
         }
         let Some((target, pre_grasp)) = chosen else {
             return self.drive_for_one_beyond_reach();
@@ -500,15 +522,15 @@ impl Harvester {
     }
 
     /// The scan (with the survey or not) and the selection of a target.
-    fn scan_and_select(
-        &mut self,
-        survey: bool,
-    ) -> Result<Option<(PepperEstimate, PreGrasp)>, Stop> {
+    fn scan_and_select(&mut self, look: Look) -> Result<Option<(PepperEstimate, PreGrasp)>, Stop> {
         self.enter(
             Phase::Scan,
-            if survey { "survey" } else { "look from home" },
+            match look {
+                Look::Survey => "survey",
+                Look::FromHome => "look from home",
+            },
         );
-        let estimates = self.scan(survey)?;
+        let estimates = self.scan(look)?;
         self.scanned = self.now();
         self.enter(
             Phase::Select,
@@ -589,10 +611,15 @@ impl Harvester {
                 min_fraction: 0.0,
             },
         ]);
-        self.execute("both tools back", &back, true, Failure::PlanningTimeout)?;
+        self.execute(
+            "both tools back",
+            &back,
+            PlanGate::Operator,
+            Failure::PlanningTimeout,
+        )?;
         self.mark();
         self.enter(Phase::Store, "retracted");
-        self.store(true)?;
+        self.store(PlanGate::Operator)?;
         self.enter(Phase::Home, "fruit let go over the bin");
         self.go_home()
     }

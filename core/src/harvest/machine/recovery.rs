@@ -9,7 +9,7 @@ use crate::harvest::command::Command;
 use crate::harvest::event::{Failure, Phase};
 use crate::harvest::motion::{Line, Move};
 
-use super::{Harvester, NEAR_PLANT, Stop, device};
+use super::{Harvester, NEAR_PLANT, PlanGate, Stop, device};
 
 impl Harvester {
     /// Brings the rig back after a stop; `Ok(Some)` when another stop came on the way, `Err`
@@ -133,7 +133,7 @@ impl Harvester {
         self.execute(
             "back away",
             &Move::Lines(lines),
-            false,
+            PlanGate::Open,
             Failure::PlanningTimeout,
         )
     }
