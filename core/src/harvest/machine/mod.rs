@@ -197,12 +197,28 @@ struct BeyondReach {
     drive_to: f64,
 }
 
+/// The stages of an attempt whose ends its cycle record times.
+#[derive(Debug, Clone, Copy)]
+enum TimedStage {
+    /// Both arms to the fruit, until the gripper has closed on it.
+    Approach,
+    /// The cutter in, the cut, and both tools back out.
+    Cut,
+}
+
+/// When an attempt's timed stages ended, clock time, s.
+#[derive(Debug, Default)]
+struct StageEnds {
+    approach: Option<Seconds>,
+    cut: Option<Seconds>,
+}
+
 /// The target being worked on.
 struct Attempt {
     coarse: PepperEstimate,
     fine: Option<PepperEstimate>,
-    /// Clock time at the ends of the approach and the cut.
-    marks: Vec<Seconds>,
+    /// When its approach and its cut ended (clock time, s), once they have.
+    ends: StageEnds,
     /// Which attempt at the target, from 1.
     number: usize,
     /// Looks from the pre-grasp views so far.
@@ -470,7 +486,7 @@ impl Harvester {
         self.attempt = Some(Attempt {
             coarse: target.clone(),
             fine: None,
-            marks: Vec::new(),
+            ends: StageEnds::default(),
             number: self.attempts_at(&at) + 1,
             looks: 0,
             corrected: false,
@@ -544,13 +560,15 @@ impl Harvester {
             return;
         };
         let end = self.now();
-        let mark = |i: usize| attempt.marks.get(i).copied().unwrap_or(end);
+        // A stage the attempt never finished ends with the cycle.
+        let approached = attempt.ends.approach.unwrap_or(end);
+        let cut = attempt.ends.cut.unwrap_or(end);
         let times = PhaseTimes {
             perception_planning: self.compute.as_secs_f64(),
             scan: self.scanned - self.cycle_began,
-            approach: mark(0) - self.scanned,
-            cut: mark(1) - mark(0),
-            storage: end - mark(1),
+            approach: approached - self.scanned,
+            cut: cut - approached,
+            storage: end - cut,
         };
         let record = CycleRecord {
             index: self.cycles.len(),
@@ -569,10 +587,15 @@ impl Harvester {
         self.cycles.push(record);
     }
 
-    fn mark(&mut self) {
+    /// Notes that the attempt's `stage` ended now (the first time it does).
+    fn mark(&mut self, stage: TimedStage) {
         let now = self.now();
         if let Some(a) = &mut self.attempt {
-            a.marks.push(now);
+            let end = match stage {
+                TimedStage::Approach => &mut a.ends.approach,
+                TimedStage::Cut => &mut a.ends.cut,
+            };
+            end.get_or_insert(now);
         }
     }
 
@@ -592,7 +615,7 @@ impl Harvester {
         let held = self.approach(&fine, ToolRole::Gripper, grasp)?;
         self.enter(Phase::Grasp, "gripper at the fruit");
         self.actuate(ToolRole::Gripper, self.options.gripper_closed)?;
-        self.mark();
+        self.mark(TimedStage::Approach);
         self.enter(Phase::CutterApproach, "gripper closed");
         let cut = self.approach(&fine, ToolRole::Cutter, 0)?;
         self.enter(Phase::Cut, "cutter at the peduncle");
@@ -617,7 +640,7 @@ impl Harvester {
             PlanGate::Operator,
             Failure::PlanningTimeout,
         )?;
-        self.mark();
+        self.mark(TimedStage::Cut);
         self.enter(Phase::Store, "retracted");
         self.store(PlanGate::Operator)?;
         self.enter(Phase::Home, "fruit let go over the bin");
