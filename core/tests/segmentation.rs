@@ -1,8 +1,14 @@
 //! YOLO segmentation decoding against hand-built model outputs, letterboxing and model metadata;
-//! and the runtime's errors for missing or broken models.
+//! and what [`Segmentation`] makes of its models' answers (class names, thresholds, crops),
+//! with scripted models standing behind the [`Segmenter`] trait. (ONNX Runtime's own refusals
+//! are tested with its implementation, in `drivers/tests/onnx.rs`.)
 
+use std::sync::{Arc, Mutex};
+
+use vader_core::camera::PixelBox;
+use vader_core::perception::segmentation::{FRUIT, PEDUNCLE, STEM};
 use vader_core::perception::yolo::{DecodeOptions, Letterbox, ModelFormatError, ModelInfo, decode};
-use vader_core::perception::{Segmenter, SegmenterError};
+use vader_core::perception::{Detection, Mask, Models, Segmentation, Segmenter, SegmenterError};
 
 /// A tensor's shape and data.
 type Output = (Vec<i64>, Vec<f32>);
@@ -223,21 +229,144 @@ fn model_metadata_is_parsed_or_refused_clearly() {
     }
 }
 
+/// What a scripted model was asked: the image size and the per-class score floors.
+type Asked = Arc<Mutex<Vec<((u32, u32), Vec<f32>)>>>;
+
+/// A model that answers every frame with the same detections and notes what it was asked.
+struct Scripted {
+    info: ModelInfo,
+    answer: Vec<Detection>,
+    asked: Asked,
+}
+
+impl Scripted {
+    fn boxed(names: &str, answer: Vec<Detection>) -> (Box<dyn Segmenter>, Asked) {
+        let asked = Asked::default();
+        let info = ModelInfo::from_metadata(Some(names), Some("[64, 64]")).unwrap();
+        let model = Scripted {
+            info,
+            answer,
+            asked: asked.clone(),
+        };
+        (Box::new(model), asked)
+    }
+}
+
+impl Segmenter for Scripted {
+    fn info(&self) -> &ModelInfo {
+        &self.info
+    }
+
+    fn segment(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        options: &DecodeOptions,
+    ) -> Result<Vec<Detection>, SegmenterError> {
+        SegmenterError::check_image(rgb, width, height)?;
+        let floors = options.min_score.clone();
+        self.asked.lock().unwrap().push(((width, height), floors));
+        Ok(self.answer.clone())
+    }
+}
+
+/// A detection of `class` whose box and mask cover `region`.
+fn detection(class: usize, region: PixelBox) -> Detection {
+    Detection {
+        class,
+        score: 0.9,
+        bbox: [
+            region.x0 as f32,
+            region.y0 as f32,
+            region.x1 as f32,
+            region.y1 as f32,
+        ],
+        mask: Mask {
+            region,
+            data: vec![1; (region.width() * region.height()) as usize],
+        },
+    }
+}
+
+fn pixel_box(x0: u32, y0: u32, x1: u32, y1: u32) -> PixelBox {
+    PixelBox { x0, y0, x1, y1 }
+}
+
 #[test]
-fn missing_and_corrupt_models_fail_with_the_path() {
-    let missing = std::path::Path::new("/nonexistent/model.onnx");
-    let err = Segmenter::load(missing, 1).err().expect("no model there");
-    assert!(
-        matches!(err, SegmenterError::Model { .. }) && err.to_string().contains("no such file"),
-        "{err}"
+fn one_model_s_classes_come_back_as_fruit_peduncle_and_stem_whatever_their_order() {
+    let region = pixel_box(10, 10, 20, 20);
+    let (model, asked) = Scripted::boxed(
+        "{0: 'stem', 1: 'pepper', 2: 'peduncle'}",
+        vec![
+            detection(1, region),
+            detection(2, region),
+            detection(0, region),
+        ],
     );
-    let dir = vader_testkit::scratch("seg");
-    std::fs::create_dir_all(&dir).unwrap();
-    let corrupt = dir.join("corrupt.onnx");
-    std::fs::write(&corrupt, b"this is not a protobuf").unwrap();
-    let err = Segmenter::load(&corrupt, 1)
-        .err()
-        .expect("garbage is refused");
-    assert!(err.to_string().contains("corrupt.onnx"), "{err}");
-    std::fs::remove_dir_all(&dir).ok();
+    let mut segmentation = Segmentation::new(Models::Single(model));
+    segmentation.fruit_score = 0.5;
+    segmentation.peduncle_score = 0.4;
+    segmentation.stem_score = 0.3;
+    let found = segmentation.segment(&vec![0; 64 * 48 * 3], 64, 48).unwrap();
+    let classes: Vec<usize> = found.iter().map(|d| d.class).collect();
+    assert_eq!(classes, [FRUIT, PEDUNCLE, STEM]);
+    // Each class is kept at its own floor, in the model's class order.
+    assert_eq!(*asked.lock().unwrap(), [((64, 48), vec![0.3, 0.5, 0.4])]);
+}
+
+#[test]
+fn the_two_model_set_up_asks_for_peduncles_on_a_grown_crop_and_maps_them_back() {
+    // A 40 x 50 fruit at (100, 100) in a 640 x 480 frame: grown by 0.6 of 50 = 30 px a side.
+    let fruit_region = pixel_box(100, 100, 140, 150);
+    let (fruit, fruit_asked) = Scripted::boxed(
+        "{0: 'pepper', 1: 'stem'}",
+        vec![
+            detection(0, fruit_region),
+            detection(1, pixel_box(0, 0, 5, 400)),
+        ],
+    );
+    let (peduncle, peduncle_asked) = Scripted::boxed(
+        "{0: 'pepper', 1: 'peduncle'}",
+        vec![detection(1, pixel_box(10, 5, 20, 15))],
+    );
+    let mut segmentation = Segmentation::new(Models::TwoStage { fruit, peduncle });
+    let found = segmentation
+        .segment(&vec![0; 640 * 480 * 3], 640, 480)
+        .unwrap();
+    assert_eq!(found.len(), 3, "{found:?}");
+    assert_eq!(
+        (found[0].class, found[0].mask.region),
+        (FRUIT, fruit_region)
+    );
+    assert_eq!(found[1].class, PEDUNCLE);
+    assert_eq!(found[1].mask.region, pixel_box(80, 75, 90, 85));
+    assert_eq!(found[1].bbox, [80.0, 75.0, 90.0, 85.0]);
+    assert_eq!(found[2].class, STEM);
+    // The frame model never keeps its own peduncles (it has none); the crop model keeps only them.
+    let stem = Segmentation::DEFAULT_STEM_SCORE;
+    let fruit_floor = Segmentation::DEFAULT_FRUIT_SCORE;
+    assert_eq!(
+        *fruit_asked.lock().unwrap(),
+        [((640, 480), vec![fruit_floor, stem])]
+    );
+    let peduncle_floor = Segmentation::DEFAULT_PEDUNCLE_SCORE;
+    assert_eq!(
+        *peduncle_asked.lock().unwrap(),
+        [((100, 110), vec![f32::INFINITY, peduncle_floor])]
+    );
+}
+
+#[test]
+fn a_model_without_the_needed_class_is_refused_by_name() {
+    let (model, asked) = Scripted::boxed("{0: 'leaf', 1: 'peduncle'}", vec![]);
+    let mut segmentation = Segmentation::new(Models::Single(model));
+    match segmentation.segment(&[0; 8 * 8 * 3], 8, 8) {
+        Err(SegmenterError::MissingClass { class, names }) => {
+            assert_eq!(class, "pepper");
+            assert_eq!(names, ["leaf", "peduncle"]);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(asked.lock().unwrap().is_empty(), "nothing ran");
 }

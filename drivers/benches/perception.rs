@@ -6,18 +6,12 @@ use nalgebra::Vector3;
 use vader_core::camera::look_at;
 use vader_core::perception::pose::{Observation, PoseOptions, estimate};
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
-use vader_core::perception::{Models, Segmentation, Segmenter};
+use vader_core::perception::{Models, Segmentation};
 use vader_drivers::sim::{CameraRig, Scene, SceneConfig, SimConfig, SimWorld};
 
-const MODEL: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../assets/models/pepper_seg.onnx"
-);
-
 fn segmentation(threads: usize) -> Segmentation {
-    let model = Segmenter::load(std::path::Path::new(MODEL), threads)
-        .expect("the shipped model and ONNX Runtime (./setup)");
-    Segmentation::new(Models::Single(model))
+    let model = vader_testkit::segmenter("pepper_seg.onnx", threads);
+    Segmentation::new(Models::Single(Box::new(model)))
 }
 
 fn perception(c: &mut Criterion) {

@@ -1,6 +1,6 @@
 //! The test kit: what the test crates (`core/tests`, `drivers/tests`, `app/tests`, `tests/`)
-//! share, so that none rebuilds the world by hand: the shipped assets and rig, scratch folders,
-//! the simplest scenes, and waiting for a condition with a deadline instead of sleeping a fixed
+//! share, so that none rebuilds the world by hand: the shipped assets, rig and segmentation
+//! models, scratch folders, the simplest scenes, and waiting for a condition with a deadline instead of sleeping a fixed
 //! time.
 //!
 //! Unit tests inside `vader-core` cannot use it (it depends on the core: the core would be built
@@ -16,6 +16,7 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use vader_core::robot::Rig;
+use vader_drivers::onnx::OnnxSegmenter;
 
 /// The checkout's `assets/` folder.
 pub fn assets() -> PathBuf {
@@ -25,6 +26,17 @@ pub fn assets() -> PathBuf {
 /// The shipped rig's file, `assets/rig.toml`.
 pub fn rig_file() -> PathBuf {
     assets().join("rig.toml")
+}
+
+/// A shipped segmentation model's file, `assets/models/<name>`.
+pub fn model_file(name: &str) -> PathBuf {
+    assets().join("models").join(name)
+}
+
+/// A shipped segmentation model (`pepper_seg.onnx`, the frame model with a stem class, or
+/// `peduncle_seg.onnx`, the crop stage's), loaded on `threads` threads.
+pub fn segmenter(name: &str, threads: usize) -> OnnxSegmenter {
+    OnnxSegmenter::load(&model_file(name), threads).expect("the shipped model loads")
 }
 
 /// The shipped rig, parsed once per test binary.

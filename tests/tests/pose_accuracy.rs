@@ -27,22 +27,14 @@ enum Masks {
 
 impl Masks {
     fn model() -> Masks {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../assets/models/pepper_seg.onnx"
-        );
-        let model = Segmenter::load(std::path::Path::new(path), 2).unwrap();
-        Masks::Model(Box::new(Segmentation::new(Models::Single(model))))
+        let model = vader_testkit::segmenter("pepper_seg.onnx", 2);
+        Masks::Model(Box::new(Segmentation::new(Models::Single(Box::new(model)))))
     }
 
     /// The shipped pair: the frame model, and the crop stage's own model.
     fn two_stage() -> Masks {
-        let load = |name: &str| {
-            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("../assets/models")
-                .join(name);
-            Segmenter::load(&path, 2).unwrap()
-        };
+        let load =
+            |name: &str| -> Box<dyn Segmenter> { Box::new(vader_testkit::segmenter(name, 2)) };
         Masks::Model(Box::new(Segmentation::new(Models::TwoStage {
             fruit: load("pepper_seg.onnx"),
             peduncle: load("peduncle_seg.onnx"),

@@ -10,16 +10,12 @@ use rand_pcg::Pcg64Mcg;
 use vader_core::camera::Intrinsics;
 use vader_core::hal::PixelClass;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE, STEM};
-use vader_core::perception::{Models, Segmentation, Segmenter};
+use vader_core::perception::{Models, Segmentation, Segmenter, SegmenterError};
 use vader_drivers::sim::dataset::{scene_config, viewpoint};
 use vader_drivers::sim::render::RawFrame;
 use vader_drivers::sim::scene::Pepper;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
-
-const MODEL: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../assets/models/pepper_seg.onnx"
-);
+use vader_testkit::segmenter;
 
 fn pixels_of(raw: &RawFrame, class: PixelClass, instance: u32) -> Vec<usize> {
     let wanted = class as u32 | instance << 8;
@@ -31,14 +27,9 @@ fn pixels_of(raw: &RawFrame, class: PixelClass, instance: u32) -> Vec<usize> {
         .collect()
 }
 
-/// The crop stage's shipped model (the two-class model the frame model was tuned from).
-const PEDUNCLE_MODEL: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../assets/models/peduncle_seg.onnx"
-);
-
-fn load() -> Segmenter {
-    Segmenter::load(std::path::Path::new(MODEL), 2).unwrap()
+/// The frame model, boxed for a [`Models`] set-up.
+fn load() -> Box<dyn Segmenter> {
+    Box::new(segmenter("pepper_seg.onnx", 2))
 }
 
 /// Pixels of a pepper's whole silhouette from a camera at `pose` with intrinsics `k`, as (inside
@@ -216,7 +207,8 @@ fn the_two_model_set_up_finds_peduncles_on_crops() {
     } = recall(
         Models::TwoStage {
             fruit: load(),
-            peduncle: Segmenter::load(std::path::Path::new(PEDUNCLE_MODEL), 2).unwrap(),
+            // The crop stage's model: the two-class model the frame model was tuned from.
+            peduncle: Box::new(segmenter("peduncle_seg.onnx", 2)),
         },
         20,
     );
@@ -239,13 +231,26 @@ fn the_model_describes_itself_and_refuses_bad_images() {
     let mut model = load();
     let info = model.info().clone();
     assert_eq!(info.names, ["pepper", "peduncle", "stem"]);
-    let crops = Segmenter::load(std::path::Path::new(PEDUNCLE_MODEL), 1).unwrap();
+    let crops = segmenter("peduncle_seg.onnx", 1);
     assert_eq!(crops.info().names, ["pepper", "peduncle"]);
     assert_eq!((info.input_width, info.input_height), (320, 320));
     let options = vader_core::perception::DecodeOptions::default();
     let err = model.segment(&[0u8; 100], 848, 480, &options).unwrap_err();
-    assert!(err.to_string().contains("848x480"), "{err}");
-    assert!(model.segment(&[], 0, 0, &options).is_err());
+    assert!(
+        matches!(
+            err,
+            SegmenterError::Image {
+                bytes: 100,
+                width: 848,
+                height: 480
+            }
+        ),
+        "{err}"
+    );
+    assert!(matches!(
+        model.segment(&[], 0, 0, &options),
+        Err(SegmenterError::Image { .. })
+    ));
     // Any image size letterboxes: a grey square has no fruit.
     let grey = vec![128u8; 200 * 150 * 3];
     assert!(

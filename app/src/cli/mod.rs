@@ -13,6 +13,7 @@ use clap::{Parser, Subcommand};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
 use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
+use vader_drivers::onnx::LibrarySearch;
 
 mod campaign;
 mod campaign_record;
@@ -43,6 +44,10 @@ struct Cli {
     /// Rig description (default: $VADER_RIG, else assets/rig.toml of this checkout).
     #[arg(long, global = true, value_name = "FILE")]
     rig: Option<PathBuf>,
+    /// The ONNX Runtime library file (default: $ORT_DYLIB_PATH, else the copy ./setup puts in
+    /// .deps/python/onnxruntime/capi of the working folder or of a folder above `vader`).
+    #[arg(long, global = true, value_name = "FILE")]
+    onnx_runtime: Option<PathBuf>,
     /// Without a subcommand: the operator console on the built-in simulator.
     #[command(flatten)]
     console: console::ConsoleArgs,
@@ -272,6 +277,9 @@ fn one_line(e: &anyhow::Error) -> String {
 }
 
 fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
+    if let Some(library) = cli.onnx_runtime {
+        vader_drivers::onnx::configure(LibrarySearch::file("--onnx-runtime", library));
+    }
     let rig_path = rig_path(cli.rig);
     let rig = Rig::load(&rig_path).with_context(|| "cannot load the rig".to_string())?;
     tracing::info!(path = %rig_path.display(), arms = rig.arms.len(), "rig loaded");

@@ -125,21 +125,15 @@ pub fn detect(
 ) -> Result<i32> {
     use vader_core::camera::Intrinsics;
     use vader_core::hal::RgbdFrame;
+    use vader_core::perception::Segmentation;
     use vader_core::perception::pose::{Observation, PoseOptions, estimate};
     use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
-    use vader_core::perception::{Models, Segmentation, Segmenter};
 
     let rgb = image::open(image_path)
         .with_context(|| format!("cannot read {}", image_path.display()))?
         .to_rgb8();
     let (width, height) = rgb.dimensions();
-    let models = match peduncle_model {
-        None => Models::Single(Segmenter::load(model, 2)?),
-        Some(p) => Models::TwoStage {
-            fruit: Segmenter::load(model, 2)?,
-            peduncle: Segmenter::load(p, 2)?,
-        },
-    };
+    let models = vader_drivers::onnx::load_models(model, peduncle_model, 2)?;
     let mut segmentation = Segmentation::new(models);
     let started = std::time::Instant::now();
     let detections = segmentation.segment(rgb.as_raw(), width, height)?;

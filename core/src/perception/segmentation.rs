@@ -6,7 +6,7 @@
 
 use crate::camera::PixelBox;
 
-use super::runtime::{Segmenter, SegmenterError};
+use super::segmenter::{Segmenter, SegmenterError};
 use super::yolo::{DecodeOptions, Detection, Mask};
 
 /// Class index of fruit in [`Segmentation::segment`]'s output.
@@ -21,13 +21,13 @@ pub const CROP_GROWTH: f64 = 0.6;
 /// Which models run.
 pub enum Models {
     /// One model with classes `pepper` and `peduncle`.
-    Single(Segmenter),
+    Single(Box<dyn Segmenter>),
     /// A fruit model on the frame and a peduncle model on crops.
     TwoStage {
         /// Finds `pepper`.
-        fruit: Segmenter,
+        fruit: Box<dyn Segmenter>,
         /// Finds `peduncle` on crops around each fruit.
-        peduncle: Segmenter,
+        peduncle: Box<dyn Segmenter>,
     },
 }
 
@@ -43,17 +43,18 @@ pub struct Segmentation {
     pub stem_score: f32,
 }
 
-fn class_of(segmenter: &Segmenter, name: &str) -> Result<usize, SegmenterError> {
-    segmenter.info().class(name).ok_or_else(|| {
-        SegmenterError::Inference(format!(
-            "the model has no class `{name}` (it has {:?})",
-            segmenter.info().names
-        ))
-    })
+fn class_of(segmenter: &dyn Segmenter, name: &'static str) -> Result<usize, SegmenterError> {
+    segmenter
+        .info()
+        .class(name)
+        .ok_or_else(|| SegmenterError::MissingClass {
+            class: name,
+            names: segmenter.info().names.clone(),
+        })
 }
 
 /// Score thresholds for a model: each `(class, score)` given, never anything else.
-fn thresholds(segmenter: &Segmenter, kept: &[Option<(usize, f32)>]) -> DecodeOptions {
+fn thresholds(segmenter: &dyn Segmenter, kept: &[Option<(usize, f32)>]) -> DecodeOptions {
     let mut min_score = vec![f32::INFINITY; segmenter.info().names.len()];
     for &(class, score) in kept.iter().flatten() {
         min_score[class] = score;
@@ -116,10 +117,13 @@ impl Segmentation {
     ) -> Result<Vec<Detection>, SegmenterError> {
         match &mut self.models {
             Models::Single(model) => {
-                let (f, p) = (class_of(model, "pepper")?, class_of(model, "peduncle")?);
+                let (f, p) = (
+                    class_of(model.as_ref(), "pepper")?,
+                    class_of(model.as_ref(), "peduncle")?,
+                );
                 let stem = model.info().class("stem");
                 let options = thresholds(
-                    model,
+                    model.as_ref(),
                     &[
                         Some((f, self.fruit_score)),
                         Some((p, self.peduncle_score)),
@@ -140,10 +144,10 @@ impl Segmentation {
                     .collect())
             }
             Models::TwoStage { fruit, peduncle } => {
-                let f = class_of(fruit, "pepper")?;
+                let f = class_of(fruit.as_ref(), "pepper")?;
                 let stem = fruit.info().class("stem");
                 let options = thresholds(
-                    fruit,
+                    fruit.as_ref(),
                     &[
                         Some((f, self.fruit_score)),
                         stem.map(|s| (s, self.stem_score)),
@@ -153,8 +157,8 @@ impl Segmentation {
                     .segment(rgb, width, height, &options)?
                     .into_iter()
                     .partition(|d| d.class == f);
-                let p = class_of(peduncle, "peduncle")?;
-                let crop_options = thresholds(peduncle, &[Some((p, self.peduncle_score))]);
+                let p = class_of(peduncle.as_ref(), "peduncle")?;
+                let crop_options = thresholds(peduncle.as_ref(), &[Some((p, self.peduncle_score))]);
                 let mut out = Vec::new();
                 for mut d in fruits {
                     let crop = d.mask.region.grown(CROP_GROWTH, width, height);

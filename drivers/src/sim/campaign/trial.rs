@@ -14,14 +14,15 @@ use vader_core::harvest::{
     CameraPerceiver, CycleRecord, Event, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
     Phase, PhaseTimes, Publisher, SetupError, Summary, SurveyViews, survey_for,
 };
+use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
-use vader_core::perception::{Models, Segmentation, Segmenter, SegmenterError};
 use vader_core::robot::Rig;
 
 use super::audit::{CandidateAudit, CandidateTally};
 use super::map_truth::CellTally;
 use super::noise::{NoiseModel, NoisyPerceiver};
 use super::truth_stems::TruthStems;
+use crate::onnx::{LoadError, load_models};
 use crate::sim::render::RenderError;
 use crate::sim::{
     CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SceneError, SharedWorld,
@@ -57,15 +58,9 @@ pub enum TrialError {
     /// The palm cameras' renderer could not be made.
     #[error("camera renderer: {0}")]
     Renderer(#[from] RenderError),
-    /// A segmentation model did not load.
-    #[error("{}: {source}", path.display())]
-    Model {
-        /// The ONNX model file.
-        path: PathBuf,
-        /// ONNX Runtime's or the model format's refusal.
-        #[source]
-        source: SegmenterError,
-    },
+    /// A segmentation model did not load (the error names its file).
+    #[error(transparent)]
+    Model(#[from] LoadError),
     /// The harvester refused its devices or options.
     #[error(transparent)]
     Harvester(#[from] SetupError),
@@ -119,19 +114,7 @@ pub fn load_segmentation(
     model: &Path,
     peduncle_model: Option<&Path>,
 ) -> Result<Arc<Mutex<Segmentation>>, TrialError> {
-    let load = |path: &Path| {
-        Segmenter::load(path, 1).map_err(|source| TrialError::Model {
-            path: path.to_path_buf(),
-            source,
-        })
-    };
-    let models = match peduncle_model {
-        None => Models::Single(load(model)?),
-        Some(p) => Models::TwoStage {
-            fruit: load(model)?,
-            peduncle: load(p)?,
-        },
-    };
+    let models = load_models(model, peduncle_model, 1)?;
     Ok(Arc::new(Mutex::new(Segmentation::new(models))))
 }
 
