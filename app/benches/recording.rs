@@ -15,10 +15,10 @@ use vader_app::console::playback::Playback;
 use vader_app::console::recording::recording_sink;
 use vader_app::console::review;
 use vader_core::harvest::{Gates, TargetRule, View};
-use vader_core::record::Recorder;
 use vader_drivers::pace::Pacer;
 use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
+use vader_record::Recorder;
 
 /// Seeks measured.
 const SEEKS: usize = 20;

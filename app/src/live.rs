@@ -3,7 +3,7 @@
 //! any client of the protocol) watches a harvest from anywhere on the farm's network.
 //!
 //! It serves what a session file holds, message for message: the recorder hands every message
-//! to [`LiveServer::publish`] as it writes it ([`vader_core::record::Mirror`]), on the channel,
+//! to [`LiveServer::publish`] as it writes it ([`vader_record::Mirror`]), on the channel,
 //! schema, encoding and log time of the file. Viewers only watch: the server offers none of the
 //! protocol's capabilities that let a client publish, call services or set parameters, so no
 //! viewer can command the robot. A slow viewer cannot slow the pipeline: the recorder's thread
@@ -24,8 +24,8 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use vader_core::record::channels::{ALL, ChannelSpec};
-use vader_core::record::{Mirror, Out};
 use vader_core::robot::Rig;
+use vader_record::{Mirror, Out};
 
 /// Messages queued for each viewer before its oldest are shed: a campaign writes a finished
 /// trial in one burst of a few thousand.

@@ -15,7 +15,6 @@ use vader_app::console::teleop::random_token;
 use vader_app::console::{ConsoleApp, SessionConfig, TeleopConfig};
 use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Event, Failure, Gates, HarvestOptions, Outcome, Phase};
-use vader_core::record::Recording;
 use vader_core::record::channels;
 use vader_core::record::messages::{
     CommandMessage, DeviceStateMessage, TeleopMessage, TeleopTickMessage, TransitionMessage,
@@ -23,6 +22,7 @@ use vader_core::record::messages::{
 use vader_core::teleop::Engagement;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
+use vader_record::Recording;
 
 use vader_testkit::rig;
 

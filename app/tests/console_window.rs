@@ -9,9 +9,9 @@ use std::time::{Duration, Instant};
 use vader_app::console::playback::Playback;
 use vader_app::console::review;
 use vader_core::harvest::Outcome;
-use vader_core::record::Recording;
 use vader_core::record::channels;
 use vader_core::record::messages::CycleMessage;
+use vader_record::Recording;
 
 use x11rb::connection::Connection;
 use x11rb::protocol::xproto::{ConnectionExt, ImageFormat};

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use vader_app::console::model::Update;
 use vader_app::console::review;
-use vader_core::record::Recording;
 use vader_core::record::channels::{COLOUR, LOG, SCENE};
+use vader_record::Recording;
 
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),

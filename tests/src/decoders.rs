@@ -11,7 +11,6 @@ use vader_core::perception::ply::parse_points;
 use vader_core::perception::yolo::ModelInfo;
 use vader_core::record::channels::{LOG, TRANSITIONS};
 use vader_core::record::messages::{TransitionMessage, timestamp};
-use vader_core::record::{Recorder, Recording};
 use vader_core::robot::{ArmModel, Rig};
 use vader_core::teleop::LeaderSample;
 use vader_drivers::device_config::DevicesConfig;
@@ -22,6 +21,7 @@ use vader_drivers::link::message::check_sample;
 use vader_drivers::link::{ConsoleMessage, Role, StationMessage};
 use vader_drivers::xarm::controller::Controller;
 use vader_drivers::xarm::protocol::{Register, Reply, Report, Request, Status, floats};
+use vader_record::{Recorder, Recording};
 use vader_testkit::{assets, shared_rig as rig};
 
 /// One decoder under attack.
@@ -96,7 +96,7 @@ pub const DECODERS: [Decoder; 11] = [
 
 /// Puts back Rust's own panic hook. libFuzzer's aborts on every panic, even one the code
 /// catches on purpose (the session reader catches the `mcap` crate's panic on a corrupt summary,
-/// see `vader_core::record::reader`); a panic that escapes still aborts the run, through the
+/// see `vader_record::reader`); a panic that escapes still aborts the run, through the
 /// fuzz target's own `catch_unwind`, and counts as a crash.
 pub fn panics_as_in_production() {
     drop(std::panic::take_hook());

@@ -93,9 +93,9 @@ fn a_recorded_campaign_reviews_trial_by_trial() {
     use vader_app::console::playback::Playback;
     use vader_app::console::review;
     use vader_core::harvest::Event;
-    use vader_core::record::Recording;
     use vader_core::record::channels::{CYCLES, DEVICES, TRANSITIONS};
     use vader_core::record::messages::{DeviceStateMessage, TransitionMessage};
+    use vader_record::Recording;
 
     let dir = scratch("campaign-record");
     let (file, report) = (dir.join("campaign.mcap"), dir.join("report.json"));

@@ -593,9 +593,7 @@ fn vader_review_refuses_what_is_not_a_session_before_opening_a_window() {
     );
     // An MCAP file without console updates (another tool's) has nothing to review.
     let empty = dir.join("empty.mcap");
-    vader_core::record::Recorder::create(&empty)
-        .unwrap()
-        .close();
+    vader_record::Recorder::create(&empty).unwrap().close();
     let run = vader(&["review", empty.to_str().unwrap()]);
     assert_eq!(run.code, exit::FAILURE);
     assert!(

@@ -120,7 +120,7 @@ fn every_recorded_message_matches_its_channels_schema() {
     ]);
     assert_eq!(run.code, exit::OK, "{}", run.stderr);
     let bytes = std::fs::read(&file).unwrap();
-    let recording = vader_core::record::Recording::from_bytes(&bytes).unwrap();
+    let recording = vader_record::Recording::from_bytes(&bytes).unwrap();
     // The scene's entities are replaced, and a cycle's are deleted when it ends.
     let (scenes, _) = recording.decode_foxglove::<SceneUpdate>(&SCENE);
     let cycles = recording.count(&CYCLES);

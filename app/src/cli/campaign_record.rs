@@ -13,10 +13,10 @@ use std::sync::{Arc, Mutex, PoisonError};
 use anyhow::Result;
 use vader_core::harvest::Publisher;
 use vader_core::record::channels::LOG;
-use vader_core::record::{Mirror, Recorder, RecorderStats};
 use vader_core::robot::Rig;
 use vader_drivers::sim::SharedWorld;
 use vader_drivers::sim::campaign::TrialRecord;
+use vader_record::{Mirror, Recorder, RecorderStats};
 
 use crate::console::model::{Level, LogEntry, Source, TrialStart, Update};
 use crate::console::recording::{Clock, log_line, record};

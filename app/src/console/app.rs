@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use eframe::egui;
 use vader_core::harvest::HarvestOptions;
-use vader_core::record::Recording;
 use vader_drivers::sim::Scene;
+use vader_record::Recording;
 
 use super::bottom::{self, LogFilter, Tab};
 use super::controls::{self, Action};

@@ -32,7 +32,7 @@ pub fn run(config: SessionConfig) -> anyhow::Result<()> {
 /// first (a file that is no session is refused before a window opens); the window comes up and
 /// shows its updates being read.
 pub fn review(rig: vader_core::robot::Rig, path: &std::path::Path) -> anyhow::Result<()> {
-    let recording = vader_core::record::Recording::open(path)?;
+    let recording = vader_record::Recording::open(path)?;
     if recording.count(&vader_core::record::channels::UPDATES) == 0 {
         return Err(review::ReviewError::NoUpdates(path.to_path_buf()).into());
     }

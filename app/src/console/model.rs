@@ -16,12 +16,12 @@ use vader_core::harvest::{
 };
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::Schedule;
-use vader_core::record::RecorderStats;
 use vader_core::record::messages::TeleopTickMessage;
 use vader_core::robot::{Joints, Rig};
 use vader_core::teleop::Engagement;
 use vader_drivers::sim::Scene;
 use vader_drivers::teleop::TeleopStatus;
+use vader_record::RecorderStats;
 
 use super::teleop::LinkInfo;
 

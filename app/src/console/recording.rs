@@ -21,7 +21,7 @@ use vader_core::record::messages::{
     ArmMessage, CommandMessage, CycleMessage, DeviceStateMessage, PlatformMessage,
     TeleopArmMessage, TeleopMessage, TeleopTickMessage, ToolMessage, TransitionMessage, timestamp,
 };
-use vader_core::record::{Out, Recorder, RecorderStats};
+use vader_record::{Out, Recorder, RecorderStats};
 
 use vader_core::robot::Rig;
 

@@ -12,7 +12,7 @@ use prost::Message as _;
 use vader_core::harvest::View;
 use vader_core::record::channels::{COLOUR, DEPTH, UPDATES};
 use vader_core::record::messages::{JsonCompressedImage, nanoseconds};
-use vader_core::record::{OpenError, Recording};
+use vader_record::{OpenError, Recording};
 
 use super::model::Update;
 
@@ -175,7 +175,7 @@ mod tests {
     use vader_core::camera::Intrinsics;
     use vader_core::hal::RgbdFrame;
     use vader_core::record::messages::timestamp;
-    use vader_core::record::{Out, Recorder};
+    use vader_record::{Out, Recorder};
 
     use super::*;
     use crate::console::model::{Level, LogEntry, Source};

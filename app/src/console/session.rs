@@ -21,7 +21,6 @@ use vader_core::harvest::{
 use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
 use vader_core::record::channels::LOG;
-use vader_core::record::{Mirror, Recorder};
 use vader_core::robot::{IkOptions, IkTarget, Rig};
 use vader_drivers::device_config::DevicesConfig;
 use vader_drivers::pace::Pacer;
@@ -30,6 +29,7 @@ use vader_drivers::sim::campaign::{NoisyPerceiver, PerceptionMode, load_segmenta
 use vader_drivers::sim::{
     CameraRig, Pacing, Scene, SharedWorld, SimCameraDevice, SimConfig, SimPlatformDevice, SimWorld,
 };
+use vader_record::{Mirror, Recorder};
 
 use super::model::{ArmStatus, DeviceLine, Level, LiveSample, LogEntry, RunStatus, Source, Update};
 use super::recording::{log_line, recording_sink, session_file};

@@ -1,11 +1,6 @@
-//! Session recording: the channels and their versioned schemas ([`channels`]), their messages
-//! ([`messages`]; Foxglove's come from its SDK), the recorder ([`writer`]: MCAP through the `mcap` crate, off the pipeline's
-//! threads, crash-safe to the last second) and the reader ([`reader`]: indexed reads of a mapped file; recovers a file cut short).
+//! The session format: the channels and their versioned schemas ([`channels`]) and their
+//! messages ([`messages`]; Foxglove's come from its SDK). Writing and reading session files (a
+//! writer thread, a mapped file) is I/O and lives in the `vader-record` crate.
 
 pub mod channels;
 pub mod messages;
-pub mod reader;
-pub mod writer;
-
-pub use reader::{ChannelInfo, OpenError, Payload, RecordedMessage, Recording};
-pub use writer::{Mirror, Out, Recorder, RecorderError, RecorderStats};

@@ -18,9 +18,9 @@ use std::time::{Duration, Instant};
 use foxglove::Encode;
 use serde::Serialize;
 
-use super::channels::{ALL, ChannelSpec, Encoding};
-use super::messages::nanoseconds;
-use crate::hal::Seconds;
+use vader_core::hal::Seconds;
+use vader_core::record::channels::{ALL, ChannelSpec, Encoding};
+use vader_core::record::messages::nanoseconds;
 
 /// The largest chunk, bytes.
 pub const CHUNK_SIZE: u64 = 256 * 1024;
@@ -199,7 +199,7 @@ impl Recorder {
                         .lock()
                         .unwrap_or_else(PoisonError::into_inner) = Some(format!(
                         "the writer thread panicked: {}",
-                        crate::panic::message(payload.as_ref())
+                        vader_core::panic::message(payload.as_ref())
                     ));
                 }
             })

@@ -10,8 +10,8 @@ use foxglove::messages::log::Level;
 use vader_core::harvest::Phase;
 use vader_core::record::channels::{self, LOG, TRANSITIONS};
 use vader_core::record::messages::{CommandMessage, TransitionMessage, timestamp};
-use vader_core::record::reader::IN_FILE;
-use vader_core::record::{OpenError, Payload, Recorder, Recording};
+use vader_record::reader::IN_FILE;
+use vader_record::{OpenError, Payload, Recorder, Recording};
 use vader_testkit::wait;
 
 fn scratch(name: &str) -> PathBuf {
@@ -231,7 +231,7 @@ fn large_messages_stay_in_the_file_until_read_whole_or_cut_short() {
 fn work_beyond_the_queue_memory_is_dropped_and_counted() {
     let dir = scratch("bounded");
     let recorder = Recorder::create(&dir.join("b.mcap")).unwrap();
-    let huge = vader_core::record::writer::QUEUE_BYTES + 1;
+    let huge = vader_record::writer::QUEUE_BYTES + 1;
     assert!(!recorder.record_with(huge, Vec::new));
     assert!(recorder.record_foxglove(&LOG, 0.0, &line(0)));
     let stats = recorder.close();

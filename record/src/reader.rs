@@ -18,7 +18,7 @@ use std::sync::Arc;
 
 use serde::de::DeserializeOwned;
 
-use super::channels::{ChannelSpec, spec};
+use vader_core::record::channels::{ChannelSpec, spec};
 
 /// Why a session file could not be read at all. Damage inside a file that starts as MCAP is not
 /// an error: what can be read is, and [`Recording::warnings`] says what was left out.
