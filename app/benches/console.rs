@@ -10,7 +10,7 @@ mod common;
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use vader_app::console::model::Update;
+use vader_app::console::flow::Update;
 use vader_core::harvest::Event;
 
 fn frames(c: &mut Criterion) {

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use vader_app::console::model::RunStatus;
+use vader_app::console::flow::RunStatus;
 use vader_app::console::teleop::random_token;
 use vader_app::console::{ConsoleApp, SessionConfig, TeleopConfig};
 use vader_core::harvest::HarvestOptions;

@@ -14,7 +14,7 @@ mod common;
 use std::sync::Arc;
 use std::time::Instant;
 
-use vader_app::console::model::Update;
+use vader_app::console::flow::Update;
 use vader_core::harvest::{CycleRecord, Event, Outcome, Phase, PhaseTimes};
 
 fn main() {

@@ -10,7 +10,9 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use vader_app::console::model::{ConsoleModel, Settings, Update};
+use vader_app::console::model::{ConsoleModel, Settings};
+
+use vader_app::console::flow::Update;
 use vader_app::console::playback::Playback;
 use vader_app::console::recording::recording_sink;
 use vader_app::console::review;

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{SnapshotError, SnapshotOptions, try_image_snapshot_options};
-use vader_app::console::model::Update;
+use vader_app::console::flow::Update;
 use vader_core::harvest::{Event, Phase, View};
 
 #[test]

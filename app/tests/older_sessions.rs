@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use vader_app::console::model::Update;
+use vader_app::console::flow::Update;
 use vader_app::console::review;
 use vader_core::record::channels::{COLOUR, LOG, SCENE};
 use vader_record::Recording;

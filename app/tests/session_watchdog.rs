@@ -5,8 +5,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use vader_app::console::model::{LogEntry, RunStatus, Update};
-use vader_app::console::session::Sink;
+use vader_app::console::flow::{LogEntry, RunStatus, Sink, Update};
 use vader_app::console::{Session, SessionConfig};
 use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Command, Event, HarvestOptions, Phase};

@@ -89,7 +89,7 @@ fn a_campaign_prints_the_table_and_writes_trials_figure_and_report() {
 
 #[test]
 fn a_recorded_campaign_reviews_trial_by_trial() {
-    use vader_app::console::model::Update;
+    use vader_app::console::flow::Update;
     use vader_app::console::playback::Playback;
     use vader_app::console::review;
     use vader_core::harvest::Event;

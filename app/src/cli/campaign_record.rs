@@ -18,9 +18,8 @@ use vader_drivers::sim::SharedWorld;
 use vader_drivers::sim::campaign::TrialRecord;
 use vader_record::{Mirror, Recorder, RecorderStats};
 
-use crate::console::model::{Level, LogEntry, Source, TrialStart, Update};
+use crate::console::flow::{Level, LiveSample, LogEntry, Source, TrialStart, Update};
 use crate::console::recording::{Clock, log_line, record};
-use crate::console::session::{same_but_time, sample};
 
 /// The pause between one trial's end and the next one's start on the file's clock, s.
 const GAP: f64 = 1.0;
@@ -76,7 +75,7 @@ impl CampaignRecording {
         let buffer: Buffer = Arc::default();
         {
             let mut w = lock(world);
-            let first = sample(&w);
+            let first = LiveSample::of_world(&w);
             let mut b = lock(&buffer);
             b.push(Update::Trial(TrialStart {
                 index: trial,
@@ -87,8 +86,8 @@ impl CampaignRecording {
             b.push(Update::Live(first.clone()));
             let (sampled, mut last) = (buffer.clone(), first);
             w.observe(DEVICE_PERIOD, move |w| {
-                let now = sample(w);
-                if !same_but_time(&last, &now) {
+                let now = LiveSample::of_world(w);
+                if !last.same_but_time(&now) {
                     last = now.clone();
                     lock(&sampled).push(Update::Live(now));
                 }
@@ -102,7 +101,7 @@ impl CampaignRecording {
             // The harvester publishes between device calls; if the world is busy all the same,
             // this event goes without a sample.
             if let Ok(w) = world.try_lock() {
-                b.push(Update::Live(sample(&w)));
+                b.push(Update::Live(LiveSample::of_world(&w)));
             }
         })
     }

@@ -14,7 +14,7 @@ use vader_drivers::sim::dataset::polygon::mask_polygon;
 use vader_drivers::sim::dataset::{data_yaml, write_line};
 
 use super::exit;
-use crate::console::model::Update;
+use crate::console::flow::Update;
 use crate::console::review;
 
 /// Mask pieces smaller than this are left out of a label, px.

@@ -17,11 +17,12 @@ use vader_record::Recording;
 use super::bottom::{self, LogFilter, Tab};
 use super::controls::{self, Action};
 use super::feeds::Feeds;
-use super::model::{ConsoleModel, Level, RunStatus, Settings, Source, Update};
+use super::flow::{Level, RunStatus, Sink, Source, Update};
+use super::model::{ConsoleModel, Settings};
 use super::playback::Playback;
 use super::review::{self, Replay};
 use super::scene3d::SceneView;
-use super::session::{Session, SessionConfig, Sink};
+use super::session::{Session, SessionConfig};
 use super::side::{self, JogState};
 use crate::render::SceneRenderer;
 

@@ -8,7 +8,8 @@ use egui_plot::{Bar, BarChart, Legend, Plot};
 use vader_core::harvest::Phase;
 
 use super::controls::phase_colour;
-use super::model::{ConsoleModel, Level, Source};
+use super::flow::{Level, Source};
+use super::model::ConsoleModel;
 
 /// Which bottom view is shown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -6,7 +6,9 @@
 use eframe::egui;
 use vader_core::harvest::{Command, Phase};
 
-use super::model::{ConsoleModel, RunStatus, approval_label};
+use super::model::{ConsoleModel, approval_label};
+
+use super::flow::RunStatus;
 use super::session::Jog;
 
 /// The key that presses the e-stop from anywhere in the console.

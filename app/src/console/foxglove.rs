@@ -22,7 +22,7 @@ use vader_core::robot::{Rig, Shape};
 use vader_drivers::sim::render::geometry::link_material;
 use vader_drivers::sim::render::mesh::{Material, MeshBuilder};
 
-use super::model::LiveSample;
+use super::flow::LiveSample;
 
 /// The row's frame: the platform drives along its y axis.
 pub const ROW: &str = "row";

@@ -11,7 +11,9 @@ use std::time::{Duration, Instant};
 use vader_core::harvest::View;
 use vader_core::record::messages::nanoseconds;
 
-use super::model::{ConsoleModel, Update};
+use super::model::ConsoleModel;
+
+use super::flow::Update;
 use super::review::Frames;
 
 /// Frames kept decoded.

@@ -1,11 +1,13 @@
 //! The operator console: a GPU-rendered window (eframe + wgpu) over a session on the built-in
-//! simulator. The pipeline runs on its own threads ([`session`]); the window folds what they
-//! send into its [`model`] and draws it, and only ever sends commands back.
+//! simulator. The pipeline runs on its own threads ([`session`]) and sends [`flow::Update`]s to
+//! a [`flow::Sink`]; the window folds them into its [`model`] and draws it, and only ever sends
+//! commands back.
 
 pub mod app;
 pub mod bottom;
 pub mod controls;
 pub mod feeds;
+pub mod flow;
 pub mod foxglove;
 pub mod frame_cache;
 pub mod model;

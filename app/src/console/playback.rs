@@ -10,8 +10,9 @@ use std::time::Instant;
 use eframe::egui;
 use vader_core::harvest::{Event, Outcome};
 
+use super::flow::Update;
 use super::frame_cache::FrameCache;
-use super::model::{ConsoleModel, Update};
+use super::model::ConsoleModel;
 use super::review::Replay;
 
 /// Playback speeds offered.

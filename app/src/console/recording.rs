@@ -25,9 +25,8 @@ use vader_record::{Out, Recorder, RecorderStats};
 
 use vader_core::robot::Rig;
 
+use super::flow::{Level, LiveSample, LogEntry, Sink, Update};
 use super::foxglove;
-use super::model::{Level, LiveSample, LogEntry, Update};
-use super::session::Sink;
 
 /// How often the console is told how the recording goes.
 const REPORT_PERIOD: Duration = Duration::from_secs(1);

@@ -14,7 +14,7 @@ use vader_core::record::channels::{COLOUR, DEPTH, UPDATES};
 use vader_core::record::messages::{JsonCompressedImage, nanoseconds};
 use vader_record::{OpenError, Recording};
 
-use super::model::Update;
+use super::flow::Update;
 
 /// Why a session cannot be reviewed.
 #[derive(Debug, thiserror::Error)]
@@ -178,7 +178,7 @@ mod tests {
     use vader_record::{Out, Recorder};
 
     use super::*;
-    use crate::console::model::{Level, LogEntry, Source};
+    use crate::console::flow::{Level, LogEntry, Source};
     use crate::console::recording::recording_sink;
 
     fn view(stamp: f64) -> View {

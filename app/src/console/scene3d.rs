@@ -707,7 +707,8 @@ mod tests {
     use vader_core::harvest::{Event, Gates, TargetRule};
 
     use super::*;
-    use crate::console::model::{Settings, Update};
+    use crate::console::flow::Update;
+    use crate::console::model::Settings;
 
     #[test]
     fn the_perceived_layer_draws_each_assumed_and_bridged_rod_in_its_colour() {

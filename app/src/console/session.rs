@@ -31,13 +31,12 @@ use vader_drivers::sim::{
 };
 use vader_record::{Mirror, Recorder};
 
-use super::model::{ArmStatus, DeviceLine, Level, LiveSample, LogEntry, RunStatus, Source, Update};
+use super::flow::{
+    ArmStatus, DeviceLine, Level, LiveSample, LogEntry, RunStatus, Sink, Source, Update,
+};
 use super::recording::{log_line, recording_sink, session_file};
 use super::teleop::{Teleop, TeleopConfig};
 use super::watchdog::{Watchdog, watching};
-
-/// Where the pipeline's updates go (the console's channel and repaint; a test's collector).
-pub type Sink = Arc<dyn Fn(Update) + Send + Sync>;
 
 /// What a console session runs.
 #[derive(Clone)]
@@ -625,7 +624,7 @@ fn spawn_sampler(
             scene_sent = (position, Instant::now());
         }
         // Only news is sent: a still rig costs the console nothing.
-        let changed = last.as_ref().is_none_or(|l| !same_but_time(l, &sample));
+        let changed = last.as_ref().is_none_or(|l| !l.same_but_time(&sample));
         if let Some(scene) = scene {
             sink(Update::Scene(scene));
         }
@@ -634,38 +633,6 @@ fn spawn_sampler(
             sink(Update::Live(sample));
         }
     })
-}
-
-/// Whether two device samples differ only in their time (nothing moved or changed).
-pub fn same_but_time(a: &LiveSample, b: &LiveSample) -> bool {
-    a.arms == b.arms && a.tools == b.tools && a.peppers == b.peppers && {
-        let (p, q) = (a.platform, b.platform);
-        p.position == q.position && p.target == q.target && p.moving == q.moving
-    }
-}
-
-/// The world's devices now.
-pub fn sample(w: &SimWorld) -> LiveSample {
-    let arms = (0..w.rig().arms.len())
-        .map(|a| {
-            let s = w.arm_state(a);
-            ArmStatus {
-                joints: s.positions,
-                motion: s.motion,
-                fault: s.fault.map(|f| f.to_string()),
-            }
-        })
-        .collect();
-    let tools = [ToolKind::Gripper, ToolKind::Cutter].map(|k| w.tool_state(w.tool_arm(k)));
-    LiveSample {
-        time: w.time(),
-        arms,
-        tools,
-        platform: w.platform_state(),
-        peppers: (0..w.scene().peppers.len())
-            .map(|i| w.pepper_pose(i))
-            .collect(),
-    }
 }
 
 /// The live preview's cameras and segmenter.

@@ -8,7 +8,8 @@ use vader_core::teleop::{Engagement, TeleopOptions};
 use vader_drivers::link::Role;
 
 use super::controls::Action;
-use super::model::{ConsoleModel, LiveSample, PepperStatus};
+use super::flow::LiveSample;
+use super::model::{ConsoleModel, PepperStatus};
 use super::session::Jog;
 
 /// A camera frame older than this is flagged, s of clock time.

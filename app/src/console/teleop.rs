@@ -18,8 +18,7 @@ use vader_drivers::link::{
 use vader_drivers::sim::SharedWorld;
 use vader_drivers::teleop::{FollowerError, FollowerLoop, FollowerRig, TeleopTick, TickTap};
 
-use super::model::Update;
-use super::session::Sink;
+use super::flow::{LinkInfo, Sink, Update};
 
 /// The default port of the GELLO link.
 pub const DEFAULT_PORT: u16 = 7341;
@@ -56,17 +55,6 @@ pub fn random_token() -> String {
             format!("{:016x}", h.finish())
         })
         .collect()
-}
-
-/// What the console shows of the link's set-up.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct LinkInfo {
-    /// The address stations connect to.
-    pub url: String,
-    /// The token they present.
-    pub token: String,
-    /// Whether a simulated station runs in the console.
-    pub simulated_station: bool,
 }
 
 /// Why a session's teleoperation did not start.

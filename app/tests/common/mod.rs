@@ -7,8 +7,7 @@ use std::time::Duration;
 
 use egui_kittest::Harness;
 use vader_app::console::ConsoleApp;
-use vader_app::console::model::{RunStatus, Update};
-use vader_app::console::session::{Sink, sample};
+use vader_app::console::flow::{LiveSample, RunStatus, Sink, Update};
 use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{self, GraspOptions, ToolRole};
 use vader_core::hal::RgbdCamera;
@@ -148,7 +147,7 @@ fn perceived_plant(rig: &Rig, look: &Perception, at: f64) -> Update {
 pub fn script(rig: &Rig) -> Vec<Update> {
     let scene = Scene::generate(&paper_scene(3), 4).unwrap();
     let world = SimWorld::new(rig.clone(), scene.clone(), SimConfig::default()).unwrap();
-    let mut live = sample(&world);
+    let mut live = LiveSample::of_world(&world);
     live.time = 30.0;
     let world = Arc::new(Mutex::new(world));
     let cameras = Arc::new(Mutex::new(CameraRig::new(&world.lock().unwrap()).unwrap()));

@@ -120,7 +120,7 @@ pub const TELEOP_TICKS: ChannelSpec = vader(
 pub const UPDATES: ChannelSpec = vader(
     "/console/updates",
     "vader.ConsoleUpdate",
-    r#"{"title":"vader.ConsoleUpdate","type":"object","description":"vader_app::console::model::Update as serde writes it; a frame's colour and depth are on /camera/<camera>/colour and /depth at the frame's stamp"}"#,
+    r#"{"title":"vader.ConsoleUpdate","type":"object","description":"vader_app::console::flow::Update as serde writes it; a frame's colour and depth are on /camera/<camera>/colour and /depth at the frame's stamp"}"#,
     1,
 );
 
