@@ -4,8 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::event::Phase;
-use super::options::TargetRule;
+use super::options::{Gates, TargetRule};
+use super::phase::Phase;
 
 /// A command from the operator (console buttons, keyboard, the teleop station).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -81,18 +81,6 @@ impl std::fmt::Display for Command {
             Command::Set(Setting::SpeedPercent(p)) => return write!(f, "set speed to {p} %"),
         })
     }
-}
-
-/// Where autonomy waits for the operator's approval.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-pub enum Gates {
-    /// Never: fully autonomous.
-    #[default]
-    None,
-    /// Before working on each selected target.
-    Targets,
-    /// Before every planned motion (the plan is published first, so it can be inspected).
-    Plans,
 }
 
 /// Whether `command` makes sense in `phase` (`target`: whether a target is being worked on);

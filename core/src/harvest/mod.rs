@@ -12,19 +12,20 @@ mod machine;
 pub mod motion;
 pub mod options;
 pub mod perceive;
+pub mod phase;
 pub mod plant;
 pub mod scan;
 
-pub use command::{Command, Gates, Setting, admissible};
+pub use command::{Command, Setting, admissible};
 pub use event::{
-    Approval, CycleRecord, Event, Failure, HelpAnswer, HelpRequest, Outcome, Phase, PhaseTimes,
-    Skipped,
+    Approval, CycleRecord, Event, Failure, HelpAnswer, HelpRequest, Outcome, PhaseTimes, Skipped,
 };
 pub use machine::{Devices, Harvester, Publisher, SetupError, Summary};
-pub use options::{HarvestOptions, TargetRule};
+pub use options::{Gates, HarvestOptions, TargetRule};
 pub use perceive::{
     CameraPerceiver, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,
     assumed_branch,
 };
+pub use phase::Phase;
 pub use plant::{PERCEIVED_PLANT, integrate_views, keep_out};
-pub use scan::{ScanOptions, SurveyViews, survey, survey_for};
+pub use scan::{ScanOptions, SurveyViews, survey};

@@ -6,12 +6,24 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use super::command::Gates;
-use super::scan::ScanOptions;
+use super::scan::{ScanOptions, SurveyViews, survey};
+use crate::collision::CollisionWorld;
 use crate::grasp::GraspOptions;
 use crate::planning::{Budget, CartesianOptions, PlannerOptions};
 use crate::plant::PlantOptions;
-use crate::robot::IkOptions;
+use crate::robot::{IkOptions, Rig};
+
+/// Where autonomy waits for the operator's approval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub enum Gates {
+    /// Never: fully autonomous.
+    #[default]
+    None,
+    /// Before working on each selected target.
+    Targets,
+    /// Before every planned motion (the plan is published first, so it can be inspected).
+    Plans,
+}
 
 /// Which reachable pepper goes first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -171,5 +183,20 @@ impl Default for HarvestOptions {
             perceived_plant: true,
             plant: PlantOptions::default(),
         }
+    }
+}
+
+impl HarvestOptions {
+    /// The scan's survey views on `rig` with these options, from home, among the rig's own
+    /// obstacles.
+    pub fn survey_views(&self, rig: &Rig) -> SurveyViews {
+        survey(
+            rig,
+            &CollisionWorld::new(rig),
+            &rig.homes(),
+            &self.scan,
+            &self.ik,
+            self.clearance,
+        )
     }
 }

@@ -7,7 +7,6 @@
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::options::HarvestOptions;
 use crate::camera::look_at;
 use crate::collision::{CollisionWorld, MotionCheck};
 use crate::robot::{IkOptions, IkTarget, Joints, Rig};
@@ -41,19 +40,6 @@ impl Default for ScanOptions {
             heights: 2,
         }
     }
-}
-
-/// The survey views of the harvester's `options` on `rig`, from home, among the rig's own
-/// obstacles.
-pub fn survey_for(rig: &Rig, options: &HarvestOptions) -> SurveyViews {
-    survey(
-        rig,
-        &CollisionWorld::new(rig),
-        &rig.homes(),
-        &options.scan,
-        &options.ik,
-        options.clearance,
-    )
 }
 
 /// Whether arm `arm` moves in a straight joint line from where it is in `from` to `q`, the other

@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use crate::grasp::ToolRole;
 use crate::hal::{ArmFault, ArmMotion, Tool};
-use crate::harvest::command::Gates;
 use crate::harvest::event::{Approval, Event, Failure};
 use crate::harvest::motion::{Move, plan_move};
+use crate::harvest::options::Gates;
 use crate::planning::Schedule;
 use crate::robot::Joints;
 

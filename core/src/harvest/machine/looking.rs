@@ -7,10 +7,11 @@ use std::time::Instant;
 use nalgebra::{Translation3, UnitQuaternion};
 
 use crate::grasp::{Candidate, ToolRole};
-use crate::harvest::event::{Event, Failure, Phase};
+use crate::harvest::event::{Event, Failure};
 use crate::harvest::motion::Move;
 use crate::harvest::perceive::Stage;
-use crate::harvest::scan::{SurveyViews, survey_for};
+use crate::harvest::phase::Phase;
+use crate::harvest::scan::SurveyViews;
 use crate::perception::pose::PepperEstimate;
 use crate::robot::Joints;
 
@@ -20,7 +21,7 @@ impl Harvester {
     /// The survey views, solved now if not yet.
     pub(super) fn survey_views(&mut self) -> SurveyViews {
         self.survey
-            .get_or_insert_with(|| survey_for(&self.rig, &self.options))
+            .get_or_insert_with(|| self.options.survey_views(&self.rig))
             .clone()
     }
 

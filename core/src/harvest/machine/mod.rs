@@ -27,13 +27,14 @@ use std::time::Duration;
 use nalgebra::Point3;
 use thiserror::Error;
 
-use super::command::{Command, Gates};
+use super::command::Command;
 use super::event::{
-    Approval, CycleRecord, Event, Failure, HelpRequest, Outcome, Phase, PhaseTimes, Skipped,
+    Approval, CycleRecord, Event, Failure, HelpRequest, Outcome, PhaseTimes, Skipped,
 };
 use super::motion::{Line, Move};
-use super::options::HarvestOptions;
+use super::options::{Gates, HarvestOptions};
 use super::perceive::Perceiver;
+use super::phase::Phase;
 use super::plant::PerceivedPlant;
 use super::scan::SurveyViews;
 use crate::collision::{CollisionWorld, ObstacleId};
@@ -379,7 +380,7 @@ impl Harvester {
         })
     }
 
-    /// Uses `views` as the scan's survey (from [`survey_for`] on the same rig and options), so
+    /// Uses `views` as the scan's survey (from [`HarvestOptions::survey_views`] on the same rig), so
     /// many runs on one rig solve it once.
     pub fn with_survey(mut self, views: SurveyViews) -> Self {
         self.survey = Some(views);

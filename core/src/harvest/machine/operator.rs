@@ -4,7 +4,8 @@
 use std::sync::mpsc::TryRecvError;
 
 use crate::harvest::command::{Command, Setting, admissible};
-use crate::harvest::event::{Approval, Event, Phase};
+use crate::harvest::event::{Approval, Event};
+use crate::harvest::phase::Phase;
 
 use super::{Harvester, Stop};
 

@@ -6,8 +6,9 @@ use nalgebra::{Isometry3, Translation3, Vector3};
 
 use crate::grasp::ToolRole;
 use crate::harvest::command::Command;
-use crate::harvest::event::{Failure, Phase};
+use crate::harvest::event::Failure;
 use crate::harvest::motion::{Line, Move};
+use crate::harvest::phase::Phase;
 
 use super::{Harvester, NEAR_PLANT, PlanGate, Stop, device};
 

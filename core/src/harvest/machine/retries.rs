@@ -6,7 +6,8 @@ use nalgebra::Point3;
 
 use crate::grasp::{Candidate, ToolRole};
 use crate::harvest::command::Command;
-use crate::harvest::event::{Event, Failure, HelpAnswer, HelpRequest, Phase};
+use crate::harvest::event::{Event, Failure, HelpAnswer, HelpRequest};
+use crate::harvest::phase::Phase;
 use crate::perception::pose::PepperEstimate;
 
 use super::{Avoid, Harvester, Stop, Tries};

@@ -5,8 +5,9 @@ use std::time::Instant;
 
 use nalgebra::{Point3, Vector3};
 
-use crate::harvest::event::{Event, Failure, Phase, Skipped};
+use crate::harvest::event::{Event, Failure, Skipped};
 use crate::harvest::options::TargetRule;
+use crate::harvest::phase::Phase;
 use crate::harvest::plant::keep_out;
 use crate::perception::pose::PepperEstimate;
 

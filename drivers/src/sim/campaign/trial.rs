@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use vader_core::hal::RgbdCamera;
 use vader_core::harvest::{
     CameraPerceiver, CycleRecord, Event, Failure, HarvestOptions, Harvester, Outcome, Perceiver,
-    Phase, PhaseTimes, Publisher, SetupError, Summary, SurveyViews, survey_for,
+    Phase, PhaseTimes, Publisher, SetupError, Summary, SurveyViews,
 };
 use vader_core::perception::Segmentation;
 use vader_core::perception::pose::PoseOptions;
@@ -144,7 +144,7 @@ impl TrialSetup {
         harvest: HarvestOptions,
         perception: PerceptionMode,
     ) -> Self {
-        let survey = survey_for(&rig, &harvest);
+        let survey = harvest.survey_views(&rig);
         TrialSetup {
             rig,
             scene,
