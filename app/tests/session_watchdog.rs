@@ -6,6 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use vader_app::console::flow::{LogEntry, RunStatus, Sink, Update};
+use vader_app::console::session::SessionError;
 use vader_app::console::{Session, SessionConfig};
 use vader_core::hal::ArmMotion;
 use vader_core::harvest::{Command, Event, HarvestOptions, Phase};
@@ -132,5 +133,8 @@ fn a_session_whose_worker_died_before_the_start_does_not_start() {
     let refused = session
         .start()
         .expect_err("a latched session does not start");
-    assert!(refused.contains(&why), "{refused}");
+    assert!(
+        matches!(&refused, SessionError::Died(died) if *died == why),
+        "{refused}"
+    );
 }

@@ -68,14 +68,14 @@ fn open(ctx: &egui::Context, config: &SessionConfig) -> (Option<Session>, Receiv
     let session = match Session::new(config.clone(), sink.clone()) {
         Ok(s) => Some(s),
         Err(why) => {
-            sink(Update::Run(RunStatus::Failed(why)));
+            sink(Update::Run(RunStatus::Failed(why.to_string())));
             None
         }
     };
     if let (Some(session), true) = (&session, config.start)
         && let Err(why) = session.start()
     {
-        sink(Update::Run(RunStatus::Failed(why)));
+        sink(Update::Run(RunStatus::Failed(why.to_string())));
     }
     (session, updates)
 }
@@ -307,7 +307,8 @@ impl ConsoleApp {
         match action {
             Action::Start => {
                 if let Err(why) = session.start() {
-                    self.model.log(Level::Warn, Source::Operator, why);
+                    self.model
+                        .log(Level::Warn, Source::Operator, why.to_string());
                 }
             }
             Action::Command(command) => session.command(command),

@@ -252,3 +252,13 @@ impl LiveSample {
         }
     }
 }
+
+/// Sends a line of the log to `sink`: `text` said by `source` at clock time `at`, s.
+pub fn log(sink: &Sink, at: Seconds, level: Level, source: Source, text: String) {
+    sink(Update::Log(LogEntry {
+        at,
+        level,
+        source,
+        text,
+    }));
+}
