@@ -8,16 +8,15 @@ use std::ffi::OsString;
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use vader_core::collision::CollisionWorld;
-use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, joints_from_degrees};
+use vader_core::robot::Rig;
 use vader_drivers::onnx::LibrarySearch;
 
 mod campaign;
 mod campaign_record;
 mod console;
+mod devices;
 mod export;
 mod gello;
 mod perception;
@@ -41,7 +40,8 @@ pub mod exit {
 #[derive(Debug, Parser)]
 #[command(name = "vader", version, about, long_about = None)]
 struct Cli {
-    /// Rig description (default: $VADER_RIG, else assets/rig.toml of this checkout).
+    /// Rig description (default: $VADER_RIG, else assets/rig.toml of the working folder or of
+    /// the nearest folder above `vader` that has one: its checkout).
     #[arg(long, global = true, value_name = "FILE")]
     rig: Option<PathBuf>,
     /// The ONNX Runtime library file (default: $ORT_DYLIB_PATH, else the copy ./setup puts in
@@ -297,89 +297,14 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             robot::print_rig(&rig, &rig_path, out)?;
             Ok(exit::OK)
         }
-        Command::Fk { arm, joints_deg } => {
-            let arm = find_arm(&rig, &arm)?;
-            let q = joints_arg("--joints-deg", &joints_deg)?;
-            if !arm.model.within_limits(&q) {
-                bail!(
-                    "--joints-deg is outside the joint limits of arm `{}`",
-                    arm.name
-                );
-            }
-            robot::print_fk(arm, &q, out)?;
-            Ok(exit::OK)
-        }
+        Command::Fk { arm, joints_deg } => robot::fk(&rig, &arm, &joints_deg, out),
         Command::Ik {
             arm,
             xyz,
             rpy_deg,
             position_only,
-        } => {
-            let index = arm_index(&rig, &arm)?;
-            let [x, y, z] = triple("--xyz", &xyz)?;
-            let target = if position_only {
-                IkTarget::Position(nalgebra::Point3::new(x, y, z))
-            } else {
-                let [r, p, w] = match rpy_deg {
-                    Some(v) => triple("--rpy-deg", &v)?,
-                    None => [0.0, 90.0, 0.0],
-                }
-                .map(f64::to_radians);
-                IkTarget::Pose(Isometry3::from_parts(
-                    Translation3::new(x, y, z),
-                    UnitQuaternion::from_euler_angles(r, p, w),
-                ))
-            };
-            let world = CollisionWorld::new(&rig);
-            let arm = &rig.arms[index];
-            let mut others = rig.homes();
-            let started = std::time::Instant::now();
-            let result = arm.solve_ik(&target, &arm.home, &IkOptions::default(), |q| {
-                others[index] = *q;
-                world.is_free(&others)
-            });
-            let elapsed = started.elapsed();
-            match result {
-                Ok(sol) => {
-                    writeln!(
-                        out,
-                        "{}: solved in {:.1} us ({} attempt(s)); position error {:.3} mm, orientation error {:.4} deg",
-                        arm.name,
-                        elapsed.as_secs_f64() * 1e6,
-                        sol.attempts,
-                        sol.position_error * 1e3,
-                        sol.orientation_error.to_degrees()
-                    )?;
-                    writeln!(out, "joints_deg = {}", robot::degrees(&sol.joints))?;
-                    Ok(exit::OK)
-                }
-                Err(e) => {
-                    writeln!(out, "{}: unreachable: {e}", arm.name)?;
-                    Ok(exit::NEGATIVE)
-                }
-            }
-        }
-        Command::Check { arms } => {
-            let mut q = rig.homes();
-            for spec in &arms {
-                let (name, values) = spec.split_once('=').with_context(|| {
-                    format!("--arm `{spec}`: expected NAME=J1,...,J7 (degrees)")
-                })?;
-                let index = arm_index(&rig, name)?;
-                let values: Vec<f64> = values
-                    .split(',')
-                    .map(|v| v.trim().parse::<f64>())
-                    .collect::<Result<_, _>>()
-                    .with_context(|| format!("--arm {name}: joint values must be numbers"))?;
-                q[index] = joints_arg(&format!("--arm {name}"), &values)?;
-            }
-            let world = CollisionWorld::new(&rig);
-            Ok(if robot::print_check(&rig, &world, &q, out)? {
-                exit::OK
-            } else {
-                exit::NEGATIVE
-            })
-        }
+        } => robot::ik(&rig, &arm, &xyz, rpy_deg.as_deref(), position_only, out),
+        Command::Check { arms } => robot::check(&rig, &arms, out),
         Command::Sim { command, campaign } => match command {
             Some(command) => sim::execute(&rig, command, out),
             None => {
@@ -391,29 +316,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             }
         },
         Command::Devices { config, timeout_ms } => {
-            use vader_drivers::device_config::{DevicesConfig, probe};
-            let devices = match &config {
-                Some(path) => DevicesConfig::load(path, &rig)?,
-                None => {
-                    writeln!(
-                        out,
-                        "no devices file: every device runs on the built-in simulator"
-                    )?;
-                    return Ok(exit::OK);
-                }
-            };
-            let reports = probe(&devices, &rig, std::time::Duration::from_millis(timeout_ms));
-            for r in &reports {
-                match &r.state {
-                    Ok(state) => writeln!(out, "{}: {}: {state}", r.device, r.driver)?,
-                    Err(why) => writeln!(out, "{}: {}: NOT READY: {why}", r.device, r.driver)?,
-                }
-            }
-            Ok(if reports.iter().all(|r| r.state.is_ok()) {
-                exit::OK
-            } else {
-                exit::NEGATIVE
-            })
+            devices::execute(&rig, config.as_deref(), timeout_ms, out)
         }
         Command::Simulate {
             device,
@@ -442,22 +345,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             seed,
             obstructed,
             lambda,
-        } => {
-            use vader_core::planning::{PlannerOptions, report};
-            let options = report::ReportOptions {
-                peppers,
-                seed,
-                obstructed,
-                planner: PlannerOptions {
-                    lambda,
-                    seed,
-                    ..PlannerOptions::default()
-                },
-            };
-            options.planner.check()?;
-            write!(out, "{}", report::run(&rig, &options))?;
-            Ok(exit::OK)
-        }
+        } => robot::plan_report(&rig, peppers, seed, obstructed, lambda, out),
         Command::Detect {
             image,
             depth,
@@ -481,8 +369,9 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
     }
 }
 
-/// The rig file: the flag, else `$VADER_RIG`, else `assets/rig.toml` under the working directory
-/// when present, else the checkout this binary was built from.
+/// The rig file: the flag, else `$VADER_RIG`, else `assets/rig.toml` under the working folder,
+/// else under the nearest folder above this executable that has one (the checkout, from
+/// `target/<profile>/vader`). Nothing is compiled in from the checkout the build ran in.
 fn rig_path(flag: Option<PathBuf>) -> PathBuf {
     if let Some(p) = flag {
         return p;
@@ -494,38 +383,13 @@ fn rig_path(flag: Option<PathBuf>) -> PathBuf {
     if local.is_file() {
         return local;
     }
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/rig.toml"))
-}
-
-fn unknown_arm(rig: &Rig, name: &str) -> String {
-    let names: Vec<&str> = rig.arms.iter().map(|a| a.name.as_str()).collect();
-    format!("no arm `{name}` in the rig; arms: {}", names.join(", "))
-}
-
-fn arm_index(rig: &Rig, name: &str) -> Result<usize> {
-    rig.arm_index(name).with_context(|| unknown_arm(rig, name))
-}
-
-fn find_arm<'a>(rig: &'a Rig, name: &str) -> Result<&'a vader_core::robot::RigArm> {
-    Ok(&rig.arms[arm_index(rig, name)?])
-}
-
-fn joints_arg(flag: &str, deg: &[f64]) -> Result<Joints> {
-    let deg: [f64; DOF] = deg
-        .try_into()
-        .map_err(|_| anyhow::anyhow!("{flag} needs {DOF} joint angles, got {}", deg.len()))?;
-    if deg.iter().any(|v| !v.is_finite()) {
-        bail!("{flag}: joint angles must be finite");
-    }
-    Ok(joints_from_degrees(deg))
-}
-
-fn triple(flag: &str, v: &[f64]) -> Result<[f64; 3]> {
-    let t: [f64; 3] = v
-        .try_into()
-        .map_err(|_| anyhow::anyhow!("{flag} needs 3 comma-separated values, got {}", v.len()))?;
-    if t.iter().any(|x| !x.is_finite()) {
-        bail!("{flag}: values must be finite");
-    }
-    Ok(t)
+    std::env::current_exe()
+        .ok()
+        .and_then(|exe| {
+            exe.ancestors()
+                .skip(1)
+                .map(|dir| dir.join("assets/rig.toml"))
+                .find(|p| p.is_file())
+        })
+        .unwrap_or(local)
 }

@@ -1,13 +1,16 @@
-//! Text reports of the rig and of kinematics and collision queries, for the CLI.
+//! The robot's commands: `vader rig`, `demo`, `fk`, `ik`, `check` and `plan-report`, with the
+//! text reports of the rig and of kinematics, collision and planning queries they print.
 
 use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result, bail};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::collision::CollisionWorld;
-use vader_core::robot::{IkOptions, IkTarget, Joints, Rig, RigArm};
+use vader_core::robot::{DOF, IkOptions, IkTarget, Joints, Rig, RigArm, joints_from_degrees};
+
+use super::exit;
 
 /// Joint angles as a comma-separated list in degrees.
 pub fn degrees(q: &Joints) -> String {
@@ -284,4 +287,157 @@ pub fn planning_demo(rig: &Rig, out: &mut dyn Write) -> Result<()> {
         )?;
     }
     Ok(())
+}
+
+/// `vader fk`: the tool centre point and camera pose of arm `arm` at `joints_deg`.
+pub fn fk(rig: &Rig, arm: &str, joints_deg: &[f64], out: &mut dyn Write) -> Result<i32> {
+    let arm = find_arm(rig, arm)?;
+    let q = joints_arg("--joints-deg", joints_deg)?;
+    if !arm.model.within_limits(&q) {
+        bail!(
+            "--joints-deg is outside the joint limits of arm `{}`",
+            arm.name
+        );
+    }
+    print_fk(arm, &q, out)?;
+    Ok(exit::OK)
+}
+
+/// `vader ik`: a collision-free joint solution of arm `arm` for the tool at `xyz` (m, platform
+/// frame) with roll, pitch and yaw `rpy_deg` (default: pointing along +x), or at the position
+/// only. Exit code [`exit::NEGATIVE`] when there is none.
+pub fn ik(
+    rig: &Rig,
+    arm: &str,
+    xyz: &[f64],
+    rpy_deg: Option<&[f64]>,
+    position_only: bool,
+    out: &mut dyn Write,
+) -> Result<i32> {
+    let index = arm_index(rig, arm)?;
+    let [x, y, z] = triple("--xyz", xyz)?;
+    let target = if position_only {
+        IkTarget::Position(nalgebra::Point3::new(x, y, z))
+    } else {
+        let [r, p, w] = match rpy_deg {
+            Some(v) => triple("--rpy-deg", v)?,
+            None => [0.0, 90.0, 0.0],
+        }
+        .map(f64::to_radians);
+        IkTarget::Pose(Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_euler_angles(r, p, w),
+        ))
+    };
+    let world = CollisionWorld::new(rig);
+    let arm = &rig.arms[index];
+    let mut others = rig.homes();
+    let started = Instant::now();
+    let result = arm.solve_ik(&target, &arm.home, &IkOptions::default(), |q| {
+        others[index] = *q;
+        world.is_free(&others)
+    });
+    let elapsed = started.elapsed();
+    match result {
+        Ok(sol) => {
+            writeln!(
+                out,
+                "{}: solved in {:.1} us ({} attempt(s)); position error {:.3} mm, orientation error {:.4} deg",
+                arm.name,
+                elapsed.as_secs_f64() * 1e6,
+                sol.attempts,
+                sol.position_error * 1e3,
+                sol.orientation_error.to_degrees()
+            )?;
+            writeln!(out, "joints_deg = {}", degrees(&sol.joints))?;
+            Ok(exit::OK)
+        }
+        Err(e) => {
+            writeln!(out, "{}: unreachable: {e}", arm.name)?;
+            Ok(exit::NEGATIVE)
+        }
+    }
+}
+
+/// `vader check`: whether the arms at the given `NAME=J1,...,J7` joint angles (degrees; the
+/// others at home) are within limits and clear of each other and the obstacles.
+pub fn check(rig: &Rig, arms: &[String], out: &mut dyn Write) -> Result<i32> {
+    let mut q = rig.homes();
+    for spec in arms {
+        let (name, values) = spec
+            .split_once('=')
+            .with_context(|| format!("--arm `{spec}`: expected NAME=J1,...,J7 (degrees)"))?;
+        let index = arm_index(rig, name)?;
+        let values: Vec<f64> = values
+            .split(',')
+            .map(|v| v.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("--arm {name}: joint values must be numbers"))?;
+        q[index] = joints_arg(&format!("--arm {name}"), &values)?;
+    }
+    let world = CollisionWorld::new(rig);
+    Ok(if print_check(rig, &world, &q, out)? {
+        exit::OK
+    } else {
+        exit::NEGATIVE
+    })
+}
+
+/// `vader plan-report`: the planner on `peppers` random harvest queries (obstructed by plants
+/// when asked), with the cost weight `lambda`.
+pub fn plan_report(
+    rig: &Rig,
+    peppers: usize,
+    seed: u64,
+    obstructed: bool,
+    lambda: f64,
+    out: &mut dyn Write,
+) -> Result<i32> {
+    use vader_core::planning::{PlannerOptions, report};
+    let options = report::ReportOptions {
+        peppers,
+        seed,
+        obstructed,
+        planner: PlannerOptions {
+            lambda,
+            seed,
+            ..PlannerOptions::default()
+        },
+    };
+    options.planner.check()?;
+    write!(out, "{}", report::run(rig, &options))?;
+    Ok(exit::OK)
+}
+
+fn unknown_arm(rig: &Rig, name: &str) -> String {
+    let names: Vec<&str> = rig.arms.iter().map(|a| a.name.as_str()).collect();
+    format!("no arm `{name}` in the rig; arms: {}", names.join(", "))
+}
+
+fn arm_index(rig: &Rig, name: &str) -> Result<usize> {
+    rig.arm_index(name).with_context(|| unknown_arm(rig, name))
+}
+
+fn find_arm<'a>(rig: &'a Rig, name: &str) -> Result<&'a vader_core::robot::RigArm> {
+    Ok(&rig.arms[arm_index(rig, name)?])
+}
+
+fn joints_arg(flag: &str, deg: &[f64]) -> Result<Joints> {
+    let deg: [f64; DOF] = deg
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("{flag} needs {DOF} joint angles, got {}", deg.len()))?;
+    if deg.iter().any(|v| !v.is_finite()) {
+        bail!("{flag}: joint angles must be finite");
+    }
+    Ok(joints_from_degrees(deg))
+}
+
+fn triple(flag: &str, v: &[f64]) -> Result<[f64; 3]> {
+    let t: [f64; 3] = v
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("{flag} needs 3 comma-separated values, got {}", v.len()))?;
+    if t.iter().any(|x| !x.is_finite()) {
+        bail!("{flag}: values must be finite");
+    }
+    Ok(t)
 }
