@@ -14,7 +14,7 @@ fn follower_tick(c: &mut Criterion) {
         rig.arms.iter().map(ArmLimits::of).collect(),
         TeleopOptions::default(),
     );
-    let free = |_: &[Joints]| Ok(());
+    let free = |_: &[Joints]| None;
     let mut now = 0.0;
     c.bench_function("follower tick, two arms", |b| {
         b.iter(|| {

@@ -353,10 +353,7 @@ impl Rigging {
                 })
                 .collect(),
             limits: rig.arms.iter().map(ArmLimits::of).collect(),
-            check: Box::new(move |q| match collision.contacts(q).first() {
-                Some(contact) => Err(format!("{} and {}", contact.a, contact.b)),
-                None => Ok(()),
-            }),
+            check: Box::new(move |q| collision.contacts(q).into_iter().next()),
         }
     }
 }

@@ -11,6 +11,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use vader_core::collision::Contact;
 use vader_core::hal::{Arm, Tool};
 use vader_core::robot::{DOF, Joints};
 use vader_core::teleop::{ArmLimits, ArmTick, Engagement, Follower, LeaderSample, TeleopOptions};
@@ -23,8 +24,8 @@ const PERIODS_KEPT: usize = 1000;
 /// Ticks between two status reports.
 const REPORT_EVERY: u64 = 10;
 
-/// Checks a whole-rig configuration before it is sent: `Err` names what would touch.
-pub type ContactCheck = Box<dyn Fn(&[Joints]) -> Result<(), String> + Send>;
+/// Checks a whole-rig configuration before it is sent: the first contact it finds, if any.
+pub type ContactCheck = Box<dyn Fn(&[Joints]) -> Option<Contact> + Send>;
 
 /// One tick while enabled: the leader sample it followed and what it sent each arm.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,7 +47,7 @@ pub struct FollowerRig {
     pub tools: Vec<Option<Box<dyn Tool>>>,
     /// Each arm's limits.
     pub limits: Vec<ArmLimits>,
-    /// Checks a whole-rig configuration before it is sent (`Err` names the contact).
+    /// Checks a whole-rig configuration before it is sent.
     pub check: ContactCheck,
 }
 

@@ -64,6 +64,12 @@ pub struct Clearance {
     pub b: Part,
 }
 
+impl std::fmt::Display for Contact {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} and {}", self.a, self.b)
+    }
+}
+
 /// Handle of an obstacle added at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ObstacleId(u64);

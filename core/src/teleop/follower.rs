@@ -10,6 +10,7 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::collision::Contact;
 use crate::robot::{DOF, Joints, RigArm};
 
 /// One reading of the leader arms, as a GELLO station sends it.
@@ -59,6 +60,46 @@ impl Default for TeleopOptions {
             limit_margin: 0.01,
         }
     }
+}
+
+/// Why a leader sample cannot be followed at all (the arms hold, and say so).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Unfollowable {
+    /// The sample has another number of arms than the follower drives.
+    #[error("the leader sends {sent} arms for {followers} followers")]
+    ArmCount {
+        /// Arms in the sample.
+        sent: usize,
+        /// Arms the follower drives.
+        followers: usize,
+    },
+    /// A joint value is NaN or infinite (arm and joint counted from 1).
+    #[error("arm {arm}: leader joint {joint} is not a number")]
+    NotANumber {
+        /// The arm.
+        arm: usize,
+        /// The joint.
+        joint: usize,
+    },
+    /// A joint value lies outside the follower's range (arm and joint counted from 1).
+    #[error(
+        "arm {arm}: leader joint {joint} at {value:.2} rad is outside the follower's range {:.2}..{:.2}",
+        range.0,
+        range.1
+    )]
+    OutOfRange {
+        /// The arm.
+        arm: usize,
+        /// The joint.
+        joint: usize,
+        /// The leader's value, rad.
+        value: f64,
+        /// The follower's lower and upper limits, rad.
+        range: (f64, f64),
+    },
+    /// A trigger outside 0..1.
+    #[error("a trigger reads {0}, outside 0..1")]
+    Trigger(f64),
 }
 
 /// Where one follower arm stands with its leader.
@@ -185,13 +226,13 @@ impl Follower {
 
     /// One tick at `now` (s, the follower's clock): `leader` is the latest sample and when it
     /// arrived on the same clock, `current` the arms' measured joints, `check` the collision
-    /// check of a whole-rig configuration (`Err` says what would touch).
+    /// check of a whole-rig configuration (the first contact it finds, if any).
     pub fn tick(
         &mut self,
         now: f64,
         leader: Option<(&LeaderSample, f64)>,
         current: &[Joints],
-        check: &dyn Fn(&[Joints]) -> Result<(), String>,
+        check: &dyn Fn(&[Joints]) -> Option<Contact>,
     ) -> Vec<ArmTick> {
         let nominal = 1.0 / self.options.rate_hz;
         let dt = self
@@ -220,7 +261,7 @@ impl Follower {
             self.reset_arms();
             return current
                 .iter()
-                .map(|_| hold(Engagement::Blocked(why.clone())))
+                .map(|_| hold(Engagement::Blocked(why.to_string())))
                 .collect();
         }
         let mut ticks: Vec<ArmTick> = (0..current.len())
@@ -232,7 +273,7 @@ impl Follower {
             .map(|(t, q)| t.target.unwrap_or(*q))
             .collect();
         if ticks.iter().any(|t| t.target.is_some())
-            && let Err(contact) = check(&proposed)
+            && let Some(contact) = check(&proposed)
         {
             for tick in &mut ticks {
                 if tick.target.take().is_some() {
@@ -262,39 +303,37 @@ impl Follower {
     }
 
     /// Whether a sample can be followed at all.
-    fn sane(&self, sample: &LeaderSample, arms: usize) -> Result<(), String> {
+    fn sane(&self, sample: &LeaderSample, arms: usize) -> Result<(), Unfollowable> {
         if sample.arms.len() != arms || self.limits.len() != arms {
-            return Err(format!(
-                "the leader sends {} arms for {arms} followers",
-                sample.arms.len()
-            ));
+            return Err(Unfollowable::ArmCount {
+                sent: sample.arms.len(),
+                followers: arms,
+            });
         }
         for (a, (q, limits)) in sample.arms.iter().zip(&self.limits).enumerate() {
             for (j, &value) in q.iter().enumerate() {
                 let (lo, hi) = (limits.lower[j], limits.upper[j]);
+                let (arm, joint) = (a + 1, j + 1);
                 if !value.is_finite() {
-                    return Err(format!(
-                        "arm {}: leader joint {} is not a number",
-                        a + 1,
-                        j + 1
-                    ));
+                    return Err(Unfollowable::NotANumber { arm, joint });
                 }
                 if value < lo || value > hi {
-                    return Err(format!(
-                        "arm {}: leader joint {} at {value:.2} rad is outside the follower's range {lo:.2}..{hi:.2}",
-                        a + 1,
-                        j + 1,
-                    ));
+                    return Err(Unfollowable::OutOfRange {
+                        arm,
+                        joint,
+                        value,
+                        range: (lo, hi),
+                    });
                 }
             }
         }
-        if let Some(t) = sample
+        if let Some(&t) = sample
             .triggers
             .iter()
             .flatten()
             .find(|t| !(0.0..=1.0).contains(*t))
         {
-            return Err(format!("a trigger reads {t}, outside 0..1"));
+            return Err(Unfollowable::Trigger(t));
         }
         Ok(())
     }
@@ -367,6 +406,7 @@ impl Follower {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::collision::Part;
 
     fn limits() -> ArmLimits {
         ArmLimits {
@@ -389,8 +429,8 @@ mod tests {
         }
     }
 
-    fn free(_: &[Joints]) -> Result<(), String> {
-        Ok(())
+    fn free(_: &[Joints]) -> Option<Contact> {
+        None
     }
 
     /// Ticks at 100 Hz with the arms reaching each target, fresh data every tick; returns the
@@ -499,6 +539,17 @@ mod tests {
         let mut bad = Joints::zeros();
         bad[3] = f64::NAN;
         let s = sample(1, bad, Joints::zeros());
+        assert_eq!(
+            f.sane(&s, 2),
+            Err(Unfollowable::NotANumber { arm: 1, joint: 4 })
+        );
+        assert_eq!(
+            f.sane(&s, 3),
+            Err(Unfollowable::ArmCount {
+                sent: 2,
+                followers: 3
+            })
+        );
         let ticks = f.tick(0.0, Some((&s, 0.0)), &arms, &free);
         assert!(ticks.iter().all(|t| t.target.is_none()));
         assert!(
@@ -509,6 +560,15 @@ mod tests {
         );
         bad[3] = 2.5;
         let s = sample(2, Joints::zeros(), bad);
+        assert!(matches!(
+            f.sane(&s, 2),
+            Err(Unfollowable::OutOfRange {
+                arm: 2,
+                joint: 4,
+                value: 2.5,
+                ..
+            })
+        ));
         let ticks = f.tick(0.01, Some((&s, 0.01)), &arms, &free);
         assert!(ticks.iter().all(|t| t.target.is_none()));
         assert!(
@@ -530,12 +590,20 @@ mod tests {
         let mut f = follower();
         let arms = [Joints::zeros(), Joints::zeros()];
         let s = sample(1, Joints::zeros(), Joints::zeros());
-        let touching = |_: &[Joints]| Err("link 5 and the other arm".to_string());
+        let touching = |_: &[Joints]| {
+            Some(Contact {
+                a: Part::Link {
+                    arm: "gripper".into(),
+                    link: "link5".into(),
+                },
+                b: Part::Obstacle("the other arm".into()),
+            })
+        };
         let ticks = f.tick(0.0, Some((&s, 0.0)), &arms, &touching);
         assert!(ticks.iter().all(|t| t.target.is_none() && t.tool.is_none()));
         assert_eq!(
             ticks[0].engagement.to_string(),
-            "holding: would touch: link 5 and the other arm"
+            "holding: would touch: gripper/link5 and the other arm"
         );
     }
 

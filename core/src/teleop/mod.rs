@@ -5,5 +5,7 @@
 pub mod follower;
 pub mod map;
 
-pub use follower::{ArmLimits, ArmTick, Engagement, Follower, LeaderSample, TeleopOptions};
+pub use follower::{
+    ArmLimits, ArmTick, Engagement, Follower, LeaderSample, TeleopOptions, Unfollowable,
+};
 pub use map::{JointMap, MapError, Trigger, calibrate};

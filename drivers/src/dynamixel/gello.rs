@@ -351,6 +351,54 @@ fn leader_raw(map: &JointMap, q: &Joints, squeeze: Option<f64>) -> Vec<(u8, f64)
     raw
 }
 
+/// A leader trajectory file that cannot be played.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrajectoryError {
+    /// Nothing but blank lines and comments.
+    #[error("the trajectory is empty")]
+    Empty,
+    /// The header lacks a column the rig needs.
+    #[error("no `{0}` column")]
+    NoColumn(String),
+    /// A row is wrong (lines counted from 1, comments and blank lines included).
+    #[error("line {line}: {problem}")]
+    Row {
+        /// The line.
+        line: usize,
+        /// What is wrong with it.
+        #[source]
+        problem: RowProblem,
+    },
+    /// A header and no row.
+    #[error("the trajectory has a header but no rows")]
+    NoRows,
+}
+
+/// What is wrong with one row of a leader trajectory.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RowProblem {
+    /// A value does not parse.
+    #[error("not a number ({0})")]
+    NotANumber(#[source] std::num::ParseFloatError),
+    /// The row has another width than the header.
+    #[error("{values} values for {columns} columns")]
+    Width {
+        /// Values in the row.
+        values: usize,
+        /// Columns in the header.
+        columns: usize,
+    },
+    /// A value is infinite or NaN.
+    #[error("a value is not finite")]
+    NotFinite,
+    /// Its time is not after the row before's.
+    #[error("time does not rise")]
+    TimeDoesNotRise,
+    /// A trigger value outside 0..1.
+    #[error("a trigger is outside 0..1 ({0})")]
+    Trigger(f64),
+}
+
 /// A recorded leader trajectory: rows of time and each arm's joints (and trigger), replayed by
 /// a simulated GELLO with linear interpolation, holding the last row at the end.
 ///
@@ -365,47 +413,52 @@ pub struct LeaderTrajectory {
 
 impl LeaderTrajectory {
     /// Parses the CSV text for a rig of `arms` arms.
-    pub fn from_csv(text: &str, arms: usize) -> Result<LeaderTrajectory, String> {
+    pub fn from_csv(text: &str, arms: usize) -> Result<LeaderTrajectory, TrajectoryError> {
         let mut lines = text
             .lines()
             .enumerate()
             .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
-        let (_, header) = lines.next().ok_or("the trajectory is empty")?;
+        let (_, header) = lines.next().ok_or(TrajectoryError::Empty)?;
         let names: Vec<&str> = header.split(',').map(str::trim).collect();
-        let column = |name: &str| names.iter().position(|n| *n == name);
-        let t = column("t").ok_or("no `t` column")?;
+        let column = |name: String| {
+            names
+                .iter()
+                .position(|n| *n == name)
+                .ok_or(TrajectoryError::NoColumn(name))
+        };
+        let t = column("t".into())?;
         let mut joints = Vec::new();
         let mut triggers = Vec::new();
         for arm in 1..=arms {
             let arm_joints: Vec<usize> = (1..=DOF)
-                .map(|j| {
-                    column(&format!("arm{arm}_j{j}")).ok_or(format!("no `arm{arm}_j{j}` column"))
-                })
+                .map(|j| column(format!("arm{arm}_j{j}")))
                 .collect::<Result<_, _>>()?;
             joints.push(arm_joints);
-            triggers.push(column(&format!("arm{arm}_trigger")));
+            triggers.push(column(format!("arm{arm}_trigger")).ok());
         }
         let mut times = Vec::new();
         let mut rows = Vec::new();
         for (index, line) in lines {
-            let at = |what: &str| format!("line {}: {what}", index + 1);
+            let at = |problem: RowProblem| TrajectoryError::Row {
+                line: index + 1,
+                problem,
+            };
             let values: Vec<f64> = line
                 .split(',')
                 .map(|v| v.trim().parse::<f64>())
                 .collect::<Result<_, _>>()
-                .map_err(|e| at(&format!("not a number ({e})")))?;
+                .map_err(|e| at(RowProblem::NotANumber(e)))?;
             if values.len() != names.len() {
-                return Err(at(&format!(
-                    "{} values for {} columns",
-                    values.len(),
-                    names.len()
-                )));
+                return Err(at(RowProblem::Width {
+                    values: values.len(),
+                    columns: names.len(),
+                }));
             }
             if values.iter().any(|v| !v.is_finite()) {
-                return Err(at("a value is not finite"));
+                return Err(at(RowProblem::NotFinite));
             }
             if times.last().is_some_and(|&last| values[t] <= last) {
-                return Err(at("time does not rise"));
+                return Err(at(RowProblem::TimeDoesNotRise));
             }
             let row = joints
                 .iter()
@@ -414,9 +467,7 @@ impl LeaderTrajectory {
                     let q = Joints::from_iterator(cols.iter().map(|&c| values[c]));
                     let squeeze = trigger.map(|c| values[c]);
                     match squeeze {
-                        Some(s) if !(0.0..=1.0).contains(&s) => {
-                            Err(at("a trigger is outside 0..1"))
-                        }
+                        Some(s) if !(0.0..=1.0).contains(&s) => Err(at(RowProblem::Trigger(s))),
                         _ => Ok((q, squeeze)),
                     }
                 })
@@ -425,7 +476,7 @@ impl LeaderTrajectory {
             rows.push(row);
         }
         if rows.is_empty() {
-            return Err("the trajectory has a header but no rows".into());
+            return Err(TrajectoryError::NoRows);
         }
         Ok(LeaderTrajectory { times, rows })
     }
@@ -496,17 +547,45 @@ mod tests {
     #[test]
     fn bad_trajectories_say_where() {
         let bad = |text: String| LeaderTrajectory::from_csv(&text, 2).unwrap_err();
-        assert_eq!(bad(String::new()), "the trajectory is empty");
-        assert!(bad("t,arm1_j1\n".into()).contains("no `arm1_j2` column"));
-        let zeros = vec!["0"; 16].join(",");
-        assert!(
-            bad(format!("{}\n{zeros}\n{zeros}\n", header())).contains("line 3: time does not rise")
+        let row = |line, problem| TrajectoryError::Row { line, problem };
+        assert_eq!(bad(String::new()), TrajectoryError::Empty);
+        assert_eq!(
+            bad("t,arm1_j1\n".into()),
+            TrajectoryError::NoColumn("arm1_j2".into())
         );
-        assert!(bad(format!("{}\n0,1\n", header())).contains("line 2: 2 values for 16 columns"));
+        let zeros = vec!["0"; 16].join(",");
+        assert_eq!(
+            bad(format!("{}\n{zeros}\n{zeros}\n", header())),
+            row(3, RowProblem::TimeDoesNotRise)
+        );
+        assert_eq!(
+            bad(format!("{}\n0,1\n", header())),
+            row(
+                2,
+                RowProblem::Width {
+                    values: 2,
+                    columns: 16
+                }
+            )
+        );
         let nan = format!("{},NaN", vec!["0"; 15].join(","));
-        assert!(bad(format!("{}\n{nan}\n", header())).contains("not finite"));
+        assert_eq!(
+            bad(format!("{}\n{nan}\n", header())),
+            row(2, RowProblem::NotFinite)
+        );
+        let word = format!("{},x", vec!["0"; 15].join(","));
+        assert!(matches!(
+            bad(format!("{}\n{word}\n", header())),
+            TrajectoryError::Row {
+                line: 2,
+                problem: RowProblem::NotANumber(_)
+            }
+        ));
         let squeezed = format!("{},3", vec!["0"; 15].join(","));
-        assert!(bad(format!("{}\n{squeezed}\n", header())).contains("trigger is outside"));
-        assert!(bad(format!("{}\n", header())).contains("no rows"));
+        assert_eq!(
+            bad(format!("{}\n{squeezed}\n", header())),
+            row(2, RowProblem::Trigger(3.0))
+        );
+        assert_eq!(bad(format!("{}\n", header())), TrajectoryError::NoRows);
     }
 }

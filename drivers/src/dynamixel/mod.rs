@@ -12,7 +12,7 @@ pub mod tool;
 pub use bus::{Bus, BusError, BusOptions, PingReply};
 pub use gello::{
     GelloConfig, GelloError, GelloFileError, GelloLeader, LeaderArmConfig, LeaderScript,
-    LeaderTrajectory, SimGello,
+    LeaderTrajectory, RowProblem, SimGello, TrajectoryError,
 };
 pub use sim::{Fault, Motion, SimBus, SimPort};
 pub use tool::{DynamixelTool, ToolServo};
