@@ -53,7 +53,7 @@ fn button_for(
     }
     let response = ui.add_enabled(admissible.is_ok(), button);
     let response = match admissible {
-        Err(why) => response.on_disabled_hover_text(why),
+        Err(why) => response.on_disabled_hover_text(why.to_string()),
         Ok(()) => response,
     };
     if response.clicked() {

@@ -154,6 +154,26 @@ pub struct HelpNeeded {
     pub skip_at: Option<Seconds>,
 }
 
+/// Why a command's button is greyed out (its tooltip says this).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Inadmissible {
+    /// The run waits for the operator's Start.
+    #[error("press Start first")]
+    NotStarted,
+    /// The run could not start, with why.
+    #[error("the run could not start: {0}")]
+    CouldNotStart(String),
+    /// The harvest ended.
+    #[error("the harvest is over")]
+    Over,
+    /// One of the session's threads died, with why.
+    #[error("{0}; start the next row")]
+    Died(String),
+    /// The harvester's own rule refuses it in this phase ([`vader_core::harvest::admissible`]).
+    #[error("{0}")]
+    Harvester(&'static str),
+}
+
 /// Everything the console shows.
 #[derive(Debug, Clone)]
 pub struct ConsoleModel {
@@ -262,15 +282,15 @@ impl ConsoleModel {
 
     /// Whether `command` would be taken now, `Err` with why not (the harvester's own rule, plus
     /// the run's state).
-    pub fn admissible(&self, command: Command) -> Result<(), String> {
+    pub fn admissible(&self, command: Command) -> Result<(), Inadmissible> {
         match &self.run {
-            RunStatus::Ready => Err("press Start first".into()),
-            RunStatus::Failed(why) => Err(format!("the run could not start: {why}")),
-            RunStatus::Finished(_) => Err("the harvest is over".into()),
-            RunStatus::Died(why) => Err(format!("{why}; start the next row")),
+            RunStatus::Ready => Err(Inadmissible::NotStarted),
+            RunStatus::Failed(why) => Err(Inadmissible::CouldNotStart(why.clone())),
+            RunStatus::Finished(_) => Err(Inadmissible::Over),
+            RunStatus::Died(why) => Err(Inadmissible::Died(why.clone())),
             RunStatus::Running => {
                 vader_core::harvest::admissible(self.phase.0, self.has_target, command)
-                    .map_err(str::to_string)
+                    .map_err(Inadmissible::Harvester)
             }
         }
     }
@@ -997,17 +1017,17 @@ mod tests {
         let mut m = model();
         assert_eq!(
             m.admissible(Command::Approve),
-            Err("press Start first".to_string())
+            Err(Inadmissible::NotStarted)
         );
         m.apply(Update::Run(RunStatus::Running));
-        assert!(m.admissible(Command::Approve).is_err());
+        assert!(matches!(
+            m.admissible(Command::Approve),
+            Err(Inadmissible::Harvester(_))
+        ));
         m.apply(transition(0.0, Phase::Home, Phase::AwaitingApproval));
         assert_eq!(m.admissible(Command::Approve), Ok(()));
         m.apply(Update::Run(RunStatus::Finished("done".into())));
-        assert_eq!(
-            m.admissible(Command::EStop),
-            Err("the harvest is over".to_string())
-        );
+        assert_eq!(m.admissible(Command::EStop), Err(Inadmissible::Over));
     }
 
     #[test]
