@@ -62,21 +62,34 @@ fn unsupported_joint_types_are_named() {
         "<joint name=\"joint3\" type=\"prismatic\">",
         1,
     );
-    let err = model_error(&text, "gripper").to_string();
-    assert!(err.contains("joint3") && err.contains("Prismatic"), "{err}");
+    assert_eq!(
+        model_error(&text, "gripper"),
+        ModelError::JointType {
+            joint: "joint3".into(),
+            kind: "Prismatic".into()
+        }
+    );
 }
 
 #[test]
 fn a_wrong_joint_count_is_reported() {
-    let err = model_error(&chain(6, "revolute"), "gripper").to_string();
-    assert!(err.contains("6 movable joints"), "{err}");
+    assert_eq!(
+        model_error(&chain(6, "revolute"), "gripper"),
+        ModelError::JointCount(6)
+    );
 }
 
 #[test]
 fn dangling_link_names_are_reported() {
     let text = shipped_urdf().replacen("<child link=\"link4\"/>", "<child link=\"link44\"/>", 1);
-    let err = model_error(&text, "gripper").to_string();
-    assert!(err.contains("joint4") && err.contains("link44"), "{err}");
+    assert_eq!(
+        model_error(&text, "gripper"),
+        ModelError::MissingLink {
+            joint: "joint4".into(),
+            role: "child",
+            link: "link44".into()
+        }
+    );
 }
 
 #[test]
@@ -86,11 +99,15 @@ fn duplicate_names_are_rejected() {
         "<link name=\"l3\"/><link name=\"l3\"/>",
         1,
     );
-    let err = model_error(&text, "gripper").to_string();
-    assert!(err.contains("link `l3` is defined twice"), "{err}");
+    assert_eq!(
+        model_error(&text, "gripper"),
+        ModelError::DuplicateLink("l3".into())
+    );
     let text = chain(7, "revolute").replacen("name=\"j5\"", "name=\"j4\"", 1);
-    let err = model_error(&text, "gripper").to_string();
-    assert!(err.contains("joint `j4` is defined twice"), "{err}");
+    assert_eq!(
+        model_error(&text, "gripper"),
+        ModelError::DuplicateJoint("j4".into())
+    );
 }
 
 #[test]
@@ -101,16 +118,21 @@ fn loops_are_rejected() {
         "<joint name=\"extra\" type=\"fixed\"><parent link=\"link6\"/><child link=\"link3\"/></joint></robot>",
         1,
     );
-    let err = model_error(&text, "gripper").to_string();
-    assert!(err.contains("link3") && err.contains("loops"), "{err}");
+    assert_eq!(
+        model_error(&text, "gripper"),
+        ModelError::TwoParents {
+            link: "link3".into(),
+            first: "joint3".into(),
+            second: "extra".into()
+        }
+    );
     // Every link has a parent: no root.
     let text = chain(7, "revolute").replacen(
         "</robot>",
         "<joint name=\"back\" type=\"fixed\"><parent link=\"gripper_tcp\"/><child link=\"l0\"/></joint></robot>",
         1,
     );
-    let err = model_error(&text, "gripper").to_string();
-    assert!(err.contains("loop"), "{err}");
+    assert_eq!(model_error(&text, "gripper"), ModelError::NoRoot);
 }
 
 #[test]
@@ -121,17 +143,27 @@ fn branched_movable_chains_are_rejected() {
          <axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint></robot>",
         1,
     );
-    let err = model_error(&text, "gripper").to_string();
-    assert!(err.contains("branch"), "{err}");
+    assert_eq!(
+        model_error(&text, "gripper"),
+        ModelError::Branch {
+            joint: "branch".into(),
+            after: "j4".into()
+        }
+    );
 }
 
 #[test]
 fn unknown_tools_list_the_available_ones() {
-    let err = model_error(&shipped_urdf(), "sprayer").to_string();
-    assert!(
-        err.contains("sprayer") && err.contains("gripper") && err.contains("cutter"),
-        "{err}"
-    );
+    match model_error(&shipped_urdf(), "sprayer") {
+        ModelError::NoTool { tool, mut tools } => {
+            tools.sort();
+            assert_eq!(
+                (tool.as_str(), tools),
+                ("sprayer", vec!["cutter".to_string(), "gripper".into()])
+            );
+        }
+        other => panic!("{other}"),
+    }
 }
 
 #[test]
@@ -141,17 +173,15 @@ fn bad_limits_axes_and_geometry_are_named() {
         "lower=\"2.0944\" upper=\"-2.059\"",
         1,
     );
-    let err = model_error(&text, "gripper").to_string();
-    assert!(
-        err.contains("joint2") && err.contains("lower < upper"),
-        "{err}"
-    );
+    assert!(matches!(
+        model_error(&text, "gripper"),
+        ModelError::Limits { joint, lower, upper } if joint == "joint2" && lower > upper
+    ));
 
     let text = chain(7, "revolute").replacen("<axis xyz=\"0 0 1\"/>", "<axis xyz=\"0 0 0\"/>", 1);
-    let err = model_error(&text, "gripper").to_string();
-    assert!(
-        err.contains("j1") && err.contains("zero rotation axis"),
-        "{err}"
+    assert_eq!(
+        model_error(&text, "gripper"),
+        ModelError::ZeroAxis("j1".into())
     );
 
     let text = shipped_urdf().replacen(
@@ -159,15 +189,19 @@ fn bad_limits_axes_and_geometry_are_named() {
         "<mesh filename=\"link1.stl\"/></geometry></collision>",
         1,
     );
-    let err = model_error(&text, "gripper").to_string();
-    assert!(err.contains("link1") && err.contains("link1.stl"), "{err}");
+    assert_eq!(
+        model_error(&text, "gripper"),
+        ModelError::Mesh {
+            link: "link1".into(),
+            mesh: "link1.stl".into()
+        }
+    );
 
     let text = shipped_urdf().replacen("<capsule radius=\"0.06\"", "<capsule radius=\"-0.06\"", 1);
-    let err = model_error(&text, "gripper").to_string();
-    assert!(
-        err.contains("link1") && err.contains("non-positive"),
-        "{err}"
-    );
+    assert!(matches!(
+        model_error(&text, "gripper"),
+        ModelError::Shape { link, .. } if link == "link1"
+    ));
 }
 
 fn rig_error(toml: &str) -> RigError {

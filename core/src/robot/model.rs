@@ -18,18 +18,150 @@ use thiserror::Error;
 use super::geometry::{LinkShape, Shape};
 use super::{DOF, Jacobian, Joints};
 
-/// Why a URDF could not be turned into an [`ArmModel`].
+/// Why a URDF could not be turned into an [`ArmModel`]. Names are the URDF's own (links,
+/// joints, tools).
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum ModelError {
-    /// The XML is malformed or does not follow the URDF schema.
+    /// The XML is malformed or does not follow the URDF schema (the parser's words).
     #[error("malformed URDF: {0}")]
     Parse(String),
-    /// The document is valid URDF but describes something this model cannot represent.
-    #[error("unsupported URDF: {0}")]
-    Unsupported(String),
-    /// The document is inconsistent (dangling names, loops, bad limits, ...).
-    #[error("invalid URDF: {0}")]
-    Invalid(String),
+    /// No `<tool>_mount` link: the tool asked for is not in this URDF.
+    #[error("no tool `{tool}`: expected a link `{tool}_mount`; tools in this URDF: [{}]", tools.join(", "))]
+    NoTool {
+        /// The tool asked for.
+        tool: String,
+        /// The tools the URDF has mounts for.
+        tools: Vec<String>,
+    },
+    /// A second chain of movable joints branches off the first.
+    #[error(
+        "unsupported URDF: joint `{joint}` branches off the chain after `{after}`: only one serial chain of movable joints is supported"
+    )]
+    Branch {
+        /// The joint that branches.
+        joint: String,
+        /// The chain's last movable joint before it (`the root` when none).
+        after: String,
+    },
+    /// A joint of a type the model does not represent (prismatic, floating, planar...).
+    #[error(
+        "unsupported URDF: joint `{joint}` has type {kind}; only revolute, continuous and fixed joints are supported"
+    )]
+    JointType {
+        /// The joint.
+        joint: String,
+        /// Its URDF type.
+        kind: String,
+    },
+    /// The chain does not have the xArm7's seven movable joints.
+    #[error("unsupported URDF: the chain has {0} movable joints; the xArm7 model needs {DOF}")]
+    JointCount(usize),
+    /// A link uses a mesh, which the collision model does not take.
+    #[error(
+        "unsupported URDF: link `{link}` uses mesh `{mesh}`; only box, cylinder, capsule and sphere are supported"
+    )]
+    Mesh {
+        /// The link.
+        link: String,
+        /// The mesh file named.
+        mesh: String,
+    },
+    /// The tool has no `<tool>_tcp` link.
+    #[error("invalid URDF: tool `{tool}` has no tool centre point link `{link}`")]
+    NoTcp {
+        /// The tool.
+        tool: String,
+        /// The link looked for.
+        link: String,
+    },
+    /// The tool centre point does not ride on the chain's last joint.
+    #[error("invalid URDF: `{link}` must ride on the last joint `{last_joint}`")]
+    TcpOffTheLastJoint {
+        /// The tool centre point link.
+        link: String,
+        /// The chain's last joint.
+        last_joint: String,
+    },
+    /// The robot has no link at all.
+    #[error("invalid URDF: the robot has no links")]
+    NoLinks,
+    /// Two links share a name.
+    #[error("invalid URDF: link `{0}` is defined twice")]
+    DuplicateLink(String),
+    /// Two joints share a name.
+    #[error("invalid URDF: joint `{0}` is defined twice")]
+    DuplicateJoint(String),
+    /// A joint names a link that does not exist.
+    #[error("invalid URDF: joint `{joint}` names {role} link `{link}`, which does not exist")]
+    MissingLink {
+        /// The joint.
+        joint: String,
+        /// `parent` or `child`.
+        role: &'static str,
+        /// The link it names.
+        link: String,
+    },
+    /// A link is the child of two joints.
+    #[error(
+        "invalid URDF: link `{link}` is the child of both `{first}` and `{second}`: loops are not supported"
+    )]
+    TwoParents {
+        /// The link.
+        link: String,
+        /// The first joint that claims it.
+        first: String,
+        /// The second.
+        second: String,
+    },
+    /// Every link has a parent, so the joints close a loop.
+    #[error("invalid URDF: every link has a parent: the joints form a loop")]
+    NoRoot,
+    /// The links form several trees.
+    #[error("invalid URDF: the links form several trees (roots: {}); exactly one root is required", .0.join(", "))]
+    SeveralRoots(Vec<String>),
+    /// A link sits on a loop of joints, away from the root.
+    #[error(
+        "invalid URDF: link `{link}` is on a loop of joints and not connected to the root `{root}`"
+    )]
+    OffTheTree {
+        /// The link.
+        link: String,
+        /// The tree's root link.
+        root: String,
+    },
+    /// A joint's rotation axis is zero.
+    #[error("invalid URDF: joint `{0}` has a zero rotation axis")]
+    ZeroAxis(String),
+    /// A revolute joint's limits are not finite with lower < upper.
+    #[error(
+        "invalid URDF: revolute joint `{joint}` needs finite limits with lower < upper, found lower {lower} upper {upper}"
+    )]
+    Limits {
+        /// The joint.
+        joint: String,
+        /// Its lower limit, rad.
+        lower: f64,
+        /// Its upper limit, rad.
+        upper: f64,
+    },
+    /// A joint's velocity limit is not positive and finite.
+    #[error("invalid URDF: joint `{joint}` needs a positive velocity limit, found {velocity}")]
+    Velocity {
+        /// The joint.
+        joint: String,
+        /// Its velocity limit, rad/s.
+        velocity: f64,
+    },
+    /// A collision or visual shape has a non-positive or non-finite size.
+    #[error(
+        "invalid URDF: link `{link}` has a shape with non-positive or non-finite size: {shape}"
+    )]
+    Shape {
+        /// The link.
+        link: String,
+        /// The shape as written (debug form).
+        shape: String,
+    },
 }
 
 /// A revolute joint of the chain.
@@ -99,10 +231,10 @@ impl ArmModel {
                 .iter()
                 .map(|m| m.trim_end_matches("_mount"))
                 .collect();
-            return Err(ModelError::Invalid(format!(
-                "no tool `{tool}`: expected a link `{mount}`; tools in this URDF: [{}]",
-                tools.join(", ")
-            )));
+            return Err(ModelError::NoTool {
+                tool: tool.to_owned(),
+                tools: tools.into_iter().map(str::to_owned).collect(),
+            });
         }
 
         let mut joints: Vec<Joint> = Vec::with_capacity(DOF);
@@ -139,44 +271,39 @@ impl ArmModel {
                     urdf_rs::JointType::Fixed => stack.push((child, joint, origin)),
                     urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
                         if joints.len() != joint.map_or(0, |i| i + 1) {
-                            return Err(ModelError::Unsupported(format!(
-                                "joint `{}` branches off the chain after `{}`: only one serial chain of movable joints is supported",
-                                uj.name,
-                                chain_tip.as_deref().unwrap_or("the root")
-                            )));
+                            return Err(ModelError::Branch {
+                                joint: uj.name.clone(),
+                                after: chain_tip.unwrap_or_else(|| "the root".into()),
+                            });
                         }
                         joints.push(revolute(uj, origin)?);
                         chain_tip = Some(uj.name.clone());
                         stack.push((child, Some(joints.len() - 1), Isometry3::identity()));
                     }
                     ref other => {
-                        return Err(ModelError::Unsupported(format!(
-                            "joint `{}` has type {other:?}; only revolute, continuous and fixed joints are supported",
-                            uj.name
-                        )));
+                        return Err(ModelError::JointType {
+                            joint: uj.name.clone(),
+                            kind: format!("{other:?}"),
+                        });
                     }
                 }
             }
         }
 
         if joints.len() != DOF {
-            return Err(ModelError::Unsupported(format!(
-                "the chain has {} movable joints; the xArm7 model needs {DOF}",
-                joints.len()
-            )));
+            return Err(ModelError::JointCount(joints.len()));
         }
         let find = |name: &str| links.iter().position(|l| l.name == name);
         let tcp_name = format!("{tool}_tcp");
-        let tcp_link = find(&tcp_name).ok_or_else(|| {
-            ModelError::Invalid(format!(
-                "tool `{tool}` has no tool centre point link `{tcp_name}`"
-            ))
+        let tcp_link = find(&tcp_name).ok_or_else(|| ModelError::NoTcp {
+            tool: tool.to_owned(),
+            link: tcp_name.clone(),
         })?;
         if links[tcp_link].joint != Some(DOF - 1) {
-            return Err(ModelError::Invalid(format!(
-                "`{tcp_name}` must ride on the last joint `{}`",
-                joints[DOF - 1].name
-            )));
+            return Err(ModelError::TcpOffTheLastJoint {
+                link: tcp_name,
+                last_joint: joints[DOF - 1].name.clone(),
+            });
         }
         let camera_link = find(&format!("{tool}_camera_optical_frame"));
         Ok(Self {
@@ -323,15 +450,12 @@ struct Tree<'a> {
 impl<'a> Tree<'a> {
     fn new(robot: &'a urdf_rs::Robot) -> Result<Self, ModelError> {
         if robot.links.is_empty() {
-            return Err(ModelError::Invalid("the robot has no links".into()));
+            return Err(ModelError::NoLinks);
         }
         let mut link_index = HashMap::new();
         for (i, link) in robot.links.iter().enumerate() {
             if link_index.insert(link.name.as_str(), i).is_some() {
-                return Err(ModelError::Invalid(format!(
-                    "link `{}` is defined twice",
-                    link.name
-                )));
+                return Err(ModelError::DuplicateLink(link.name.clone()));
             }
         }
         let mut joint_names = std::collections::HashSet::new();
@@ -340,29 +464,29 @@ impl<'a> Tree<'a> {
             .iter()
             .find(|j| !joint_names.insert(j.name.as_str()))
         {
-            return Err(ModelError::Invalid(format!(
-                "joint `{}` is defined twice",
-                twice.name
-            )));
+            return Err(ModelError::DuplicateJoint(twice.name.clone()));
         }
         let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
         let mut children = vec![Vec::new(); robot.links.len()];
         for (j, joint) in robot.joints.iter().enumerate() {
-            let lookup = |name: &str, role: &str| {
-                link_index.get(name).copied().ok_or_else(|| {
-                    ModelError::Invalid(format!(
-                        "joint `{}` names {role} link `{name}`, which does not exist",
-                        joint.name
-                    ))
-                })
+            let lookup = |name: &str, role: &'static str| {
+                link_index
+                    .get(name)
+                    .copied()
+                    .ok_or_else(|| ModelError::MissingLink {
+                        joint: joint.name.clone(),
+                        role,
+                        link: name.to_owned(),
+                    })
             };
             let parent = lookup(&joint.parent.link, "parent")?;
             let child = lookup(&joint.child.link, "child")?;
             if let Some(other) = parent_joint[child] {
-                return Err(ModelError::Invalid(format!(
-                    "link `{}` is the child of both `{}` and `{}`: loops are not supported",
-                    joint.child.link, robot.joints[other].name, joint.name
-                )));
+                return Err(ModelError::TwoParents {
+                    link: joint.child.link.clone(),
+                    first: robot.joints[other].name.clone(),
+                    second: joint.name.clone(),
+                });
             }
             parent_joint[child] = Some(j);
             children[parent].push(j);
@@ -373,16 +497,11 @@ impl<'a> Tree<'a> {
         let root = match roots.as_slice() {
             [root] => *root,
             [] => {
-                return Err(ModelError::Invalid(
-                    "every link has a parent: the joints form a loop".into(),
-                ));
+                return Err(ModelError::NoRoot);
             }
             many => {
-                let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
-                return Err(ModelError::Invalid(format!(
-                    "the links form several trees (roots: {}); exactly one root is required",
-                    names.join(", ")
-                )));
+                let names = many.iter().map(|&i| robot.links[i].name.clone());
+                return Err(ModelError::SeveralRoots(names.collect()));
             }
         };
         // With one root and one parent per link, a link unreachable from the root sits on a loop.
@@ -395,10 +514,10 @@ impl<'a> Tree<'a> {
             }
         }
         if let Some(lost) = seen.iter().position(|s| !s) {
-            return Err(ModelError::Invalid(format!(
-                "link `{}` is on a loop of joints and not connected to the root `{}`",
-                robot.links[lost].name, robot.links[root].name
-            )));
+            return Err(ModelError::OffTheTree {
+                link: robot.links[lost].name.clone(),
+                root: robot.links[root].name.clone(),
+            });
         }
         Ok(Self {
             link_index,
@@ -417,26 +536,25 @@ fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
 
 fn revolute(joint: &urdf_rs::Joint, origin: Isometry3<f64>) -> Result<Joint, ModelError> {
     let axis = Vector3::new(joint.axis.xyz[0], joint.axis.xyz[1], joint.axis.xyz[2]);
-    let axis = Unit::try_new(axis, 1e-9).ok_or_else(|| {
-        ModelError::Invalid(format!("joint `{}` has a zero rotation axis", joint.name))
-    })?;
+    let axis = Unit::try_new(axis, 1e-9).ok_or_else(|| ModelError::ZeroAxis(joint.name.clone()))?;
     let limit = &joint.limit;
     let (lower, upper) = if joint.joint_type == urdf_rs::JointType::Continuous {
         (f64::NEG_INFINITY, f64::INFINITY)
     } else {
         if !(limit.lower.is_finite() && limit.upper.is_finite() && limit.lower < limit.upper) {
-            return Err(ModelError::Invalid(format!(
-                "revolute joint `{}` needs finite limits with lower < upper, found lower {} upper {}",
-                joint.name, limit.lower, limit.upper
-            )));
+            return Err(ModelError::Limits {
+                joint: joint.name.clone(),
+                lower: limit.lower,
+                upper: limit.upper,
+            });
         }
         (limit.lower, limit.upper)
     };
     if !(limit.velocity.is_finite() && limit.velocity > 0.0) {
-        return Err(ModelError::Invalid(format!(
-            "joint `{}` needs a positive velocity limit, found {}",
-            joint.name, limit.velocity
-        )));
+        return Err(ModelError::Velocity {
+            joint: joint.name.clone(),
+            velocity: limit.velocity,
+        });
     }
     Ok(Joint {
         name: joint.name.clone(),
@@ -467,15 +585,17 @@ fn link_shape(
         },
         urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius },
         urdf_rs::Geometry::Mesh { ref filename, .. } => {
-            return Err(ModelError::Unsupported(format!(
-                "link `{link}` uses mesh `{filename}`; only box, cylinder, capsule and sphere are supported"
-            )));
+            return Err(ModelError::Mesh {
+                link: link.to_owned(),
+                mesh: filename.clone(),
+            });
         }
     };
     if !shape.is_valid() {
-        return Err(ModelError::Invalid(format!(
-            "link `{link}` has a shape with non-positive or non-finite size: {shape:?}"
-        )));
+        return Err(ModelError::Shape {
+            link: link.to_owned(),
+            shape: format!("{shape:?}"),
+        });
     }
     Ok(LinkShape {
         shape,

@@ -364,9 +364,8 @@ impl Rig {
         let mut arms = Vec::with_capacity(config.arms.len());
         for (i, arm) in config.arms.iter().enumerate() {
             let model = ArmModel::from_urdf(&robot, &arm.tool).map_err(|e| match e {
-                ModelError::Invalid(m) if m.starts_with("no tool") => {
-                    invalid(format!("arms[{i}].tool"), m)
-                }
+                // A tool the URDF does not carry is the rig file's mistake.
+                ModelError::NoTool { .. } => invalid(format!("arms[{i}].tool"), e.to_string()),
                 other => model_err(other),
             })?;
             let home = checked_config(&model, &arm.home_deg)
