@@ -211,7 +211,7 @@ pub struct DeviceReport {
 /// Whether the RealSense camera `serial` is connected.
 #[cfg(feature = "realsense")]
 fn realsense_state(serial: &str) -> Result<String, String> {
-    let found = crate::realsense::serials()?;
+    let found = crate::realsense::serials().map_err(|e| e.to_string())?;
     if found.iter().any(|s| s == serial) {
         Ok("connected".into())
     } else {

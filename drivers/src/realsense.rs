@@ -5,6 +5,7 @@
 //! is comes from whoever knows where its arm is ([`PoseSource`]).
 
 use std::collections::HashSet;
+use std::error::Error as StdError;
 use std::ffi::CString;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::time::{Duration, Instant};
@@ -16,6 +17,7 @@ use realsense_rust::frame::{ColorFrame, DepthFrame, PixelKind};
 use realsense_rust::kind::{Rs2CameraInfo, Rs2Format, Rs2ProductLine, Rs2StreamKind};
 use realsense_rust::pipeline::{ActivePipeline, InactivePipeline};
 use realsense_rust::processing_blocks::align::Align;
+use thiserror::Error;
 use vader_core::camera::Intrinsics;
 use vader_core::hal::{HalError, RgbdCamera, RgbdFrame};
 
@@ -32,9 +34,62 @@ const FRAME_TIMEOUT: Duration = Duration::from_secs(1);
 /// calibration).
 pub type PoseSource = Box<dyn FnMut() -> Result<Isometry3<f64>, HalError> + Send>;
 
+/// Why a D405 did not open or give a frame.
+#[derive(Debug, Error)]
+pub enum RealSenseError {
+    /// librealsense refused a step (`step` says which).
+    #[error("{step}: {source}")]
+    Step {
+        /// What was being done.
+        step: &'static str,
+        /// librealsense's error.
+        #[source]
+        source: Box<dyn StdError + Send + Sync>,
+    },
+    /// No connected camera has the serial number asked for.
+    #[error("no D400-series camera with serial {serial} (connected: {})", if connected.is_empty() { "none".to_string() } else { connected.join(", ") })]
+    NotConnected {
+        /// The serial number asked for.
+        serial: String,
+        /// Those of the cameras connected.
+        connected: Vec<String>,
+    },
+    /// The serial number holds a NUL byte (librealsense takes C strings).
+    #[error("the serial number {0:?} holds a NUL byte")]
+    Serial(String),
+    /// The pipeline started without a colour stream.
+    #[error("the colour stream did not start")]
+    NoColourStream,
+    /// A frame set lacks `colour` or `depth`.
+    #[error("a frame set without {0}")]
+    Missing(&'static str),
+    /// A frame of another size than the stream's.
+    #[error("frames of {}x{} and {}x{}, not the stream's size", colour.0, colour.1, depth.0, depth.1)]
+    Size {
+        /// The colour frame's width and height, px.
+        colour: (usize, usize),
+        /// The depth frame's.
+        depth: (usize, usize),
+    },
+    /// Pixels of another format than the stream's (`colour that is not RGB8`).
+    #[error("{0} that is not {1}")]
+    Format(&'static str, &'static str),
+}
+
+/// librealsense's error while doing `step` (its processing blocks speak `anyhow`, the rest its
+/// own error types: both become the source).
+fn step<E: Into<Box<dyn StdError + Send + Sync>>>(
+    step: &'static str,
+) -> impl FnOnce(E) -> RealSenseError {
+    move |error| RealSenseError::Step {
+        step,
+        source: error.into(),
+    }
+}
+
 /// The serial numbers of the connected D400-series cameras.
-pub fn serials() -> Result<Vec<String>, String> {
-    let context = Context::new().map_err(|e| format!("librealsense: {e}"))?;
+pub fn serials() -> Result<Vec<String>, RealSenseError> {
+    let context = Context::new().map_err(step("librealsense"))?;
     let line = HashSet::from([Rs2ProductLine::D400]);
     Ok(context
         .query_devices(line)
@@ -51,7 +106,7 @@ pub struct D405 {
     intrinsics: Intrinsics,
     pose: PoseSource,
     requests: Sender<()>,
-    frames: Receiver<Result<Pixels, String>>,
+    frames: Receiver<Result<Pixels, RealSenseError>>,
     epoch: Instant,
 }
 
@@ -99,7 +154,7 @@ impl D405 {
         let intrinsics = started
             .recv()
             .map_err(|_| fail("the camera's thread stopped".into()))?
-            .map_err(fail)?;
+            .map_err(|e| fail(e.to_string()))?;
         Ok(D405 {
             name: name.into(),
             intrinsics,
@@ -112,20 +167,17 @@ impl D405 {
 }
 
 impl Streams {
-    fn start(serial: &str) -> Result<(Streams, Intrinsics), String> {
-        let context = Context::new().map_err(|e| format!("librealsense: {e}"))?;
+    fn start(serial: &str) -> Result<(Streams, Intrinsics), RealSenseError> {
+        let context = Context::new().map_err(step("librealsense"))?;
         let found = serials()?;
         if !found.iter().any(|s| s == serial) {
-            return Err(format!(
-                "no D400-series camera with serial {serial} (connected: {})",
-                if found.is_empty() {
-                    "none".into()
-                } else {
-                    found.join(", ")
-                }
-            ));
+            return Err(RealSenseError::NotConnected {
+                serial: serial.into(),
+                connected: found,
+            });
         }
-        let serial = CString::new(serial).map_err(|e| e.to_string())?;
+        let serial =
+            CString::new(serial).map_err(|_| RealSenseError::Serial(serial.to_string()))?;
         let mut config = Config::new();
         config
             .enable_device_from_serial(&serial)
@@ -150,19 +202,19 @@ impl Streams {
                     FPS,
                 )
             })
-            .map_err(|e| format!("configuring the streams: {e}"))?;
+            .map_err(step("configuring the streams"))?;
         let pipeline = InactivePipeline::try_from(&context)
-            .map_err(|e| format!("the pipeline: {e}"))?
+            .map_err(step("the pipeline"))?
             .start(Some(config))
-            .map_err(|e| format!("starting the streams: {e}"))?;
+            .map_err(step("starting the streams"))?;
         let colour = pipeline
             .profile()
             .streams()
             .iter()
             .find(|s| s.kind() == Rs2StreamKind::Color)
-            .ok_or("the colour stream did not start")?
+            .ok_or(RealSenseError::NoColourStream)?
             .intrinsics()
-            .map_err(|e| format!("the colour intrinsics: {e}"))?;
+            .map_err(step("the colour intrinsics"))?;
         let intrinsics = Intrinsics {
             width: colour.width() as u32,
             height: colour.height() as u32,
@@ -171,8 +223,7 @@ impl Streams {
             cx: colour.ppx() as f64,
             cy: colour.ppy() as f64,
         };
-        let align =
-            Align::new(Rs2StreamKind::Color, 1).map_err(|e| format!("the align block: {e}"))?;
+        let align = Align::new(Rs2StreamKind::Color, 1).map_err(step("the align block"))?;
         let pixels = colour.width() * colour.height();
         Ok((
             Streams {
@@ -184,56 +235,46 @@ impl Streams {
         ))
     }
 
-    fn capture(&mut self) -> Result<Pixels, String> {
+    fn capture(&mut self) -> Result<Pixels, RealSenseError> {
         let frames = self
             .pipeline
             .wait(Some(FRAME_TIMEOUT))
-            .map_err(|e| format!("no frame within {FRAME_TIMEOUT:?}: {e}"))?;
-        self.align
-            .queue(frames)
-            .map_err(|e| format!("aligning: {e}"))?;
-        let aligned = self
-            .align
-            .wait(FRAME_TIMEOUT)
-            .map_err(|e| format!("aligning: {e}"))?;
+            .map_err(step("no frame within 1 s"))?;
+        self.align.queue(frames).map_err(step("aligning"))?;
+        let aligned = self.align.wait(FRAME_TIMEOUT).map_err(step("aligning"))?;
         let colour = aligned
             .frames_of_type::<ColorFrame>()
             .into_iter()
             .next()
-            .ok_or("a frame set without colour")?;
+            .ok_or(RealSenseError::Missing("colour"))?;
         let depth = aligned
             .frames_of_type::<DepthFrame>()
             .into_iter()
             .next()
-            .ok_or("a frame set without depth")?;
+            .ok_or(RealSenseError::Missing("depth"))?;
         if colour.width() * colour.height() != self.pixels
             || depth.width() * depth.height() != self.pixels
         {
-            return Err(format!(
-                "frames of {}x{} and {}x{}, not the stream's size",
-                colour.width(),
-                colour.height(),
-                depth.width(),
-                depth.height()
-            ));
+            return Err(RealSenseError::Size {
+                colour: (colour.width(), colour.height()),
+                depth: (depth.width(), depth.height()),
+            });
         }
         let mut rgb = Vec::with_capacity(self.pixels * 3);
         for pixel in colour.iter() {
             match pixel {
                 PixelKind::Rgb8 { r, g, b } => rgb.extend([*r, *g, *b]),
-                _ => return Err("colour that is not RGB8".into()),
+                _ => return Err(RealSenseError::Format("colour", "RGB8")),
             }
         }
         let mut z = Vec::with_capacity(self.pixels);
         for pixel in depth.iter() {
             match pixel {
                 PixelKind::Z16 { depth } => z.push(*depth),
-                _ => return Err("depth that is not Z16".into()),
+                _ => return Err(RealSenseError::Format("depth", "Z16")),
             }
         }
-        let depth_scale = depth
-            .depth_units()
-            .map_err(|e| format!("the depth units: {e}"))? as f64;
+        let depth_scale = depth.depth_units().map_err(step("the depth units"))? as f64;
         Ok(Pixels {
             colour: rgb,
             depth: z,
@@ -266,7 +307,7 @@ impl RgbdCamera for D405 {
             .map_err(|_| lost("the camera's thread stopped answering".into()))?
             .map_err(|e| HalError::Protocol {
                 device: self.name.clone(),
-                detail: e,
+                detail: e.to_string(),
             })?;
         Ok(RgbdFrame {
             stamp: self.epoch.elapsed().as_secs_f64(),
