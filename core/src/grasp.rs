@@ -31,7 +31,7 @@ use thiserror::Error;
 use crate::collision::CollisionWorld;
 use crate::perception::pose::PepperEstimate;
 use crate::planning::{ArmSpace, CartesianOptions, cartesian_path};
-use crate::robot::{IkOptions, IkTarget, Joints, Rig};
+use crate::robot::{IkError, IkOptions, IkTarget, Joints, Rig};
 
 /// How to pick among feasible candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -177,9 +177,57 @@ pub enum GraspError {
     /// The rig has no arm with that index.
     #[error("the rig has no arm {0}")]
     NoArm(usize),
-    /// Every candidate failed; one reason per candidate, in the order tried.
-    #[error("none of the {} candidates is feasible: {}", .0.len(), .0.join("; "))]
-    Infeasible(Vec<String>),
+    /// Every candidate failed; one refusal per candidate, in the order tried.
+    #[error("none of the {} candidates is feasible: {}", .0.len(), .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    Infeasible(Vec<Refused>),
+}
+
+/// One candidate refused, and why.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{candidate}: {why}")]
+pub struct Refused {
+    /// The candidate's label ([`Candidate::label`]).
+    pub candidate: String,
+    /// Why it has no feasible solution.
+    #[source]
+    pub why: CandidateRefusal,
+}
+
+/// Why one candidate has no feasible solution.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CandidateRefusal {
+    /// No acceptable IK solution reaches a waypoint (`pre-grasp`, `approach start`, `target`,
+    /// or `over the bin` for the storage pose).
+    #[error("{waypoint}: {source}{}", blocked.as_ref().map(|b| format!("; most often {b}")).unwrap_or_default())]
+    Unreachable {
+        /// The waypoint.
+        waypoint: &'static str,
+        /// IK's reason.
+        #[source]
+        source: IkError,
+        /// What most often made its solutions unusable, when any were found.
+        blocked: Option<Blocked>,
+    },
+    /// A straight line (`approach`, `retract`) cannot be followed on one IK branch.
+    #[error("{line} line: {:.0} % of it can be followed", fraction * 100.0)]
+    Line {
+        /// The line.
+        line: &'static str,
+        /// The share of it that can be followed, 0..1.
+        fraction: f64,
+    },
+}
+
+/// What most often made IK's solutions for a waypoint unusable.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{by} ({times} of {of})")]
+pub struct Blocked {
+    /// The contact (`gripper/link5 against crate`) or the rule (`reaching past the wall`).
+    pub by: String,
+    /// How many solutions it refused.
+    pub times: usize,
+    /// How many solutions were refused in all.
+    pub of: usize,
 }
 
 /// The unit direction from the fruit towards the robot in the plane orthogonal to `axis`: the
@@ -371,13 +419,16 @@ impl Blockers {
         }
     }
 
-    /// "; most often: ... (n of m)", or nothing when no solution was rejected.
-    fn most_often(&self) -> String {
+    /// What refused the most solutions, or nothing when none was refused.
+    fn most_often(&self) -> Option<Blocked> {
         self.counts
             .iter()
             .max_by_key(|(_, n)| *n)
-            .map(|(reason, n)| format!("; most often {reason} ({n} of {})", self.rejected))
-            .unwrap_or_default()
+            .map(|(reason, n)| Blocked {
+                by: reason.clone(),
+                times: *n,
+                of: self.rejected,
+            })
     }
 }
 
@@ -397,7 +448,7 @@ fn solve(
     candidate: &Candidate,
     ik: &IkOptions,
     slack: f64,
-) -> Result<Chosen, String> {
+) -> Result<Chosen, CandidateRefusal> {
     let model = &rig.arms[arm];
     let mut configuration = current.to_vec();
     let mut seed = current[arm];
@@ -407,7 +458,7 @@ fn solve(
         solutions: ik.solutions.max(PRE_GRASP_SOLUTIONS),
         ..*ik
     };
-    let mut reach = |name: &str, pose: &Isometry3<f64>, sided: bool| {
+    let mut reach = |waypoint: &'static str, pose: &Isometry3<f64>, sided: bool| {
         let options = if sided { &nearest } else { ik };
         let mut blockers = Blockers::default();
         let solution = model
@@ -423,26 +474,33 @@ fn solve(
                 }
                 true
             })
-            .map_err(|e| format!("{name}: {e}{}", blockers.most_often()))?;
+            .map_err(|source| CandidateRefusal::Unreachable {
+                waypoint,
+                source,
+                blocked: blockers.most_often(),
+            })?;
         seed = solution.joints;
-        Ok::<Joints, String>(solution.joints)
+        Ok::<Joints, CandidateRefusal>(solution.joints)
     };
     let pre_grasp = reach("pre-grasp", &candidate.pre_grasp, true)?;
     let approach_start = reach("approach start", &candidate.approach_start, false)?;
     let mut reached = *candidate;
     let shortfalls = [0.0, slack / 2.0, slack];
     let tries = if slack > 0.0 { shortfalls.len() } else { 1 };
-    let mut target = Err(String::new());
-    for short in &shortfalls[..tries] {
+    let mut short_of = |short: f64| {
         let back = candidate.target.rotation * Vector3::z() * -short;
         reached.target = Isometry3::from_parts(
             Translation3::from(candidate.target.translation.vector + back),
             candidate.target.rotation,
         );
-        target = reach("target", &reached.target, false);
+        reach("target", &reached.target, false)
+    };
+    let mut target = short_of(shortfalls[0]);
+    for short in &shortfalls[1..tries] {
         if target.is_ok() {
             break;
         }
+        target = short_of(*short);
     }
     let target = target?;
     let space = ArmSpace::new(rig, world, arm, &configuration, 0.0)
@@ -456,18 +514,16 @@ fn solve(
     };
     let approach_start = match walk(&approach_start, &reached.target) {
         Ok(_) => approach_start,
-        Err(_) => walk(&target, &candidate.approach_start).map_err(|fraction| {
-            format!(
-                "approach line: {:.0} % of it can be followed",
-                fraction * 100.0
-            )
-        })?,
+        Err(_) => {
+            walk(&target, &candidate.approach_start).map_err(|fraction| CandidateRefusal::Line {
+                line: "approach",
+                fraction,
+            })?
+        }
     };
-    let retract = walk(&target, &candidate.retract).map_err(|fraction| {
-        format!(
-            "retract line: {:.0} % of it can be followed",
-            fraction * 100.0
-        )
+    let retract = walk(&target, &candidate.retract).map_err(|fraction| CandidateRefusal::Line {
+        line: "retract",
+        fraction,
     })?;
     Ok(Chosen {
         candidate: reached,
@@ -507,7 +563,10 @@ pub fn choose(
                 }
                 feasible.push(chosen);
             }
-            Err(reason) => reasons.push(format!("{}: {reason}", c.label())),
+            Err(why) => reasons.push(Refused {
+                candidate: c.label(),
+                why,
+            }),
         }
     }
     feasible
@@ -555,5 +614,14 @@ pub fn storage_configuration(
             },
         )
         .map(|s| s.joints)
-        .map_err(|e| GraspError::Infeasible(vec![format!("storage: {e}")]))
+        .map_err(|source| {
+            GraspError::Infeasible(vec![Refused {
+                candidate: "storage".into(),
+                why: CandidateRefusal::Unreachable {
+                    waypoint: "over the bin",
+                    source,
+                    blocked: None,
+                },
+            }])
+        })
 }

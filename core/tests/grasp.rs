@@ -5,7 +5,7 @@ mod common;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{
-    Candidate, GraspError, GraspOptions, Selection, ToolRole, candidates, choose,
+    Candidate, CandidateRefusal, GraspError, GraspOptions, Selection, ToolRole, candidates, choose,
 };
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::{ArmSpace, CartesianOptions, cartesian_path};
@@ -212,7 +212,13 @@ fn an_unreachable_pepper_is_reported_per_candidate() {
         Err(GraspError::Infeasible(reasons)) => {
             assert_eq!(reasons.len(), 5);
             assert!(
-                reasons.iter().all(|r| r.contains("pre-grasp")),
+                reasons.iter().all(|r| matches!(
+                    r.why,
+                    CandidateRefusal::Unreachable {
+                        waypoint: "pre-grasp",
+                        ..
+                    }
+                )),
                 "{reasons:?}"
             );
         }
@@ -237,9 +243,13 @@ fn an_unreachable_pepper_is_reported_per_candidate() {
     let all = candidates(&near, ToolRole::Gripper, &options).unwrap();
     match choose(&rig, &boxed, 0, &rig.homes(), &all, &options, &ik) {
         Err(GraspError::Infeasible(reasons)) => assert!(
-            reasons
-                .iter()
-                .any(|r| r.contains("most often") && r.contains("against crate")),
+            reasons.iter().any(|r| matches!(
+                &r.why,
+                CandidateRefusal::Unreachable {
+                    blocked: Some(blocked),
+                    ..
+                } if blocked.by.ends_with("against crate") && blocked.times <= blocked.of
+            )),
             "{reasons:?}"
         ),
         other => panic!("expected infeasible, got {other:?}"),

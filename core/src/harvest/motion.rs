@@ -6,7 +6,7 @@ use nalgebra::Isometry3;
 use super::options::HarvestOptions;
 use crate::collision::CollisionWorld;
 use crate::planning::{
-    ArmSpace, Motion, Schedule, cartesian_path, plan_together, smooth_trajectory,
+    ArmSpace, Motion, PlanningError, Schedule, cartesian_path, plan_together, smooth_trajectory,
 };
 use crate::robot::{Joints, Rig};
 use crate::trajectory::JointLimits;
@@ -43,6 +43,25 @@ pub enum Move {
     Lines(Vec<Line>),
 }
 
+/// Why a move could not be planned from where the arms stand.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MoveError {
+    /// The planner found no path (or refused the start or goal).
+    #[error(transparent)]
+    Planning(#[from] PlanningError),
+    /// A straight line ends short of its target: the arm `reached` this share of it, `needed`
+    /// that share (both 0..1).
+    #[error("the {arm} reaches {:.0} % of its straight line ({:.0} % needed)", reached * 100.0, needed * 100.0)]
+    ShortLine {
+        /// The arm's name.
+        arm: String,
+        /// The share of the line it reaches.
+        reached: f64,
+        /// The share the move needs.
+        needed: f64,
+    },
+}
+
 /// The limits of Cartesian moves: the rig's, scaled as the VADER team scaled them.
 fn line_limits(rig: &Rig, arm: usize) -> JointLimits {
     let motion = &rig.config.motion;
@@ -60,7 +79,7 @@ pub fn plan_move(
     current: &[Joints],
     motion: &Move,
     options: &HarvestOptions,
-) -> Result<Schedule, String> {
+) -> Result<Schedule, MoveError> {
     match motion {
         Move::Free { goals, wall } => {
             let moving: Vec<(usize, Joints)> = goals
@@ -86,7 +105,7 @@ pub fn plan_move(
                 plan_together(rig, world, current, &moving, &options.planner, 0.0).map_err(|_| e)
             });
             world.set_wall(None);
-            planned.map(|p| p.schedule).map_err(|e| e.to_string())
+            Ok(planned?.schedule)
         }
         Move::Lines(lines) => plan_lines(rig, world, current, lines, options),
     }
@@ -100,21 +119,21 @@ fn plan_lines(
     current: &[Joints],
     lines: &[Line],
     options: &HarvestOptions,
-) -> Result<Schedule, String> {
+) -> Result<Schedule, MoveError> {
     let mut now = current.to_vec();
     let mut motions = Vec::new();
     for line in lines {
         let name = &rig.arms[line.arm].name;
         // Straight lines run slowly into the plant: they only need to be free of contact
         // (the proof keeps the chord tolerance), not the free moves' clearance.
-        let space = ArmSpace::new(rig, world, line.arm, &now, 0.0).map_err(|e| e.to_string())?;
+        let space = ArmSpace::new(rig, world, line.arm, &now, 0.0)?;
         let path = cartesian_path(&space, &now[line.arm], &line.target, &options.cartesian);
         if path.fraction < line.min_fraction {
-            return Err(format!(
-                "the {name} reaches {:.0} % of its straight line ({:.0} % needed)",
-                path.fraction * 100.0,
-                line.min_fraction * 100.0
-            ));
+            return Err(MoveError::ShortLine {
+                arm: name.clone(),
+                reached: path.fraction,
+                needed: line.min_fraction,
+            });
         }
         let Some(end) = path.path.last().copied() else {
             continue;
