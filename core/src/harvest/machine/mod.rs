@@ -406,7 +406,7 @@ impl Harvester {
             while let Some(stop) = pending.take() {
                 match self.handle(stop) {
                     Ok(next) => pending = next,
-                    Err(reason) => fatal = Some(reason),
+                    Err(halt) => fatal = Some(halt.to_string()),
                 }
             }
             if let Some(reason) = fatal {

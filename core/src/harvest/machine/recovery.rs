@@ -11,11 +11,43 @@ use crate::harvest::motion::{Line, Move};
 use crate::harvest::phase::Phase;
 
 use super::{Harvester, NEAR_PLANT, PlanGate, Stop, device};
+use crate::hal::HalError;
+
+/// Why the harvester cannot go on after a stop (the run's end, as its summary says it).
+#[derive(Debug, thiserror::Error)]
+pub(super) enum Halt {
+    /// The operator's commands can no longer arrive.
+    #[error("the operator's command channel closed: the arms were stopped")]
+    Unsupervised,
+    /// Another stop came while waiting for the operator's reset.
+    #[error("{0:?}")]
+    Interrupted(Stop),
+    /// An arm's fault would not clear after the e-stop.
+    #[error("{0}")]
+    Device(#[source] HalError),
+    /// A target failed while the arms were at home or scanning: nothing to back out of, and
+    /// nothing that would go differently next time.
+    #[error("{failure}: {detail}")]
+    AtHome {
+        /// The failure class.
+        failure: Failure,
+        /// What the harvester saw.
+        detail: String,
+    },
+    /// Backing out of the plant and going home failed: the operator must take over.
+    #[error("cannot bring the arms back to safety ({failure}: {detail}); take over")]
+    Unsafe {
+        /// The failure class.
+        failure: Failure,
+        /// What the harvester saw.
+        detail: String,
+    },
+}
 
 impl Harvester {
     /// Brings the rig back after a stop; `Ok(Some)` when another stop came on the way, `Err`
     /// when the harvester cannot go on.
-    pub(super) fn handle(&mut self, stop: Stop) -> Result<Option<Stop>, String> {
+    pub(super) fn handle(&mut self, stop: Stop) -> Result<Option<Stop>, Halt> {
         if matches!(stop, Stop::Emergency | Stop::TakeOver) {
             // The plants may have been worked by hand: the next cycle surveys afresh.
             self.remembered.clear();
@@ -23,14 +55,14 @@ impl Harvester {
         match stop {
             Stop::Unsupervised => {
                 self.halt();
-                Err("the operator's command channel closed: the arms were stopped".into())
+                Err(Halt::Unsupervised)
             }
             Stop::Emergency => {
                 self.enter(Phase::EStopped, "e-stop pressed");
                 self.wait_for(Command::ResetEStop)
-                    .map_err(|s| format!("{s:?}"))?;
+                    .map_err(Halt::Interrupted)?;
                 for arm in &mut self.devices.arms {
-                    arm.clear_fault().map_err(|e| e.to_string())?;
+                    arm.clear_fault().map_err(Halt::Device)?;
                 }
                 Ok(None)
             }
@@ -47,7 +79,7 @@ impl Harvester {
             }
             Stop::Failed(failure, detail) => {
                 if self.phase == Phase::Home || self.phase == Phase::Scan {
-                    return Err(format!("{failure}: {detail}"));
+                    return Err(Halt::AtHome { failure, detail });
                 }
                 self.enter(Phase::Aborting, &format!("{failure}: {detail}"));
                 self.recover()
@@ -61,7 +93,7 @@ impl Harvester {
                 loop {
                     self.enter(Phase::Faulted, &format!("{why}; reset to reconnect"));
                     self.wait_for(Command::ResetEStop)
-                        .map_err(|s| format!("{s:?}"))?;
+                        .map_err(Halt::Interrupted)?;
                     match self
                         .devices
                         .arms
@@ -79,7 +111,7 @@ impl Harvester {
     }
 
     /// Stop, clear faults, open both tools, back both tools away along their axes, go home.
-    pub(super) fn recover(&mut self) -> Result<Option<Stop>, String> {
+    pub(super) fn recover(&mut self) -> Result<Option<Stop>, Halt> {
         let result = (|| {
             self.halt();
             self.settle()?;
@@ -98,9 +130,7 @@ impl Harvester {
         })();
         match result {
             Ok(()) => Ok(None),
-            Err(Stop::Failed(failure, detail)) => Err(format!(
-                "cannot bring the arms back to safety ({failure}: {detail}); take over"
-            )),
+            Err(Stop::Failed(failure, detail)) => Err(Halt::Unsafe { failure, detail }),
             Err(other) => Ok(Some(other)),
         }
     }
