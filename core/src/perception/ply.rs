@@ -28,6 +28,19 @@ pub enum PlyError {
         /// What was wrong.
         problem: String,
     },
+    /// The header declares more elements than the bytes after it could hold (refused before
+    /// the parser would reserve room for them).
+    #[error(
+        "{path}: not a usable PLY point cloud: the header declares {declared} elements, and only {body} bytes follow it"
+    )]
+    Truncated {
+        /// The point cloud file, as given.
+        path: String,
+        /// Elements the header declares.
+        declared: u64,
+        /// Bytes after the header.
+        body: u64,
+    },
 }
 
 fn number(p: &Property) -> Option<f64> {
@@ -51,7 +64,8 @@ fn one_line(text: &str) -> String {
 
 /// Refuses a header whose element counts cannot fit the data after it. The header ends at the
 /// first line that is `end_header`, as the parser reads it.
-fn check_counts(bytes: &[u8]) -> Result<(), String> {
+/// Returns the declared count and the bytes after the header when they cannot fit.
+fn overdeclared(bytes: &[u8]) -> Option<(u64, u64)> {
     let mut declared = 0u64;
     let mut at = 0;
     for line in bytes.split(|&b| b == b'\n') {
@@ -60,12 +74,7 @@ fn check_counts(bytes: &[u8]) -> Result<(), String> {
         let line = line.trim();
         if line == "end_header" {
             let body = bytes.len().saturating_sub(at) as u64;
-            if declared > body {
-                return Err(format!(
-                    "the header declares {declared} elements, and only {body} bytes follow it"
-                ));
-            }
-            return Ok(());
+            return (declared > body).then_some((declared, body));
         }
         if let Some(count) = line
             .strip_prefix("element ")
@@ -75,7 +84,7 @@ fn check_counts(bytes: &[u8]) -> Result<(), String> {
         }
     }
     // No header end: the parser says what is wrong.
-    Ok(())
+    None
 }
 
 /// Reads the vertices of a PLY file as points; every vertex needs finite numeric x, y and z.
@@ -97,7 +106,13 @@ pub fn parse_points(bytes: &[u8], path: &Path) -> Result<Vec<Point3<f64>>, PlyEr
         path: shown.clone(),
         problem,
     };
-    check_counts(bytes).map_err(format)?;
+    if let Some((declared, body)) = overdeclared(bytes) {
+        return Err(PlyError::Truncated {
+            path: shown,
+            declared,
+            body,
+        });
+    }
     let mut reader = std::io::Cursor::new(bytes);
     let ply = Parser::<DefaultElement>::new()
         .read_ply(&mut reader)
@@ -139,13 +154,17 @@ mod tests {
     #[test]
     fn a_header_declaring_more_than_follows_is_refused_before_parsing() {
         let text = HEADER.replace("{n}", "4000000000") + "0 0 0\n";
-        let problem = match parse(&text) {
-            Err(PlyError::Format { problem, .. }) => problem,
-            other => panic!("{other:?}"),
-        };
         assert!(
-            problem.contains("declares 4000000000 elements"),
-            "{problem}"
+            matches!(
+                parse(&text),
+                Err(PlyError::Truncated {
+                    declared: 4_000_000_000,
+                    body: 6,
+                    ..
+                })
+            ),
+            "{:?}",
+            parse(&text)
         );
         // An `end_header` inside a comment does not end the header early.
         let hidden = text.replace("ply\n", "ply\ncomment end_header\n");
