@@ -66,12 +66,9 @@ pub struct GelloArgs {
     pub seconds: Option<f64>,
 }
 
+/// The shipped GELLO station file.
 fn default_config() -> PathBuf {
-    let local = PathBuf::from("assets/gello.toml");
-    if local.is_file() {
-        return local;
-    }
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/gello.toml"))
+    super::shipped("assets/gello.toml")
 }
 
 /// Runs the station (or the calibration).

@@ -369,9 +369,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
     }
 }
 
-/// The rig file: the flag, else `$VADER_RIG`, else `assets/rig.toml` under the working folder,
-/// else under the nearest folder above this executable that has one (the checkout, from
-/// `target/<profile>/vader`). Nothing is compiled in from the checkout the build ran in.
+/// The rig file: the flag, else `$VADER_RIG`, else the shipped `assets/rig.toml`.
 fn rig_path(flag: Option<PathBuf>) -> PathBuf {
     if let Some(p) = flag {
         return p;
@@ -379,7 +377,15 @@ fn rig_path(flag: Option<PathBuf>) -> PathBuf {
     if let Some(p) = std::env::var_os("VADER_RIG") {
         return PathBuf::from(p);
     }
-    let local = PathBuf::from("assets/rig.toml");
+    shipped("assets/rig.toml")
+}
+
+/// A shipped file (`assets/...`): under the working folder, else under the nearest folder above
+/// this executable that has it (the checkout, from `target/<profile>/vader`), else the relative
+/// path as given, for the error to name. Nothing is compiled in from the checkout the build ran
+/// in.
+fn shipped(relative: &str) -> PathBuf {
+    let local = PathBuf::from(relative);
     if local.is_file() {
         return local;
     }
@@ -388,7 +394,7 @@ fn rig_path(flag: Option<PathBuf>) -> PathBuf {
         .and_then(|exe| {
             exe.ancestors()
                 .skip(1)
-                .map(|dir| dir.join("assets/rig.toml"))
+                .map(|dir| dir.join(relative))
                 .find(|p| p.is_file())
         })
         .unwrap_or(local)

@@ -82,19 +82,13 @@ pub fn fit_cloud(
 
 /// The shipped segmentation model (pepper, peduncle and stem on the frame).
 pub fn default_model() -> std::path::PathBuf {
-    std::path::PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../assets/models/pepper_seg.onnx"
-    ))
+    super::shipped("assets/models/pepper_seg.onnx")
 }
 
 /// The shipped model of the crop stage: the two-class model the shipped one was fine-tuned
 /// from, which finds more peduncles on crops (see the README's model table).
 pub fn default_peduncle_model() -> std::path::PathBuf {
-    std::path::PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../assets/models/peduncle_seg.onnx"
-    ))
+    super::shipped("assets/models/peduncle_seg.onnx")
 }
 
 /// The crop stage's model: `peduncle_model` when given, else the shipped crop model when
