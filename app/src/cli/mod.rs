@@ -26,7 +26,7 @@ mod sim;
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
-    /// Success.
+    /// The command did what was asked (and a yes/no answer was yes).
     pub const OK: i32 = 0;
     /// An error: unreadable or invalid input, failed I/O.
     pub const FAILURE: i32 = 1;

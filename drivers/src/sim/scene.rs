@@ -145,7 +145,8 @@ pub struct Scene {
     pub stems: Vec<Stem>,
     /// Side branches, one per pepper.
     pub branches: Vec<Branch>,
-    /// Leaves.
+    /// Leaves: seen by the cameras and occluding fruit, but not obstacles (the arms push
+    /// through them).
     pub leaves: Vec<Leaf>,
     /// Peppers, indexed as the simulator reports them.
     pub peppers: Vec<Pepper>,

@@ -18,11 +18,11 @@ use crate::sim::arm::{ArmCommand, SimArm};
 
 /// Controller states as `GetState` reports them.
 pub mod state {
-    /// Moving.
+    /// Moving: executing queued motion commands.
     pub const MOVING: u8 = 1;
     /// Ready: enabled, in the motion state, standing still.
     pub const READY: u8 = 2;
-    /// Paused.
+    /// Paused: motion held where it is, resumed by setting the state again.
     pub const PAUSED: u8 = 3;
     /// Stopped: needs the motion state set again.
     pub const STOPPED: u8 = 4;

@@ -62,7 +62,7 @@ impl Material {
 /// An indexed triangle list under construction.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MeshBuilder {
-    /// Vertices.
+    /// Vertex positions and attributes, in the order `indices` refers to them.
     pub vertices: Vec<Vertex>,
     /// Triangle indices into `vertices`.
     pub indices: Vec<u32>,

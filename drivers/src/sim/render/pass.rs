@@ -25,7 +25,7 @@ const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 pub struct View {
     /// Optical frame (z forward, x right, y down) in the platform frame.
     pub camera_pose: Isometry3<f64>,
-    /// Lighting.
+    /// The key and ambient light, background, exposure and noise this frame is rendered with.
     pub light: LightParameters,
     /// Seed of this frame's colour noise.
     pub noise_seed: u32,
