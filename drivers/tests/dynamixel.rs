@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use vader_core::hal::{HalError, Tool, ToolKind, ToolState};
-use vader_drivers::dynamixel::packet::ErrorKind;
+use vader_drivers::dynamixel::packet::{ErrorKind, PacketError};
 use vader_drivers::dynamixel::{
     Bus, BusError, BusOptions, DynamixelTool, Fault, SimBus, SimPort, ToolServo, table,
 };
@@ -108,7 +108,7 @@ fn faults_on_the_bus_surface_as_clear_errors() {
             id, last: Some(e), ..
         }) => {
             assert_eq!(id, 1);
-            assert!(e.to_string().contains("CRC mismatch"), "{e}");
+            assert!(matches!(e, PacketError::Crc { .. }), "{e}");
         }
         other => panic!("{other:?}"),
     }
@@ -122,8 +122,12 @@ fn faults_on_the_bus_surface_as_clear_errors() {
     sim.lock()
         .unwrap()
         .set_fault(3, Some(Fault::Refuse(ErrorKind::ResultFail)));
-    let e = bus.ping(3).unwrap_err();
-    assert!(e.to_string().contains("servo 3: failed to process"), "{e}");
+    match bus.ping(3) {
+        Err(BusError::Device { id: 3, error }) => {
+            assert_eq!(error.kind, Some(Ok(ErrorKind::ResultFail)))
+        }
+        other => panic!("{other:?}"),
+    }
     // Cleared faults: the bus works again.
     let mut sim_bus = sim.lock().unwrap();
     sim_bus.set_fault(2, None);
@@ -137,13 +141,16 @@ fn bad_port_settings_are_refused_before_anything_is_sent() {
     let e = Bus::open("/dev/ttyDOES-NOT-EXIST", BusOptions::default())
         .err()
         .unwrap();
-    assert!(e.to_string().contains("ttyDOES-NOT-EXIST"), "{e}");
+    assert!(
+        matches!(&e, BusError::Open { path, .. } if path == "/dev/ttyDOES-NOT-EXIST"),
+        "{e}"
+    );
     let options = BusOptions {
         baud: 12_345,
         ..BusOptions::default()
     };
     let e = Bus::open("/dev/null", options).err().unwrap();
-    assert!(e.to_string().contains("12345 baud"), "{e}");
+    assert!(matches!(e, BusError::Baud(12_345)), "{e}");
 }
 
 /// Reads the tool until it has settled (or `limit` passes), returning its last state.

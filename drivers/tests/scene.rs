@@ -106,7 +106,11 @@ fn bad_scene_files_are_rejected_with_the_reason() {
     let err = Scene::from_toml("seed = 1\nwhat = 2").unwrap_err();
     assert!(matches!(err, SceneError::Parse { .. }), "{err}");
     let missing = Scene::load(std::path::Path::new("/nonexistent/scene.toml")).unwrap_err();
-    assert!(missing.to_string().contains("/nonexistent/scene.toml"));
+    assert!(
+        matches!(&missing, SceneError::Io { path, error }
+            if path == "/nonexistent/scene.toml" && error.kind() == std::io::ErrorKind::NotFound),
+        "{missing}"
+    );
 
     let mut scene = Scene::generate(&config(), 3).unwrap();
     scene.peppers[1].shape.a = -0.01;

@@ -86,6 +86,9 @@ pub enum BusError {
     /// A request that cannot be sent as asked.
     #[error("bad request: {0}")]
     Request(String),
+    /// A baud rate the servos cannot be set to.
+    #[error("bad request: {0} baud is not a Dynamixel rate (one of {rates:?})", rates = table::BAUD_RATES)]
+    Baud(u32),
 }
 
 /// A servo's answer to ping.
@@ -108,11 +111,7 @@ impl Bus<Box<dyn SerialPort>> {
     /// Opens a serial port (a U2D2, or the simulator's pseudo-terminal) at `options.baud`.
     pub fn open(path: &str, options: BusOptions) -> Result<Self, BusError> {
         if table::baud_code(options.baud).is_none() {
-            return Err(BusError::Request(format!(
-                "{} baud is not a Dynamixel rate (one of {:?})",
-                options.baud,
-                table::BAUD_RATES
-            )));
+            return Err(BusError::Baud(options.baud));
         }
         let port = serialport::new(path, options.baud)
             .timeout(Duration::from_millis(2))

@@ -161,6 +161,7 @@ pub enum SceneError {
         /// The file, as given.
         path: String,
         /// The OS error.
+        #[source]
         error: std::io::Error,
     },
     /// The file is not a scene.
