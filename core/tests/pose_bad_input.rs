@@ -1,11 +1,14 @@
 //! The pose estimator on degenerate input: empty masks, frames without depth, broken camera poses.
 //! Nothing panics and nothing is invented.
 
+mod common;
+
+use common::detection;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use vader_core::camera::{Intrinsics, PixelBox};
 use vader_core::hal::RgbdFrame;
 use vader_core::perception::pose::{Observation, PoseOptions, estimate};
-use vader_core::perception::yolo::{Detection, Mask};
+use vader_core::perception::yolo::Detection;
 
 fn frame(depth_mm: u16, pose: Isometry3<f64>) -> RgbdFrame {
     let intrinsics = Intrinsics {
@@ -24,21 +27,6 @@ fn frame(depth_mm: u16, pose: Isometry3<f64>) -> RgbdFrame {
         depth_scale: 0.001,
         camera_pose: pose,
         truth: None,
-    }
-}
-
-fn detection(class: usize, region: PixelBox, fill: u8) -> Detection {
-    let data = vec![fill; (region.width() * region.height()) as usize];
-    Detection {
-        class,
-        score: 0.9,
-        bbox: [
-            region.x0 as f32,
-            region.y0 as f32,
-            region.x1 as f32,
-            region.y1 as f32,
-        ],
-        mask: Mask { region, data },
     }
 }
 

@@ -3,12 +3,14 @@
 //! with scripted models standing behind the [`Segmenter`] trait. (ONNX Runtime's own refusals
 //! are tested with its implementation, in `drivers/tests/onnx.rs`.)
 
+mod common;
+
 use std::sync::{Arc, Mutex};
 
 use vader_core::camera::PixelBox;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE, STEM};
 use vader_core::perception::yolo::{DecodeOptions, Letterbox, ModelFormatError, ModelInfo, decode};
-use vader_core::perception::{Detection, Mask, Models, Segmentation, Segmenter, SegmenterError};
+use vader_core::perception::{Detection, Models, Segmentation, Segmenter, SegmenterError};
 
 /// A tensor's shape and data.
 type Output = (Vec<i64>, Vec<f32>);
@@ -273,20 +275,7 @@ impl Segmenter for Scripted {
 
 /// A detection of `class` whose box and mask cover `region`.
 fn detection(class: usize, region: PixelBox) -> Detection {
-    Detection {
-        class,
-        score: 0.9,
-        bbox: [
-            region.x0 as f32,
-            region.y0 as f32,
-            region.x1 as f32,
-            region.y1 as f32,
-        ],
-        mask: Mask {
-            region,
-            data: vec![1; (region.width() * region.height()) as usize],
-        },
-    }
+    common::detection(class, region, 1)
 }
 
 fn pixel_box(x0: u32, y0: u32, x1: u32, y1: u32) -> PixelBox {

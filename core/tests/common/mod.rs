@@ -6,6 +6,8 @@ pub mod fruit;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
+use vader_core::camera::PixelBox;
+use vader_core::perception::yolo::{Detection, Mask};
 use vader_core::robot::{IkOptions, Joints, Rig, RigArm};
 
 pub use vader_testkit::{assets, rig};
@@ -64,5 +66,22 @@ pub fn deterministic() -> IkOptions {
     IkOptions {
         time_budget: None,
         ..IkOptions::default()
+    }
+}
+
+/// A detection of `class` at score 0.9 whose box covers `region` and whose mask holds `fill` at
+/// every pixel of it (0: an empty mask).
+pub fn detection(class: usize, region: PixelBox, fill: u8) -> Detection {
+    let data = vec![fill; (region.width() * region.height()) as usize];
+    Detection {
+        class,
+        score: 0.9,
+        bbox: [
+            region.x0 as f32,
+            region.y0 as f32,
+            region.x1 as f32,
+            region.y1 as f32,
+        ],
+        mask: Mask { region, data },
     }
 }
