@@ -9,7 +9,7 @@ use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{GraspOptions, ToolRole, candidates, choose};
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::{
-    ArmSpace, Budget, CartesianOptions, Motion, PlannerOptions, PlanningError, Schedule,
+    ArmSpace, Budget, CartesianOptions, Endpoint, Motion, PlannerOptions, PlanningError, Schedule,
     cartesian_path, path_cost, plan, plan_together, shortcut, smooth_trajectory,
 };
 use vader_core::robot::{Joints, Rig};
@@ -134,13 +134,13 @@ fn bad_ends_are_reported_not_searched() {
     nan[2] = f64::NAN;
     assert_eq!(
         plan(&space, &home, &nan, &deterministic()),
-        Err(PlanningError::NonFinite("goal"))
+        Err(PlanningError::NonFinite(Endpoint::Goal))
     );
     let mut beyond = home;
     beyond[1] = 10.0;
     assert_eq!(
         plan(&space, &beyond, &home, &deterministic()),
-        Err(PlanningError::OutOfLimits("start"))
+        Err(PlanningError::OutOfLimits(Endpoint::Start))
     );
     // A goal inside the post.
     let inside = rig.arms[GRIPPER]
@@ -154,7 +154,7 @@ fn bad_ends_are_reported_not_searched() {
         .joints;
     assert_eq!(
         plan(&space, &home, &inside, &deterministic()),
-        Err(PlanningError::InCollision("goal"))
+        Err(PlanningError::InCollision(Endpoint::Goal))
     );
     assert!(ArmSpace::new(&rig, &world, 7, &rig.homes(), 0.0).is_err());
     for bad in [
@@ -386,7 +386,7 @@ fn a_schedule_that_brings_the_arms_together_is_caught() {
     // Planned together, the second goal is unreachable with the first arm there: reported.
     assert_eq!(
         plan_together(&rig, &mut world, &homes, &goals, &deterministic(), 0.0),
-        Err(PlanningError::InCollision("goal"))
+        Err(PlanningError::InCollision(Endpoint::Goal))
     );
 }
 

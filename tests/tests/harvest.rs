@@ -12,7 +12,7 @@ use vader_core::grasp::ToolRole;
 use vader_core::hal::ToolKind;
 use vader_core::harvest::{
     Command, Event, Failure, Gates, HarvestOptions, Harvester, HelpAnswer, Outcome, Perceiver,
-    Perception, PerceptionError, Phase, SetupError, Stage, Summary, admissible,
+    Perception, PerceptionError, Phase, Refusal, SetupError, Stage, Summary, admissible,
 };
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_drivers::sim::campaign::{
@@ -85,7 +85,7 @@ impl Run {
     }
 
     /// Every command answered, with the phase it was judged in and whether a target was held.
-    fn answers(&self) -> Vec<(Phase, bool, Command, Result<(), String>)> {
+    fn answers(&self) -> Vec<(Phase, bool, Command, Result<(), Refusal>)> {
         let (mut phase, mut target) = (Phase::Home, false);
         let mut out = Vec::new();
         for e in &self.events {
@@ -95,7 +95,7 @@ impl Run {
                 Event::Cycle(_) => target = false,
                 Event::Command {
                     command, result, ..
-                } => out.push((phase, target, *command, result.clone())),
+                } => out.push((phase, target, *command, *result)),
                 _ => {}
             }
         }
@@ -229,8 +229,8 @@ fn commands_that_make_no_sense_are_refused_in_every_phase_and_change_nothing() {
     assert!(answers.len() >= 5 * 10, "{} answers", answers.len());
     for (phase, target, command, result) in &answers {
         assert_eq!(
-            result.clone().map_err(|e| e.to_string()),
-            admissible(*phase, *target, *command).map_err(str::to_string),
+            *result,
+            admissible(*phase, *target, *command),
             "{command} in {phase}"
         );
         assert!(result.is_err(), "{command} in {phase} was taken");
@@ -257,8 +257,8 @@ fn a_pause_in_every_phase_stops_the_arms_and_resume_goes_on() {
     assert!(pauses.len() >= 10, "{} pauses", pauses.len());
     for (phase, target, command, result) in &answers {
         assert_eq!(
-            result.clone().map_err(|e| e.to_string()),
-            admissible(*phase, *target, *command).map_err(str::to_string),
+            *result,
+            admissible(*phase, *target, *command),
             "{command} in {phase}"
         );
     }
@@ -451,12 +451,9 @@ fn the_e_stop_latches_until_reset_in_every_phase() {
             match command {
                 Command::ResetEStop => assert!(result.is_ok()),
                 Command::EStop => {
-                    assert_eq!(result, &Err("the e-stop is already latched".to_string()))
+                    assert_eq!(result, &Err(Refusal::EStopAlreadyLatched))
                 }
-                _ => assert_eq!(
-                    result,
-                    &Err("the e-stop is latched; reset it first".to_string())
-                ),
+                _ => assert_eq!(result, &Err(Refusal::EStopLatched)),
             }
         }
         // Nothing moved on while latched: the phase after the e-stop is the one after reset.
@@ -749,6 +746,75 @@ fn a_peduncle_hidden_from_the_first_view_is_found_by_a_second_look() {
     assert_eq!(pepper.attempts, 2);
     assert_eq!(pepper.help_requests, 1);
     assert!(blind.parked);
+}
+
+/// Perception whose close looks (from the pre-grasp views) pass through `change`; the scan
+/// and the pre-cut look are the noiseless truth's.
+struct ChangedCloseLook {
+    inner: NoisyPerceiver,
+    change: fn(&mut Perception),
+}
+
+impl Perceiver for ChangedCloseLook {
+    fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
+        let mut seen = self.inner.perceive(stage)?;
+        if stage == Stage::Fine {
+            (self.change)(&mut seen);
+        }
+        Ok(seen)
+    }
+}
+
+/// A close look that sees nothing.
+fn sees_nothing(seen: &mut Perception) {
+    seen.estimates.clear();
+}
+
+/// A close look that places every pepper 8 cm higher (the harvester accepts 5 cm).
+fn sees_it_higher(seen: &mut Perception) {
+    for e in &mut seen.estimates {
+        let up = Vector3::new(0.0, 0.0, 0.08);
+        e.centre += up;
+        e.cut_point = e.cut_point.map(|c| c + up);
+        e.peduncle_top = e.peduncle_top.map(|c| c + up);
+    }
+}
+
+#[test]
+fn a_close_look_that_loses_the_pepper_or_strays_from_it_says_which() {
+    let options = HarvestOptions {
+        looks: 1,
+        help_timeout: Some(0.0),
+        ..HarvestOptions::default()
+    };
+    let cases = [
+        (
+            sees_nothing as fn(&mut Perception),
+            Failure::LostOnCloseLook,
+        ),
+        (sees_it_higher, Failure::EstimateStrayed),
+    ];
+    for (change, failure) in cases {
+        let run = run_with(
+            easy_scene(1, 1),
+            options.clone(),
+            move |world| {
+                Box::new(ChangedCloseLook {
+                    inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
+                    change,
+                })
+            },
+            |_, _, _| {},
+        );
+        let pepper = &run.peppers[0];
+        assert!(!pepper.harvested);
+        assert_eq!(pepper.failure, Some(failure), "{}", pepper.detail);
+        // Both attempts met it, and the comparison with the paper still counts it as the
+        // paper's class.
+        assert_eq!(pepper.attempt_failures, vec![Some(failure); 2]);
+        assert_eq!(failure.paper_class(), Failure::PoseOutOfWorkspace);
+        assert!(run.parked);
+    }
 }
 
 /// Perception whose close looks place every cut point `by` away from the truth for the first

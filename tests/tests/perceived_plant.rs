@@ -155,10 +155,9 @@ fn a_shoot_in_the_approach_is_seen_and_never_touched_and_is_hit_without_the_map(
     // Harvested from a side the shoot leaves free, or left alone: never through the shoot.
     let pepper = &seeing[0];
     assert!(
-        matches!(
-            pepper.failure,
-            None | Some(Failure::PlanningTimeout | Failure::Unreachable)
-        ),
+        pepper
+            .failure
+            .is_none_or(|f| f.is_planning() || f == Failure::Unreachable),
         "the plan goes around the plant or gives up: {:?}: {}",
         pepper.failure,
         pepper.detail

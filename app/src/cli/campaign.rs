@@ -17,8 +17,8 @@ use vader_core::harvest::{Event, HarvestOptions, TargetRule};
 use vader_core::plant::PlantMap;
 use vader_core::robot::Rig;
 use vader_drivers::sim::campaign::{
-    CampaignSummary, NoiseModel, PerceptionMode, TrialRecord, TrialSetup, Worker, paper_scene,
-    run_campaign, run_trial, summarise, unwatched,
+    CampaignSummary, FailureCount, NoiseModel, PerceptionMode, TrialRecord, TrialSetup, Worker,
+    paper_scene, run_campaign, run_trial, summarise, unwatched,
 };
 use vader_drivers::sim::{SharedWorld, SimConfig};
 
@@ -427,6 +427,30 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     Ok(exit::OK)
 }
 
+/// A table of failure classes with their peppers and share of `peppers`, headed `heading`.
+fn print_failures(
+    heading: &str,
+    failures: &[FailureCount],
+    peppers: usize,
+    out: &mut dyn Write,
+) -> Result<()> {
+    writeln!(out, "\n| {heading} | peppers | share |")?;
+    writeln!(out, "|---|---|---|")?;
+    if failures.is_empty() {
+        writeln!(out, "| none | 0 | 0 % |")?;
+    }
+    for f in failures {
+        writeln!(
+            out,
+            "| {} | {} | {:.1} % |",
+            f.label,
+            f.count,
+            100.0 * f.count as f64 / peppers.max(1) as f64
+        )?;
+    }
+    Ok(())
+}
+
 /// The paper-style table of a campaign.
 fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result<()> {
     let t = &s.mean_times;
@@ -509,19 +533,9 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
     for (name, value, paper) in rows {
         writeln!(out, "| {name} | {value} | {paper} |")?;
     }
-    writeln!(out, "\n| failure | peppers | share |")?;
-    writeln!(out, "|---|---|---|")?;
-    if s.failures.is_empty() {
-        writeln!(out, "| none | 0 | 0 % |")?;
-    }
-    for f in &s.failures {
-        writeln!(
-            out,
-            "| {} | {} | {:.1} % |",
-            f.label,
-            f.count,
-            100.0 * f.count as f64 / s.peppers.max(1) as f64
-        )?;
+    print_failures("failure", &s.failures, s.peppers, out)?;
+    if s.paper_failures != s.failures {
+        print_failures("in the paper's taxonomy", &s.paper_failures, s.peppers, out)?;
     }
     if s.by_attempt.len() > 1 {
         writeln!(out, "\n| attempt | made | harvested | failures |")?;

@@ -187,7 +187,7 @@ pub fn record(recorder: &Recorder, rig: &Arc<Rig>, clock: &mut Clock, update: &U
                 at: *at,
                 command: command.to_string(),
                 taken: result.is_ok(),
-                refused: result.clone().err(),
+                refused: result.err().map(|r| r.to_string()),
             };
             recorder.record(&COMMANDS, clock.file(*at), &message);
         }

@@ -3,6 +3,7 @@
 //! harvester refuses exactly the same commands, with the same reason.
 
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 use super::options::{Gates, TargetRule};
 use super::phase::Phase;
@@ -83,43 +84,154 @@ impl std::fmt::Display for Command {
     }
 }
 
+/// Why a command is refused in a phase. Recorded (in the command events of session files) by
+/// its text, the same text files held before it was typed, so a wording must not change
+/// without an older one still being read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Error, Serialize, Deserialize)]
+#[serde(into = "String", try_from = "String")]
+pub enum Refusal {
+    /// The harvest is over: nothing is taken any more.
+    #[error("the harvest is over")]
+    HarvestOver,
+    /// A speed setting outside 1 to 100 %.
+    #[error("speed must be 1 to 100 %")]
+    SpeedOutOfRange,
+    /// An e-stop while it is latched.
+    #[error("the e-stop is already latched")]
+    EStopAlreadyLatched,
+    /// Anything but its reset while the e-stop is latched.
+    #[error("the e-stop is latched; reset it first")]
+    EStopLatched,
+    /// An e-stop while a lost device has stopped everything.
+    #[error("a device was lost: everything is stopped already")]
+    AlreadyStopped,
+    /// Anything but the reset (reconnect) while a device is lost.
+    #[error("a device was lost; reset to reconnect first")]
+    DeviceLost,
+    /// A reset with nothing latched.
+    #[error("the e-stop is not latched")]
+    EStopNotLatched,
+    /// A take-over while teleop has the arms.
+    #[error("the arms are already in teleop")]
+    AlreadyInTeleop,
+    /// Anything but the release while teleop has the arms.
+    #[error("the arms are in teleop; release them first")]
+    InTeleop,
+    /// A release without teleop.
+    #[error("no teleop session to release")]
+    NoTeleop,
+    /// A skip when no target waits for help.
+    #[error("no target needs help")]
+    NoneNeedsHelp,
+    /// An abort while the target waits for help (skip or take over say what to do).
+    #[error("the target needs help: skip it or take over")]
+    NeedsHelp,
+    /// An approval or rejection with nothing waiting for one.
+    #[error("nothing awaits approval")]
+    NothingAwaitsApproval,
+    /// A pause while paused.
+    #[error("already paused")]
+    AlreadyPaused,
+    /// A resume while not paused.
+    #[error("not paused")]
+    NotPaused,
+    /// A pause while the harvester waits for an approval.
+    #[error("nothing moves while awaiting approval")]
+    AwaitingApproval,
+    /// A pause while the harvester waits for help.
+    #[error("nothing moves while the harvester waits for help")]
+    WaitingForHelp,
+    /// An abort while aborting.
+    #[error("already aborting")]
+    AlreadyAborting,
+    /// An abort without a target.
+    #[error("no target to abort")]
+    NoTarget,
+}
+
+impl Refusal {
+    /// Every refusal.
+    pub const ALL: [Refusal; 19] = [
+        Refusal::HarvestOver,
+        Refusal::SpeedOutOfRange,
+        Refusal::EStopAlreadyLatched,
+        Refusal::EStopLatched,
+        Refusal::AlreadyStopped,
+        Refusal::DeviceLost,
+        Refusal::EStopNotLatched,
+        Refusal::AlreadyInTeleop,
+        Refusal::InTeleop,
+        Refusal::NoTeleop,
+        Refusal::NoneNeedsHelp,
+        Refusal::NeedsHelp,
+        Refusal::NothingAwaitsApproval,
+        Refusal::AlreadyPaused,
+        Refusal::NotPaused,
+        Refusal::AwaitingApproval,
+        Refusal::WaitingForHelp,
+        Refusal::AlreadyAborting,
+        Refusal::NoTarget,
+    ];
+}
+
+impl From<Refusal> for String {
+    fn from(refusal: Refusal) -> String {
+        refusal.to_string()
+    }
+}
+
+/// A recorded refusal's text that no refusal has.
+#[derive(Debug, Error)]
+#[error("unknown refusal `{0}`")]
+pub struct UnknownRefusal(String);
+
+impl TryFrom<String> for Refusal {
+    type Error = UnknownRefusal;
+
+    fn try_from(text: String) -> Result<Refusal, UnknownRefusal> {
+        Refusal::ALL
+            .into_iter()
+            .find(|r| r.to_string() == text)
+            .ok_or(UnknownRefusal(text))
+    }
+}
+
 /// Whether `command` makes sense in `phase` (`target`: whether a target is being worked on);
 /// `Err` says why not. Nothing is changed by a refused command.
-pub fn admissible(phase: Phase, target: bool, command: Command) -> Result<(), &'static str> {
+pub fn admissible(phase: Phase, target: bool, command: Command) -> Result<(), Refusal> {
     use Command::*;
+    use Refusal::*;
     match (phase, command) {
-        (Phase::Done, _) => Err("the harvest is over"),
-        (_, Set(Setting::SpeedPercent(p))) if !(1..=100).contains(&p) => {
-            Err("speed must be 1 to 100 %")
-        }
+        (Phase::Done, _) => Err(HarvestOver),
+        (_, Set(Setting::SpeedPercent(p))) if !(1..=100).contains(&p) => Err(SpeedOutOfRange),
         (_, Set(_)) => Ok(()),
-        (Phase::EStopped, EStop) => Err("the e-stop is already latched"),
+        (Phase::EStopped, EStop) => Err(EStopAlreadyLatched),
         (Phase::EStopped, ResetEStop) => Ok(()),
-        (Phase::EStopped, _) => Err("the e-stop is latched; reset it first"),
-        (Phase::Faulted, EStop) => Err("a device was lost: everything is stopped already"),
+        (Phase::EStopped, _) => Err(EStopLatched),
+        (Phase::Faulted, EStop) => Err(AlreadyStopped),
         (Phase::Faulted, ResetEStop) => Ok(()),
-        (Phase::Faulted, _) => Err("a device was lost; reset to reconnect first"),
+        (Phase::Faulted, _) => Err(DeviceLost),
         (_, EStop) => Ok(()),
-        (_, ResetEStop) => Err("the e-stop is not latched"),
-        (Phase::TakenOver, TakeOver) => Err("the arms are already in teleop"),
+        (_, ResetEStop) => Err(EStopNotLatched),
+        (Phase::TakenOver, TakeOver) => Err(AlreadyInTeleop),
         (Phase::TakenOver, Release) => Ok(()),
-        (Phase::TakenOver, _) => Err("the arms are in teleop; release them first"),
+        (Phase::TakenOver, _) => Err(InTeleop),
         (_, TakeOver) => Ok(()),
-        (_, Release) => Err("no teleop session to release"),
+        (_, Release) => Err(NoTeleop),
         (Phase::NeedsHelp, Skip) => Ok(()),
-        (_, Skip) => Err("no target needs help"),
-        (Phase::NeedsHelp, Abort) => Err("the target needs help: skip it or take over"),
+        (_, Skip) => Err(NoneNeedsHelp),
+        (Phase::NeedsHelp, Abort) => Err(NeedsHelp),
         (Phase::AwaitingApproval, Approve | Reject) => Ok(()),
-        (_, Approve | Reject) => Err("nothing awaits approval"),
-        (Phase::Paused, Pause) => Err("already paused"),
+        (_, Approve | Reject) => Err(NothingAwaitsApproval),
+        (Phase::Paused, Pause) => Err(AlreadyPaused),
         (Phase::Paused, Resume) => Ok(()),
-        (_, Resume) => Err("not paused"),
-        (Phase::AwaitingApproval, Pause) => Err("nothing moves while awaiting approval"),
-        (Phase::NeedsHelp, Pause) => Err("nothing moves while the harvester waits for help"),
+        (_, Resume) => Err(NotPaused),
+        (Phase::AwaitingApproval, Pause) => Err(AwaitingApproval),
+        (Phase::NeedsHelp, Pause) => Err(WaitingForHelp),
         (_, Pause) => Ok(()),
-        (Phase::Aborting, Abort) => Err("already aborting"),
+        (Phase::Aborting, Abort) => Err(AlreadyAborting),
         (_, Abort) if target => Ok(()),
-        (_, Abort) => Err("no target to abort"),
+        (_, Abort) => Err(NoTarget),
     }
 }
 
@@ -172,7 +284,7 @@ mod tests {
         // Nothing to abort without a target.
         assert_eq!(
             admissible(Phase::Scan, false, Abort),
-            Err("no target to abort")
+            Err(Refusal::NoTarget)
         );
         // Approval gates take approve, reject and the interruptions, not a pause.
         for command in [Approve, Reject, Abort, TakeOver, EStop] {
@@ -183,7 +295,7 @@ mod tests {
         assert_eq!(admissible(Phase::Paused, true, Resume), Ok(()));
         assert_eq!(
             admissible(Phase::Paused, true, Pause),
-            Err("already paused")
+            Err(Refusal::AlreadyPaused)
         );
         // In teleop only release (and the e-stop) are taken.
         for command in Command::ALL {
@@ -206,7 +318,7 @@ mod tests {
         // Aborting can be paused or interrupted, not aborted twice.
         assert_eq!(
             admissible(Phase::Aborting, true, Abort),
-            Err("already aborting")
+            Err(Refusal::AlreadyAborting)
         );
         assert_eq!(admissible(Phase::Aborting, true, Pause), Ok(()));
         // Settings are taken everywhere, within their range.
@@ -219,15 +331,44 @@ mod tests {
                 admissible(phase, true, Set(Setting::SpeedPercent(100))),
                 Ok(())
             );
-            assert!(admissible(phase, true, Set(Setting::SpeedPercent(0))).is_err());
-            assert!(admissible(phase, true, Set(Setting::SpeedPercent(101))).is_err());
+            for percent in [0, 101] {
+                assert_eq!(
+                    admissible(phase, true, Set(Setting::SpeedPercent(percent))),
+                    Err(Refusal::SpeedOutOfRange)
+                );
+            }
         }
         // Nothing after the end.
         for command in Command::ALL {
             assert_eq!(
                 admissible(Phase::Done, false, command),
-                Err("the harvest is over")
+                Err(Refusal::HarvestOver)
             );
+        }
+    }
+
+    #[test]
+    fn a_refusal_is_recorded_by_its_text_and_read_back_from_it() {
+        for refusal in Refusal::ALL {
+            let json = serde_json::to_string(&refusal).unwrap();
+            assert_eq!(json, format!("\"{refusal}\""));
+            assert_eq!(serde_json::from_str::<Refusal>(&json).unwrap(), refusal);
+        }
+        // A session file's command event as files held it before refusals were typed.
+        let recorded: Result<(), Refusal> =
+            serde_json::from_str(r#"{"Err":"the e-stop is latched; reset it first"}"#).unwrap();
+        assert_eq!(recorded, Err(Refusal::EStopLatched));
+        assert!(serde_json::from_str::<Refusal>("\"no such refusal\"").is_err());
+        // Every refusal the rule gives is one of them, so every one reads back.
+        let speed = Command::Set(Setting::SpeedPercent(0));
+        for phase in Phase::ALL {
+            for target in [false, true] {
+                for command in Command::ALL.into_iter().chain([speed]) {
+                    if let Err(refusal) = admissible(phase, target, command) {
+                        assert!(Refusal::ALL.contains(&refusal), "{refusal}");
+                    }
+                }
+            }
         }
     }
 }

@@ -9,7 +9,7 @@ use std::time::Duration;
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use super::command::Command;
+use super::command::{Command, Refusal};
 use super::perceive::{PlantObstacle, Stage, View};
 use super::phase::Phase;
 use crate::grasp::{Candidate, ToolRole};
@@ -20,19 +20,22 @@ use crate::plant::{LookUpdate, PlantError, PlantMap};
 use crate::robot::Joints;
 
 /// Why a target was not harvested: the paper's taxonomy (cutter offset, grasp failure,
-/// planning or storage timeout, pose out of workspace) with collisions, drops and the rest.
+/// planning or storage timeout, pose out of workspace) with collisions, drops and the rest, and
+/// the paper's two wide classes split by what happened: a planning failure says which step of
+/// planning gave out, a lost estimate says how it was lost. [`Failure::paper_class`] folds the
+/// split back for the comparison with the paper.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum Failure {
     /// The cutter closed beside the peduncle.
     CutterOffset,
     /// The gripper closed without holding the fruit, or the fruit slipped out.
     GraspFailure,
-    /// No collision-free plan to the pre-grasp poses, the approach, the cut or the retract.
+    /// The planner's budget ran out before it found a collision-free path to the pre-grasp
+    /// poses, an approach start, home or a survey view.
     PlanningTimeout,
     /// No plan to the bin.
     StorageTimeout,
-    /// The estimate lies outside the workspace box, or the fine estimate strayed from the
-    /// coarse one (or was lost).
+    /// The estimate lies outside the workspace box.
     PoseOutOfWorkspace,
     /// No grasp or cut candidate has a collision-free solution.
     Unreachable,
@@ -48,11 +51,29 @@ pub enum Failure {
     Device,
     /// The operator rejected it, aborted it, took over or pressed the e-stop.
     Operator,
+    /// The close look from the pre-grasp views found no pepper near the coarse estimate.
+    LostOnCloseLook,
+    /// The close look's estimate lies further from the coarse one than the options allow.
+    EstimateStrayed,
+    /// A straight tool move (approach, cut, correction or retract) ends short of the share of
+    /// its line the step needs: the arm cannot follow it, or something is in the way.
+    LineBlocked,
+    /// The planner refused to start: an arm's configuration where it stands touches the plant.
+    StartInCollision,
+    /// The planner refused the goal: the arm's configuration there touches the plant.
+    GoalInCollision,
+    /// Up close, with the fine estimate: no grasp candidate solves from where the gripper
+    /// stands with a cut that solves beside it, or none is left for a tool on its way in.
+    NoCloseCandidate,
+    /// The planner refused the request itself (a configuration outside the joint limits or
+    /// not finite, bad settings): a fault of the harvester's inputs, not of the scene.
+    PlanRefused,
 }
 
 impl Failure {
-    /// Every failure, in report order.
-    pub const ALL: [Failure; 12] = [
+    /// Every failure, in report order: the paper's and the project's first classes as they
+    /// were first recorded, then the finer ones.
+    pub const ALL: [Failure; 19] = [
         Failure::CutterOffset,
         Failure::GraspFailure,
         Failure::PlanningTimeout,
@@ -65,6 +86,13 @@ impl Failure {
         Failure::NotDetected,
         Failure::Device,
         Failure::Operator,
+        Failure::LostOnCloseLook,
+        Failure::EstimateStrayed,
+        Failure::LineBlocked,
+        Failure::StartInCollision,
+        Failure::GoalInCollision,
+        Failure::NoCloseCandidate,
+        Failure::PlanRefused,
     ];
 
     /// The failure's name in reports.
@@ -82,7 +110,35 @@ impl Failure {
             Failure::NotDetected => "not detected",
             Failure::Device => "device error",
             Failure::Operator => "operator",
+            Failure::LostOnCloseLook => "lost on the close look",
+            Failure::EstimateStrayed => "fine estimate strayed",
+            Failure::LineBlocked => "straight move blocked",
+            Failure::StartInCollision => "start in collision",
+            Failure::GoalInCollision => "goal in collision",
+            Failure::NoCloseCandidate => "no candidate up close",
+            Failure::PlanRefused => "plan refused",
         }
+    }
+
+    /// The class the paper's taxonomy would give it: every planning failure but the bin's is
+    /// its planning timeout, and an estimate lost or strayed on the close look is its pose out
+    /// of workspace (the paper accepts a fine estimate only inside the box and near the coarse
+    /// one). The other classes are their own.
+    pub fn paper_class(&self) -> Failure {
+        match self {
+            Failure::LineBlocked
+            | Failure::StartInCollision
+            | Failure::GoalInCollision
+            | Failure::NoCloseCandidate
+            | Failure::PlanRefused => Failure::PlanningTimeout,
+            Failure::LostOnCloseLook | Failure::EstimateStrayed => Failure::PoseOutOfWorkspace,
+            other => *other,
+        }
+    }
+
+    /// Whether a plan (not the bin's) could not be made: the paper's planning timeout.
+    pub fn is_planning(&self) -> bool {
+        self.paper_class() == Failure::PlanningTimeout
     }
 }
 
@@ -250,7 +306,7 @@ pub enum Event {
         /// The command.
         command: Command,
         /// `Err` with why it was refused.
-        result: Result<(), String>,
+        result: Result<(), Refusal>,
     },
     /// The cameras looked and perception ran.
     Perceived {
@@ -414,5 +470,38 @@ impl Event {
             | Event::Finished { at, .. } => *at,
             Event::Cycle(cycle) => cycle.span.1,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashSet;
+
+    use super::*;
+
+    #[test]
+    fn every_failure_has_its_own_label_and_folds_into_a_first_recorded_class() {
+        let labels: HashSet<&str> = Failure::ALL.iter().map(|f| f.label()).collect();
+        assert_eq!(labels.len(), Failure::ALL.len());
+        // The first twelve are the classes recordings held before the split; every finer
+        // class folds into one of them, and those are their own.
+        let first = &Failure::ALL[..12];
+        for f in Failure::ALL {
+            assert!(first.contains(&f.paper_class()), "{f}");
+            assert_eq!(f.paper_class().paper_class(), f.paper_class(), "{f}");
+        }
+        for f in first {
+            assert_eq!(f.paper_class(), *f);
+        }
+        assert!(!Failure::StorageTimeout.is_planning());
+        assert!(Failure::NoCloseCandidate.is_planning());
+    }
+
+    #[test]
+    fn a_failure_is_recorded_by_its_name_so_older_recordings_still_read() {
+        let json = serde_json::to_string(&Failure::PoseOutOfWorkspace).unwrap();
+        assert_eq!(json, "\"PoseOutOfWorkspace\"");
+        let back: Failure = serde_json::from_str("\"PlanningTimeout\"").unwrap();
+        assert_eq!(back, Failure::PlanningTimeout);
     }
 }

@@ -16,7 +16,7 @@ pub mod phase;
 pub mod plant;
 pub mod scan;
 
-pub use command::{Command, Setting, admissible};
+pub use command::{Command, Refusal, Setting, UnknownRefusal, admissible};
 pub use event::{
     Approval, CycleRecord, Event, Failure, HelpAnswer, HelpRequest, Outcome, PhaseTimes, Skipped,
 };

@@ -24,18 +24,36 @@ pub use space::ArmSpace;
 
 use thiserror::Error;
 
+/// Which end of a requested path a configuration is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Endpoint {
+    /// Where the arm stands.
+    Start,
+    /// Where it is asked to go.
+    Goal,
+}
+
+impl std::fmt::Display for Endpoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Endpoint::Start => "start",
+            Endpoint::Goal => "goal",
+        })
+    }
+}
+
 /// Why a plan could not be made.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum PlanningError {
     /// A configuration holds a value that is not a finite number.
     #[error("the {0} configuration is not finite")]
-    NonFinite(&'static str),
+    NonFinite(Endpoint),
     /// A configuration lies outside the arm's joint limits.
     #[error("the {0} configuration is outside the joint limits")]
-    OutOfLimits(&'static str),
+    OutOfLimits(Endpoint),
     /// A configuration is in collision.
     #[error("the {0} configuration is in collision")]
-    InCollision(&'static str),
+    InCollision(Endpoint),
     /// The budget ran out before any path was found.
     #[error("no path found in {iterations} iterations ({nodes} nodes)")]
     NoPath {

@@ -25,7 +25,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64Mcg;
 
-use super::{ArmSpace, PlanningError};
+use super::{ArmSpace, Endpoint, PlanningError};
 use crate::robot::{DOF, Joints};
 
 /// When the planner stops.
@@ -336,8 +336,8 @@ pub fn plan(
 ) -> Result<Plan, PlanningError> {
     let began = Instant::now();
     options.check()?;
-    space.check_endpoint(start, "start")?;
-    space.check_endpoint(goal, "goal")?;
+    space.check_endpoint(start, Endpoint::Start)?;
+    space.check_endpoint(goal, Endpoint::Goal)?;
     let mut tree = Tree {
         space,
         lambda: options.lambda,

@@ -3,7 +3,7 @@
 
 use nalgebra::Point3;
 
-use super::PlanningError;
+use super::{Endpoint, PlanningError};
 use crate::collision::CollisionWorld;
 use crate::robot::{Joints, Rig, RigArm};
 
@@ -70,7 +70,7 @@ impl<'a> ArmSpace<'a> {
     }
 
     /// Checks a start or goal: finite, within limits, free.
-    pub fn check_endpoint(&self, q: &Joints, name: &'static str) -> Result<(), PlanningError> {
+    pub fn check_endpoint(&self, q: &Joints, name: Endpoint) -> Result<(), PlanningError> {
         if !q.iter().all(|v| v.is_finite()) {
             return Err(PlanningError::NonFinite(name));
         }

@@ -82,12 +82,14 @@ pub const COMMANDS: ChannelSpec = vader(
     1,
 );
 
-/// Each harvest cycle's record: target, outcome, failure, phase times.
+/// Each harvest cycle's record: target, outcome, failure, phase times. Version 2 added the
+/// finer failure classes (`LostOnCloseLook` to `PlanRefused`, see
+/// [`Failure`](crate::harvest::Failure)); version 1 files read unchanged.
 pub const CYCLES: ChannelSpec = vader(
     "/harvest/cycles",
     "vader.CycleRecord",
     r#"{"title":"vader.CycleRecord","type":"object","description":"core::harvest::CycleRecord as serde writes it"}"#,
-    1,
+    2,
 );
 
 /// Both arms' joints, the tools and the platform, as the devices report them.
@@ -117,11 +119,12 @@ pub const TELEOP_TICKS: ChannelSpec = vader(
 
 /// Everything the console was sent, in order, as it was sent (frames without their pixels,
 /// which are on the camera channels): what review replays.
+/// Version 2 carries the finer failure classes, as [`CYCLES`] does.
 pub const UPDATES: ChannelSpec = vader(
     "/console/updates",
     "vader.ConsoleUpdate",
     r#"{"title":"vader.ConsoleUpdate","type":"object","description":"vader_app::console::flow::Update as serde writes it; a frame's colour and depth are on /camera/<camera>/colour and /depth at the frame's stamp"}"#,
-    1,
+    2,
 );
 
 /// A palm camera's colour frames, JPEG (PNG in files recorded before JPEG came in: the

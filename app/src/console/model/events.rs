@@ -8,8 +8,8 @@ use nalgebra::Point3;
 use vader_core::grasp::{Candidate, ToolRole};
 use vader_core::hal::Seconds;
 use vader_core::harvest::{
-    Approval, Command, CycleRecord, Event, Failure, Outcome, Phase, PlantObstacle, Skipped, Stage,
-    View,
+    Approval, Command, CycleRecord, Event, Failure, Outcome, Phase, PlantObstacle, Refusal,
+    Skipped, Stage, View,
 };
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::Schedule;
@@ -111,7 +111,7 @@ impl ConsoleModel {
     }
 
     /// An operator command, taken or refused with why.
-    fn on_command(&mut self, at: Seconds, command: Command, result: Result<(), String>) {
+    fn on_command(&mut self, at: Seconds, command: Command, result: Result<(), Refusal>) {
         let (level, text) = match result {
             Ok(()) => (Level::Info, format!("{command}: taken")),
             Err(why) => (Level::Warn, format!("{command}: refused: {why}")),
@@ -373,15 +373,22 @@ fn level_of(failure: Failure) -> Level {
 fn source_of(outcome: &Outcome) -> Source {
     match outcome {
         Outcome::Failed { failure, .. } => match failure {
-            Failure::PlanningTimeout | Failure::StorageTimeout | Failure::Unreachable => {
-                Source::Planner
-            }
-            Failure::PeduncleNotFound | Failure::NotDetected | Failure::PoseOutOfWorkspace => {
-                Source::Perception
-            }
+            Failure::PlanningTimeout
+            | Failure::StorageTimeout
+            | Failure::Unreachable
+            | Failure::LineBlocked
+            | Failure::StartInCollision
+            | Failure::GoalInCollision
+            | Failure::NoCloseCandidate
+            | Failure::PlanRefused => Source::Planner,
+            Failure::PeduncleNotFound
+            | Failure::NotDetected
+            | Failure::PoseOutOfWorkspace
+            | Failure::LostOnCloseLook
+            | Failure::EstimateStrayed => Source::Perception,
             Failure::Device | Failure::Collision => Source::Device,
             Failure::Operator => Source::Operator,
-            _ => Source::Harvester,
+            Failure::CutterOffset | Failure::GraspFailure | Failure::Dropped => Source::Harvester,
         },
         Outcome::Completed => Source::Harvester,
     }

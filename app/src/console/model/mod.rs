@@ -11,7 +11,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use vader_core::grasp::ToolRole;
 use vader_core::hal::Seconds;
 use vader_core::harvest::{
-    Approval, Command, CycleRecord, Failure, Gates, Outcome, Phase, PlantObstacle, Stage,
+    Approval, Command, CycleRecord, Failure, Gates, Outcome, Phase, PlantObstacle, Refusal, Stage,
     TargetRule, View,
 };
 use vader_core::perception::pose::PepperEstimate;
@@ -171,8 +171,8 @@ pub enum Inadmissible {
     #[error("{0}; start the next row")]
     Died(String),
     /// The harvester's own rule refuses it in this phase ([`vader_core::harvest::admissible`]).
-    #[error("{0}")]
-    Harvester(&'static str),
+    #[error(transparent)]
+    Harvester(Refusal),
 }
 
 /// Everything the console shows.

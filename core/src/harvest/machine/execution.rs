@@ -6,12 +6,41 @@ use std::time::Instant;
 use crate::grasp::ToolRole;
 use crate::hal::{ArmFault, ArmMotion, Tool};
 use crate::harvest::event::{Approval, Event, Failure};
-use crate::harvest::motion::{Move, plan_move};
+use crate::harvest::motion::{Move, MoveError, plan_move};
 use crate::harvest::options::Gates;
-use crate::planning::Schedule;
+use crate::planning::{Endpoint, PlanningError, Schedule};
 use crate::robot::Joints;
 
 use super::{Harvester, PlanGate, Stop, device};
+
+/// Which class a move that cannot be planned fails in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Unplanned {
+    /// By why the planner gave out ([`planning_failure`]).
+    ByCause,
+    /// The move to the bin: the paper's storage timeout, whatever the cause (the detail says it).
+    Storage,
+}
+
+/// The failure a move that cannot be planned stands for: the budget running out is the
+/// paper's planning timeout; a line that ends short, an endpoint in collision or a refused
+/// request say so.
+pub(super) fn planning_failure(error: &MoveError) -> Failure {
+    match error {
+        MoveError::ShortLine { .. } => Failure::LineBlocked,
+        MoveError::Planning(PlanningError::NoPath { .. }) => Failure::PlanningTimeout,
+        MoveError::Planning(PlanningError::InCollision(Endpoint::Start)) => {
+            Failure::StartInCollision
+        }
+        MoveError::Planning(PlanningError::InCollision(Endpoint::Goal)) => Failure::GoalInCollision,
+        MoveError::Planning(
+            PlanningError::NonFinite(_)
+            | PlanningError::OutOfLimits(_)
+            | PlanningError::Options(_)
+            | PlanningError::NoArm(_),
+        ) => Failure::PlanRefused,
+    }
+}
 
 impl Harvester {
     pub(super) fn joints(&mut self) -> Result<Vec<Joints>, Stop> {
@@ -30,19 +59,19 @@ impl Harvester {
             "both arms home",
             &Move::Free { goals, wall: None },
             PlanGate::Open,
-            Failure::PlanningTimeout,
+            Unplanned::ByCause,
         )
     }
 
     /// Plans `motion` from where the arms stand, has it approved when `gate` asks the operator
     /// and plans are gated, and runs it; after a pause it is planned again. A plan that cannot
-    /// be made fails as `fails_as`.
+    /// be made fails in the class `unplanned` gives it.
     pub(super) fn execute(
         &mut self,
         what: &str,
         motion: &Move,
         gate: PlanGate,
-        fails_as: Failure,
+        unplanned: Unplanned,
     ) -> Result<(), Stop> {
         loop {
             self.poll()?;
@@ -51,7 +80,13 @@ impl Harvester {
             let planned = plan_move(&self.rig, &mut self.world, &current, motion, &self.options);
             let compute = started.elapsed();
             self.compute += compute;
-            let schedule = planned.map_err(|e| Stop::Failed(fails_as, format!("{what}: {e}")))?;
+            let schedule = planned.map_err(|e| {
+                let failure = match unplanned {
+                    Unplanned::ByCause => planning_failure(&e),
+                    Unplanned::Storage => Failure::StorageTimeout,
+                };
+                Stop::Failed(failure, format!("{what}: {e}"))
+            })?;
             if schedule.motions.is_empty() {
                 return Ok(());
             }
@@ -164,6 +199,53 @@ impl Harvester {
         match role {
             ToolRole::Gripper => self.devices.gripper.as_mut(),
             ToolRole::Cutter => self.devices.cutter.as_mut(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_planning_error_fails_as_what_happened_and_all_are_the_papers_planning_timeout() {
+        let cases = [
+            (
+                MoveError::Planning(PlanningError::NoPath {
+                    iterations: 100,
+                    nodes: 40,
+                }),
+                Failure::PlanningTimeout,
+            ),
+            (
+                MoveError::ShortLine {
+                    arm: "cutter".into(),
+                    reached: 0.4,
+                    needed: 1.0,
+                },
+                Failure::LineBlocked,
+            ),
+            (
+                MoveError::Planning(PlanningError::InCollision(Endpoint::Start)),
+                Failure::StartInCollision,
+            ),
+            (
+                MoveError::Planning(PlanningError::InCollision(Endpoint::Goal)),
+                Failure::GoalInCollision,
+            ),
+            (
+                MoveError::Planning(PlanningError::OutOfLimits(Endpoint::Goal)),
+                Failure::PlanRefused,
+            ),
+            (
+                MoveError::Planning(PlanningError::Options("step")),
+                Failure::PlanRefused,
+            ),
+        ];
+        for (error, failure) in cases {
+            assert_eq!(planning_failure(&error), failure, "{error}");
+            assert!(failure.is_planning(), "{failure}");
+            assert_eq!(failure.paper_class(), Failure::PlanningTimeout);
         }
     }
 }

@@ -13,6 +13,7 @@ use crate::harvest::motion::{Line, Move};
 use crate::perception::pose::PepperEstimate;
 use crate::robot::Joints;
 
+use super::execution::Unplanned;
 use super::{Harvester, PROVISIONAL_CUT, PlanGate, PreGrasp, Stop};
 
 /// Why no candidate of a tool could be chosen.
@@ -169,7 +170,7 @@ impl Harvester {
             }
         };
         self.compute += started.elapsed();
-        checked.map_err(|e| Stop::Failed(Failure::PlanningTimeout, e))
+        checked.map_err(|e| Stop::Failed(Failure::NoCloseCandidate, e))
     }
 
     /// Moves tool `role` to its candidate's approach start and straight in to its target,
@@ -184,6 +185,8 @@ impl Harvester {
         let arm = self.arm_of(role);
         let mut from = first;
         let mut why: Vec<String> = Vec::new();
+        // The class of the last move that could not be planned; none planned yet.
+        let mut failure = Failure::NoCloseCandidate;
         for _ in 0..self.options.candidate_tries {
             let current = self.joints()?;
             let started = Instant::now();
@@ -213,7 +216,7 @@ impl Harvester {
                     &format!("{name} to its approach"),
                     &to_start,
                     PlanGate::Operator,
-                    Failure::PlanningTimeout,
+                    Unplanned::ByCause,
                 )
                 .and_then(|()| {
                     if role == ToolRole::Cutter && self.options.closed_loop_cut {
@@ -230,7 +233,7 @@ impl Harvester {
                                 &format!("{name} over to the corrected cut"),
                                 &over,
                                 PlanGate::Operator,
-                                Failure::PlanningTimeout,
+                                Unplanned::ByCause,
                             )?;
                             chosen.candidate = aimed;
                         }
@@ -244,18 +247,19 @@ impl Harvester {
                         &format!("{name} straight in"),
                         &line,
                         PlanGate::Operator,
-                        Failure::PlanningTimeout,
+                        Unplanned::ByCause,
                     )
                 });
             match done {
                 Ok(()) => return Ok(chosen),
-                Err(Stop::Failed(Failure::PlanningTimeout, e)) => {
+                Err(Stop::Failed(unplanned, e)) if unplanned.is_planning() => {
+                    failure = unplanned;
                     why.push(format!("{}: {e}", chosen.candidate.label()))
                 }
                 Err(other) => return Err(other),
             }
         }
-        Err(Stop::Failed(Failure::PlanningTimeout, why.join("; then ")))
+        Err(Stop::Failed(failure, why.join("; then ")))
     }
 
     /// Both arms home, then the gripper over the bin and open; the bin's plan is approved as
@@ -281,7 +285,7 @@ impl Harvester {
             goals: vec![(self.gripper, storage)],
             wall: None,
         };
-        self.execute("gripper to the bin", &to_bin, gate, Failure::StorageTimeout)?;
+        self.execute("gripper to the bin", &to_bin, gate, Unplanned::Storage)?;
         self.actuate(ToolRole::Gripper, self.options.gripper_open)
     }
 }

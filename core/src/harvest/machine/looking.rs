@@ -15,6 +15,7 @@ use crate::harvest::scan::SurveyViews;
 use crate::perception::pose::PepperEstimate;
 use crate::robot::Joints;
 
+use super::execution::Unplanned;
 use super::{Harvester, Look, PlanGate, PreGrasp, Stop};
 
 impl Harvester {
@@ -106,12 +107,7 @@ impl Harvester {
             goals: view.to_vec(),
             wall: None,
         };
-        match self.execute(
-            "survey view",
-            &motion,
-            PlanGate::Open,
-            Failure::PlanningTimeout,
-        ) {
+        match self.execute("survey view", &motion, PlanGate::Open, Unplanned::ByCause) {
             Ok(()) => Ok(true),
             Err(Stop::Failed(..)) => Ok(false),
             Err(stop) => Err(stop),
@@ -134,7 +130,7 @@ impl Harvester {
             ],
             wall: Some(target.centre.y),
         };
-        self.execute(what, &motion, PlanGate::Operator, Failure::PlanningTimeout)
+        self.execute(what, &motion, PlanGate::Operator, Unplanned::ByCause)
     }
 
     /// The fine estimate, from up to [`HarvestOptions::looks`] looks: the first from where
@@ -150,7 +146,8 @@ impl Harvester {
         mut next: [usize; 2],
     ) -> Result<PepperEstimate, Stop> {
         let looks = self.options.looks.max(1);
-        let mut why = (Failure::PoseOutOfWorkspace, String::new());
+        // Every pass looks once and sets it, so this first value is never reported.
+        let mut why = (Failure::LostOnCloseLook, String::new());
         let mut fitted = None;
         for look in 1..=looks {
             if look > 1 {
@@ -241,14 +238,14 @@ impl Harvester {
         let miss = |failure, detail: String| Ok(Err((failure, detail, None)));
         let Some(fine) = nearest else {
             return miss(
-                Failure::PoseOutOfWorkspace,
+                Failure::LostOnCloseLook,
                 "the pre-grasp views found no pepper".into(),
             );
         };
         let shift = (fine.centre - coarse.centre).norm();
         if shift > self.options.max_fine_shift {
             return miss(
-                Failure::PoseOutOfWorkspace,
+                Failure::EstimateStrayed,
                 format!(
                     "the fine estimate is {:.0} mm from the coarse one",
                     shift * 1e3

@@ -48,6 +48,8 @@ use crate::robot::rig::MotionConfig;
 mod execution;
 mod grasping;
 
+use execution::Unplanned;
+
 /// Whether a motion's plan waits for the operator when plans are gated ([`Gates::Plans`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum PlanGate {
@@ -522,7 +524,7 @@ impl Harvester {
                 // drive may bring it to the middle; an aborted one is given up; after a
                 // take-over or an e-stop the next scan decides (the operator may have picked
                 // it by hand).
-                if failure == Failure::PlanningTimeout
+                if failure.is_planning()
                     && self.phase == Phase::PlanHarvest
                     && self.drive_towards(&target).is_some()
                 {
@@ -639,7 +641,7 @@ impl Harvester {
             "both tools back",
             &back,
             PlanGate::Operator,
-            Failure::PlanningTimeout,
+            Unplanned::ByCause,
         )?;
         self.mark(TimedStage::Cut);
         self.enter(Phase::Store, "retracted");

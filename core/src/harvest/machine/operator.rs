@@ -27,7 +27,7 @@ impl Harvester {
             (self.publish)(&Event::Command {
                 at,
                 command,
-                result: result.map_err(str::to_string),
+                result,
             });
             match (result, command) {
                 (Ok(()), Command::Set(setting)) => self.apply(setting),

@@ -10,6 +10,7 @@ use crate::harvest::event::Failure;
 use crate::harvest::motion::{Line, Move};
 use crate::harvest::phase::Phase;
 
+use super::execution::Unplanned;
 use super::{Harvester, NEAR_PLANT, PlanGate, Stop, device};
 use crate::hal::HalError;
 
@@ -165,7 +166,7 @@ impl Harvester {
             "back away",
             &Move::Lines(lines),
             PlanGate::Open,
-            Failure::PlanningTimeout,
+            Unplanned::ByCause,
         )
     }
 

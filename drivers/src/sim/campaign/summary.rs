@@ -35,12 +35,23 @@ pub struct AttemptSummary {
 
 /// `failures` counted per class, most frequent first, without the empty ones.
 fn count(failures: &[Failure]) -> Vec<FailureCount> {
+    count_as(failures, |f| f)
+}
+
+/// `failures` counted in the paper's taxonomy ([`Failure::paper_class`]).
+fn count_paper(failures: &[Failure]) -> Vec<FailureCount> {
+    count_as(failures, |f| f.paper_class())
+}
+
+/// `failures` counted per `class` of each, most frequent first (ties in report order),
+/// without the empty ones.
+fn count_as(failures: &[Failure], class: impl Fn(Failure) -> Failure) -> Vec<FailureCount> {
     let mut counts: Vec<FailureCount> = Failure::ALL
         .iter()
         .map(|f| FailureCount {
             failure: *f,
             label: f.label().to_string(),
-            count: failures.iter().filter(|g| *g == f).count(),
+            count: failures.iter().filter(|g| class(**g) == *f).count(),
         })
         .filter(|c| c.count > 0)
         .collect();
@@ -96,6 +107,9 @@ pub struct CampaignSummary {
     pub max_compute: f64,
     /// Failures, most frequent first.
     pub failures: Vec<FailureCount>,
+    /// The same failures in the paper's taxonomy, most frequent first.
+    #[serde(default)]
+    pub paper_failures: Vec<FailureCount>,
     /// Simulated time of all trials, s.
     pub sim_time: f64,
     /// Wall-clock time of all trials added up, s.
@@ -136,7 +150,9 @@ pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
         cut: mean(|t| t.cut),
         storage: mean(|t| t.storage),
     };
-    let failures = count(&peppers.iter().filter_map(|p| p.failure).collect::<Vec<_>>());
+    let ended: Vec<Failure> = peppers.iter().filter_map(|p| p.failure).collect();
+    let failures = count(&ended);
+    let paper_failures = count_paper(&ended);
     let most = peppers.iter().map(|p| p.attempts).max().unwrap_or(0);
     let by_attempt = (1..=most)
         .map(|n| {
@@ -179,6 +195,7 @@ pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
             .map(|t| t.perception_planning)
             .fold(0.0, f64::max),
         failures,
+        paper_failures,
         sim_time: records.iter().map(|r| r.sim_time).sum(),
         trial_wall_time: records.iter().map(|r| r.wall_time).sum(),
         candidates: records
@@ -197,6 +214,76 @@ pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::campaign::trial::PepperResult;
+
+    /// A pepper that ended with `failure` (harvested when `None`) after one attempt.
+    fn pepper(index: usize, failure: Option<Failure>) -> PepperResult {
+        PepperResult {
+            index,
+            centre: [0.9, 0.2, 0.45],
+            harvested: failure.is_none(),
+            failure,
+            detail: String::new(),
+            phase: None,
+            times: failure.is_none().then(PhaseTimes::default),
+            attempts: 1,
+            attempt_failures: vec![failure],
+            looks: 1,
+            corrections: 0,
+            help_requests: 0,
+        }
+    }
+
+    #[test]
+    fn failures_are_counted_as_they_happened_and_in_the_papers_taxonomy() {
+        let ends = [
+            Some(Failure::LineBlocked),
+            Some(Failure::PlanningTimeout),
+            Some(Failure::LineBlocked),
+            Some(Failure::LostOnCloseLook),
+            Some(Failure::CutterOffset),
+            None,
+        ];
+        let record = TrialRecord {
+            trial: 0,
+            seed: 1,
+            peppers: ends
+                .iter()
+                .enumerate()
+                .map(|(i, f)| pepper(i, *f))
+                .collect(),
+            cycles: ends.len(),
+            sim_time: 1.0,
+            wall_time: 1.0,
+            reason: String::new(),
+            candidates: CandidateTally::default(),
+            cells: CellTally::default(),
+        };
+        let s = summarise(&[record]);
+        let counted = |counts: &[FailureCount]| -> Vec<(Failure, usize)> {
+            counts.iter().map(|c| (c.failure, c.count)).collect()
+        };
+        // Most frequent first; ties in report order.
+        assert_eq!(
+            counted(&s.failures),
+            vec![
+                (Failure::LineBlocked, 2),
+                (Failure::CutterOffset, 1),
+                (Failure::PlanningTimeout, 1),
+                (Failure::LostOnCloseLook, 1),
+            ]
+        );
+        assert_eq!(
+            counted(&s.paper_failures),
+            vec![
+                (Failure::PlanningTimeout, 3),
+                (Failure::CutterOffset, 1),
+                (Failure::PoseOutOfWorkspace, 1),
+            ]
+        );
+        assert_eq!(s.paper_failures[0].label, "planning timeout");
+        assert_eq!(s.successes, 1);
+    }
 
     #[test]
     fn wilson_matches_the_textbook_values() {
