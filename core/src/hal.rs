@@ -43,8 +43,8 @@ pub enum HalError {
     Refused {
         /// Device name.
         device: String,
-        /// The device's or the driver's reason, in words.
-        reason: String,
+        /// Why.
+        reason: CommandRefusal,
     },
     /// A trajectory was malformed or broke a limit.
     #[error("{device}: trajectory refused: {error}")]
@@ -59,8 +59,8 @@ pub enum HalError {
     ToolFault {
         /// Device name.
         device: String,
-        /// The trouble, in plain words.
-        fault: String,
+        /// The trouble.
+        fault: ToolTrouble,
     },
     /// The device answered with something that does not parse.
     #[error("{device}: bad reply: {detail}")]
@@ -69,6 +69,88 @@ pub enum HalError {
         device: String,
         /// What was wrong.
         detail: String,
+    },
+}
+
+/// Why a device (or its driver, before sending) refused a command as given.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum CommandRefusal {
+    /// A tool opening outside 0..100 %.
+    #[error("an opening of {0} % is outside 0..100")]
+    OpeningOutOfRange(f64),
+    /// The cutter's blades jammed on the last close; only opening is taken.
+    #[error("the blades jammed: open them before closing again")]
+    Jammed,
+    /// A camera pose was asked of an arm whose tool has no camera.
+    #[error("the arm's tool carries no camera")]
+    NoCamera,
+    /// A trajectory that does not start where the arm stands: `gap` rad at the worst joint,
+    /// more than `tolerance` rad.
+    #[error("the trajectory starts {gap:.4} rad from where the arm stands (tolerance {tolerance})")]
+    StartsAway {
+        /// The largest joint difference, rad.
+        gap: f64,
+        /// The most the device takes, rad.
+        tolerance: f64,
+    },
+    /// A new trajectory while the arm moves on something other than a trajectory.
+    #[error("the arm is moving; stop it first")]
+    Moving,
+    /// A servo target with a joint that is not a finite number.
+    #[error("servo target is not finite")]
+    TargetNotFinite,
+    /// A servo target outside the joint limits; `joint` counts from 1.
+    #[error("servo target puts joint {joint} at {value:.4} rad, outside its limits")]
+    TargetOutOfLimits {
+        /// The joint, from 1.
+        joint: usize,
+        /// Its target, rad.
+        value: f64,
+    },
+    /// A platform target outside its travel, m.
+    #[error("{position} m is outside the platform's travel of ±{travel} m")]
+    BeyondTravel {
+        /// The target, m along the row.
+        position: f64,
+        /// The travel either side of the start, m.
+        travel: f64,
+    },
+    /// A platform drive while the named arm moves.
+    #[error("arm {0} is moving")]
+    ArmMoving(String),
+    /// A platform drive while the gripper holds a fruit not yet cut free.
+    #[error("the gripper holds a fruit still on the plant")]
+    HoldingAttachedFruit,
+    /// The controller refused to write a register, with its status byte.
+    #[error("{register} refused (status {status:#04x})")]
+    Register {
+        /// The register's name.
+        register: String,
+        /// The reply's status byte.
+        status: u8,
+    },
+    /// The servo answered an instruction with an error, in its protocol's words.
+    #[error("the servo refused: {0}")]
+    Servo(String),
+}
+
+/// Trouble a tool reports about itself.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ToolTrouble {
+    /// The servo raised its hardware alarm: these faults, in plain words.
+    #[error("servo alarm: {}", .0.join(", "))]
+    ServoAlarm(Vec<&'static str>),
+    /// The tool stopped short of its target for longer than a full stroke takes.
+    #[error(
+        "stalled at {open_percent:.0} % open on the way to {target_percent:.0} % ({stroke_ms} ms)"
+    )]
+    Stalled {
+        /// Where it stands, % open.
+        open_percent: f64,
+        /// Where it was sent, % open.
+        target_percent: f64,
+        /// Its full stroke time, ms.
+        stroke_ms: u128,
     },
 }
 

@@ -254,7 +254,13 @@ fn bad_frames_are_refused_whole_and_change_nothing() {
             )
             .unwrap_err();
         assert!(expected(&err), "{err}");
-        assert!(err.to_string().contains("test"), "names the camera: {err}");
+        let camera = match &err {
+            PlantError::FrameSize { camera, .. }
+            | PlantError::NoPose { camera }
+            | PlantError::ImplausibleMask { camera, .. } => Some(camera.as_str()),
+            PlantError::Option { .. } => None,
+        };
+        assert_eq!(camera, Some("test"), "names the camera: {err}");
         let now: Vec<_> = map.centres().collect();
         assert_eq!(now.len(), held.len());
     }

@@ -117,7 +117,11 @@ fn limit_violations_name_the_segment_and_joint() {
         matches!(err, TrajectoryError::Position { knot: 2, joint: 0, value } if (value - 3.3).abs() < 1e-4),
         "{err:?}"
     );
-    assert!(err.to_string().contains("joint 1"), "{err}");
+    // Joints are numbered from 1 in words, as the xArm's own tools number them.
+    assert_eq!(
+        err.to_string(),
+        "knot 2: joint 1 at 3.3000 rad is outside its limits"
+    );
 }
 
 #[test]

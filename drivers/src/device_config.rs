@@ -210,23 +210,30 @@ pub struct DeviceReport {
 
 /// Whether the RealSense camera `serial` is connected.
 #[cfg(feature = "realsense")]
-fn realsense_state(serial: &str) -> Result<String, String> {
-    let found = crate::realsense::serials().map_err(|e| e.to_string())?;
-    if found.iter().any(|s| s == serial) {
-        Ok("connected".into())
+fn realsense_state(serial: &str) -> Result<&'static str, crate::realsense::RealSenseError> {
+    let connected = crate::realsense::serials()?;
+    if connected.iter().any(|s| s == serial) {
+        Ok("connected")
     } else {
-        Err(format!("not connected (connected: {})", found.join(", ")))
+        Err(crate::realsense::RealSenseError::NotConnected {
+            serial: serial.to_string(),
+            connected,
+        })
     }
 }
 
-/// What a build without the `realsense` feature says of a RealSense camera.
-pub const NO_REALSENSE: &str = "this build has no RealSense driver: install librealsense2 2.56 \
-     and build with `cargo build --release -p vader-app --features realsense`";
+/// A RealSense camera asked of a build without the `realsense` feature; says how to get one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+#[error(
+    "this build has no RealSense driver: install librealsense2 2.56 and build with \
+     `cargo build --release -p vader-app --features realsense`"
+)]
+pub struct NoRealSense;
 
-/// Without the `realsense` feature there is no RealSense driver: says how to get one.
+/// Without the `realsense` feature there is no RealSense driver.
 #[cfg(not(feature = "realsense"))]
-fn realsense_state(_serial: &str) -> Result<String, String> {
-    Err(NO_REALSENSE.into())
+fn realsense_state(_serial: &str) -> Result<&'static str, NoRealSense> {
+    Err(NoRealSense)
 }
 
 fn tool_baud() -> u32 {
@@ -273,7 +280,10 @@ pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<Device
         let (driver, state) = match driver {
             CameraDriver::Sim => ("sim".to_string(), Ok("simulated".to_string())),
             CameraDriver::Realsense { serial } => {
-                (format!("realsense {serial}"), realsense_state(serial))
+                let state = realsense_state(serial)
+                    .map(str::to_string)
+                    .map_err(|e| e.to_string());
+                (format!("realsense {serial}"), state)
             }
         };
         out.push(DeviceReport {

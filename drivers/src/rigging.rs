@@ -382,8 +382,7 @@ fn open_arm(
             let driver = format!("xarm at {}", address.command);
             let limits = arm.joint_limits(&rig.config.motion);
             let connected = XArm::connect(&arm.name, address, limits)
-                .map(|xarm| Box::new(xarm) as Box<dyn Arm>)
-                .map_err(|e| e.to_string());
+                .map(|xarm| Box::new(xarm) as Box<dyn Arm>);
             opened(device, driver, "connected", connected, |why| {
                 Box::new(OfflineArm(Absent::new(&arm.name, why)))
             })
@@ -417,8 +416,7 @@ fn open_tool(
             let driver = format!("dynamixel {} id {id}", port.display());
             let answering =
                 DynamixelTool::open_with(name, kind, &port.to_string_lossy(), options, servo)
-                    .map(|tool| Box::new(tool) as Box<dyn Tool>)
-                    .map_err(|e| e.to_string());
+                    .map(|tool| Box::new(tool) as Box<dyn Tool>);
             opened(device, driver, "answering", answering, |why| {
                 Box::new(OfflineTool(Absent::new(name, why), kind))
             })
@@ -461,10 +459,10 @@ fn opened<T: ?Sized>(
     device: String,
     driver: String,
     ok: &str,
-    result: Result<Box<T>, String>,
+    result: Result<Box<T>, impl std::fmt::Display>,
     offline: impl FnOnce(String) -> Box<T>,
 ) -> (Box<T>, DeviceReport) {
-    match result {
+    match result.map_err(|e| e.to_string()) {
         Ok(opened) => (
             opened,
             DeviceReport {
@@ -490,18 +488,16 @@ fn realsense_camera(
     serial: &str,
     rig_arm: &vader_core::robot::RigArm,
     mut arm: SharedArm,
-) -> Result<Box<dyn RgbdCamera>, String> {
+) -> Result<Box<dyn RgbdCamera>, HalError> {
     let rig_arm = rig_arm.clone();
     let pose: crate::realsense::PoseSource = Box::new(move || {
         let q = arm.state()?.positions;
         rig_arm.camera_pose(&q).ok_or_else(|| HalError::Refused {
             device: rig_arm.name.clone(),
-            reason: "the arm's tool carries no camera".into(),
+            reason: vader_core::hal::CommandRefusal::NoCamera,
         })
     });
-    crate::realsense::D405::open(name, serial, pose)
-        .map(|c| Box::new(c) as Box<dyn RgbdCamera>)
-        .map_err(|e| e.to_string())
+    crate::realsense::D405::open(name, serial, pose).map(|c| Box::new(c) as Box<dyn RgbdCamera>)
 }
 
 #[cfg(not(feature = "realsense"))]
@@ -510,6 +506,6 @@ fn realsense_camera(
     _serial: &str,
     _rig_arm: &vader_core::robot::RigArm,
     _arm: SharedArm,
-) -> Result<Box<dyn RgbdCamera>, String> {
-    Err(crate::device_config::NO_REALSENSE.into())
+) -> Result<Box<dyn RgbdCamera>, crate::device_config::NoRealSense> {
+    Err(crate::device_config::NoRealSense)
 }

@@ -4,7 +4,7 @@
 mod common;
 
 use common::*;
-use vader_core::hal::{Arm, ArmFault, ArmMotion, HalError};
+use vader_core::hal::{Arm, ArmFault, ArmMotion, CommandRefusal, HalError};
 use vader_core::robot::{Joints, joints_from_degrees};
 use vader_core::trajectory::{JointTrajectory, Knot, TrajectoryError};
 use vader_drivers::sim::{SimArmDevice, SimWorld, WorldEvent};
@@ -120,7 +120,16 @@ fn a_trajectory_that_breaks_a_limit_is_refused_and_nothing_moves() {
 
     let elsewhere_start = JointTrajectory::through_waypoints(&[goal, start], 2.0, 20.0).unwrap();
     let err = world.execute(0, &elsewhere_start).unwrap_err();
-    assert!(err.to_string().contains("starts"), "{err}");
+    assert!(
+        matches!(
+            err,
+            HalError::Refused {
+                reason: CommandRefusal::StartsAway { gap, .. },
+                ..
+            } if gap > 0.1
+        ),
+        "{err}"
+    );
 
     world.advance(1.0);
     assert_eq!(world.joints()[0], start);

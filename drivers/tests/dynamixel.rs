@@ -5,7 +5,7 @@ use std::f64::consts::PI;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use vader_core::hal::{HalError, Tool, ToolKind, ToolState};
+use vader_core::hal::{CommandRefusal, HalError, Tool, ToolKind, ToolState, ToolTrouble};
 use vader_drivers::dynamixel::packet::{ErrorKind, PacketError};
 use vader_drivers::dynamixel::{
     Bus, BusError, BusOptions, DynamixelTool, Fault, SimBus, SimPort, ToolServo, table,
@@ -222,10 +222,23 @@ fn the_cutter_strokes_within_its_time_and_reports_jammed_blades() {
         },
     );
     assert_eq!(device, "cutter");
-    assert!(fault.contains("stalled at 50 % open"), "{fault}");
+    assert!(
+        matches!(fault, ToolTrouble::Stalled { open_percent, target_percent, .. }
+            if (open_percent - 50.0).abs() < 0.5 && target_percent == 0.0),
+        "{fault}"
+    );
     // Jammed: closing again is refused until the blades are opened.
     let again = cutter.command(0.0).unwrap_err();
-    assert!(again.to_string().contains("jammed"), "{again}");
+    assert!(
+        matches!(
+            again,
+            HalError::Refused {
+                reason: CommandRefusal::Jammed,
+                ..
+            }
+        ),
+        "{again}"
+    );
     sim.lock().unwrap().set_block(1, None);
     cutter.command(100.0).unwrap();
     assert!(settle(&mut cutter, Duration::from_secs(2)).open_percent > 99.5);
@@ -258,13 +271,25 @@ fn a_tool_that_is_silent_alarms_or_is_asked_the_impossible_says_so() {
     )
     .unwrap();
     let refused = gripper.command(120.0).unwrap_err();
-    assert!(refused.to_string().contains("outside 0..100"), "{refused}");
+    assert!(
+        matches!(
+            refused,
+            HalError::Refused {
+                reason: CommandRefusal::OpeningOutOfRange(p),
+                ..
+            } if p == 120.0
+        ),
+        "{refused}"
+    );
     // An overloaded servo raises its alarm: the state read says what it is.
     sim.lock()
         .unwrap()
         .set_fault(1, Some(Fault::Hardware(1 << 5)));
     match gripper.state() {
-        Err(HalError::ToolFault { fault, .. }) => assert!(fault.contains("overload"), "{fault}"),
+        Err(HalError::ToolFault {
+            fault: ToolTrouble::ServoAlarm(faults),
+            ..
+        }) => assert_eq!(faults, ["overload"]),
         other => panic!("{other:?}"),
     }
 }

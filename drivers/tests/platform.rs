@@ -6,9 +6,9 @@ mod common;
 
 use common::*;
 use nalgebra::{Point3, Vector3};
-use vader_core::hal::{HalError, ToolKind};
+use vader_core::hal::{ArmFault, CommandRefusal, HalError, ToolKind};
 use vader_drivers::sim::scene::Stem;
-use vader_drivers::sim::{CameraRig, PepperState, SimWorld, WorldEvent};
+use vader_drivers::sim::{CameraRig, PepperState, SimConfigError, SimError, SimWorld, WorldEvent};
 
 const FRUIT: [f64; 3] = [0.9, 0.26, 0.45];
 
@@ -103,7 +103,7 @@ fn the_plant_an_arm_can_hit_moves_with_the_row() {
     let hits = into_the_stem_after(0.1);
     assert!(
         hits.iter().any(|e| matches!(e,
-            WorldEvent::Collision { fault, .. } if fault.to_string().contains("stem 0"))),
+            WorldEvent::Collision { fault: ArmFault::Collision { with, .. }, .. } if with == "stem 0")),
         "{hits:?}"
     );
 }
@@ -115,7 +115,13 @@ fn an_unsafe_drive_is_refused_and_nothing_moves() {
     for bad in [travel + 0.01, -travel - 0.01, f64::NAN] {
         let refused = world.drive_to(bad);
         assert!(
-            matches!(&refused, Err(HalError::Refused { reason, .. }) if reason.contains("travel")),
+            matches!(
+                &refused,
+                Err(HalError::Refused {
+                    reason: CommandRefusal::BeyondTravel { .. },
+                    ..
+                })
+            ),
             "{refused:?}"
         );
     }
@@ -128,7 +134,7 @@ fn an_unsafe_drive_is_refused_and_nothing_moves() {
     world.advance(0.2);
     let refused = world.drive_to(0.1);
     assert!(
-        matches!(&refused, Err(HalError::Refused { reason, .. }) if reason.contains("moving")),
+        matches!(&refused, Err(HalError::Refused { reason: CommandRefusal::ArmMoving(arm), .. }) if arm == "gripper"),
         "{refused:?}"
     );
     world.advance(trajectory.duration());
@@ -139,7 +145,13 @@ fn an_unsafe_drive_is_refused_and_nothing_moves() {
     actuate(&mut world, g, 20.0);
     let refused = world.drive_to(0.1);
     assert!(
-        matches!(&refused, Err(HalError::Refused { reason, .. }) if reason.contains("holds")),
+        matches!(
+            &refused,
+            Err(HalError::Refused {
+                reason: CommandRefusal::HoldingAttachedFruit,
+                ..
+            })
+        ),
         "{refused:?}"
     );
     world.advance(1.0);
@@ -209,9 +221,9 @@ fn unusable_platform_settings_are_refused_when_the_world_is_built() {
             ..SimConfig::default()
         };
         let built = SimWorld::new(rig(), bare_scene(&[FRUIT], bell()), config);
-        let error = built.err().map(|e| e.to_string()).unwrap_or_default();
+        let error = built.err();
         assert!(
-            error.contains("platform speed"),
+            matches!(error, Some(SimError::Config(SimConfigError::Platform))),
             "{speed} {travel}: {error:?}"
         );
     }

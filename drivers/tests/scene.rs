@@ -2,7 +2,7 @@
 //! exact save / load.
 
 use nalgebra::Vector3;
-use vader_drivers::sim::{Lighting, Scene, SceneConfig, SceneError};
+use vader_drivers::sim::{Lighting, Scene, SceneConfig, SceneError, ScenePart};
 
 fn config() -> SceneConfig {
     SceneConfig {
@@ -116,7 +116,16 @@ fn bad_scene_files_are_rejected_with_the_reason() {
     scene.peppers[1].shape.a = -0.01;
     let text = toml::to_string(&scene).unwrap();
     let err = Scene::from_toml(&text).unwrap_err();
-    assert!(err.to_string().contains("pepper 1"), "{err}");
+    assert!(
+        matches!(
+            err,
+            SceneError::UnusablePart {
+                part: ScenePart::Pepper,
+                index: 1
+            }
+        ),
+        "{err}"
+    );
 }
 
 #[test]

@@ -520,7 +520,10 @@ mod tests {
         let ticks = f.tick(0.2, Some((&s, 0.09)), &arms, &free);
         assert!(matches!(ticks[0].engagement, Engagement::Stale(age) if age > 0.1));
         assert!(ticks.iter().all(|t| t.target.is_none()));
-        assert!(ticks[0].engagement.to_string().contains("110 ms"));
+        assert_eq!(
+            ticks[0].engagement.to_string(),
+            "holding: no leader data for 110 ms"
+        );
         // Data again, the leader moved meanwhile: the arm converges rather than jumps.
         let moved = Joints::repeat(0.3);
         let s = sample(11, moved, moved);

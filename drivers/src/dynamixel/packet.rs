@@ -425,8 +425,10 @@ mod tests {
         assert!(e.alert);
         assert_eq!(e.kind, Some(Ok(ErrorKind::Access)));
         assert_eq!(e.to_byte(), 0x87);
-        assert!(e.to_string().contains("access refused"));
-        assert!(e.to_string().contains("hardware alert"));
+        assert_eq!(
+            e.to_string(),
+            "access refused (read-only item, or EEPROM written with torque on) (hardware alert)"
+        );
         assert!(DeviceError::from_byte(0x80).is_ok());
         assert_eq!(DeviceError::from_byte(0x0C).kind, Some(Err(12)));
         assert_eq!(hardware_faults(0b0010_0100), ["overheating", "overload"]);

@@ -12,7 +12,7 @@
 use std::time::{Duration, Instant};
 
 use serialport::SerialPort;
-use vader_core::hal::{HalError, Tool, ToolKind, ToolState};
+use vader_core::hal::{CommandRefusal, HalError, Tool, ToolKind, ToolState, ToolTrouble};
 
 use super::bus::{Bus, BusError, BusOptions};
 use super::table;
@@ -150,11 +150,11 @@ impl DynamixelTool {
         match e {
             BusError::Hardware { faults, .. } => HalError::ToolFault {
                 device,
-                fault: format!("servo alarm: {}", faults.join(", ")),
+                fault: ToolTrouble::ServoAlarm(faults),
             },
             BusError::Device { error, .. } => HalError::Refused {
                 device,
-                reason: format!("the servo refused: {error}"),
+                reason: CommandRefusal::Servo(error.to_string()),
             },
             other => HalError::Disconnected {
                 device,
@@ -173,13 +173,13 @@ impl Tool for DynamixelTool {
         if !(0.0..=100.0).contains(&open_percent) {
             return Err(HalError::Refused {
                 device: self.name.clone(),
-                reason: format!("an opening of {open_percent} % is outside 0..100"),
+                reason: CommandRefusal::OpeningOutOfRange(open_percent),
             });
         }
         if self.jammed && open_percent < 100.0 {
             return Err(HalError::Refused {
                 device: self.name.clone(),
-                reason: "the blades jammed: open them before closing again".into(),
+                reason: CommandRefusal::Jammed,
             });
         }
         let goal = table::rad_to_ticks(self.servo.rad_of(open_percent));
@@ -213,11 +213,11 @@ impl Tool for DynamixelTool {
             self.jammed = self.servo.grip_current_ma.is_none();
             return Err(HalError::ToolFault {
                 device: self.name.clone(),
-                fault: format!(
-                    "stalled at {open_percent:.0} % open on the way to {:.0} % ({} ms)",
-                    self.target,
-                    self.servo.stroke_time.as_millis()
-                ),
+                fault: ToolTrouble::Stalled {
+                    open_percent,
+                    target_percent: self.target,
+                    stroke_ms: self.servo.stroke_time.as_millis(),
+                },
             });
         }
         Ok(ToolState {

@@ -23,7 +23,7 @@ pub use devices::{
 };
 pub use harvest::{HarvestEvent, PepperState};
 pub use lighting::Lighting;
-pub use scene::{Scene, SceneConfig, SceneError};
+pub use scene::{Scene, SceneConfig, SceneError, ScenePart};
 pub use world::{SimError, SimWorld, WorldEvent};
 
 /// SplitMix64's increment (2^64 over the golden ratio).

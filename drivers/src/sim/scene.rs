@@ -175,6 +175,39 @@ pub enum SceneError {
     /// The scene or its configuration is not usable.
     #[error("scene: {0}")]
     Invalid(String),
+    /// A part of a loaded scene has a size or position no body can have (not finite, not
+    /// positive, a peduncle of fewer than two points).
+    #[error("scene: {part} {index} has an unusable shape")]
+    UnusablePart {
+        /// Which kind of part.
+        part: ScenePart,
+        /// Its index among the scene's parts of that kind.
+        index: usize,
+    },
+}
+
+/// A kind of body in a scene.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScenePart {
+    /// A fruit with its peduncle.
+    Pepper,
+    /// A plant's main stem.
+    Stem,
+    /// A side branch.
+    Branch,
+    /// A leaf.
+    Leaf,
+}
+
+impl std::fmt::Display for ScenePart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ScenePart::Pepper => "pepper",
+            ScenePart::Stem => "stem",
+            ScenePart::Branch => "branch",
+            ScenePart::Leaf => "leaf",
+        })
+    }
 }
 
 fn uniform(rng: &mut impl Rng, range: [f64; 2]) -> f64 {
@@ -392,30 +425,34 @@ impl Scene {
                 && p.peduncle_radius > 0.0
                 && finite(p.pose.translation.vector.as_slice());
             if !ok {
-                return Err(SceneError::Invalid(format!(
-                    "pepper {i} has an unusable shape"
-                )));
+                return Err(SceneError::UnusablePart {
+                    part: ScenePart::Pepper,
+                    index: i,
+                });
             }
         }
         for (i, s) in self.stems.iter().enumerate() {
             if !(s.radius > 0.0 && s.height > 0.0 && finite(&s.base)) {
-                return Err(SceneError::Invalid(format!(
-                    "stem {i} has an unusable shape"
-                )));
+                return Err(SceneError::UnusablePart {
+                    part: ScenePart::Stem,
+                    index: i,
+                });
             }
         }
         for (i, b) in self.branches.iter().enumerate() {
             if !(b.radius > 0.0 && finite(&b.from) && finite(&b.to)) {
-                return Err(SceneError::Invalid(format!(
-                    "branch {i} has an unusable shape"
-                )));
+                return Err(SceneError::UnusablePart {
+                    part: ScenePart::Branch,
+                    index: i,
+                });
             }
         }
         for (i, l) in self.leaves.iter().enumerate() {
             if !(l.half_length > 0.0 && l.half_width > 0.0) {
-                return Err(SceneError::Invalid(format!(
-                    "leaf {i} has an unusable shape"
-                )));
+                return Err(SceneError::UnusablePart {
+                    part: ScenePart::Leaf,
+                    index: i,
+                });
             }
         }
         Ok(())

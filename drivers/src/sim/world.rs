@@ -11,7 +11,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::shape::SharedShape;
 use thiserror::Error;
 use vader_core::collision::{CollisionWorld, ObstacleId, Part};
-use vader_core::hal::{ArmFault, ArmState, HalError, PlatformState, ToolKind, ToolState};
+use vader_core::hal::{
+    ArmFault, ArmState, CommandRefusal, HalError, PlatformState, ToolKind, ToolState,
+};
 use vader_core::robot::{Joints, Rig};
 use vader_core::trajectory::JointTrajectory;
 
@@ -190,7 +192,7 @@ impl SimWorld {
     /// Starts the platform driving to `position` along the row; refused outside its travel,
     /// while an arm moves, or while the gripper holds a fruit still on the plant.
     pub fn drive_to(&mut self, position: f64) -> Result<(), HalError> {
-        let refuse = |reason: String| {
+        let refuse = |reason: CommandRefusal| {
             Err(HalError::Refused {
                 device: PLATFORM.into(),
                 reason,
@@ -198,19 +200,17 @@ impl SimWorld {
         };
         let travel = self.config.platform.travel;
         if !position.is_finite() || position.abs() > travel {
-            return refuse(format!(
-                "{position} m is outside the platform's travel of ±{travel} m"
-            ));
+            return refuse(CommandRefusal::BeyondTravel { position, travel });
         }
         if let Some(arm) = self.arms.iter().find(|a| a.velocities.amax() > 1e-6) {
-            return refuse(format!("arm {} is moving", arm.name));
+            return refuse(CommandRefusal::ArmMoving(arm.name.clone()));
         }
         if self
             .peppers
             .iter()
             .any(|p| matches!(p, PepperState::HeldAttached { .. }))
         {
-            return refuse("the gripper holds a fruit still on the plant".into());
+            return refuse(CommandRefusal::HoldingAttachedFruit);
         }
         self.platform.1 = position;
         Ok(())
@@ -334,15 +334,16 @@ impl SimWorld {
         if gap > START_TOLERANCE {
             return Err(HalError::Refused {
                 device,
-                reason: format!(
-                    "trajectory starts {gap:.4} rad from the current position (tolerance {START_TOLERANCE})"
-                ),
+                reason: CommandRefusal::StartsAway {
+                    gap,
+                    tolerance: START_TOLERANCE,
+                },
             });
         }
         if a.velocities.amax() > 1e-6 && !matches!(a.command, ArmCommand::Trajectory { .. }) {
             return Err(HalError::Refused {
                 device,
-                reason: "the arm is moving; stop it first".into(),
+                reason: CommandRefusal::Moving,
             });
         }
         self.arms[arm].command = ArmCommand::Trajectory {
@@ -359,7 +360,7 @@ impl SimWorld {
         if target.iter().any(|v| !v.is_finite()) {
             return Err(HalError::Refused {
                 device: a.name.clone(),
-                reason: "servo target is not finite".into(),
+                reason: CommandRefusal::TargetNotFinite,
             });
         }
         if let Some(j) = (0..target.len())
@@ -367,11 +368,10 @@ impl SimWorld {
         {
             return Err(HalError::Refused {
                 device: a.name.clone(),
-                reason: format!(
-                    "servo target puts joint {} at {:.4} rad, outside its limits",
-                    j + 1,
-                    target[j]
-                ),
+                reason: CommandRefusal::TargetOutOfLimits {
+                    joint: j + 1,
+                    value: target[j],
+                },
             });
         }
         self.arms[arm].command = ArmCommand::Servo(*target);
@@ -394,7 +394,7 @@ impl SimWorld {
         if !(0.0..=100.0).contains(&open_percent) {
             return Err(HalError::Refused {
                 device: format!("{}/{:?}", self.arms[arm].name, self.tools[arm].0).to_lowercase(),
-                reason: format!("opening {open_percent} is outside 0..100 %"),
+                reason: CommandRefusal::OpeningOutOfRange(open_percent),
             });
         }
         self.tools[arm].1.target_percent = open_percent;

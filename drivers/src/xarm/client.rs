@@ -15,7 +15,7 @@ use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
-use vader_core::hal::{Arm, ArmFault, ArmMotion, ArmState, HalError};
+use vader_core::hal::{Arm, ArmFault, ArmMotion, ArmState, CommandRefusal, HalError};
 use vader_core::robot::Joints;
 use vader_core::trajectory::{JointLimits, JointTrajectory};
 
@@ -220,10 +220,10 @@ impl XArm {
         }
     }
 
-    fn refused(&self, reason: impl Into<String>) -> HalError {
+    fn refused(&self, reason: CommandRefusal) -> HalError {
         HalError::Refused {
             device: self.name.clone(),
-            reason: reason.into(),
+            reason,
         }
     }
 
@@ -272,10 +272,10 @@ impl XArm {
             });
         }
         if reply.status.invalid() || reply.status.not_ready() {
-            return Err(self.refused(format!(
-                "{register:?} refused (status {:#04x})",
-                reply.status.0
-            )));
+            return Err(self.refused(CommandRefusal::Register {
+                register: format!("{register:?}"),
+                status: reply.status.0,
+            }));
         }
         Ok(reply)
     }
@@ -412,8 +412,12 @@ impl Arm for XArm {
                 error,
             })?;
         let here = self.positions()?;
-        if (trajectory.start() - here).amax() > START_TOLERANCE {
-            return Err(self.refused("the trajectory does not start where the arm stands"));
+        let gap = (trajectory.start() - here).amax();
+        if gap > START_TOLERANCE {
+            return Err(self.refused(CommandRefusal::StartsAway {
+                gap,
+                tolerance: START_TOLERANCE,
+            }));
         }
         self.cancel_stream();
         self.enter_servo_mode()?;
@@ -601,7 +605,6 @@ mod tests {
             ),
             "{err:?}"
         );
-        assert!(err.to_string().contains("C31: collision"), "{err}");
         wait_for("a report", || arm.state().is_ok());
         assert_eq!(arm.state().unwrap().motion, ArmMotion::Stopped);
         arm.clear_fault().unwrap();
