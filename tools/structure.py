@@ -8,6 +8,11 @@
   `vader_x::..`; a module's own ancestors do not count); test modules (`#[cfg(test)] mod ..` to the
   end of the file) and comments are left out. Cycles are the strongly connected groups.
 - `Result<_, String>`: lines outside test modules and comments that hold `Result<.., String>`.
+- Text searches in tests: `.contains(`, `.starts_with(` or `.ends_with(` in test code (the test
+  folders, benches and examples of every workspace crate, and the test modules of its sources)
+  on an error's or a report's words: the receiver is `to_string()` or a name that holds `err`,
+  `why`, `fault`, `reason`, `detail`, `refus` or `message`. Searches of a command's standard
+  error (`stderr`), the CLI's one-line `error: what failed: why`, are counted apart.
 
 Written in Python because it only reads the source as text: nothing in the build depends on it.
 """
@@ -110,6 +115,48 @@ def string_results(root):
     return hits
 
 
+WORKSPACE = ["core", "record", "drivers", "app", "tests", "testkit"]
+SEARCH = re.compile(r"([A-Za-z_]\w*(?:\(\))?)\s*\.\s*(?:contains|starts_with|ends_with)\(")
+WORDS = re.compile(r"err|why|fault|reason|detail|refus|message")
+
+
+def test_texts(root):
+    """The test code of every workspace crate: (file, text) for test files, and the test
+    modules of source files."""
+    for crate in WORKSPACE:
+        for folder, _, files in os.walk(os.path.join(root, crate)):
+            if os.sep + "target" in folder:
+                continue
+            for f in files:
+                if not f.endswith(".rs"):
+                    continue
+                path = os.path.join(folder, f)
+                rel = os.path.relpath(path, os.path.join(root, crate)).split(os.sep)
+                text = open(path).read()
+                if rel[0] in ("tests", "benches", "examples") or crate in ("tests", "testkit"):
+                    yield path, text
+                else:
+                    m = TEST_MODULE.search(text)
+                    if m:
+                        yield path, text[: m.start()].count("\n") * "\n" + m.group(0)
+
+
+def text_searches(root):
+    """(error-text searches, stderr searches), each a list of `file:line: code`."""
+    errors, stderr = [], []
+    for path, text in test_texts(root):
+        text = re.sub(r"//[^\n]*", "", text)
+        for m in SEARCH.finditer(text):
+            receiver = m.group(1)
+            line = text.count("\n", 0, m.start()) + 1
+            where = f"{os.path.relpath(path, root)}:{line}: {receiver}"
+            if receiver == "stderr":
+                stderr.append(where)
+            elif receiver == "to_string()" or WORDS.search(receiver.lower()):
+                errors.append(where)
+    return errors, stderr
+
+
 if __name__ == "__main__":
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     root = args[0] if args else "."
@@ -121,3 +168,7 @@ if __name__ == "__main__":
     print(f"Result<_, String>: {len(hits)}")
     if "--list" in sys.argv:
         print("\n".join("  " + h for h in hits))
+    errors, stderr = text_searches(root)
+    print(f"text searches in tests: {len(errors)} of error words, {len(stderr)} of CLI stderr")
+    if "--list" in sys.argv:
+        print("\n".join("  " + h for h in errors))

@@ -187,13 +187,13 @@ fn out_of_range_or_non_finite_servo_targets_are_refused() {
     let mut world = empty_world();
     let mut bad = world.joints()[0];
     bad[3] = 4.5; // joint 4 stops at 3.927
-    assert!(
-        world
-            .servo(0, &bad)
-            .unwrap_err()
-            .to_string()
-            .contains("joint 4")
-    );
+    assert!(matches!(
+        world.servo(0, &bad),
+        Err(HalError::Refused {
+            reason: CommandRefusal::TargetOutOfLimits { joint: 4, value },
+            ..
+        }) if value == 4.5
+    ));
     bad[3] = f64::NAN;
     assert!(world.servo(0, &bad).is_err());
     assert_eq!(world.arm_state(0).motion, ArmMotion::Ready);

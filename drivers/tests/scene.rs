@@ -135,12 +135,10 @@ fn impossible_configurations_are_refused() {
         min_separation: 0.3,
         ..SceneConfig::default()
     };
-    assert!(
-        Scene::generate(&crowded, 1)
-            .unwrap_err()
-            .to_string()
-            .contains("cannot place")
-    );
+    assert!(matches!(
+        Scene::generate(&crowded, 1),
+        Err(SceneError::Crowded { peppers: 40, separation }) if separation == 0.3
+    ));
     let inverted = SceneConfig {
         width: [0.1, 0.06],
         ..SceneConfig::default()

@@ -14,6 +14,7 @@ use vader_core::harvest::{
     Command, Event, Failure, Gates, HarvestOptions, Harvester, HelpAnswer, Outcome, Perceiver,
     Perception, PerceptionError, Phase, Refusal, SetupError, Stage, Summary, admissible,
 };
+use vader_core::plant::PlantError;
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_drivers::sim::campaign::{
     NoiseModel, NoisyPerceiver, PepperResult, PerceptionMode, TrialSetup, judge, run_alone,
@@ -662,11 +663,13 @@ fn a_harvester_refuses_devices_that_do_not_match_its_rig() {
         panic!("{refused:?}")
     };
     assert!(
-        refused
-            .as_ref()
-            .unwrap()
-            .to_string()
-            .contains(&source.to_string()),
+        matches!(source, PlantError::Option { name: "cell", .. }),
+        "{source}"
+    );
+    let chained = refused.as_ref().and_then(std::error::Error::source);
+    assert_eq!(
+        chained.map(ToString::to_string),
+        Some(source.to_string()),
         "{refused:?}"
     );
 }

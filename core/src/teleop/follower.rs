@@ -555,11 +555,10 @@ mod tests {
         );
         let ticks = f.tick(0.0, Some((&s, 0.0)), &arms, &free);
         assert!(ticks.iter().all(|t| t.target.is_none()));
-        assert!(
-            ticks[0]
-                .engagement
-                .to_string()
-                .contains("joint 4 is not a number")
+        // The arm holds, saying why in the refusal's words.
+        assert_eq!(
+            ticks[0].engagement,
+            Engagement::Blocked(Unfollowable::NotANumber { arm: 1, joint: 4 }.to_string())
         );
         bad[3] = 2.5;
         let s = sample(2, Joints::zeros(), bad);
@@ -574,13 +573,10 @@ mod tests {
         ));
         let ticks = f.tick(0.01, Some((&s, 0.01)), &arms, &free);
         assert!(ticks.iter().all(|t| t.target.is_none()));
-        assert!(
-            ticks[1]
-                .engagement
-                .to_string()
-                .contains("arm 2: leader joint 4 at 2.50 rad"),
-            "{}",
-            ticks[1].engagement
+        let refusal = f.sane(&s, 2).unwrap_err();
+        assert_eq!(
+            ticks[1].engagement,
+            Engagement::Blocked(refusal.to_string())
         );
         let mut s = sample(3, Joints::zeros(), Joints::zeros());
         s.arms.pop();

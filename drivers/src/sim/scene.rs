@@ -175,6 +175,14 @@ pub enum SceneError {
     /// The scene or its configuration is not usable.
     #[error("scene: {0}")]
     Invalid(String),
+    /// The region cannot hold this many peppers this far apart.
+    #[error("scene: cannot place {peppers} peppers {separation} m apart in the region")]
+    Crowded {
+        /// Peppers asked for.
+        peppers: usize,
+        /// Their least distance apart, m.
+        separation: f64,
+    },
     /// A part of a loaded scene has a size or position no body can have (not finite, not
     /// positive, a peduncle of fewer than two points).
     #[error("scene: {part} {index} has an unusable shape")]
@@ -326,10 +334,10 @@ impl Scene {
                 }
             }
             let Some(centre) = placed else {
-                return Err(SceneError::Invalid(format!(
-                    "cannot place {} peppers {} m apart in the region",
-                    config.peppers, config.min_separation
-                )));
+                return Err(SceneError::Crowded {
+                    peppers: config.peppers,
+                    separation: config.min_separation,
+                });
             };
             let (pepper, branch) = grow_pepper(&mut rng, config, centre, &stems);
             peppers.push(pepper);
