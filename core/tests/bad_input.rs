@@ -2,6 +2,7 @@
 
 mod common;
 
+use std::io::ErrorKind;
 use std::path::Path;
 
 use vader_core::robot::{ArmModel, ModelError, Rig, RigError};
@@ -345,9 +346,10 @@ fn semantic_errors_name_the_field() {
 
 #[test]
 fn missing_files_name_the_path() {
-    let err = Rig::load("/nonexistent/rig.toml").unwrap_err().to_string();
+    let err = Rig::load("/nonexistent/rig.toml").unwrap_err();
     assert!(
-        err.contains("/nonexistent/rig.toml") && err.contains("cannot read"),
+        matches!(&err, RigError::Io { path, error }
+            if path == Path::new("/nonexistent/rig.toml") && error.kind() == ErrorKind::NotFound),
         "{err}"
     );
 
@@ -359,8 +361,12 @@ fn missing_files_name_the_path() {
         shipped_rig().replace("robot/xarm7.urdf", "robot/missing.urdf"),
     )
     .unwrap();
-    let err = Rig::load(&rig).unwrap_err().to_string();
-    assert!(err.contains("missing.urdf"), "{err}");
+    let err = Rig::load(&rig).unwrap_err();
+    assert!(
+        matches!(&err, RigError::Io { path, error }
+            if path.ends_with("robot/missing.urdf") && error.kind() == ErrorKind::NotFound),
+        "{err}"
+    );
 
     std::fs::create_dir_all(dir.join("robot")).unwrap();
     std::fs::write(dir.join("robot/missing.urdf"), "<robot name=\"x\">").unwrap();

@@ -23,6 +23,7 @@ pub enum RigError {
         /// The file, as given.
         path: PathBuf,
         /// The I/O failure.
+        #[source]
         error: std::io::Error,
     },
     /// The file is not valid TOML or does not match the rig schema.
@@ -49,6 +50,7 @@ pub enum RigError {
         /// The URDF file.
         path: PathBuf,
         /// What is wrong with it.
+        #[source]
         error: ModelError,
     },
 }
