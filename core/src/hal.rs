@@ -8,6 +8,9 @@
 //! units with a pinhole model. Time comes from a [`Clock`], so the simulator can run faster than
 //! real time.
 
+use std::error::Error as StdError;
+use std::sync::Arc;
+
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -23,12 +26,13 @@ pub type Seconds = f64;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum HalError {
     /// The device cannot be reached or stopped answering.
-    #[error("{device}: not connected ({detail})")]
+    #[error("{device}: not connected ({cause})")]
     Disconnected {
         /// Device name.
         device: String,
-        /// What the transport said.
-        detail: String,
+        /// What the transport failed with.
+        #[source]
+        cause: Cause,
     },
     /// The device is in a fault state and refuses motion until the fault is cleared.
     #[error("{device}: in fault {fault}; clear it before moving")]
@@ -63,13 +67,62 @@ pub enum HalError {
         fault: ToolTrouble,
     },
     /// The device answered with something that does not parse.
-    #[error("{device}: bad reply: {detail}")]
+    #[error("{device}: bad reply: {cause}")]
     Protocol {
         /// Device name.
         device: String,
-        /// What was wrong.
-        detail: String,
+        /// What was wrong with it.
+        #[source]
+        cause: Cause,
     },
+}
+
+/// What a device's link or reply failed with: the driver's own error where it has one (an I/O
+/// error, a bus or protocol error), kept whole so a caller can look into it
+/// ([`Cause::error`]), or the driver's words where the failure has no error of its own (no
+/// report yet, a panicked simulator). Shared, so a [`HalError`] stays cheap to clone; two causes
+/// are equal when they say the same.
+#[derive(Debug, Clone)]
+pub struct Cause(Arc<dyn StdError + Send + Sync>);
+
+/// A cause that is only words.
+#[derive(Debug, Error)]
+#[error("{0}")]
+struct Words(String);
+
+impl Cause {
+    /// The cause `error`, kept whole.
+    pub fn of(error: impl StdError + Send + Sync + 'static) -> Cause {
+        Cause(Arc::new(error))
+    }
+
+    /// A cause that has no error of its own, in the driver's words.
+    pub fn said(words: impl Into<String>) -> Cause {
+        Cause(Arc::new(Words(words.into())))
+    }
+
+    /// The error itself, to look into (`cause.error().downcast_ref::<std::io::Error>()`).
+    pub fn error(&self) -> &(dyn StdError + Send + Sync + 'static) {
+        self.0.as_ref()
+    }
+}
+
+impl std::fmt::Display for Cause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl StdError for Cause {
+    fn source(&self) -> Option<&(dyn StdError + 'static)> {
+        self.0.source()
+    }
+}
+
+impl PartialEq for Cause {
+    fn eq(&self, other: &Cause) -> bool {
+        Arc::ptr_eq(&self.0, &other.0) || self.to_string() == other.to_string()
+    }
 }
 
 /// Why a device (or its driver, before sending) refused a command as given.
@@ -483,6 +536,26 @@ pub trait Clock: Send + Sync {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lost_link_keeps_the_transport_error_to_look_into() {
+        let io = std::io::Error::new(std::io::ErrorKind::TimedOut, "read timed out");
+        let lost = HalError::Disconnected {
+            device: "gripper".into(),
+            cause: Cause::of(io),
+        };
+        assert_eq!(lost.to_string(), "gripper: not connected (read timed out)");
+        let cause = StdError::source(&lost).expect("the cause is the source");
+        let kind = cause
+            .downcast_ref::<Cause>()
+            .and_then(|c| c.error().downcast_ref::<std::io::Error>())
+            .map(|e| e.kind());
+        assert_eq!(kind, Some(std::io::ErrorKind::TimedOut));
+        // Clones share the error; causes in the same words are equal, others not.
+        assert_eq!(lost.clone(), lost);
+        assert_eq!(Cause::said("no report yet"), Cause::said("no report yet"));
+        assert_ne!(Cause::said("no report yet"), Cause::said("closed"));
+    }
 
     #[test]
     fn controller_faults_read_as_plain_words_and_unknown_codes_say_so() {

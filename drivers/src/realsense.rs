@@ -19,7 +19,7 @@ use realsense_rust::pipeline::{ActivePipeline, InactivePipeline};
 use realsense_rust::processing_blocks::align::Align;
 use thiserror::Error;
 use vader_core::camera::Intrinsics;
-use vader_core::hal::{HalError, RgbdCamera, RgbdFrame};
+use vader_core::hal::{Cause, HalError, RgbdCamera, RgbdFrame};
 
 /// The stream size and rate, as the pipeline was tuned for.
 pub const WIDTH: usize = 848;
@@ -127,9 +127,9 @@ struct Streams {
 impl D405 {
     /// Opens the camera with `serial` as `name`, streaming at [`WIDTH`]x[`HEIGHT`], [`FPS`].
     pub fn open(name: &str, serial: &str, pose: PoseSource) -> Result<D405, HalError> {
-        let fail = |detail: String| HalError::Disconnected {
+        let fail = |cause: Cause| HalError::Disconnected {
             device: name.into(),
-            detail,
+            cause,
         };
         let (requests, asked) = channel::<()>();
         let (send, frames) = channel();
@@ -150,11 +150,15 @@ impl D405 {
                     let _ = ready.send(Err(e));
                 }
             })
-            .map_err(|e| fail(format!("cannot start the camera's thread: {e}")))?;
+            .map_err(|e| {
+                fail(Cause::said(format!(
+                    "cannot start the camera's thread: {e}"
+                )))
+            })?;
         let intrinsics = started
             .recv()
-            .map_err(|_| fail("the camera's thread stopped".into()))?
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(|_| fail(Cause::said("the camera's thread stopped")))?
+            .map_err(|e| fail(Cause::of(e)))?;
         Ok(D405 {
             name: name.into(),
             intrinsics,
@@ -294,20 +298,20 @@ impl RgbdCamera for D405 {
 
     fn capture(&mut self) -> Result<RgbdFrame, HalError> {
         let camera_pose = (self.pose)()?;
-        let lost = |detail: String| HalError::Disconnected {
+        let lost = |words: &str| HalError::Disconnected {
             device: self.name.clone(),
-            detail,
+            cause: Cause::said(words),
         };
         self.requests
             .send(())
-            .map_err(|_| lost("the camera's thread stopped".into()))?;
+            .map_err(|_| lost("the camera's thread stopped"))?;
         let pixels = self
             .frames
             .recv_timeout(3 * FRAME_TIMEOUT)
-            .map_err(|_| lost("the camera's thread stopped answering".into()))?
+            .map_err(|_| lost("the camera's thread stopped answering"))?
             .map_err(|e| HalError::Protocol {
                 device: self.name.clone(),
-                detail: e.to_string(),
+                cause: Cause::of(e),
             })?;
         Ok(RgbdFrame {
             stamp: self.epoch.elapsed().as_secs_f64(),

@@ -14,7 +14,9 @@ use std::time::Duration;
 
 use vader_core::camera::Intrinsics;
 use vader_core::collision::CollisionWorld;
-use vader_core::hal::{Arm, ArmState, HalError, RgbdCamera, RgbdFrame, Tool, ToolKind, ToolState};
+use vader_core::hal::{
+    Arm, ArmState, Cause, HalError, RgbdCamera, RgbdFrame, Tool, ToolKind, ToolState,
+};
 use vader_core::harvest::Devices;
 use vader_core::robot::{Joints, Rig};
 use vader_core::teleop::ArmLimits;
@@ -101,11 +103,11 @@ impl RgbdCamera for SharedCamera {
 /// A device that could not be opened, and why: every call to it fails with that.
 struct Absent {
     name: String,
-    why: String,
+    why: Cause,
 }
 
 impl Absent {
-    fn new(name: &str, why: String) -> Absent {
+    fn new(name: &str, why: Cause) -> Absent {
         Absent {
             name: name.into(),
             why,
@@ -115,7 +117,7 @@ impl Absent {
     fn error<T>(&self) -> Result<T, HalError> {
         Err(HalError::Disconnected {
             device: self.name.clone(),
-            detail: self.why.clone(),
+            cause: self.why.clone(),
         })
     }
 }
@@ -459,10 +461,10 @@ fn opened<T: ?Sized>(
     device: String,
     driver: String,
     ok: &str,
-    result: Result<Box<T>, impl std::fmt::Display>,
-    offline: impl FnOnce(String) -> Box<T>,
+    result: Result<Box<T>, impl std::error::Error + Send + Sync + 'static>,
+    offline: impl FnOnce(Cause) -> Box<T>,
 ) -> (Box<T>, DeviceReport) {
-    match result.map_err(|e| e.to_string()) {
+    match result.map_err(Cause::of) {
         Ok(opened) => (
             opened,
             DeviceReport {
@@ -476,7 +478,7 @@ fn opened<T: ?Sized>(
             DeviceReport {
                 device,
                 driver,
-                state: Err(why),
+                state: Err(why.to_string()),
             },
         ),
     }

@@ -259,7 +259,8 @@ fn a_tool_that_is_silent_alarms_or_is_asked_the_impossible_says_so() {
     .err()
     .expect("a silent servo is no tool");
     assert!(
-        matches!(&silent, HalError::Disconnected { detail, .. } if detail.contains("no reply")),
+        matches!(&silent, HalError::Disconnected { cause, .. }
+            if matches!(cause.error().downcast_ref(), Some(BusError::Timeout { id: 1, .. }))),
         "{silent}"
     );
     sim.lock().unwrap().set_fault(1, None);

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use serde::{Deserialize, Serialize};
 use serialport::SerialPort;
-use vader_core::hal::{HalError, Leader, LeaderReading};
+use vader_core::hal::{Cause, HalError, Leader, LeaderReading};
 use vader_core::robot::{DOF, Joints};
 use vader_core::teleop::{JointMap, MapError, Trigger};
 
@@ -271,11 +271,11 @@ impl Leader for GelloLeader {
             let device = format!("{} arm {}", self.name, i + 1);
             let (raw, trigger) = arm.raw().map_err(|e| HalError::Disconnected {
                 device: device.clone(),
-                detail: e.to_string(),
+                cause: Cause::of(e),
             })?;
             let q = arm.map.joints(&raw).map_err(|e| HalError::Protocol {
                 device,
-                detail: e.to_string(),
+                cause: Cause::of(e),
             })?;
             reading.arms.push(q.into());
             reading

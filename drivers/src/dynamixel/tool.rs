@@ -12,7 +12,7 @@
 use std::time::{Duration, Instant};
 
 use serialport::SerialPort;
-use vader_core::hal::{CommandRefusal, HalError, Tool, ToolKind, ToolState, ToolTrouble};
+use vader_core::hal::{Cause, CommandRefusal, HalError, Tool, ToolKind, ToolState, ToolTrouble};
 
 use super::bus::{Bus, BusError, BusOptions};
 use super::table;
@@ -101,7 +101,7 @@ impl DynamixelTool {
     ) -> Result<DynamixelTool, HalError> {
         let bus = Bus::open(port, options).map_err(|e| HalError::Disconnected {
             device: name.into(),
-            detail: e.to_string(),
+            cause: Cause::of(e),
         })?;
         DynamixelTool::on(name, kind, bus, servo)
     }
@@ -158,7 +158,7 @@ impl DynamixelTool {
             },
             other => HalError::Disconnected {
                 device,
-                detail: other.to_string(),
+                cause: Cause::of(other),
             },
         }
     }

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 
 use vader_core::camera::Intrinsics;
 use vader_core::hal::{
-    Arm, ArmState, Clock, HalError, Platform, PlatformState, RgbdCamera, RgbdFrame, Seconds, Tool,
-    ToolKind, ToolState,
+    Arm, ArmState, Cause, Clock, HalError, Platform, PlatformState, RgbdCamera, RgbdFrame, Seconds,
+    Tool, ToolKind, ToolState,
 };
 use vader_core::harvest::Devices;
 use vader_core::robot::Joints;
@@ -24,7 +24,7 @@ pub type SharedWorld = Arc<Mutex<SimWorld>>;
 fn lock<'a, T>(m: &'a Mutex<T>, device: &str) -> Result<MutexGuard<'a, T>, HalError> {
     m.lock().map_err(|_| HalError::Disconnected {
         device: device.to_string(),
-        detail: "the simulator panicked".into(),
+        cause: Cause::said("the simulator panicked"),
     })
 }
 
@@ -189,7 +189,7 @@ impl RgbdCamera for SimCameraDevice {
             .and_then(|e| cameras.capture_exposure(&e, self.arm))
             .map_err(|e| HalError::Disconnected {
                 device: self.name.clone(),
-                detail: e.to_string(),
+                cause: Cause::of(e),
             })
     }
 }

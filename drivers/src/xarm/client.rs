@@ -15,7 +15,7 @@ use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
 use nalgebra::Isometry3;
-use vader_core::hal::{Arm, ArmFault, ArmMotion, ArmState, CommandRefusal, HalError};
+use vader_core::hal::{Arm, ArmFault, ArmMotion, ArmState, Cause, CommandRefusal, HalError};
 use vader_core::robot::Joints;
 use vader_core::trajectory::{JointLimits, JointTrajectory};
 
@@ -119,12 +119,26 @@ impl Link {
     }
 }
 
+/// Why the real-time report stream ended.
+#[derive(Debug, thiserror::Error)]
+enum ReportsLost {
+    /// The controller closed it.
+    #[error("reports: the controller closed the stream")]
+    Closed,
+    /// Reading it failed (a timeout included).
+    #[error("reports: {0}")]
+    Io(#[source] io::Error),
+    /// A report that does not decode.
+    #[error("reports: bad report: {0}")]
+    Bad(#[source] ProtocolError),
+}
+
 /// The latest reports.
 #[derive(Default)]
 struct Reports {
     latest: Option<(Instant, Report)>,
     previous: Option<(Instant, Report)>,
-    lost: Option<String>,
+    lost: Option<Cause>,
 }
 
 struct Shared {
@@ -213,10 +227,10 @@ impl XArm {
         Ok(arm)
     }
 
-    fn disconnected(&self, detail: impl Into<String>) -> HalError {
+    fn disconnected(&self, cause: impl std::error::Error + Send + Sync + 'static) -> HalError {
         HalError::Disconnected {
             device: self.name.clone(),
-            detail: detail.into(),
+            cause: Cause::of(cause),
         }
     }
 
@@ -230,14 +244,14 @@ impl XArm {
     /// (Re)opens both connections and readies the arm.
     fn open(&mut self) -> Result<(), HalError> {
         self.close_reader();
-        let link = Link::open(&self.address).map_err(|e| self.disconnected(e.to_string()))?;
+        let link = Link::open(&self.address).map_err(|e| self.disconnected(e))?;
         *lock(&self.shared.link) = Some(link);
         *lock(&self.shared.lost) = None;
         let reports = TcpStream::connect_timeout(&self.address.report, self.address.timeout)
-            .map_err(|e| self.disconnected(e.to_string()))?;
+            .map_err(|e| self.disconnected(e))?;
         reports
             .set_read_timeout(Some(self.address.timeout))
-            .map_err(|e| self.disconnected(e.to_string()))?;
+            .map_err(|e| self.disconnected(e))?;
         let stop = Arc::new(AtomicBool::new(false));
         let thread = {
             let (stop, shared) = (stop.clone(), self.shared.clone());
@@ -264,7 +278,7 @@ impl XArm {
         let reply = self
             .shared
             .call(register, payload)
-            .map_err(|e| self.disconnected(e.to_string()))?;
+            .map_err(|e| self.disconnected(e))?;
         if let Some(code) = *lock(&self.shared.error) {
             return Err(HalError::Faulted {
                 device: self.name.clone(),
@@ -313,14 +327,20 @@ impl XArm {
 
     fn state_now(&self) -> Result<ArmState, HalError> {
         if let Some(why) = lock(&self.shared.lost).clone() {
-            return Err(self.disconnected(why.to_string()));
+            return Err(self.disconnected(why));
         }
         let reports = lock(&self.shared.reports);
-        if let Some(why) = reports.lost.clone() {
-            return Err(self.disconnected(format!("reports: {why}")));
+        if let Some(cause) = reports.lost.clone() {
+            return Err(HalError::Disconnected {
+                device: self.name.clone(),
+                cause,
+            });
         }
         let Some((at, report)) = reports.latest else {
-            return Err(self.disconnected("no report yet"));
+            return Err(HalError::Disconnected {
+                device: self.name.clone(),
+                cause: Cause::said("no report yet"),
+            });
         };
         let positions = Joints::from_fn(|i, _| report.joints[i] as f64);
         let velocities = match reports.previous {
@@ -361,12 +381,12 @@ fn read_reports(mut stream: TcpStream, shared: &Shared, stop: &AtomicBool) {
     while !stop.load(Ordering::Relaxed) {
         let n = match stream.read(&mut chunk) {
             Ok(0) => {
-                lock(&shared.reports).lost = Some("the controller closed the report stream".into());
+                lock(&shared.reports).lost = Some(Cause::of(ReportsLost::Closed));
                 return;
             }
             Ok(n) => n,
             Err(e) => {
-                lock(&shared.reports).lost = Some(e.to_string());
+                lock(&shared.reports).lost = Some(Cause::of(ReportsLost::Io(e)));
                 return;
             }
         };
@@ -381,7 +401,7 @@ fn read_reports(mut stream: TcpStream, shared: &Shared, stop: &AtomicBool) {
                 }
                 Ok(None) => break,
                 Err(e) => {
-                    lock(&shared.reports).lost = Some(format!("bad report: {e}"));
+                    lock(&shared.reports).lost = Some(Cause::of(ReportsLost::Bad(e)));
                     return;
                 }
             }
@@ -474,10 +494,10 @@ impl Arm for XArm {
         }
         self.shared
             .call(Register::CleanError, vec![])
-            .map_err(|e| self.disconnected(e.to_string()))?;
+            .map_err(|e| self.disconnected(e))?;
         self.shared
             .call(Register::CleanWarning, vec![])
-            .map_err(|e| self.disconnected(e.to_string()))?;
+            .map_err(|e| self.disconnected(e))?;
         *lock(&self.shared.error) = None;
         self.command(Register::MotionEnable, vec![8, 1])?;
         let mode = if self.servo_mode { 1 } else { 0 };
@@ -684,8 +704,11 @@ mod tests {
         let err = XArm::connect("gripper", address, limits(&rig))
             .err()
             .unwrap();
-        assert!(matches!(err, HalError::Disconnected { .. }), "{err:?}");
-        assert!(err.to_string().contains("bad reply"), "{err}");
+        assert!(
+            matches!(&err, HalError::Disconnected { cause, .. }
+                if matches!(cause.error().downcast_ref(), Some(CallError::Reply(_)))),
+            "{err:?}"
+        );
         garbage.join().unwrap();
     }
 }
