@@ -15,6 +15,7 @@ use prost::Message as _;
 use tokio_tungstenite::tungstenite::{self, Message};
 use vader_app::cli::exit;
 use vader_app::live::MAX_VIEWERS;
+use vader_testkit::wait;
 use vader_tests::foxglove_client::{Heard, Viewer, ViewerError};
 use vader_tests::vader_into;
 
@@ -63,11 +64,16 @@ fn viewers_watch_a_campaign_and_none_can_stall_or_steer_it() {
     });
     let connect = |read_timeout| Viewer::connect(addr, read_timeout).expect("the server listens");
 
-    // The server's thread (in this process: the campaign runs in it) yields to the pipeline.
-    assert_eq!(
-        niceness_of("foxglove live"),
-        Some(19),
-        "the live server's thread does not yield to the pipeline"
+    // The server's threads (in this process: the campaign runs in it) yield to the pipeline.
+    // Each lowers its own priority as its first act, so one the runtime has only just started
+    // (a blocking-pool thread, on a loaded machine) is given a moment to get there.
+    wait::until(
+        "every live server thread at niceness 19",
+        Duration::from_secs(10),
+        || {
+            let niceness = niceness_of("foxglove live");
+            !niceness.is_empty() && niceness.iter().all(|n| *n == 19)
+        },
     );
 
     let mut good = connect(Duration::from_secs(5));
@@ -274,14 +280,20 @@ fn until_dropped(viewer: &mut Viewer) -> Option<Vec<(u64, String)>> {
     None
 }
 
-/// The niceness of this process's thread named `name` (Linux: /proc/self/task/*/stat, field 19).
-fn niceness_of(name: &str) -> Option<i64> {
-    std::fs::read_dir("/proc/self/task").ok()?.find_map(|task| {
-        let dir = task.ok()?.path();
-        let comm = std::fs::read_to_string(dir.join("comm")).ok()?;
-        (comm.trim() == name).then_some(())?;
-        let stat = std::fs::read_to_string(dir.join("stat")).ok()?;
-        let after_name = &stat[stat.rfind(')')? + 1..];
-        after_name.split_whitespace().nth(16)?.parse().ok()
-    })
+/// The niceness of each of this process's threads named `name` (Linux: /proc/self/task/*/stat,
+/// field 19).
+fn niceness_of(name: &str) -> Vec<i64> {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return Vec::new();
+    };
+    tasks
+        .filter_map(|task| {
+            let dir = task.ok()?.path();
+            let comm = std::fs::read_to_string(dir.join("comm")).ok()?;
+            (comm.trim() == name).then_some(())?;
+            let stat = std::fs::read_to_string(dir.join("stat")).ok()?;
+            let after_name = &stat[stat.rfind(')')? + 1..];
+            after_name.split_whitespace().nth(16)?.parse().ok()
+        })
+        .collect()
 }
