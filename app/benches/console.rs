@@ -10,8 +10,8 @@ mod common;
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use vader_app::console::flow::Update;
 use vader_core::harvest::Event;
+use vader_ui::flow::Update;
 
 fn frames(c: &mut Criterion) {
     let rig = common::rig();

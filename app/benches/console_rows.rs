@@ -15,12 +15,12 @@ use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use vader_app::console::flow::RunStatus;
 use vader_app::console::teleop::random_token;
 use vader_app::console::{ConsoleApp, SessionConfig, TeleopConfig};
 use vader_core::harvest::HarvestOptions;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
+use vader_ui::flow::RunStatus;
 
 fn main() {
     let sessions = std::env::temp_dir().join(format!("vader-soak-{}", std::process::id()));

@@ -14,8 +14,8 @@ mod common;
 use std::sync::Arc;
 use std::time::Instant;
 
-use vader_app::console::flow::Update;
 use vader_core::harvest::{CycleRecord, Event, Outcome, Phase, PhaseTimes};
+use vader_ui::flow::Update;
 
 fn main() {
     // `cargo bench` passes `--bench`; nothing else is taken.

@@ -10,9 +10,8 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use vader_app::console::model::{ConsoleModel, Settings};
+use vader_ui::model::{ConsoleModel, Settings};
 
-use vader_app::console::flow::Update;
 use vader_app::console::playback::Playback;
 use vader_app::console::recording::recording_sink;
 use vader_app::console::review;
@@ -21,6 +20,7 @@ use vader_drivers::pace::Pacer;
 use vader_drivers::sim::campaign::paper_scene;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
 use vader_record::Recorder;
+use vader_ui::flow::Update;
 
 /// Seeks measured.
 const SEEKS: usize = 20;

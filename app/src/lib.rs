@@ -6,7 +6,6 @@
 pub mod cli;
 pub mod console;
 pub mod live;
-pub mod render;
 pub mod stop;
 
 /// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).

@@ -8,8 +8,8 @@ use std::sync::Arc;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{SnapshotError, SnapshotOptions, try_image_snapshot_options};
-use vader_app::console::flow::Update;
 use vader_core::harvest::{Event, Phase, View};
+use vader_ui::flow::Update;
 
 #[test]
 fn the_main_views_look_as_recorded() {

@@ -8,8 +8,6 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use foxglove::messages::{FrameTransforms, JointStates, PointCloud, SceneUpdate};
 use prost::Message as _;
-use vader_app::console::flow::{RunStatus, Update};
-use vader_app::console::model::{ConsoleModel, PepperStatus};
 use vader_app::console::review;
 use vader_app::console::teleop::random_token;
 use vader_app::console::{ConsoleApp, SessionConfig, TeleopConfig};
@@ -23,6 +21,8 @@ use vader_core::teleop::Engagement;
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
 use vader_record::Recording;
+use vader_ui::flow::{RunStatus, Update};
+use vader_ui::model::{ConsoleModel, PepperStatus};
 
 use vader_testkit::rig;
 

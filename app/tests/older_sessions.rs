@@ -5,10 +5,10 @@
 
 use std::path::Path;
 
-use vader_app::console::flow::Update;
 use vader_app::console::review;
 use vader_core::record::channels::{COLOUR, LOG, SCENE};
 use vader_record::Recording;
+use vader_ui::flow::Update;
 
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),

@@ -5,7 +5,6 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use vader_app::console::flow::{LogEntry, RunStatus, Sink, Update};
 use vader_app::console::session::SessionError;
 use vader_app::console::{Session, SessionConfig};
 use vader_core::hal::ArmMotion;
@@ -13,6 +12,7 @@ use vader_core::harvest::{Command, Event, HarvestOptions, Phase};
 use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
 use vader_testkit::wait;
+use vader_ui::flow::{LogEntry, RunStatus, Sink, Update};
 
 const WHY: &str = "the camera preview thread panicked: the window's feed is broken";
 

@@ -13,10 +13,12 @@ use std::time::{Duration, Instant};
 
 use vader_core::collision::Contact;
 use vader_core::hal::{Arm, Tool};
-use vader_core::robot::{DOF, Joints};
-use vader_core::teleop::{ArmLimits, ArmTick, Engagement, Follower, LeaderSample, TeleopOptions};
+use vader_core::robot::Joints;
+use vader_core::teleop::{
+    ArmLimits, ArmTeleop, ArmTick, Follower, Jitter, LeaderSample, TeleopOptions, TeleopStatus,
+};
 
-use crate::link::{LinkServer, LinkStatus};
+use crate::link::LinkServer;
 use crate::pace::{Pacer, percentile};
 
 /// Loop periods kept for the jitter figures.
@@ -49,54 +51,6 @@ pub struct FollowerRig {
     pub limits: Vec<ArmLimits>,
     /// Checks a whole-rig configuration before it is sent.
     pub check: ContactCheck,
-}
-
-/// One follower arm as the console shows it.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ArmTeleop {
-    /// Where it stands with its leader.
-    pub engagement: Engagement,
-    /// Leader minus follower per joint, rad.
-    pub mismatch: [f64; DOF],
-}
-
-/// How regular the loop's period is: the deviation from the nominal period.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Jitter {
-    /// Median deviation.
-    pub p50: Duration,
-    /// 99th-percentile deviation.
-    pub p99: Duration,
-    /// Largest deviation.
-    pub max: Duration,
-}
-
-/// What teleoperation is doing.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TeleopStatus {
-    /// Whether the follower drives the arms (only while the operator has taken over).
-    pub enabled: bool,
-    /// Per arm, while enabled.
-    pub arms: Vec<ArmTeleop>,
-    /// The link.
-    pub link: LinkStatus,
-    /// Ticks run.
-    pub ticks: u64,
-    /// The loop period's regularity over the last ticks.
-    pub jitter: Jitter,
-    /// The latest device problem, in words.
-    pub problem: Option<String>,
-    /// Why the follower's thread died (a panic), once it did: the arms were stopped and the
-    /// loop drives nothing any more.
-    #[serde(default)]
-    pub died: Option<String>,
-}
-
-impl TeleopStatus {
-    /// Whether any arm moves with its leader now (so jogging would fight it).
-    pub fn following(&self) -> bool {
-        self.enabled && self.arms.iter().any(|a| a.engagement.moving())
-    }
 }
 
 /// Why the follower loop did not start.

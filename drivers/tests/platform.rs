@@ -7,7 +7,7 @@ mod common;
 use common::*;
 use nalgebra::{Point3, Vector3};
 use vader_core::hal::{ArmFault, CommandRefusal, HalError, ToolKind};
-use vader_drivers::sim::scene::Stem;
+use vader_core::scene::Stem;
 use vader_drivers::sim::{CameraRig, PepperState, SimConfigError, SimError, SimWorld, WorldEvent};
 
 const FRUIT: [f64; 3] = [0.9, 0.26, 0.45];

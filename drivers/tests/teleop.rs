@@ -14,6 +14,7 @@ use common::*;
 use tokio_tungstenite::tungstenite::{self, Message};
 use vader_core::hal::{Clock, ToolKind};
 use vader_core::robot::Joints;
+use vader_core::teleop::TeleopStatus;
 use vader_core::teleop::{Engagement, JointMap, TeleopOptions, Trigger};
 use vader_drivers::dynamixel::{GelloLeader, LeaderScript, SimGello};
 use vader_drivers::link::{
@@ -21,7 +22,7 @@ use vader_drivers::link::{
     StationMessage,
 };
 use vader_drivers::sim::{Pacing, SharedWorld, SimClock, follower_rig};
-use vader_drivers::teleop::{FollowerLoop, TeleopStatus};
+use vader_drivers::teleop::FollowerLoop;
 use vader_testkit::wait;
 
 const TOKEN: &str = "s3cret-token";

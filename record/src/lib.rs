@@ -12,4 +12,4 @@ pub mod reader;
 pub mod writer;
 
 pub use reader::{ChannelInfo, OpenError, Payload, RecordedMessage, Recording};
-pub use writer::{Mirror, Out, Recorder, RecorderError, RecorderStats};
+pub use writer::{Mirror, Out, Recorder, RecorderError};

@@ -19,6 +19,7 @@ use foxglove::Encode;
 use serde::Serialize;
 
 use vader_core::hal::Seconds;
+use vader_core::record::RecorderStats;
 use vader_core::record::channels::{ALL, ChannelSpec, Encoding};
 use vader_core::record::messages::nanoseconds;
 
@@ -54,21 +55,6 @@ pub enum RecorderError {
     /// The writer thread could not be started.
     #[error("cannot start the recorder thread: {0}")]
     Thread(#[source] std::io::Error),
-}
-
-/// What the recorder has done.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
-pub struct RecorderStats {
-    /// Messages written.
-    pub written: u64,
-    /// Messages dropped because the writer could not keep up.
-    pub dropped: u64,
-    /// The writer's error, if it stopped on one.
-    pub error: Option<String>,
-    /// Whether the writer's thread died of a panic (the error holds its message): a fault of
-    /// the recorder itself, which the console treats as a dead worker and stops the robot for.
-    #[serde(default)]
-    pub writer_died: bool,
 }
 
 /// One message to write: its channel, its topic (the channel's, or a camera's of a per-camera

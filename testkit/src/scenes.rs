@@ -2,8 +2,8 @@
 //! a camera, a collision) that the row's stems, branches and leaves would only obscure.
 
 use nalgebra::Isometry3;
+use vader_core::scene::Pepper;
 use vader_core::superellipsoid::Superellipsoid;
-use vader_drivers::sim::scene::Pepper;
 use vader_drivers::sim::{Lighting, Scene, SceneConfig, SimConfig, SimWorld};
 
 /// A bare scene (no stems, branches or leaves) with upright peppers at `centres` (platform

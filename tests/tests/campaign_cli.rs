@@ -89,13 +89,13 @@ fn a_campaign_prints_the_table_and_writes_trials_figure_and_report() {
 
 #[test]
 fn a_recorded_campaign_reviews_trial_by_trial() {
-    use vader_app::console::flow::Update;
     use vader_app::console::playback::Playback;
     use vader_app::console::review;
     use vader_core::harvest::Event;
     use vader_core::record::channels::{CYCLES, DEVICES, TRANSITIONS};
     use vader_core::record::messages::{DeviceStateMessage, TransitionMessage};
     use vader_record::Recording;
+    use vader_ui::flow::Update;
 
     let dir = scratch("campaign-record");
     let (file, report) = (dir.join("campaign.mcap"), dir.join("report.json"));

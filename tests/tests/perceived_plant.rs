@@ -12,9 +12,9 @@ use vader_core::harvest::{
     Event, Failure, HarvestOptions, Harvester, Perceiver, Perception, PerceptionError, Stage, View,
 };
 use vader_core::robot::rig::WorkspaceConfig;
+use vader_core::scene::Branch;
 use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
 use vader_drivers::sim::campaign::{NoiseModel, NoisyPerceiver, PepperResult, judge};
-use vader_drivers::sim::scene::Branch;
 use vader_drivers::sim::{
     CameraRig, Pacing, Scene, SceneConfig, SharedWorld, SimCameraDevice, SimConfig, SimWorld,
     harvest_devices,

@@ -13,8 +13,8 @@ use vader_core::perception::pose::{Observation, PepperEstimate, PoseOptions, est
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::perception::yolo::{Detection, Mask};
 use vader_core::perception::{Models, Segmentation, Segmenter};
+use vader_core::scene::Pepper;
 use vader_drivers::sim::dataset::viewpoint;
-use vader_drivers::sim::scene::Pepper;
 use vader_drivers::sim::{CameraRig, Scene, SceneConfig, SimConfig, SimWorld};
 
 /// Where the masks come from.

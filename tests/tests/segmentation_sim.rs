@@ -11,9 +11,9 @@ use vader_core::camera::Intrinsics;
 use vader_core::hal::PixelClass;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE, STEM};
 use vader_core::perception::{Models, Segmentation, Segmenter, SegmenterError};
+use vader_core::scene::Pepper;
 use vader_drivers::sim::dataset::{scene_config, viewpoint};
 use vader_drivers::sim::render::RawFrame;
-use vader_drivers::sim::scene::Pepper;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
 use vader_testkit::segmenter;
 

@@ -12,14 +12,17 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use anyhow::Result;
 use vader_core::harvest::Publisher;
+use vader_core::record::RecorderStats;
 use vader_core::record::channels::LOG;
 use vader_core::robot::Rig;
 use vader_drivers::sim::SharedWorld;
 use vader_drivers::sim::campaign::TrialRecord;
-use vader_record::{Mirror, Recorder, RecorderStats};
+use vader_record::{Mirror, Recorder};
 
-use crate::console::flow::{Level, LiveSample, LogEntry, Source, TrialStart, Update};
+use vader_ui::flow::{Level, LogEntry, Source, TrialStart, Update};
+
 use crate::console::recording::{Clock, log_line, record};
+use crate::console::session::world_sample;
 
 /// The pause between one trial's end and the next one's start on the file's clock, s.
 const GAP: f64 = 1.0;
@@ -75,7 +78,7 @@ impl CampaignRecording {
         let buffer: Buffer = Arc::default();
         {
             let mut w = lock(world);
-            let first = LiveSample::of_world(&w);
+            let first = world_sample(&w);
             let mut b = lock(&buffer);
             b.push(Update::Trial(TrialStart {
                 index: trial,
@@ -86,7 +89,7 @@ impl CampaignRecording {
             b.push(Update::Live(first.clone()));
             let (sampled, mut last) = (buffer.clone(), first);
             w.observe(DEVICE_PERIOD, move |w| {
-                let now = LiveSample::of_world(w);
+                let now = world_sample(w);
                 if !last.same_but_time(&now) {
                     last = now.clone();
                     lock(&sampled).push(Update::Live(now));
@@ -101,7 +104,7 @@ impl CampaignRecording {
             // The harvester publishes between device calls; if the world is busy all the same,
             // this event goes without a sample.
             if let Ok(w) = world.try_lock() {
-                b.push(Update::Live(LiveSample::of_world(&w)));
+                b.push(Update::Live(world_sample(&w)));
             }
         })
     }

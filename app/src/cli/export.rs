@@ -14,8 +14,8 @@ use vader_drivers::sim::dataset::polygon::mask_polygon;
 use vader_drivers::sim::dataset::{data_yaml, write_line};
 
 use super::exit;
-use crate::console::flow::Update;
 use crate::console::review;
+use vader_ui::flow::Update;
 
 /// Mask pieces smaller than this are left out of a label, px.
 const MIN_AREA: usize = 10;

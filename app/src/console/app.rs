@@ -11,20 +11,21 @@ use std::time::Duration;
 
 use eframe::egui;
 use vader_core::harvest::HarvestOptions;
-use vader_drivers::sim::Scene;
+use vader_core::scene::Scene;
 use vader_record::Recording;
 
-use super::bottom::{self, LogFilter, Tab};
-use super::controls::{self, Action};
-use super::feeds::Feeds;
-use super::flow::{Level, RunStatus, Sink, Source, Update};
-use super::model::{ConsoleModel, Settings};
 use super::playback::Playback;
 use super::review::{self, Replay};
-use super::scene3d::SceneView;
 use super::session::{Session, SessionConfig};
-use super::side::{self, JogState};
-use crate::render::SceneRenderer;
+use vader_ui::action::Action;
+use vader_ui::bottom::{self, LogFilter, Tab};
+use vader_ui::controls;
+use vader_ui::feeds::Feeds;
+use vader_ui::flow::{Level, RunStatus, Sink, Source, Update};
+use vader_ui::model::{ConsoleModel, Settings};
+use vader_ui::render::SceneRenderer;
+use vader_ui::scene3d::SceneView;
+use vader_ui::side::{self, JogState};
 
 /// The shortest time between repaints for device samples and camera frames (15 Hz).
 const STEADY_REPAINT: Duration = Duration::from_millis(66);

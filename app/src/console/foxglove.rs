@@ -16,13 +16,13 @@ use foxglove::messages::{
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use vader_core::grasp::ToolRole;
 use vader_core::harvest::{Event, PlantObstacle, View};
+use vader_core::mesh::world::link_material;
+use vader_core::mesh::{Material, MeshBuilder};
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::record::messages::timestamp;
 use vader_core::robot::{Rig, Shape};
-use vader_drivers::sim::render::geometry::link_material;
-use vader_drivers::sim::render::mesh::{Material, MeshBuilder};
 
-use super::flow::LiveSample;
+use vader_ui::flow::LiveSample;
 
 /// The row's frame: the platform drives along its y axis.
 pub const ROW: &str = "row";

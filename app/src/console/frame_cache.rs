@@ -11,10 +11,10 @@ use std::time::{Duration, Instant};
 use vader_core::harvest::View;
 use vader_core::record::messages::nanoseconds;
 
-use super::model::ConsoleModel;
+use vader_ui::model::ConsoleModel;
 
-use super::flow::Update;
 use super::review::Frames;
+use vader_ui::flow::Update;
 
 /// Frames kept decoded.
 pub const CAPACITY: usize = 48;

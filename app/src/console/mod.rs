@@ -1,22 +1,16 @@
-//! The operator console: a GPU-rendered window (eframe + wgpu) over a session on the built-in
-//! simulator. The pipeline runs on its own threads ([`session`]) and sends [`flow::Update`]s to
-//! a [`flow::Sink`]; the window folds them into its [`model`] and draws it, and only ever sends
-//! commands back.
+//! The operator console on the desktop: a GPU-rendered window (eframe + wgpu) over a session
+//! on the built-in simulator or a rig. The pipeline runs on its own threads ([`session`]) and
+//! sends `vader_ui::flow::Update`s to a `Sink`; the window folds them into its model and draws
+//! it with `vader_ui`'s panels, and only ever sends commands back. Recording, review, the
+//! GELLO follower and the Foxglove server live here too: they need files, threads and devices.
 
 pub mod app;
-pub mod bottom;
-pub mod controls;
-pub mod feeds;
-pub mod flow;
 pub mod foxglove;
 pub mod frame_cache;
-pub mod model;
 pub mod playback;
 pub mod recording;
 pub mod review;
-pub mod scene3d;
 pub mod session;
-pub mod side;
 pub mod teleop;
 pub mod watchdog;
 

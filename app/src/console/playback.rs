@@ -10,10 +10,10 @@ use std::time::Instant;
 use eframe::egui;
 use vader_core::harvest::{Event, Outcome};
 
-use super::flow::Update;
 use super::frame_cache::FrameCache;
-use super::model::ConsoleModel;
 use super::review::Replay;
+use vader_ui::flow::Update;
+use vader_ui::model::ConsoleModel;
 
 /// Playback speeds offered.
 const SPEEDS: [f64; 6] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0];

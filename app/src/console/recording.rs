@@ -13,6 +13,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use ::foxglove::messages::{CompressedImage, Log, log};
 use vader_core::harvest::Event;
 use vader_core::harvest::View;
+use vader_core::record::RecorderStats;
 use vader_core::record::channels::{
     COLOUR, COMMANDS, CYCLES, DEPTH, DEVICES, JOINTS, POINTS, ROBOT, SCENE, TELEOP, TELEOP_TICKS,
     TRANSFORMS, TRANSITIONS, UPDATES,
@@ -21,12 +22,12 @@ use vader_core::record::messages::{
     ArmMessage, CommandMessage, CycleMessage, DeviceStateMessage, PlatformMessage,
     TeleopArmMessage, TeleopMessage, TeleopTickMessage, ToolMessage, TransitionMessage, timestamp,
 };
-use vader_record::{Out, Recorder, RecorderStats};
+use vader_record::{Out, Recorder};
 
 use vader_core::robot::Rig;
 
-use super::flow::{Level, LiveSample, LogEntry, Sink, Update};
 use super::foxglove;
+use vader_ui::flow::{Level, LiveSample, LogEntry, Sink, Update};
 
 /// How often the console is told how the recording goes.
 const REPORT_PERIOD: Duration = Duration::from_secs(1);

@@ -14,7 +14,7 @@ use vader_core::record::channels::{COLOUR, DEPTH, UPDATES};
 use vader_core::record::messages::{JsonCompressedImage, nanoseconds};
 use vader_record::{OpenError, Recording};
 
-use super::flow::Update;
+use vader_ui::flow::Update;
 
 /// Why a session cannot be reviewed.
 #[derive(Debug, thiserror::Error)]
@@ -178,8 +178,8 @@ mod tests {
     use vader_record::{Out, Recorder};
 
     use super::*;
-    use crate::console::flow::{Level, LogEntry, Source};
     use crate::console::recording::recording_sink;
+    use vader_ui::flow::{Level, LogEntry, Source};
 
     fn view(stamp: f64) -> View {
         let (w, h) = (32, 24);

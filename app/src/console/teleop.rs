@@ -18,7 +18,7 @@ use vader_drivers::link::{
 use vader_drivers::sim::SharedWorld;
 use vader_drivers::teleop::{FollowerError, FollowerLoop, FollowerRig, TeleopTick, TickTap};
 
-use super::flow::{LinkInfo, Sink, Update};
+use vader_ui::flow::{LinkInfo, Sink, Update};
 
 /// The default port of the GELLO link.
 pub const DEFAULT_PORT: u16 = 7341;

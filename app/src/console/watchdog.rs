@@ -16,7 +16,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use vader_core::harvest::Command;
 
-use super::flow::{RunStatus, Sink, Update};
+use vader_ui::flow::{RunStatus, Sink, Update};
 
 /// `sink` with an eye on the workers that report their own death: a follower status or a
 /// recording report that says its thread died latches `watchdog`.

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use egui_kittest::Harness;
 use vader_app::console::ConsoleApp;
-use vader_app::console::flow::{LiveSample, RunStatus, Sink, Update};
+use vader_app::console::session::world_sample;
 use vader_core::collision::CollisionWorld;
 use vader_core::grasp::{self, GraspOptions, ToolRole};
 use vader_core::hal::RgbdCamera;
@@ -25,6 +25,7 @@ use vader_core::trajectory::JointTrajectory;
 use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
 use vader_drivers::sim::campaign::{load_segmentation, paper_scene};
 use vader_drivers::sim::{CameraRig, Scene, SimCameraDevice, SimConfig, SimWorld};
+use vader_ui::flow::{RunStatus, Sink, Update};
 
 /// The console without a pipeline at `size` points, shown `updates`, and the sink that feeds it
 /// more.
@@ -147,7 +148,7 @@ fn perceived_plant(rig: &Rig, look: &Perception, at: f64) -> Update {
 pub fn script(rig: &Rig) -> Vec<Update> {
     let scene = Scene::generate(&paper_scene(3), 4).unwrap();
     let world = SimWorld::new(rig.clone(), scene.clone(), SimConfig::default()).unwrap();
-    let mut live = LiveSample::of_world(&world);
+    let mut live = world_sample(&world);
     live.time = 30.0;
     let world = Arc::new(Mutex::new(world));
     let cameras = Arc::new(Mutex::new(CameraRig::new(&world.lock().unwrap()).unwrap()));

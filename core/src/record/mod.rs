@@ -4,3 +4,6 @@
 
 pub mod channels;
 pub mod messages;
+pub mod stats;
+
+pub use stats::RecorderStats;

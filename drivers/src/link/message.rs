@@ -2,7 +2,7 @@
 //! tagged by `type`.
 
 use serde::{Deserialize, Serialize};
-use vader_core::teleop::LeaderSample;
+use vader_core::teleop::{LeaderSample, Role};
 
 /// A station's messages.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,17 +27,6 @@ pub enum StationMessage {
         /// The ping's id.
         id: u64,
     },
-}
-
-/// What a station may do.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Role {
-    /// Its samples drive the arms.
-    Control,
-    /// It is connected but another station has control (it keeps watching; control is taken
-    /// by connecting again once the other has left).
-    Watch,
 }
 
 /// The console's messages.

@@ -6,6 +6,8 @@ pub mod message;
 pub mod server;
 pub mod station;
 
-pub use message::{ConsoleMessage, Role, SampleError, StationMessage};
-pub use server::{LinkConfig, LinkError, LinkServer, LinkStatus, StationInfo};
+pub use message::{ConsoleMessage, SampleError, StationMessage};
+pub use server::{LinkConfig, LinkError, LinkServer};
+// What the link reports is core's data (the console's web client shows it without drivers).
 pub use station::{Station, StationConfig, StationError, StationStats};
+pub use vader_core::teleop::{LinkStatus, Role, StationInfo};

@@ -16,7 +16,8 @@ use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use vader_core::teleop::LeaderSample;
 
-use super::message::{ConsoleMessage, Role, StationMessage, check_sample};
+use super::message::{ConsoleMessage, StationMessage, check_sample};
+use super::{LinkStatus, Role, StationInfo};
 use crate::pace::percentile;
 
 /// How often the controlling station is pinged.
@@ -47,48 +48,6 @@ pub struct LinkConfig {
     pub token: String,
     /// The rig's arm count (samples must have as many).
     pub arms: usize,
-}
-
-/// A connected station.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct StationInfo {
-    /// Its connection number.
-    pub connection: u64,
-    /// Its name.
-    pub name: String,
-    /// Where it connects from.
-    pub peer: SocketAddr,
-    /// Its role.
-    pub role: Role,
-}
-
-/// The link as the console shows it.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct LinkStatus {
-    /// Connected stations.
-    pub stations: Vec<StationInfo>,
-    /// Samples taken from the controller.
-    pub samples: u64,
-    /// Messages rejected (malformed, out of order, from a watcher).
-    pub rejected: u64,
-    /// Connections refused (bad token, no hello).
-    pub refused: u64,
-    /// The latest round trip to the controller.
-    pub rtt: Option<Duration>,
-    /// The median of the recent round trips.
-    pub rtt_median: Option<Duration>,
-    /// The latest problem, in words.
-    pub last_problem: Option<String>,
-}
-
-impl LinkStatus {
-    /// The controlling station's name.
-    pub fn controller(&self) -> Option<&str> {
-        self.stations
-            .iter()
-            .find(|s| s.role == Role::Control)
-            .map(|s| s.name.as_str())
-    }
 }
 
 #[derive(Default)]

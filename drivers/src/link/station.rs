@@ -15,7 +15,8 @@ use tokio_tungstenite::tungstenite::Message;
 use vader_core::hal::Leader;
 use vader_core::teleop::LeaderSample;
 
-use super::message::{ConsoleMessage, Role, StationMessage};
+use super::Role;
+use super::message::{ConsoleMessage, StationMessage};
 use crate::pace::Pacer;
 
 /// Round trips kept (for the percentiles).

@@ -9,11 +9,11 @@ use vader_core::hal::{FrameTruth, RgbdFrame};
 
 use super::d405::{DepthNoise, depth_stream};
 use super::render::{CameraPass, Gpu, RawFrame, RenderError, SceneGeometry, View};
-use super::scene::Scene;
 use super::world::SimWorld;
 use super::{GOLDEN_GAMMA, splitmix};
 use vader_core::robot::rig::CameraConfig;
 use vader_core::robot::{Joints, Rig};
+use vader_core::scene::Scene;
 
 /// Renders frames of a [`SimWorld`].
 pub struct CameraRig {

@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Point3, Translation3};
 use serde::{Deserialize, Serialize};
 
 use super::config::HarvestConfig;
-use super::scene::Pepper;
+use vader_core::scene::Pepper;
 
 /// Where a pepper is in its harvest.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

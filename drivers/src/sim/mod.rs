@@ -9,9 +9,7 @@ pub mod d405;
 pub mod dataset;
 pub mod devices;
 pub mod harvest;
-pub mod lighting;
 pub mod render;
-pub mod scene;
 pub mod tool;
 pub mod world;
 
@@ -22,8 +20,8 @@ pub use devices::{
     follower_rig, harvest_devices,
 };
 pub use harvest::{HarvestEvent, PepperState};
-pub use lighting::Lighting;
-pub use scene::{Scene, SceneConfig, SceneError, ScenePart};
+// The row the simulator runs is core's (the console's web client draws it without the simulator).
+pub use vader_core::scene::{Lighting, Scene, SceneConfig, SceneError, ScenePart};
 pub use world::{SimError, SimWorld, WorldEvent};
 
 /// SplitMix64's increment (2^64 over the golden ratio).

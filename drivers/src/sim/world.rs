@@ -20,8 +20,8 @@ use vader_core::trajectory::JointTrajectory;
 use super::arm::{ArmCommand, SimArm};
 use super::config::{SimConfig, SimConfigError};
 use super::harvest::{self, HarvestEvent, PepperState};
-use super::scene::{Scene, SceneError};
 use super::tool::SimTool;
+use vader_core::scene::{Scene, SceneError};
 
 /// A trajectory may start this far (rad, any joint) from where the arm stands.
 pub const START_TOLERANCE: f64 = 0.01;

@@ -6,9 +6,9 @@ use vader_core::collision::CollisionWorld;
 use vader_core::hal::ArmMotion;
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_core::robot::{IkOptions, IkTarget, Joints, Rig};
+use vader_core::scene::Pepper;
 use vader_core::superellipsoid::Superellipsoid;
 use vader_core::trajectory::JointTrajectory;
-use vader_drivers::sim::scene::Pepper;
 use vader_drivers::sim::{Lighting, Scene, SceneConfig, SimConfig, SimWorld, WorldEvent};
 
 pub use vader_testkit::rig;

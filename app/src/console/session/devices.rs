@@ -9,8 +9,8 @@ use vader_drivers::rigging::Rigging;
 use vader_drivers::sim::{CameraRig, SharedWorld, SimCameraDevice, SimPlatformDevice};
 
 use super::SessionError;
-use crate::console::flow::{DeviceLine, Level, Sink, Source, Update, log};
 use crate::console::teleop::Teleop;
+use vader_ui::flow::{DeviceLine, Level, Sink, Source, Update, log};
 
 /// One renderer for the simulated palm cameras, shared by the cameras that render through it.
 pub(super) fn camera_rig(world: &SharedWorld) -> Result<Arc<Mutex<CameraRig>>, SessionError> {

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::mpsc::Receiver;
 use std::thread::JoinHandle;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use thiserror::Error;
 use vader_core::collision::CollisionWorld;
 use vader_core::hal::{Arm, HalError, Tool, ToolKind};
@@ -16,39 +16,12 @@ use vader_core::harvest::Phase;
 use vader_core::robot::{IkError, IkOptions, IkTarget, Rig};
 use vader_drivers::rigging::Rigging;
 use vader_drivers::sim::SharedWorld;
+use vader_ui::action::Jog;
 
 use super::SessionError;
-use crate::console::flow::{Level, Sink, Source, log};
 use crate::console::teleop::Teleop;
 use crate::console::watchdog::Watchdog;
-
-/// One jog step of an arm held by the operator.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Jog {
-    /// Turn one joint (0-based) by this much, rad.
-    Joint {
-        /// The arm, in the rig's order.
-        arm: usize,
-        /// The joint.
-        joint: usize,
-        /// By how much, rad.
-        delta: f64,
-    },
-    /// Move the tool centre point by this much, platform frame, m, keeping its orientation.
-    Cartesian {
-        /// The arm, in the rig's order.
-        arm: usize,
-        /// By how much, m.
-        delta: Vector3<f64>,
-    },
-    /// Open or close the arm's tool to this opening, percent.
-    Tool {
-        /// The arm, in the rig's order.
-        arm: usize,
-        /// The opening, percent.
-        open_percent: f64,
-    },
-}
+use vader_ui::flow::{Level, Sink, Source, log};
 
 /// Why a jog step was not carried out (logged as `jog refused: ...`; nothing moved).
 #[derive(Debug, Error)]

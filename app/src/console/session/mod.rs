@@ -28,7 +28,6 @@ use vader_drivers::sim::render::RenderError;
 use vader_drivers::sim::{Pacing, Scene, SharedWorld, SimConfig, SimError, SimWorld};
 use vader_record::{Mirror, Recorder, RecorderError};
 
-use super::flow::{Level, LogEntry, RunStatus, Sink, Source, Update, log};
 use super::recording::{log_line, recording_sink, session_file};
 use super::teleop::{Teleop, TeleopConfig};
 use super::watchdog::{Watchdog, watching};
@@ -36,6 +35,8 @@ use devices::{Devices, camera_devices, camera_rig, report_devices};
 use jog::{Jogger, spawn_jogger};
 use preview::{FeedSource, spawn_feed};
 use sampler::{Watched, spawn_sampler};
+use vader_ui::action::Jog;
+use vader_ui::flow::{Level, LogEntry, RunStatus, Sink, Source, Update, log};
 
 mod devices;
 mod jog;
@@ -43,8 +44,9 @@ mod preview;
 mod sampler;
 mod threads;
 
-pub use jog::{Jog, JogRefusal};
+pub use jog::JogRefusal;
 pub use preview::PreviewError;
+pub use sampler::world_sample;
 
 /// Why a session could not be built or its harvest started.
 #[derive(Debug, Error)]

@@ -13,8 +13,8 @@ use vader_core::perception::{Segmentation, SegmenterError};
 
 use super::SessionError;
 use super::threads::spawn_periodic;
-use crate::console::flow::{Level, Sink, Source, Update, log};
 use crate::console::watchdog::Watchdog;
+use vader_ui::flow::{Level, Sink, Source, Update, log};
 
 /// Why a preview frame could not be shown.
 #[derive(Debug, Error)]

@@ -10,12 +10,12 @@ use std::time::{Duration, Instant};
 use vader_core::hal::{Arm, ArmMotion, Tool, ToolKind, ToolState};
 use vader_core::robot::Rig;
 use vader_drivers::rigging::{Rigging, SharedArm, SharedTool};
-use vader_drivers::sim::SharedWorld;
+use vader_drivers::sim::{SharedWorld, SimWorld};
 
 use super::SessionError;
 use super::threads::spawn_periodic;
-use crate::console::flow::{ArmStatus, Level, LiveSample, Sink, Source, Update, log};
 use crate::console::watchdog::Watchdog;
+use vader_ui::flow::{ArmStatus, Level, LiveSample, Sink, Source, Update, log};
 
 /// While the platform drives, the plant row is sent again at most this often, wall s.
 const SCENE_PERIOD: Duration = Duration::from_millis(500);
@@ -158,4 +158,29 @@ pub(super) fn spawn_sampler(
             sink(Update::Live(sample));
         }
     })
+}
+
+/// The simulated world's devices now, read straight from the world (a campaign's record,
+/// with no device handles in between).
+pub fn world_sample(w: &SimWorld) -> LiveSample {
+    let arms = (0..w.rig().arms.len())
+        .map(|a| {
+            let s = w.arm_state(a);
+            ArmStatus {
+                joints: s.positions,
+                motion: s.motion,
+                fault: s.fault.map(|f| f.to_string()),
+            }
+        })
+        .collect();
+    let tools = [ToolKind::Gripper, ToolKind::Cutter].map(|k| w.tool_state(w.tool_arm(k)));
+    LiveSample {
+        time: w.time(),
+        arms,
+        tools,
+        platform: w.platform_state(),
+        peppers: (0..w.scene().peppers.len())
+            .map(|i| w.pepper_pose(i))
+            .collect(),
+    }
 }

@@ -13,7 +13,7 @@ use parry3d_f64::shape::Segment;
 use serde::{Deserialize, Serialize};
 use vader_core::harvest::Event;
 
-use crate::sim::scene::Scene;
+use vader_core::scene::Scene;
 
 /// Cells counted over every published map, by what they lie on.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -125,7 +125,7 @@ fn segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::scene::SceneConfig;
+    use vader_core::scene::SceneConfig;
 
     fn map_of(points: &[Point3<f64>]) -> Event {
         Event::Plant {

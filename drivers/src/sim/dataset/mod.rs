@@ -28,12 +28,12 @@ use vader_core::hal::PixelClass;
 use vader_core::robot::Rig;
 
 use super::camera::CameraRig;
-use super::lighting::Lighting;
 use super::render::{RawFrame, RenderError};
-use super::scene::{Scene, SceneConfig};
 use super::world::SimWorld;
 use super::{SimConfig, SimError};
 use polygon::{Polygon, mask_pieces, mask_polygon};
+use vader_core::scene::Lighting;
+use vader_core::scene::{Scene, SceneConfig};
 
 /// Every fifth image goes to the validation split.
 const VAL_EVERY: usize = 5;
@@ -114,7 +114,7 @@ pub enum DatasetError {
     World(#[from] SimError),
     /// A scene could not be generated.
     #[error(transparent)]
-    Scene(#[from] super::scene::SceneError),
+    Scene(#[from] vader_core::scene::SceneError),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {

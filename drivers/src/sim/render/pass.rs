@@ -7,8 +7,8 @@ use vader_core::camera::Intrinsics;
 
 use super::geometry::SceneGeometry;
 use super::gpu::{Gpu, RenderError};
-use super::mesh::Vertex;
-use crate::sim::lighting::LightParameters;
+use vader_core::mesh::Vertex;
+use vader_core::scene::LightParameters;
 
 /// Nearest rendered distance, m (the D405 sees nothing closer than 7 cm anyway).
 const NEAR: f64 = 0.01;

@@ -6,16 +6,18 @@
 
 use std::path::Path;
 
+use crate::harvest::PlantObstacle;
+use crate::robot::rig::WorkspaceConfig;
+use crate::superellipsoid::Superellipsoid;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
-use vader_core::harvest::PlantObstacle;
-use vader_core::robot::rig::WorkspaceConfig;
-use vader_core::superellipsoid::Superellipsoid;
 
-use super::lighting::Lighting;
+pub mod lighting;
+
+pub use lighting::{LightParameters, Lighting};
 
 /// How to randomise a scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

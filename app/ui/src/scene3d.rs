@@ -5,18 +5,17 @@
 
 use std::sync::Arc;
 
-use eframe::egui;
 use nalgebra::{Isometry3, Matrix4, Perspective3, Point3, Vector3};
 use vader_core::hal::PixelClass;
 use vader_core::harvest::{Approval, PlantObstacle};
+use vader_core::mesh::world::{link_material, pepper_mesh, static_mesh};
+use vader_core::mesh::{Material, MeshBuilder};
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 use vader_core::robot::{Joints, Rig};
 use vader_core::teleop::Engagement;
-use vader_drivers::sim::render::geometry::{link_material, pepper_mesh, static_mesh};
-use vader_drivers::sim::render::mesh::{Material, MeshBuilder};
 
-use super::model::ConsoleModel;
+use crate::model::ConsoleModel;
 use crate::render::{ColourVertex, Frame, Instance, Meshes, Overlay, SceneCallback};
 
 /// A preset view.
@@ -451,8 +450,8 @@ fn build_meshes(model: &ConsoleModel, layers: Layers, revision: u64) -> (Meshes,
 }
 
 /// A scene with nothing in it, for drawing the rig alone.
-fn empty_scene() -> vader_drivers::sim::Scene {
-    vader_drivers::sim::Scene {
+fn empty_scene() -> vader_core::scene::Scene {
+    vader_core::scene::Scene {
         seed: 0,
         config: Default::default(),
         stems: Vec::new(),
@@ -707,8 +706,8 @@ mod tests {
     use vader_core::harvest::{Event, Gates, TargetRule};
 
     use super::*;
-    use crate::console::flow::Update;
-    use crate::console::model::Settings;
+    use crate::flow::Update;
+    use crate::model::Settings;
 
     #[test]
     fn the_perceived_layer_draws_each_assumed_and_bridged_rod_in_its_colour() {

@@ -3,13 +3,12 @@
 
 use std::collections::HashSet;
 
-use eframe::egui;
 use egui_plot::{Bar, BarChart, Legend, Plot};
 use vader_core::harvest::Phase;
 
-use super::controls::phase_colour;
-use super::flow::{Level, Source};
-use super::model::ConsoleModel;
+use crate::controls::phase_colour;
+use crate::flow::{Level, Source};
+use crate::model::ConsoleModel;
 
 /// Which bottom view is shown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

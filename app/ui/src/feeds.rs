@@ -4,13 +4,14 @@
 //! a software renderer keeps up.
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use eframe::egui;
+use web_time::Instant;
+
 use vader_core::harvest::{Stage, View};
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
 
-use super::model::{ConsoleModel, Feed};
+use crate::model::{ConsoleModel, Feed};
 
 /// The most texture uploads per second and feed.
 pub const MAX_UPLOADS_PER_SECOND: f64 = 4.0;

@@ -9,13 +9,13 @@ use std::sync::Arc;
 
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
-use vader_core::hal::{ArmMotion, PlatformState, Seconds, ToolKind, ToolState};
+use vader_core::hal::{ArmMotion, PlatformState, Seconds, ToolState};
 use vader_core::harvest::{Event, View};
+use vader_core::record::RecorderStats;
 use vader_core::record::messages::TeleopTickMessage;
 use vader_core::robot::Joints;
-use vader_drivers::sim::{Scene, SimWorld};
-use vader_drivers::teleop::TeleopStatus;
-use vader_record::RecorderStats;
+use vader_core::scene::Scene;
+use vader_core::teleop::TeleopStatus;
 
 /// Where the pipeline's updates go (the console's channel and repaint; a test's collector).
 pub type Sink = Arc<dyn Fn(Update) + Send + Sync>;
@@ -224,31 +224,6 @@ impl LiveSample {
         self.arms == other.arms && self.tools == other.tools && self.peppers == other.peppers && {
             let (p, q) = (self.platform, other.platform);
             p.position == q.position && p.target == q.target && p.moving == q.moving
-        }
-    }
-
-    /// The simulated world's devices now, read straight from the world (a campaign's record,
-    /// with no device handles in between).
-    pub fn of_world(w: &SimWorld) -> LiveSample {
-        let arms = (0..w.rig().arms.len())
-            .map(|a| {
-                let s = w.arm_state(a);
-                ArmStatus {
-                    joints: s.positions,
-                    motion: s.motion,
-                    fault: s.fault.map(|f| f.to_string()),
-                }
-            })
-            .collect();
-        let tools = [ToolKind::Gripper, ToolKind::Cutter].map(|k| w.tool_state(w.tool_arm(k)));
-        LiveSample {
-            time: w.time(),
-            arms,
-            tools,
-            platform: w.platform_state(),
-            peppers: (0..w.scene().peppers.len())
-                .map(|i| w.pepper_pose(i))
-                .collect(),
         }
     }
 }

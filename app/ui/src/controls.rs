@@ -3,29 +3,14 @@
 //! when a target needs help, and the e-stop's reset. A button
 //! that does not apply now is disabled, and says why when hovered.
 
-use eframe::egui;
 use vader_core::harvest::{Command, Phase};
 
-use super::model::{ConsoleModel, approval_label};
-
-use super::flow::RunStatus;
-use super::session::Jog;
+use crate::action::Action;
+use crate::flow::RunStatus;
+use crate::model::{ConsoleModel, approval_label};
 
 /// The key that presses the e-stop from anywhere in the console.
 pub const E_STOP_KEY: egui::Key = egui::Key::Escape;
-
-/// What the operator asked for this frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Action {
-    /// Start the harvest.
-    Start,
-    /// Send a command.
-    Command(Command),
-    /// Jog an arm held in teleop.
-    Jog(Jog),
-    /// End this row's session and start on the next simulated row.
-    NextRow,
-}
 
 fn command_button(
     ui: &mut egui::Ui,

@@ -1,6 +1,6 @@
 //! The 3D view's render pipelines, all from shaders/console_scene.wgsl.
 
-use vader_drivers::sim::render::mesh::Vertex;
+use vader_core::mesh::Vertex;
 
 use super::{ColourVertex, Instance};
 
@@ -52,7 +52,7 @@ impl Pipelines {
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("console_scene.wgsl"),
             source: wgpu::ShaderSource::Wgsl(
-                include_str!("../../../shaders/console_scene.wgsl").into(),
+                include_str!("../../../../shaders/console_scene.wgsl").into(),
             ),
         });
         let view_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {

@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
 use nalgebra::{Isometry3, Matrix4, Point3};
-use vader_drivers::sim::render::mesh::{MeshBuilder, Vertex};
+use vader_core::mesh::{MeshBuilder, Vertex};
 use wgpu::util::DeviceExt;
 
 use pipelines::Pipelines;
@@ -397,7 +397,7 @@ impl egui_wgpu::CallbackTrait for SceneCallback {
 
     fn paint(
         &self,
-        _info: eframe::egui::PaintCallbackInfo,
+        _info: egui::PaintCallbackInfo,
         pass: &mut wgpu::RenderPass<'static>,
         resources: &egui_wgpu::CallbackResources,
     ) {

@@ -1,16 +1,14 @@
 //! The side panel: the target and the pepper queue, the devices and the GELLO link in plain
 //! words, the settings, and teleop: the leaders' alignment and the jog controls.
 
-use eframe::egui;
 use nalgebra::Vector3;
 use vader_core::harvest::{Command, Gates, Phase, Setting, TargetRule};
+use vader_core::teleop::Role;
 use vader_core::teleop::{Engagement, TeleopOptions};
-use vader_drivers::link::Role;
 
-use super::controls::Action;
-use super::flow::LiveSample;
-use super::model::{ConsoleModel, PepperStatus};
-use super::session::Jog;
+use crate::action::{Action, Jog};
+use crate::flow::LiveSample;
+use crate::model::{ConsoleModel, PepperStatus};
 
 /// A camera frame older than this is flagged, s of clock time.
 const STALE_FRAME: f64 = 5.0;

@@ -16,11 +16,11 @@ use vader_core::harvest::{
 };
 use vader_core::perception::pose::PepperEstimate;
 use vader_core::planning::Schedule;
+use vader_core::record::RecorderStats;
 use vader_core::robot::Rig;
+use vader_core::scene::Scene;
 use vader_core::teleop::Engagement;
-use vader_drivers::sim::Scene;
-use vader_drivers::teleop::TeleopStatus;
-use vader_record::RecorderStats;
+use vader_core::teleop::TeleopStatus;
 
 use super::flow::{
     DeviceLine, Level, LinkInfo, LiveSample, LogEntry, RunStatus, Source, TrialStart, Update,

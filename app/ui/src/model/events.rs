@@ -19,7 +19,7 @@ use super::{
     AssumedBranches, CandidateSet, ConsoleModel, Feed, HelpNeeded, Look, PepperStatus,
     PerceivedPlant, ShownPlan, approval_label, role_slot,
 };
-use crate::console::flow::{Level, LogEntry, Source};
+use crate::flow::{Level, LogEntry, Source};
 
 impl ConsoleModel {
     pub(super) fn apply_event(&mut self, event: Event) {

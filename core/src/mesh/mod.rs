@@ -3,11 +3,13 @@
 //! centreline), which no mesh crate of the field generates together, so the few parametric
 //! surfaces are written here.
 
+pub mod world;
+
+use crate::hal::PixelClass;
+use crate::robot::Shape;
+use crate::superellipsoid::Superellipsoid;
 use bytemuck::{Pod, Zeroable};
 use nalgebra::{Isometry3, Point3, Vector3};
-use vader_core::hal::PixelClass;
-use vader_core::robot::Shape;
-use vader_core::superellipsoid::Superellipsoid;
 
 /// One vertex as the camera shader reads it.
 #[repr(C)]
