@@ -1,7 +1,6 @@
-//! The console window: the control bar on top, the camera feeds on the left, the 3D view in the
-//! middle, the queue, devices, settings and jog on the right, and the timeline, timing and log at
-//! the bottom. Each frame folds in what the pipeline sent, draws, and turns the operator's
-//! clicks into session calls.
+//! The console window on the desktop: `vader_ui`'s panels over a session (or, in review, a
+//! recording's playback bar above them). Each frame folds in what the pipeline sent, draws, and
+//! turns the operator's clicks into session calls.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -13,32 +12,17 @@ use eframe::egui;
 use vader_core::harvest::HarvestOptions;
 use vader_core::scene::Scene;
 use vader_record::Recording;
+use vader_ui::action::Action;
+use vader_ui::flow::{Level, RunStatus, Sink, Source, Update};
+use vader_ui::model::{ConsoleModel, Settings};
+use vader_ui::view::{ConsoleView, Mode};
 
 use super::playback::Playback;
 use super::review::{self, Replay};
 use super::session::{Session, SessionConfig};
-use vader_ui::action::Action;
-use vader_ui::bottom::{self, LogFilter, Tab};
-use vader_ui::controls;
-use vader_ui::feeds::Feeds;
-use vader_ui::flow::{Level, RunStatus, Sink, Source, Update};
-use vader_ui::model::{ConsoleModel, Settings};
-use vader_ui::render::SceneRenderer;
-use vader_ui::scene3d::SceneView;
-use vader_ui::side::{self, JogState};
 
 /// The shortest time between repaints for device samples and camera frames (15 Hz).
 const STEADY_REPAINT: Duration = Duration::from_millis(66);
-
-/// Which side view is open.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-enum SideTab {
-    #[default]
-    Queue,
-    Devices,
-    Settings,
-    Jog,
-}
 
 /// A sink that queues updates for the console and asks `ctx` to repaint, and the queue.
 fn channel_to(ctx: &egui::Context) -> (Sink, Receiver<Update>) {
@@ -89,12 +73,7 @@ pub struct ConsoleApp {
     ctx: egui::Context,
     updates: Receiver<Update>,
     model: ConsoleModel,
-    scene: SceneView,
-    feeds: Feeds,
-    tab: Tab,
-    filter: LogFilter,
-    side: SideTab,
-    jog: JogState,
+    view: ConsoleView,
     /// Log lines handed to the session's recording so far.
     recorded_log: u64,
     /// Review mode: the recorded session and the cursor.
@@ -141,7 +120,7 @@ impl ConsoleApp {
         self.model =
             ConsoleModel::new(self.model.rig.clone(), settings, config.harvest.same_pepper);
         self.recorded_log = 0;
-        self.feeds = Feeds::new();
+        self.view.clear_feeds();
     }
 
     /// A console without a pipeline, showing whatever is sent to the returned sink (a
@@ -162,10 +141,6 @@ impl ConsoleApp {
         session: Option<Session>,
         updates: Receiver<Update>,
     ) -> Self {
-        if let Some(rs) = &cc.wgpu_render_state {
-            let renderer = SceneRenderer::new(&rs.device, rs.target_format);
-            rs.renderer.write().callback_resources.insert(renderer);
-        }
         let settings = Settings {
             gates: harvest.gates,
             rule: harvest.rule,
@@ -178,12 +153,7 @@ impl ConsoleApp {
             ctx: cc.egui_ctx.clone(),
             updates,
             model: ConsoleModel::new(rig.clone(), settings, harvest.same_pepper),
-            scene: SceneView::new(&rig),
-            feeds: Feeds::new(),
-            tab: Tab::default(),
-            filter: LogFilter::default(),
-            side: SideTab::default(),
-            jog: JogState::default(),
+            view: ConsoleView::new(cc.wgpu_render_state.as_ref(), &rig),
             recorded_log: 0,
             playback: None,
             opening: None,
@@ -341,57 +311,12 @@ impl eframe::App for ConsoleApp {
                 ui.ctx().request_repaint_after(STEADY_REPAINT);
             }
         }
-        let mut actions = Vec::new();
-        let reviewing = self.playback.is_some();
-        egui::Panel::top("controls").show(ui, |ui| {
-            ui.add_space(4.0);
-            if reviewing {
-                // A recording commands nothing: only where the harvest stood at the cursor.
-                ui.horizontal(|ui| controls::status(ui, &self.model));
-            } else {
-                actions.extend(controls::bar(ui, &self.model));
-            }
-            ui.add_space(4.0);
-        });
-        egui::Panel::bottom("history")
-            .resizable(true)
-            .default_size(230.0)
-            .show(ui, |ui| {
-                bottom::show(ui, &self.model, &mut self.tab, &mut self.filter);
-            });
-        egui::Panel::left("feeds")
-            .resizable(true)
-            .default_size(440.0)
-            .show(ui, |ui| {
-                self.feeds.toggles(ui);
-                let width = ui.available_width();
-                egui::ScrollArea::vertical().show(ui, |ui| {
-                    self.feeds.show(ui, &self.model, width);
-                });
-            });
-        egui::Panel::right("state")
-            .resizable(true)
-            .default_size(330.0)
-            .show(ui, |ui| {
-                ui.horizontal(|ui| {
-                    ui.selectable_value(&mut self.side, SideTab::Queue, "Queue");
-                    ui.selectable_value(&mut self.side, SideTab::Devices, "Devices");
-                    ui.selectable_value(&mut self.side, SideTab::Settings, "Settings");
-                    if !reviewing {
-                        ui.selectable_value(&mut self.side, SideTab::Jog, "Teleop");
-                    }
-                });
-                ui.separator();
-                egui::ScrollArea::vertical().show(ui, |ui| match self.side {
-                    SideTab::Queue => side::queue(ui, &self.model),
-                    SideTab::Devices => side::devices(ui, &self.model),
-                    SideTab::Settings => side::settings(ui, &mut self.model, &mut actions),
-                    SideTab::Jog => side::jog(ui, &self.model, &mut self.jog, &mut actions),
-                });
-            });
-        egui::CentralPanel::default().show(ui, |ui| {
-            self.scene.show(ui, &self.model);
-        });
+        let mode = if self.playback.is_some() {
+            Mode::Watch
+        } else {
+            Mode::Live
+        };
+        let actions = self.view.show(ui, &mut self.model, mode);
         for action in actions {
             self.act(action);
         }

@@ -16,3 +16,4 @@ pub mod model;
 pub mod render;
 pub mod scene3d;
 pub mod side;
+pub mod view;
