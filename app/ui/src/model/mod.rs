@@ -111,7 +111,7 @@ pub struct Feed {
 }
 
 /// The settings the operator changed, as the console last sent them.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Settings {
     /// Approval gates.
     pub gates: Gates,
