@@ -1,0 +1,318 @@
+//! The web console's side of the link, apart from the browser: what it makes of the server's
+//! messages (a model built from the welcome's rig, folded from the updates), what it may send
+//! (its token's rights, whether it holds control), and what became of what it sent.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use thiserror::Error;
+use vader_core::harvest::Command;
+use vader_core::robot::{Rig, RigError};
+use vader_ui::action::Action;
+use vader_ui::flow::{Level, Source};
+use vader_ui::model::ConsoleModel;
+use vader_ui::remote::{ClientMessage, Control, Rights, Served, ServerMessage, Welcome};
+use vader_ui::view::Mode;
+
+/// Why the client cannot show the session.
+#[derive(Debug, Error)]
+pub enum ClientError {
+    /// The welcome's rig does not load.
+    #[error("the server's rig does not load: {0}")]
+    Rig(#[source] RigError),
+    /// An update came before the welcome.
+    #[error("the server sent {0} before its welcome")]
+    Early(&'static str),
+}
+
+/// The link's state as the page shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Link {
+    /// The socket is opening, or open and the welcome has not come.
+    Connecting,
+    /// Welcomed: the session is shown.
+    Open,
+    /// Closed, with why (the page must be reloaded to connect again).
+    Closed(String),
+}
+
+/// What the browser knows of the served session.
+pub struct Client {
+    welcome: Option<Welcome>,
+    model: Option<ConsoleModel>,
+    control: Control,
+    link: Link,
+    next_id: u64,
+    /// What each message sent and not yet answered asked for, in words.
+    pending: HashMap<u64, String>,
+    /// Bumped when the model is new (welcome, reset): the panels start afresh.
+    generation: u64,
+}
+
+impl Default for Client {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Client {
+    /// A client whose socket is opening.
+    pub fn new() -> Self {
+        Client {
+            welcome: None,
+            model: None,
+            control: Control { holder: None },
+            link: Link::Connecting,
+            next_id: 1,
+            pending: HashMap::new(),
+            generation: 0,
+        }
+    }
+
+    /// Takes one message from the server.
+    pub fn receive(&mut self, message: ServerMessage) -> Result<(), ClientError> {
+        match message {
+            ServerMessage::Welcome(welcome) => {
+                let rig = Rig::from_strs(
+                    &welcome.rig_toml,
+                    &welcome.urdf,
+                    Path::new("rig.toml (from the server)"),
+                    Path::new("robot.urdf (from the server)"),
+                )
+                .map_err(ClientError::Rig)?;
+                self.model = Some(ConsoleModel::new(
+                    Arc::new(rig),
+                    welcome.settings,
+                    welcome.same_pepper,
+                ));
+                self.welcome = Some(*welcome);
+                self.link = Link::Open;
+                self.generation += 1;
+            }
+            ServerMessage::Reset => {
+                let model = self.model.as_ref().ok_or(ClientError::Early("a reset"))?;
+                let welcome = self.welcome.as_ref().ok_or(ClientError::Early("a reset"))?;
+                self.model = Some(ConsoleModel::new(
+                    model.rig.clone(),
+                    welcome.settings,
+                    welcome.same_pepper,
+                ));
+                self.generation += 1;
+            }
+            ServerMessage::Update(update) => {
+                self.model
+                    .as_mut()
+                    .ok_or(ClientError::Early("an update"))?
+                    .apply(update);
+            }
+            ServerMessage::Control(control) => self.control = control,
+            ServerMessage::Reply { id, outcome } => {
+                let asked = self.pending.remove(&id).unwrap_or_else(|| format!("#{id}"));
+                if let Err(why) = outcome {
+                    self.note(Level::Warn, format!("the robot refused {asked}: {why}"));
+                }
+            }
+            ServerMessage::Refused(why) => {
+                self.note(
+                    Level::Warn,
+                    format!("the robot could not read a message: {why}"),
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// The link closed (or failed), with why.
+    pub fn closed(&mut self, why: String) {
+        self.note(Level::Error, format!("link lost: {why}"));
+        self.link = Link::Closed(why);
+    }
+
+    /// A line of the browser's own in the log (the server never sees it).
+    fn note(&mut self, level: Level, text: String) {
+        if let Some(model) = &mut self.model {
+            model.log(level, Source::Operator, text);
+        }
+    }
+
+    /// The link's state.
+    pub fn link(&self) -> &Link {
+        &self.link
+    }
+
+    /// The welcome, once it came.
+    pub fn welcome(&self) -> Option<&Welcome> {
+        self.welcome.as_ref()
+    }
+
+    /// Who commands.
+    pub fn control(&self) -> &Control {
+        &self.control
+    }
+
+    /// The model, once welcomed.
+    pub fn model_mut(&mut self) -> Option<&mut ConsoleModel> {
+        self.model.as_mut()
+    }
+
+    /// Counts new models: the panels are rebuilt when it changes.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// Whether this browser may command at all (its token).
+    pub fn may_command(&self) -> bool {
+        self.welcome.as_ref().is_some_and(|w| {
+            w.rights == Rights::Command && w.served == Served::Live && self.link == Link::Open
+        })
+    }
+
+    /// Whether this browser holds control now.
+    pub fn holds_control(&self) -> bool {
+        self.may_command()
+            && self.control.holder.as_deref() == self.welcome.as_ref().map(|w| w.you.as_str())
+    }
+
+    /// How the panels are drawn: commanding only while holding control.
+    pub fn mode(&self) -> Mode {
+        if self.holds_control() {
+            Mode::Live
+        } else {
+            Mode::Watch
+        }
+    }
+
+    fn send(&mut self, asked: String, make: impl FnOnce(u64) -> ClientMessage) -> ClientMessage {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.pending.insert(id, asked);
+        make(id)
+    }
+
+    /// The message asking for control.
+    pub fn take_control(&mut self) -> Option<ClientMessage> {
+        self.may_command().then(|| {
+            self.send("taking control".into(), |id| ClientMessage::TakeControl {
+                id,
+            })
+        })
+    }
+
+    /// The message giving control back.
+    pub fn release_control(&mut self) -> Option<ClientMessage> {
+        self.holds_control().then(|| {
+            self.send("releasing control".into(), |id| {
+                ClientMessage::ReleaseControl { id }
+            })
+        })
+    }
+
+    /// The message carrying the operator's click, if this browser may send it: while holding
+    /// control, or an e-stop from any browser that may command (the robot's hardware e-stop
+    /// stays the one that counts; this one is a convenience that nothing should stand in front
+    /// of).
+    pub fn act(&mut self, action: Action) -> Option<ClientMessage> {
+        let estop = action == Action::Command(Command::EStop);
+        if !(self.holds_control() || (estop && self.may_command())) {
+            return None;
+        }
+        let asked = match action {
+            Action::Command(command) => command.to_string(),
+            Action::Start => "Start".into(),
+            Action::Jog(_) => "a jog step".into(),
+            Action::NextRow => "the next row".into(),
+        };
+        Some(self.send(asked, |id| ClientMessage::Act { id, action }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use vader_core::harvest::HarvestOptions;
+    use vader_ui::model::Settings;
+
+    use super::*;
+
+    fn welcome(you: &str, rights: Rights) -> ServerMessage {
+        let assets = concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets");
+        let rig_toml = std::fs::read_to_string(format!("{assets}/rig.toml")).unwrap();
+        let urdf = std::fs::read_to_string(format!("{assets}/robot/xarm7.urdf")).unwrap();
+        let harvest = HarvestOptions::default();
+        ServerMessage::Welcome(Box::new(Welcome {
+            you: you.into(),
+            rights,
+            served: Served::Live,
+            rig_toml,
+            urdf,
+            settings: Settings {
+                gates: harvest.gates,
+                rule: harvest.rule,
+                speed_percent: 100,
+            },
+            same_pepper: harvest.same_pepper,
+        }))
+    }
+
+    fn holding(holder: &str) -> ServerMessage {
+        ServerMessage::Control(Control {
+            holder: Some(holder.into()),
+        })
+    }
+
+    #[test]
+    fn a_viewer_sends_nothing_not_even_an_estop() {
+        let mut client = Client::new();
+        client.receive(welcome("browser 1", Rights::View)).unwrap();
+        client.receive(holding("browser 1")).unwrap();
+        assert!(client.take_control().is_none());
+        assert!(client.act(Action::Command(Command::EStop)).is_none());
+        assert_eq!(client.mode(), Mode::Watch);
+    }
+
+    #[test]
+    fn a_commander_commands_only_while_holding_control_but_estops_always() {
+        let mut client = Client::new();
+        client
+            .receive(welcome("browser 2", Rights::Command))
+            .unwrap();
+        assert!(client.act(Action::Command(Command::Pause)).is_none());
+        assert!(client.act(Action::Command(Command::EStop)).is_some());
+        client.receive(holding("browser 7")).unwrap();
+        assert!(
+            client.act(Action::Start).is_none(),
+            "another browser holds it"
+        );
+        client.receive(holding("browser 2")).unwrap();
+        assert_eq!(client.mode(), Mode::Live);
+        let Some(ClientMessage::Act { id, action }) = client.act(Action::Start) else {
+            panic!("no message");
+        };
+        assert_eq!(action, Action::Start);
+        client
+            .receive(ServerMessage::Reply {
+                id,
+                outcome: Err("press Start first".into()),
+            })
+            .unwrap();
+        let log = &client.model_mut().unwrap().log;
+        assert!(
+            log.iter().any(|l| l.level == Level::Warn),
+            "the refusal is in the log"
+        );
+    }
+
+    #[test]
+    fn updates_before_the_welcome_are_an_error_and_a_lost_link_stops_commands() {
+        let mut client = Client::new();
+        let update = ServerMessage::Reset;
+        assert!(matches!(client.receive(update), Err(ClientError::Early(_))));
+        client
+            .receive(welcome("browser 3", Rights::Command))
+            .unwrap();
+        client.receive(holding("browser 3")).unwrap();
+        client.closed("the robot went away".into());
+        assert!(client.act(Action::Command(Command::EStop)).is_none());
+        assert_eq!(client.link(), &Link::Closed("the robot went away".into()));
+    }
+}

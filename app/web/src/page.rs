@@ -1,0 +1,139 @@
+//! The page's glue (wasm32 only): the WebSocket to the serving `vader`, whose messages wait in
+//! an inbox until the next frame, and eframe's web runner drawing [`WebConsole`] on the canvas.
+
+use std::cell::RefCell;
+use std::collections::VecDeque;
+use std::rc::Rc;
+
+use wasm_bindgen::JsCast;
+use wasm_bindgen::prelude::*;
+use web_sys::{BinaryType, CloseEvent, ErrorEvent, HtmlCanvasElement, MessageEvent, WebSocket};
+
+use crate::console::WebConsole;
+use vader_ui::remote::{ClientMessage, SOCKET_PATH};
+
+/// What the socket delivered since the last frame.
+enum Incoming {
+    Bytes(Vec<u8>),
+    Closed(String),
+}
+
+type Inbox = Rc<RefCell<VecDeque<Incoming>>>;
+
+/// The open socket and the handlers it calls (kept as long as it is).
+struct Socket {
+    ws: WebSocket,
+    inbox: Inbox,
+    _on_message: Closure<dyn FnMut(MessageEvent)>,
+    _on_close: Closure<dyn FnMut(CloseEvent)>,
+    _on_error: Closure<dyn FnMut(ErrorEvent)>,
+}
+
+impl Socket {
+    fn open(url: &str, ctx: egui::Context) -> Result<Socket, JsValue> {
+        let ws = WebSocket::new(url)?;
+        ws.set_binary_type(BinaryType::Arraybuffer);
+        let inbox: Inbox = Rc::default();
+        let deliver = move |inbox: &Inbox, ctx: &egui::Context, item| {
+            inbox.borrow_mut().push_back(item);
+            ctx.request_repaint();
+        };
+        let on_message = {
+            let (inbox, ctx) = (inbox.clone(), ctx.clone());
+            Closure::<dyn FnMut(MessageEvent)>::new(move |event: MessageEvent| {
+                if let Ok(buffer) = event.data().dyn_into::<js_sys::ArrayBuffer>() {
+                    let bytes = js_sys::Uint8Array::new(&buffer).to_vec();
+                    deliver(&inbox, &ctx, Incoming::Bytes(bytes));
+                }
+            })
+        };
+        let on_close = {
+            let (inbox, ctx) = (inbox.clone(), ctx.clone());
+            Closure::<dyn FnMut(CloseEvent)>::new(move |event: CloseEvent| {
+                let why = match event.reason() {
+                    r if r.is_empty() => format!("closed (code {})", event.code()),
+                    r => format!("{r} (code {})", event.code()),
+                };
+                deliver(&inbox, &ctx, Incoming::Closed(why));
+            })
+        };
+        let on_error = {
+            let (inbox, ctx) = (inbox.clone(), ctx);
+            Closure::<dyn FnMut(ErrorEvent)>::new(move |_: ErrorEvent| {
+                deliver(
+                    &inbox,
+                    &ctx,
+                    Incoming::Closed("the connection failed".into()),
+                );
+            })
+        };
+        ws.set_onmessage(Some(on_message.as_ref().unchecked_ref()));
+        ws.set_onclose(Some(on_close.as_ref().unchecked_ref()));
+        ws.set_onerror(Some(on_error.as_ref().unchecked_ref()));
+        Ok(Socket {
+            ws,
+            inbox,
+            _on_message: on_message,
+            _on_close: on_close,
+            _on_error: on_error,
+        })
+    }
+
+    fn send(&self, message: &ClientMessage) {
+        if let Ok(text) = serde_json::to_string(message) {
+            // A send on a closing socket fails; its close handler says so.
+            let _ = self.ws.send_with_str(&text);
+        }
+    }
+}
+
+struct Page {
+    console: WebConsole,
+    socket: Socket,
+}
+
+impl eframe::App for Page {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        let incoming: Vec<Incoming> = self.socket.inbox.borrow_mut().drain(..).collect();
+        for item in incoming {
+            match item {
+                Incoming::Bytes(bytes) => self.console.receive(&bytes),
+                Incoming::Closed(why) => self.console.client().closed(why),
+            }
+        }
+        for message in self.console.show(ui, frame.wgpu_render_state()) {
+            self.socket.send(&message);
+        }
+    }
+}
+
+/// Starts the console on `canvas`, connecting to the page's own server with the page's query
+/// (`?token=...`).
+#[wasm_bindgen]
+pub async fn start(canvas: HtmlCanvasElement) -> Result<(), JsValue> {
+    let location = web_sys::window().ok_or("no window")?.location();
+    let scheme = if location.protocol()? == "https:" {
+        "wss"
+    } else {
+        "ws"
+    };
+    let url = format!(
+        "{scheme}://{}{SOCKET_PATH}{}",
+        location.host()?,
+        location.search()?
+    );
+    eframe::WebRunner::new()
+        .start(
+            canvas,
+            eframe::WebOptions::default(),
+            Box::new(move |cc| {
+                let socket = Socket::open(&url, cc.egui_ctx.clone())
+                    .map_err(|e| format!("cannot open {url}: {e:?}"))?;
+                Ok(Box::new(Page {
+                    console: WebConsole::new(),
+                    socket,
+                }))
+            }),
+        )
+        .await
+}
