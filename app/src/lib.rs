@@ -7,6 +7,7 @@ pub mod cli;
 pub mod console;
 pub mod live;
 pub mod stop;
+pub mod web;
 
 /// Sends `tracing` output to stderr, filtered by `RUST_LOG` (default: warnings and errors).
 pub fn init_logging() {

@@ -208,7 +208,7 @@ impl Drop for LiveServer {
 
 /// Lowers the calling thread to the lowest normal priority; a machine that refuses keeps it
 /// at the usual one (said once in the log).
-fn yield_to_the_pipeline() {
+pub(crate) fn yield_to_the_pipeline() {
     use thread_priority::{ThreadPriority, set_current_thread_priority};
     if let Err(e) = set_current_thread_priority(ThreadPriority::Min) {
         tracing::warn!("live: the server's thread keeps its priority: {e:?}");

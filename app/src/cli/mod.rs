@@ -284,7 +284,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
     let rig = Rig::load(&rig_path).with_context(|| "cannot load the rig".to_string())?;
     tracing::info!(path = %rig_path.display(), arms = rig.arms.len(), "rig loaded");
     let Some(command) = cli.command else {
-        return console::execute(&rig, &cli.console, out);
+        return console::execute(&rig, &rig_path, &cli.console, out);
     };
     match command {
         Command::Demo => {

@@ -20,15 +20,20 @@ use vader_ui::view::{ConsoleView, Mode};
 use super::playback::Playback;
 use super::review::{self, Replay};
 use super::session::{Session, SessionConfig};
+use crate::web::{Commander, WebServer};
 
 /// The shortest time between repaints for device samples and camera frames (15 Hz).
 const STEADY_REPAINT: Duration = Duration::from_millis(66);
 
-/// A sink that queues updates for the console and asks `ctx` to repaint, and the queue.
-fn channel_to(ctx: &egui::Context) -> (Sink, Receiver<Update>) {
+/// A sink that queues updates for the console and asks `ctx` to repaint, and the queue; every
+/// update goes to the web console's server too, when it serves.
+fn channel_to(ctx: &egui::Context, web: Option<Arc<WebServer>>) -> (Sink, Receiver<Update>) {
     let (sender, updates) = channel();
     let ctx = ctx.clone();
-    let sink: Sink = Arc::new(move |update| {
+    let sink: Sink = Arc::new(move |update: Update| {
+        if let Some(web) = &web {
+            web.publish(update.clone());
+        }
         // Device samples and camera frames come steadily: they are drawn at a capped rate;
         // everything else at once.
         let steady = matches!(
@@ -47,11 +52,19 @@ fn channel_to(ctx: &egui::Context) -> (Sink, Receiver<Update>) {
 }
 
 /// A session of `config` reporting to a new channel of `ctx` (`None`, with the reason on the
-/// channel, when it cannot be built), started when the config says so.
-fn open(ctx: &egui::Context, config: &SessionConfig) -> (Option<Session>, Receiver<Update>) {
-    let (sink, updates) = channel_to(ctx);
+/// channel, when it cannot be built), started when the config says so, and served to the web
+/// console's browsers when `web` serves.
+fn open(
+    ctx: &egui::Context,
+    config: &SessionConfig,
+    web: Option<&Arc<WebServer>>,
+) -> (Option<Arc<Session>>, Receiver<Update>) {
+    if let Some(web) = web {
+        web.begin(fresh_model(config));
+    }
+    let (sink, updates) = channel_to(ctx, web.cloned());
     let session = match Session::new(config.clone(), sink.clone()) {
-        Ok(s) => Some(s),
+        Ok(s) => Some(Arc::new(s)),
         Err(why) => {
             sink(Update::Run(RunStatus::Failed(why.to_string())));
             None
@@ -62,12 +75,37 @@ fn open(ctx: &egui::Context, config: &SessionConfig) -> (Option<Session>, Receiv
     {
         sink(Update::Run(RunStatus::Failed(why.to_string())));
     }
+    if let (Some(web), Some(session)) = (web, &session) {
+        let commander: Arc<dyn Commander> = session.clone();
+        web.attach(Arc::downgrade(&commander));
+    }
     (session, updates)
+}
+
+/// The model a session of `config` starts from.
+fn fresh_model(config: &SessionConfig) -> ConsoleModel {
+    ConsoleModel::new(
+        Arc::new(config.rig.clone()),
+        settings_of(&config.harvest),
+        config.harvest.same_pepper,
+    )
+}
+
+/// The console's settings as `harvest` starts them.
+pub fn settings_of(harvest: &HarvestOptions) -> Settings {
+    Settings {
+        gates: harvest.gates,
+        rule: harvest.rule,
+        speed_percent: 100,
+    }
 }
 
 /// The operator console.
 pub struct ConsoleApp {
-    session: Option<Session>,
+    session: Option<Arc<Session>>,
+    /// The web console's server, when `--web-listen` serves one: it gets every session's
+    /// updates and commands the session open now.
+    web: Option<Arc<WebServer>>,
     /// What the live session was built from (none offline), for the next row.
     config: Option<SessionConfig>,
     ctx: egui::Context,
@@ -87,10 +125,15 @@ pub struct ConsoleApp {
 impl ConsoleApp {
     /// The console on a new session of `config`, its renderer registered with egui's wgpu
     /// state. A session that cannot be built leaves the console up, saying why.
-    pub fn new(cc: &eframe::CreationContext<'_>, config: SessionConfig) -> Self {
-        let (session, updates) = open(&cc.egui_ctx, &config);
+    pub fn new(
+        cc: &eframe::CreationContext<'_>,
+        config: SessionConfig,
+        web: Option<Arc<WebServer>>,
+    ) -> Self {
+        let (session, updates) = open(&cc.egui_ctx, &config, web.as_ref());
         let mut app = Self::with(cc, config.rig.clone(), &config.harvest, session, updates);
         app.config = Some(config);
+        app.web = web;
         app
     }
 
@@ -113,7 +156,7 @@ impl ConsoleApp {
         // The old session's threads stop, and its harvester stops the arms, before the new one
         // builds its world.
         self.session = None;
-        let (session, updates) = open(&self.ctx, config);
+        let (session, updates) = open(&self.ctx, config, self.web.as_ref());
         self.session = session;
         self.updates = updates;
         let settings = self.model.settings;
@@ -130,7 +173,7 @@ impl ConsoleApp {
         rig: vader_core::robot::Rig,
         harvest: &HarvestOptions,
     ) -> (Self, Sink) {
-        let (sink, updates) = channel_to(&cc.egui_ctx);
+        let (sink, updates) = channel_to(&cc.egui_ctx, None);
         (Self::with(cc, rig, harvest, None, updates), sink)
     }
 
@@ -138,17 +181,14 @@ impl ConsoleApp {
         cc: &eframe::CreationContext<'_>,
         rig: vader_core::robot::Rig,
         harvest: &HarvestOptions,
-        session: Option<Session>,
+        session: Option<Arc<Session>>,
         updates: Receiver<Update>,
     ) -> Self {
-        let settings = Settings {
-            gates: harvest.gates,
-            rule: harvest.rule,
-            speed_percent: 100,
-        };
+        let settings = settings_of(harvest);
         let rig = Arc::new(rig);
         ConsoleApp {
             session,
+            web: None,
             config: None,
             ctx: cc.egui_ctx.clone(),
             updates,

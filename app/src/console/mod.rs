@@ -18,10 +18,14 @@ pub use app::ConsoleApp;
 pub use session::{Session, SessionConfig};
 pub use teleop::TeleopConfig;
 
+use std::sync::Arc;
+
+use crate::web::WebServer;
+
 /// Opens the console window on `config` and runs until it is closed (by the operator, the
 /// window system or a stop signal, see [`crate::stop`]).
-pub fn run(config: SessionConfig) -> anyhow::Result<()> {
-    open_window("VADER console", move |cc| ConsoleApp::new(cc, config))
+pub fn run(config: SessionConfig, web: Option<Arc<WebServer>>) -> anyhow::Result<()> {
+    open_window("VADER console", move |cc| ConsoleApp::new(cc, config, web))
 }
 
 /// Opens the console in review mode on the recorded session at `path`. Its indexes are read

@@ -393,6 +393,25 @@ impl Session {
     }
 }
 
+/// The web console commands a session as the desktop's buttons do.
+impl crate::web::Commander for Session {
+    fn command(&self, command: Command) {
+        Session::command(self, command);
+    }
+
+    fn start(&self) -> Result<(), String> {
+        Session::start(self).map_err(|e| e.to_string())
+    }
+
+    fn jog(&self, jog: Jog) {
+        Session::jog(self, jog);
+    }
+
+    fn note(&self, level: Level, text: String) {
+        log(&self.sink, self.time(), level, Source::Operator, text);
+    }
+}
+
 impl Drop for Session {
     /// Stops the sampler and the preview; the harvester sees its command channel close, stops
     /// the arms and ends its run.

@@ -1,0 +1,483 @@
+//! The web console's hub: every browser's queue, who commands, what a browser that joins late
+//! must be sent to catch up, and the commands in flight to the harvester. Sockets and threads
+//! are `connection`'s; everything here runs under one lock, so a browser that joins sees each
+//! update exactly once, either in its catch-up or live.
+//!
+//! Catch-up is the session's updates so far, in order, with two savings: of the steady ones
+//! (device samples, teleop and recording status, each camera's live frame) only the latest is
+//! kept, and only the latest look keeps its frames' pixels (the panels show no older ones).
+
+use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::net::SocketAddr;
+use std::sync::{Arc, Weak};
+use std::time::{Duration, Instant};
+
+use tokio::sync::mpsc;
+use tokio_tungstenite::tungstenite::{Bytes, Message};
+use vader_core::harvest::{Command, Event};
+use vader_ui::action::Action;
+use vader_ui::flow::{Level, Update};
+use vader_ui::model::ConsoleModel;
+use vader_ui::remote::{
+    ClientMessage, Control, MAX_CLIENT_MESSAGE, Rights, Served, ServerMessage, Welcome, encode,
+};
+
+use super::Commander;
+
+/// Browsers served at once; the next is refused until one leaves.
+pub const MAX_BROWSERS: usize = 16;
+
+/// Messages queued for a browser. A live camera frame is not queued for a browser with more
+/// than half this waiting (its link is slow: it gets fewer frames); any other message that does
+/// not fit drops the browser, whose model could no longer follow.
+pub const QUEUE: usize = 1024;
+
+/// How long a command may wait for the harvester's answer before the browser is told it got
+/// none.
+pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// A browser's number.
+pub type BrowserId = u64;
+
+/// Why a browser was not let in.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum JoinRefusal {
+    /// [`MAX_BROWSERS`] are connected.
+    #[error("{MAX_BROWSERS} browsers are connected already")]
+    Full,
+}
+
+/// A connected browser.
+struct Browser {
+    name: String,
+    rights: Rights,
+    queue: mpsc::Sender<Message>,
+}
+
+/// A command sent to the harvester for a browser, awaiting its `Event::Command`.
+struct InFlight {
+    browser: BrowserId,
+    id: u64,
+    command: Command,
+    sent: Instant,
+}
+
+/// Which steady update a catch-up keeps the latest of.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+enum Steady {
+    Live,
+    Teleop,
+    Recording,
+    Feed(String),
+}
+
+/// The hub's state (see the module's doc).
+pub struct Hub {
+    served: Served,
+    /// The welcome every browser gets, its name and rights filled in.
+    welcome: Welcome,
+    /// The server's own fold of the session: the commands' rules are the panels' own.
+    model: ConsoleModel,
+    browsers: HashMap<BrowserId, Browser>,
+    next_browser: BrowserId,
+    controller: Option<BrowserId>,
+    history: Vec<Bytes>,
+    /// The latest look's place in `history` and the look, to send again without its pixels
+    /// once a newer one comes.
+    last_look: Option<(usize, Update)>,
+    steady: BTreeMap<Steady, Bytes>,
+    in_flight: VecDeque<InFlight>,
+    commander: Option<Weak<dyn Commander>>,
+}
+
+impl Hub {
+    /// A hub serving `served` to browsers welcomed with `welcome` (its `you` and `rights` are
+    /// each browser's own).
+    pub fn new(welcome: Welcome, model: ConsoleModel) -> Hub {
+        Hub {
+            served: welcome.served,
+            welcome,
+            model,
+            browsers: HashMap::new(),
+            next_browser: 1,
+            controller: None,
+            history: Vec::new(),
+            last_look: None,
+            steady: BTreeMap::new(),
+            in_flight: VecDeque::new(),
+            commander: None,
+        }
+    }
+
+    /// Commands go to `commander` from now on.
+    pub fn attach(&mut self, commander: Weak<dyn Commander>) {
+        self.commander = Some(commander);
+    }
+
+    /// A new session begins (the next row): every browser starts again from an empty model,
+    /// as the desktop console does.
+    pub fn begin(&mut self, fresh: ConsoleModel) {
+        self.model = fresh;
+        self.history.clear();
+        self.steady.clear();
+        self.last_look = None;
+        self.in_flight.clear();
+        if let Some(bytes) = encoded(&ServerMessage::Reset) {
+            self.broadcast(&bytes, false);
+        }
+    }
+
+    /// Lets a browser in with `rights`, its messages to go to `queue`: its number and what it
+    /// must be sent first (welcome, who commands, the session so far).
+    pub fn join(
+        &mut self,
+        rights: Rights,
+        peer: SocketAddr,
+        queue: mpsc::Sender<Message>,
+    ) -> Result<(BrowserId, Vec<Bytes>), JoinRefusal> {
+        if self.browsers.len() >= MAX_BROWSERS {
+            return Err(JoinRefusal::Full);
+        }
+        let id = self.next_browser;
+        self.next_browser += 1;
+        let name = format!("browser {id} at {}", peer.ip());
+        let welcome = Welcome {
+            you: name.clone(),
+            rights,
+            ..self.welcome.clone()
+        };
+        let mut catch_up: Vec<Bytes> = [
+            ServerMessage::Welcome(Box::new(welcome)),
+            ServerMessage::Control(self.control()),
+        ]
+        .iter()
+        .filter_map(encoded)
+        .collect();
+        catch_up.extend(self.history.iter().cloned());
+        catch_up.extend(self.steady.values().cloned());
+        self.browsers.insert(
+            id,
+            Browser {
+                name,
+                rights,
+                queue,
+            },
+        );
+        Ok((id, catch_up))
+    }
+
+    /// The browser's name.
+    pub fn name(&self, browser: BrowserId) -> Option<&str> {
+        self.browsers.get(&browser).map(|b| b.name.as_str())
+    }
+
+    /// Browsers connected now.
+    pub fn browsers(&self) -> usize {
+        self.browsers.len()
+    }
+
+    /// A browser left (or its link was lost). If it commanded, control is free again and a
+    /// harvest in motion pauses: a lost link never leaves the arms moving for nobody.
+    pub fn leave(&mut self, browser: BrowserId, why: &str) {
+        let Some(gone) = self.browsers.remove(&browser) else {
+            return;
+        };
+        self.in_flight.retain(|f| f.browser != browser);
+        if self.controller != Some(browser) {
+            return;
+        }
+        self.controller = None;
+        self.send_control();
+        let Some(commander) = self.commander() else {
+            return;
+        };
+        if self.model.admissible(Command::Pause).is_ok() {
+            commander.note(
+                Level::Warn,
+                format!("{} lost its link while commanding ({why}): pausing", gone.name),
+            );
+            commander.command(Command::Pause);
+        } else {
+            commander.note(
+                Level::Warn,
+                format!("{} lost its link while commanding ({why})", gone.name),
+            );
+        }
+    }
+
+    /// One update of the session: folded into the hub's model, answered to a browser whose
+    /// command it settles, kept for catch-up and sent to every browser.
+    pub fn publish(&mut self, update: Update) {
+        if matches!(update, Update::TeleopTick(_)) {
+            // The follower's 100 Hz ticks are for the recording; no console is sent them.
+            return;
+        }
+        if let Update::Harvest(Event::Command {
+            command, result, ..
+        }) = &update
+            && let Some(at) = self.in_flight.iter().position(|f| f.command == *command)
+            && let Some(done) = self.in_flight.remove(at)
+        {
+            let outcome = result.clone().map_err(|refusal| refusal.to_string());
+            self.reply(done.browser, done.id, outcome);
+        }
+        let message = ServerMessage::Update(update.clone());
+        let Some(bytes) = encoded(&message) else {
+            return;
+        };
+        match steady_kind(&update) {
+            Some(kind) => {
+                self.steady.insert(kind, bytes.clone());
+            }
+            None => {
+                if matches!(update, Update::Harvest(Event::Perceived { .. })) {
+                    self.strip_last_look();
+                    self.last_look = Some((self.history.len(), update.clone()));
+                }
+                self.history.push(bytes.clone());
+            }
+        }
+        let feed = matches!(update, Update::Feed(_));
+        self.model.apply(update);
+        self.broadcast(&bytes, feed);
+    }
+
+    /// Replaces the latest look in the catch-up by the same look without pixels.
+    fn strip_last_look(&mut self) {
+        let Some((at, mut look)) = self.last_look.take() else {
+            return;
+        };
+        for view in look.views_mut() {
+            let frame = &mut Arc::make_mut(view).frame;
+            frame.colour = Vec::new();
+            frame.depth = Vec::new();
+        }
+        if let Some(bytes) = encoded(&ServerMessage::Update(look))
+            && let Some(slot) = self.history.get_mut(at)
+        {
+            *slot = bytes;
+        }
+    }
+
+    /// Answers the commands the harvester has not answered within [`ANSWER_TIMEOUT`].
+    pub fn expire(&mut self, now: Instant) {
+        while let Some(first) = self.in_flight.front()
+            && now.duration_since(first.sent) > ANSWER_TIMEOUT
+        {
+            if let Some(late) = self.in_flight.pop_front() {
+                let why = format!(
+                    "the harvester did not answer {} within {} s",
+                    late.command,
+                    ANSWER_TIMEOUT.as_secs()
+                );
+                self.reply(late.browser, late.id, Err(why));
+            }
+        }
+    }
+
+    /// A text message from `browser`.
+    pub fn handle(&mut self, browser: BrowserId, text: &str, now: Instant) {
+        if text.len() > MAX_CLIENT_MESSAGE {
+            let why = format!(
+                "a message of {} bytes: at most {MAX_CLIENT_MESSAGE}",
+                text.len()
+            );
+            self.refuse(browser, why);
+            return;
+        }
+        let message: ClientMessage = match serde_json::from_str(text) {
+            Ok(m) => m,
+            Err(e) => {
+                self.refuse(browser, format!("not a message: {e}"));
+                return;
+            }
+        };
+        let id = message.id();
+        let outcome = match message {
+            ClientMessage::TakeControl { .. } => self.take_control(browser),
+            ClientMessage::ReleaseControl { .. } => self.release_control(browser),
+            ClientMessage::Act { action, .. } => match self.act(browser, id, action, now) {
+                // Answered when the harvester has taken or refused it.
+                Ok(true) => return,
+                Ok(false) => Ok(()),
+                Err(why) => Err(why),
+            },
+        };
+        self.reply(browser, id, outcome);
+    }
+
+    /// A binary message from `browser`: the protocol has none.
+    pub fn refuse_binary(&mut self, browser: BrowserId, len: usize) {
+        let why = format!("a binary message ({len} bytes): browsers send JSON text");
+        self.refuse(browser, why);
+    }
+
+    fn take_control(&mut self, browser: BrowserId) -> Result<(), String> {
+        let rights = self.browsers.get(&browser).map(|b| b.rights);
+        if self.served != Served::Live {
+            return Err("a recording takes no commands".into());
+        }
+        if rights != Some(Rights::Command) {
+            return Err("this browser's token may only view".into());
+        }
+        match self.controller {
+            Some(holder) if holder == browser => Ok(()),
+            Some(holder) => Err(format!(
+                "{} commands the robot; it must release control first",
+                self.name(holder).unwrap_or("another browser")
+            )),
+            None => {
+                self.controller = Some(browser);
+                self.send_control();
+                if let (Some(commander), Some(name)) = (self.commander(), self.name(browser)) {
+                    commander.note(Level::Info, format!("{name} took control"));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    fn release_control(&mut self, browser: BrowserId) -> Result<(), String> {
+        if self.controller != Some(browser) {
+            return Err("this browser does not hold control".into());
+        }
+        self.controller = None;
+        self.send_control();
+        if let (Some(commander), Some(name)) = (self.commander(), self.name(browser)) {
+            commander.note(Level::Info, format!("{name} released control"));
+        }
+        Ok(())
+    }
+
+    /// Carries out `action` for `browser`: `Ok(true)` when a command went to the harvester and
+    /// its answer is awaited, `Ok(false)` when it is done, or why it was refused (nothing was
+    /// sent). An e-stop is taken from any browser that may command, control or not.
+    fn act(
+        &mut self,
+        browser: BrowserId,
+        id: u64,
+        action: Action,
+        now: Instant,
+    ) -> Result<bool, String> {
+        let Some(rights) = self.browsers.get(&browser).map(|b| b.rights) else {
+            return Err("this browser has left".into());
+        };
+        if self.served != Served::Live {
+            return Err("a recording takes no commands".into());
+        }
+        if rights != Rights::Command {
+            return Err("this browser's token may only view".into());
+        }
+        let estop = action == Action::Command(Command::EStop);
+        if self.controller != Some(browser) && !estop {
+            return Err(match self.controller.and_then(|c| self.name(c)) {
+                Some(holder) => format!("{holder} commands the robot"),
+                None => "take control first".into(),
+            });
+        }
+        let commander = self.commander().ok_or("no session is running")?;
+        let name = self.name(browser).unwrap_or("a browser").to_string();
+        match action {
+            Action::Command(command) => {
+                self.model
+                    .admissible(command)
+                    .map_err(|why| format!("{command}: {why}"))?;
+                commander.note(Level::Info, format!("{name}: {command}"));
+                commander.command(command);
+                self.in_flight.push_back(InFlight {
+                    browser,
+                    id,
+                    command,
+                    sent: now,
+                });
+                Ok(true)
+            }
+            Action::Start => {
+                commander.note(Level::Info, format!("{name}: Start"));
+                commander.start().map(|()| false)
+            }
+            Action::Jog(jog) => {
+                commander.note(Level::Info, format!("{name}: jog {jog:?}"));
+                commander.jog(jog);
+                Ok(false)
+            }
+            Action::NextRow => Err("the next row is started at the robot's own console".into()),
+        }
+    }
+
+    fn commander(&self) -> Option<Arc<dyn Commander>> {
+        self.commander.as_ref().and_then(Weak::upgrade)
+    }
+
+    fn control(&self) -> Control {
+        Control {
+            holder: self
+                .controller
+                .and_then(|c| self.name(c))
+                .map(str::to_string),
+        }
+    }
+
+    fn send_control(&mut self) {
+        if let Some(bytes) = encoded(&ServerMessage::Control(self.control())) {
+            self.broadcast(&bytes, false);
+        }
+    }
+
+    fn reply(&mut self, browser: BrowserId, id: u64, outcome: Result<(), String>) {
+        if let Some(bytes) = encoded(&ServerMessage::Reply { id, outcome }) {
+            self.send_to(browser, &bytes, false);
+        }
+    }
+
+    fn refuse(&mut self, browser: BrowserId, why: String) {
+        if let Some(bytes) = encoded(&ServerMessage::Refused(why)) {
+            self.send_to(browser, &bytes, false);
+        }
+    }
+
+    fn broadcast(&mut self, bytes: &Bytes, sheddable: bool) {
+        let ids: Vec<BrowserId> = self.browsers.keys().copied().collect();
+        for id in ids {
+            self.send_to(id, bytes, sheddable);
+        }
+    }
+
+    /// Queues `bytes` for `browser`; a sheddable message is skipped for a browser already far
+    /// behind, and a browser whose queue is full is let go.
+    fn send_to(&mut self, browser: BrowserId, bytes: &Bytes, sheddable: bool) {
+        let Some(b) = self.browsers.get(&browser) else {
+            return;
+        };
+        if sheddable && b.queue.capacity() < QUEUE / 2 {
+            return;
+        }
+        if b.queue.try_send(Message::Binary(bytes.clone())).is_err() {
+            // Dropping its queue ends its connection (the connection says why).
+            self.leave(browser, "it fell too far behind");
+        }
+    }
+}
+
+/// The kind of steady update `update` is, if it is one.
+fn steady_kind(update: &Update) -> Option<Steady> {
+    match update {
+        Update::Live(_) => Some(Steady::Live),
+        Update::Teleop(_) => Some(Steady::Teleop),
+        Update::Recording(..) => Some(Steady::Recording),
+        Update::Feed(view) => Some(Steady::Feed(view.camera.clone())),
+        _ => None,
+    }
+}
+
+/// `message` encoded; a message that cannot be is logged and skipped (a frame whose pixels the
+/// encoder refuses must not stop the rest).
+fn encoded(message: &ServerMessage) -> Option<Bytes> {
+    match encode(message) {
+        Ok(bytes) => Some(Bytes::from(bytes)),
+        Err(e) => {
+            tracing::warn!("web: cannot send an update: {e}");
+            None
+        }
+    }
+}
