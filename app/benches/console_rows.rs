@@ -46,7 +46,7 @@ fn main() {
     let mut h = Harness::builder()
         .with_size([1600.0, 1000.0])
         .wgpu()
-        .build_eframe(move |cc| ConsoleApp::new(cc, config));
+        .build_eframe(move |cc| ConsoleApp::new(cc, config, None));
     let began = Instant::now();
     let mut clock = 0.0;
     println!(

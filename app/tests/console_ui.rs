@@ -2,7 +2,7 @@
 //! (lavapipe here): controls found by their labels, clicked, and the pipeline's state read back
 //! from what it published.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
@@ -18,76 +18,20 @@ use vader_core::record::messages::{
     CommandMessage, DeviceStateMessage, TeleopMessage, TeleopTickMessage, TransitionMessage,
 };
 use vader_core::teleop::Engagement;
-use vader_drivers::sim::campaign::{NoiseModel, PerceptionMode, paper_scene};
-use vader_drivers::sim::{Scene, SimConfig};
 use vader_record::Recording;
 use vader_ui::flow::{RunStatus, Update};
 use vader_ui::model::{ConsoleModel, PepperStatus};
 
-use vader_testkit::rig;
+mod fast_session;
 
-/// A fast session: noise perception, no live preview, simulated time 8x the wall clock.
-fn config(peppers: usize, seed: u64, gates: Gates) -> SessionConfig {
-    SessionConfig {
-        rig: rig(),
-        scene: Scene::generate(&paper_scene(peppers), seed).expect("a scene"),
-        sim: SimConfig::default(),
-        harvest: HarvestOptions {
-            gates,
-            ..HarvestOptions::default()
-        },
-        perception: PerceptionMode::Noise(NoiseModel::default()),
-        rate: 8.0,
-        sample_hz: 20.0,
-        feed_hz: 0.0,
-        start: false,
-        teleop: None,
-        record: None,
-        live: None,
-        devices: None,
-    }
-}
+use fast_session::{config, wait_for};
+use vader_testkit::rig;
 
 fn console(config: SessionConfig) -> Harness<'static, ConsoleApp> {
     Harness::builder()
         .with_size([1400.0, 900.0])
         .wgpu()
-        .build_eframe(move |cc| ConsoleApp::new(cc, config))
-}
-
-/// Steps the console until `done` holds for its model; panics with `what` after `seconds`.
-fn wait_for(
-    harness: &mut Harness<'_, ConsoleApp>,
-    what: &str,
-    seconds: f64,
-    done: impl Fn(&ConsoleModel) -> bool,
-) {
-    let began = Instant::now();
-    loop {
-        harness.step();
-        if done(harness.state().model()) {
-            return;
-        }
-        let m = harness.state().model();
-        assert!(
-            began.elapsed().as_secs_f64() < seconds,
-            "waited {seconds} s for {what}; the console is in {} ({:?}), the arms {:?}, last log: {:?}",
-            m.phase.0,
-            m.run,
-            m.live.as_ref().map(|l| l
-                .arms
-                .iter()
-                .map(|a| (a.motion, a.joints[0]))
-                .collect::<Vec<_>>()),
-            m.log
-                .iter()
-                .rev()
-                .take(6)
-                .map(|e| &e.text)
-                .collect::<Vec<_>>()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+        .build_eframe(move |cc| ConsoleApp::new(cc, config, None))
 }
 
 fn click(harness: &mut Harness<'_, ConsoleApp>, label: &str) {

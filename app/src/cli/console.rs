@@ -13,8 +13,8 @@ use vader_drivers::sim::{Scene, SimConfig};
 
 use super::campaign::{PerceptionArg, RuleArg, perception_mode};
 use super::perception;
-use crate::console::teleop::{self, TeleopConfig};
 use crate::console::app::settings_of;
+use crate::console::teleop::{self, TeleopConfig};
 use crate::console::{self, SessionConfig};
 use crate::web::{ClientFiles, Tokens, WebConfig, WebServer};
 use vader_ui::model::ConsoleModel;

@@ -57,14 +57,19 @@ pub async fn serve(
     let presented = http::query_value(&head.query, "token").unwrap_or("");
     let Some(rights) = shared.tokens.rights(presented) else {
         tracing::warn!("web: {peer} presented a wrong token: refused");
-        let _ = http::refuse(stream, &head, "401 Unauthorized", "a wrong or missing token").await;
+        let _ = http::refuse(
+            stream,
+            &head,
+            "401 Unauthorized",
+            "a wrong or missing token",
+        )
+        .await;
         return;
     };
     let config = WebSocketConfig::default()
         .max_message_size(Some(MAX_SOCKET_MESSAGE))
         .max_frame_size(Some(MAX_SOCKET_MESSAGE));
-    let mut socket = match tokio_tungstenite::accept_async_with_config(stream, Some(config)).await
-    {
+    let mut socket = match tokio_tungstenite::accept_async_with_config(stream, Some(config)).await {
         Ok(socket) => socket,
         Err(e) => {
             tracing::debug!("web: {peer}: no WebSocket: {e}");
@@ -76,7 +81,9 @@ pub async fn serve(
     let (id, catch_up) = match joined {
         Ok(joined) => joined,
         Err(refusal) => {
-            let _ = socket.close(Some(close(CloseCode::Again, &refusal.to_string()))).await;
+            let _ = socket
+                .close(Some(close(CloseCode::Again, &refusal.to_string())))
+                .await;
             return;
         }
     };

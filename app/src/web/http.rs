@@ -161,11 +161,7 @@ pub fn query_value<'a>(query: &'a str, key: &str) -> Option<&'a str> {
 }
 
 /// Answers `head` (already peeked) from `files`, and closes.
-pub async fn serve_file(
-    mut stream: TcpStream,
-    head: &Head,
-    files: &ClientFiles,
-) -> io::Result<()> {
+pub async fn serve_file(mut stream: TcpStream, head: &Head, files: &ClientFiles) -> io::Result<()> {
     let mut consumed = vec![0u8; head.len];
     stream.read_exact(&mut consumed).await?;
     let (status, kind, body, gzipped): (&str, &str, &[u8], bool) =
@@ -224,7 +220,8 @@ mod tests {
 
     #[test]
     fn a_head_is_read_whole_or_not_at_all() {
-        let request = b"GET /ws?token=abc&x=1 HTTP/1.1\r\nHost: robot\r\nAccept-Encoding: gzip, br\r\n\r\n";
+        let request =
+            b"GET /ws?token=abc&x=1 HTTP/1.1\r\nHost: robot\r\nAccept-Encoding: gzip, br\r\n\r\n";
         assert_eq!(parse(&request[..20]).unwrap(), None);
         let head = parse(request).unwrap().unwrap();
         assert_eq!(head.len, request.len());

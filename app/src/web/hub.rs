@@ -194,7 +194,10 @@ impl Hub {
         if self.model.admissible(Command::Pause).is_ok() {
             commander.note(
                 Level::Warn,
-                format!("{} lost its link while commanding ({why}): pausing", gone.name),
+                format!(
+                    "{} lost its link while commanding ({why}): pausing",
+                    gone.name
+                ),
             );
             commander.command(Command::Pause);
         } else {
@@ -218,7 +221,7 @@ impl Hub {
             && let Some(at) = self.in_flight.iter().position(|f| f.command == *command)
             && let Some(done) = self.in_flight.remove(at)
         {
-            let outcome = result.clone().map_err(|refusal| refusal.to_string());
+            let outcome = result.map_err(|refusal| refusal.to_string());
             self.reply(done.browser, done.id, outcome);
         }
         let message = ServerMessage::Update(update.clone());

@@ -46,7 +46,7 @@ enum Fed {
     /// An update of the session.
     Update(Update),
     /// A new session begins: browsers start again from this model.
-    Begin(ConsoleModel),
+    Begin(Box<ConsoleModel>),
 }
 
 /// What the server needs of a running session to command it.
@@ -218,7 +218,7 @@ impl WebServer {
     /// A new session begins (the next row): every browser starts again from `fresh`, after the
     /// old session's updates already queued and before the new one's.
     pub fn begin(&self, fresh: ConsoleModel) {
-        let _ = self.updates.send(Fed::Begin(fresh));
+        let _ = self.updates.send(Fed::Begin(Box::new(fresh)));
     }
 
     /// Commands go to `commander` from now on.
@@ -267,7 +267,7 @@ async fn fan_out(
         tokio::select! {
             update = updates.recv() => match update {
                 Some(Fed::Update(update)) => lock(&hub).publish(update),
-                Some(Fed::Begin(fresh)) => lock(&hub).begin(fresh),
+                Some(Fed::Begin(fresh)) => lock(&hub).begin(*fresh),
                 None => return,
             },
             _ = expire.tick() => lock(&hub).expire(std::time::Instant::now()),

@@ -152,6 +152,11 @@ impl Client {
     }
 
     /// The model, once welcomed.
+    pub fn model(&self) -> Option<&ConsoleModel> {
+        self.model.as_ref()
+    }
+
+    /// The same, to change (the panels' settings, the browser's own log lines).
     pub fn model_mut(&mut self) -> Option<&mut ConsoleModel> {
         self.model.as_mut()
     }

@@ -1,0 +1,158 @@
+//! The web console's server against WebSocket clients: the desktop console runs a simulated
+//! session with `--web-listen`'s server attached, and each "browser" here is a real WebSocket
+//! client over loopback folding what it receives with the web console's own client logic
+//! (`vader_web::client::Client`). Tokens, control, commands reaching the harvester, bad input
+//! and a lost commanding link.
+
+mod web_support;
+
+use std::time::Duration;
+
+use vader_core::harvest::{Command, Gates, Phase};
+use vader_ui::action::Action;
+use vader_ui::flow::RunStatus;
+use vader_ui::remote::{ClientMessage, Rights};
+use web_support::{Browser, WebSession, phase_of};
+
+#[test]
+fn a_wrong_or_missing_token_gets_a_401_and_nothing_else() {
+    let session = WebSession::start(Gates::None);
+    for query in ["?token=not-the-token", "", "?token="] {
+        match Browser::try_connect(session.addr(), query) {
+            Err(status) => assert_eq!(status, 401, "{query:?}"),
+            Ok(_) => panic!("{query:?} was let in"),
+        }
+    }
+    assert_eq!(session.web.browsers(), 0);
+}
+
+#[test]
+fn a_viewing_token_sees_the_session_but_commands_nothing() {
+    let mut session = WebSession::start(Gates::Targets);
+    let mut viewer = Browser::connect(session.addr(), &session.tokens.view);
+    viewer.wait("the welcome", |b| b.client.welcome().is_some());
+    assert_eq!(viewer.client.welcome().unwrap().rights, Rights::View);
+    let refused = viewer.ask(ClientMessage::TakeControl { id: 1 });
+    assert!(refused.unwrap_err().contains("may only view"));
+    let refused = viewer.ask(ClientMessage::Act {
+        id: 2,
+        action: Action::Start,
+    });
+    assert!(refused.unwrap_err().contains("may only view"));
+    let refused = viewer.ask(ClientMessage::Act {
+        id: 3,
+        action: Action::Command(Command::EStop),
+    });
+    assert!(refused.is_err(), "a viewer's e-stop is refused too");
+    session.step_for(Duration::from_millis(300));
+    assert_eq!(session.run(), RunStatus::Ready, "nothing started");
+}
+
+#[test]
+fn one_browser_commands_at_a_time_and_its_approve_abort_and_estop_take_effect() {
+    let mut session = WebSession::start(Gates::Targets);
+    let mut first = Browser::connect(session.addr(), &session.tokens.command);
+    let mut second = Browser::connect(session.addr(), &session.tokens.command);
+    first.wait("the welcome", |b| b.client.welcome().is_some());
+    second.wait("the welcome", |b| b.client.welcome().is_some());
+    assert_eq!(first.ask(ClientMessage::TakeControl { id: 1 }), Ok(()));
+    let first_name = first.client.welcome().unwrap().you.clone();
+    let refused = second
+        .ask(ClientMessage::TakeControl { id: 1 })
+        .unwrap_err();
+    assert!(refused.contains(&first_name), "{refused}");
+    second.wait("who commands", |b| {
+        b.client.control().holder.as_deref() == Some(first_name.as_str())
+    });
+    let not_holding = second.ask(ClientMessage::Act {
+        id: 2,
+        action: Action::Command(Command::Pause),
+    });
+    assert!(not_holding.unwrap_err().contains(&first_name));
+
+    assert_eq!(first.act(Action::Start), Ok(()));
+    first.wait_long("a target awaiting approval", |b| {
+        b.model().is_some_and(|m| m.awaiting.is_some())
+    });
+    assert_eq!(first.act(Action::Command(Command::Approve)), Ok(()));
+    first.wait_long("the harvest past its gate", |b| {
+        b.model()
+            .is_some_and(|m| m.awaiting.is_none() && m.run == RunStatus::Running)
+    });
+    assert_eq!(first.act(Action::Command(Command::Abort)), Ok(()));
+    // The e-stop from a browser that may command but does not hold control.
+    assert_eq!(second.act(Action::Command(Command::EStop)), Ok(()));
+    second.wait_long("the e-stop latched", |b| {
+        phase_of(b) == Some(Phase::EStopped)
+    });
+    session.wait("the desktop console in e-stop", |m| {
+        m.phase.0 == Phase::EStopped
+    });
+    let logged = session.log_texts();
+    for said in [
+        "took control",
+        ": Start",
+        ": approve",
+        ": abort",
+        ": e-stop",
+    ] {
+        assert!(
+            logged
+                .iter()
+                .any(|l| l.contains("browser") && l.contains(said)),
+            "the log says who sent {said:?}: {logged:?}"
+        );
+    }
+}
+
+#[test]
+fn bad_input_is_refused_and_changes_nothing() {
+    let mut session = WebSession::start(Gates::Targets);
+    let mut browser = Browser::connect(session.addr(), &session.tokens.command);
+    browser.wait("the welcome", |b| b.client.welcome().is_some());
+    assert!(browser.garbage("{ not json").contains("not a message"));
+    assert!(
+        browser
+            .garbage(r#"{"Act":{"id":1,"action":"Fly"}}"#)
+            .contains("not a message")
+    );
+    let oversized = format!(
+        r#"{{"TakeControl":{{"id":1}}, "pad":"{}"}}"#,
+        "x".repeat(20_000)
+    );
+    assert!(browser.garbage(&oversized).contains("at most"));
+    assert!(browser.binary(&[1, 2, 3]).contains("binary"));
+    assert_eq!(browser.ask(ClientMessage::TakeControl { id: 9 }), Ok(()));
+    // Approve before Start: the console's own rule refuses it, nothing is sent.
+    let early = browser.act(Action::Command(Command::Approve)).unwrap_err();
+    assert!(early.contains("press Start first"), "{early}");
+    session.step_for(Duration::from_millis(300));
+    assert_eq!(session.run(), RunStatus::Ready);
+    // Past the socket's own limit the link is closed, with the reason.
+    let closed = browser.flood(2 * 1024 * 1024);
+    assert!(closed, "a 2 MB message closes the link");
+}
+
+#[test]
+fn losing_the_commanding_browser_pauses_the_harvest() {
+    let mut session = WebSession::start(Gates::None);
+    let mut watcher = Browser::connect(session.addr(), &session.tokens.view);
+    let mut commander = Browser::connect(session.addr(), &session.tokens.command);
+    commander.wait("the welcome", |b| b.client.welcome().is_some());
+    assert_eq!(commander.ask(ClientMessage::TakeControl { id: 1 }), Ok(()));
+    assert_eq!(commander.act(Action::Start), Ok(()));
+    commander.wait_long("the harvest under way", |b| {
+        b.model()
+            .is_some_and(|m| m.run == RunStatus::Running && m.phase.0 != Phase::Home)
+    });
+    drop(commander);
+    watcher.wait_long("the harvest paused", |b| phase_of(b) == Some(Phase::Paused));
+    watcher.wait("nobody in control", |b| b.client.control().holder.is_none());
+    let logged = session.log_texts();
+    assert!(
+        logged
+            .iter()
+            .any(|l| l.contains("lost its link while commanding")),
+        "{logged:?}"
+    );
+}

@@ -1,0 +1,283 @@
+//! What the web console's tests share: a desktop console on a fast simulated session with the
+//! web server attached, and a "browser": a WebSocket client over loopback that folds what it
+//! receives with the web console's own client logic and says what became of what it sent.
+
+use std::net::{SocketAddr, TcpStream};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use egui_kittest::Harness;
+use tokio_tungstenite::tungstenite::stream::MaybeTlsStream;
+use tokio_tungstenite::tungstenite::{self, Message, WebSocket};
+use vader_app::console::ConsoleApp;
+use vader_app::console::app::settings_of;
+use vader_app::web::{ClientFiles, Tokens, WebConfig, WebServer};
+use vader_core::harvest::{Gates, Phase};
+use vader_ui::action::Action;
+use vader_ui::flow::RunStatus;
+use vader_ui::model::ConsoleModel;
+use vader_ui::remote::{ClientMessage, Rights, Served, ServerMessage, Welcome, decode};
+use vader_web::client::Client;
+
+#[path = "../fast_session/mod.rs"]
+mod fast_session;
+
+/// How long a test waits for what is quick (a reply, a welcome), s.
+const SHORT: f64 = 10.0;
+/// How long a test waits for what the harvest must do first, s.
+const LONG: f64 = 90.0;
+
+/// The web console's files as the server needs them to start; the protocol tests fetch none.
+fn placeholder_files() -> ClientFiles {
+    let dir = std::env::temp_dir().join(format!("vader-web-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for file in ["index.html", "vader_web.js", "vader_web_bg.wasm"] {
+        std::fs::write(dir.join(file), file).unwrap();
+    }
+    ClientFiles::load(&dir).unwrap()
+}
+
+/// A desktop console on a fast session, served on a free loopback port.
+pub struct WebSession {
+    harness: Harness<'static, ConsoleApp>,
+    /// The server.
+    pub web: Arc<WebServer>,
+    /// Its tokens.
+    pub tokens: Tokens,
+}
+
+impl WebSession {
+    /// A session stopping at `gates`, not started.
+    pub fn start(gates: Gates) -> WebSession {
+        let config = fast_session::config(3, 7, gates);
+        let rig = vader_testkit::rig();
+        let tokens = Tokens {
+            view: "view-token-1234".into(),
+            command: "command-token-5678".into(),
+        };
+        let settings = settings_of(&config.harvest);
+        let assets = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets");
+        let welcome = Welcome {
+            you: String::new(),
+            rights: Rights::View,
+            served: Served::Live,
+            rig_toml: std::fs::read_to_string(format!("{assets}/rig.toml")).unwrap(),
+            urdf: std::fs::read_to_string(format!("{assets}/robot/xarm7.urdf")).unwrap(),
+            settings,
+            same_pepper: config.harvest.same_pepper,
+        };
+        let web = WebServer::start(WebConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+            tokens: tokens.clone(),
+            files: placeholder_files(),
+            welcome,
+            model: ConsoleModel::new(Arc::new(rig), settings, config.harvest.same_pepper),
+        })
+        .expect("the web server starts");
+        let served = web.clone();
+        let harness = Harness::builder()
+            .with_size([1400.0, 900.0])
+            .wgpu()
+            .build_eframe(move |cc| ConsoleApp::new(cc, config, Some(served)));
+        WebSession {
+            harness,
+            web,
+            tokens,
+        }
+    }
+
+    /// Where browsers connect.
+    pub fn addr(&self) -> SocketAddr {
+        self.web.addr()
+    }
+
+    /// Steps the desktop console for `time`.
+    pub fn step_for(&mut self, time: Duration) {
+        let until = Instant::now() + time;
+        while Instant::now() < until {
+            self.harness.step();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Where the desktop console's run stands now.
+    pub fn run(&mut self) -> RunStatus {
+        self.harness.step();
+        self.harness.state().model().run.clone()
+    }
+
+    /// Steps the desktop console until its model shows `done`.
+    pub fn wait(&mut self, what: &str, done: impl Fn(&ConsoleModel) -> bool) {
+        fast_session::wait_for(&mut self.harness, what, SHORT, done);
+    }
+
+    /// Every line of the desktop console's log.
+    pub fn log_texts(&mut self) -> Vec<String> {
+        self.harness.step();
+        let log = &self.harness.state().model().log;
+        log.iter().map(|e| e.text.clone()).collect()
+    }
+}
+
+/// A browser's phase, once welcomed.
+pub fn phase_of(browser: &Browser) -> Option<Phase> {
+    browser.model().map(|m| m.phase.0)
+}
+
+/// A WebSocket client with the web console's client logic.
+pub struct Browser {
+    socket: WebSocket<MaybeTlsStream<TcpStream>>,
+    /// What it knows of the session.
+    pub client: Client,
+    replies: Vec<(u64, Result<(), String>)>,
+    refusals: Vec<String>,
+    closed: bool,
+    next_id: u64,
+}
+
+impl Browser {
+    /// Connects with the query `query` (`?token=...`), or the HTTP status it was refused with.
+    pub fn try_connect(addr: SocketAddr, query: &str) -> Result<Browser, u16> {
+        let url = format!("ws://{addr}/ws{query}");
+        match tungstenite::connect(url.as_str()) {
+            Ok((socket, _)) => {
+                if let MaybeTlsStream::Plain(tcp) = socket.get_ref() {
+                    tcp.set_read_timeout(Some(Duration::from_millis(50)))
+                        .unwrap();
+                }
+                Ok(Browser {
+                    socket,
+                    client: Client::new(),
+                    replies: Vec::new(),
+                    refusals: Vec::new(),
+                    closed: false,
+                    next_id: 1000,
+                })
+            }
+            Err(tungstenite::Error::Http(response)) => Err(response.status().as_u16()),
+            Err(e) => panic!("cannot reach {url}: {e}"),
+        }
+    }
+
+    /// Connects with `token`.
+    pub fn connect(addr: SocketAddr, token: &str) -> Browser {
+        Browser::try_connect(addr, &format!("?token={token}")).expect("the token is taken")
+    }
+
+    /// Its model, once welcomed.
+    pub fn model(&self) -> Option<&ConsoleModel> {
+        self.client.model()
+    }
+
+    /// Reads what came, for at most a read timeout.
+    fn pump(&mut self) {
+        match self.socket.read() {
+            Ok(Message::Binary(bytes)) => {
+                let message = decode(&bytes).expect("the server's messages decode");
+                match &message {
+                    ServerMessage::Reply { id, outcome } => {
+                        self.replies.push((*id, outcome.clone()))
+                    }
+                    ServerMessage::Refused(why) => self.refusals.push(why.clone()),
+                    _ => {}
+                }
+                self.client.receive(message).expect("the client takes it");
+            }
+            Ok(Message::Close(_)) => self.closed = true,
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(_) => self.closed = true,
+        }
+    }
+
+    fn wait_for(&mut self, what: &str, seconds: f64, done: impl Fn(&Browser) -> bool) {
+        let began = Instant::now();
+        while !done(self) {
+            assert!(!self.closed, "the link closed while waiting for {what}");
+            assert!(
+                began.elapsed().as_secs_f64() < seconds,
+                "waited {seconds} s for {what}; the browser sees {:?}, last log: {:?}",
+                phase_of(self),
+                self.model().map(|m| m
+                    .log
+                    .iter()
+                    .rev()
+                    .take(5)
+                    .map(|l| l.text.clone())
+                    .collect::<Vec<_>>())
+            );
+            self.pump();
+        }
+    }
+
+    /// Reads until `done` holds (quick things).
+    pub fn wait(&mut self, what: &str, done: impl Fn(&Browser) -> bool) {
+        self.wait_for(what, SHORT, done);
+    }
+
+    /// Reads until `done` holds (what the harvest must get to first).
+    pub fn wait_long(&mut self, what: &str, done: impl Fn(&Browser) -> bool) {
+        self.wait_for(what, LONG, done);
+    }
+
+    fn send_text(&mut self, text: String) {
+        self.socket
+            .send(Message::text(text))
+            .expect("the link takes it");
+    }
+
+    /// Sends `message` as is (not through the client's own checks) and waits for its reply.
+    pub fn ask(&mut self, message: ClientMessage) -> Result<(), String> {
+        let id = message.id();
+        self.replies.retain(|(i, _)| *i != id);
+        self.send_text(serde_json::to_string(&message).unwrap());
+        self.wait(&format!("the reply to #{id}"), |b| {
+            b.replies.iter().any(|(i, _)| *i == id)
+        });
+        let at = self.replies.iter().position(|(i, _)| *i == id).unwrap();
+        self.replies.remove(at).1
+    }
+
+    /// Sends `action` and waits for its reply.
+    pub fn act(&mut self, action: Action) -> Result<(), String> {
+        self.next_id += 1;
+        self.ask(ClientMessage::Act {
+            id: self.next_id,
+            action,
+        })
+    }
+
+    /// Sends `text` and returns the refusal it got.
+    pub fn garbage(&mut self, text: &str) -> String {
+        let before = self.refusals.len();
+        self.send_text(text.to_string());
+        self.wait("a refusal", |b| b.refusals.len() > before);
+        self.refusals[before].clone()
+    }
+
+    /// Sends `bytes` as a binary message and returns the refusal it got.
+    pub fn binary(&mut self, bytes: &[u8]) -> String {
+        let before = self.refusals.len();
+        self.socket
+            .send(Message::binary(bytes.to_vec()))
+            .expect("the link takes it");
+        self.wait("a refusal", |b| b.refusals.len() > before);
+        self.refusals[before].clone()
+    }
+
+    /// Sends a message of `len` bytes; whether the server closed the link within a while.
+    pub fn flood(&mut self, len: usize) -> bool {
+        if self.socket.send(Message::text("x".repeat(len))).is_err() {
+            return true;
+        }
+        let began = Instant::now();
+        while !self.closed && began.elapsed() < Duration::from_secs_f64(SHORT) {
+            self.pump();
+        }
+        self.closed
+    }
+}
