@@ -12,6 +12,7 @@ use vader_core::harvest::{Command, Gates, Phase};
 use vader_ui::action::Action;
 use vader_ui::flow::RunStatus;
 use vader_ui::remote::{ClientMessage, Rights};
+use web_support::chromium::Chromium;
 use web_support::{Browser, WebSession, phase_of};
 
 #[test]
@@ -155,4 +156,71 @@ fn losing_the_commanding_browser_pauses_the_harvest() {
             .any(|l| l.contains("lost its link while commanding")),
         "{logged:?}"
     );
+}
+
+/// Distinct colours (at 5 bits a channel) and the luminance's spread over `region` of `shot`
+/// (x0, y0, x1, y1, pixels): a blank or uniform panel has few and none.
+fn texture(shot: &image::RgbImage, region: [u32; 4]) -> (usize, f64) {
+    let [x0, y0, x1, y1] = region;
+    let mut colours = std::collections::HashSet::new();
+    let mut lum = Vec::new();
+    for y in y0..y1.min(shot.height()) {
+        for x in x0..x1.min(shot.width()) {
+            let [r, g, b] = shot.get_pixel(x, y).0;
+            colours.insert((r >> 3, g >> 3, b >> 3));
+            lum.push(0.299 * r as f64 + 0.587 * g as f64 + 0.114 * b as f64);
+        }
+    }
+    let mean = lum.iter().sum::<f64>() / lum.len().max(1) as f64;
+    let var = lum.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / lum.len().max(1) as f64;
+    (colours.len(), var.sqrt())
+}
+
+#[test]
+fn a_real_browser_shows_the_session_and_its_clicks_reach_the_harvester() {
+    let mut session = WebSession::serving_the_client(Gates::Targets);
+    let chromium = Chromium::launch();
+    let mut page = chromium.page();
+    page.open(&format!(
+        "http://{}/?token={}",
+        session.addr(),
+        session.tokens.command
+    ));
+    page.wait("the console's first frames", 60.0, |s| {
+        s["frames"].as_u64() > Some(3)
+    });
+    page.wait("a live frame in each feed", 60.0, |s| s["feeds"] == 2);
+    let shot = page.screenshot();
+    // The first feed, top left, and the 3D view in the middle (the panels' default sizes).
+    for (what, region) in [
+        ("feed", [20, 120, 420, 300]),
+        ("3D view", [480, 160, 1040, 500]),
+    ] {
+        let (colours, spread) = texture(&shot, region);
+        assert!(
+            colours > 60 && spread > 8.0,
+            "the {what} looks blank: {colours} colours, spread {spread:.1}"
+        );
+    }
+    let desktop_phase = session.model().phase.0.to_string();
+    let shown = page.wait("the phase", 10.0, |s| s["phase"].is_string());
+    assert_eq!(shown["phase"], desktop_phase.as_str());
+
+    page.click("Take control", 10.0);
+    page.wait("control", 10.0, |s| s["holding"] == true);
+    page.click("Start", 10.0);
+    session.wait_long("a target at its gate", |m| m.awaiting.is_some());
+    page.click("Approve", 20.0);
+    session.wait_long("the approval taken", |m| {
+        m.log.iter().any(|l| l.text == "approve: taken")
+    });
+    page.click("Abort", 60.0);
+    session.wait_long("the abort taken", |m| {
+        m.log.iter().any(|l| l.text == "abort: taken")
+    });
+    page.click("E-STOP", 10.0);
+    session.wait("the e-stop latched", |m| m.phase.0 == Phase::EStopped);
+    page.wait("the page in e-stop", 10.0, |s| {
+        s["phase"] == Phase::EStopped.to_string().as_str()
+    });
 }

@@ -19,6 +19,7 @@ use vader_ui::model::ConsoleModel;
 use vader_ui::remote::{ClientMessage, Rights, Served, ServerMessage, Welcome, decode};
 use vader_web::client::Client;
 
+pub mod chromium;
 #[path = "../fast_session/mod.rs"]
 mod fast_session;
 
@@ -47,9 +48,23 @@ pub struct WebSession {
 }
 
 impl WebSession {
-    /// A session stopping at `gates`, not started.
+    /// A session stopping at `gates`, not started, served with placeholders for the client's
+    /// files (the protocol's tests fetch none).
     pub fn start(gates: Gates) -> WebSession {
-        let config = fast_session::config(3, 7, gates);
+        WebSession::serving(gates, placeholder_files(), 0.0)
+    }
+
+    /// The same, serving the client `./setup` built, with live camera frames at 2 Hz.
+    pub fn serving_the_client(gates: Gates) -> WebSession {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../.deps/web");
+        let files = ClientFiles::load(std::path::Path::new(dir))
+            .unwrap_or_else(|e| panic!("{e} (the test command runs it first)"));
+        WebSession::serving(gates, files, 2.0)
+    }
+
+    fn serving(gates: Gates, files: ClientFiles, feed_hz: f64) -> WebSession {
+        let mut config = fast_session::config(3, 7, gates);
+        config.feed_hz = feed_hz;
         let rig = vader_testkit::rig();
         let tokens = Tokens {
             view: "view-token-1234".into(),
@@ -69,7 +84,7 @@ impl WebSession {
         let web = WebServer::start(WebConfig {
             listen: SocketAddr::from(([127, 0, 0, 1], 0)),
             tokens: tokens.clone(),
-            files: placeholder_files(),
+            files,
             welcome,
             model: ConsoleModel::new(Arc::new(rig), settings, config.harvest.same_pepper),
         })
@@ -109,6 +124,17 @@ impl WebSession {
     /// Steps the desktop console until its model shows `done`.
     pub fn wait(&mut self, what: &str, done: impl Fn(&ConsoleModel) -> bool) {
         fast_session::wait_for(&mut self.harness, what, SHORT, done);
+    }
+
+    /// The same, for what the harvest must get to first.
+    pub fn wait_long(&mut self, what: &str, done: impl Fn(&ConsoleModel) -> bool) {
+        fast_session::wait_for(&mut self.harness, what, LONG, done);
+    }
+
+    /// The desktop console's model now.
+    pub fn model(&mut self) -> &ConsoleModel {
+        self.harness.step();
+        self.harness.state().model()
     }
 
     /// Every line of the desktop console's log.

@@ -8,6 +8,7 @@ use vader_core::harvest::{Command, Phase};
 use crate::action::Action;
 use crate::flow::RunStatus;
 use crate::model::{ConsoleModel, approval_label};
+use crate::placed::place;
 
 /// The key that presses the e-stop from anywhere in the console.
 pub const E_STOP_KEY: egui::Key = egui::Key::Escape;
@@ -37,6 +38,7 @@ fn button_for(
         button = button.fill(fill);
     }
     let response = ui.add_enabled(admissible.is_ok(), button);
+    place(ui, label, &response);
     let response = match admissible {
         Err(why) => response.on_disabled_hover_text(why.to_string()),
         Ok(()) => response,
@@ -75,8 +77,9 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         )
         .fill(egui::Color32::from_rgb(200, 20, 20))
         .min_size(egui::vec2(120.0, 36.0));
-        if ui
-            .add(e_stop)
+        let e_stop = ui.add(e_stop);
+        place(ui, "E-STOP", &e_stop);
+        if e_stop
             .on_hover_text("stops both arms and the platform at once (Esc)")
             .clicked()
         {
@@ -93,6 +96,7 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
             model.run == RunStatus::Ready,
             egui::Button::new("Start").min_size(egui::vec2(84.0, 28.0)),
         );
+        place(ui, "Start", &start);
         let start = match &model.run {
             RunStatus::Ready => start,
             RunStatus::Running => start.on_disabled_hover_text("the harvest is running"),

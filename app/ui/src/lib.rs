@@ -13,6 +13,7 @@ pub mod controls;
 pub mod feeds;
 pub mod flow;
 pub mod model;
+pub mod placed;
 pub mod remote;
 pub mod render;
 pub mod scene3d;

@@ -71,6 +71,7 @@ impl ConsoleView {
     /// Draws every panel over `model` and returns what the operator asked for this frame (in
     /// [`Mode::Watch`] the bar commands nothing; the settings panel still says what changed).
     pub fn show(&mut self, ui: &mut egui::Ui, model: &mut ConsoleModel, mode: Mode) -> Vec<Action> {
+        crate::placed::forget(ui.ctx());
         let mut actions = Vec::new();
         let live = mode == Mode::Live;
         egui::Panel::top("controls").show(ui, |ui| {

@@ -2,8 +2,10 @@
 //! commands (with take and release), over `vader_ui`'s panels, the same as the desktop's. Each
 //! frame takes what the server sent and returns what to send it.
 
+use serde::Serialize;
 use vader_core::harvest::Command;
 use vader_ui::action::Action;
+use vader_ui::placed::{PlacedButton, place};
 use vader_ui::remote::{ClientMessage, Rights, ServerMessage, WireError};
 use vader_ui::view::ConsoleView;
 
@@ -14,10 +16,33 @@ const WARN: egui::Color32 = egui::Color32::from_rgb(230, 160, 60);
 /// The e-stop's colour (as on the desktop bar).
 const STOP: egui::Color32 = egui::Color32::from_rgb(200, 40, 40);
 
+/// What the page shows now, for a browser's automation (see `vader_ui::placed`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Shown {
+    /// `connecting`, `open` or why it closed.
+    pub link: String,
+    /// This browser's name, once welcomed.
+    pub you: Option<String>,
+    /// Who commands, by name.
+    pub holder: Option<String>,
+    /// Whether this browser commands.
+    pub holding: bool,
+    /// The phase the panels show, as the console names it.
+    pub phase: Option<String>,
+    /// Frames drawn with the session's model.
+    pub frames: u64,
+    /// Cameras whose frame the feeds show.
+    pub feeds: usize,
+    /// Every labelled button of the frame just drawn.
+    pub buttons: Vec<PlacedButton>,
+}
+
 /// The client and the panels it draws.
 pub struct WebConsole {
     client: Client,
     view: Option<(u64, ConsoleView)>,
+    placed: Vec<PlacedButton>,
+    frames: u64,
 }
 
 impl Default for WebConsole {
@@ -32,6 +57,30 @@ impl WebConsole {
         WebConsole {
             client: Client::new(),
             view: None,
+            placed: Vec::new(),
+            frames: 0,
+        }
+    }
+
+    /// What the page shows now.
+    pub fn shown(&self) -> Shown {
+        let link = match self.client.link() {
+            Link::Connecting => "connecting".to_string(),
+            Link::Open => "open".to_string(),
+            Link::Closed(why) => why.clone(),
+        };
+        Shown {
+            link,
+            you: self.client.welcome().map(|w| w.you.clone()),
+            holder: self.client.control().holder.clone(),
+            holding: self.client.holds_control(),
+            phase: self.client.model().map(|m| m.phase.0.to_string()),
+            feeds: self
+                .client
+                .model()
+                .map_or(0, |m| m.feeds.iter().flatten().count()),
+            frames: self.frames,
+            buttons: self.placed.clone(),
         }
     }
 
@@ -59,9 +108,11 @@ impl WebConsole {
         render: Option<&egui_wgpu::RenderState>,
     ) -> Vec<ClientMessage> {
         let mut out = Vec::new();
+        vader_ui::placed::forget(ui.ctx());
         egui::Panel::top("link").show(ui, |ui| {
             ui.horizontal(|ui| self.strip(ui, &mut out));
         });
+        self.placed = vader_ui::placed::placed(ui.ctx());
         let generation = self.client.generation();
         let mode = self.client.mode();
         let Some(model) = self.client.model_mut() else {
@@ -77,6 +128,8 @@ impl WebConsole {
             return out;
         };
         let actions = view.show(ui, model, mode);
+        self.frames += 1;
+        self.placed.extend(vader_ui::placed::placed(ui.ctx()));
         out.extend(actions.into_iter().filter_map(|a| self.client.act(a)));
         out
     }
@@ -106,7 +159,9 @@ impl WebConsole {
         match (&holder, self.client.holds_control()) {
             (_, true) => {
                 ui.strong("you command the robot");
-                if ui.button("Release control").clicked() {
+                let release = ui.button("Release control");
+                place(ui, "Release control", &release);
+                if release.clicked() {
                     out.extend(self.client.release_control());
                 }
             }
@@ -115,7 +170,9 @@ impl WebConsole {
             }
             (None, false) if rights == Rights::Command => {
                 ui.label("nobody commands from a browser");
-                if ui.button("Take control").clicked() {
+                let take = ui.button("Take control");
+                place(ui, "Take control", &take);
+                if take.clicked() {
                     out.extend(self.client.take_control());
                 }
             }
@@ -137,7 +194,9 @@ impl WebConsole {
                     .color(egui::Color32::WHITE),
             )
             .fill(STOP);
-            if ui.add(estop).clicked() {
+            let estop = ui.add(estop);
+            place(ui, "E-STOP", &estop);
+            if estop.clicked() {
                 out.extend(self.client.act(Action::Command(Command::EStop)));
             }
         }

@@ -92,6 +92,18 @@ struct Page {
     socket: Socket,
 }
 
+thread_local! {
+    /// What the page showed in its latest frame, as JSON (see [`shown`]).
+    static SHOWN: RefCell<String> = const { RefCell::new(String::new()) };
+}
+
+/// What the page shows now, as JSON (`console::Shown`): the link, who commands, the phase and
+/// where each labelled button was drawn, for a browser's automation to click.
+#[wasm_bindgen]
+pub fn shown() -> String {
+    SHOWN.with(|s| s.borrow().clone())
+}
+
 impl eframe::App for Page {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let incoming: Vec<Incoming> = self.socket.inbox.borrow_mut().drain(..).collect();
@@ -103,6 +115,9 @@ impl eframe::App for Page {
         }
         for message in self.console.show(ui, frame.wgpu_render_state()) {
             self.socket.send(&message);
+        }
+        if let Ok(json) = serde_json::to_string(&self.console.shown()) {
+            SHOWN.with(|s| *s.borrow_mut() = json);
         }
     }
 }
