@@ -115,7 +115,7 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
         .arg("--sessions")
         .arg(&sessions)
         .env("DISPLAY", &x.display)
-        .env("RUST_LOG", "vader_app=info")
+        .env("RUST_LOG", "vader_app=info,vader_ui=info")
         .env("XDG_RUNTIME_DIR", &runtime)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
