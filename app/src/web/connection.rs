@@ -41,6 +41,11 @@ pub async fn serve(
     shared: Arc<Shared>,
     mut shutdown: watch::Receiver<bool>,
 ) {
+    // Commands and their replies are small messages: sent at once, not held back to be
+    // coalesced (Nagle's algorithm with delayed ACKs costs ~40 ms a round trip).
+    if let Err(e) = stream.set_nodelay(true) {
+        tracing::debug!("web: {peer}: {e}");
+    }
     let head = match http::peek_head(&stream).await {
         Ok(head) => head,
         Err(e) => {

@@ -170,6 +170,8 @@ impl Browser {
                 if let MaybeTlsStream::Plain(tcp) = socket.get_ref() {
                     tcp.set_read_timeout(Some(Duration::from_millis(50)))
                         .unwrap();
+                    // As browsers do for their WebSockets.
+                    tcp.set_nodelay(true).unwrap();
                 }
                 Ok(Browser {
                     socket,
