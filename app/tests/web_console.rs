@@ -11,7 +11,8 @@ use std::time::Duration;
 use vader_core::harvest::{Command, Gates, Phase};
 use vader_ui::action::Action;
 use vader_ui::flow::RunStatus;
-use vader_ui::remote::{ClientMessage, Rights};
+use vader_ui::model::Inadmissible;
+use vader_ui::remote::{ClientMessage, Refusal, Rights};
 use web_support::chromium::Chromium;
 use web_support::{Browser, WebSession, phase_of};
 
@@ -33,18 +34,22 @@ fn a_viewing_token_sees_the_session_but_commands_nothing() {
     let mut viewer = Browser::connect(session.addr(), &session.tokens.view);
     viewer.wait("the welcome", |b| b.client.welcome().is_some());
     assert_eq!(viewer.client.welcome().unwrap().rights, Rights::View);
-    let refused = viewer.ask(ClientMessage::TakeControl { id: 1 });
-    assert!(refused.unwrap_err().contains("may only view"));
-    let refused = viewer.ask(ClientMessage::Act {
+    let view_only = Err(Refusal::ViewOnly);
+    assert_eq!(viewer.ask(ClientMessage::TakeControl { id: 1 }), view_only);
+    let start = ClientMessage::Act {
         id: 2,
         action: Action::Start,
-    });
-    assert!(refused.unwrap_err().contains("may only view"));
-    let refused = viewer.ask(ClientMessage::Act {
+    };
+    assert_eq!(viewer.ask(start), view_only);
+    let estop = ClientMessage::Act {
         id: 3,
         action: Action::Command(Command::EStop),
-    });
-    assert!(refused.is_err(), "a viewer's e-stop is refused too");
+    };
+    assert_eq!(
+        viewer.ask(estop),
+        view_only,
+        "a viewer's e-stop is refused too"
+    );
     session.step_for(Duration::from_millis(300));
     assert_eq!(session.run(), RunStatus::Ready, "nothing started");
 }
@@ -58,18 +63,12 @@ fn one_browser_commands_at_a_time_and_its_approve_abort_and_estop_take_effect() 
     second.wait("the welcome", |b| b.client.welcome().is_some());
     assert_eq!(first.ask(ClientMessage::TakeControl { id: 1 }), Ok(()));
     let first_name = first.client.welcome().unwrap().you.clone();
-    let refused = second
-        .ask(ClientMessage::TakeControl { id: 1 })
-        .unwrap_err();
-    assert!(refused.contains(&first_name), "{refused}");
+    let held = Err(Refusal::HeldBy(first_name.clone()));
+    assert_eq!(second.ask(ClientMessage::TakeControl { id: 1 }), held);
     second.wait("who commands", |b| {
         b.client.control().holder.as_deref() == Some(first_name.as_str())
     });
-    let not_holding = second.ask(ClientMessage::Act {
-        id: 2,
-        action: Action::Command(Command::Pause),
-    });
-    assert!(not_holding.unwrap_err().contains(&first_name));
+    assert_eq!(second.act(Action::Command(Command::Pause)), held);
 
     assert_eq!(first.act(Action::Start), Ok(()));
     first.wait_long("a target awaiting approval", |b| {
@@ -111,22 +110,27 @@ fn bad_input_is_refused_and_changes_nothing() {
     let mut session = WebSession::start(Gates::Targets);
     let mut browser = Browser::connect(session.addr(), &session.tokens.command);
     browser.wait("the welcome", |b| b.client.welcome().is_some());
-    assert!(browser.garbage("{ not json").contains("not a message"));
-    assert!(
-        browser
-            .garbage(r#"{"Act":{"id":1,"action":"Fly"}}"#)
-            .contains("not a message")
-    );
+    assert!(matches!(
+        browser.garbage("{ not json"),
+        Refusal::NotAMessage(_)
+    ));
+    let unknown = browser.garbage(r#"{"Act":{"id":1,"action":"Fly"}}"#);
+    assert!(matches!(unknown, Refusal::NotAMessage(_)), "{unknown:?}");
     let oversized = format!(
         r#"{{"TakeControl":{{"id":1}}, "pad":"{}"}}"#,
         "x".repeat(20_000)
     );
-    assert!(browser.garbage(&oversized).contains("at most"));
-    assert!(browser.binary(&[1, 2, 3]).contains("binary"));
+    let bytes = oversized.len();
+    assert_eq!(browser.garbage(&oversized), Refusal::TooLong { bytes });
+    assert_eq!(browser.binary(&[1, 2, 3]), Refusal::Binary { bytes: 3 });
     assert_eq!(browser.ask(ClientMessage::TakeControl { id: 9 }), Ok(()));
     // Approve before Start: the console's own rule refuses it, nothing is sent.
-    let early = browser.act(Action::Command(Command::Approve)).unwrap_err();
-    assert!(early.contains("press Start first"), "{early}");
+    let not_started = Refusal::NotNow {
+        command: Command::Approve,
+        why: Inadmissible::NotStarted.to_string(),
+    };
+    let early = browser.act(Action::Command(Command::Approve));
+    assert_eq!(early, Err(not_started));
     session.step_for(Duration::from_millis(300));
     assert_eq!(session.run(), RunStatus::Ready);
     // Past the socket's own limit the link is closed, with the reason.
@@ -190,16 +194,31 @@ fn a_real_browser_shows_the_session_and_its_clicks_reach_the_harvester() {
         s["frames"].as_u64() > Some(3)
     });
     page.wait("a live frame in each feed", 60.0, |s| s["feeds"] == 2);
-    let shot = page.screenshot();
-    // The first feed, top left, and the 3D view in the middle (the panels' default sizes).
-    for (what, region) in [
+    // The first feed, top left, and the 3D view in the middle (the panels' default sizes). A
+    // panel never drawn is one or two flat colours; the scene and the frames bring dozens.
+    let regions = [
         ("feed", [20, 120, 420, 300]),
         ("3D view", [480, 160, 1040, 500]),
-    ] {
-        let (colours, spread) = texture(&shot, region);
+    ];
+    let drawn = |shot: &image::RgbImage| {
+        regions.map(|(what, region)| {
+            let (colours, spread) = texture(shot, region);
+            (what, colours, spread, colours > 16 && spread > 8.0)
+        })
+    };
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let mut shot = page.screenshot();
+    while !drawn(&shot).iter().all(|r| r.3) && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(250));
+        shot = page.screenshot();
+    }
+    let out = std::env::temp_dir().join("vader-web-console.png");
+    shot.save(&out).unwrap();
+    for (what, colours, spread, ok) in drawn(&shot) {
         assert!(
-            colours > 60 && spread > 8.0,
-            "the {what} looks blank: {colours} colours, spread {spread:.1}"
+            ok,
+            "the {what} looks blank: {colours} colours, spread {spread:.1} (see {})",
+            out.display()
         );
     }
     let desktop_phase = session.model().phase.0.to_string();

@@ -19,7 +19,8 @@ use vader_ui::action::Action;
 use vader_ui::flow::{Level, Update};
 use vader_ui::model::ConsoleModel;
 use vader_ui::remote::{
-    ClientMessage, Control, MAX_CLIENT_MESSAGE, Rights, Served, ServerMessage, Welcome, encode,
+    ClientMessage, Control, MAX_CLIENT_MESSAGE, Refusal, Rights, Served, ServerMessage, Welcome,
+    encode,
 };
 
 use super::Commander;
@@ -221,7 +222,10 @@ impl Hub {
             && let Some(at) = self.in_flight.iter().position(|f| f.command == *command)
             && let Some(done) = self.in_flight.remove(at)
         {
-            let outcome = result.map_err(|refusal| refusal.to_string());
+            let outcome = result.map_err(|refusal| Refusal::Harvester {
+                command: done.command,
+                refusal,
+            });
             self.reply(done.browser, done.id, outcome);
         }
         let message = ServerMessage::Update(update.clone());
@@ -268,11 +272,10 @@ impl Hub {
             && now.duration_since(first.sent) > ANSWER_TIMEOUT
         {
             if let Some(late) = self.in_flight.pop_front() {
-                let why = format!(
-                    "the harvester did not answer {} within {} s",
-                    late.command,
-                    ANSWER_TIMEOUT.as_secs()
-                );
+                let why = Refusal::NoAnswer {
+                    command: late.command,
+                    seconds: ANSWER_TIMEOUT.as_secs(),
+                };
                 self.reply(late.browser, late.id, Err(why));
             }
         }
@@ -281,17 +284,13 @@ impl Hub {
     /// A text message from `browser`.
     pub fn handle(&mut self, browser: BrowserId, text: &str, now: Instant) {
         if text.len() > MAX_CLIENT_MESSAGE {
-            let why = format!(
-                "a message of {} bytes: at most {MAX_CLIENT_MESSAGE}",
-                text.len()
-            );
-            self.refuse(browser, why);
+            self.refuse(browser, Refusal::TooLong { bytes: text.len() });
             return;
         }
         let message: ClientMessage = match serde_json::from_str(text) {
             Ok(m) => m,
             Err(e) => {
-                self.refuse(browser, format!("not a message: {e}"));
+                self.refuse(browser, Refusal::NotAMessage(e.to_string()));
                 return;
             }
         };
@@ -311,24 +310,20 @@ impl Hub {
 
     /// A binary message from `browser`: the protocol has none.
     pub fn refuse_binary(&mut self, browser: BrowserId, len: usize) {
-        let why = format!("a binary message ({len} bytes): browsers send JSON text");
-        self.refuse(browser, why);
+        self.refuse(browser, Refusal::Binary { bytes: len });
     }
 
-    fn take_control(&mut self, browser: BrowserId) -> Result<(), String> {
+    fn take_control(&mut self, browser: BrowserId) -> Result<(), Refusal> {
         let rights = self.browsers.get(&browser).map(|b| b.rights);
         if self.served != Served::Live {
-            return Err("a recording takes no commands".into());
+            return Err(Refusal::Recording);
         }
         if rights != Some(Rights::Command) {
-            return Err("this browser's token may only view".into());
+            return Err(Refusal::ViewOnly);
         }
         match self.controller {
             Some(holder) if holder == browser => Ok(()),
-            Some(holder) => Err(format!(
-                "{} commands the robot; it must release control first",
-                self.name(holder).unwrap_or("another browser")
-            )),
+            Some(holder) => Err(self.held_by(holder)),
             None => {
                 self.controller = Some(browser);
                 self.send_control();
@@ -340,9 +335,9 @@ impl Hub {
         }
     }
 
-    fn release_control(&mut self, browser: BrowserId) -> Result<(), String> {
+    fn release_control(&mut self, browser: BrowserId) -> Result<(), Refusal> {
         if self.controller != Some(browser) {
-            return Err("this browser does not hold control".into());
+            return Err(Refusal::NotHolding);
         }
         self.controller = None;
         self.send_control();
@@ -361,30 +356,31 @@ impl Hub {
         id: u64,
         action: Action,
         now: Instant,
-    ) -> Result<bool, String> {
-        let Some(rights) = self.browsers.get(&browser).map(|b| b.rights) else {
-            return Err("this browser has left".into());
-        };
+    ) -> Result<bool, Refusal> {
+        let rights = self.browsers.get(&browser).map(|b| b.rights);
         if self.served != Served::Live {
-            return Err("a recording takes no commands".into());
+            return Err(Refusal::Recording);
         }
-        if rights != Rights::Command {
-            return Err("this browser's token may only view".into());
+        if rights != Some(Rights::Command) {
+            return Err(Refusal::ViewOnly);
         }
         let estop = action == Action::Command(Command::EStop);
         if self.controller != Some(browser) && !estop {
-            return Err(match self.controller.and_then(|c| self.name(c)) {
-                Some(holder) => format!("{holder} commands the robot"),
-                None => "take control first".into(),
+            return Err(match self.controller {
+                Some(holder) => self.held_by(holder),
+                None => Refusal::TakeControlFirst,
             });
         }
-        let commander = self.commander().ok_or("no session is running")?;
+        let commander = self.commander().ok_or(Refusal::NoSession)?;
         let name = self.name(browser).unwrap_or("a browser").to_string();
         match action {
             Action::Command(command) => {
                 self.model
                     .admissible(command)
-                    .map_err(|why| format!("{command}: {why}"))?;
+                    .map_err(|why| Refusal::NotNow {
+                        command,
+                        why: why.to_string(),
+                    })?;
                 commander.note(Level::Info, format!("{name}: {command}"));
                 commander.command(command);
                 self.in_flight.push_back(InFlight {
@@ -397,15 +393,23 @@ impl Hub {
             }
             Action::Start => {
                 commander.note(Level::Info, format!("{name}: Start"));
-                commander.start().map(|()| false)
+                commander
+                    .start()
+                    .map(|()| false)
+                    .map_err(|e| Refusal::CannotStart(e.to_string()))
             }
             Action::Jog(jog) => {
                 commander.note(Level::Info, format!("{name}: jog {jog:?}"));
                 commander.jog(jog);
                 Ok(false)
             }
-            Action::NextRow => Err("the next row is started at the robot's own console".into()),
+            Action::NextRow => Err(Refusal::NextRow),
         }
+    }
+
+    /// Another browser, `holder`, holds control.
+    fn held_by(&self, holder: BrowserId) -> Refusal {
+        Refusal::HeldBy(self.name(holder).unwrap_or("another browser").to_string())
     }
 
     fn commander(&self) -> Option<Arc<dyn Commander>> {
@@ -427,13 +431,13 @@ impl Hub {
         }
     }
 
-    fn reply(&mut self, browser: BrowserId, id: u64, outcome: Result<(), String>) {
+    fn reply(&mut self, browser: BrowserId, id: u64, outcome: Result<(), Refusal>) {
         if let Some(bytes) = encoded(&ServerMessage::Reply { id, outcome }) {
             self.send_to(browser, &bytes, false);
         }
     }
 
-    fn refuse(&mut self, browser: BrowserId, why: String) {
+    fn refuse(&mut self, browser: BrowserId, why: Refusal) {
         if let Some(bytes) = encoded(&ServerMessage::Refused(why)) {
             self.send_to(browser, &bytes, false);
         }

@@ -33,6 +33,7 @@ use vader_ui::flow::{Level, Update};
 use vader_ui::model::ConsoleModel;
 use vader_ui::remote::{Rights, Welcome};
 
+use crate::console::session::{Session, SessionError};
 use connection::{Shared, lock};
 
 /// The port `--web-listen` takes when given none.
@@ -54,11 +55,30 @@ pub trait Commander: Send + Sync {
     /// Sends `command` to the harvester (which answers with an `Event::Command`).
     fn command(&self, command: Command);
     /// Starts the harvest.
-    fn start(&self) -> Result<(), String>;
+    fn start(&self) -> Result<(), SessionError>;
     /// Jogs an arm held in teleop.
     fn jog(&self, jog: Jog);
     /// Says `text` in the session's log (and so its recording).
     fn note(&self, level: Level, text: String);
+}
+
+/// The web console commands a session as the desktop's buttons do.
+impl Commander for Session {
+    fn command(&self, command: Command) {
+        Session::command(self, command);
+    }
+
+    fn start(&self) -> Result<(), SessionError> {
+        Session::start(self)
+    }
+
+    fn jog(&self, jog: Jog) {
+        Session::jog(self, jog);
+    }
+
+    fn note(&self, level: Level, text: String) {
+        Session::note(self, level, text);
+    }
 }
 
 /// The two tokens.

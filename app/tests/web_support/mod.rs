@@ -16,7 +16,7 @@ use vader_core::harvest::{Gates, Phase};
 use vader_ui::action::Action;
 use vader_ui::flow::RunStatus;
 use vader_ui::model::ConsoleModel;
-use vader_ui::remote::{ClientMessage, Rights, Served, ServerMessage, Welcome, decode};
+use vader_ui::remote::{ClientMessage, Refusal, Rights, Served, ServerMessage, Welcome, decode};
 use vader_web::client::Client;
 
 pub mod chromium;
@@ -155,8 +155,8 @@ pub struct Browser {
     socket: WebSocket<MaybeTlsStream<TcpStream>>,
     /// What it knows of the session.
     pub client: Client,
-    replies: Vec<(u64, Result<(), String>)>,
-    refusals: Vec<String>,
+    replies: Vec<(u64, Result<(), Refusal>)>,
+    refusals: Vec<Refusal>,
     closed: bool,
     next_id: u64,
 }
@@ -259,7 +259,7 @@ impl Browser {
     }
 
     /// Sends `message` as is (not through the client's own checks) and waits for its reply.
-    pub fn ask(&mut self, message: ClientMessage) -> Result<(), String> {
+    pub fn ask(&mut self, message: ClientMessage) -> Result<(), Refusal> {
         let id = message.id();
         self.replies.retain(|(i, _)| *i != id);
         self.send_text(serde_json::to_string(&message).unwrap());
@@ -271,7 +271,7 @@ impl Browser {
     }
 
     /// Sends `action` and waits for its reply.
-    pub fn act(&mut self, action: Action) -> Result<(), String> {
+    pub fn act(&mut self, action: Action) -> Result<(), Refusal> {
         self.next_id += 1;
         self.ask(ClientMessage::Act {
             id: self.next_id,
@@ -280,7 +280,7 @@ impl Browser {
     }
 
     /// Sends `text` and returns the refusal it got.
-    pub fn garbage(&mut self, text: &str) -> String {
+    pub fn garbage(&mut self, text: &str) -> Refusal {
         let before = self.refusals.len();
         self.send_text(text.to_string());
         self.wait("a refusal", |b| b.refusals.len() > before);
@@ -288,7 +288,7 @@ impl Browser {
     }
 
     /// Sends `bytes` as a binary message and returns the refusal it got.
-    pub fn binary(&mut self, bytes: &[u8]) -> String {
+    pub fn binary(&mut self, bytes: &[u8]) -> Refusal {
         let before = self.refusals.len();
         self.socket
             .send(Message::binary(bytes.to_vec()))

@@ -18,7 +18,7 @@ use image::codecs::png::PngEncoder;
 use image::{ExtendedColorType, ImageEncoder, ImageFormat};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
-use vader_core::harvest::View;
+use vader_core::harvest::{Command, View};
 
 use crate::action::Action;
 use crate::flow::Update;
@@ -94,10 +94,78 @@ pub enum ServerMessage {
         /// The message's id.
         id: u64,
         /// Done, or why not.
-        outcome: Result<(), String>,
+        outcome: Result<(), Refusal>,
     },
     /// A message that could not be read (no id to answer to), with why; nothing changed.
-    Refused(String),
+    Refused(Refusal),
+}
+
+/// Why the server did not do what a browser asked; nothing changed.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Error)]
+pub enum Refusal {
+    /// The served session is a recording.
+    #[error("a recording takes no commands")]
+    Recording,
+    /// The browser's token only views.
+    #[error("this browser's token may only view")]
+    ViewOnly,
+    /// Another browser holds control, by name.
+    #[error("{0} commands the robot")]
+    HeldBy(String),
+    /// Control is free: take it first.
+    #[error("take control first")]
+    TakeControlFirst,
+    /// Releasing control this browser does not hold.
+    #[error("this browser does not hold control")]
+    NotHolding,
+    /// No session is attached (it could not be built).
+    #[error("no session is running")]
+    NoSession,
+    /// The console's rule refuses the command now (the reason its button is greyed out).
+    #[error("{command}: {why}")]
+    NotNow {
+        /// The command.
+        command: Command,
+        /// Why, as the button's tooltip says it.
+        why: String,
+    },
+    /// The harvester refused the command.
+    #[error("{command}: {refusal}")]
+    Harvester {
+        /// The command.
+        command: Command,
+        /// The harvester's reason.
+        refusal: vader_core::harvest::Refusal,
+    },
+    /// The harvester did not answer in time.
+    #[error("the harvester did not answer {command} within {seconds} s")]
+    NoAnswer {
+        /// The command.
+        command: Command,
+        /// How long the server waited, s.
+        seconds: u64,
+    },
+    /// The session would not start, with why.
+    #[error("cannot start: {0}")]
+    CannotStart(String),
+    /// The next row is the robot's own console's to start (it builds a new session).
+    #[error("the next row is started at the robot's own console")]
+    NextRow,
+    /// Not a message of this protocol, with the parser's words.
+    #[error("not a message: {0}")]
+    NotAMessage(String),
+    /// Longer than [`MAX_CLIENT_MESSAGE`].
+    #[error("a message of {bytes} bytes: at most {MAX_CLIENT_MESSAGE}")]
+    TooLong {
+        /// Its length.
+        bytes: usize,
+    },
+    /// A binary message (browsers send JSON text).
+    #[error("a binary message ({bytes} bytes): browsers send JSON text")]
+    Binary {
+        /// Its length.
+        bytes: usize,
+    },
 }
 
 /// A browser's messages.

@@ -236,6 +236,7 @@ impl Client {
 mod tests {
     use vader_core::harvest::HarvestOptions;
     use vader_ui::model::Settings;
+    use vader_ui::remote::Refusal;
 
     use super::*;
 
@@ -297,7 +298,7 @@ mod tests {
         client
             .receive(ServerMessage::Reply {
                 id,
-                outcome: Err("press Start first".into()),
+                outcome: Err(Refusal::TakeControlFirst),
             })
             .unwrap();
         let log = &client.model_mut().unwrap().log;

@@ -388,27 +388,13 @@ impl Session {
         let _ = self.jogs.send(jog);
     }
 
+    /// Says `text` in the session's log as the operator's (and so in its recording).
+    pub fn note(&self, level: Level, text: String) {
+        log(&self.sink, self.time(), level, Source::Operator, text);
+    }
+
     fn time(&self) -> f64 {
         self.world.lock().map(|w| w.time()).unwrap_or_default()
-    }
-}
-
-/// The web console commands a session as the desktop's buttons do.
-impl crate::web::Commander for Session {
-    fn command(&self, command: Command) {
-        Session::command(self, command);
-    }
-
-    fn start(&self) -> Result<(), String> {
-        Session::start(self).map_err(|e| e.to_string())
-    }
-
-    fn jog(&self, jog: Jog) {
-        Session::jog(self, jog);
-    }
-
-    fn note(&self, level: Level, text: String) {
-        log(&self.sink, self.time(), level, Source::Operator, text);
     }
 }
 
