@@ -50,8 +50,8 @@ fn a_viewing_token_sees_the_session_but_commands_nothing() {
         view_only,
         "a viewer's e-stop is refused too"
     );
-    session.step_for(Duration::from_millis(300));
-    assert_eq!(session.run(), RunStatus::Ready, "nothing started");
+    let started = session.changes_within(Duration::from_millis(300), |m| m.run != RunStatus::Ready);
+    assert!(!started, "nothing started");
 }
 
 #[test]
@@ -131,8 +131,8 @@ fn bad_input_is_refused_and_changes_nothing() {
     };
     let early = browser.act(Action::Command(Command::Approve));
     assert_eq!(early, Err(not_started));
-    session.step_for(Duration::from_millis(300));
-    assert_eq!(session.run(), RunStatus::Ready);
+    let started = session.changes_within(Duration::from_millis(300), |m| m.run != RunStatus::Ready);
+    assert!(!started, "nothing started");
     // Past the socket's own limit the link is closed, with the reason.
     let closed = browser.flood(2 * 1024 * 1024);
     assert!(closed, "a 2 MB message closes the link");
@@ -206,12 +206,11 @@ fn a_real_browser_shows_the_session_and_its_clicks_reach_the_harvester() {
             (what, colours, spread, colours > 16 && spread > 8.0)
         })
     };
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
     let mut shot = page.screenshot();
-    while !drawn(&shot).iter().all(|r| r.3) && std::time::Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(250));
+    vader_testkit::wait::within(Duration::from_secs(20), || {
         shot = page.screenshot();
-    }
+        drawn(&shot).iter().all(|r| r.3)
+    });
     let out = std::env::temp_dir().join("vader-web-console.png");
     shot.save(&out).unwrap();
     for (what, colours, spread, ok) in drawn(&shot) {

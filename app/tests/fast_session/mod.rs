@@ -1,7 +1,7 @@
 //! A session the console tests run fast (noise perception, no live preview, simulated time 8x
 //! the wall clock), and stepping a console until its model shows what a test waits for.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use egui_kittest::Harness;
 use vader_app::console::{ConsoleApp, SessionConfig};
@@ -40,30 +40,26 @@ pub fn wait_for(
     seconds: f64,
     done: impl Fn(&ConsoleModel) -> bool,
 ) {
-    let began = Instant::now();
-    loop {
+    let found = vader_testkit::wait::within(Duration::from_secs_f64(seconds), || {
         harness.step();
-        if done(harness.state().model()) {
-            return;
-        }
-        let m = harness.state().model();
-        assert!(
-            began.elapsed().as_secs_f64() < seconds,
-            "waited {seconds} s for {what}; the console is in {} ({:?}), the arms {:?}, last log: {:?}",
-            m.phase.0,
-            m.run,
-            m.live.as_ref().map(|l| l
-                .arms
-                .iter()
-                .map(|a| (a.motion, a.joints[0]))
-                .collect::<Vec<_>>()),
-            m.log
-                .iter()
-                .rev()
-                .take(6)
-                .map(|e| &e.text)
-                .collect::<Vec<_>>()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+        done(harness.state().model())
+    });
+    let m = harness.state().model();
+    assert!(
+        found,
+        "waited {seconds} s for {what}; the console is in {} ({:?}), the arms {:?}, last log: {:?}",
+        m.phase.0,
+        m.run,
+        m.live.as_ref().map(|l| l
+            .arms
+            .iter()
+            .map(|a| (a.motion, a.joints[0]))
+            .collect::<Vec<_>>()),
+        m.log
+            .iter()
+            .rev()
+            .take(6)
+            .map(|e| &e.text)
+            .collect::<Vec<_>>()
+    );
 }

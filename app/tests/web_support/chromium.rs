@@ -6,7 +6,7 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use base64::Engine;
 use serde_json::{Value, json};
@@ -175,23 +175,21 @@ impl Page {
 
     /// Waits until what the console shows satisfies `done` (at most `seconds`); returns it.
     pub fn wait(&mut self, what: &str, seconds: f64, done: impl Fn(&Value) -> bool) -> Value {
-        let began = Instant::now();
-        let mut last = None;
-        loop {
+        let mut last: Option<Value> = None;
+        let found = vader_testkit::wait::within(Duration::from_secs_f64(seconds), || {
             if let Some(shown) = self.shown() {
-                if done(&shown) {
-                    return shown;
-                }
+                let finished = done(&shown);
                 last = Some(shown);
+                return finished;
             }
-            assert!(
-                began.elapsed().as_secs_f64() < seconds,
-                "waited {seconds} s for {what}; the page shows {}",
-                last.map(|v| v.to_string())
-                    .unwrap_or_else(|| "nothing".into())
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
+            false
+        });
+        let shows = last.as_ref().map_or("nothing".into(), Value::to_string);
+        assert!(
+            found,
+            "waited {seconds} s for {what}; the page shows {shows}"
+        );
+        last.expect("found")
     }
 
     /// The centre of the button labelled `label` in `shown`, if drawn and enabled.
@@ -211,13 +209,17 @@ impl Page {
             Page::button(s, label).is_some()
         });
         let (x, y) = Page::button(&shown, label).expect("found just now");
+        let mut frames = shown["frames"].as_u64();
         for kind in ["mouseMoved", "mousePressed", "mouseReleased"] {
             self.call(
                 "Input.dispatchMouseEvent",
                 json!({"type": kind, "x": x, "y": y, "button": "left", "clickCount": 1}),
             );
-            // A frame between each, as a hand gives the console.
-            std::thread::sleep(Duration::from_millis(60));
+            // A frame drawn between each, as a hand gives the console.
+            let drawn = self.wait(&format!("a frame after {kind}"), 10.0, |s| {
+                s["frames"].as_u64() > frames
+            });
+            frames = drawn["frames"].as_u64();
         }
     }
 

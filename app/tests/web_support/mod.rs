@@ -14,7 +14,6 @@ use vader_app::console::app::settings_of;
 use vader_app::web::{ClientFiles, Tokens, WebConfig, WebServer};
 use vader_core::harvest::{Gates, Phase};
 use vader_ui::action::Action;
-use vader_ui::flow::RunStatus;
 use vader_ui::model::ConsoleModel;
 use vader_ui::remote::{ClientMessage, Refusal, Rights, Served, ServerMessage, Welcome, decode};
 use vader_web::client::Client;
@@ -106,19 +105,17 @@ impl WebSession {
         self.web.addr()
     }
 
-    /// Steps the desktop console for `time`.
-    pub fn step_for(&mut self, time: Duration) {
-        let until = Instant::now() + time;
-        while Instant::now() < until {
+    /// Whether the desktop console's model comes to show `change` within `time` (stepping it
+    /// all along), for a test that asserts something did not happen.
+    pub fn changes_within(
+        &mut self,
+        time: Duration,
+        change: impl Fn(&ConsoleModel) -> bool,
+    ) -> bool {
+        vader_testkit::wait::within(time, || {
             self.harness.step();
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// Where the desktop console's run stands now.
-    pub fn run(&mut self) -> RunStatus {
-        self.harness.step();
-        self.harness.state().model().run.clone()
+            change(self.harness.state().model())
+        })
     }
 
     /// Steps the desktop console until its model shows `done`.
