@@ -74,7 +74,6 @@ enum Steady {
 
 /// The hub's state (see the module's doc).
 pub struct Hub {
-    served: Served,
     /// The welcome every browser gets, its name and rights filled in.
     welcome: Welcome,
     /// The server's own fold of the session: the commands' rules are the panels' own.
@@ -92,11 +91,10 @@ pub struct Hub {
 }
 
 impl Hub {
-    /// A hub serving `served` to browsers welcomed with `welcome` (its `you` and `rights` are
-    /// each browser's own).
+    /// A hub serving browsers welcomed with `welcome` (its `you` and `rights` are each
+    /// browser's own; its `served` says whether they may command at all).
     pub fn new(welcome: Welcome, model: ConsoleModel) -> Hub {
         Hub {
-            served: welcome.served,
             welcome,
             model,
             browsers: HashMap::new(),
@@ -315,7 +313,7 @@ impl Hub {
 
     fn take_control(&mut self, browser: BrowserId) -> Result<(), Refusal> {
         let rights = self.browsers.get(&browser).map(|b| b.rights);
-        if self.served != Served::Live {
+        if self.welcome.served != Served::Live {
             return Err(Refusal::Recording);
         }
         if rights != Some(Rights::Command) {
@@ -358,7 +356,7 @@ impl Hub {
         now: Instant,
     ) -> Result<bool, Refusal> {
         let rights = self.browsers.get(&browser).map(|b| b.rights);
-        if self.served != Served::Live {
+        if self.welcome.served != Served::Live {
             return Err(Refusal::Recording);
         }
         if rights != Some(Rights::Command) {
