@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use vader_ui::model::{ConsoleModel, Settings};
 
-use vader_app::console::playback::Playback;
+use vader_app::console::playback;
 use vader_app::console::recording::recording_sink;
 use vader_app::console::review;
 use vader_core::harvest::{Gates, TargetRule, View};
@@ -88,7 +88,7 @@ fn main() {
     let rig = Arc::new(rig);
     let fresh = || ConsoleModel::new(rig.clone(), settings, 0.03);
     let mut model = fresh();
-    let mut playback = Playback::new(replay);
+    let mut playback = playback::of(replay);
     let end = playback.end();
     println!(
         "  open for review: {:.2} s ({updates} updates over {end:.1} s)",
@@ -104,7 +104,10 @@ fn main() {
         playback.seek(t);
         playback.update(&mut model, fresh);
         folds.push(sought.elapsed().as_secs_f64() * 1e3);
-        assert!(playback.settle(Duration::from_secs(10)), "frames decoded");
+        assert!(
+            playback.frames().settle(Duration::from_secs(10)),
+            "frames decoded"
+        );
         playback.update(&mut model, fresh);
         frames.push(sought.elapsed().as_secs_f64() * 1e3);
         assert!(

@@ -515,6 +515,7 @@ fn a_gello_leader_drives_the_arms_once_taken_over_and_hands_them_back_all_record
             r.state_mut()
                 .playback()
                 .unwrap()
+                .frames()
                 .settle(Duration::from_secs(10))
         );
         r.step();

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
-use vader_app::console::playback::Playback;
+use vader_app::console::playback;
 use vader_app::console::review;
 use vader_core::harvest::Outcome;
 use vader_core::record::channels;
@@ -198,7 +198,7 @@ fn the_console_harvests_a_pepper_and_shows_the_feeds_and_the_scene() {
             recording.warnings
         );
         // Review lists it among the session's harvests.
-        let playback = Playback::new(review::load(&file).unwrap());
+        let playback = playback::of(review::load(&file).unwrap());
         let harvest = &playback.harvests()[0];
         assert_eq!(harvest.outcome, "harvested");
         assert!(harvest.span.0 < harvest.span.1 && harvest.span.1 <= playback.end());

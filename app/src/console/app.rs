@@ -17,7 +17,7 @@ use vader_ui::flow::{Level, RunStatus, Sink, Source, Update};
 use vader_ui::model::{ConsoleModel, Settings};
 use vader_ui::view::{ConsoleView, Mode};
 
-use super::playback::Playback;
+use super::playback::{self, Playback};
 use super::review::{self, Replay};
 use super::session::{Session, SessionConfig};
 use crate::web::{Commander, WebServer};
@@ -236,7 +236,7 @@ impl ConsoleApp {
             self.model
                 .log(Level::Warn, Source::Device, format!("review: {warning}"));
         }
-        self.playback = Some(Playback::new(replay));
+        self.playback = Some(playback::of(replay));
     }
 
     /// While a session is being opened, shows how far it has got (or why it failed) and

@@ -156,14 +156,8 @@ impl Frames {
 
     /// `view` with its pixels, black where the file has none.
     pub fn restore_or_black(&self, view: &View) -> View {
-        self.restore(view).unwrap_or_else(|| {
-            let mut black = view.clone();
-            let k = view.frame.intrinsics;
-            let pixels = (k.width * k.height) as usize;
-            black.frame.colour = vec![0; pixels * 3];
-            black.frame.depth = vec![0; pixels];
-            black
-        })
+        self.restore(view)
+            .unwrap_or_else(|| vader_ui::playback::frames::black(view))
     }
 }
 

@@ -14,6 +14,7 @@ pub mod feeds;
 pub mod flow;
 pub mod model;
 pub mod placed;
+pub mod playback;
 pub mod remote;
 pub mod render;
 pub mod scene3d;
