@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
 use vader_core::harvest::{Gates, HarvestOptions};
 use vader_core::robot::Rig;
@@ -16,9 +16,9 @@ use super::perception;
 use crate::console::app::settings_of;
 use crate::console::teleop::{self, TeleopConfig};
 use crate::console::{self, SessionConfig};
-use crate::web::{ClientFiles, Tokens, WebConfig, WebServer};
+use super::web;
+use crate::web::Serving;
 use vader_ui::model::ConsoleModel;
-use vader_ui::remote::{Rights, Served, Welcome};
 
 /// Where the harvester waits for the operator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -69,18 +69,9 @@ pub struct ConsoleArgs {
     /// every channel its recording holds, as it is written; viewers only watch.
     #[arg(long, value_name = "ADDR", value_parser = crate::live::listen_addr)]
     pub foxglove_listen: Option<std::net::SocketAddr>,
-    /// Serve the console to browsers on this address (HOST:PORT, or a port on loopback): the
-    /// same panels, live, and the operator's controls for the browser holding control.
-    #[arg(long, value_name = "ADDR", value_parser = crate::live::listen_addr)]
-    pub web_listen: Option<std::net::SocketAddr>,
-    /// The token that lets a browser view (default: $VADER_WEB_VIEW_TOKEN, else a random one,
-    /// printed with the address).
-    #[arg(long, value_name = "TOKEN")]
-    pub web_view_token: Option<String>,
-    /// The token that lets a browser take control and command (default:
-    /// $VADER_WEB_COMMAND_TOKEN, else a random one, printed with the address).
-    #[arg(long, value_name = "TOKEN")]
-    pub web_command_token: Option<String>,
+    /// The web console.
+    #[command(flatten)]
+    pub web: super::web::WebArgs,
     /// The token stations must present (default: $VADER_GELLO_TOKEN, else a random one,
     /// shown under Devices).
     #[arg(long, value_name = "TOKEN")]
@@ -166,53 +157,6 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
     })
 }
 
-/// The web console's server on `addr` for sessions of `config` on `rig` (read from `rig_path`).
-fn web_server(
-    addr: std::net::SocketAddr,
-    rig: &Rig,
-    rig_path: &Path,
-    args: &ConsoleArgs,
-    config: &SessionConfig,
-) -> Result<Arc<WebServer>> {
-    let token = |given: &Option<String>, var: &str| {
-        given
-            .clone()
-            .or_else(|| std::env::var(var).ok())
-            .unwrap_or_else(teleop::random_token)
-    };
-    let tokens = Tokens {
-        view: token(&args.web_view_token, "VADER_WEB_VIEW_TOKEN"),
-        command: token(&args.web_command_token, "VADER_WEB_COMMAND_TOKEN"),
-    };
-    let read = |path: &Path| {
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
-    };
-    let urdf_path = rig_path
-        .parent()
-        .unwrap_or(Path::new("."))
-        .join(&rig.config.robot.urdf);
-    let index = super::shipped(".deps/web/index.html");
-    let files = ClientFiles::load(index.parent().unwrap_or(Path::new(".")))?;
-    let settings = settings_of(&config.harvest);
-    let welcome = Welcome {
-        you: String::new(),
-        rights: Rights::View,
-        served: Served::Live,
-        rig_toml: read(rig_path)?,
-        urdf: read(&urdf_path)?,
-        settings,
-        same_pepper: config.harvest.same_pepper,
-    };
-    let model = ConsoleModel::new(Arc::new(rig.clone()), settings, config.harvest.same_pepper);
-    Ok(WebServer::start(WebConfig {
-        listen: addr,
-        tokens,
-        files,
-        welcome,
-        model,
-    })?)
-}
-
 /// Opens the console; returns when its window is closed, with the exit status: `128 + signal`
 /// (and a line saying so) when a signal closed it.
 pub fn execute(
@@ -223,9 +167,15 @@ pub fn execute(
 ) -> Result<i32> {
     let mut config = session_config(rig, args)?;
     // Held until the window closes: dropping it closes every browser's link.
-    let web = match args.web_listen {
+    let web = match args.web.web_listen {
         Some(addr) => {
-            let server = web_server(addr, rig, rig_path, args, &config)?;
+            let model = ConsoleModel::new(
+                Arc::new(rig.clone()),
+                settings_of(&config.harvest),
+                config.harvest.same_pepper,
+            );
+            let serving = Serving::Live(Box::new(model));
+            let server = web::server(addr, &args.web, rig, rig_path, &config.harvest, serving)?;
             writeln!(out, "{}", server.announcement())?;
             Some(server)
         }

@@ -21,8 +21,10 @@ mod export;
 mod gello;
 mod perception;
 mod plot;
+mod review;
 mod robot;
 mod sim;
+mod web;
 
 /// Exit codes of the `vader` binary.
 pub mod exit {
@@ -170,10 +172,7 @@ enum Command {
     },
     /// Review a recorded session (`sessions/*.mcap`) in the console: scrub, play at a speed,
     /// jump between events; every panel shows the session at the cursor.
-    Review {
-        /// The session file.
-        session: PathBuf,
-    },
+    Review(review::ReviewArgs),
     /// Export a recorded session: its frames and masks as a segmentation dataset (--dataset),
     /// its harvest cycles as a CSV of metrics (--metrics).
     Export {
@@ -335,11 +334,7 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             dataset,
             metrics,
         } => export::execute(&session, dataset.as_deref(), metrics.as_deref(), out),
-        Command::Review { session } => {
-            crate::console::review(rig, &session)?;
-            let stop = crate::stop::install()?;
-            Ok(stop.exit("the review window closed", out)?)
-        }
+        Command::Review(args) => review::execute(&rig, &rig_path, &args, out),
         Command::PlanReport {
             peppers,
             seed,

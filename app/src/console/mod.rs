@@ -47,6 +47,16 @@ pub fn review(rig: vader_core::robot::Rig, path: &std::path::Path) -> anyhow::Re
     })
 }
 
+/// Opens the console in review mode on `replay`, a session read already (and served to
+/// browsers, whose server the caller holds).
+pub fn review_replay(rig: vader_core::robot::Rig, replay: review::Replay) -> anyhow::Result<()> {
+    let title = format!("VADER review: {}", replay.path.display());
+    let harvest = vader_core::harvest::HarvestOptions::default();
+    open_window(&title, move |cc| {
+        ConsoleApp::review(cc, rig, &harvest, replay)
+    })
+}
+
 fn open_window(
     title: &str,
     make: impl FnOnce(&eframe::CreationContext<'_>) -> ConsoleApp + 'static,

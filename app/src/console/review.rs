@@ -10,7 +10,7 @@ use std::sync::Arc;
 use foxglove::messages::CompressedImage;
 use prost::Message as _;
 use vader_core::harvest::View;
-use vader_core::record::channels::{COLOUR, DEPTH, UPDATES};
+use vader_core::record::channels::{COLOUR, ChannelSpec, DEPTH, UPDATES};
 use vader_core::record::messages::{JsonCompressedImage, nanoseconds};
 use vader_record::{OpenError, Recording};
 
@@ -120,37 +120,28 @@ impl Frames {
         Frames { recording, images }
     }
 
+    /// The image `channel` recorded for `camera` at `stamp`, ns, as the file keeps it (JPEG or
+    /// PNG); `None` when the file has none.
+    pub fn encoded(&self, channel: &ChannelSpec, camera: &str, stamp: u64) -> Option<Vec<u8>> {
+        let topic = channel.topic_for(camera);
+        let &index = self.images.get(&(Arc::from(topic.as_str()), stamp))?;
+        let message = &self.recording.messages[index];
+        let data = self.recording.data(message);
+        // Protobuf through Foxglove's SDK; JSON in files recorded before it (version 1).
+        match self.recording.encoding(&message.topic) {
+            "protobuf" => Some(CompressedImage::decode(data).ok()?.data.to_vec()),
+            _ => Some(serde_json::from_slice::<JsonCompressedImage>(data).ok()?.data),
+        }
+    }
+
     /// `view` with its pixels put back from the file; `None` when they are missing or do not
     /// decode to the frame's size.
     pub fn restore(&self, view: &View) -> Option<View> {
-        let frame = &view.frame;
-        let (w, h) = (frame.intrinsics.width, frame.intrinsics.height);
-        let stamp = nanoseconds(frame.stamp);
-        let decode = |topic: String| {
-            let &index = self.images.get(&(Arc::from(topic.as_str()), stamp))?;
-            let message = &self.recording.messages[index];
-            let data = self.recording.data(message);
-            // Protobuf through Foxglove's SDK; JSON in files recorded before it (version 1).
-            let encoded = match self.recording.encoding(&message.topic) {
-                "protobuf" => CompressedImage::decode(data).ok()?.data.to_vec(),
-                _ => {
-                    serde_json::from_slice::<JsonCompressedImage>(data)
-                        .ok()?
-                        .data
-                }
-            };
-            let image = image::load_from_memory(&encoded).ok()?;
-            (image.width() == w && image.height() == h).then_some(image)
-        };
-        let colour = decode(COLOUR.topic_for(&view.camera))?
-            .into_rgb8()
-            .into_raw();
-        let depth = decode(DEPTH.topic_for(&view.camera))?
-            .into_luma16()
-            .into_raw();
+        let stamp = nanoseconds(view.frame.stamp);
+        let colour = self.encoded(&COLOUR, &view.camera, stamp)?;
+        let depth = self.encoded(&DEPTH, &view.camera, stamp)?;
         let mut restored = view.clone();
-        restored.frame.colour = colour;
-        restored.frame.depth = depth;
+        vader_ui::remote::put_pixels(&mut restored, &colour, &depth).ok()?;
         Some(restored)
     }
 

@@ -7,8 +7,11 @@ use std::net::SocketAddr;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
-use futures_util::{SinkExt, StreamExt};
+use std::collections::VecDeque;
+
+use futures_util::{FutureExt, SinkExt, StreamExt};
 use tokio::net::TcpStream;
+use tokio::sync::mpsc::error::TryRecvError;
 use tokio::sync::{mpsc, watch};
 use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 use tokio_tungstenite::tungstenite::protocol::frame::CloseFrame;
@@ -18,7 +21,7 @@ use vader_ui::remote::SOCKET_PATH;
 
 use super::Tokens;
 use super::http::{self, ClientFiles};
-use super::hub::{Hub, QUEUE};
+use super::hub::{BrowserId, Hub, QUEUE};
 
 /// The largest message read off a browser's socket, bytes; past it the socket is closed (the
 /// hub refuses, without closing, anything over `MAX_CLIENT_MESSAGE` below it).
@@ -95,60 +98,121 @@ pub async fn serve(
     let name = lock(&shared.hub).name(id).unwrap_or_default().to_string();
     tracing::info!("web: {name} connected ({rights:?})");
     let (mut sink, mut incoming) = socket.split();
-    let mut why = "it closed the link".to_string();
-    let mut goodbye = None;
-    for bytes in catch_up {
+    for bytes in catch_up.first {
         if let Err(e) = sink.send(Message::Binary(bytes)).await {
-            why = format!("the link failed: {e}");
-            lock(&shared.hub).leave(id, &why);
+            lock(&shared.hub).leave(id, &format!("the link failed: {e}"));
             return;
         }
     }
-    loop {
+    let mut background = VecDeque::from(catch_up.background);
+    let end = loop {
+        // A recorded session's parts go while nothing else waits: what the browser says is
+        // read, and what the hub queued for it (the pixels it asked for) sent, first.
+        if let Some(part) = background.front().cloned() {
+            if *shutdown.borrow() {
+                break closing();
+            }
+            if let Some(read) = incoming.next().now_or_never() {
+                if let Some(end) = on_read(read, id, &shared) {
+                    break end;
+                }
+                continue;
+            }
+            match queued.try_recv() {
+                Ok(message) => {
+                    if let Err(e) = sink.send(message).await {
+                        break failed(&e);
+                    }
+                }
+                Err(TryRecvError::Empty) => {
+                    if let Err(e) = sink.send(Message::Binary(part)).await {
+                        break failed(&e);
+                    }
+                    background.pop_front();
+                }
+                Err(TryRecvError::Disconnected) => break behind(),
+            }
+            continue;
+        }
         tokio::select! {
             next = queued.recv() => match next {
                 Some(message) => {
                     if let Err(e) = sink.send(message).await {
-                        why = format!("the link failed: {e}");
-                        break;
+                        break failed(&e);
                     }
                 }
-                None => {
-                    why = "it fell too far behind".into();
-                    goodbye = Some(close(CloseCode::Policy, "too far behind: reload the page"));
-                    break;
-                }
+                None => break behind(),
             },
-            read = incoming.next() => match read {
-                Some(Ok(Message::Text(text))) => {
-                    lock(&shared.hub).handle(id, text.as_str(), Instant::now());
+            read = incoming.next() => {
+                if let Some(end) = on_read(read, id, &shared) {
+                    break end;
                 }
-                Some(Ok(Message::Binary(bytes))) => {
-                    lock(&shared.hub).refuse_binary(id, bytes.len());
-                }
-                Some(Ok(Message::Close(_))) | None => break,
-                Some(Ok(_)) => {}
-                Some(Err(tungstenite::Error::Capacity(e))) => {
-                    why = format!("it sent too much: {e}");
-                    goodbye = Some(close(CloseCode::Size, &format!("{e}")));
-                    break;
-                }
-                Some(Err(e)) => {
-                    why = format!("the link failed: {e}");
-                    break;
-                }
-            },
-            _ = shutdown.changed() => {
-                why = "the robot's console closed".into();
-                goodbye = Some(close(CloseCode::Away, "the robot's console closed"));
-                break;
             }
+            _ = shutdown.changed() => break closing(),
         }
-    }
+    };
+    let End { why, goodbye } = end;
     lock(&shared.hub).leave(id, &why);
     tracing::info!("web: {name} left: {why}");
     if let Some(frame) = goodbye {
         let _ = sink.send(Message::Close(Some(frame))).await;
+    }
+}
+
+/// Why a connection ends, and what the browser is told.
+struct End {
+    why: String,
+    goodbye: Option<CloseFrame>,
+}
+
+fn failed(e: &tungstenite::Error) -> End {
+    End {
+        why: format!("the link failed: {e}"),
+        goodbye: None,
+    }
+}
+
+/// The server is stopping.
+fn closing() -> End {
+    End {
+        why: "the robot's console closed".into(),
+        goodbye: Some(close(CloseCode::Away, "the robot's console closed")),
+    }
+}
+
+/// The hub let the browser go: its queue overflowed.
+fn behind() -> End {
+    End {
+        why: "it fell too far behind".into(),
+        goodbye: Some(close(CloseCode::Policy, "too far behind: reload the page")),
+    }
+}
+
+/// Hands what the browser sent to the hub; how the connection ends, if it does.
+fn on_read(
+    read: Option<Result<Message, tungstenite::Error>>,
+    id: BrowserId,
+    shared: &Shared,
+) -> Option<End> {
+    match read {
+        Some(Ok(Message::Text(text))) => {
+            lock(&shared.hub).handle(id, text.as_str(), Instant::now());
+            None
+        }
+        Some(Ok(Message::Binary(bytes))) => {
+            lock(&shared.hub).refuse_binary(id, bytes.len());
+            None
+        }
+        Some(Ok(Message::Close(_))) | None => Some(End {
+            why: "it closed the link".into(),
+            goodbye: None,
+        }),
+        Some(Ok(_)) => None,
+        Some(Err(tungstenite::Error::Capacity(e))) => Some(End {
+            why: format!("it sent too much: {e}"),
+            goodbye: Some(close(CloseCode::Size, &format!("{e}"))),
+        }),
+        Some(Err(e)) => Some(failed(&e)),
     }
 }
 

@@ -6,6 +6,8 @@
 //! Catch-up is the session's updates so far, in order, with two savings: of the steady ones
 //! (device samples, teleop and recording status, each camera's live frame) only the latest is
 //! kept, and only the latest look keeps its frames' pixels (the panels show no older ones).
+//! A recorded session's catch-up is the whole recording, in parts sent in the background (a
+//! browser's asks for pixels go first); its frames' pixels are sent to whoever asks.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::net::SocketAddr;
@@ -19,11 +21,12 @@ use vader_ui::action::Action;
 use vader_ui::flow::{Level, Update};
 use vader_ui::model::ConsoleModel;
 use vader_ui::remote::{
-    ClientMessage, Control, MAX_CLIENT_MESSAGE, Refusal, Rights, Served, ServerMessage, Welcome,
-    encode,
+    ClientMessage, Control, MAX_CLIENT_MESSAGE, MAX_FRAMES_ASKED, Refusal, Rights, Served,
+    ServerMessage, WantedFrame, Welcome, encode,
 };
 
 use super::Commander;
+use super::review::Recorded;
 
 /// Browsers served at once; the next is refused until one leaves.
 pub const MAX_BROWSERS: usize = 16;
@@ -63,6 +66,22 @@ struct InFlight {
     sent: Instant,
 }
 
+/// What the hub serves.
+pub enum Serving {
+    /// A running session, from this model on.
+    Live(Box<ConsoleModel>),
+    /// A recorded session.
+    Review(Arc<Recorded>),
+}
+
+/// What a browser that joins is sent before anything else.
+pub struct CatchUp {
+    /// In order, before any other message: the welcome, who commands, a live session so far.
+    pub first: Vec<Bytes>,
+    /// In order, whenever nothing else waits: a recorded session's parts.
+    pub background: Vec<Bytes>,
+}
+
 /// Which steady update a catch-up keeps the latest of.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
 enum Steady {
@@ -76,8 +95,8 @@ enum Steady {
 pub struct Hub {
     /// The welcome every browser gets, its name and rights filled in.
     welcome: Welcome,
-    /// The server's own fold of the session: the commands' rules are the panels' own.
-    model: ConsoleModel,
+    /// A live session's own fold (the commands' rules are the panels' own), or the recording.
+    serving: Serving,
     browsers: HashMap<BrowserId, Browser>,
     next_browser: BrowserId,
     controller: Option<BrowserId>,
@@ -91,12 +110,16 @@ pub struct Hub {
 }
 
 impl Hub {
-    /// A hub serving browsers welcomed with `welcome` (its `you` and `rights` are each
-    /// browser's own; its `served` says whether they may command at all).
-    pub fn new(welcome: Welcome, model: ConsoleModel) -> Hub {
+    /// A hub serving `serving` to browsers welcomed with `welcome` (its `you` and `rights` are
+    /// each browser's own; its `served` is what `serving` is).
+    pub fn new(welcome: Welcome, serving: Serving) -> Hub {
+        let served = match serving {
+            Serving::Live(_) => Served::Live,
+            Serving::Review(_) => Served::Review,
+        };
         Hub {
-            welcome,
-            model,
+            welcome: Welcome { served, ..welcome },
+            serving,
             browsers: HashMap::new(),
             next_browser: 1,
             controller: None,
@@ -116,7 +139,7 @@ impl Hub {
     /// A new session begins (the next row): every browser starts again from an empty model,
     /// as the desktop console does.
     pub fn begin(&mut self, fresh: ConsoleModel) {
-        self.model = fresh;
+        self.serving = Serving::Live(Box::new(fresh));
         self.history.clear();
         self.steady.clear();
         self.last_look = None;
@@ -133,7 +156,7 @@ impl Hub {
         rights: Rights,
         peer: SocketAddr,
         queue: mpsc::Sender<Message>,
-    ) -> Result<(BrowserId, Vec<Bytes>), JoinRefusal> {
+    ) -> Result<(BrowserId, CatchUp), JoinRefusal> {
         if self.browsers.len() >= MAX_BROWSERS {
             return Err(JoinRefusal::Full);
         }
@@ -145,15 +168,19 @@ impl Hub {
             rights,
             ..self.welcome.clone()
         };
-        let mut catch_up: Vec<Bytes> = [
+        let mut first: Vec<Bytes> = [
             ServerMessage::Welcome(Box::new(welcome)),
             ServerMessage::Control(self.control()),
         ]
         .iter()
         .filter_map(encoded)
         .collect();
-        catch_up.extend(self.history.iter().cloned());
-        catch_up.extend(self.steady.values().cloned());
+        first.extend(self.history.iter().cloned());
+        first.extend(self.steady.values().cloned());
+        let background = match &self.serving {
+            Serving::Live(_) => Vec::new(),
+            Serving::Review(recorded) => recorded.parts().to_vec(),
+        };
         self.browsers.insert(
             id,
             Browser {
@@ -162,7 +189,7 @@ impl Hub {
                 queue,
             },
         );
-        Ok((id, catch_up))
+        Ok((id, CatchUp { first, background }))
     }
 
     /// The browser's name.
@@ -190,7 +217,8 @@ impl Hub {
         let Some(commander) = self.commander() else {
             return;
         };
-        if self.model.admissible(Command::Pause).is_ok() {
+        let pausable = matches!(&self.serving, Serving::Live(model) if model.admissible(Command::Pause).is_ok());
+        if pausable {
             commander.note(
                 Level::Warn,
                 format!(
@@ -243,7 +271,9 @@ impl Hub {
             }
         }
         let feed = matches!(update, Update::Feed(_));
-        self.model.apply(update);
+        if let Serving::Live(model) = &mut self.serving {
+            model.apply(update);
+        }
         self.broadcast(&bytes, feed);
     }
 
@@ -296,6 +326,11 @@ impl Hub {
         let outcome = match message {
             ClientMessage::TakeControl { .. } => self.take_control(browser),
             ClientMessage::ReleaseControl { .. } => self.release_control(browser),
+            ClientMessage::Pixels { frames, .. } => match self.pixels(browser, &frames) {
+                // Answered by the pixels themselves.
+                Ok(()) => return,
+                Err(why) => Err(why),
+            },
             ClientMessage::Act { action, .. } => match self.act(browser, id, action, now) {
                 // Answered when the harvester has taken or refused it.
                 Ok(true) => return,
@@ -309,6 +344,25 @@ impl Hub {
     /// A binary message from `browser`: the protocol has none.
     pub fn refuse_binary(&mut self, browser: BrowserId, len: usize) {
         self.refuse(browser, Refusal::Binary { bytes: len });
+    }
+
+    /// Sends `browser` the recorded pixels of `frames`, in order.
+    fn pixels(&mut self, browser: BrowserId, frames: &[WantedFrame]) -> Result<(), Refusal> {
+        let Serving::Review(recorded) = &self.serving else {
+            return Err(Refusal::Live);
+        };
+        if frames.len() > MAX_FRAMES_ASKED {
+            return Err(Refusal::TooManyFrames {
+                asked: frames.len(),
+            });
+        }
+        let recorded = recorded.clone();
+        for wanted in frames {
+            if let Some(bytes) = recorded.pixels(wanted) {
+                self.send_to(browser, &bytes, false);
+            }
+        }
+        Ok(())
     }
 
     fn take_control(&mut self, browser: BrowserId) -> Result<(), Refusal> {
@@ -373,7 +427,10 @@ impl Hub {
         let name = self.name(browser).unwrap_or("a browser").to_string();
         match action {
             Action::Command(command) => {
-                self.model
+                let Serving::Live(model) = &self.serving else {
+                    return Err(Refusal::Recording);
+                };
+                model
                     .admissible(command)
                     .map_err(|why| Refusal::NotNow {
                         command,

@@ -15,10 +15,12 @@
 mod connection;
 mod http;
 mod hub;
+mod review;
 
 pub use connection::MAX_SOCKET_MESSAGE;
 pub use http::{ClientFiles, MissingClient};
-pub use hub::{ANSWER_TIMEOUT, BrowserId, Hub, JoinRefusal, MAX_BROWSERS, QUEUE};
+pub use hub::{ANSWER_TIMEOUT, BrowserId, CatchUp, Hub, JoinRefusal, MAX_BROWSERS, QUEUE, Serving};
+pub use review::Recorded;
 
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex, Weak};
@@ -137,8 +139,8 @@ pub struct WebConfig {
     pub files: ClientFiles,
     /// The welcome (each browser's name and rights are filled in).
     pub welcome: Welcome,
-    /// The model the session starts from.
-    pub model: ConsoleModel,
+    /// A live session (from its first model) or a recording.
+    pub serving: Serving,
 }
 
 /// The shortest token taken, characters.
@@ -147,6 +149,8 @@ pub const MIN_TOKEN: usize = 8;
 /// A running web server; dropping it closes every browser's link and stops listening.
 pub struct WebServer {
     addr: SocketAddr,
+    /// Whether it serves a recording (which takes no commands).
+    review: bool,
     hub: Arc<Mutex<Hub>>,
     tokens: Tokens,
     download: usize,
@@ -186,7 +190,8 @@ impl WebServer {
             let _inside = runtime.enter();
             TcpListener::from_std(listener).map_err(bind)?
         };
-        let hub = Arc::new(Mutex::new(Hub::new(config.welcome, config.model)));
+        let review = matches!(config.serving, Serving::Review(_));
+        let hub = Arc::new(Mutex::new(Hub::new(config.welcome, config.serving)));
         let download = config.files.download_size();
         let shared = Arc::new(Shared {
             hub: hub.clone(),
@@ -199,6 +204,7 @@ impl WebServer {
         runtime.spawn(fan_out(hub.clone(), received, stopping));
         Ok(Arc::new(WebServer {
             addr,
+            review,
             hub,
             tokens,
             download,
@@ -220,6 +226,14 @@ impl WebServer {
 
     /// The lines a command prints when it starts serving: the two addresses to open.
     pub fn announcement(&self) -> String {
+        if self.review {
+            // A recording takes no commands: the viewing address is the one to hand out.
+            return format!(
+                "serving the recorded session on http://{addr}/?token={view}",
+                addr = self.addr,
+                view = self.tokens.view
+            );
+        }
         format!(
             "serving the web console on http://{addr}/?token={view} (view only) and \
              http://{addr}/?token={command} (may command)",

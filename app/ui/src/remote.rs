@@ -4,18 +4,24 @@
 //! then, for an [`Update`] carrying camera frames, each frame's pixels in the order
 //! [`Update::views`] gives them: colour as JPEG and depth as 16-bit PNG, each behind its own
 //! `u32` length (0: not sent; the live feed's frames go without depth, which only a look's
-//! point cloud needs). The browser sends [`ClientMessage`]s as JSON text.
+//! point cloud needs). A [`ServerMessage::Recorded`] part of a session under review is followed
+//! by its updates as deflated JSON; a [`ServerMessage::Pixels`] by the recorded frame's colour
+//! and depth as the recording keeps them (JPEG or PNG colour, PNG depth). The browser sends
+//! [`ClientMessage`]s as JSON text.
+//!
+//! In review the browser has its own cursor: it is sent the session's updates once, without
+//! pixels, folds them itself as the desktop's review does, and asks for the pixels of the
+//! frames its panels show ([`ClientMessage::Pixels`]); a seek costs the frames at the cursor.
 //!
 //! Frames travel compressed because a palm camera's raw colour is ~1.2 MB at 848x480; the
 //! update itself serialises as the recording keeps it (pixels skipped), so the browser folds
 //! into its model exactly what the desktop console folds into its own.
 
-use std::io::Cursor;
 use std::sync::Arc;
 
 use image::codecs::jpeg::JpegEncoder;
 use image::codecs::png::PngEncoder;
-use image::{ExtendedColorType, ImageEncoder, ImageFormat};
+use image::{ExtendedColorType, ImageEncoder};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 use vader_core::harvest::{Command, View};
@@ -29,6 +35,9 @@ pub const SOCKET_PATH: &str = "/ws";
 
 /// The largest message a browser may send, bytes (its commands are a few hundred).
 pub const MAX_CLIENT_MESSAGE: usize = 16 * 1024;
+
+/// The most frames one [`ClientMessage::Pixels`] may ask for (the panels show six at most).
+pub const MAX_FRAMES_ASKED: usize = 16;
 
 /// JPEG quality of the feeds: small enough for a farm's Wi-Fi, masks still legible.
 const JPEG_QUALITY: u8 = 80;
@@ -98,6 +107,53 @@ pub enum ServerMessage {
     },
     /// A message that could not be read (no id to answer to), with why; nothing changed.
     Refused(Refusal),
+    /// A part of the recorded session under review, in order; its updates follow as deflated
+    /// JSON.
+    Recorded(RecordedPart),
+    /// A recorded frame's pixels, asked for by [`ClientMessage::Pixels`]; they follow as the
+    /// recording keeps them.
+    Pixels(FramePixels),
+}
+
+/// A part of a recorded session.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RecordedPart {
+    /// The session file's name.
+    pub file: String,
+    /// The place in the session of this part's first update.
+    pub first: usize,
+    /// The session's updates in all.
+    pub total: usize,
+    /// Each update with its clock time, s, frames without their pixels (sent deflated, after
+    /// the header).
+    #[serde(skip)]
+    pub updates: Vec<(f64, Update)>,
+}
+
+/// One recorded frame's pixels, compressed as the recording keeps them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FramePixels {
+    /// The camera.
+    pub camera: String,
+    /// The frame's stamp, ns of the recording's clock.
+    pub stamp: u64,
+    /// Its colour, JPEG or PNG (empty: the recording has none).
+    #[serde(skip)]
+    pub colour: Vec<u8>,
+    /// Its depth, 16-bit PNG (empty: not asked for, or none).
+    #[serde(skip)]
+    pub depth: Vec<u8>,
+}
+
+/// A frame a browser asks the pixels of.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WantedFrame {
+    /// The camera.
+    pub camera: String,
+    /// The frame's stamp, ns.
+    pub stamp: u64,
+    /// Whether its depth is wanted too.
+    pub depth: bool,
 }
 
 /// Why the server did not do what a browser asked; nothing changed.
@@ -160,6 +216,15 @@ pub enum Refusal {
         /// Its length.
         bytes: usize,
     },
+    /// Pixels asked for on a live session (its frames come with its updates).
+    #[error("a live session's frames come with its updates")]
+    Live,
+    /// More frames asked for at once than [`MAX_FRAMES_ASKED`].
+    #[error("{asked} frames asked for at once: at most {MAX_FRAMES_ASKED}")]
+    TooManyFrames {
+        /// How many.
+        asked: usize,
+    },
     /// A binary message (browsers send JSON text).
     #[error("a binary message ({bytes} bytes): browsers send JSON text")]
     Binary {
@@ -188,6 +253,14 @@ pub enum ClientMessage {
         /// The click.
         action: Action,
     },
+    /// Send the pixels of these recorded frames (review only; each comes as a
+    /// [`ServerMessage::Pixels`], in order).
+    Pixels {
+        /// Its id, for a refusal.
+        id: u64,
+        /// The frames.
+        frames: Vec<WantedFrame>,
+    },
 }
 
 impl ClientMessage {
@@ -196,7 +269,8 @@ impl ClientMessage {
         match self {
             ClientMessage::TakeControl { id }
             | ClientMessage::ReleaseControl { id }
-            | ClientMessage::Act { id, .. } => *id,
+            | ClientMessage::Act { id, .. }
+            | ClientMessage::Pixels { id, .. } => *id,
         }
     }
 }
@@ -239,6 +313,9 @@ pub enum WireError {
     /// Bytes after the last frame.
     #[error("{0} bytes after the message's end")]
     Trailing(usize),
+    /// A recorded part's updates do not inflate.
+    #[error("a recorded part does not inflate: {0}")]
+    Inflate(#[source] std::io::Error),
     /// A frame's pixels could not be encoded (the server's side).
     #[error("cannot encode camera {camera}'s {what}: {source}")]
     Encode {
@@ -263,13 +340,21 @@ pub fn encode(message: &ServerMessage) -> Result<Vec<u8>, WireError> {
     let header = serde_json::to_vec(message).map_err(WireError::Json)?;
     let mut out = Vec::with_capacity(header.len() + 4);
     push_chunk(&mut out, &header);
-    if let ServerMessage::Update(update) = message {
-        let depth = sends_depth(message);
-        for view in update.views() {
-            push_chunk(&mut out, &colour_jpeg(view)?);
-            let png = if depth { depth_png(view)? } else { Vec::new() };
-            push_chunk(&mut out, &png);
+    match message {
+        ServerMessage::Update(update) => {
+            let depth = sends_depth(message);
+            for view in update.views() {
+                push_chunk(&mut out, &colour_jpeg(view)?);
+                let png = if depth { depth_png(view)? } else { Vec::new() };
+                push_chunk(&mut out, &png);
+            }
         }
+        ServerMessage::Recorded(part) => push_chunk(&mut out, &deflated(&part.updates)?),
+        ServerMessage::Pixels(pixels) => {
+            push_chunk(&mut out, &pixels.colour);
+            push_chunk(&mut out, &pixels.depth);
+        }
+        _ => {}
     }
     Ok(out)
 }
@@ -279,17 +364,41 @@ pub fn decode(bytes: &[u8]) -> Result<ServerMessage, WireError> {
     let mut rest = bytes;
     let header = take_chunk(&mut rest)?;
     let mut message: ServerMessage = serde_json::from_slice(header).map_err(WireError::Json)?;
-    if let ServerMessage::Update(update) = &mut message {
-        for view in update.views_mut() {
-            let colour = take_chunk(&mut rest)?;
-            let depth = take_chunk(&mut rest)?;
-            restore(Arc::make_mut(view), colour, depth)?;
+    match &mut message {
+        ServerMessage::Update(update) => {
+            for view in update.views_mut() {
+                let colour = take_chunk(&mut rest)?;
+                let depth = take_chunk(&mut rest)?;
+                put_pixels(Arc::make_mut(view), colour, depth)?;
+            }
         }
+        ServerMessage::Recorded(part) => part.updates = inflated(take_chunk(&mut rest)?)?,
+        ServerMessage::Pixels(pixels) => {
+            pixels.colour = take_chunk(&mut rest)?.to_vec();
+            pixels.depth = take_chunk(&mut rest)?.to_vec();
+        }
+        _ => {}
     }
     if !rest.is_empty() {
         return Err(WireError::Trailing(rest.len()));
     }
     Ok(message)
+}
+
+/// A recorded part's updates as deflated JSON (the fastest level: a long session is deflated
+/// once, when it is served, and JSON shrinks ~5x even so).
+fn deflated(updates: &[(f64, Update)]) -> Result<Vec<u8>, WireError> {
+    let mut out = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::fast());
+    serde_json::to_writer(&mut out, updates).map_err(WireError::Json)?;
+    out.finish().map_err(WireError::Inflate)
+}
+
+fn inflated(bytes: &[u8]) -> Result<Vec<(f64, Update)>, WireError> {
+    let reader = flate2::read::DeflateDecoder::new(bytes);
+    serde_json::from_reader(reader).map_err(|e| match e.io_error_kind() {
+        Some(_) => WireError::Inflate(e.into()),
+        None => WireError::Json(e),
+    })
 }
 
 fn push_chunk(out: &mut Vec<u8>, chunk: &[u8]) {
@@ -359,13 +468,14 @@ fn depth_png(view: &View) -> Result<Vec<u8>, WireError> {
     Ok(out)
 }
 
-fn restore(view: &mut View, colour: &[u8], depth: &[u8]) -> Result<(), WireError> {
+/// Puts `colour` (JPEG or PNG) and 16-bit PNG `depth` into `view` (either empty: left as it
+/// is), refusing images that do not decode or do not fit the frame's size.
+pub fn put_pixels(view: &mut View, colour: &[u8], depth: &[u8]) -> Result<(), WireError> {
     let (w, h) = size_of(view);
     let camera = view.camera.clone();
     let want = format!("{w}x{h}");
-    let image = |bytes: &[u8], format, what| {
-        let decoded =
-            image::load(Cursor::new(bytes), format).map_err(|source| WireError::Image {
+    let image = |bytes: &[u8], what| {
+        let decoded = image::load_from_memory(bytes).map_err(|source| WireError::Image {
                 camera: camera.clone(),
                 what,
                 source,
@@ -381,12 +491,12 @@ fn restore(view: &mut View, colour: &[u8], depth: &[u8]) -> Result<(), WireError
         Ok(decoded)
     };
     if !colour.is_empty() {
-        view.frame.colour = image(colour, ImageFormat::Jpeg, "colour")?
+        view.frame.colour = image(colour, "colour")?
             .into_rgb8()
             .into_raw();
     }
     if !depth.is_empty() {
-        view.frame.depth = image(depth, ImageFormat::Png, "depth")?
+        view.frame.depth = image(depth, "depth")?
             .into_luma16()
             .into_raw();
     }
@@ -505,5 +615,70 @@ mod tests {
         edited.extend_from_slice(narrower.as_bytes());
         edited.extend_from_slice(&bytes.split_off(4 + header_len));
         assert!(matches!(decode(&edited), Err(WireError::Size { .. })));
+    }
+
+    #[test]
+    fn a_recorded_part_travels_deflated_and_comes_back_whole() {
+        let log = |i: usize| {
+            Update::Log(LogEntry {
+                at: i as f64,
+                level: Level::Info,
+                source: Source::Harvester,
+                text: format!("line {i} of a long and repetitive session log"),
+            })
+        };
+        let updates: Vec<(f64, Update)> = (0..500).map(|i| (i as f64 * 0.1, log(i))).collect();
+        let json = serde_json::to_vec(&updates).unwrap().len();
+        let message = ServerMessage::Recorded(RecordedPart {
+            file: "s.mcap".into(),
+            first: 1000,
+            total: 2000,
+            updates,
+        });
+        let bytes = encode(&message).unwrap();
+        assert!(bytes.len() * 4 < json, "{} bytes for {json} of JSON", bytes.len());
+        let ServerMessage::Recorded(back) = decode(&bytes).unwrap() else {
+            panic!("not a recorded part");
+        };
+        assert_eq!((back.first, back.total, back.updates.len()), (1000, 2000, 500));
+        assert!(matches!(&back.updates[499].1, Update::Log(e) if e.text.starts_with("line 499")));
+        // Bytes that are not deflate are refused, not misread.
+        let header_len = u32::from_le_bytes(bytes[..4].try_into().unwrap()) as usize;
+        let mut broken = bytes[..4 + header_len].to_vec();
+        broken.extend_from_slice(&5u32.to_le_bytes());
+        broken.extend_from_slice(b"\xff\xff\xff\xff\xff");
+        assert!(matches!(
+            decode(&broken),
+            Err(WireError::Inflate(_) | WireError::Json(_))
+        ));
+    }
+
+    #[test]
+    fn recorded_pixels_go_into_their_view_as_recorded() {
+        let sent = view("gripper");
+        let mut bare = sent.clone();
+        bare.frame.colour.clear();
+        bare.frame.depth.clear();
+        let message = ServerMessage::Pixels(FramePixels {
+            camera: "gripper".into(),
+            stamp: 1_000_000_000,
+            colour: colour_jpeg(&sent).unwrap(),
+            depth: depth_png(&sent).unwrap(),
+        });
+        let ServerMessage::Pixels(back) = decode(&encode(&message).unwrap()).unwrap() else {
+            panic!("not pixels");
+        };
+        put_pixels(&mut bare, &back.colour, &back.depth).unwrap();
+        assert_eq!(bare.frame.depth, sent.frame.depth);
+        assert_eq!(bare.frame.colour.len(), sent.frame.colour.len());
+        // Pixels of another size are refused and leave the view as it was.
+        let mut small = view("gripper");
+        small.frame.intrinsics.width = 32;
+        small.frame.colour.clear();
+        assert!(matches!(
+            put_pixels(&mut small, &back.colour, &[]),
+            Err(WireError::Size { .. })
+        ));
+        assert!(small.frame.colour.is_empty());
     }
 }
