@@ -13,10 +13,10 @@ use vader_drivers::sim::{Scene, SimConfig};
 
 use super::campaign::{PerceptionArg, RuleArg, perception_mode};
 use super::perception;
+use super::web;
 use crate::console::app::settings_of;
 use crate::console::teleop::{self, TeleopConfig};
 use crate::console::{self, SessionConfig};
-use super::web;
 use crate::web::Serving;
 use vader_ui::model::ConsoleModel;
 

@@ -130,7 +130,11 @@ impl Frames {
         // Protobuf through Foxglove's SDK; JSON in files recorded before it (version 1).
         match self.recording.encoding(&message.topic) {
             "protobuf" => Some(CompressedImage::decode(data).ok()?.data.to_vec()),
-            _ => Some(serde_json::from_slice::<JsonCompressedImage>(data).ok()?.data),
+            _ => Some(
+                serde_json::from_slice::<JsonCompressedImage>(data)
+                    .ok()?
+                    .data,
+            ),
         }
     }
 

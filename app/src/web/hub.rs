@@ -430,12 +430,10 @@ impl Hub {
                 let Serving::Live(model) = &self.serving else {
                     return Err(Refusal::Recording);
                 };
-                model
-                    .admissible(command)
-                    .map_err(|why| Refusal::NotNow {
-                        command,
-                        why: why.to_string(),
-                    })?;
+                model.admissible(command).map_err(|why| Refusal::NotNow {
+                    command,
+                    why: why.to_string(),
+                })?;
                 commander.note(Level::Info, format!("{name}: {command}"));
                 commander.command(command);
                 self.in_flight.push_back(InFlight {

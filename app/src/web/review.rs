@@ -7,9 +7,7 @@ use std::sync::Arc;
 
 use tokio_tungstenite::tungstenite::Bytes;
 use vader_core::record::channels::{COLOUR, DEPTH};
-use vader_ui::remote::{
-    FramePixels, RecordedPart, ServerMessage, WantedFrame, WireError, encode,
-};
+use vader_ui::remote::{FramePixels, RecordedPart, ServerMessage, WantedFrame, WireError, encode};
 
 use crate::console::review::{Frames, Replay};
 

@@ -476,10 +476,10 @@ pub fn put_pixels(view: &mut View, colour: &[u8], depth: &[u8]) -> Result<(), Wi
     let want = format!("{w}x{h}");
     let image = |bytes: &[u8], what| {
         let decoded = image::load_from_memory(bytes).map_err(|source| WireError::Image {
-                camera: camera.clone(),
-                what,
-                source,
-            })?;
+            camera: camera.clone(),
+            what,
+            source,
+        })?;
         if (decoded.width(), decoded.height()) != (w, h) {
             return Err(WireError::Size {
                 camera: camera.clone(),
@@ -491,14 +491,10 @@ pub fn put_pixels(view: &mut View, colour: &[u8], depth: &[u8]) -> Result<(), Wi
         Ok(decoded)
     };
     if !colour.is_empty() {
-        view.frame.colour = image(colour, "colour")?
-            .into_rgb8()
-            .into_raw();
+        view.frame.colour = image(colour, "colour")?.into_rgb8().into_raw();
     }
     if !depth.is_empty() {
-        view.frame.depth = image(depth, "depth")?
-            .into_luma16()
-            .into_raw();
+        view.frame.depth = image(depth, "depth")?.into_luma16().into_raw();
     }
     Ok(())
 }
@@ -636,11 +632,18 @@ mod tests {
             updates,
         });
         let bytes = encode(&message).unwrap();
-        assert!(bytes.len() * 4 < json, "{} bytes for {json} of JSON", bytes.len());
+        assert!(
+            bytes.len() * 4 < json,
+            "{} bytes for {json} of JSON",
+            bytes.len()
+        );
         let ServerMessage::Recorded(back) = decode(&bytes).unwrap() else {
             panic!("not a recorded part");
         };
-        assert_eq!((back.first, back.total, back.updates.len()), (1000, 2000, 500));
+        assert_eq!(
+            (back.first, back.total, back.updates.len()),
+            (1000, 2000, 500)
+        );
         assert!(matches!(&back.updates[499].1, Update::Log(e) if e.text.starts_with("line 499")));
         // Bytes that are not deflate are refused, not misread.
         let header_len = u32::from_le_bytes(bytes[..4].try_into().unwrap()) as usize;

@@ -6,13 +6,16 @@ use serde::Serialize;
 use vader_core::harvest::Command;
 use vader_ui::action::Action;
 use vader_ui::placed::{PlacedButton, place};
-use vader_ui::remote::{ClientMessage, Rights, ServerMessage, WireError};
+use vader_ui::remote::{ClientMessage, Rights, Served, ServerMessage, WireError};
 use vader_ui::view::ConsoleView;
 
 use crate::client::{Client, Link};
 
 /// The colour of the strip's warnings.
 const WARN: egui::Color32 = egui::Color32::from_rgb(230, 160, 60);
+/// The shortest time between repaints while a review plays or its frames come (15 Hz, as the
+/// desktop's).
+const REVIEW_REPAINT: std::time::Duration = std::time::Duration::from_millis(66);
 /// The e-stop's colour (as on the desktop bar).
 const STOP: egui::Color32 = egui::Color32::from_rgb(200, 40, 40);
 
@@ -35,6 +38,23 @@ pub struct Shown {
     pub feeds: usize,
     /// Every labelled button of the frame just drawn.
     pub buttons: Vec<PlacedButton>,
+    /// The review cursor, when a recording is shown.
+    pub review: Option<ReviewShown>,
+}
+
+/// Where a browser's review stands.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReviewShown {
+    /// The cursor, s of the recording's clock.
+    pub at: f64,
+    /// The recording's end (so far), s.
+    pub end: f64,
+    /// How much of it has come, 0..1.
+    pub arrived: f64,
+    /// Its events' times, s.
+    pub marks: Vec<f64>,
+    /// Frames asked for and not come yet.
+    pub in_flight: usize,
 }
 
 /// The client and the panels it draws.
@@ -81,6 +101,13 @@ impl WebConsole {
                 .map_or(0, |m| m.feeds.iter().flatten().count()),
             frames: self.frames,
             buttons: self.placed.clone(),
+            review: self.client.playback().map(|p| ReviewShown {
+                at: p.time(),
+                end: p.end(),
+                arrived: p.arrived(),
+                marks: p.marks().iter().map(|m| m.at).collect(),
+                in_flight: p.frames().in_flight(),
+            }),
         }
     }
 
@@ -112,7 +139,19 @@ impl WebConsole {
         egui::Panel::top("link").show(ui, |ui| {
             ui.horizontal(|ui| self.strip(ui, &mut out));
         });
+        if let Some(playback) = self.client.playback_mut() {
+            egui::Panel::top("review").show(ui, |ui| {
+                ui.add_space(4.0);
+                playback.bar(ui);
+                ui.add_space(2.0);
+            });
+        }
         self.placed = vader_ui::placed::placed(ui.ctx());
+        let (asks, busy) = self.client.review_frame();
+        out.extend(asks);
+        if busy {
+            ui.ctx().request_repaint_after(REVIEW_REPAINT);
+        }
         let generation = self.client.generation();
         let mode = self.client.mode();
         let Some(model) = self.client.model_mut() else {
@@ -156,6 +195,10 @@ impl WebConsole {
         let holder = self.client.control().holder.clone();
         ui.label(format!("web console: {you}"));
         ui.separator();
+        if welcome.served == Served::Review {
+            ui.label("a recorded session: this browser reviews it on a cursor of its own");
+            return;
+        }
         match (&holder, self.client.holds_control()) {
             (_, true) => {
                 ui.strong("you command the robot");

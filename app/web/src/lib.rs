@@ -14,3 +14,4 @@ pub mod client;
 pub mod console;
 #[cfg(target_arch = "wasm32")]
 mod page;
+pub mod review;
