@@ -2,7 +2,7 @@
 //! session with `--web-listen`'s server attached, and each "browser" here is a real WebSocket
 //! client over loopback folding what it receives with the web console's own client logic
 //! (`vader_web::client::Client`). Tokens, control, commands reaching the harvester, bad input
-//! and a lost commanding link.
+//! and a lost commanding link; a recorded session reviewed by browsers, each on its own cursor.
 
 mod web_support;
 
@@ -11,10 +11,13 @@ use std::time::Duration;
 use vader_core::harvest::{Command, Gates, Phase};
 use vader_ui::action::Action;
 use vader_ui::flow::RunStatus;
+use vader_ui::flow::Update;
 use vader_ui::model::Inadmissible;
-use vader_ui::remote::{ClientMessage, Refusal, Rights};
+use vader_ui::remote::{ClientMessage, MAX_FRAMES_ASKED, Refusal, Rights, Served, WantedFrame};
 use web_support::chromium::Chromium;
-use web_support::{Browser, WebSession, phase_of};
+use web_support::{
+    Browser, ReviewSession, WebSession, built_client, phase_of, placeholder_files, recorded_session,
+};
 
 #[test]
 fn a_wrong_or_missing_token_gets_a_401_and_nothing_else() {
@@ -122,6 +125,15 @@ fn bad_input_is_refused_and_changes_nothing() {
     );
     let bytes = oversized.len();
     assert_eq!(browser.garbage(&oversized), Refusal::TooLong { bytes });
+    let pixels = ClientMessage::Pixels {
+        id: 8,
+        frames: Vec::new(),
+    };
+    assert_eq!(
+        browser.ask(pixels),
+        Err(Refusal::Live),
+        "a live session's frames come with its updates"
+    );
     assert_eq!(browser.binary(&[1, 2, 3]), Refusal::Binary { bytes: 3 });
     assert_eq!(browser.ask(ClientMessage::TakeControl { id: 9 }), Ok(()));
     // Approve before Start: the console's own rule refuses it, nothing is sent.
@@ -241,4 +253,150 @@ fn a_real_browser_shows_the_session_and_its_clicks_reach_the_harvester() {
     page.wait("the page in e-stop", 10.0, |s| {
         s["phase"] == Phase::EStopped.to_string().as_str()
     });
+}
+
+/// The times of a recording's live camera frames on the file's clock, s.
+fn feeds(updates: &[(f64, Update)]) -> Vec<f64> {
+    let times: Vec<f64> = updates
+        .iter()
+        .filter(|(_, u)| matches!(u, Update::Feed(_)))
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(!times.is_empty(), "the recording has live frames");
+    times
+}
+
+/// The stamps of the frames a browser's feeds show.
+fn stamps(browser: &Browser) -> Vec<f64> {
+    let feeds = &browser.model().unwrap().feeds;
+    feeds.iter().flatten().map(|f| f.view.frame.stamp).collect()
+}
+
+#[test]
+fn browsers_review_a_recorded_session_each_on_its_own_cursor() {
+    let file = recorded_session("review");
+    let review = ReviewSession::start(&file, placeholder_files());
+    let updates = review.replay.updates.len();
+    let mut first = Browser::connect(review.addr(), &review.tokens.view);
+    let mut second = Browser::connect(review.addr(), &review.tokens.command);
+    for browser in [&mut first, &mut second] {
+        browser.wait("the whole recording", |b| {
+            b.client.playback().is_some_and(|p| p.arrived() >= 1.0)
+        });
+        assert_eq!(browser.client.welcome().unwrap().served, Served::Review);
+        let playback = browser.client.playback().unwrap();
+        assert_eq!(playback.end(), review.replay.updates[updates - 1].0);
+        assert!(!playback.harvests().is_empty(), "its harvest is listed");
+    }
+    // A recording takes no commands, whatever the token.
+    assert_eq!(
+        second.ask(ClientMessage::TakeControl { id: 1 }),
+        Err(Refusal::Recording)
+    );
+    assert_eq!(
+        second.act(Action::Command(Command::EStop)),
+        Err(Refusal::Recording)
+    );
+    // The first browser goes to the last live frame; its pixels come from the file.
+    let at = *feeds(&review.replay.updates).last().unwrap() + 0.01;
+    first.client.playback_mut().unwrap().seek(at);
+    first.review_until("the feed's pixels", |b| {
+        b.model().unwrap().feeds.iter().flatten().any(|f| {
+            let k = f.view.frame.intrinsics;
+            f.view.frame.colour.len() == (k.width * k.height * 3) as usize
+                && f.view.frame.colour.iter().any(|&c| c != 0)
+        })
+    });
+    // The second stays where it was, at the start, showing other frames (if any).
+    second.review_step();
+    assert_eq!(second.client.playback().unwrap().time(), 0.0);
+    let (shown_first, shown_second) = (stamps(&first), stamps(&second));
+    assert!(
+        shown_second.iter().all(|t| !shown_first.contains(t)),
+        "{shown_first:?} {shown_second:?}"
+    );
+    // Its phase at the end is what the recording's own fold gives.
+    let end = second.client.playback().unwrap().end();
+    second.client.playback_mut().unwrap().seek(end);
+    second.review_step();
+    let mut folded = vader_ui::model::ConsoleModel::new(
+        std::sync::Arc::new(vader_testkit::rig()),
+        second.client.welcome().unwrap().settings,
+        0.03,
+    );
+    for (_, update) in &review.replay.updates {
+        folded.apply(update.clone());
+    }
+    assert_eq!(phase_of(&second), Some(folded.phase.0));
+    assert_eq!(second.model().unwrap().cycles.len(), folded.cycles.len());
+    // Asking for too many frames at once is refused.
+    let wanted = WantedFrame {
+        camera: "gripper camera".into(),
+        stamp: 1,
+        depth: false,
+    };
+    let asked = MAX_FRAMES_ASKED + 1;
+    let too_many = ClientMessage::Pixels {
+        id: 5,
+        frames: vec![wanted; asked],
+    };
+    assert_eq!(second.ask(too_many), Err(Refusal::TooManyFrames { asked }));
+    let _ = std::fs::remove_dir_all(file.parent().unwrap());
+}
+
+#[test]
+fn a_real_browser_reviews_a_recorded_session() {
+    let file = recorded_session("review-browser");
+    let review = ReviewSession::start(&file, built_client());
+    let chromium = Chromium::launch();
+    let mut page = chromium.page();
+    page.open(&format!(
+        "http://{}/?token={}",
+        review.addr(),
+        review.tokens.view
+    ));
+    page.wait("the whole recording", 60.0, |s| {
+        s["review"]["arrived"].as_f64() >= Some(1.0)
+    });
+    // Jump from event to event until both cameras' frames are shown.
+    let start = page.wait("the cursor", 10.0, |s| s["review"]["at"].is_number());
+    assert_eq!(start["review"]["at"].as_f64(), Some(0.0));
+    page.click("Next event", 10.0);
+    let moved = page.wait("the cursor on the first event", 10.0, |s| {
+        s["review"]["at"].as_f64() > Some(0.0)
+    });
+    let first_mark = moved["review"]["marks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|m| m.as_f64())
+        .find(|&m| m > 0.0)
+        .unwrap();
+    assert_eq!(moved["review"]["at"].as_f64(), Some(first_mark));
+    let feed = feeds(&review.replay.updates)[0];
+    while page.shown().unwrap()["review"]["at"].as_f64() < Some(feed + 1.0) {
+        page.click("Next event", 10.0);
+    }
+    page.wait("the frames at the cursor", 30.0, |s| {
+        s["feeds"] == 2 && s["review"]["in_flight"] == 0
+    });
+    let region = [20, 160, 420, 340];
+    let mut shot = page.screenshot();
+    vader_testkit::wait::within(Duration::from_secs(20), || {
+        shot = page.screenshot();
+        let (colours, spread) = texture(&shot, region);
+        colours > 16 && spread > 8.0
+    });
+    let out = std::env::temp_dir().join("vader-web-review.png");
+    shot.save(&out).unwrap();
+    let (colours, spread) = texture(&shot, region);
+    assert!(
+        colours > 16 && spread > 8.0,
+        "the recorded feed looks blank: {colours} colours, spread {spread:.1} (see {})",
+        out.display()
+    );
+    // Nothing here commands: the page has no control to take.
+    let shown = page.shown().unwrap();
+    assert!(web_support::chromium::Page::button(&shown, "Take control").is_none());
+    let _ = std::fs::remove_dir_all(file.parent().unwrap());
 }

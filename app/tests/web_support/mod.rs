@@ -3,6 +3,7 @@
 //! receives with the web console's own client logic and says what became of what it sent.
 
 use std::net::{SocketAddr, TcpStream};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -11,8 +12,9 @@ use tokio_tungstenite::tungstenite::stream::MaybeTlsStream;
 use tokio_tungstenite::tungstenite::{self, Message, WebSocket};
 use vader_app::console::ConsoleApp;
 use vader_app::console::app::settings_of;
-use vader_app::web::{ClientFiles, Tokens, WebConfig, WebServer};
-use vader_core::harvest::{Gates, Phase};
+use vader_app::console::review;
+use vader_app::web::{ClientFiles, Recorded, Serving, Tokens, WebConfig, WebServer};
+use vader_core::harvest::{Gates, HarvestOptions, Phase};
 use vader_ui::action::Action;
 use vader_ui::model::ConsoleModel;
 use vader_ui::remote::{ClientMessage, Refusal, Rights, Served, ServerMessage, Welcome, decode};
@@ -27,8 +29,100 @@ const SHORT: f64 = 10.0;
 /// How long a test waits for what the harvest must do first, s.
 const LONG: f64 = 90.0;
 
+/// The tokens every test serves with.
+fn tokens() -> Tokens {
+    Tokens {
+        view: "view-token-1234".into(),
+        command: "command-token-5678".into(),
+    }
+}
+
+/// The welcome of a session on the shipped rig with `harvest`'s settings.
+fn welcome(harvest: &HarvestOptions) -> Welcome {
+    let assets = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets");
+    Welcome {
+        you: String::new(),
+        rights: Rights::View,
+        served: Served::Live,
+        rig_toml: std::fs::read_to_string(format!("{assets}/rig.toml")).unwrap(),
+        urdf: std::fs::read_to_string(format!("{assets}/robot/xarm7.urdf")).unwrap(),
+        settings: settings_of(harvest),
+        same_pepper: harvest.same_pepper,
+    }
+}
+
+/// The client `./setup` built.
+pub fn built_client() -> ClientFiles {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../.deps/web");
+    ClientFiles::load(std::path::Path::new(dir))
+        .unwrap_or_else(|e| panic!("{e} (the test command runs it first)"))
+}
+
+/// A fast session with live camera frames at 2 Hz, recorded into a folder of its own and run
+/// until its first harvest ended; the session's file.
+pub fn recorded_session(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("vader-web-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut config = fast_session::config(2, 7, Gates::None);
+    config.feed_hz = 2.0;
+    config.start = true;
+    config.record = Some(dir.clone());
+    let mut harness = Harness::builder()
+        .with_size([1400.0, 900.0])
+        .wgpu()
+        .build_eframe(move |cc| ConsoleApp::new(cc, config, None));
+    fast_session::wait_for(&mut harness, "the first harvest's end", LONG, |m| {
+        !m.cycles.is_empty()
+    });
+    // Closing the console closes the recording.
+    drop(harness);
+    let file = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("the session's recording");
+    file
+}
+
+/// A recorded session served for review on a free loopback port.
+pub struct ReviewSession {
+    /// The server.
+    pub web: Arc<WebServer>,
+    /// Its tokens.
+    pub tokens: Tokens,
+    /// The session as the desktop's review reads it.
+    pub replay: review::Replay,
+}
+
+impl ReviewSession {
+    /// Serves `file` with `files` for the client.
+    pub fn start(file: &std::path::Path, files: ClientFiles) -> ReviewSession {
+        let replay = review::load(file).expect("the recording loads");
+        let recorded = Recorded::new(&replay).expect("the recording encodes");
+        let web = WebServer::start(WebConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+            tokens: tokens(),
+            files,
+            welcome: welcome(&HarvestOptions::default()),
+            serving: Serving::Review(Arc::new(recorded)),
+        })
+        .expect("the web server starts");
+        ReviewSession {
+            web,
+            tokens: tokens(),
+            replay,
+        }
+    }
+
+    /// Where browsers connect.
+    pub fn addr(&self) -> SocketAddr {
+        self.web.addr()
+    }
+}
+
 /// The web console's files as the server needs them to start; the protocol tests fetch none.
-fn placeholder_files() -> ClientFiles {
+pub fn placeholder_files() -> ClientFiles {
     let dir = std::env::temp_dir().join(format!("vader-web-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for file in ["index.html", "vader_web.js", "vader_web_bg.wasm"] {
@@ -55,37 +149,22 @@ impl WebSession {
 
     /// The same, serving the client `./setup` built, with live camera frames at 2 Hz.
     pub fn serving_the_client(gates: Gates) -> WebSession {
-        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../.deps/web");
-        let files = ClientFiles::load(std::path::Path::new(dir))
-            .unwrap_or_else(|e| panic!("{e} (the test command runs it first)"));
-        WebSession::serving(gates, files, 2.0)
+        WebSession::serving(gates, built_client(), 2.0)
     }
 
     fn serving(gates: Gates, files: ClientFiles, feed_hz: f64) -> WebSession {
         let mut config = fast_session::config(3, 7, gates);
         config.feed_hz = feed_hz;
         let rig = vader_testkit::rig();
-        let tokens = Tokens {
-            view: "view-token-1234".into(),
-            command: "command-token-5678".into(),
-        };
+        let tokens = tokens();
         let settings = settings_of(&config.harvest);
-        let assets = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets");
-        let welcome = Welcome {
-            you: String::new(),
-            rights: Rights::View,
-            served: Served::Live,
-            rig_toml: std::fs::read_to_string(format!("{assets}/rig.toml")).unwrap(),
-            urdf: std::fs::read_to_string(format!("{assets}/robot/xarm7.urdf")).unwrap(),
-            settings,
-            same_pepper: config.harvest.same_pepper,
-        };
+        let model = ConsoleModel::new(Arc::new(rig), settings, config.harvest.same_pepper);
         let web = WebServer::start(WebConfig {
             listen: SocketAddr::from(([127, 0, 0, 1], 0)),
             tokens: tokens.clone(),
             files,
-            welcome,
-            model: ConsoleModel::new(Arc::new(rig), settings, config.harvest.same_pepper),
+            welcome: welcome(&config.harvest),
+            serving: Serving::Live(Box::new(model)),
         })
         .expect("the web server starts");
         let served = web.clone();
@@ -265,6 +344,29 @@ impl Browser {
         });
         let at = self.replies.iter().position(|(i, _)| *i == id).unwrap();
         self.replies.remove(at).1
+    }
+
+    /// Brings its review to its cursor and sends the asks for the pixels its panels show, then
+    /// reads what came.
+    pub fn review_step(&mut self) {
+        let (asks, _) = self.client.review_frame();
+        for ask in asks {
+            self.send_text(serde_json::to_string(&ask).unwrap());
+        }
+        self.pump();
+    }
+
+    /// Steps its review until `done` holds.
+    pub fn review_until(&mut self, what: &str, done: impl Fn(&Browser) -> bool) {
+        let began = Instant::now();
+        while !done(self) {
+            assert!(!self.closed, "the link closed while waiting for {what}");
+            assert!(
+                began.elapsed().as_secs_f64() < SHORT,
+                "waited {SHORT} s for {what}"
+            );
+            self.review_step();
+        }
     }
 
     /// Sends `action` and waits for its reply.
