@@ -4,6 +4,8 @@
 //! (`vader_web::client::Client`). Tokens, control, commands reaching the harvester, bad input
 //! and a lost commanding link; a recorded session reviewed by browsers, each on its own cursor.
 
+#[path = "signals/mod.rs"]
+mod signals;
 mod web_support;
 
 use std::time::Duration;
@@ -398,5 +400,43 @@ fn a_real_browser_reviews_a_recorded_session() {
     // Nothing here commands: the page has no control to take.
     let shown = page.shown().unwrap();
     assert!(web_support::chromium::Page::button(&shown, "Take control").is_none());
+    let _ = std::fs::remove_dir_all(file.parent().unwrap());
+}
+
+#[test]
+fn vader_review_serves_a_session_without_a_window_until_stopped() {
+    use std::io::{BufRead, Read};
+    let file = recorded_session("review-cli");
+    let mut vader = std::process::Command::new(env!("CARGO_BIN_EXE_vader"))
+        .arg("review")
+        .arg(&file)
+        .args(["--web-listen", "127.0.0.1:0", "--no-window"])
+        .args(["--web-view-token", "a-view-token-42"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("vader starts");
+    let mut lines = std::io::BufReader::new(vader.stdout.take().unwrap());
+    let mut said = String::new();
+    while !said.contains("serving the recorded session") {
+        assert!(lines.read_line(&mut said).unwrap() > 0, "{said}");
+    }
+    // "... on http://ADDR/?token=T"
+    let url = said.rsplit("http://").next().unwrap().trim();
+    let (addr, token) = url.split_once("/?token=").unwrap();
+    assert_eq!(token, "a-view-token-42");
+    let mut browser = Browser::connect(addr.parse().unwrap(), token);
+    browser.wait("the whole recording", |b| {
+        b.client.playback().is_some_and(|p| p.arrived() >= 1.0)
+    });
+    signals::send(&vader, "TERM");
+    let mut rest = String::new();
+    lines.read_to_string(&mut rest).unwrap();
+    let status = vader.wait().unwrap();
+    assert_eq!(status.code(), Some(143), "{said}{rest}");
+    assert!(
+        rest.contains("stopped by SIGTERM: stopped serving the session"),
+        "{rest}"
+    );
     let _ = std::fs::remove_dir_all(file.parent().unwrap());
 }
