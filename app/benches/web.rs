@@ -10,6 +10,12 @@
 //!   each reading everything; the harvester's perception and planning wall time per cycle, and
 //!   the web server's worker thread's CPU time per cycle.
 //!
+//! - review: a recorded session (the same fast session with live frames at 2 Hz, two
+//!   harvests) served by `vader review --web-listen`'s server: the bytes and time for a
+//!   browser to have the whole recording against the file's size, the first frame of the
+//!   review in Chromium, and seeks to spread-out times until the frames at the cursor have
+//!   their pixels.
+//!
 //! `cargo bench -p vader-app --bench web` (Chromium from `./setup`).
 
 #[allow(dead_code)]
@@ -24,7 +30,7 @@ use vader_ui::action::Action;
 use vader_ui::flow::RunStatus;
 use vader_ui::remote::ClientMessage;
 use web_support::chromium::Chromium;
-use web_support::{Browser, WebSession};
+use web_support::{Browser, ReviewSession, WebSession, built_client, recorded_session};
 
 /// Fresh loads of the page timed.
 const LOADS: usize = 5;
@@ -133,7 +139,81 @@ fn row_cost(browsers: usize) -> (f64, f64) {
     (compute / n, cpu / n)
 }
 
+/// Seeks timed in review.
+const SEEKS: usize = 40;
+
+fn review_figures() {
+    let file = recorded_session("review-bench", 2);
+    let file_bytes = std::fs::metadata(&file).map_or(0, |m| m.len());
+    let review = ReviewSession::start(&file, built_client());
+    let end = review.replay.updates.last().map_or(0.0, |(t, _)| *t);
+    let began = Instant::now();
+    let mut browser = Browser::connect(review.addr(), &review.tokens.view);
+    browser.wait("the whole recording", |b| {
+        b.client.playback().is_some_and(|p| p.arrived() >= 1.0)
+    });
+    let whole = began.elapsed().as_secs_f64();
+    println!(
+        "review: {:.1} s recorded ({} updates, file {:.2} MB): the whole recording in {:.2} MB \
+         ({:.2} MB per recorded minute), {:.0} ms on loopback",
+        end,
+        review.replay.updates.len(),
+        file_bytes as f64 / 1e6,
+        browser.received as f64 / 1e6,
+        browser.received as f64 / 1e6 * 60.0 / end.max(1e-3),
+        whole * 1e3
+    );
+    let mut seeks: Vec<f64> = (0..SEEKS)
+        .map(|i| {
+            let t = end * ((i * 7) % SEEKS) as f64 / SEEKS as f64 + 0.01;
+            let sought = Instant::now();
+            browser.client.playback_mut().expect("a playback").seek(t);
+            browser.review_until("the frames at the cursor", |b| {
+                b.client
+                    .playback()
+                    .is_some_and(|p| p.frames().in_flight() == 0)
+                    && b.model().is_some_and(|m| {
+                        m.feeds
+                            .iter()
+                            .flatten()
+                            .all(|f| !f.view.frame.colour.is_empty())
+                    })
+            });
+            sought.elapsed().as_secs_f64()
+        })
+        .collect();
+    seeks.sort_by(f64::total_cmp);
+    println!(
+        "review seek to frames shown over {SEEKS}: p50 {:.1} ms, p99 {:.1} ms",
+        percentile(&seeks, 0.5) * 1e3,
+        percentile(&seeks, 0.99) * 1e3
+    );
+    let chromium = Chromium::launch();
+    let mut page = chromium.page();
+    let url = format!("http://{}/?token={}", review.addr(), review.tokens.view);
+    let mut loads: Vec<f64> = (0..LOADS)
+        .map(|_| {
+            page.open("about:blank");
+            let began = Instant::now();
+            page.open(&url);
+            page.wait("the review's first frame", 60.0, |s| {
+                s["frames"].as_u64() > Some(0) && s["review"]["arrived"].as_f64() >= Some(1.0)
+            });
+            began.elapsed().as_secs_f64()
+        })
+        .collect();
+    loads.sort_by(f64::total_cmp);
+    println!(
+        "review's first frame with the whole recording over {LOADS} loads: median {:.2} s, \
+         worst {:.2} s",
+        percentile(&loads, 0.5),
+        loads[loads.len() - 1]
+    );
+    let _ = std::fs::remove_dir_all(file.parent().unwrap_or(&file));
+}
+
 fn main() {
+    review_figures();
     let mut session = WebSession::serving_the_client(Gates::Targets);
     let download = session.web.download_size();
     println!(

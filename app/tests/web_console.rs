@@ -66,8 +66,16 @@ fn one_browser_commands_at_a_time_and_its_approve_abort_and_estop_take_effect() 
     let mut second = Browser::connect(session.addr(), &session.tokens.command);
     first.wait("the welcome", |b| b.client.welcome().is_some());
     second.wait("the welcome", |b| b.client.welcome().is_some());
+    assert!(
+        session.shows("2 browsers"),
+        "the robot's console lists them"
+    );
     assert_eq!(first.ask(ClientMessage::TakeControl { id: 1 }), Ok(()));
     let first_name = first.client.welcome().unwrap().you.clone();
+    assert!(
+        session.shows(&format!("{first_name} commands the robot")),
+        "the robot's console shows who commands"
+    );
     let held = Err(Refusal::HeldBy(first_name.clone()));
     assert_eq!(second.ask(ClientMessage::TakeControl { id: 1 }), held);
     second.wait("who commands", |b| {
@@ -276,7 +284,7 @@ fn stamps(browser: &Browser) -> Vec<f64> {
 
 #[test]
 fn browsers_review_a_recorded_session_each_on_its_own_cursor() {
-    let file = recorded_session("review");
+    let file = recorded_session("review", 1);
     let review = ReviewSession::start(&file, placeholder_files());
     let updates = review.replay.updates.len();
     let mut first = Browser::connect(review.addr(), &review.tokens.view);
@@ -287,7 +295,12 @@ fn browsers_review_a_recorded_session_each_on_its_own_cursor() {
         });
         assert_eq!(browser.client.welcome().unwrap().served, Served::Review);
         let playback = browser.client.playback().unwrap();
-        assert_eq!(playback.end(), review.replay.updates[updates - 1].0);
+        let end = review.replay.updates[updates - 1].0;
+        assert!(
+            (playback.end() - end).abs() < 1e-9,
+            "{} {end}",
+            playback.end()
+        );
         assert!(!playback.harvests().is_empty(), "its harvest is listed");
     }
     // A recording takes no commands, whatever the token.
@@ -348,7 +361,7 @@ fn browsers_review_a_recorded_session_each_on_its_own_cursor() {
 
 #[test]
 fn a_real_browser_reviews_a_recorded_session() {
-    let file = recorded_session("review-browser");
+    let file = recorded_session("review-browser", 1);
     let review = ReviewSession::start(&file, built_client());
     let chromium = Chromium::launch();
     let mut page = chromium.page();
@@ -406,7 +419,7 @@ fn a_real_browser_reviews_a_recorded_session() {
 #[test]
 fn vader_review_serves_a_session_without_a_window_until_stopped() {
     use std::io::{BufRead, Read};
-    let file = recorded_session("review-cli");
+    let file = recorded_session("review-cli", 1);
     let mut vader = std::process::Command::new(env!("CARGO_BIN_EXE_vader"))
         .arg("review")
         .arg(&file)

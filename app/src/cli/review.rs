@@ -53,7 +53,8 @@ pub fn execute(
     let recorded = Arc::new(Recorded::new(&replay)?);
     let harvest = HarvestOptions::default();
     let serving = Serving::Review(recorded);
-    // Held until the review ends: dropping it closes every browser's link.
+    // Held until the review ends (by the window, when there is one): dropping it closes every
+    // browser's link.
     let server = web::server(addr, &args.web, rig, rig_path, &harvest, serving)?;
     writeln!(out, "{}", server.announcement())?;
     out.flush()?;
@@ -65,7 +66,6 @@ pub fn execute(
         drop(server);
         return Ok(stop.exit("stopped serving the session", out)?);
     }
-    console::review_replay(rig.clone(), replay)?;
-    drop(server);
+    console::review_served(rig.clone(), replay, server)?;
     Ok(stop.exit("the review window closed", out)?)
 }

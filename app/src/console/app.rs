@@ -15,6 +15,7 @@ use vader_record::Recording;
 use vader_ui::action::Action;
 use vader_ui::flow::{Level, RunStatus, Sink, Source, Update};
 use vader_ui::model::{ConsoleModel, Settings};
+use vader_ui::remote::Rights;
 use vader_ui::view::{ConsoleView, Mode};
 
 use super::playback::{self, Playback};
@@ -279,6 +280,13 @@ impl ConsoleApp {
         true
     }
 
+    /// Serves this console's session to browsers through `web` too (a review's; a live
+    /// session's server is given to [`ConsoleApp::new`]): the window shows who is connected.
+    pub fn serving(mut self, web: Arc<WebServer>) -> Self {
+        self.web = Some(web);
+        self
+    }
+
     /// The review cursor, in review mode.
     pub fn playback(&mut self) -> Option<&mut Playback> {
         self.playback.as_mut()
@@ -335,6 +343,11 @@ impl eframe::App for ConsoleApp {
             return;
         }
         self.drain();
+        if let Some(web) = &self.web {
+            egui::Panel::top("browsers").show(ui, |ui| browsers(ui, web));
+            // Browsers come and go without an update to repaint for.
+            ui.ctx().request_repaint_after(PRESENCE_REPAINT);
+        }
         if let Some(playback) = &mut self.playback {
             egui::Panel::top("review").show(ui, |ui| {
                 ui.add_space(4.0);
@@ -361,6 +374,40 @@ impl eframe::App for ConsoleApp {
             self.act(action);
         }
     }
+}
+
+/// How often the window looks again at who is connected from a browser.
+const PRESENCE_REPAINT: Duration = Duration::from_secs(1);
+
+/// The colour of the browser commanding the robot.
+const COMMANDING: egui::Color32 = egui::Color32::from_rgb(230, 160, 60);
+
+/// One line on the browsers connected to the web console and which one commands, so the
+/// operator at the robot knows who else is steering it.
+fn browsers(ui: &mut egui::Ui, web: &WebServer) {
+    let presence = web.presence();
+    ui.horizontal_wrapped(|ui| {
+        ui.label(format!("web console on http://{}:", web.addr()));
+        if presence.browsers.is_empty() {
+            ui.weak("no browser connected");
+        } else {
+            let who: Vec<String> = presence
+                .browsers
+                .iter()
+                .map(|(name, rights)| match rights {
+                    Rights::View => format!("{name} views"),
+                    Rights::Command => format!("{name} may command"),
+                })
+                .collect();
+            let n = presence.browsers.len();
+            let plural = if n == 1 { "" } else { "s" };
+            ui.label(format!("{n} browser{plural} ({})", who.join("; ")));
+        }
+        if let Some(holder) = &presence.holder {
+            ui.separator();
+            ui.colored_label(COMMANDING, format!("{holder} commands the robot"));
+        }
+    });
 }
 
 /// A session being read for review.

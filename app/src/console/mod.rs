@@ -47,13 +47,17 @@ pub fn review(rig: vader_core::robot::Rig, path: &std::path::Path) -> anyhow::Re
     })
 }
 
-/// Opens the console in review mode on `replay`, a session read already (and served to
-/// browsers, whose server the caller holds).
-pub fn review_replay(rig: vader_core::robot::Rig, replay: review::Replay) -> anyhow::Result<()> {
+/// Opens the console in review mode on `replay`, a session read already and served to
+/// browsers by `web`.
+pub fn review_served(
+    rig: vader_core::robot::Rig,
+    replay: review::Replay,
+    web: Arc<WebServer>,
+) -> anyhow::Result<()> {
     let title = format!("VADER review: {}", replay.path.display());
     let harvest = vader_core::harvest::HarvestOptions::default();
     open_window(&title, move |cc| {
-        ConsoleApp::review(cc, rig, &harvest, replay)
+        ConsoleApp::review(cc, rig, &harvest, replay).serving(web)
     })
 }
 

@@ -74,6 +74,15 @@ pub enum Serving {
     Review(Arc<Recorded>),
 }
 
+/// Who is connected, as the robot's own console shows it.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Presence {
+    /// Each browser's name and rights, in the order they joined.
+    pub browsers: Vec<(String, Rights)>,
+    /// The browser in control, by name.
+    pub holder: Option<String>,
+}
+
 /// What a browser that joins is sent before anything else.
 pub struct CatchUp {
     /// In order, before any other message: the welcome, who commands, a live session so far.
@@ -200,6 +209,22 @@ impl Hub {
     /// Browsers connected now.
     pub fn browsers(&self) -> usize {
         self.browsers.len()
+    }
+
+    /// Who is connected and who commands.
+    pub fn presence(&self) -> Presence {
+        let mut ids: Vec<&BrowserId> = self.browsers.keys().collect();
+        ids.sort();
+        Presence {
+            browsers: ids
+                .into_iter()
+                .map(|id| {
+                    let b = &self.browsers[id];
+                    (b.name.clone(), b.rights)
+                })
+                .collect(),
+            holder: self.control().holder,
+        }
     }
 
     /// A browser left (or its link was lost). If it commanded, control is free again and a

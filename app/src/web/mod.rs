@@ -19,7 +19,9 @@ mod review;
 
 pub use connection::MAX_SOCKET_MESSAGE;
 pub use http::{ClientFiles, MissingClient};
-pub use hub::{ANSWER_TIMEOUT, BrowserId, CatchUp, Hub, JoinRefusal, MAX_BROWSERS, QUEUE, Serving};
+pub use hub::{
+    ANSWER_TIMEOUT, BrowserId, CatchUp, Hub, JoinRefusal, MAX_BROWSERS, Presence, QUEUE, Serving,
+};
 pub use review::Recorded;
 
 use std::net::SocketAddr;
@@ -263,6 +265,11 @@ impl WebServer {
     /// Browsers connected now.
     pub fn browsers(&self) -> usize {
         lock(&self.hub).browsers()
+    }
+
+    /// Who is connected and who commands.
+    pub fn presence(&self) -> Presence {
+        lock(&self.hub).presence()
     }
 }
 

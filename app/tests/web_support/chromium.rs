@@ -27,7 +27,12 @@ impl Chromium {
     /// Starts Chromium with WebGL on SwiftShader (no GPU here; WebGPU finds no adapter and the
     /// console falls back to WebGL2, as on a browser without WebGPU).
     pub fn launch() -> Chromium {
-        let profile = std::env::temp_dir().join(format!("vader-chromium-{}", std::process::id()));
+        // A profile of its own: a second Chromium on the same profile hands its page to the
+        // first and exits (tests run in parallel).
+        static LAUNCHED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = LAUNCHED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let profile =
+            std::env::temp_dir().join(format!("vader-chromium-{}-{n}", std::process::id()));
         let mut child = Command::new("chromium")
             .args([
                 "--headless=new",

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
 use tokio_tungstenite::tungstenite::stream::MaybeTlsStream;
 use tokio_tungstenite::tungstenite::{self, Message, WebSocket};
 use vader_app::console::ConsoleApp;
@@ -58,12 +59,13 @@ pub fn built_client() -> ClientFiles {
         .unwrap_or_else(|e| panic!("{e} (the test command runs it first)"))
 }
 
-/// A fast session with live camera frames at 2 Hz, recorded into a folder of its own and run
-/// until its first harvest ended; the session's file.
-pub fn recorded_session(name: &str) -> PathBuf {
+/// A fast session with live camera frames at 2 Hz on a row of `harvests` peppers (two at
+/// least), recorded into a folder of its own and run until `harvests` harvests ended; the
+/// session's file.
+pub fn recorded_session(name: &str, harvests: usize) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("vader-web-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let mut config = fast_session::config(2, 7, Gates::None);
+    let mut config = fast_session::config(harvests.max(2), 7, Gates::None);
     config.feed_hz = 2.0;
     config.start = true;
     config.record = Some(dir.clone());
@@ -71,18 +73,18 @@ pub fn recorded_session(name: &str) -> PathBuf {
         .with_size([1400.0, 900.0])
         .wgpu()
         .build_eframe(move |cc| ConsoleApp::new(cc, config, None));
-    fast_session::wait_for(&mut harness, "the first harvest's end", LONG, |m| {
-        !m.cycles.is_empty()
+    let seconds = LONG * harvests as f64;
+    fast_session::wait_for(&mut harness, "the harvests' end", seconds, |m| {
+        m.cycles.len() >= harvests
     });
     // Closing the console closes the recording.
     drop(harness);
-    let file = std::fs::read_dir(&dir)
+    std::fs::read_dir(&dir)
         .unwrap()
         .filter_map(Result::ok)
         .map(|e| e.path())
         .find(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .expect("the session's recording");
-    file
+        .expect("the session's recording")
 }
 
 /// A recorded session served for review on a free loopback port.
@@ -213,6 +215,12 @@ impl WebSession {
         self.harness.state().model()
     }
 
+    /// Whether the desktop console shows a label with `text` in it.
+    pub fn shows(&mut self, text: &str) -> bool {
+        self.harness.step();
+        self.harness.query_by_label_contains(text).is_some()
+    }
+
     /// Every line of the desktop console's log.
     pub fn log_texts(&mut self) -> Vec<String> {
         self.harness.step();
@@ -235,6 +243,8 @@ pub struct Browser {
     refusals: Vec<Refusal>,
     closed: bool,
     next_id: u64,
+    /// Bytes of the server's messages so far.
+    pub received: usize,
 }
 
 impl Browser {
@@ -256,6 +266,7 @@ impl Browser {
                     refusals: Vec::new(),
                     closed: false,
                     next_id: 1000,
+                    received: 0,
                 })
             }
             Err(tungstenite::Error::Http(response)) => Err(response.status().as_u16()),
@@ -277,6 +288,7 @@ impl Browser {
     fn pump(&mut self) {
         match self.socket.read() {
             Ok(Message::Binary(bytes)) => {
+                self.received += bytes.len();
                 let message = decode(&bytes).expect("the server's messages decode");
                 match &message {
                     ServerMessage::Reply { id, outcome } => {
@@ -346,26 +358,34 @@ impl Browser {
         self.replies.remove(at).1
     }
 
-    /// Brings its review to its cursor and sends the asks for the pixels its panels show, then
-    /// reads what came.
-    pub fn review_step(&mut self) {
+    /// Brings its review to its cursor and sends the asks for the pixels its panels show.
+    fn review_frame(&mut self) {
         let (asks, _) = self.client.review_frame();
         for ask in asks {
             self.send_text(serde_json::to_string(&ask).unwrap());
         }
+    }
+
+    /// Brings its review to its cursor, sends its asks and reads what came.
+    pub fn review_step(&mut self) {
+        self.review_frame();
         self.pump();
     }
 
-    /// Steps its review until `done` holds.
+    /// Steps its review until `done` holds, checked as soon as what came is folded in.
     pub fn review_until(&mut self, what: &str, done: impl Fn(&Browser) -> bool) {
         let began = Instant::now();
-        while !done(self) {
+        loop {
+            self.review_frame();
+            if done(self) {
+                return;
+            }
             assert!(!self.closed, "the link closed while waiting for {what}");
             assert!(
                 began.elapsed().as_secs_f64() < SHORT,
                 "waited {SHORT} s for {what}"
             );
-            self.review_step();
+            self.pump();
         }
     }
 
