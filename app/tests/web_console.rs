@@ -84,6 +84,11 @@ fn one_browser_commands_at_a_time_and_its_approve_abort_and_estop_take_effect() 
     assert_eq!(second.act(Action::Command(Command::Pause)), held);
 
     assert_eq!(first.act(Action::Start), Ok(()));
+    assert_eq!(
+        first.act(Action::NextRow),
+        Err(Refusal::RowNotOver),
+        "the next row waits for this one's end"
+    );
     first.wait_long("a target awaiting approval", |b| {
         b.model().is_some_and(|m| m.awaiting.is_some())
     });
@@ -452,4 +457,95 @@ fn vader_review_serves_a_session_without_a_window_until_stopped() {
         "{rest}"
     );
     let _ = std::fs::remove_dir_all(file.parent().unwrap());
+}
+
+/// Reads `vader`'s output until its web console's announcement; the address and the
+/// commanding token.
+fn announced(lines: &mut impl std::io::BufRead) -> (std::net::SocketAddr, String) {
+    let mut said = String::new();
+    while !said.contains("serving the web console") {
+        assert!(lines.read_line(&mut said).unwrap() > 0, "{said}");
+    }
+    // "... and http://ADDR/?token=T (may command)"
+    let commanding = said.rsplit("http://").next().unwrap();
+    let url = commanding.split_whitespace().next().unwrap();
+    let (addr, token) = url.split_once("/?token=").unwrap();
+    (addr.parse().unwrap(), token.to_string())
+}
+
+#[test]
+fn vader_with_no_window_runs_rows_for_the_browser_until_stopped() {
+    use std::io::Read;
+    let sessions = vader_testkit::scratch("web-headless");
+    let _ = std::fs::remove_dir_all(&sessions);
+    let mut vader = std::process::Command::new(env!("CARGO_BIN_EXE_vader"))
+        .args(["--web-listen", "127.0.0.1:0", "--no-window", "--no-gello"])
+        .args([
+            "--perception",
+            "noise",
+            "--rate",
+            "8",
+            "--peppers",
+            "2",
+            "--seed",
+            "7",
+        ])
+        .args(["--feed-hz", "0"])
+        .arg("--sessions")
+        .arg(&sessions)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("vader starts");
+    let mut lines = std::io::BufReader::new(vader.stdout.take().unwrap());
+    let (addr, token) = announced(&mut lines);
+    let mut browser = Browser::connect(addr, &token);
+    browser.wait("the welcome", |b| b.client.welcome().is_some());
+    let first_model = browser.client.generation();
+    assert_eq!(browser.ask(ClientMessage::TakeControl { id: 1 }), Ok(()));
+    assert_eq!(browser.act(Action::Start), Ok(()));
+    browser.wait_long("the row harvested", |b| {
+        b.model()
+            .is_some_and(|m| matches!(m.run, RunStatus::Finished(_)))
+    });
+    assert_eq!(browser.act(Action::NextRow), Ok(()));
+    browser.wait_long("the next row's session", |b| {
+        b.client.generation() > first_model && b.model().is_some_and(|m| m.run == RunStatus::Ready)
+    });
+    signals::send(&vader, "TERM");
+    let mut rest = String::new();
+    lines.read_to_string(&mut rest).unwrap();
+    assert_eq!(vader.wait().unwrap().code(), Some(143), "{rest}");
+    assert!(
+        rest.contains("the console stopped serving, the arms stopped"),
+        "{rest}"
+    );
+    // Two rows, two recordings; the first holds the browser's commands, by name.
+    let mut files: Vec<_> = std::fs::read_dir(&sessions)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 2, "{files:?}");
+    let first_row = vader_app::console::review::load(&files[0]).unwrap();
+    let logged: Vec<&str> = first_row
+        .updates
+        .iter()
+        .filter_map(|(_, u)| match u {
+            Update::Log(entry) => Some(entry.text.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        logged
+            .iter()
+            .any(|l| l.ends_with(": Start") && l.starts_with("browser 1 at")),
+        "{logged:?}"
+    );
+    assert!(
+        logged.iter().any(|l| l.ends_with(": next row")),
+        "{logged:?}"
+    );
+    let _ = std::fs::remove_dir_all(&sessions);
 }

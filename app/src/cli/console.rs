@@ -72,6 +72,10 @@ pub struct ConsoleArgs {
     /// The web console.
     #[command(flatten)]
     pub web: super::web::WebArgs,
+    /// Open no window: run the session for the web console only (needs --web-listen), until
+    /// stopped (Ctrl-C), on a robot computer with no display.
+    #[arg(long, requires = "web_listen")]
+    pub no_window: bool,
     /// The token stations must present (default: $VADER_GELLO_TOKEN, else a random one,
     /// shown under Devices).
     #[arg(long, value_name = "TOKEN")]
@@ -177,6 +181,7 @@ pub fn execute(
             let serving = Serving::Live(Box::new(model));
             let server = web::server(addr, &args.web, rig, rig_path, &config.harvest, serving)?;
             writeln!(out, "{}", server.announcement())?;
+            out.flush()?;
             Some(server)
         }
         None => None,
@@ -191,11 +196,20 @@ pub fn execute(
         }
         None => None,
     };
-    console::run(config, web)?;
+    let closed = match web {
+        Some(web) if args.no_window => {
+            console::serve(config, web)?;
+            "the console stopped serving"
+        }
+        web => {
+            console::run(config, web)?;
+            "the window closed"
+        }
+    };
     drop(live);
     let stop = crate::stop::install()?;
     Ok(stop.exit(
-        "the window closed, the arms stopped and the session's recording is closed",
+        &format!("{closed}, the arms stopped and the session's recording is closed"),
         out,
     )?)
 }

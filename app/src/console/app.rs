@@ -10,111 +10,40 @@ use std::time::Duration;
 
 use eframe::egui;
 use vader_core::harvest::HarvestOptions;
-use vader_core::scene::Scene;
 use vader_record::Recording;
-use vader_ui::action::Action;
-use vader_ui::flow::{Level, RunStatus, Sink, Source, Update};
-use vader_ui::model::{ConsoleModel, Settings};
+use vader_ui::flow::{Level, Sink, Source};
+use vader_ui::model::ConsoleModel;
 use vader_ui::remote::Rights;
 use vader_ui::view::{ConsoleView, Mode};
 
 use super::playback::{self, Playback};
 use super::review::{self, Replay};
-use super::session::{Session, SessionConfig};
-use crate::web::{Commander, WebServer};
+use super::session::SessionConfig;
+use super::supervisor::{Supervisor, Wake};
+use crate::web::WebServer;
+
+pub use super::supervisor::settings_of;
 
 /// The shortest time between repaints for device samples and camera frames (15 Hz).
 const STEADY_REPAINT: Duration = Duration::from_millis(66);
 
-/// A sink that queues updates for the console and asks `ctx` to repaint, and the queue; every
-/// update goes to the web console's server too, when it serves.
-fn channel_to(ctx: &egui::Context, web: Option<Arc<WebServer>>) -> (Sink, Receiver<Update>) {
-    let (sender, updates) = channel();
+/// Wakes the window: steady updates are drawn at a capped rate, everything else at once.
+fn repaint(ctx: &egui::Context) -> Wake {
     let ctx = ctx.clone();
-    let sink: Sink = Arc::new(move |update: Update| {
-        if let Some(web) = &web {
-            web.publish(update.clone());
+    Arc::new(move |steady| {
+        if steady {
+            ctx.request_repaint_after(STEADY_REPAINT);
+        } else {
+            ctx.request_repaint();
         }
-        // Device samples and camera frames come steadily: they are drawn at a capped rate;
-        // everything else at once.
-        let steady = matches!(
-            update,
-            Update::Live(_) | Update::Feed(_) | Update::Teleop(_) | Update::Recording(..)
-        );
-        if sender.send(update).is_ok() {
-            if steady {
-                ctx.request_repaint_after(STEADY_REPAINT);
-            } else {
-                ctx.request_repaint();
-            }
-        }
-    });
-    (sink, updates)
-}
-
-/// A session of `config` reporting to a new channel of `ctx` (`None`, with the reason on the
-/// channel, when it cannot be built), started when the config says so, and served to the web
-/// console's browsers when `web` serves.
-fn open(
-    ctx: &egui::Context,
-    config: &SessionConfig,
-    web: Option<&Arc<WebServer>>,
-) -> (Option<Arc<Session>>, Receiver<Update>) {
-    if let Some(web) = web {
-        web.begin(fresh_model(config));
-    }
-    let (sink, updates) = channel_to(ctx, web.cloned());
-    let session = match Session::new(config.clone(), sink.clone()) {
-        Ok(s) => Some(Arc::new(s)),
-        Err(why) => {
-            sink(Update::Run(RunStatus::Failed(why.to_string())));
-            None
-        }
-    };
-    if let (Some(session), true) = (&session, config.start)
-        && let Err(why) = session.start()
-    {
-        sink(Update::Run(RunStatus::Failed(why.to_string())));
-    }
-    if let (Some(web), Some(session)) = (web, &session) {
-        let commander: Arc<dyn Commander> = session.clone();
-        web.attach(Arc::downgrade(&commander));
-    }
-    (session, updates)
-}
-
-/// The model a session of `config` starts from.
-fn fresh_model(config: &SessionConfig) -> ConsoleModel {
-    ConsoleModel::new(
-        Arc::new(config.rig.clone()),
-        settings_of(&config.harvest),
-        config.harvest.same_pepper,
-    )
-}
-
-/// The console's settings as `harvest` starts them.
-pub fn settings_of(harvest: &HarvestOptions) -> Settings {
-    Settings {
-        gates: harvest.gates,
-        rule: harvest.rule,
-        speed_percent: 100,
-    }
+    })
 }
 
 /// The operator console.
 pub struct ConsoleApp {
-    session: Option<Arc<Session>>,
-    /// The web console's server, when `--web-listen` serves one: it gets every session's
-    /// updates and commands the session open now.
-    web: Option<Arc<WebServer>>,
-    /// What the live session was built from (none offline), for the next row.
-    config: Option<SessionConfig>,
-    ctx: egui::Context,
-    updates: Receiver<Update>,
-    model: ConsoleModel,
+    /// The session and the model folded from it (none offline and in review).
+    supervisor: Supervisor,
     view: ConsoleView,
-    /// Log lines handed to the session's recording so far.
-    recorded_log: u64,
     /// Review mode: the recorded session and the cursor.
     playback: Option<Playback>,
     /// Review mode: the session being opened.
@@ -131,40 +60,10 @@ impl ConsoleApp {
         config: SessionConfig,
         web: Option<Arc<WebServer>>,
     ) -> Self {
-        let (session, updates) = open(&cc.egui_ctx, &config, web.as_ref());
-        let mut app = Self::with(cc, config.rig.clone(), &config.harvest, session, updates);
-        app.config = Some(config);
-        app.web = web;
-        app
-    }
-
-    /// Ends this row's session and opens one on the next simulated row (the scene's next seed),
-    /// keeping the settings and the view.
-    fn next_row(&mut self) {
-        let Some(config) = &mut self.config else {
-            return;
-        };
-        let scene = &config.scene;
-        match Scene::generate(&scene.config, scene.seed + 1) {
-            Ok(next) => config.scene = next,
-            Err(why) => {
-                let why = format!("cannot make the next row: {why}");
-                self.model.log(Level::Error, Source::Harvester, why);
-                return;
-            }
-        }
-        config.start = false;
-        // The old session's threads stop, and its harvester stops the arms, before the new one
-        // builds its world.
-        self.session = None;
-        let (session, updates) = open(&self.ctx, config, self.web.as_ref());
-        self.session = session;
-        self.updates = updates;
-        let settings = self.model.settings;
-        self.model =
-            ConsoleModel::new(self.model.rig.clone(), settings, config.harvest.same_pepper);
-        self.recorded_log = 0;
-        self.view.clear_feeds();
+        let same_pepper = config.harvest.same_pepper;
+        let view = ConsoleView::new(cc.wgpu_render_state.as_ref(), &config.rig);
+        let supervisor = Supervisor::live(config, web, repaint(&cc.egui_ctx));
+        ConsoleApp::with(supervisor, view, same_pepper)
     }
 
     /// A console without a pipeline, showing whatever is sent to the returned sink (a
@@ -174,31 +73,21 @@ impl ConsoleApp {
         rig: vader_core::robot::Rig,
         harvest: &HarvestOptions,
     ) -> (Self, Sink) {
-        let (sink, updates) = channel_to(&cc.egui_ctx, None);
-        (Self::with(cc, rig, harvest, None, updates), sink)
+        let view = ConsoleView::new(cc.wgpu_render_state.as_ref(), &rig);
+        let (supervisor, sink) = Supervisor::offline(rig, harvest, repaint(&cc.egui_ctx));
+        (
+            ConsoleApp::with(supervisor, view, harvest.same_pepper),
+            sink,
+        )
     }
 
-    fn with(
-        cc: &eframe::CreationContext<'_>,
-        rig: vader_core::robot::Rig,
-        harvest: &HarvestOptions,
-        session: Option<Arc<Session>>,
-        updates: Receiver<Update>,
-    ) -> Self {
-        let settings = settings_of(harvest);
-        let rig = Arc::new(rig);
+    fn with(supervisor: Supervisor, view: ConsoleView, same_pepper: f64) -> Self {
         ConsoleApp {
-            session,
-            web: None,
-            config: None,
-            ctx: cc.egui_ctx.clone(),
-            updates,
-            model: ConsoleModel::new(rig.clone(), settings, harvest.same_pepper),
-            view: ConsoleView::new(cc.wgpu_render_state.as_ref(), &rig),
-            recorded_log: 0,
+            supervisor,
+            view,
             playback: None,
             opening: None,
-            same_pepper: harvest.same_pepper,
+            same_pepper,
         }
     }
 
@@ -210,8 +99,7 @@ impl ConsoleApp {
         harvest: &HarvestOptions,
         replay: Replay,
     ) -> Self {
-        let (_, updates) = channel();
-        let mut app = Self::with(cc, rig, harvest, None, updates);
+        let (mut app, _) = ConsoleApp::offline(cc, rig, harvest);
         app.start_review(replay);
         app
     }
@@ -225,8 +113,7 @@ impl ConsoleApp {
         recording: Recording,
         path: &Path,
     ) -> Self {
-        let (_, updates) = channel();
-        let mut app = Self::with(cc, rig, harvest, None, updates);
+        let (mut app, _) = ConsoleApp::offline(cc, rig, harvest);
         let opening = Opening::start(recording, path.to_path_buf(), cc.egui_ctx.clone());
         app.opening = Some(opening);
         app
@@ -234,8 +121,11 @@ impl ConsoleApp {
 
     fn start_review(&mut self, replay: Replay) {
         for warning in &replay.warnings {
-            self.model
-                .log(Level::Warn, Source::Device, format!("review: {warning}"));
+            self.supervisor.model_mut().log(
+                Level::Warn,
+                Source::Device,
+                format!("review: {warning}"),
+            );
         }
         self.playback = Some(playback::of(replay));
     }
@@ -283,7 +173,7 @@ impl ConsoleApp {
     /// Serves this console's session to browsers through `web` too (a review's; a live
     /// session's server is given to [`ConsoleApp::new`]): the window shows who is connected.
     pub fn serving(mut self, web: Arc<WebServer>) -> Self {
-        self.web = Some(web);
+        self.supervisor.shown_on(web);
         self
     }
 
@@ -294,46 +184,7 @@ impl ConsoleApp {
 
     /// What the console shows (for tests and benchmarks).
     pub fn model(&self) -> &ConsoleModel {
-        &self.model
-    }
-
-    /// Folds in every update that arrived, and records the log lines that came of them.
-    fn drain(&mut self) {
-        while let Ok(update) = self.updates.try_recv() {
-            self.model.apply(update);
-        }
-        if let Some(session) = &self.session {
-            for entry in self.model.log_since(self.recorded_log) {
-                session.record_log(entry);
-            }
-        }
-        self.recorded_log = self.model.logged();
-    }
-
-    fn act(&mut self, action: Action) {
-        if action == Action::NextRow {
-            self.next_row();
-            return;
-        }
-        let Some(session) = &self.session else {
-            self.model.log(
-                Level::Error,
-                Source::Operator,
-                "no session: nothing to command".into(),
-            );
-            return;
-        };
-        match action {
-            Action::Start => {
-                if let Err(why) = session.start() {
-                    self.model
-                        .log(Level::Warn, Source::Operator, why.to_string());
-                }
-            }
-            Action::Command(command) => session.command(command),
-            Action::Jog(jog) => session.jog(jog),
-            Action::NextRow => {}
-        }
+        self.supervisor.model()
     }
 }
 
@@ -342,8 +193,10 @@ impl eframe::App for ConsoleApp {
         if self.show_opening(ui) {
             return;
         }
-        self.drain();
-        if let Some(web) = &self.web {
+        if self.supervisor.drain() {
+            self.view.clear_feeds();
+        }
+        if let Some(web) = self.supervisor.web() {
             egui::Panel::top("browsers").show(ui, |ui| browsers(ui, web));
             // Browsers come and go without an update to repaint for.
             ui.ctx().request_repaint_after(PRESENCE_REPAINT);
@@ -354,12 +207,9 @@ impl eframe::App for ConsoleApp {
                 playback.bar(ui);
                 ui.add_space(2.0);
             });
-            let (rig, settings, same) = (
-                self.model.rig.clone(),
-                self.model.settings,
-                self.same_pepper,
-            );
-            playback.update(&mut self.model, || ConsoleModel::new(rig, settings, same));
+            let model = self.supervisor.model_mut();
+            let (rig, settings, same) = (model.rig.clone(), model.settings, self.same_pepper);
+            playback.update(model, || ConsoleModel::new(rig, settings, same));
             if playback.busy() {
                 ui.ctx().request_repaint_after(STEADY_REPAINT);
             }
@@ -369,9 +219,11 @@ impl eframe::App for ConsoleApp {
         } else {
             Mode::Live
         };
-        let actions = self.view.show(ui, &mut self.model, mode);
+        let actions = self.view.show(ui, self.supervisor.model_mut(), mode);
         for action in actions {
-            self.act(action);
+            if self.supervisor.act(action) {
+                self.view.clear_feeds();
+            }
         }
     }
 }

@@ -3,6 +3,7 @@
 //! sends `vader_ui::flow::Update`s to a `Sink`; the window folds them into its model and draws
 //! it with `vader_ui`'s panels, and only ever sends commands back. Recording, review, the
 //! GELLO follower and the Foxglove server live here too: they need files, threads and devices.
+//! With no window ([`serve`]), the same [`supervisor`] runs the session for the web console.
 
 pub mod app;
 pub mod foxglove;
@@ -11,6 +12,7 @@ pub mod playback;
 pub mod recording;
 pub mod review;
 pub mod session;
+pub mod supervisor;
 pub mod teleop;
 pub mod watchdog;
 
@@ -26,6 +28,23 @@ use crate::web::WebServer;
 /// window system or a stop signal, see [`crate::stop`]).
 pub fn run(config: SessionConfig, web: Option<Arc<WebServer>>) -> anyhow::Result<()> {
     open_window("VADER console", move |cc| ConsoleApp::new(cc, config, web))
+}
+
+/// How long the window-less console waits for an update before it looks for a stop signal.
+const HEADLESS_WAIT: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// Runs a session of `config` with no window, served to browsers by `web`, until a stop signal:
+/// the console's work (folding the updates, recording the log, carrying out the browsers'
+/// commands and next rows) without drawing it, for a robot computer with no display. The stop
+/// takes the window's way out: the session is dropped, its harvester stops the arms and its
+/// recording is closed with its summary.
+pub fn serve(config: SessionConfig, web: Arc<WebServer>) -> anyhow::Result<()> {
+    let stop = crate::stop::install()?;
+    let mut supervisor = supervisor::Supervisor::live(config, Some(web), Arc::new(|_| {}));
+    while !stop.requested() {
+        supervisor.wait(HEADLESS_WAIT);
+    }
+    Ok(())
 }
 
 /// Opens the console in review mode on the recorded session at `path`. Its indexes are read

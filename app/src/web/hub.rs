@@ -116,7 +116,14 @@ pub struct Hub {
     steady: BTreeMap<Steady, Bytes>,
     in_flight: VecDeque<InFlight>,
     commander: Option<Weak<dyn Commander>>,
+    /// What browsers asked of the robot's console itself (the next row), not yet taken.
+    requests: Vec<Action>,
+    /// Tells the robot's console a request waits.
+    wake: Option<Waker>,
 }
+
+/// Tells the robot's console something waits for it.
+pub type Waker = Arc<dyn Fn() + Send + Sync>;
 
 impl Hub {
     /// A hub serving `serving` to browsers welcomed with `welcome` (its `you` and `rights` are
@@ -137,7 +144,19 @@ impl Hub {
             steady: BTreeMap::new(),
             in_flight: VecDeque::new(),
             commander: None,
+            requests: Vec::new(),
+            wake: None,
         }
+    }
+
+    /// `wake` is called when a browser asks the robot's console itself for something.
+    pub fn on_request(&mut self, wake: Waker) {
+        self.wake = Some(wake);
+    }
+
+    /// What browsers asked of the robot's console since the last call.
+    pub fn take_requests(&mut self) -> Vec<Action> {
+        std::mem::take(&mut self.requests)
     }
 
     /// Commands go to `commander` from now on.
@@ -481,7 +500,21 @@ impl Hub {
                 commander.jog(jog);
                 Ok(false)
             }
-            Action::NextRow => Err(Refusal::NextRow),
+            Action::NextRow => {
+                let Serving::Live(model) = &self.serving else {
+                    return Err(Refusal::Recording);
+                };
+                if !model.row_over() {
+                    return Err(Refusal::RowNotOver);
+                }
+                commander.note(Level::Info, format!("{name}: next row"));
+                // The robot's console opens it (it owns the session); the browsers get a Reset.
+                self.requests.push(Action::NextRow);
+                if let Some(wake) = &self.wake {
+                    wake();
+                }
+                Ok(false)
+            }
         }
     }
 

@@ -21,6 +21,7 @@ pub use connection::MAX_SOCKET_MESSAGE;
 pub use http::{ClientFiles, MissingClient};
 pub use hub::{
     ANSWER_TIMEOUT, BrowserId, CatchUp, Hub, JoinRefusal, MAX_BROWSERS, Presence, QUEUE, Serving,
+    Waker,
 };
 pub use review::Recorded;
 
@@ -32,7 +33,7 @@ use subtle::ConstantTimeEq;
 use tokio::net::TcpListener;
 use tokio::sync::{mpsc, watch};
 use vader_core::harvest::Command;
-use vader_ui::action::Jog;
+use vader_ui::action::{Action, Jog};
 use vader_ui::flow::{Level, Update};
 use vader_ui::model::ConsoleModel;
 use vader_ui::remote::{Rights, Welcome};
@@ -270,6 +271,18 @@ impl WebServer {
     /// Who is connected and who commands.
     pub fn presence(&self) -> Presence {
         lock(&self.hub).presence()
+    }
+
+    /// `wake` is called when a browser asks the robot's console itself for something (see
+    /// [`WebServer::take_requests`]).
+    pub fn on_request(&self, wake: Waker) {
+        lock(&self.hub).on_request(wake);
+    }
+
+    /// What browsers holding control asked of the robot's console itself (the next row: the
+    /// console owns the session), since the last call.
+    pub fn take_requests(&self) -> Vec<Action> {
+        lock(&self.hub).take_requests()
     }
 }
 

@@ -108,10 +108,7 @@ pub fn bar(ui: &mut egui::Ui, model: &ConsoleModel) -> Vec<Action> {
         if start.clicked() {
             actions.push(Action::Start);
         }
-        let over = matches!(
-            model.run,
-            RunStatus::Finished(_) | RunStatus::Failed(_) | RunStatus::Died(_)
-        );
+        let over = model.row_over();
         let next = ui
             .add_enabled(
                 over,

@@ -204,9 +204,9 @@ pub enum Refusal {
     /// The session would not start, with why.
     #[error("cannot start: {0}")]
     CannotStart(String),
-    /// The next row is the robot's own console's to start (it builds a new session).
-    #[error("the next row is started at the robot's own console")]
-    NextRow,
+    /// The next row waits for this row's harvest to end.
+    #[error("the next row waits for this row's harvest to end")]
+    RowNotOver,
     /// Not a message of this protocol, with the parser's words.
     #[error("not a message: {0}")]
     NotAMessage(String),

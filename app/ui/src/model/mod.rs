@@ -296,6 +296,15 @@ impl ConsoleModel {
         }
     }
 
+    /// Whether this row's harvest is over (finished, failed to start or died): the next row
+    /// may be opened.
+    pub fn row_over(&self) -> bool {
+        matches!(
+            self.run,
+            RunStatus::Finished(_) | RunStatus::Failed(_) | RunStatus::Died(_)
+        )
+    }
+
     /// The platform's position along the row, m.
     fn row(&self) -> f64 {
         self.live.as_ref().map_or(0.0, |l| l.platform.position)
