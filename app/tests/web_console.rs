@@ -423,35 +423,17 @@ fn a_real_browser_reviews_a_recorded_session() {
 
 #[test]
 fn vader_review_serves_a_session_without_a_window_until_stopped() {
-    use std::io::{BufRead, Read};
+    use std::io::Read;
     let file = recorded_session("review-cli", 1);
-    let mut vader = std::process::Command::new(env!("CARGO_BIN_EXE_vader"))
-        .arg("review")
-        .arg(&file)
-        .args(["--web-listen", "127.0.0.1:0", "--no-window"])
-        .args(["--web-view-token", "a-view-token-42"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("vader starts");
-    let mut lines = std::io::BufReader::new(vader.stdout.take().unwrap());
-    let mut said = String::new();
-    while !said.contains("serving the recorded session") {
-        assert!(lines.read_line(&mut said).unwrap() > 0, "{said}");
-    }
-    // "... on http://ADDR/?token=T"
-    let url = said.rsplit("http://").next().unwrap().trim();
-    let (addr, token) = url.split_once("/?token=").unwrap();
-    assert_eq!(token, "a-view-token-42");
-    let mut browser = Browser::connect(addr.parse().unwrap(), token);
+    let (mut vader, mut said, addr) = serving_review(&file, 0);
+    let mut browser = Browser::connect(addr, REVIEW_TOKEN);
     browser.wait("the whole recording", |b| {
         b.client.playback().is_some_and(|p| p.arrived() >= 1.0)
     });
     signals::send(&vader, "TERM");
     let mut rest = String::new();
-    lines.read_to_string(&mut rest).unwrap();
-    let status = vader.wait().unwrap();
-    assert_eq!(status.code(), Some(143), "{said}{rest}");
+    said.read_to_string(&mut rest).unwrap();
+    assert_eq!(vader.wait().unwrap().code(), Some(143), "{rest}");
     assert!(
         rest.contains("stopped by SIGTERM: stopped serving the session"),
         "{rest}"
@@ -548,4 +530,64 @@ fn vader_with_no_window_runs_rows_for_the_browser_until_stopped() {
         "{logged:?}"
     );
     let _ = std::fs::remove_dir_all(&sessions);
+}
+
+/// The viewing token the review commands are given.
+const REVIEW_TOKEN: &str = "a-view-token-42";
+
+/// `vader review FILE --web-listen 127.0.0.1:PORT --no-window`, once it serves; its output
+/// (kept open: it says why it stopped) and the address it announced.
+fn serving_review(
+    file: &std::path::Path,
+    port: u16,
+) -> (
+    std::process::Child,
+    impl std::io::BufRead,
+    std::net::SocketAddr,
+) {
+    use std::io::BufRead;
+    let mut vader = std::process::Command::new(env!("CARGO_BIN_EXE_vader"))
+        .arg("review")
+        .arg(file)
+        .args(["--web-listen", &format!("127.0.0.1:{port}"), "--no-window"])
+        .args(["--web-view-token", REVIEW_TOKEN])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("vader starts");
+    let mut lines = std::io::BufReader::new(vader.stdout.take().unwrap());
+    let mut said = String::new();
+    while !said.contains("serving the recorded session") {
+        assert!(lines.read_line(&mut said).unwrap() > 0, "{said}");
+    }
+    // "... on http://ADDR/?token=T"
+    let url = said.rsplit("http://").next().unwrap().trim();
+    let (addr, token) = url.split_once("/?token=").unwrap();
+    assert_eq!(token, REVIEW_TOKEN);
+    (vader, lines, addr.parse().unwrap())
+}
+
+#[test]
+fn a_real_browser_reconnects_by_itself_when_the_robot_comes_back() {
+    let file = recorded_session("reconnect", 1);
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let (mut vader, _said, _) = serving_review(&file, port);
+    let chromium = Chromium::launch();
+    let mut page = chromium.page();
+    page.open(&format!("http://127.0.0.1:{port}/?token={REVIEW_TOKEN}"));
+    let whole =
+        |s: &serde_json::Value| s["link"] == "open" && s["review"]["arrived"].as_f64() >= Some(1.0);
+    page.wait("the whole recording", 60.0, whole);
+    signals::send(&vader, "TERM");
+    assert_eq!(vader.wait().unwrap().code(), Some(143));
+    page.wait("the lost link", 10.0, |s| s["link"] != "open");
+    let (mut again, _said_again, _) = serving_review(&file, port);
+    page.wait("the link back, the recording again", 30.0, whole);
+    signals::send(&again, "TERM");
+    assert_eq!(again.wait().unwrap().code(), Some(143));
+    let _ = std::fs::remove_dir_all(file.parent().unwrap());
 }

@@ -1,6 +1,11 @@
 //! The web console's window: a strip saying where the link stands, who this browser is and who
 //! commands (with take and release), over `vader_ui`'s panels, the same as the desktop's. Each
 //! frame takes what the server sent and returns what to send it.
+//!
+//! A lost link is tried again by itself, after 1 s, then 2, 4 and 8, then every 10 s, until a
+//! welcome comes: the console starts afresh from the server's catch-up. Control is not taken
+//! back by itself: the server freed it (and paused a harvest in motion) when the link was lost,
+//! and taking it again is the operator's decision.
 
 use serde::Serialize;
 use vader_core::harvest::Command;
@@ -13,6 +18,20 @@ use crate::client::{Client, Link};
 
 /// The colour of the strip's warnings.
 const WARN: egui::Color32 = egui::Color32::from_rgb(230, 160, 60);
+/// The longest wait between tries to reconnect, s.
+const RETRY_MAX: f64 = 10.0;
+
+/// What the page should do about its link this frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tick {
+    /// Nothing: the link is open or opening.
+    Nothing,
+    /// Wait this long, s, then try to reconnect.
+    Wait(f64),
+    /// Open a new socket now (then call [`WebConsole::reconnected`]).
+    Reconnect,
+}
+
 /// The shortest time between repaints while a review plays or its frames come (15 Hz, as the
 /// desktop's).
 const REVIEW_REPAINT: std::time::Duration = std::time::Duration::from_millis(66);
@@ -63,6 +82,12 @@ pub struct WebConsole {
     view: Option<(u64, ConsoleView)>,
     placed: Vec<PlacedButton>,
     frames: u64,
+    /// Tries to reconnect since the last welcome.
+    tries: u32,
+    /// When the next try is due, page clock s (set once the link is lost).
+    retry_at: Option<f64>,
+    /// The page clock at the last tick, s.
+    now: f64,
 }
 
 impl Default for WebConsole {
@@ -79,7 +104,40 @@ impl WebConsole {
             view: None,
             placed: Vec::new(),
             frames: 0,
+            tries: 0,
+            retry_at: None,
+            now: 0.0,
         }
+    }
+
+    /// What to do about the link at `now`, page clock s.
+    pub fn tick(&mut self, now: f64) -> Tick {
+        self.now = now;
+        match self.client.link() {
+            Link::Closed(_) => {
+                let wait = (2f64.powi(self.tries.min(8) as i32)).min(RETRY_MAX);
+                let at = *self.retry_at.get_or_insert(now + wait);
+                if now >= at {
+                    Tick::Reconnect
+                } else {
+                    Tick::Wait(at - now)
+                }
+            }
+            Link::Open => {
+                self.tries = 0;
+                self.retry_at = None;
+                Tick::Nothing
+            }
+            Link::Connecting => Tick::Nothing,
+        }
+    }
+
+    /// A new socket is opening: the console starts afresh, as on a fresh load.
+    pub fn reconnected(&mut self) {
+        self.tries += 1;
+        self.retry_at = None;
+        self.client = Client::new();
+        self.view = None;
     }
 
     /// What the page shows now.
@@ -180,10 +238,13 @@ impl WebConsole {
                 return;
             }
             Link::Closed(why) => {
-                ui.colored_label(
-                    WARN,
-                    format!("link lost: {why}. Reload the page to reconnect."),
-                );
+                let retry = match self.retry_at {
+                    Some(at) if at > self.now => {
+                        format!("trying again in {:.0} s", (at - self.now).ceil())
+                    }
+                    _ => "trying again".to_string(),
+                };
+                ui.colored_label(WARN, format!("link lost: {why}; {retry}"));
                 return;
             }
             Link::Open => {}
@@ -250,5 +311,32 @@ impl WebConsole {
         .on_hover_text(
             "The browser's link can be slow or lost; only the hardware e-stop cuts power.",
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lost_link_is_tried_again_sooner_first_then_every_ten_seconds() {
+        let mut console = WebConsole::new();
+        assert_eq!(console.tick(0.0), Tick::Nothing, "opening");
+        console.client().closed("the robot went away".into());
+        let mut now = 5.0;
+        let mut waits = Vec::new();
+        for _ in 0..7 {
+            let Tick::Wait(wait) = console.tick(now) else {
+                panic!("a wait first");
+            };
+            waits.push(wait);
+            now += wait;
+            assert_eq!(console.tick(now), Tick::Reconnect);
+            console.reconnected();
+            assert_eq!(console.shown().link, "connecting");
+            // The new socket fails too.
+            console.client().closed("refused".into());
+        }
+        assert_eq!(waits, [1.0, 2.0, 4.0, 8.0, 10.0, 10.0, 10.0]);
     }
 }

@@ -1,5 +1,6 @@
 //! The page's glue (wasm32 only): the WebSocket to the serving `vader`, whose messages wait in
-//! an inbox until the next frame, and eframe's web runner drawing [`WebConsole`] on the canvas.
+//! an inbox until the next frame (and a new one when the console says the lost link is due to
+//! be tried again), and eframe's web runner drawing [`WebConsole`] on the canvas.
 
 use std::cell::RefCell;
 use std::collections::VecDeque;
@@ -9,7 +10,7 @@ use wasm_bindgen::JsCast;
 use wasm_bindgen::prelude::*;
 use web_sys::{BinaryType, CloseEvent, ErrorEvent, HtmlCanvasElement, MessageEvent, WebSocket};
 
-use crate::console::WebConsole;
+use crate::console::{Tick, WebConsole};
 use vader_ui::remote::{ClientMessage, SOCKET_PATH};
 
 /// What the socket delivered since the last frame.
@@ -87,9 +88,22 @@ impl Socket {
     }
 }
 
+impl Drop for Socket {
+    /// Unhooks the handlers before they are freed (the browser would call freed closures) and
+    /// closes the socket.
+    fn drop(&mut self) {
+        self.ws.set_onmessage(None);
+        self.ws.set_onclose(None);
+        self.ws.set_onerror(None);
+        let _ = self.ws.close();
+    }
+}
+
 struct Page {
     console: WebConsole,
     socket: Socket,
+    /// The socket's address, to reconnect to.
+    url: String,
 }
 
 thread_local! {
@@ -106,6 +120,24 @@ pub fn shown() -> String {
 
 impl eframe::App for Page {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        let now = ui.input(|i| i.time);
+        match self.console.tick(now) {
+            Tick::Nothing => {}
+            Tick::Wait(seconds) => {
+                ui.ctx()
+                    .request_repaint_after(std::time::Duration::from_secs_f64(seconds));
+            }
+            Tick::Reconnect => match Socket::open(&self.url, ui.ctx().clone()) {
+                Ok(socket) => {
+                    self.socket = socket;
+                    self.console.reconnected();
+                }
+                Err(e) => self
+                    .console
+                    .client()
+                    .closed(format!("cannot reconnect: {e:?}")),
+            },
+        }
         let incoming: Vec<Incoming> = self.socket.inbox.borrow_mut().drain(..).collect();
         for item in incoming {
             match item {
@@ -147,6 +179,7 @@ pub async fn start(canvas: HtmlCanvasElement) -> Result<(), JsValue> {
                 Ok(Box::new(Page {
                     console: WebConsole::new(),
                     socket,
+                    url,
                 }))
             }),
         )
