@@ -221,6 +221,8 @@ fn a_real_browser_shows_the_session_and_its_clicks_reach_the_harvester() {
         s["frames"].as_u64() > Some(3)
     });
     page.wait("a live frame in each feed", 60.0, |s| s["feeds"] == 2);
+    // The token leaves the address bar (and so the history) once the page has it.
+    assert_eq!(page.eval("location.search"), "");
     // The first feed, top left, and the 3D view in the middle (the panels' default sizes). A
     // panel never drawn is one or two flat colours; the scene and the frames bring dozens.
     let regions = [

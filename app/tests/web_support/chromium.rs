@@ -166,13 +166,19 @@ impl Page {
         self.call("Page.navigate", json!({ "url": url }));
     }
 
-    /// What the web console says it shows (`window.vaderShown()`), once it says anything.
-    pub fn shown(&mut self) -> Option<Value> {
+    /// The value of the JavaScript `expression` in the page.
+    pub fn eval(&mut self, expression: &str) -> Value {
         let result = self.call(
             "Runtime.evaluate",
-            json!({"expression": "window.vaderShown ? JSON.stringify(window.vaderShown()) : null", "returnByValue": true}),
+            json!({"expression": expression, "returnByValue": true}),
         );
-        let text = result["result"]["value"].as_str()?;
+        result["result"]["value"].clone()
+    }
+
+    /// What the web console says it shows (`window.vaderShown()`), once it says anything.
+    pub fn shown(&mut self) -> Option<Value> {
+        let value = self.eval("window.vaderShown ? JSON.stringify(window.vaderShown()) : null");
+        let text = value.as_str()?;
         serde_json::from_str::<Value>(text)
             .ok()
             .filter(|v| !v.is_null())

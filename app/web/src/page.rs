@@ -154,21 +154,42 @@ impl eframe::App for Page {
     }
 }
 
-/// Starts the console on `canvas`, connecting to the page's own server with the page's query
-/// (`?token=...`).
+/// Where the tab keeps its token once it is out of the address bar.
+const TOKEN_KEY: &str = "vader-query";
+
+/// The page's query (`?token=...`), taken out of the address bar, so the token is not left in
+/// the history or on the screen, and kept in the tab's session storage for a reload.
+fn token_query(window: &web_sys::Window) -> Result<String, JsValue> {
+    let location = window.location();
+    let search = location.search()?;
+    let storage = window.session_storage()?;
+    if search.contains("token=") {
+        if let Some(storage) = &storage {
+            storage.set_item(TOKEN_KEY, &search)?;
+        }
+        let here = location.pathname()?;
+        window
+            .history()?
+            .replace_state_with_url(&JsValue::NULL, "", Some(&here))?;
+        return Ok(search);
+    }
+    Ok(storage
+        .and_then(|s| s.get_item(TOKEN_KEY).ok().flatten())
+        .unwrap_or_default())
+}
+
+/// Starts the console on `canvas`, connecting to the page's own server with the page's token.
 #[wasm_bindgen]
 pub async fn start(canvas: HtmlCanvasElement) -> Result<(), JsValue> {
-    let location = web_sys::window().ok_or("no window")?.location();
+    let window = web_sys::window().ok_or("no window")?;
+    let query = token_query(&window)?;
+    let location = window.location();
     let scheme = if location.protocol()? == "https:" {
         "wss"
     } else {
         "ws"
     };
-    let url = format!(
-        "{scheme}://{}{SOCKET_PATH}{}",
-        location.host()?,
-        location.search()?
-    );
+    let url = format!("{scheme}://{}{SOCKET_PATH}{query}", location.host()?);
     eframe::WebRunner::new()
         .start(
             canvas,
