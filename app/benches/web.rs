@@ -16,7 +16,8 @@
 //!   review in Chromium, and seeks to spread-out times until the frames at the cursor have
 //!   their pixels.
 //!
-//! `cargo bench -p vader-app --bench web` (Chromium from `./setup`).
+//! `cargo bench -p vader-app --bench web` (Chromium from `./setup`; `-- review` for the
+//! review's figures only).
 
 #[allow(dead_code)]
 #[path = "../tests/web_support/mod.rs"]
@@ -163,30 +164,37 @@ fn review_figures() {
         browser.received as f64 / 1e6 * 60.0 / end.max(1e-3),
         whole * 1e3
     );
-    let mut seeks: Vec<f64> = (0..SEEKS)
-        .map(|i| {
-            let t = end * ((i * 7) % SEEKS) as f64 / SEEKS as f64 + 0.01;
-            let sought = Instant::now();
-            browser.client.playback_mut().expect("a playback").seek(t);
-            browser.review_until("the frames at the cursor", |b| {
-                b.client
-                    .playback()
-                    .is_some_and(|p| p.frames().in_flight() == 0)
-                    && b.model().is_some_and(|m| {
-                        m.feeds
-                            .iter()
-                            .flatten()
-                            .all(|f| !f.view.frame.colour.is_empty())
-                    })
-            });
-            sought.elapsed().as_secs_f64()
-        })
-        .collect();
-    seeks.sort_by(f64::total_cmp);
+    // Each seek timed until the frames at the cursor have their pixels; a frame kept from an
+    // earlier seek (the last 48 are) shows at once, so those are counted apart.
+    let (mut cold, mut kept) = (Vec::new(), 0);
+    for i in 0..SEEKS {
+        let t = end * ((i * 7) % SEEKS) as f64 / SEEKS as f64 + 0.01;
+        let sought = Instant::now();
+        browser.client.playback_mut().expect("a playback").seek(t);
+        let waited = browser.review_until("the frames at the cursor", |b| {
+            b.client
+                .playback()
+                .is_some_and(|p| p.frames().in_flight() == 0)
+                && b.model().is_some_and(|m| {
+                    m.feeds
+                        .iter()
+                        .flatten()
+                        .all(|f| !f.view.frame.colour.is_empty())
+                })
+        });
+        if waited {
+            cold.push(sought.elapsed().as_secs_f64());
+        } else {
+            kept += 1;
+        }
+    }
+    cold.sort_by(f64::total_cmp);
     println!(
-        "review seek to frames shown over {SEEKS}: p50 {:.1} ms, p99 {:.1} ms",
-        percentile(&seeks, 0.5) * 1e3,
-        percentile(&seeks, 0.99) * 1e3
+        "review seek to frames shown over {SEEKS}: {} fetched from the server, p50 {:.1} ms, \
+         p99 {:.1} ms; {kept} already kept",
+        cold.len(),
+        percentile(&cold, 0.5) * 1e3,
+        percentile(&cold, 0.99) * 1e3
     );
     let chromium = Chromium::launch();
     let mut page = chromium.page();
@@ -214,6 +222,10 @@ fn review_figures() {
 
 fn main() {
     review_figures();
+    // `cargo bench -p vader-app --bench web -- review`: the review's figures only.
+    if std::env::args().any(|a| a == "review") {
+        return;
+    }
     let mut session = WebSession::serving_the_client(Gates::Targets);
     let download = session.web.download_size();
     println!(

@@ -372,14 +372,17 @@ impl Browser {
         self.pump();
     }
 
-    /// Steps its review until `done` holds, checked as soon as what came is folded in.
-    pub fn review_until(&mut self, what: &str, done: impl Fn(&Browser) -> bool) {
+    /// Steps its review until `done` holds, checked as soon as what came is folded in;
+    /// whether it had to wait for the server.
+    pub fn review_until(&mut self, what: &str, done: impl Fn(&Browser) -> bool) -> bool {
         let began = Instant::now();
+        let mut waited = false;
         loop {
             self.review_frame();
             if done(self) {
-                return;
+                return waited;
             }
+            waited = true;
             assert!(!self.closed, "the link closed while waiting for {what}");
             assert!(
                 began.elapsed().as_secs_f64() < SHORT,
