@@ -89,7 +89,7 @@ fn a_campaign_prints_the_table_and_writes_trials_figure_and_report() {
 
 #[test]
 fn a_recorded_campaign_reviews_trial_by_trial() {
-    use vader_app::console::playback::Playback;
+    use vader_app::console::playback;
     use vader_app::console::review;
     use vader_core::harvest::Event;
     use vader_core::record::channels::{CYCLES, DEVICES, TRANSITIONS};
@@ -187,7 +187,7 @@ fn a_recorded_campaign_reviews_trial_by_trial() {
         .filter_map(|(t, u)| matches!(u, Update::Harvest(Event::Cycle(_))).then_some(*t))
         .collect();
     assert_eq!(cycle_times.len() as u64, cycles);
-    let playback = Playback::new(replay);
+    let playback = playback::of(replay);
     assert_eq!(playback.harvests().len() as u64, cycles);
     for h in playback.harvests() {
         let trial = starts.iter().rposition(|s| s.3 <= h.span.0).unwrap();
