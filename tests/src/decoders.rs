@@ -135,13 +135,9 @@ fn xarm_request(bytes: &[u8]) -> bool {
 
 fn xarm_request_seeds() -> Vec<Vec<u8>> {
     let frame = |transaction, register, payload: Vec<u8>| {
-        Request {
-            transaction,
-            register,
-            payload,
-        }
-        .encode()
-        .expect("a small frame")
+        Request::new(transaction, register, payload)
+            .encode()
+            .expect("a small frame")
     };
     let home = rig().arms[0].home.map(|q| q as f32);
     let stream = [
@@ -181,10 +177,11 @@ fn xarm_reply(bytes: &[u8]) -> bool {
 }
 
 fn xarm_reply_seeds() -> Vec<Vec<u8>> {
-    let reply = |register, data: Vec<u8>| {
+    let reply = |register: Register, data: Vec<u8>| {
         Reply {
             transaction: 7,
-            register,
+            protocol: vader_drivers::xarm::protocol::PROTOCOL,
+            register: register as u8,
             status: Status(0),
             data,
         }

@@ -91,11 +91,7 @@ impl Link {
     fn call(&mut self, register: Register, payload: Vec<u8>) -> Result<Reply, CallError> {
         let transaction = self.next;
         self.next = self.next.wrapping_add(1);
-        let request = Request {
-            transaction,
-            register,
-            payload,
-        };
+        let request = Request::new(transaction, register, payload);
         let bytes = request.encode().map_err(CallError::Encode)?;
         self.stream.write_all(&bytes)?;
         let mut chunk = [0u8; 512];

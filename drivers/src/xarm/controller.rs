@@ -28,12 +28,41 @@ pub mod state {
     pub const STOPPED: u8 = 4;
 }
 
+/// The firmware the simulated controller answers as. UFactory's SDK reads it on connect: from
+/// 1.8.6 it switches to the 0x0003 protocol identifier (the same frames), from 2.0.102 it waits
+/// for motion-feedback frames, which this simulator does not send, so it answers as a 1.x.
+pub const FIRMWARE: &str = "v1.13.0";
+/// The simulated robot's serial number (digits 2..6 at 1300 and above: the SDK's 1300 series).
+pub const ROBOT_SN: &str = "XI1300V0001";
+/// The simulated control box's serial number.
+pub const CONTROL_BOX_SN: &str = "AC1300V0001";
+/// The arm type the version text names (UFactory's code for the xArm7 whose joint limits
+/// the shipped URDF has).
+const ARM_TYPE: u8 = 7;
+/// Bytes of the version and serial-number registers' text.
+const IDENTITY_BYTES: usize = 40;
+
+/// `text` NUL-padded (or cut) to the identity registers' 40 bytes.
+fn identity(text: &str) -> Vec<u8> {
+    let mut bytes = text.as_bytes().to_vec();
+    bytes.resize(IDENTITY_BYTES, 0);
+    bytes
+}
+
 /// Error code of a command in a mode that does not take it (a VADER convention; the real
 /// controller reports its own codes).
 pub const ERROR_WRONG_MODE: u8 = 1;
 
 /// The warning a command with no solution raises (the controller's code 14).
 pub const WARNING_NO_SOLUTION: u8 = 14;
+
+/// The warning a register the controller does not have raises (code 13, "user command control
+/// code does not exist").
+pub const WARNING_UNKNOWN_COMMAND: u8 = 13;
+
+/// The error a servo target beyond a joint's limits raises (code 23, "joints angle exceed
+/// limit"): the arm stops until the error is cleaned and motion enabled again.
+pub const ERROR_JOINT_LIMIT: u8 = 23;
 
 /// Straight-line moves: the IK step along the line, m, and the largest joint change allowed
 /// between steps, rad.
@@ -47,6 +76,29 @@ fn pose_from(v: &[f32; 6]) -> Isometry3<f64> {
         Translation3::new(x / 1000.0, y / 1000.0, z / 1000.0),
         UnitQuaternion::from_euler_angles(roll, pitch, yaw),
     )
+}
+
+/// A straight-line move's nine floats (x, y, z mm, roll, pitch, yaw rad, speed mm/s,
+/// acceleration mm/s², time) and the reply's data, from either form the register takes: the
+/// nine floats alone (VADER's client, the SDK before firmware 1.11.100), or the SDK's common
+/// form (firmware 1.10.0 and later): ten floats (the tenth a blend radius, mm, -1 for none) then
+/// the coordinate frame (0 base, 1 tool), whether the orientation is an axis-angle, the
+/// only-check flag and, optionally, the motion type, answered with three bytes. Only moves in
+/// the base frame in roll-pitch-yaw that are carried out are simulated; a blend radius is
+/// taken as none (each line stops at its end).
+fn line_payload(p: &[u8]) -> Option<([f32; 9], Vec<u8>)> {
+    match p.len() {
+        36 => Some((read_floats::<9>(p, "move line").ok()?, Vec::new())),
+        43 | 44 => {
+            let (coord, axis_angle, only_check) = (p[40], p[41], p[42]);
+            if coord != 0 || axis_angle != 0 || only_check != 0 {
+                return None;
+            }
+            let v = read_floats::<10>(&p[..40], "move line").ok()?;
+            Some((std::array::from_fn(|i| v[i]), vec![0; 3]))
+        }
+        _ => None,
+    }
 }
 
 /// The simulated controller of one arm.
@@ -293,6 +345,7 @@ impl Controller {
         }
         Reply {
             transaction: request.transaction,
+            protocol: request.protocol,
             register: request.register,
             status: Status(flags),
             data,
@@ -303,7 +356,13 @@ impl Controller {
         let p = &request.payload;
         let invalid = Status(Status::INVALID);
         let byte = |i: usize| p.get(i).copied().ok_or(invalid);
-        match request.register {
+        // A register VADER does not simulate is refused as a controller refuses a command it
+        // does not have; the link stays up.
+        let Some(register) = request.known() else {
+            self.warning = WARNING_UNKNOWN_COMMAND;
+            return Err(invalid);
+        };
+        match register {
             Register::MotionEnable => {
                 let (_axis, enable) = (byte(0)?, byte(1)?);
                 self.enabled = enable != 0;
@@ -327,6 +386,11 @@ impl Controller {
                 }
                 Ok(vec![])
             }
+            Register::GetVersion => Ok(identity(&format!(
+                "7,{ARM_TYPE},{ROBOT_SN},{CONTROL_BOX_SN},{FIRMWARE}"
+            ))),
+            Register::GetRobotSn => Ok(identity(&format!("{ROBOT_SN}\0{CONTROL_BOX_SN}"))),
+            Register::GetCmdNum => Ok(self.report().commands.to_be_bytes().to_vec()),
             Register::GetState => Ok(vec![self.state()]),
             Register::GetError => Ok(vec![self.error, self.warning]),
             Register::CleanError => {
@@ -375,7 +439,8 @@ impl Controller {
                 let values = read_floats::<10>(p, "servo joint").map_err(|_| invalid)?;
                 let target = Joints::from_fn(|i, _| values[i] as f64);
                 if !self.model.within_limits(&target) {
-                    return Err(invalid);
+                    self.raise_error(ERROR_JOINT_LIMIT);
+                    return Err(Status(Status::ERROR));
                 }
                 self.arm.command = ArmCommand::Servo(target);
                 Ok(vec![])
@@ -388,7 +453,7 @@ impl Controller {
             Register::GetTcpPose => Ok(floats(&self.tcp_pose())),
             Register::MoveLine => {
                 self.ready_for(0)?;
-                let v = read_floats::<9>(p, "move line").map_err(|_| invalid)?;
+                let (v, answer) = line_payload(p).ok_or(invalid)?;
                 let target = pose_from(&[v[0], v[1], v[2], v[3], v[4], v[5]]);
                 let (speed, acceleration) = (v[6] as f64 / 1000.0, v[7] as f64 / 1000.0);
                 if !(speed > 0.0 && acceleration > 0.0) {
@@ -402,7 +467,7 @@ impl Controller {
                     trajectory,
                     start: self.time,
                 };
-                Ok(vec![])
+                Ok(answer)
             }
             // The DH table is not simulated.
             Register::GetDh => Err(invalid),
@@ -462,11 +527,7 @@ mod tests {
     }
 
     fn send(c: &mut Controller, register: Register, payload: Vec<u8>) -> Reply {
-        c.handle(&Request {
-            transaction: 1,
-            register,
-            payload,
-        })
+        c.handle(&Request::new(1, register, payload))
     }
 
     fn start(c: &mut Controller, mode: u8) {

@@ -2,7 +2,8 @@
 //! real-time report stream (port 30003), encoded and decoded with every malformation reported.
 //!
 //! A command frame is a 7-byte header (transaction id u16 big-endian, protocol u16 BE = 0x0002,
-//! length u16 BE counting the register byte and everything after it, register u8) and a payload.
+//! or 0x0003, which UFactory's SDK switches to on firmware 1.8.6 and later, length u16 BE
+//! counting the register byte and everything after it, register u8) and a payload.
 //! A reply repeats the header, then carries a status byte (error, warning, not ready, invalid
 //! flags) and its data. Floats are f32 little-endian. A report is a u32 BE length, then state
 //! and mode in one byte, a command count, seven joint angles, the tool pose and seven torques.
@@ -11,23 +12,33 @@
 
 use thiserror::Error;
 
-/// The protocol identifier in every command frame.
+/// The protocol identifier in every command frame VADER sends.
 pub const PROTOCOL: u16 = 0x0002;
+/// The identifier UFactory's SDK uses with firmware 1.8.6 and later (the same frames; the
+/// controller echoes whichever a request carries).
+pub const PROTOCOL_WITH_HEARTBEAT: u16 = 0x0003;
 /// Bytes before a frame's payload: transaction id, protocol, length, register.
 pub const HEADER: usize = 7;
 /// Largest payload a frame may declare: the length field is a u16 that also counts the register.
 pub const MAX_PAYLOAD: usize = u16::MAX as usize - 1;
 
-/// The command registers VADER uses.
+/// The command registers VADER uses, and those UFactory's SDK reads on connect.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]
 pub enum Register {
+    /// Read the firmware version: 40 bytes of text, NUL-padded (`axis,type,robot SN,control
+    /// box SN,vX.Y.Z`).
+    GetVersion = 1,
+    /// Read the serial numbers: 40 bytes, the robot's, a NUL, the control box's, NUL-padded.
+    GetRobotSn = 2,
     /// Enable motion: axis (8 = all), enable flag.
     MotionEnable = 11,
     /// Set the controller state: 0 motion, 3 pause, 4 stop.
     SetState = 12,
     /// Read the controller state.
     GetState = 13,
+    /// Read the number of motion commands queued: u16 big-endian.
+    GetCmdNum = 14,
     /// Read the error and warning codes.
     GetError = 15,
     /// Clear the error.
@@ -54,7 +65,10 @@ pub enum Register {
 
 impl Register {
     /// Every register, for decoding.
-    pub const ALL: [Register; 14] = [
+    pub const ALL: [Register; 17] = [
+        Register::GetVersion,
+        Register::GetRobotSn,
+        Register::GetCmdNum,
         Register::MotionEnable,
         Register::SetState,
         Register::GetState,
@@ -115,15 +129,12 @@ impl Status {
 /// A frame that cannot be decoded.
 #[derive(Debug, Error, Clone, PartialEq, Eq)]
 pub enum ProtocolError {
-    /// The protocol field is not 0x0002.
-    #[error("protocol field {0:#06x}, expected 0x0002")]
+    /// The protocol field is neither 0x0002 nor 0x0003.
+    #[error("protocol field {0:#06x}, expected 0x0002 or 0x0003")]
     Protocol(u16),
     /// The length field is too small for what the frame must hold.
     #[error("length field {0} is too small for a frame")]
     Length(u16),
-    /// An unknown register number.
-    #[error("unknown register {0}")]
-    Register(u8),
     /// A payload or report is not the size its register or format needs.
     #[error("{what}: {got} bytes, expected {expected}")]
     Size {
@@ -144,8 +155,10 @@ pub enum ProtocolError {
 pub struct Request {
     /// Transaction id, echoed by the reply.
     pub transaction: u16,
-    /// The register.
-    pub register: Register,
+    /// The protocol identifier, echoed by the reply.
+    pub protocol: u16,
+    /// The register's number (one VADER does not know still gets an answer).
+    pub register: u8,
     /// The register's arguments.
     pub payload: Vec<u8>,
 }
@@ -155,25 +168,28 @@ pub struct Request {
 pub struct Reply {
     /// Transaction id of the request it answers.
     pub transaction: u16,
-    /// The register it answers.
-    pub register: Register,
+    /// The request's protocol identifier.
+    pub protocol: u16,
+    /// The register's number it answers.
+    pub register: u8,
     /// The controller's status flags.
     pub status: Status,
     /// The register's data.
     pub data: Vec<u8>,
 }
 
-fn header(out: &mut Vec<u8>, transaction: u16, length: usize, register: Register) {
+fn header(out: &mut Vec<u8>, transaction: u16, protocol: u16, length: usize, register: u8) {
     out.extend_from_slice(&transaction.to_be_bytes());
-    out.extend_from_slice(&PROTOCOL.to_be_bytes());
+    out.extend_from_slice(&protocol.to_be_bytes());
     out.extend_from_slice(&(length as u16).to_be_bytes());
-    out.push(register as u8);
+    out.push(register);
 }
 
 /// A whole frame found at the start of a buffer.
 struct Frame<'a> {
     transaction: u16,
-    register: Register,
+    protocol: u16,
+    register: u8,
     /// The bytes after the register.
     body: &'a [u8],
     /// The frame's total length.
@@ -188,20 +204,21 @@ fn split(buffer: &[u8]) -> Result<Option<Frame<'_>>, ProtocolError> {
     }
     let transaction = u16::from_be_bytes([buffer[0], buffer[1]]);
     let protocol = u16::from_be_bytes([buffer[2], buffer[3]]);
-    if protocol != PROTOCOL {
+    if protocol != PROTOCOL && protocol != PROTOCOL_WITH_HEARTBEAT {
         return Err(ProtocolError::Protocol(protocol));
     }
     let length = u16::from_be_bytes([buffer[4], buffer[5]]);
     if length == 0 {
         return Err(ProtocolError::Length(length));
     }
-    let register = Register::from_u8(buffer[6]).ok_or(ProtocolError::Register(buffer[6]))?;
+    let register = buffer[6];
     let total = 6 + length as usize;
     if buffer.len() < total {
         return Ok(None);
     }
     Ok(Some(Frame {
         transaction,
+        protocol,
         register,
         body: &buffer[HEADER..total],
         used: total,
@@ -209,6 +226,21 @@ fn split(buffer: &[u8]) -> Result<Option<Frame<'_>>, ProtocolError> {
 }
 
 impl Request {
+    /// A request to `register` on the private protocol (0x0002).
+    pub fn new(transaction: u16, register: Register, payload: Vec<u8>) -> Request {
+        Request {
+            transaction,
+            protocol: PROTOCOL,
+            register: register as u8,
+            payload,
+        }
+    }
+
+    /// The register, if VADER knows it.
+    pub fn known(&self) -> Option<Register> {
+        Register::from_u8(self.register)
+    }
+
     /// The frame's bytes.
     pub fn encode(&self) -> Result<Vec<u8>, ProtocolError> {
         if self.payload.len() > MAX_PAYLOAD {
@@ -218,6 +250,7 @@ impl Request {
         header(
             &mut out,
             self.transaction,
+            self.protocol,
             self.payload.len() + 1,
             self.register,
         );
@@ -232,6 +265,7 @@ impl Request {
             (
                 Request {
                     transaction: f.transaction,
+                    protocol: f.protocol,
                     register: f.register,
                     payload: f.body.to_vec(),
                 },
@@ -251,6 +285,7 @@ impl Reply {
         header(
             &mut out,
             self.transaction,
+            self.protocol,
             self.data.len() + 2,
             self.register,
         );
@@ -269,6 +304,7 @@ impl Reply {
         Ok(Some((
             Reply {
                 transaction: f.transaction,
+                protocol: f.protocol,
                 register: f.register,
                 status: Status(status),
                 data: data.to_vec(),
@@ -373,11 +409,11 @@ mod tests {
     use super::*;
 
     fn move_joint() -> Request {
-        Request {
-            transaction: 0x1234,
-            register: Register::MoveJoint,
-            payload: floats(&[0.1, -0.2, 0.3, 1.0, 0.0, 0.5, -1.5, 0.35, 8.0, 0.0]),
-        }
+        Request::new(
+            0x1234,
+            Register::MoveJoint,
+            floats(&[0.1, -0.2, 0.3, 1.0, 0.0, 0.5, -1.5, 0.35, 8.0, 0.0]),
+        )
     }
 
     #[test]
@@ -395,7 +431,8 @@ mod tests {
     fn a_reply_carries_status_flags_and_data() {
         let reply = Reply {
             transaction: 7,
-            register: Register::GetJoints,
+            protocol: PROTOCOL,
+            register: Register::GetJoints as u8,
             status: Status(Status::ERROR | Status::NOT_READY),
             data: floats(&[0.5; 7]),
         };
@@ -424,41 +461,40 @@ mod tests {
         }
         let mut two = one.clone();
         two.extend(
-            Request {
-                transaction: 9,
-                register: Register::GetState,
-                payload: vec![],
-            }
-            .encode()
-            .unwrap(),
+            Request::new(9, Register::GetState, vec![])
+                .encode()
+                .unwrap(),
         );
         let (_, used) = Request::decode(&two).unwrap().unwrap();
         let (second, rest) = Request::decode(&two[used..]).unwrap().unwrap();
         assert_eq!(
-            (second.transaction, second.register, rest),
-            (9, Register::GetState, 7)
+            (second.transaction, second.known(), rest),
+            (9, Some(Register::GetState), 7)
         );
     }
 
     #[test]
     fn malformed_frames_are_errors_not_panics() {
         let mut bad = move_joint().encode().unwrap();
-        bad[3] = 0x03;
-        assert_eq!(Request::decode(&bad), Err(ProtocolError::Protocol(3)));
-        let mut bad = move_joint().encode().unwrap();
-        bad[6] = 200;
-        assert_eq!(Request::decode(&bad), Err(ProtocolError::Register(200)));
+        bad[3] = 0x04;
+        assert_eq!(Request::decode(&bad), Err(ProtocolError::Protocol(4)));
+        // The SDK's heartbeat protocol carries the same frames.
+        let mut heartbeat = move_joint().encode().unwrap();
+        heartbeat[3] = 0x03;
+        let (request, _) = Request::decode(&heartbeat).unwrap().unwrap();
+        assert_eq!(request.protocol, PROTOCOL_WITH_HEARTBEAT);
+        // A register VADER does not know is still a frame (the controller answers it).
+        let mut unknown = move_joint().encode().unwrap();
+        unknown[6] = 200;
+        let (request, _) = Request::decode(&unknown).unwrap().unwrap();
+        assert_eq!((request.register, request.known()), (200, None));
         let mut bad = move_joint().encode().unwrap();
         bad[4..6].copy_from_slice(&0u16.to_be_bytes());
         assert_eq!(Request::decode(&bad), Err(ProtocolError::Length(0)));
         // A reply whose length leaves no room for the status byte.
         let bare = [0, 1, 0, 2, 0, 1, 13];
         assert_eq!(Reply::decode(&bare), Err(ProtocolError::Length(1)));
-        let huge = Request {
-            transaction: 0,
-            register: Register::MoveLine,
-            payload: vec![0; MAX_PAYLOAD + 1],
-        };
+        let huge = Request::new(0, Register::MoveLine, vec![0; MAX_PAYLOAD + 1]);
         assert_eq!(huge.encode(), Err(ProtocolError::TooLarge(MAX_PAYLOAD + 1)));
     }
 

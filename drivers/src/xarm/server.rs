@@ -220,11 +220,7 @@ mod tests {
         register: Register,
         payload: Vec<u8>,
     ) -> Reply {
-        let request = Request {
-            transaction,
-            register,
-            payload,
-        };
+        let request = Request::new(transaction, register, payload);
         stream.write_all(&request.encode().unwrap()).unwrap();
         let mut buffer = Vec::new();
         let mut chunk = [0u8; 256];
@@ -303,11 +299,7 @@ mod tests {
         good.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
         assert_eq!(call(&mut good, 1, Register::GetState, vec![]).data.len(), 1);
         server.drop_connections();
-        let request = Request {
-            transaction: 2,
-            register: Register::GetState,
-            payload: vec![],
-        };
+        let request = Request::new(2, Register::GetState, vec![]);
         let _ = good.write_all(&request.encode().unwrap());
         assert!(matches!(good.read(&mut byte), Ok(0) | Err(_)));
     }
