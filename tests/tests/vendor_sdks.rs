@@ -1,6 +1,8 @@
 //! The vendors' own SDKs judge VADER's device simulators, as they would judge a real device:
 //! UFactory's xArm Python SDK (PyPI `xarm-python-sdk`) drives the simulated controller `vader
-//! simulate xarm` serves, through `tests/sdk/xarm_judge.py`, in the SDKs' virtual environment
+//! simulate xarm` serves, through `tests/sdk/xarm_judge.py`, and ROBOTIS's Dynamixel SDK (PyPI
+//! `dynamixel-sdk`) the simulated bus `vader simulate dynamixel` serves, through
+//! `tests/sdk/dynamixel_judge.py`, each in the SDKs' virtual environment
 //! (`.deps/sdk`, made by `./setup`, which the test command runs first). What the script checks
 //! is listed in it; each check prints a line.
 
@@ -95,4 +97,19 @@ fn ufactorys_xarm_sdk_drives_the_simulated_controller() {
     );
     // Every frame the SDK sent was answered by the simulated controller.
     assert!(server.controller().handled() > 50, "{said}");
+}
+
+#[test]
+fn robotis_dynamixel_sdk_drives_the_simulated_bus() {
+    use std::sync::{Arc, Mutex};
+    use vader_drivers::dynamixel::sim::{SimBus, SimPort};
+    // The bus `vader simulate dynamixel --ids 1-3` serves.
+    let ids = [1u8, 2, 3];
+    let bus = Arc::new(Mutex::new(SimBus::new(ids)));
+    let port = SimPort::spawn(bus).expect("a pseudo-terminal");
+    let mut args = vec![port.path().to_string()];
+    args.extend(ids.iter().map(u8::to_string));
+    let (passed, said) = judge("dynamixel_judge.py", &args);
+    assert!(passed, "ROBOTIS's SDK found the simulator wanting:\n{said}");
+    assert!(said.contains("the SDK drove the simulated bus"), "{said}");
 }
