@@ -9,6 +9,7 @@
 
 pub mod device_config;
 pub mod dynamixel;
+pub mod framestream;
 pub mod link;
 pub mod onnx;
 pub mod pace;

@@ -36,7 +36,7 @@ pub struct Decoder {
 }
 
 /// Every decoder, by name.
-pub const DECODERS: [Decoder; 11] = [
+pub const DECODERS: [Decoder; 12] = [
     Decoder {
         name: "xarm_request",
         run: xarm_request,
@@ -51,6 +51,11 @@ pub const DECODERS: [Decoder; 11] = [
         name: "xarm_report",
         run: xarm_report,
         seeds: xarm_report_seeds,
+    },
+    Decoder {
+        name: "frame_stream",
+        run: frame_stream,
+        seeds: frame_stream_seeds,
     },
     Decoder {
         name: "dynamixel_packet",
@@ -131,6 +136,55 @@ fn xarm_request(bytes: &[u8]) -> bool {
         taken = true;
     }
     taken
+}
+
+/// A HIL rig's camera stream as its driver reads it: the hello, then frames of its size.
+fn frame_stream(bytes: &[u8]) -> bool {
+    use vader_drivers::framestream::protocol::{Hello, StreamFrame};
+    let mut rest = bytes;
+    let Ok(hello) = Hello::read(&mut rest) else {
+        return false;
+    };
+    while !rest.is_empty() {
+        if StreamFrame::read(&mut rest, &hello).is_err() {
+            return false;
+        }
+    }
+    true
+}
+
+fn frame_stream_seeds() -> Vec<Vec<u8>> {
+    use vader_core::camera::Intrinsics;
+    use vader_drivers::framestream::protocol::{FrameHeader, Hello, StreamFrame};
+    let (width, height) = (6, 4);
+    let hello = Hello {
+        camera: "gripper camera".into(),
+        intrinsics: Intrinsics {
+            width,
+            height,
+            fx: 5.0,
+            fy: 5.0,
+            cx: 3.0,
+            cy: 2.0,
+        },
+        depth_scale: 1e-4,
+    };
+    let frame = |stamp: f64| {
+        StreamFrame {
+            header: FrameHeader {
+                stamp,
+                width,
+                height,
+            },
+            colour: (0..width * height * 3).map(|i| i as u8).collect(),
+            depth: (0..width * height).map(|i| i as u16 * 250).collect(),
+        }
+        .encode()
+    };
+    vec![
+        hello.encode(),
+        [hello.encode(), frame(0.5), frame(1.0)].concat(),
+    ]
 }
 
 fn xarm_request_seeds() -> Vec<Vec<u8>> {
