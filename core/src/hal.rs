@@ -493,6 +493,10 @@ pub struct FrameTruth {
     pub depth: Vec<f32>,
 }
 
+/// Where a palm camera is now, in the platform frame: its arm's tool pose and the hand-eye
+/// calibration, from whoever knows where the arm is (a real camera does not know where it is).
+pub type CameraPlacement = Box<dyn FnMut() -> Result<Isometry3<f64>, HalError> + Send>;
+
 /// An RGB-D camera (RealSense D405).
 pub trait RgbdCamera: Send {
     /// The camera's name (the arm it rides on).

@@ -60,6 +60,11 @@ pub enum CameraDriver {
         /// The camera's serial number.
         serial: String,
     },
+    /// A camera served as a frame stream (`drivers::framestream`: the HIL rig's palm cameras).
+    Stream {
+        /// Where it is served, `HOST:PORT`.
+        address: SocketAddr,
+    },
 }
 
 /// A tool's driver.
@@ -284,6 +289,23 @@ pub fn probe(config: &DevicesConfig, rig: &Rig, timeout: Duration) -> Vec<Device
                     .map(str::to_string)
                     .map_err(|e| e.to_string());
                 (format!("realsense {serial}"), state)
+            }
+            CameraDriver::Stream { address } => {
+                // Placed nowhere: the probe only asks what it is.
+                let unplaced: crate::framestream::PoseSource =
+                    Box::new(|| Ok(nalgebra::Isometry3::identity()));
+                let state = crate::framestream::StreamCamera::connect(
+                    &format!("{name} camera"),
+                    *address,
+                    timeout,
+                    unplaced,
+                )
+                .map(|c| {
+                    let k = vader_core::hal::RgbdCamera::intrinsics(&c);
+                    format!("streaming {} x {} as {}", k.width, k.height, c.served_as())
+                })
+                .map_err(|e| e.to_string());
+                (format!("stream at {address}"), state)
             }
         };
         out.push(DeviceReport {

@@ -10,7 +10,6 @@ use std::ffi::CString;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::time::{Duration, Instant};
 
-use nalgebra::Isometry3;
 use realsense_rust::config::Config;
 use realsense_rust::context::Context;
 use realsense_rust::frame::{ColorFrame, DepthFrame, PixelKind};
@@ -30,9 +29,8 @@ pub const FPS: usize = 30;
 /// The longest wait for a frame.
 const FRAME_TIMEOUT: Duration = Duration::from_secs(1);
 
-/// Where the camera is now, in the platform frame (its arm's tool pose and the hand-eye
-/// calibration).
-pub type PoseSource = Box<dyn FnMut() -> Result<Isometry3<f64>, HalError> + Send>;
+/// Where the camera is now (see [`vader_core::hal::CameraPlacement`]).
+pub type PoseSource = vader_core::hal::CameraPlacement;
 
 /// Why a D405 did not open or give a frame.
 #[derive(Debug, Error)]

@@ -15,7 +15,8 @@ use std::time::Duration;
 use vader_core::camera::Intrinsics;
 use vader_core::collision::CollisionWorld;
 use vader_core::hal::{
-    Arm, ArmState, Cause, HalError, RgbdCamera, RgbdFrame, Tool, ToolKind, ToolState,
+    Arm, ArmState, CameraPlacement, Cause, HalError, RgbdCamera, RgbdFrame, Tool, ToolKind,
+    ToolState,
 };
 use vader_core::harvest::Devices;
 use vader_core::robot::{Joints, Rig};
@@ -259,6 +260,14 @@ impl Rigging {
                         };
                         Some(scope.spawn(move || open_realsense(rig, i, serial, handle)))
                     }
+                    Some(CameraDriver::Stream { address }) => {
+                        let handle = SharedArm {
+                            name: arm.name.clone(),
+                            arm: arms[i].clone(),
+                        };
+                        let address = *address;
+                        Some(scope.spawn(move || open_stream(rig, i, address, handle)))
+                    }
                 })
                 .collect();
             handles
@@ -445,6 +454,53 @@ fn open_realsense(
     })
 }
 
+/// Arm `i`'s camera served as a frame stream at `address`, placed by its arm's reported
+/// joints; offline (saying why) when nothing serves it there.
+fn open_stream(
+    rig: &Rig,
+    i: usize,
+    address: std::net::SocketAddr,
+    arm: SharedArm,
+) -> (Box<dyn RgbdCamera>, DeviceReport) {
+    let rig_arm = &rig.arms[i];
+    let name = format!("{} camera", rig_arm.name);
+    let streaming = crate::framestream::StreamCamera::connect(
+        &name,
+        address,
+        STREAM_TIMEOUT,
+        placed_by(rig_arm, arm),
+    )
+    .map(|c| Box::new(c) as Box<dyn RgbdCamera>);
+    let device = format!("camera {}", rig_arm.name);
+    opened(
+        device,
+        format!("stream at {address}"),
+        "streaming",
+        streaming,
+        |why| {
+            let intrinsics = Intrinsics::from(&rig.config.camera);
+            Box::new(OfflineCamera(Absent::new(&name, why), intrinsics))
+        },
+    )
+}
+
+/// How long a streamed camera may take to connect, or to answer an ask for a frame (a render
+/// on a software GPU takes up to a second).
+const STREAM_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// Where `rig_arm`'s palm camera is: from its arm's reported joints and the hand-eye
+/// calibration.
+fn placed_by(rig_arm: &vader_core::robot::RigArm, mut arm: SharedArm) -> CameraPlacement {
+    let rig_arm = rig_arm.clone();
+    Box::new(move || {
+        let q = arm.state()?.positions;
+        rig_arm.camera_pose(&q).ok_or_else(|| HalError::Refused {
+            device: rig_arm.name.clone(),
+            reason: vader_core::hal::CommandRefusal::NoCamera,
+        })
+    })
+}
+
 /// A simulated device and its report.
 fn simulated<T: ?Sized>(device: String, simulated: Box<T>) -> (Box<T>, DeviceReport) {
     let report = DeviceReport {
@@ -489,17 +545,10 @@ fn realsense_camera(
     name: &str,
     serial: &str,
     rig_arm: &vader_core::robot::RigArm,
-    mut arm: SharedArm,
+    arm: SharedArm,
 ) -> Result<Box<dyn RgbdCamera>, HalError> {
-    let rig_arm = rig_arm.clone();
-    let pose: crate::realsense::PoseSource = Box::new(move || {
-        let q = arm.state()?.positions;
-        rig_arm.camera_pose(&q).ok_or_else(|| HalError::Refused {
-            device: rig_arm.name.clone(),
-            reason: vader_core::hal::CommandRefusal::NoCamera,
-        })
-    });
-    crate::realsense::D405::open(name, serial, pose).map(|c| Box::new(c) as Box<dyn RgbdCamera>)
+    crate::realsense::D405::open(name, serial, placed_by(rig_arm, arm))
+        .map(|c| Box::new(c) as Box<dyn RgbdCamera>)
 }
 
 #[cfg(not(feature = "realsense"))]

@@ -409,3 +409,98 @@ fn devices_that_do_not_answer_cost_one_timeout_in_all() {
         "{took:?}"
     );
 }
+
+/// A camera of flat grey frames with a fixed depth, counting its frames in the stamp.
+struct Flat {
+    frames: u32,
+}
+
+impl vader_core::hal::RgbdCamera for Flat {
+    fn name(&self) -> &str {
+        "gripper camera"
+    }
+
+    fn intrinsics(&self) -> vader_core::camera::Intrinsics {
+        vader_core::camera::Intrinsics {
+            width: 16,
+            height: 12,
+            fx: 20.0,
+            fy: 20.0,
+            cx: 8.0,
+            cy: 6.0,
+        }
+    }
+
+    fn capture(&mut self) -> Result<vader_core::hal::RgbdFrame, HalError> {
+        self.frames += 1;
+        Ok(vader_core::hal::RgbdFrame {
+            stamp: f64::from(self.frames),
+            intrinsics: self.intrinsics(),
+            colour: vec![128; 16 * 12 * 3],
+            depth: vec![3000; 16 * 12],
+            depth_scale: 1e-4,
+            // A served frame's pose is the receiver's business: this one must not reach it.
+            camera_pose: nalgebra::Isometry3::translation(9.0, 9.0, 9.0),
+            truth: None,
+        })
+    }
+}
+
+#[test]
+fn a_streamed_camera_is_opened_and_placed_by_its_arms_reported_joints() {
+    use vader_core::hal::{Arm, RgbdCamera};
+    use vader_drivers::device_config::CameraDriver;
+    use vader_drivers::framestream::FrameServer;
+
+    let rig = rig();
+    let world = shared_world();
+    let arm = &rig.arms[0];
+    let controller = served(arm, arm.joint_limits(&rig.config.motion));
+    let camera = FrameServer::start(
+        Box::new(Flat { frames: 0 }),
+        1e-4,
+        "127.0.0.1:0".parse().unwrap(),
+    )
+    .unwrap();
+    let config = DevicesConfig {
+        arms: BTreeMap::from([(arm.name.clone(), xarm_at(&controller))]),
+        cameras: BTreeMap::from([(
+            arm.name.clone(),
+            CameraDriver::Stream {
+                address: camera.addr(),
+            },
+        )]),
+        ..DevicesConfig::default()
+    };
+    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_secs(2));
+    let reports: Vec<String> = rigging
+        .reports()
+        .iter()
+        .map(|r| format!("{}: {}: {:?}", r.device, r.driver, r.state))
+        .collect();
+    assert!(
+        reports
+            .iter()
+            .any(|r| r.contains("stream at 127.0.0.1") && r.contains("Ok")),
+        "{reports:?}"
+    );
+    let mut watch = rigging.arm(0);
+    wait_until("the first report", Duration::from_secs(5), || {
+        watch.state().is_ok()
+    });
+    let mut palm = rigging.camera(0).expect("the streamed camera");
+    assert_eq!(palm.intrinsics().width, 16);
+    let frame = palm.capture().unwrap();
+    let q = watch.state().unwrap().positions;
+    let expected = arm.camera_pose(&q).unwrap();
+    assert!(
+        (frame.camera_pose.translation.vector - expected.translation.vector).norm() < 1e-9,
+        "placed at {:?}, the arm says {:?}",
+        frame.camera_pose.translation,
+        expected.translation
+    );
+    assert_eq!((frame.stamp, frame.depth[0]), (1.0, 3000));
+    // The rig going away: the camera is lost, and says so.
+    drop(camera);
+    assert!(matches!(palm.capture(), Err(HalError::Disconnected { .. })));
+}

@@ -6,15 +6,13 @@ use std::io::Write;
 use std::net::{SocketAddr, TcpStream};
 use std::time::Duration;
 
-use nalgebra::Isometry3;
 use vader_core::camera::Intrinsics;
-use vader_core::hal::{Cause, HalError, RgbdCamera, RgbdFrame};
+use vader_core::hal::{CameraPlacement, Cause, HalError, RgbdCamera, RgbdFrame};
 
 use super::protocol::{ASK, Hello, StreamError, StreamFrame};
 
-/// Where the camera is now, in the platform frame (its arm's tool pose and the hand-eye
-/// calibration).
-pub type PoseSource = Box<dyn FnMut() -> Result<Isometry3<f64>, HalError> + Send>;
+/// Where the camera is now (see [`CameraPlacement`]).
+pub type PoseSource = CameraPlacement;
 
 /// Why a frame stream did not open.
 #[derive(Debug, thiserror::Error)]
