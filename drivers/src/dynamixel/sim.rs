@@ -235,8 +235,9 @@ impl SimBus {
     }
 
     /// Advances the servos to now: the motion for the leaders, goal tracking for servos with
-    /// torque on.
-    fn step(&mut self) {
+    /// torque on (done before every answer; a bus's owner that watches the servos between
+    /// answers, as the hardware-in-the-loop rig does, calls it itself).
+    pub fn step(&mut self) {
         let t = self.started.elapsed().as_secs_f64();
         let dt = (t - self.last_step).max(1e-6);
         self.last_step = t;

@@ -56,11 +56,13 @@ impl ToolServo {
         }
     }
 
-    fn rad_of(&self, percent: f64) -> f64 {
+    /// The servo angle, rad, at which the tool is `percent` open.
+    pub fn rad_of(&self, percent: f64) -> f64 {
         self.closed_rad + (self.open_rad - self.closed_rad) * percent / 100.0
     }
 
-    fn percent_of(&self, rad: f64) -> f64 {
+    /// The tool's opening, percent, at servo angle `rad`.
+    pub fn percent_of(&self, rad: f64) -> f64 {
         ((rad - self.closed_rad) / (self.open_rad - self.closed_rad) * 100.0).clamp(0.0, 100.0)
     }
 }

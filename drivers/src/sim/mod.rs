@@ -9,6 +9,7 @@ pub mod d405;
 pub mod dataset;
 pub mod devices;
 pub mod harvest;
+pub mod hil;
 pub mod render;
 pub mod tool;
 pub mod world;

@@ -389,6 +389,35 @@ impl SimWorld {
         self.arms[arm].command = ArmCommand::Hold;
     }
 
+    /// Puts arm `arm` at `positions`, standing: the hardware-in-the-loop rig's controllers move
+    /// the arms, and the world follows them for its contacts, its fruit and its cameras. A
+    /// collision still halts the arm here and says so ([`SimWorld::arm_state`]'s fault).
+    pub fn place_arm(&mut self, arm: usize, positions: &Joints) {
+        let a = &mut self.arms[arm];
+        if a.fault.is_none() {
+            a.positions = *positions;
+            a.velocities = Joints::zeros();
+            a.command = ArmCommand::Hold;
+        }
+    }
+
+    /// Puts the tool on arm `arm` at an opening, percent (the rig's tool servo moves it).
+    pub fn place_tool(&mut self, arm: usize, open_percent: f64) {
+        let tool = &mut self.tools[arm].1;
+        tool.open_percent = open_percent.clamp(0.0, 100.0);
+        tool.target_percent = tool.open_percent;
+    }
+
+    /// Whether the gripper holds a pepper (attached or cut free).
+    pub fn holds_pepper(&self) -> bool {
+        self.peppers.iter().any(|p| {
+            matches!(
+                p,
+                PepperState::HeldAttached { .. } | PepperState::HeldFree { .. }
+            )
+        })
+    }
+
     /// Commands the tool on arm `arm` to an opening in percent.
     pub fn command_tool(&mut self, arm: usize, open_percent: f64) -> Result<(), HalError> {
         if !(0.0..=100.0).contains(&open_percent) {

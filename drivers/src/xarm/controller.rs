@@ -60,6 +60,12 @@ pub const WARNING_NO_SOLUTION: u8 = 14;
 /// code does not exist").
 pub const WARNING_UNKNOWN_COMMAND: u8 = 13;
 
+/// The error a collision raises (code 31, "collision caused abnormal current").
+pub const ERROR_COLLISION: u8 = 31;
+
+/// The error a self-collision raises (code 22, "self-collision error").
+pub const ERROR_SELF_COLLISION: u8 = 22;
+
 /// The error a servo target beyond a joint's limits raises (code 23, "joints angle exceed
 /// limit"): the arm stops until the error is cleaned and motion enabled again.
 pub const ERROR_JOINT_LIMIT: u8 = 23;
@@ -174,6 +180,11 @@ impl Controller {
         }
         self.time += dt;
         self.arm.step(self.time, dt);
+    }
+
+    /// The error code standing (0: none).
+    pub fn error(&self) -> u8 {
+        self.error
     }
 
     /// Joint positions now.

@@ -1,0 +1,208 @@
+//! The hardware-in-the-loop rig: a simulated robot behind its real protocols, and VADER's real
+//! drivers on the devices file it writes. A move, a tool stroke and a camera frame through the
+//! real drivers show in (and come from) the rig's one world.
+
+mod common;
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use common::*;
+use vader_core::hal::{Arm, RgbdCamera, Tool, ToolKind};
+use vader_drivers::device_config::DevicesConfig;
+use vader_drivers::rigging::Rigging;
+use vader_drivers::sim::hil::HilRig;
+use vader_drivers::sim::{Pacing, SharedWorld};
+use vader_testkit::wait::until as wait_until;
+
+#[test]
+fn the_real_drivers_drive_the_rigs_world_through_its_protocols() {
+    let rig = rig();
+    let hil = HilRig::start(world(bare_scene(&[], bell())), "127.0.0.1".parse().unwrap())
+        .expect("the rig serves");
+    let dir = vader_testkit::scratch("hil-rig");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("devices.toml");
+    std::fs::write(&file, hil.devices_toml()).unwrap();
+    let config = DevicesConfig::load(&file, &rig).expect("the written file loads");
+    assert_eq!(
+        (config.arms.len(), config.cameras.len(), config.tools.len()),
+        (2, 2, 2)
+    );
+
+    // The console's side: the real drivers only for every device the file names.
+    let console_world: SharedWorld = Arc::new(Mutex::new(world(bare_scene(&[], bell()))));
+    let rigging = Rigging::configured(
+        &config,
+        &console_world,
+        Pacing::Unpaced,
+        Duration::from_secs(5),
+    );
+    let reports: Vec<String> = rigging
+        .reports()
+        .iter()
+        .map(|r| format!("{}: {}: {:?}", r.device, r.driver, r.state))
+        .collect();
+    assert!(
+        rigging.reports().iter().all(|r| r.state.is_ok()) && reports.len() == 6,
+        "{reports:?}"
+    );
+
+    // An arm move through the xArm client: the rig's world follows its controller.
+    let hil_world = hil.world();
+    let mut arm = rigging.arm(0);
+    wait_until(
+        "the controller's first report",
+        Duration::from_secs(5),
+        || arm.state().is_ok(),
+    );
+    let start = arm.state().unwrap().positions;
+    let mut goal = start;
+    goal[0] += 0.15;
+    let trajectory = {
+        let w = hil_world.lock().unwrap();
+        fastest_trajectory(&w, 0, &goal)
+    };
+    arm.execute(&trajectory).unwrap();
+    wait_until(
+        "the rig's world arm at the goal",
+        Duration::from_secs(10),
+        || (hil_world.lock().unwrap().joints()[0][0] - goal[0]).abs() < 1e-3,
+    );
+    // The console's own simulated world was not touched.
+    // (The controller reports its joints as f32.)
+    assert!((console_world.lock().unwrap().joints()[0] - start).amax() < 1e-6);
+
+    // The gripper closed through the Dynamixel tool driver: the rig's world gripper closes.
+    let gripper_arm = hil_world.lock().unwrap().tool_arm(ToolKind::Gripper);
+    let mut gripper = rigging.tool(ToolKind::Gripper);
+    gripper.command(0.0).unwrap();
+    wait_until("the rig's gripper closed", Duration::from_secs(5), || {
+        hil_world
+            .lock()
+            .unwrap()
+            .tool_state(gripper_arm)
+            .open_percent
+            < 1.0
+    });
+
+    // A palm camera frame over the frame stream: rendered by the rig, placed by the arm.
+    let mut camera = rigging.camera(0).expect("the streamed camera");
+    let frame = camera.capture().unwrap();
+    let colours: std::collections::HashSet<&[u8]> = frame.colour.chunks(3).collect();
+    assert!(
+        colours.len() > 50,
+        "{} colours: a blank frame",
+        colours.len()
+    );
+    assert!(frame.depth.iter().any(|&d| d > 0), "no depth at all");
+    let placed = rig.arms[0]
+        .camera_pose(&arm.state().unwrap().positions)
+        .unwrap();
+    assert!((frame.camera_pose.translation.vector - placed.translation.vector).norm() < 1e-9);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A rig on one pepper and the real drivers on the devices file it writes.
+fn rig_on(fruit: [f64; 3]) -> (HilRig, Rigging, SharedWorld, std::path::PathBuf) {
+    let rig = rig();
+    let hil = HilRig::start(
+        world(bare_scene(&[fruit], bell())),
+        "127.0.0.1".parse().unwrap(),
+    )
+    .expect("the rig serves");
+    let dir = vader_testkit::scratch(&format!("hil-{}", fruit[1]));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("devices.toml");
+    std::fs::write(&file, hil.devices_toml()).unwrap();
+    let config = DevicesConfig::load(&file, &rig).unwrap();
+    let console_world: SharedWorld = Arc::new(Mutex::new(world(bare_scene(&[fruit], bell()))));
+    let rigging = Rigging::configured(
+        &config,
+        &console_world,
+        Pacing::Unpaced,
+        Duration::from_secs(5),
+    );
+    let hil_world = hil.world();
+    (hil, rigging, hil_world, dir)
+}
+
+/// Moves arm `i` to `goal` through its real driver and waits until the rig's world has it there.
+fn drive(rigging: &Rigging, world: &SharedWorld, i: usize, goal: &vader_core::robot::Joints) {
+    let mut arm = rigging.arm(i);
+    wait_until("the controller's report", Duration::from_secs(5), || {
+        arm.state().is_ok()
+    });
+    let trajectory = fastest_trajectory(&world.lock().unwrap(), i, goal);
+    arm.execute(&trajectory).unwrap();
+    wait_until(
+        "the arm there in the rig's world",
+        Duration::from_secs(20),
+        || (world.lock().unwrap().joints()[i] - goal).amax() < 1e-3,
+    );
+}
+
+#[test]
+fn a_fruit_gripped_through_the_real_drivers_stalls_the_servo_which_reads_holding() {
+    const FRUIT: [f64; 3] = [0.9, 0.26, 0.45];
+    let (_hil, rigging, hil_world, dir) = rig_on(FRUIT);
+    let g = hil_world.lock().unwrap().tool_arm(ToolKind::Gripper);
+    // The harvest's approach: a pre-pose 12 cm back along the tool axis, then straight in.
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let target = level_tool_pose(
+        nalgebra::Point3::from(FRUIT),
+        nalgebra::Vector3::new(s, s, 0.0),
+        false,
+    );
+    let back = target * nalgebra::Translation3::new(0.0, 0.0, -0.12);
+    let pre = solve(&hil_world.lock().unwrap(), g, &back);
+    drive(&rigging, &hil_world, g, &pre);
+    let at = solve(&hil_world.lock().unwrap(), g, &target);
+    drive(&rigging, &hil_world, g, &at);
+    let mut gripper = rigging.tool(ToolKind::Gripper);
+    gripper.command(0.0).unwrap();
+    wait_until(
+        "the rig's world holding the fruit",
+        Duration::from_secs(5),
+        || hil_world.lock().unwrap().holds_pepper(),
+    );
+    wait_until(
+        "the tool driver reading it held",
+        Duration::from_secs(5),
+        || gripper.state().is_ok_and(|s| s.holding),
+    );
+    // Stalled on the fruit, not closed through it.
+    let opening = hil_world.lock().unwrap().tool_state(g).open_percent;
+    assert!(
+        opening > 1.0,
+        "closed through the fruit: {opening:.1} % open"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_collision_in_the_rigs_world_is_the_controllers_error_on_the_real_driver() {
+    let (hil, rigging, hil_world, dir) = rig_on([0.9, 0.26, 0.45]);
+    let mut arm = rigging.arm(0);
+    wait_until("the controller's report", Duration::from_secs(5), || {
+        arm.state().is_ok()
+    });
+    // The shoulder swung down through the platform.
+    let mut down = arm.state().unwrap().positions;
+    down[1] = 2.0;
+    down[3] = 0.2;
+    let trajectory = fastest_trajectory(&hil_world.lock().unwrap(), 0, &down);
+    arm.execute(&trajectory).unwrap();
+    wait_until(
+        "the controller's collision error",
+        Duration::from_secs(20),
+        || hil.controller(0).controller().error() != 0,
+    );
+    assert_eq!(hil.controller(0).controller().error(), 31);
+    wait_until("the driver's fault", Duration::from_secs(5), || {
+        arm.state().is_ok_and(|s| s.fault.is_some())
+    });
+    let fault = arm.state().unwrap().fault.unwrap();
+    assert!(fault.to_string().contains("31"), "{fault}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
