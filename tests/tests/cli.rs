@@ -282,7 +282,7 @@ fn vader_simulate_xarm_serves_a_controller_an_xarm_client_can_drive() {
     assert!(
         unknown
             .stderr
-            .contains("`xarm` and `dynamixel` are simulated"),
+            .contains("`xarm`, `dynamixel` and `rig` are simulated"),
         "{}",
         unknown.stderr
     );
@@ -616,5 +616,62 @@ fn vader_review_refuses_what_is_not_a_session_before_opening_a_window() {
         "{}",
         run.stderr
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn vader_simulate_rig_serves_a_robot_vader_devices_finds_answering() {
+    use std::time::{Duration, Instant};
+    let dir = vader_testkit::scratch("simulate-rig");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("devices.toml");
+    let path = file.to_string_lossy().into_owned();
+    let args: Vec<String> = [
+        "simulate",
+        "rig",
+        "--listen",
+        "127.0.0.1:0",
+        "--devices-out",
+        &path,
+        "--peppers",
+        "1",
+        "--seconds",
+        "8",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let server = std::thread::spawn(move || {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        vader(&args)
+    });
+    let began = Instant::now();
+    while !file.is_file() {
+        assert!(began.elapsed() < Duration::from_secs(30), "no devices file");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let probed = vader(&["devices", "--config", &path]);
+    assert_eq!(probed.code, exit::OK, "{}{}", probed.stdout, probed.stderr);
+    for device in [
+        "arm gripper",
+        "arm cutter",
+        "camera gripper",
+        "camera cutter",
+        "tool gripper",
+        "tool cutter",
+    ] {
+        let line = probed
+            .stdout
+            .lines()
+            .find(|l| l.contains(device))
+            .unwrap_or_else(|| panic!("{device} not listed:\n{}", probed.stdout));
+        assert!(
+            !line.contains("error") && !line.contains("not connected"),
+            "{line}"
+        );
+    }
+    let run = server.join().unwrap();
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    assert!(run.stdout.contains("simulated rig"), "{}", run.stdout);
     let _ = std::fs::remove_dir_all(&dir);
 }

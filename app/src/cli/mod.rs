@@ -152,7 +152,9 @@ enum Command {
     /// `dynamixel` serves a bus of XL330 servos (--ids) on a pseudo-terminal and prints its
     /// path. For clients and SDK scripts without the hardware.
     Simulate {
-        /// The device: `xarm` or `dynamixel`.
+        /// The device: `xarm`, `dynamixel`, or `rig` (a whole robot: both arms' controllers,
+        /// both tools' buses and both palm cameras, on one simulated world, and the devices
+        /// file that points VADER at them).
         device: String,
         /// The servo ids of a simulated Dynamixel bus (`1-8`, `1,2,5`).
         #[arg(long, default_value = "1-8")]
@@ -169,6 +171,16 @@ enum Command {
         /// Stop after this many seconds (default: run until killed).
         #[arg(long)]
         seconds: Option<f64>,
+        /// The rig's plant row: its seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// The rig's plant row: its peppers.
+        #[arg(long, default_value_t = 3)]
+        peppers: usize,
+        /// Where the rig writes the devices file that points at its devices (its devices
+        /// listen on `--listen`'s address, on free ports).
+        #[arg(long, value_name = "FILE", default_value = "hil-devices.toml")]
+        devices_out: PathBuf,
     },
     /// Review a recorded session (`sessions/*.mcap`) in the console: scrub, play at a speed,
     /// jump between events; every panel shows the session at the cursor.
@@ -324,8 +336,15 @@ fn execute(cli: Cli, out: &mut dyn Write) -> Result<i32> {
             report,
             arm,
             seconds,
+            seed,
+            peppers,
+            devices_out,
         } => match device.as_str() {
             "dynamixel" => gello::simulate_bus(&ids, seconds, out),
+            "rig" => {
+                let row = sim::RigRow { seed, peppers };
+                sim::simulate_rig(&rig, row, listen.ip(), &devices_out, seconds, out)
+            }
             _ => sim::simulate_device(&rig, &device, listen, report, &arm, seconds, out),
         },
         Command::Gello(args) => gello::execute(&rig, &args, out),

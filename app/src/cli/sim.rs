@@ -201,7 +201,7 @@ pub fn simulate_device(
     use vader_drivers::xarm::controller::Controller;
     use vader_drivers::xarm::server::ControllerServer;
     if device != "xarm" {
-        anyhow::bail!("unknown device `{device}` (`xarm` and `dynamixel` are simulated)");
+        anyhow::bail!("unknown device `{device}` (`xarm`, `dynamixel` and `rig` are simulated)");
     }
     // Before the first line says it serves: a signal from then on stops it cleanly.
     let stop = crate::stop::install()?;
@@ -225,4 +225,58 @@ pub fn simulate_device(
     }
     drop(server);
     Ok(stop.exit("the simulated controller closed its connections", out)?)
+}
+
+/// The plant row a simulated rig stands at.
+#[derive(Debug, Clone, Copy)]
+pub struct RigRow {
+    /// The row's seed.
+    pub seed: u64,
+    /// Its peppers.
+    pub peppers: usize,
+}
+
+/// `vader simulate rig`: a whole simulated robot behind its devices' real protocols (see
+/// `drivers::sim::hil`) on `host`, the devices file that points at them written to
+/// `devices_out`; until a stop signal (or for `seconds`).
+pub fn simulate_rig(
+    rig: &Rig,
+    row: RigRow,
+    host: std::net::IpAddr,
+    devices_out: &std::path::Path,
+    seconds: Option<f64>,
+    out: &mut dyn Write,
+) -> anyhow::Result<i32> {
+    use vader_drivers::sim::campaign::paper_scene;
+    use vader_drivers::sim::hil::HilRig;
+    use vader_drivers::sim::{Scene, SimConfig, SimWorld};
+    if row.peppers == 0 {
+        anyhow::bail!("--peppers must be at least 1");
+    }
+    let stop = crate::stop::install()?;
+    let scene = Scene::generate(&paper_scene(row.peppers), row.seed)?;
+    let world = SimWorld::new(rig.clone(), scene, SimConfig::default())?;
+    let hil = HilRig::start(world, host)?;
+    std::fs::write(devices_out, hil.devices_toml())
+        .with_context(|| format!("cannot write {}", devices_out.display()))?;
+    writeln!(
+        out,
+        "simulated rig (row seed {}, {} peppers) serving:",
+        row.seed, row.peppers
+    )?;
+    for line in hil.describe() {
+        writeln!(out, "  {line}")?;
+    }
+    writeln!(
+        out,
+        "devices file: {} (vader --devices {0}, vader devices --config {0})",
+        devices_out.display()
+    )?;
+    out.flush()?;
+    let started = std::time::Instant::now();
+    while seconds.is_none_or(|s| started.elapsed().as_secs_f64() < s) && !stop.requested() {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    drop(hil);
+    Ok(stop.exit("the simulated rig closed its devices' links", out)?)
 }
