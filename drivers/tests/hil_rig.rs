@@ -103,7 +103,8 @@ fn the_real_drivers_drive_the_rigs_world_through_its_protocols() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A rig on one pepper and the real drivers on the devices file it writes.
+/// A rig on one pepper and the real drivers on the devices file it writes, the console's own
+/// world (its clock, its platform) paced in real time as the devices move.
 fn rig_on(fruit: [f64; 3]) -> (HilRig, Rigging, SharedWorld, std::path::PathBuf) {
     let rig = rig();
     let hil = HilRig::start(
@@ -120,7 +121,7 @@ fn rig_on(fruit: [f64; 3]) -> (HilRig, Rigging, SharedWorld, std::path::PathBuf)
     let rigging = Rigging::configured(
         &config,
         &console_world,
-        Pacing::Unpaced,
+        Pacing::RealTime(1.0),
         Duration::from_secs(5),
     );
     let hil_world = hil.world();
@@ -204,5 +205,53 @@ fn a_collision_in_the_rigs_world_is_the_controllers_error_on_the_real_driver() {
     });
     let fault = arm.state().unwrap().fault.unwrap();
     assert!(fault.to_string().contains("31"), "{fault}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_harvester_on_the_real_drivers_harvests_a_pepper_in_the_rigs_world() {
+    use std::sync::mpsc::channel;
+    use vader_core::harvest::{Event, Gates, HarvestOptions, Harvester};
+    use vader_drivers::sim::PepperState;
+    use vader_drivers::sim::campaign::{NoiseModel, NoisyPerceiver};
+
+    const FRUIT: [f64; 3] = [0.9, 0.26, 0.45];
+    let (_hil, rigging, hil_world, dir) = rig_on(FRUIT);
+    let (_commands, receiver) = channel();
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let log = events.clone();
+    let harvester = Harvester::new(
+        rig(),
+        rigging.harvest_devices(),
+        // Where the fruit is, from the rig's world, with the campaign's noise.
+        Box::new(NoisyPerceiver::new(
+            hil_world.clone(),
+            NoiseModel::default(),
+            3,
+        )),
+        HarvestOptions {
+            gates: Gates::None,
+            ..HarvestOptions::default()
+        },
+        receiver,
+        Box::new(move |e: &Event| log.lock().unwrap().push(e.clone())),
+    )
+    .unwrap();
+    let summary = harvester.run();
+    let states = hil_world.lock().unwrap().pepper_states().to_vec();
+    let cycles: Vec<String> = events
+        .lock()
+        .unwrap()
+        .iter()
+        .filter_map(|e| match e {
+            Event::Cycle(c) => Some(format!("{:?}", c.outcome)),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        matches!(states[0], PepperState::Harvested { .. }),
+        "{states:?}; cycles {cycles:?}; {}",
+        summary.reason
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
