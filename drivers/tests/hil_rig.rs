@@ -255,3 +255,106 @@ fn the_harvester_on_the_real_drivers_harvests_a_pepper_in_the_rigs_world() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_link_dropped_mid_approach_latches_reconnects_on_reset_and_the_pepper_is_retried() {
+    use std::sync::mpsc::channel;
+    use vader_core::harvest::{Command, Event, Gates, HarvestOptions, Harvester, Phase};
+    use vader_drivers::sim::PepperState;
+    use vader_drivers::sim::campaign::{NoiseModel, NoisyPerceiver};
+
+    const FRUIT: [f64; 3] = [0.9, 0.26, 0.45];
+    let (hil, rigging, hil_world, dir) = rig_on(FRUIT);
+    let hil = Arc::new(hil);
+    let gripper = hil_world.lock().unwrap().tool_arm(ToolKind::Gripper);
+    let (commands, receiver) = channel();
+    let commands = Arc::new(Mutex::new(Some(commands)));
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let (log, tx, server) = (events.clone(), commands.clone(), hil.clone());
+    let mut dropped = false;
+    let publish = Box::new(move |e: &Event| {
+        log.lock().unwrap().push(e.clone());
+        match e {
+            // The gripper's link goes while it moves in to the fruit.
+            Event::Transition {
+                to: Phase::Approach,
+                ..
+            } if !dropped => {
+                dropped = true;
+                let server = server.clone();
+                std::thread::spawn(move || {
+                    std::thread::sleep(Duration::from_millis(150));
+                    server.controller(gripper).drop_connections();
+                });
+            }
+            // Latched: the operator resets a moment later.
+            Event::Transition {
+                to: Phase::Faulted, ..
+            } => {
+                let tx = tx.lock().unwrap().clone();
+                std::thread::spawn(move || {
+                    std::thread::sleep(Duration::from_millis(300));
+                    if let Some(tx) = tx {
+                        let _ = tx.send(Command::ResetEStop);
+                    }
+                });
+            }
+            _ => {}
+        }
+    });
+    let harvester = Harvester::new(
+        rig(),
+        rigging.harvest_devices(),
+        Box::new(NoisyPerceiver::new(
+            hil_world.clone(),
+            NoiseModel::default(),
+            3,
+        )),
+        HarvestOptions {
+            gates: Gates::None,
+            ..HarvestOptions::default()
+        },
+        receiver,
+        publish,
+    )
+    .unwrap();
+    let summary = harvester.run();
+    commands.lock().unwrap().take();
+    let events = events.lock().unwrap();
+    let transitions: Vec<(Phase, Phase, String)> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Transition {
+                from, to, reason, ..
+            } => Some((*from, *to, reason.clone())),
+            _ => None,
+        })
+        .collect();
+    let latch = transitions
+        .iter()
+        .position(|t| t.1 == Phase::Faulted)
+        .unwrap_or_else(|| panic!("no latch: {transitions:#?}"));
+    assert!(
+        transitions[latch].2.contains("not connected"),
+        "{:?}",
+        transitions[latch]
+    );
+    assert!(
+        transitions[latch + 1].2.contains("reconnected"),
+        "{:?}",
+        transitions[latch + 1]
+    );
+    // Retried after the reset, and harvested.
+    let approaches = transitions
+        .iter()
+        .filter(|t| t.1 == Phase::Approach)
+        .count();
+    assert!(approaches >= 2, "{transitions:#?}");
+    let states = hil_world.lock().unwrap().pepper_states().to_vec();
+    assert!(
+        matches!(states[0], PepperState::Harvested { .. }),
+        "{states:?}: {}",
+        summary.reason
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
