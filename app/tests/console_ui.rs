@@ -711,3 +711,47 @@ fn the_console_watches_and_drives_an_xarm_named_in_the_devices_file() {
     );
     assert_eq!(h.state().model().phase.0, Phase::Faulted);
 }
+
+#[test]
+fn the_console_on_the_hil_rig_harvests_a_pepper_through_the_real_drivers() {
+    use vader_drivers::device_config::DevicesConfig;
+    use vader_drivers::sim::campaign::PerceptionMode;
+    use vader_drivers::sim::hil::HilRig;
+    use vader_drivers::sim::{PepperState, SimWorld};
+
+    // The rig stands at the console's row; the console reaches it only through the devices
+    // file: its arms, tools and the cameras it perceives with are the rig's. (Row 1's pepper,
+    // which the in-process console harvests too: on rows 2, 3 and 4 both fail alike.)
+    let mut config = config(1, 1, Gates::None);
+    config.rate = 1.0;
+    config.start = true;
+    config.perception = PerceptionMode::Full {
+        model: vader_testkit::model_file("pepper_seg.onnx"),
+        peduncle_model: None,
+        truth_stems: false,
+    };
+    let world =
+        SimWorld::new(config.rig.clone(), config.scene.clone(), config.sim.clone()).unwrap();
+    let hil = HilRig::start(world, "127.0.0.1".parse().unwrap()).unwrap();
+    let dir = vader_testkit::scratch("console-hil");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("devices.toml");
+    std::fs::write(&file, hil.devices_toml()).unwrap();
+    config.devices = Some(DevicesConfig::load(&file, &config.rig).unwrap());
+    let mut h = console(config);
+    wait_for(&mut h, "the devices", 20.0, |m| m.devices.len() == 6);
+    let devices = h.state().model().devices.clone();
+    assert!(devices.iter().all(|d| d.state.is_ok()), "{devices:?}");
+    wait_for(&mut h, "a pepper harvested", 300.0, |m| {
+        m.cycles.iter().any(|c| c.outcome == Outcome::Completed)
+    });
+    let harvested = hil
+        .world()
+        .lock()
+        .unwrap()
+        .pepper_states()
+        .iter()
+        .any(|p| matches!(p, PepperState::Harvested { .. }));
+    assert!(harvested, "the console says so, the rig's world does not");
+    let _ = std::fs::remove_dir_all(&dir);
+}
