@@ -125,6 +125,13 @@ fn rig_on(fruit: [f64; 3]) -> (HilRig, Rigging, SharedWorld, std::path::PathBuf)
         Duration::from_secs(5),
     );
     let hil_world = hil.world();
+    // Each xArm client has its first report before anything is asked of it.
+    for i in 0..2 {
+        let mut arm = rigging.arm(i);
+        wait_until("the controller's first report", Duration::from_secs(5), || {
+            arm.state().is_ok()
+        });
+    }
     (hil, rigging, hil_world, dir)
 }
 
@@ -204,7 +211,7 @@ fn a_collision_in_the_rigs_world_is_the_controllers_error_on_the_real_driver() {
         arm.state().is_ok_and(|s| s.fault.is_some())
     });
     let fault = arm.state().unwrap().fault.unwrap();
-    assert!(fault.to_string().contains("31"), "{fault}");
+    assert_eq!(fault, vader_core::hal::ArmFault::Controller { code: 31 });
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -621,7 +621,7 @@ fn vader_review_refuses_what_is_not_a_session_before_opening_a_window() {
 
 #[test]
 fn vader_simulate_rig_serves_a_robot_vader_devices_finds_answering() {
-    use std::time::{Duration, Instant};
+    use std::time::Duration;
     let dir = vader_testkit::scratch("simulate-rig");
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("devices.toml");
@@ -645,11 +645,9 @@ fn vader_simulate_rig_serves_a_robot_vader_devices_finds_answering() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         vader(&args)
     });
-    let began = Instant::now();
-    while !file.is_file() {
-        assert!(began.elapsed() < Duration::from_secs(30), "no devices file");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    vader_testkit::wait::until("the devices file", Duration::from_secs(30), || {
+        file.is_file()
+    });
     let probed = vader(&["devices", "--config", &path]);
     assert_eq!(probed.code, exit::OK, "{}{}", probed.stdout, probed.stderr);
     for device in [

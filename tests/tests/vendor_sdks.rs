@@ -10,7 +10,7 @@ use std::io::Read;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use vader_drivers::xarm::controller::Controller;
 use vader_drivers::xarm::server::ControllerServer;
@@ -46,17 +46,14 @@ fn judge(script: &str, args: &[String]) -> (bool, String) {
         .stderr(Stdio::piped())
         .spawn()
         .expect("the SDKs' Python starts");
-    let began = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().expect("the judge runs") {
-            break Some(status);
-        }
-        if began.elapsed().as_secs_f64() > JUDGE_LIMIT {
-            let _ = child.kill();
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let mut status = None;
+    let finished = vader_testkit::wait::within(Duration::from_secs_f64(JUDGE_LIMIT), || {
+        status = child.try_wait().expect("the judge runs");
+        status.is_some()
+    });
+    if !finished {
+        let _ = child.kill();
+    }
     let mut said = String::new();
     if let Some(mut out) = child.stdout.take() {
         out.read_to_string(&mut said).expect("its output reads");

@@ -26,6 +26,12 @@ use super::protocol::{ProtocolError, Register, Reply, Report, Request, floats};
 const SERVO_PERIOD: Duration = Duration::from_millis(10);
 /// How far a trajectory may start from where the arm stands, rad.
 const START_TOLERANCE: f64 = 0.01;
+/// A streamed trajectory is done once the arm reports being this close to its end, rad: servo
+/// mode tracks the stream with a lag, and the next motion must start where the arm stands
+/// (well inside [`START_TOLERANCE`]).
+const SETTLE_TOLERANCE: f64 = 0.002;
+/// The longest a streamed trajectory's end is held for the arm to settle on it.
+const SETTLE_TIMEOUT: Duration = Duration::from_secs(1);
 
 /// Where an arm's controller listens, and how long to wait for it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -370,6 +376,24 @@ impl XArm {
     }
 }
 
+/// Waits until the latest report puts every joint within [`SETTLE_TOLERANCE`] of `end`, at most
+/// [`SETTLE_TIMEOUT`] (or until cancelled, or the controller errs).
+fn settle(shared: &Shared, end: &Joints, cancel: &AtomicBool) {
+    let began = Instant::now();
+    while began.elapsed() < SETTLE_TIMEOUT
+        && !cancel.load(Ordering::Relaxed)
+        && lock(&shared.error).is_none()
+    {
+        let there = lock(&shared.reports).latest.is_some_and(|(_, report)| {
+            (0..end.len()).all(|i| (f64::from(report.joints[i]) - end[i]).abs() < SETTLE_TOLERANCE)
+        });
+        if there {
+            return;
+        }
+        thread::sleep(SERVO_PERIOD);
+    }
+}
+
 /// Reads reports until told to stop or the stream fails.
 fn read_reports(mut stream: TcpStream, shared: &Shared, stop: &AtomicBool) {
     let mut buffer = Vec::new();
@@ -456,6 +480,9 @@ impl Arm for XArm {
                         return;
                     }
                     if t >= trajectory.duration() {
+                        // The last target is held (servo mode runs the latest command) until
+                        // the arm reports it is there: until then the motion is executing.
+                        settle(&shared, &trajectory.end(), &cancel);
                         return;
                     }
                     thread::sleep(SERVO_PERIOD);
