@@ -128,9 +128,11 @@ fn rig_on(fruit: [f64; 3]) -> (HilRig, Rigging, SharedWorld, std::path::PathBuf)
     // Each xArm client has its first report before anything is asked of it.
     for i in 0..2 {
         let mut arm = rigging.arm(i);
-        wait_until("the controller's first report", Duration::from_secs(5), || {
-            arm.state().is_ok()
-        });
+        wait_until(
+            "the controller's first report",
+            Duration::from_secs(5),
+            || arm.state().is_ok(),
+        );
     }
     (hil, rigging, hil_world, dir)
 }
