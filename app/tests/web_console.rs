@@ -487,7 +487,18 @@ fn vader_with_no_window_runs_rows_for_the_browser_until_stopped() {
     browser.wait("the welcome", |b| b.client.welcome().is_some());
     let first_model = browser.client.generation();
     assert_eq!(browser.ask(ClientMessage::TakeControl { id: 1 }), Ok(()));
-    assert_eq!(browser.act(Action::Start), Ok(()));
+    // The server answers before the session behind it is built: a browser that commands that
+    // soon is told no session is running, and its Start is taken once one is.
+    let started = vader_testkit::wait::within(Duration::from_secs(30), || {
+        match browser.act(Action::Start) {
+            Err(Refusal::NoSession) => false,
+            outcome => {
+                assert_eq!(outcome, Ok(()));
+                true
+            }
+        }
+    });
+    assert!(started, "no session came up");
     browser.wait_long("the row harvested", |b| {
         b.model()
             .is_some_and(|m| matches!(m.run, RunStatus::Finished(_)))

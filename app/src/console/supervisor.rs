@@ -248,14 +248,15 @@ fn open(
             None
         }
     };
+    // Browsers command it from before it starts: a harvest never runs without its commander.
+    if let (Some(web), Some(session)) = (web, &session) {
+        let commander: Arc<dyn Commander> = session.clone();
+        web.attach(Arc::downgrade(&commander));
+    }
     if let (Some(session), true) = (&session, config.start)
         && let Err(why) = session.start()
     {
         sink(Update::Run(RunStatus::Failed(why.to_string())));
-    }
-    if let (Some(web), Some(session)) = (web, &session) {
-        let commander: Arc<dyn Commander> = session.clone();
-        web.attach(Arc::downgrade(&commander));
     }
     (session, updates)
 }
