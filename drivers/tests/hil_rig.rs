@@ -217,22 +217,19 @@ fn a_collision_in_the_rigs_world_is_the_controllers_error_on_the_real_driver() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn the_harvester_on_the_real_drivers_harvests_a_pepper_in_the_rigs_world() {
-    use std::sync::mpsc::channel;
-    use vader_core::harvest::{Event, Gates, HarvestOptions, Harvester};
-    use vader_drivers::sim::PepperState;
+/// A harvester on `rigging`'s real drivers, told where the fruit is from the rig's world with
+/// the campaign's noise, commanded through `commands`, telling `publish` what happens.
+fn harvester_on(
+    rigging: &Rigging,
+    hil_world: &SharedWorld,
+    commands: std::sync::mpsc::Receiver<vader_core::harvest::Command>,
+    publish: Box<dyn FnMut(&vader_core::harvest::Event) + Send>,
+) -> vader_core::harvest::Harvester {
+    use vader_core::harvest::{Gates, HarvestOptions, Harvester};
     use vader_drivers::sim::campaign::{NoiseModel, NoisyPerceiver};
-
-    const FRUIT: [f64; 3] = [0.9, 0.26, 0.45];
-    let (_hil, rigging, hil_world, dir) = rig_on(FRUIT);
-    let (_commands, receiver) = channel();
-    let events = Arc::new(Mutex::new(Vec::new()));
-    let log = events.clone();
-    let harvester = Harvester::new(
+    Harvester::new(
         rig(),
         rigging.harvest_devices(),
-        // Where the fruit is, from the rig's world, with the campaign's noise.
         Box::new(NoisyPerceiver::new(
             hil_world.clone(),
             NoiseModel::default(),
@@ -242,10 +239,29 @@ fn the_harvester_on_the_real_drivers_harvests_a_pepper_in_the_rigs_world() {
             gates: Gates::None,
             ..HarvestOptions::default()
         },
+        commands,
+        publish,
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_harvester_on_the_real_drivers_harvests_a_pepper_in_the_rigs_world() {
+    use std::sync::mpsc::channel;
+    use vader_core::harvest::Event;
+    use vader_drivers::sim::PepperState;
+
+    const FRUIT: [f64; 3] = [0.9, 0.26, 0.45];
+    let (_hil, rigging, hil_world, dir) = rig_on(FRUIT);
+    let (_commands, receiver) = channel();
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let log = events.clone();
+    let harvester = harvester_on(
+        &rigging,
+        &hil_world,
         receiver,
         Box::new(move |e: &Event| log.lock().unwrap().push(e.clone())),
-    )
-    .unwrap();
+    );
     let summary = harvester.run();
     let states = hil_world.lock().unwrap().pepper_states().to_vec();
     let cycles: Vec<String> = events
@@ -268,9 +284,8 @@ fn the_harvester_on_the_real_drivers_harvests_a_pepper_in_the_rigs_world() {
 #[test]
 fn a_link_dropped_mid_approach_latches_reconnects_on_reset_and_the_pepper_is_retried() {
     use std::sync::mpsc::channel;
-    use vader_core::harvest::{Command, Event, Gates, HarvestOptions, Harvester, Phase};
+    use vader_core::harvest::{Command, Event, Phase};
     use vader_drivers::sim::PepperState;
-    use vader_drivers::sim::campaign::{NoiseModel, NoisyPerceiver};
 
     const FRUIT: [f64; 3] = [0.9, 0.26, 0.45];
     let (hil, rigging, hil_world, dir) = rig_on(FRUIT);
@@ -279,54 +294,43 @@ fn a_link_dropped_mid_approach_latches_reconnects_on_reset_and_the_pepper_is_ret
     let (commands, receiver) = channel();
     let commands = Arc::new(Mutex::new(Some(commands)));
     let events = Arc::new(Mutex::new(Vec::new()));
-    let (log, tx, server) = (events.clone(), commands.clone(), hil.clone());
+    let (log, tx, server, world) = (
+        events.clone(),
+        commands.clone(),
+        hil.clone(),
+        hil_world.clone(),
+    );
     let mut dropped = false;
     let publish = Box::new(move |e: &Event| {
         log.lock().unwrap().push(e.clone());
         match e {
-            // The gripper's link goes while it moves in to the fruit.
+            // The gripper's link goes once a joint has turned 0.01 rad into its approach.
             Event::Transition {
                 to: Phase::Approach,
                 ..
             } if !dropped => {
                 dropped = true;
-                let server = server.clone();
+                let (server, world) = (server.clone(), world.clone());
+                let from = world.lock().unwrap().joints()[gripper];
                 std::thread::spawn(move || {
-                    std::thread::sleep(Duration::from_millis(150));
+                    wait_until("the gripper moving in", Duration::from_secs(10), || {
+                        (world.lock().unwrap().joints()[gripper] - from).amax() > 0.01
+                    });
                     server.controller(gripper).drop_connections();
                 });
             }
-            // Latched: the operator resets a moment later.
+            // Latched: the operator resets.
             Event::Transition {
                 to: Phase::Faulted, ..
             } => {
-                let tx = tx.lock().unwrap().clone();
-                std::thread::spawn(move || {
-                    std::thread::sleep(Duration::from_millis(300));
-                    if let Some(tx) = tx {
-                        let _ = tx.send(Command::ResetEStop);
-                    }
-                });
+                if let Some(tx) = tx.lock().unwrap().as_ref() {
+                    let _ = tx.send(Command::ResetEStop);
+                }
             }
             _ => {}
         }
     });
-    let harvester = Harvester::new(
-        rig(),
-        rigging.harvest_devices(),
-        Box::new(NoisyPerceiver::new(
-            hil_world.clone(),
-            NoiseModel::default(),
-            3,
-        )),
-        HarvestOptions {
-            gates: Gates::None,
-            ..HarvestOptions::default()
-        },
-        receiver,
-        publish,
-    )
-    .unwrap();
+    let harvester = harvester_on(&rigging, &hil_world, receiver, publish);
     let summary = harvester.run();
     commands.lock().unwrap().take();
     let events = events.lock().unwrap();

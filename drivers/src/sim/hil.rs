@@ -62,6 +62,9 @@ pub enum HilError {
     /// The cameras' renderer could not be made.
     #[error("the palm cameras' renderer: {0}")]
     Renderer(#[source] RenderError),
+    /// The thread that has the world follow the devices did not start.
+    #[error("cannot start the rig's world thread: {0}")]
+    Thread(#[source] std::io::Error),
     /// A camera's port could not be bound.
     #[error("camera on arm {arm}: cannot serve it: {source}")]
     Camera {
@@ -166,10 +169,7 @@ impl HilRig {
             thread::Builder::new()
                 .name("hil world".into())
                 .spawn(move || follow(&world, &controllers, &tools, &stop))
-                .map_err(|source| HilError::Controller {
-                    arm: "the world's".into(),
-                    source,
-                })?
+                .map_err(HilError::Thread)?
         };
         Ok(HilRig {
             world,
