@@ -334,15 +334,7 @@ fn a_link_dropped_mid_approach_latches_reconnects_on_reset_and_the_pepper_is_ret
     let summary = harvester.run();
     commands.lock().unwrap().take();
     let events = events.lock().unwrap();
-    let transitions: Vec<(Phase, Phase, String)> = events
-        .iter()
-        .filter_map(|e| match e {
-            Event::Transition {
-                from, to, reason, ..
-            } => Some((*from, *to, reason.clone())),
-            _ => None,
-        })
-        .collect();
+    let transitions = transitions(&events);
     let latch = transitions
         .iter()
         .position(|t| t.1 == Phase::Faulted)

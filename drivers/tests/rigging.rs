@@ -329,15 +329,7 @@ fn a_link_lost_mid_motion_latches_the_harvester_until_a_reset_reconnects() {
     .unwrap();
     let summary = harvester.run();
     let events = events.lock().unwrap();
-    let transitions: Vec<(Phase, Phase, String)> = events
-        .iter()
-        .filter_map(|e| match e {
-            Event::Transition {
-                from, to, reason, ..
-            } => Some((*from, *to, reason.clone())),
-            _ => None,
-        })
-        .collect();
+    let transitions = transitions(&events);
     let latch = transitions
         .iter()
         .position(|t| t.1 == Phase::Faulted)

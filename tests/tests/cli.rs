@@ -208,6 +208,14 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// `vader ARGS` on a thread of its own (a command that serves until its `--seconds` are up).
+fn in_background(args: Vec<String>) -> std::thread::JoinHandle<vader_tests::CliRun> {
+    std::thread::spawn(move || {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        vader(&args)
+    })
+}
+
 #[test]
 fn vader_simulate_xarm_serves_a_controller_an_xarm_client_can_drive() {
     use std::time::{Duration, Instant};
@@ -228,10 +236,7 @@ fn vader_simulate_xarm_serves_a_controller_an_xarm_client_can_drive() {
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let server = std::thread::spawn(move || {
-        let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        vader(&args)
-    });
+    let server = in_background(args);
     let rig = vader_testkit::rig();
     let gripper = &rig.arms[0];
     let limits = vader_core::trajectory::JointLimits {
@@ -641,10 +646,7 @@ fn vader_simulate_rig_serves_a_robot_vader_devices_finds_answering() {
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let server = std::thread::spawn(move || {
-        let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        vader(&args)
-    });
+    let server = in_background(args);
     vader_testkit::wait::until("the devices file", Duration::from_secs(30), || {
         file.is_file()
     });

@@ -118,3 +118,22 @@ pub fn harvest_events(world: &SimWorld) -> Vec<vader_drivers::sim::HarvestEvent>
 pub fn region() -> WorkspaceConfig {
     SceneConfig::default().region
 }
+
+/// The phase transitions among `events`: from, to and why, in order.
+pub fn transitions(
+    events: &[vader_core::harvest::Event],
+) -> Vec<(
+    vader_core::harvest::Phase,
+    vader_core::harvest::Phase,
+    String,
+)> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            vader_core::harvest::Event::Transition {
+                from, to, reason, ..
+            } => Some((*from, *to, reason.clone())),
+            _ => None,
+        })
+        .collect()
+}
