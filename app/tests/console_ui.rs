@@ -739,12 +739,23 @@ fn the_console_on_the_hil_rig_harvests_a_pepper_through_the_real_drivers() {
     std::fs::write(&file, hil.devices_toml()).unwrap();
     config.devices = Some(DevicesConfig::load(&file, &config.rig).unwrap());
     let mut h = console(config);
-    wait_for(&mut h, "the devices", 20.0, |m| m.devices.len() == 6);
+    // Six devices on their real drivers, the wall's clock, and no platform.
+    wait_for(&mut h, "the devices", 20.0, |m| m.devices.len() == 8);
     let devices = h.state().model().devices.clone();
     assert!(devices.iter().all(|d| d.state.is_ok()), "{devices:?}");
+    assert!(devices.iter().all(|d| d.driver != "sim"), "{devices:?}");
+    let platform = devices.iter().find(|d| d.device == "platform").unwrap();
+    assert_eq!(platform.driver, "none");
     wait_for(&mut h, "a pepper harvested", 300.0, |m| {
         m.cycles.iter().any(|c| c.outcome == Outcome::Completed)
     });
+    // The console drew what the robot believes: no simulated row or pepper reached it.
+    let model = h.state().model();
+    assert!(
+        model.scene.is_none(),
+        "the simulated row reached an all-real console"
+    );
+    assert!(model.live.as_ref().unwrap().peppers.is_empty());
     let harvested = hil
         .world()
         .lock()
@@ -754,4 +765,50 @@ fn the_console_on_the_hil_rig_harvests_a_pepper_through_the_real_drivers() {
         .any(|p| matches!(p, PepperState::Harvested { .. }));
     assert!(harvested, "the console says so, the rig's world does not");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn noise_perception_on_an_all_real_rig_is_refused_before_anything_starts() {
+    use vader_app::console::Session;
+    use vader_app::console::session::SessionError;
+    use vader_drivers::device_config::{ArmDriver, CameraDriver, DevicesConfig, ToolDriver};
+
+    // A file naming a real driver for every device (none of them answers: nothing is opened).
+    let mut config = config(1, 1, Gates::None);
+    let mut devices = DevicesConfig::default();
+    for (i, arm) in config.rig.arms.iter().enumerate() {
+        let name = arm.name.clone();
+        let address = std::net::SocketAddr::from(([127, 0, 0, 1], 9));
+        let xarm = ArmDriver::Xarm {
+            address: address.ip(),
+            command_port: 9,
+            report_port: 9,
+        };
+        devices.arms.insert(name.clone(), xarm);
+        devices
+            .cameras
+            .insert(name.clone(), CameraDriver::Stream { address });
+        let servo = ToolDriver::Dynamixel {
+            port: format!("/dev/vader-no-such-port-{i}").into(),
+            id: 1,
+            baud: 57_600,
+            servo: Default::default(),
+        };
+        devices.tools.insert(name, servo);
+    }
+    config.devices = Some(devices);
+    let folder = vader_testkit::scratch("all-real-noise");
+    config.record = Some(folder.clone());
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(0usize));
+    let count = seen.clone();
+    let sink: vader_ui::flow::Sink = std::sync::Arc::new(move |_| *count.lock().unwrap() += 1);
+    let refused = Session::new(config, sink).err().expect("refused");
+    assert!(matches!(refused, SessionError::NoTruth), "{refused}");
+    assert!(
+        refused.to_string().contains("use full perception"),
+        "{refused}"
+    );
+    // Nothing started: no update, no recording.
+    assert_eq!(*seen.lock().unwrap(), 0);
+    assert!(!folder.exists() || std::fs::read_dir(&folder).unwrap().next().is_none());
 }

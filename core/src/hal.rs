@@ -537,9 +537,54 @@ pub trait Clock: Send + Sync {
     }
 }
 
+/// The wall's time, in seconds since the clock was made: a real rig's clock (the harvester's
+/// waits are real waits, and its stamps line up with the devices' own).
+#[derive(Debug, Clone, Copy)]
+pub struct WallClock {
+    epoch: std::time::Instant,
+}
+
+impl WallClock {
+    /// A clock at 0 now.
+    pub fn new() -> WallClock {
+        WallClock {
+            epoch: std::time::Instant::now(),
+        }
+    }
+}
+
+impl Default for WallClock {
+    fn default() -> Self {
+        WallClock::new()
+    }
+}
+
+impl Clock for WallClock {
+    fn now(&self) -> Seconds {
+        self.epoch.elapsed().as_secs_f64()
+    }
+    fn sleep_until(&self, t: Seconds) {
+        let left = t - self.now();
+        if left > 0.0 {
+            std::thread::sleep(std::time::Duration::from_secs_f64(left));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_wall_clock_starts_at_zero_and_sleeps_until_its_deadline() {
+        let clock = WallClock::new();
+        assert!(clock.now() < 0.5);
+        let until = clock.now() + 0.02;
+        clock.sleep_until(until);
+        assert!(clock.now() >= until);
+        // A deadline gone by returns at once.
+        clock.sleep_until(0.0);
+    }
 
     #[test]
     fn a_lost_link_keeps_the_transport_error_to_look_into() {

@@ -13,6 +13,7 @@ pub mod framestream;
 pub mod link;
 pub mod onnx;
 pub mod pace;
+pub mod real_devices;
 #[cfg(feature = "realsense")]
 pub mod realsense;
 pub mod rigging;

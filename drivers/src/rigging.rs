@@ -2,8 +2,10 @@
 //! harvester, the teleop follower, a console's sampler): per arm the simulator's or an xArm
 //! controller's, per tool the simulator's or a Dynamixel servo's, per palm camera a RealSense
 //! D405 where the file names one (the simulator's cameras need a renderer, which their user
-//! brings), the simulated platform and clock. Built from a devices file
-//! ([`Rigging::configured`]), or all simulated.
+//! brings), the platform and the clock. Built from a devices file ([`Rigging::open`]), or all
+//! simulated. A file naming a real driver for every device opens an all-real rigging
+//! ([`Rigging::real`]): it is given no simulated world, so its clock is the wall's and it has no
+//! platform; only a file that leaves a device to the simulator builds one ([`SimBacking`]).
 //!
 //! A device that cannot be opened (no answer at its address, a silent servo) is not fatal: it is
 //! reported, and stands in the rigging as an offline device whose every command fails with
@@ -15,8 +17,8 @@ use std::time::Duration;
 use vader_core::camera::Intrinsics;
 use vader_core::collision::CollisionWorld;
 use vader_core::hal::{
-    Arm, ArmState, CameraPlacement, Cause, HalError, RgbdCamera, RgbdFrame, Tool, ToolKind,
-    ToolState,
+    Arm, ArmState, CameraPlacement, Cause, Clock, HalError, Platform, RgbdCamera, RgbdFrame, Tool,
+    ToolKind, ToolState, WallClock,
 };
 use vader_core::harvest::Devices;
 use vader_core::robot::{Joints, Rig};
@@ -25,6 +27,7 @@ use vader_core::trajectory::JointTrajectory;
 
 use crate::device_config::{ArmDriver, CameraDriver, DeviceReport, DevicesConfig, ToolDriver};
 use crate::dynamixel::{BusOptions, DynamixelTool, ToolServo};
+use crate::real_devices::{DynamixelLink, RealCamera, RealDevices, XarmLink};
 use crate::sim::{Pacing, SharedWorld, SimArmDevice, SimClock, SimPlatformDevice, SimToolDevice};
 use crate::teleop::FollowerRig;
 use crate::xarm::client::{XArm, XArmAddress};
@@ -177,10 +180,31 @@ impl Tool for OfflineTool {
     }
 }
 
-/// Every device of the robot, shared.
+/// The simulator behind a rigging's simulated devices: the world they move, and how its clock
+/// is paced.
+#[derive(Clone)]
+pub struct SimBacking {
+    /// The simulated world.
+    pub world: SharedWorld,
+    /// How the simulated clock keeps time.
+    pub pacing: Pacing,
+}
+
+/// Every device of the robot, shared. Which simulator it has is fixed when it is opened: an
+/// all-real rigging is given none, and nothing outside this module can hand it one later.
+///
+/// ```compile_fail,E0616
+/// use vader_drivers::rigging::{Rigging, SimBacking};
+/// fn bring_the_simulator_back(rigging: &mut Rigging, sim: SimBacking) {
+///     rigging.simulator = Some(sim);
+/// }
+/// ```
 pub struct Rigging {
-    world: SharedWorld,
-    pacing: Pacing,
+    /// The simulator, where any device is simulated; `None` on an all-real rig, which only
+    /// [`Rigging::real`] opens (it is given no world to keep).
+    simulator: Option<SimBacking>,
+    /// The wall clock of an all-real rig.
+    wall: WallClock,
     names: Vec<String>,
     arms: Vec<Shared<dyn Arm>>,
     /// The gripper and the cutter, each with the arm it rides on.
@@ -190,52 +214,111 @@ pub struct Rigging {
     reports: Vec<DeviceReport>,
 }
 
+/// Opens one device: it (or its offline stand-in) and what became of it.
+type Opening<'a, T> = Box<dyn FnOnce() -> (Box<T>, DeviceReport) + Send + 'a>;
+
 impl Rigging {
     /// Every device on the simulated `world`.
     pub fn simulated(world: &SharedWorld, pacing: Pacing) -> Rigging {
-        Rigging::configured(&DevicesConfig::default(), world, pacing, Duration::ZERO)
+        let backing = SimBacking {
+            world: world.clone(),
+            pacing,
+        };
+        Rigging::mixed(&DevicesConfig::default(), backing, Duration::ZERO)
     }
 
-    /// The devices `config` names, the rest on the simulated `world`; each real device is
-    /// opened waiting at most `timeout`, and what became of it is in [`Rigging::reports`].
-    pub fn configured(
+    /// The devices `config` names, each real one opened waiting at most `timeout` (what
+    /// became of it is in [`Rigging::reports`]). The simulator is built by `simulate` only
+    /// where the file leaves a device to it; a file naming a real driver for every device
+    /// opens an all-real rigging ([`Rigging::real`]).
+    pub fn open<E>(
         config: &DevicesConfig,
-        world: &SharedWorld,
-        pacing: Pacing,
+        rig: &Rig,
         timeout: Duration,
-    ) -> Rigging {
+        simulate: impl FnOnce() -> Result<SimBacking, E>,
+    ) -> Result<Rigging, E> {
+        match config.all_real(rig) {
+            Ok(real) => Ok(Rigging::real(&real, rig, timeout)),
+            Err(_) => Ok(Rigging::mixed(config, simulate()?, timeout)),
+        }
+    }
+
+    /// Every device on its real driver: nothing simulated inside (a wall clock, no platform).
+    pub fn real(devices: &RealDevices, rig: &Rig, timeout: Duration) -> Rigging {
+        let arms = (devices.arms.iter().enumerate())
+            .map(|(i, link)| Box::new(move || open_xarm(rig, i, link, timeout)) as Opening<_>)
+            .collect();
+        let tools = (devices.tools.iter())
+            .map(|(kind, arm, link)| {
+                let name = &rig.arms[*arm].name;
+                let open = Box::new(move || open_dynamixel(name, *kind, link)) as Opening<_>;
+                (*kind, *arm, open)
+            })
+            .collect();
+        let cameras = devices.cameras.iter().cloned().map(Some).collect();
+        Rigging::assemble(rig, arms, tools, cameras, None)
+    }
+
+    /// The devices `config` names on their real drivers, the rest on `backing`'s world.
+    fn mixed(config: &DevicesConfig, backing: SimBacking, timeout: Duration) -> Rigging {
         let (rig, tool_arms) = {
-            let w = world.lock().unwrap_or_else(PoisonError::into_inner);
+            let w = backing.world.lock().unwrap_or_else(PoisonError::into_inner);
             let arms = [ToolKind::Gripper, ToolKind::Cutter].map(|k| (k, w.tool_arm(k)));
             (w.rig().clone(), arms)
         };
-        // Every device at once, so that devices that do not answer cost one timeout in all.
-        let rig = &rig;
+        let (rig, world) = (&rig, &backing.world);
+        let arms = (rig.arms.iter().enumerate())
+            .map(
+                |(i, arm)| match config.arms.get(&arm.name).and_then(ArmDriver::real) {
+                    Some(link) => Box::new(move || open_xarm(rig, i, &link, timeout)) as Opening<_>,
+                    None => Box::new(move || {
+                        let device = Box::new(SimArmDevice::new(world.clone(), i));
+                        simulated(format!("arm {}", arm.name), device as Box<dyn Arm>)
+                    }),
+                },
+            )
+            .collect();
+        let tools = (tool_arms.iter())
+            .map(|&(kind, arm)| {
+                let name = &rig.arms[arm].name;
+                let open = match config.tools.get(name).and_then(ToolDriver::real) {
+                    Some(link) => Box::new(move || open_dynamixel(name, kind, &link)) as Opening<_>,
+                    None => Box::new(move || {
+                        let device = Box::new(SimToolDevice::new(world.clone(), kind));
+                        simulated(format!("tool {name}"), device as Box<dyn Tool>)
+                    }),
+                };
+                (kind, arm, open)
+            })
+            .collect();
+        let cameras = (rig.arms.iter())
+            .map(|arm| config.cameras.get(&arm.name).and_then(CameraDriver::real))
+            .collect();
+        Rigging::assemble(rig, arms, tools, cameras, Some(backing.clone()))
+    }
+
+    /// Opens every arm and tool at once (devices that do not answer cost one timeout in all),
+    /// then the real cameras, which their arms place.
+    fn assemble(
+        rig: &Rig,
+        arms: Vec<Opening<'_, dyn Arm>>,
+        tools: Vec<(ToolKind, usize, Opening<'_, dyn Tool>)>,
+        cameras: Vec<Option<RealCamera>>,
+        simulator: Option<SimBacking>,
+    ) -> Rigging {
+        let joined = "opening a device does not panic";
         let (opened_arms, opened_tools) = std::thread::scope(|scope| {
-            let arms: Vec<_> = rig
-                .arms
-                .iter()
-                .enumerate()
-                .map(|(i, arm)| {
-                    let driver = config.arms.get(&arm.name).unwrap_or(&ArmDriver::Sim);
-                    scope.spawn(move || open_arm(rig, i, driver, world, timeout))
-                })
-                .collect();
-            let tools: Vec<_> = tool_arms
-                .iter()
-                .map(|&(kind, arm)| {
-                    let name = &rig.arms[arm].name;
-                    let driver = config.tools.get(name).unwrap_or(&ToolDriver::Sim);
-                    scope.spawn(move || (kind, arm, open_tool(name, kind, driver, world)))
-                })
+            let arms: Vec<_> = arms.into_iter().map(|open| scope.spawn(open)).collect();
+            let tools: Vec<_> = (tools.into_iter())
+                .map(|(kind, arm, open)| (kind, arm, scope.spawn(open)))
                 .collect();
             (
                 arms.into_iter()
-                    .map(|h| h.join().expect("opening a device does not panic"))
+                    .map(|h| h.join().expect(joined))
                     .collect::<Vec<_>>(),
                 tools
                     .into_iter()
-                    .map(|h| h.join().expect("opening a device does not panic"))
+                    .map(|(kind, arm, h)| (kind, arm, h.join().expect(joined)))
                     .collect::<Vec<_>>(),
             )
         });
@@ -245,38 +328,29 @@ impl Rigging {
             reports.push(report);
             arms.push(Arc::new(Mutex::new(device)));
         }
-        // The cameras are placed by their arms, so they open once the arms have.
         let opened_cameras: Vec<_> = std::thread::scope(|scope| {
-            let handles: Vec<_> = rig
-                .arms
-                .iter()
-                .enumerate()
-                .map(|(i, arm)| match config.cameras.get(&arm.name) {
-                    None | Some(CameraDriver::Sim) => None,
-                    Some(CameraDriver::Realsense { serial }) => {
-                        let handle = SharedArm {
-                            name: arm.name.clone(),
-                            arm: arms[i].clone(),
-                        };
-                        Some(scope.spawn(move || open_realsense(rig, i, serial, handle)))
-                    }
-                    Some(CameraDriver::Stream { address }) => {
-                        let handle = SharedArm {
-                            name: arm.name.clone(),
-                            arm: arms[i].clone(),
-                        };
-                        let address = *address;
-                        Some(scope.spawn(move || open_stream(rig, i, address, handle)))
-                    }
+            let handles: Vec<_> = (rig.arms.iter().enumerate().zip(&cameras))
+                .map(|((i, arm), camera)| {
+                    let handle = SharedArm {
+                        name: arm.name.clone(),
+                        arm: arms[i].clone(),
+                    };
+                    camera
+                        .as_ref()
+                        .map(|camera| scope.spawn(move || open_camera(rig, i, camera, handle)))
                 })
                 .collect();
             handles
                 .into_iter()
-                .map(|h| h.map(|h| h.join().expect("opening a device does not panic")))
+                .map(|h| h.map(|h| h.join().expect(joined)))
                 .collect()
         });
         let mut cameras = Vec::new();
         for (arm, opened) in rig.arms.iter().zip(opened_cameras) {
+            if opened.is_none() {
+                // The simulator's, which its user renders.
+                reports.push(simulated_report(format!("camera {}", arm.name)));
+            }
             cameras.push(opened.map(|(device, report)| {
                 reports.push(report);
                 SharedCamera {
@@ -292,8 +366,8 @@ impl Rigging {
             tools.push((kind, arm, Arc::new(Mutex::new(device))));
         }
         Rigging {
-            world: world.clone(),
-            pacing,
+            simulator,
+            wall: WallClock::new(),
             names: rig.arms.iter().map(|a| a.name.clone()).collect(),
             arms,
             tools,
@@ -302,10 +376,35 @@ impl Rigging {
         }
     }
 
+    /// The simulator behind the simulated devices; `None` on an all-real rig.
+    pub fn simulator(&self) -> Option<&SimBacking> {
+        self.simulator.as_ref()
+    }
+
+    /// The clock every wait runs on: the simulator's where it runs, else the wall's.
+    pub fn clock(&self) -> Arc<dyn Clock> {
+        match &self.simulator {
+            Some(sim) => Arc::new(SimClock::new(sim.world.clone(), sim.pacing)),
+            None => Arc::new(self.wall),
+        }
+    }
+
+    /// The mobile base: the simulator's where it runs; an all-real rig has no platform
+    /// driver, so none (the harvester does not drive).
+    pub fn platform(&self) -> Option<Box<dyn Platform>> {
+        let sim = self.simulator.as_ref()?;
+        Some(Box::new(SimPlatformDevice::new(sim.world.clone())))
+    }
+
     /// A handle on arm `i`'s palm camera, where the file names a real one (else the user
     /// brings the simulator's).
     pub fn camera(&self, i: usize) -> Option<SharedCamera> {
         self.cameras.get(i)?.clone()
+    }
+
+    /// How many arms the rig has.
+    pub fn arm_count(&self) -> usize {
+        self.arms.len()
     }
 
     /// What became of each device: its driver and whether it answered.
@@ -342,8 +441,8 @@ impl Rigging {
                 .collect(),
             gripper: Box::new(self.tool(ToolKind::Gripper)),
             cutter: Box::new(self.tool(ToolKind::Cutter)),
-            clock: Arc::new(SimClock::new(self.world.clone(), self.pacing)),
-            platform: Some(Box::new(SimPlatformDevice::new(self.world.clone()))),
+            clock: self.clock(),
+            platform: self.platform(),
         }
     }
 
@@ -369,69 +468,70 @@ impl Rigging {
     }
 }
 
-fn open_arm(
+/// Arm `i`'s xArm controller at `link`; offline (saying why) when it does not answer.
+fn open_xarm(
     rig: &Rig,
     i: usize,
-    driver: &ArmDriver,
-    world: &SharedWorld,
+    link: &XarmLink,
     timeout: Duration,
 ) -> (Box<dyn Arm>, DeviceReport) {
     let arm = &rig.arms[i];
-    let device = format!("arm {}", arm.name);
-    match driver {
-        ArmDriver::Sim => simulated(device, Box::new(SimArmDevice::new(world.clone(), i))),
-        ArmDriver::Xarm {
-            address,
-            command_port,
-            report_port,
-        } => {
-            let address = XArmAddress {
-                command: (*address, *command_port).into(),
-                report: (*address, *report_port).into(),
-                timeout,
-            };
-            let driver = format!("xarm at {}", address.command);
-            let limits = arm.joint_limits(&rig.config.motion);
-            let connected = XArm::connect(&arm.name, address, limits)
-                .map(|xarm| Box::new(xarm) as Box<dyn Arm>);
-            opened(device, driver, "connected", connected, |why| {
-                Box::new(OfflineArm(Absent::new(&arm.name, why)))
-            })
-        }
-    }
+    let address = XArmAddress {
+        command: (link.address, link.command_port).into(),
+        report: (link.address, link.report_port).into(),
+        timeout,
+    };
+    let driver = format!("xarm at {}", address.command);
+    let limits = arm.joint_limits(&rig.config.motion);
+    let connected =
+        XArm::connect(&arm.name, address, limits).map(|xarm| Box::new(xarm) as Box<dyn Arm>);
+    opened(
+        format!("arm {}", arm.name),
+        driver,
+        "connected",
+        connected,
+        |why| Box::new(OfflineArm(Absent::new(&arm.name, why))),
+    )
 }
 
-fn open_tool(
+/// The tool of `kind` on arm `name`, a Dynamixel servo at `link`; offline (saying why) when it
+/// does not answer.
+fn open_dynamixel(
     name: &str,
     kind: ToolKind,
-    driver: &ToolDriver,
-    world: &SharedWorld,
+    link: &DynamixelLink,
 ) -> (Box<dyn Tool>, DeviceReport) {
-    let device = format!("tool {name}");
-    match driver {
-        ToolDriver::Sim => simulated(device, Box::new(SimToolDevice::new(world.clone(), kind))),
-        ToolDriver::Dynamixel {
-            port,
-            id,
-            baud,
-            servo,
-        } => {
-            let servo = servo.apply(match kind {
-                ToolKind::Gripper => ToolServo::gripper(*id),
-                ToolKind::Cutter => ToolServo::cutter(*id),
-            });
-            let options = BusOptions {
-                baud: *baud,
-                ..BusOptions::default()
-            };
-            let driver = format!("dynamixel {} id {id}", port.display());
-            let answering =
-                DynamixelTool::open_with(name, kind, &port.to_string_lossy(), options, servo)
-                    .map(|tool| Box::new(tool) as Box<dyn Tool>);
-            opened(device, driver, "answering", answering, |why| {
-                Box::new(OfflineTool(Absent::new(name, why), kind))
-            })
-        }
+    let servo = link.servo.apply(match kind {
+        ToolKind::Gripper => ToolServo::gripper(link.id),
+        ToolKind::Cutter => ToolServo::cutter(link.id),
+    });
+    let options = BusOptions {
+        baud: link.baud,
+        ..BusOptions::default()
+    };
+    let driver = format!("dynamixel {} id {}", link.port.display(), link.id);
+    let answering =
+        DynamixelTool::open_with(name, kind, &link.port.to_string_lossy(), options, servo)
+            .map(|tool| Box::new(tool) as Box<dyn Tool>);
+    opened(
+        format!("tool {name}"),
+        driver,
+        "answering",
+        answering,
+        |why| Box::new(OfflineTool(Absent::new(name, why), kind)),
+    )
+}
+
+/// Arm `i`'s real palm camera, placed by its arm's reported joints.
+fn open_camera(
+    rig: &Rig,
+    i: usize,
+    camera: &RealCamera,
+    arm: SharedArm,
+) -> (Box<dyn RgbdCamera>, DeviceReport) {
+    match camera {
+        RealCamera::Realsense { serial } => open_realsense(rig, i, serial, arm),
+        RealCamera::Stream { address } => open_stream(rig, i, *address, arm),
     }
 }
 
@@ -503,12 +603,16 @@ fn placed_by(rig_arm: &vader_core::robot::RigArm, mut arm: SharedArm) -> CameraP
 
 /// A simulated device and its report.
 fn simulated<T: ?Sized>(device: String, simulated: Box<T>) -> (Box<T>, DeviceReport) {
-    let report = DeviceReport {
+    (simulated, simulated_report(device))
+}
+
+/// The report of a simulated `device`.
+fn simulated_report(device: String) -> DeviceReport {
+    DeviceReport {
         device,
         driver: "sim".into(),
         state: Ok("simulated".into()),
-    };
-    (simulated, report)
+    }
 }
 
 /// A real device as its opening went, with its report: it (in state `ok`), or the offline

@@ -11,8 +11,8 @@ use common::*;
 use vader_core::hal::{Arm, RgbdCamera, Tool, ToolKind};
 use vader_drivers::device_config::DevicesConfig;
 use vader_drivers::rigging::Rigging;
+use vader_drivers::sim::SharedWorld;
 use vader_drivers::sim::hil::HilRig;
-use vader_drivers::sim::{Pacing, SharedWorld};
 use vader_testkit::wait::until as wait_until;
 
 #[test]
@@ -30,14 +30,20 @@ fn the_real_drivers_drive_the_rigs_world_through_its_protocols() {
         (2, 2, 2)
     );
 
-    // The console's side: the real drivers only for every device the file names.
-    let console_world: SharedWorld = Arc::new(Mutex::new(world(bare_scene(&[], bell()))));
-    let rigging = Rigging::configured(
-        &config,
-        &console_world,
-        Pacing::Unpaced,
-        Duration::from_secs(5),
+    // The console's side: the real drivers only, and no simulator at all.
+    let real = config
+        .all_real(&rig)
+        .expect("the rig's file names every device");
+    let rigging = Rigging::real(&real, &rig, Duration::from_secs(5));
+    assert!(rigging.simulator().is_none());
+    let devices = rigging.harvest_devices();
+    assert!(
+        devices.platform.is_none(),
+        "an all-real rig has no platform driver"
     );
+    // The wall's clock, from when the rigging opened.
+    let now = devices.clock.now();
+    assert!((0.0..10.0).contains(&now), "{now}");
     let reports: Vec<String> = rigging
         .reports()
         .iter()
@@ -69,9 +75,7 @@ fn the_real_drivers_drive_the_rigs_world_through_its_protocols() {
         Duration::from_secs(10),
         || (hil_world.lock().unwrap().joints()[0][0] - goal[0]).abs() < 1e-3,
     );
-    // The console's own simulated world was not touched.
-    // (The controller reports its joints as f32.)
-    assert!((console_world.lock().unwrap().joints()[0] - start).amax() < 1e-6);
+    assert!((arm.state().unwrap().positions - start).amax() > 0.1);
 
     // The gripper closed through the Dynamixel tool driver: the rig's world gripper closes.
     let gripper_arm = hil_world.lock().unwrap().tool_arm(ToolKind::Gripper);
@@ -103,8 +107,7 @@ fn the_real_drivers_drive_the_rigs_world_through_its_protocols() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A rig on one pepper and the real drivers on the devices file it writes, the console's own
-/// world (its clock, its platform) paced in real time as the devices move.
+/// A rig on one pepper and the real drivers (nothing simulated) on the devices file it writes.
 fn rig_on(fruit: [f64; 3]) -> (HilRig, Rigging, SharedWorld, std::path::PathBuf) {
     let rig = rig();
     let hil = HilRig::start(
@@ -117,13 +120,8 @@ fn rig_on(fruit: [f64; 3]) -> (HilRig, Rigging, SharedWorld, std::path::PathBuf)
     let file = dir.join("devices.toml");
     std::fs::write(&file, hil.devices_toml()).unwrap();
     let config = DevicesConfig::load(&file, &rig).unwrap();
-    let console_world: SharedWorld = Arc::new(Mutex::new(world(bare_scene(&[fruit], bell()))));
-    let rigging = Rigging::configured(
-        &config,
-        &console_world,
-        Pacing::RealTime(1.0),
-        Duration::from_secs(5),
-    );
+    let real = config.all_real(&rig).unwrap();
+    let rigging = Rigging::real(&real, &rig, Duration::from_secs(5));
     let hil_world = hil.world();
     // Each xArm client has its first report before anything is asked of it.
     for i in 0..2 {

@@ -6,6 +6,7 @@
 mod common;
 
 use std::collections::BTreeMap;
+use std::convert::Infallible;
 use std::net::IpAddr;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -16,7 +17,7 @@ use vader_core::robot::RigArm;
 use vader_core::trajectory::JointLimits;
 use vader_drivers::device_config::{ArmDriver, DevicesConfig, ToolDriver};
 use vader_drivers::dynamixel::{SimBus, SimPort};
-use vader_drivers::rigging::Rigging;
+use vader_drivers::rigging::{Rigging, SimBacking};
 use vader_drivers::sim::{Pacing, SharedWorld};
 use vader_drivers::xarm::controller::Controller;
 use vader_drivers::xarm::server::ControllerServer;
@@ -26,6 +27,17 @@ const LOOPBACK: &str = "127.0.0.1";
 
 fn shared_world() -> SharedWorld {
     Arc::new(Mutex::new(world(bare_scene(&[], bell()))))
+}
+
+/// The devices `config` names, the rest simulated on `world` (unpaced).
+fn mixed(config: &DevicesConfig, world: &SharedWorld, timeout: Duration) -> Rigging {
+    let rig = world.lock().unwrap().rig().clone();
+    let backing = SimBacking {
+        world: world.clone(),
+        pacing: Pacing::Unpaced,
+    };
+    Rigging::open(config, &rig, timeout, || Ok::<_, Infallible>(backing))
+        .unwrap_or_else(|never| match never {})
 }
 
 /// A simulated xArm controller of `arm` under `limits`, on free loopback ports.
@@ -79,7 +91,7 @@ fn configured_devices_are_opened_once_and_shared_by_every_user() {
             },
         )]),
     };
-    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_secs(2));
+    let rigging = mixed(&config, &world, Duration::from_secs(2));
     let states: Vec<String> = rigging
         .reports()
         .iter()
@@ -168,7 +180,7 @@ fn a_device_that_does_not_answer_is_reported_and_refuses_everything_quickly() {
         )]),
     };
     let start = Instant::now();
-    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_millis(300));
+    let rigging = mixed(&config, &world, Duration::from_millis(300));
     assert!(
         start.elapsed() < Duration::from_secs(5),
         "{:?}",
@@ -225,7 +237,7 @@ fn a_realsense_camera_in_a_build_without_the_driver_is_offline_and_says_how_to_g
         )]),
         ..DevicesConfig::default()
     };
-    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_millis(300));
+    let rigging = mixed(&config, &world, Duration::from_millis(300));
     let report = rigging
         .reports()
         .iter()
@@ -262,7 +274,7 @@ fn a_link_lost_mid_motion_latches_the_harvester_until_a_reset_reconnects() {
         arms: BTreeMap::from([(arm.name.clone(), xarm_at(&controller))]),
         ..DevicesConfig::default()
     };
-    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_secs(2));
+    let rigging = mixed(&config, &world, Duration::from_secs(2));
     assert!(
         rigging.reports()[0].state.is_ok(),
         "{:?}",
@@ -388,7 +400,7 @@ fn devices_that_do_not_answer_cost_one_timeout_in_all() {
     };
     let timeout = Duration::from_millis(700);
     let start = Instant::now();
-    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, timeout);
+    let rigging = mixed(&config, &world, timeout);
     let took = start.elapsed();
     assert!(
         rigging.reports()[..2].iter().all(|r| r.state.is_err()),
@@ -464,7 +476,7 @@ fn a_streamed_camera_is_opened_and_placed_by_its_arms_reported_joints() {
         )]),
         ..DevicesConfig::default()
     };
-    let rigging = Rigging::configured(&config, &world, Pacing::Unpaced, Duration::from_secs(2));
+    let rigging = mixed(&config, &world, Duration::from_secs(2));
     let reports: Vec<String> = rigging
         .reports()
         .iter()
@@ -495,4 +507,90 @@ fn a_streamed_camera_is_opened_and_placed_by_its_arms_reported_joints() {
     // The rig going away: the camera is lost, and says so.
     drop(camera);
     assert!(matches!(palm.capture(), Err(HalError::Disconnected { .. })));
+}
+
+/// A devices file naming a real driver for every device, none of which answers.
+fn all_real_file(rig: &vader_core::robot::Rig, nobody: u16) -> DevicesConfig {
+    let mut config = DevicesConfig::default();
+    for (i, arm) in rig.arms.iter().enumerate() {
+        let name = arm.name.clone();
+        let xarm = ArmDriver::Xarm {
+            address: LOOPBACK.parse::<IpAddr>().unwrap(),
+            command_port: nobody,
+            report_port: nobody,
+        };
+        config.arms.insert(name.clone(), xarm);
+        let address = std::net::SocketAddr::from(([127, 0, 0, 1], nobody));
+        let camera = vader_drivers::device_config::CameraDriver::Stream { address };
+        config.cameras.insert(name.clone(), camera);
+        let servo = ToolDriver::Dynamixel {
+            port: format!("/dev/vader-no-such-port-{i}").into(),
+            id: 1,
+            baud: 57_600,
+            servo: Default::default(),
+        };
+        config.tools.insert(name, servo);
+    }
+    config
+}
+
+#[test]
+fn an_all_real_file_never_builds_the_simulator_and_runs_on_the_wall_clock() {
+    let rig = rig();
+    let nobody = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let config = all_real_file(&rig, nobody);
+    assert_eq!(config.left_to_simulator(&rig), Vec::<String>::new());
+    let rigging = Rigging::open(&config, &rig, Duration::from_millis(300), || {
+        Err("the simulator was asked for")
+    })
+    .expect("an all-real file does not ask for the simulator");
+    assert!(rigging.simulator().is_none());
+    // Every device is offline (nothing answers), none of them simulated.
+    assert_eq!(rigging.reports().len(), 6);
+    assert!(
+        rigging
+            .reports()
+            .iter()
+            .all(|r| r.driver != "sim" && r.state.is_err()),
+        "{:?}",
+        rigging.reports()
+    );
+    let devices = rigging.harvest_devices();
+    assert!(devices.platform.is_none());
+    let t0 = devices.clock.now();
+    std::thread::sleep(Duration::from_millis(30));
+    assert!(
+        devices.clock.now() - t0 >= 0.03,
+        "the wall's clock moves by itself"
+    );
+
+    // One device left to the simulator: a mixed rig, which says what is simulated.
+    let mut mixed_file = config.clone();
+    mixed_file.cameras.remove(&rig.arms[1].name);
+    let left = mixed_file.left_to_simulator(&rig);
+    assert_eq!(left, vec![format!("camera {}", rig.arms[1].name)]);
+    let refused = mixed_file.all_real(&rig).unwrap_err();
+    assert_eq!(
+        refused.to_string(),
+        format!(
+            "the devices file leaves camera {} to the simulator",
+            rig.arms[1].name
+        )
+    );
+    let world = shared_world();
+    let built = std::cell::Cell::new(false);
+    let rigging = Rigging::open(&mixed_file, &rig, Duration::from_millis(300), || {
+        built.set(true);
+        Ok::<_, Infallible>(SimBacking {
+            world: world.clone(),
+            pacing: Pacing::Unpaced,
+        })
+    })
+    .unwrap_or_else(|never| match never {});
+    assert!(built.get() && rigging.simulator().is_some());
+    assert!(rigging.harvest_devices().platform.is_some());
 }

@@ -670,6 +670,18 @@ fn vader_simulate_rig_serves_a_robot_vader_devices_finds_answering() {
             "{line}"
         );
     }
+    // The file names a real driver for every device: the console refuses to simulate anything.
+    for (extra, why) in [
+        (
+            ["--perception", "noise"],
+            "noise perception reads the simulator's truth",
+        ),
+        (["--rate", "4"], "--rate paces the simulator"),
+    ] {
+        let run = vader(&[&["--devices", path.as_str()][..], &extra[..]].concat());
+        assert_eq!(run.code, exit::FAILURE, "{extra:?}");
+        assert!(run.stderr.contains(why), "{extra:?}: {}", run.stderr);
+    }
     let run = server.join().unwrap();
     assert_eq!(run.code, exit::OK, "{}", run.stderr);
     assert!(run.stdout.contains("simulated rig"), "{}", run.stdout);

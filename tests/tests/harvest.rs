@@ -134,7 +134,19 @@ fn run_with(
     scene: Scene,
     options: HarvestOptions,
     perceiver: impl FnOnce(SharedWorld) -> Box<dyn Perceiver>,
+    react: impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static,
+) -> Run {
+    run_rigged(scene, options, perceiver, react, true)
+}
+
+/// [`run_with`], the harvester given the simulated platform or (an all-real rig without a
+/// platform driver) none.
+fn run_rigged(
+    scene: Scene,
+    options: HarvestOptions,
+    perceiver: impl FnOnce(SharedWorld) -> Box<dyn Perceiver>,
     mut react: impl FnMut(&Event, &SimWorld, &Sender<Command>) + Send + 'static,
+    platform: bool,
 ) -> Run {
     let rig = rig();
     let world: SharedWorld = Arc::new(Mutex::new(
@@ -147,7 +159,10 @@ fn run_with(
         l.lock().unwrap().push(e.clone());
         react(e, &w.lock().unwrap(), &commands);
     });
-    let devices = harvest_devices(&world, Pacing::Unpaced);
+    let mut devices = harvest_devices(&world, Pacing::Unpaced);
+    if !platform {
+        devices.platform = None;
+    }
     let perceiver = perceiver(world.clone());
     let summary = Harvester::new(
         rig.clone(),
@@ -533,6 +548,20 @@ fn a_pepper_beyond_reach_at_a_row_end_is_harvested_after_a_drive_along_the_row()
     let stuck = run(row_end_scene(1), fixed, |_, _, _| {});
     assert_eq!(stuck.peppers[0].failure, Some(Failure::Unreachable));
     assert_eq!(stuck.entered(Phase::Drive), 0);
+
+    // A rig with no platform gives it up too, saying where a drive would have helped.
+    let noise = NoiseModel::default();
+    let perceive = move |world| Box::new(NoisyPerceiver::new(world, noise, 7)) as Box<_>;
+    let options = HarvestOptions::default();
+    let fixed = run_rigged(row_end_scene(1), options, perceive, |_, _, _| {}, false);
+    let pepper = &fixed.peppers[0];
+    assert_eq!(pepper.failure, Some(Failure::Unreachable));
+    assert!(
+        pepper.detail.contains("a drive of -0.2") && pepper.detail.contains("has no platform"),
+        "{}",
+        pepper.detail
+    );
+    assert_eq!(fixed.entered(Phase::Drive), 0);
 
     let drove = run(row_end_scene(1), HarvestOptions::default(), |_, _, _| {});
     assert!(drove.peppers[0].harvested, "{}", drove.peppers[0].detail);

@@ -8,13 +8,14 @@ use clap::{Args, ValueEnum};
 use vader_core::harvest::{Gates, HarvestOptions};
 use vader_core::robot::Rig;
 use vader_drivers::device_config::DevicesConfig;
-use vader_drivers::sim::campaign::paper_scene;
+use vader_drivers::sim::campaign::{PerceptionMode, paper_scene};
 use vader_drivers::sim::{Scene, SimConfig};
 
 use super::campaign::{PerceptionArg, RuleArg, perception_mode};
 use super::perception;
 use super::web;
 use crate::console::app::settings_of;
+use crate::console::session::SessionError;
 use crate::console::teleop::{self, TeleopConfig};
 use crate::console::{self, SessionConfig};
 use crate::web::Serving;
@@ -135,6 +136,17 @@ pub fn session_config(rig: &Rig, args: &ConsoleArgs) -> Result<SessionConfig> {
         .as_deref()
         .map(|path| DevicesConfig::load(path, rig))
         .transpose()?;
+    // An all-real rig runs no simulator: nothing may ask it for the simulator's truth or pace.
+    if let Some(devices) = &devices
+        && devices.all_real(rig).is_ok()
+    {
+        if matches!(perception, PerceptionMode::Noise(_)) {
+            bail!("{}", SessionError::NoTruth);
+        }
+        if args.rate != 1.0 {
+            bail!("--rate paces the simulator, and an all-real rig has none: it runs in real time");
+        }
+    }
     let scene = Scene::generate(&paper_scene(args.peppers), args.seed)?;
     Ok(SessionConfig {
         rig: rig.clone(),

@@ -8,6 +8,7 @@ use std::net::SocketAddr;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
+use vader_core::hal::Arm;
 use vader_core::record::messages::TeleopTickMessage;
 use vader_core::robot::{DOF, Joints};
 use vader_core::teleop::{JointMap, TeleopOptions, Trigger};
@@ -15,7 +16,7 @@ use vader_drivers::dynamixel::{GelloError, GelloLeader, LeaderScript, SimGello};
 use vader_drivers::link::{
     LinkConfig, LinkError, LinkServer, Station, StationConfig, StationError,
 };
-use vader_drivers::sim::SharedWorld;
+use vader_drivers::rigging::{Rigging, SharedArm};
 use vader_drivers::teleop::{FollowerError, FollowerLoop, FollowerRig, TeleopTick, TickTap};
 
 use vader_ui::flow::{LinkInfo, Sink, Update};
@@ -85,22 +86,17 @@ pub struct Teleop {
 
 impl Teleop {
     /// Starts the server and the follower loop driving `follower` (and the simulated station,
-    /// its operator shadowing the arms of `world`); with
+    /// its operator shadowing the arms of `rigging`); with
     /// `record_ticks`, every follower tick goes to `sink` too (a recording sink, which keeps
     /// them from the window).
     pub fn start(
         config: &TeleopConfig,
-        world: &SharedWorld,
+        rigging: &Rigging,
         follower: FollowerRig,
         sink: Sink,
         record_ticks: bool,
     ) -> Result<Teleop, TeleopError> {
-        let arms = world
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .rig()
-            .arms
-            .len();
+        let arms = rigging.arm_count();
         let server = Arc::new(LinkServer::start(LinkConfig {
             listen: config.listen,
             token: config.token.clone(),
@@ -128,7 +124,10 @@ impl Teleop {
         )?;
         let (station, gello) = if config.simulated_station {
             let maps = simulated_maps(arms);
-            let gello = SimGello::start(&maps, shadowing_operator(world.clone()))?;
+            let gello = SimGello::start(
+                &maps,
+                shadowing_operator((0..arms).map(|i| rigging.arm(i)).collect()),
+            )?;
             let leader = GelloLeader::open("simulated GELLO", &gello.config, 20)?;
             let station = Station::spawn(
                 StationConfig {
@@ -205,17 +204,22 @@ struct Hand {
     last: f64,
 }
 
-/// A scripted operator: the hand brings each leader to where its arm is (at [`HAND_SPEED`]),
+/// A scripted operator: the hand brings each leader to where its arm reports itself (at
+/// [`HAND_SPEED`]),
 /// and once there waves joints 1, 4 and 6 gently; it starts over when the arm is moved away
 /// (autonomy ran). The trigger stays released.
-fn shadowing_operator(world: SharedWorld) -> LeaderScript {
-    let hand = Mutex::new(Hand::default());
+fn shadowing_operator(arms: Vec<SharedArm>) -> LeaderScript {
+    let hand = Mutex::new((arms, Hand::default()));
     Box::new(move |t| {
-        let arms = world
-            .lock()
-            .map(|w| w.joints())
-            .unwrap_or_else(|e| e.into_inner().joints());
-        let mut hand = hand.lock().unwrap_or_else(PoisonError::into_inner);
+        let mut guard = hand.lock().unwrap_or_else(PoisonError::into_inner);
+        let (arms, hand) = &mut *guard;
+        // Where each arm reports itself; one that does not answer stays where the hand holds it.
+        let arms: Vec<Joints> = (arms.iter_mut().enumerate())
+            .map(|(i, arm)| match arm.state() {
+                Ok(state) => state.positions,
+                Err(_) => hand.held.get(i).map_or(Joints::zeros(), |(held, _)| *held),
+            })
+            .collect();
         let dt = (t - hand.last).clamp(0.0, 0.1);
         hand.last = t;
         if hand.held.len() != arms.len() {

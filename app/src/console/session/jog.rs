@@ -11,11 +11,10 @@ use std::thread::JoinHandle;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use thiserror::Error;
 use vader_core::collision::CollisionWorld;
-use vader_core::hal::{Arm, HalError, Tool, ToolKind};
+use vader_core::hal::{Arm, Clock, HalError, Tool, ToolKind};
 use vader_core::harvest::Phase;
 use vader_core::robot::{IkError, IkOptions, IkTarget, Rig};
 use vader_drivers::rigging::Rigging;
-use vader_drivers::sim::SharedWorld;
 use vader_ui::action::Jog;
 
 use super::SessionError;
@@ -68,8 +67,8 @@ pub enum JogRefusal {
 pub(super) struct Jogger {
     /// The rig: arm models, homes, limits.
     pub(super) rig: Arc<Rig>,
-    /// The simulated world (its clock stamps the refusals).
-    pub(super) world: SharedWorld,
+    /// The session's clock (it stamps the refusals).
+    pub(super) clock: Arc<dyn Clock>,
     /// The arms and tools the steps command.
     pub(super) rigging: Arc<Rigging>,
     /// The rig's obstacles, for the contact check.
@@ -93,7 +92,7 @@ pub(super) fn spawn_jogger(
             watchdog.guard("jog", || {
                 while let Ok(jog) = jogs.recv() {
                     if let Err(why) = jogger.step(jog) {
-                        let at = jogger.world.lock().map(|w| w.time()).unwrap_or_default();
+                        let at = jogger.clock.now();
                         log(
                             &jogger.sink,
                             at,

@@ -1,5 +1,6 @@
-//! The pipeline behind the console: the simulated world and the rig's devices (simulated, or the
-//! real drivers a devices file names, in `drivers::rigging`), the harvester on its own thread, a
+//! The pipeline behind the console: the rig's devices (simulated, or the real drivers a devices
+//! file names, in `drivers::rigging`; a file naming a real driver for every device has no
+//! simulator inside, so no simulated world, scene or truth), the harvester on its own thread, a
 //! sampler that reports the devices at a fixed rate, a live camera preview, and the jog worker
 //! that drives the arms while the operator holds them. Everything reaches the console as
 //! [`Update`]s through one sink; the console reaches the pipeline only through [`Session`]'s
@@ -15,6 +16,7 @@ use std::time::Duration;
 
 use thiserror::Error;
 use vader_core::collision::CollisionWorld;
+use vader_core::hal::Clock;
 use vader_core::harvest::{
     CameraPerceiver, Command, Event, HarvestOptions, Harvester, Perceiver, Phase, SetupError,
 };
@@ -22,16 +24,16 @@ use vader_core::perception::pose::PoseOptions;
 use vader_core::record::channels::LOG;
 use vader_core::robot::Rig;
 use vader_drivers::device_config::DevicesConfig;
-use vader_drivers::rigging::Rigging;
+use vader_drivers::rigging::{Rigging, SimBacking};
 use vader_drivers::sim::campaign::{NoisyPerceiver, PerceptionMode, TrialError, load_segmentation};
 use vader_drivers::sim::render::RenderError;
-use vader_drivers::sim::{Pacing, Scene, SharedWorld, SimConfig, SimError, SimWorld};
+use vader_drivers::sim::{Pacing, Scene, SimConfig, SimError, SimWorld};
 use vader_record::{Mirror, Recorder, RecorderError};
 
 use super::recording::{log_line, recording_sink, session_file};
 use super::teleop::{Teleop, TeleopConfig};
 use super::watchdog::{Watchdog, watching};
-use devices::{Devices, camera_devices, camera_rig, report_devices};
+use devices::{Devices, camera_devices, report_devices};
 use jog::{Jogger, spawn_jogger};
 use preview::{FeedSource, spawn_feed};
 use sampler::{Watched, spawn_sampler};
@@ -87,6 +89,12 @@ pub enum SessionError {
     /// The harvester refused its devices or options.
     #[error(transparent)]
     Harvester(#[from] SetupError),
+    /// Noise perception asked of an all-real rig, which has no simulated truth to add noise to.
+    #[error(
+        "noise perception reads the simulator's truth, and an all-real rig has none: \
+         use full perception"
+    )]
+    NoTruth,
 }
 
 /// What a console session runs.
@@ -94,9 +102,9 @@ pub enum SessionError {
 pub struct SessionConfig {
     /// The rig the session runs.
     pub rig: Rig,
-    /// The plant row.
+    /// The simulated plant row (unused on an all-real rig).
     pub scene: Scene,
-    /// The simulator's settings.
+    /// The simulator's settings (unused on an all-real rig).
     pub sim: SimConfig,
     /// The harvester's settings.
     pub harvest: HarvestOptions,
@@ -132,9 +140,10 @@ struct Pending {
 }
 
 /// A running console session: the built-in simulator, with the real drivers the devices file
-/// names.
+/// names, or those only.
 pub struct Session {
-    world: SharedWorld,
+    /// The session's clock: the simulator's, or an all-real rig's wall clock.
+    clock: Arc<dyn Clock>,
     rigging: Arc<Rigging>,
     rig: Arc<Rig>,
     commands: Sender<Command>,
@@ -162,6 +171,13 @@ impl Session {
     /// Builds the world, the renderer and the perception, and starts sampling the devices and
     /// the live preview; the harvester waits for [`Session::start`].
     pub fn new(config: SessionConfig, sink: Sink) -> Result<Session, SessionError> {
+        let devices = config.devices.clone().unwrap_or_default();
+        // Refused before anything starts: no recording is made of a session that cannot run.
+        if matches!(config.perception, PerceptionMode::Noise(_))
+            && devices.all_real(&config.rig).is_ok()
+        {
+            return Err(SessionError::NoTruth);
+        }
         let watchdog = Arc::new(Watchdog::default());
         let sink = watching(sink, watchdog.clone());
         let file = (config.record.as_ref()).map(|folder| session_file(folder, config.scene.seed));
@@ -177,18 +193,21 @@ impl Session {
             Some(recorder) => recording_sink(sink, recorder.clone(), Arc::new(config.rig.clone())),
             None => sink,
         };
-        let scene = Arc::new(config.scene.clone());
-        let world = SimWorld::new(config.rig.clone(), config.scene, config.sim)
-            .map_err(SessionError::Simulator)?;
-        let world: SharedWorld = Arc::new(Mutex::new(world));
-        let rigging = Arc::new(Rigging::configured(
-            config.devices.as_ref().unwrap_or(&DevicesConfig::default()),
-            &world,
-            Pacing::RealTime(config.rate),
+        // The simulator is built only where the file leaves a device to it.
+        let rigging = Arc::new(Rigging::open(
+            &devices,
+            &config.rig,
             DEVICE_TIMEOUT,
-        ));
+            || {
+                let world = SimWorld::new(config.rig.clone(), config.scene.clone(), config.sim)
+                    .map_err(SessionError::Simulator)?;
+                Ok::<_, SessionError>(SimBacking {
+                    world: Arc::new(Mutex::new(world)),
+                    pacing: Pacing::RealTime(config.rate),
+                })
+            },
+        )?);
         report_devices(&sink, &rigging);
-        let arms = config.rig.arms.len();
         let rig = Arc::new(config.rig);
         let segmentation = match &config.perception {
             PerceptionMode::Noise(_) => None,
@@ -202,18 +221,23 @@ impl Session {
         // the world: a seed replays the same harvest whatever the preview does.
         let perceiver: Box<dyn Perceiver> = match (&config.perception, &segmentation) {
             (PerceptionMode::Full { .. }, Some(segmentation)) => Box::new(CameraPerceiver::new(
-                camera_devices(&world, &rigging, &camera_rig(&world)?, arms),
+                camera_devices(&rigging)?,
                 segmentation.clone(),
                 PoseOptions::default(),
             )),
             (PerceptionMode::Noise(noise), _) => {
-                Box::new(NoisyPerceiver::new(world.clone(), *noise, scene.seed))
+                let sim = rigging.simulator().ok_or(SessionError::NoTruth)?;
+                Box::new(NoisyPerceiver::new(
+                    sim.world.clone(),
+                    *noise,
+                    config.scene.seed,
+                ))
             }
             (PerceptionMode::Full { .. }, None) => unreachable!("loaded above"),
         };
         let teleop = config.teleop.as_ref().and_then(|t| {
             let follower = rigging.follower_rig(&rig);
-            Teleop::start(t, &world, follower, sink.clone(), recorder.is_some())
+            Teleop::start(t, &rigging, follower, sink.clone(), recorder.is_some())
                 .map(Arc::new)
                 .map_err(|e| {
                     let text = format!("GELLO teleop is off: {e}; jog is the fallback");
@@ -225,11 +249,12 @@ impl Session {
         let (jogs, jog_receiver) = channel();
         let stop = Arc::new(AtomicBool::new(false));
         let phase = Arc::new(AtomicU8::new(phase_index(Phase::Home)));
-        sink(Update::Scene(scene));
+        // The simulated row, where there is one; an all-real rig knows its plant only as perceived.
+        if rigging.simulator().is_some() {
+            sink(Update::Scene(Arc::new(config.scene)));
+        }
         let devices = Devices {
-            arms,
             rigging: rigging.clone(),
-            world: world.clone(),
             teleop: teleop.as_ref().map(Arc::downgrade),
         };
         watchdog.arm(
@@ -238,7 +263,7 @@ impl Session {
             sink.clone(),
         );
         let mut threads = vec![spawn_sampler(
-            Watched::of(&world, &rigging, &rig),
+            Watched::of(&rigging, &rig),
             sink.clone(),
             stop.clone(),
             config.sample_hz,
@@ -247,7 +272,7 @@ impl Session {
         if config.feed_hz > 0.0 {
             threads.push(spawn_feed(
                 FeedSource {
-                    cameras: camera_devices(&world, &rigging, &camera_rig(&world)?, arms),
+                    cameras: camera_devices(&rigging)?,
                     segmentation,
                 },
                 sink.clone(),
@@ -259,7 +284,7 @@ impl Session {
         threads.push(spawn_jogger(
             Jogger {
                 rig: rig.clone(),
-                world: world.clone(),
+                clock: rigging.clock(),
                 rigging: rigging.clone(),
                 collision: CollisionWorld::new(&rig),
                 phase: phase.clone(),
@@ -271,7 +296,7 @@ impl Session {
         )?);
         sink(Update::Run(RunStatus::Ready));
         Ok(Session {
-            world,
+            clock: rigging.clock(),
             rigging,
             rig,
             commands,
@@ -367,9 +392,7 @@ impl Session {
             // On the devices themselves: the e-stop does not wait for the harvester to read
             // its command.
             Devices {
-                arms: self.rig.arms.len(),
                 rigging: self.rigging.clone(),
-                world: self.world.clone(),
                 teleop: self.teleop.as_ref().map(Arc::downgrade),
             }
             .stop();
@@ -394,7 +417,7 @@ impl Session {
     }
 
     fn time(&self) -> f64 {
-        self.world.lock().map(|w| w.time()).unwrap_or_default()
+        self.clock.now()
     }
 }
 

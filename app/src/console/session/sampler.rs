@@ -1,13 +1,15 @@
 //! The sampler: every arm's and tool's report at a fixed rate (whatever drives them), the
-//! platform and the peppers, sent only when something changed; the plant row again after the
-//! platform drove; a device's error logged once, when it appears.
+//! platform and (on the simulator) the peppers, sent only when something changed; the
+//! simulated plant row again after the platform drove; a device's error logged once, when it
+//! appears. An all-real rig has no simulated truth to send: its sample holds no peppers, and
+//! without a platform driver the platform stands at 0.
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use vader_core::hal::{Arm, ArmMotion, Tool, ToolKind, ToolState};
+use vader_core::hal::{Arm, ArmMotion, Clock, Platform, PlatformState, Tool, ToolKind, ToolState};
 use vader_core::robot::Rig;
 use vader_drivers::rigging::{Rigging, SharedArm, SharedTool};
 use vader_drivers::sim::{SharedWorld, SimWorld};
@@ -20,10 +22,13 @@ use vader_ui::flow::{ArmStatus, Level, LiveSample, Sink, Source, Update, log};
 /// While the platform drives, the plant row is sent again at most this often, wall s.
 const SCENE_PERIOD: Duration = Duration::from_millis(500);
 
-/// What the sampler watches: the world (clock, platform, peppers, plants) and a handle on every
-/// arm and tool, whatever drives them.
+/// What the sampler watches: a handle on every arm and tool, whatever drives them, the clock,
+/// the platform where there is one, and the simulated world where there is one (its peppers
+/// and plants).
 pub(super) struct Watched {
-    world: SharedWorld,
+    clock: Arc<dyn Clock>,
+    platform: Option<Box<dyn Platform>>,
+    world: Option<SharedWorld>,
     arms: Vec<SharedArm>,
     tools: [SharedTool; 2],
     /// The latest error of each arm and tool (logged when it changes).
@@ -36,7 +41,7 @@ pub(super) struct Watched {
 
 impl Watched {
     /// Every arm and tool of `rigging`, last seen at `rig`'s homes with the tools open.
-    pub(super) fn of(world: &SharedWorld, rigging: &Rigging, rig: &Rig) -> Watched {
+    pub(super) fn of(rigging: &Rigging, rig: &Rig) -> Watched {
         let n = rig.arms.len();
         let open = ToolState {
             stamp: 0.0,
@@ -45,7 +50,9 @@ impl Watched {
             holding: false,
         };
         Watched {
-            world: world.clone(),
+            clock: rigging.clock(),
+            platform: rigging.platform(),
+            world: rigging.simulator().map(|sim| sim.world.clone()),
             arms: (0..n).map(|i| rigging.arm(i)).collect(),
             tools: [ToolKind::Gripper, ToolKind::Cutter].map(|k| rigging.tool(k)),
             errors: vec![None; n + 2],
@@ -106,17 +113,38 @@ impl Watched {
                 Err(e) => note(&mut self.errors[n + j], Some(e.to_string())),
             }
         }
-        let w = self.world.lock().ok()?;
+        let platform = match &mut self.platform {
+            Some(platform) => platform.state().ok()?,
+            None => PlatformState {
+                stamp: 0.0,
+                position: 0.0,
+                target: 0.0,
+                moving: false,
+            },
+        };
+        let peppers = match &self.world {
+            Some(world) => {
+                let w = world.lock().ok()?;
+                (0..w.scene().peppers.len())
+                    .map(|i| w.pepper_pose(i))
+                    .collect()
+            }
+            None => Vec::new(),
+        };
         let sample = LiveSample {
-            time: w.time(),
+            time: self.clock.now(),
             arms,
             tools: self.last_tools,
-            platform: w.platform_state(),
-            peppers: (0..w.scene().peppers.len())
-                .map(|i| w.pepper_pose(i))
-                .collect(),
+            platform,
+            peppers,
         };
         Some((sample, news))
+    }
+
+    /// The simulated plant row, after the platform drove (`None` on an all-real rig).
+    fn scene(&self) -> Option<Arc<vader_drivers::sim::Scene>> {
+        let world = self.world.as_ref()?.lock().ok()?;
+        Some(Arc::new(world.scene().clone()))
     }
 }
 
@@ -139,12 +167,10 @@ pub(super) fn spawn_sampler(
         for error in errors {
             log(&sink, sample.time, Level::Error, Source::Device, error);
         }
-        let Ok(w) = watched.world.lock() else { return };
         let position = sample.platform.position;
         let moved = last.is_some() && position != scene_sent.0;
         let due = !sample.platform.moving || scene_sent.1.elapsed() >= SCENE_PERIOD;
-        let scene = (moved && due).then(|| Arc::new(w.scene().clone()));
-        drop(w);
+        let scene = (moved && due).then(|| watched.scene()).flatten();
         if last.is_none() || scene.is_some() {
             scene_sent = (position, Instant::now());
         }

@@ -119,7 +119,10 @@ impl Harvester {
                         centre: e.centre,
                         drive_to,
                     }),
-                    None => self.give_up(&e.centre, Failure::Unreachable, reason.to_string()),
+                    None => {
+                        let detail = self.without_platform(&e, reason.to_string());
+                        self.give_up(&e.centre, Failure::Unreachable, detail)
+                    }
                 },
             }
         }
@@ -136,6 +139,12 @@ impl Harvester {
     /// for before, or beyond the row travel allowed.
     pub(super) fn drive_towards(&self, e: &PepperEstimate) -> Option<f64> {
         self.devices.platform.as_ref()?;
+        self.drive_would_bring(e)
+    }
+
+    /// Where along the row a drive would bring `e` to the middle of the workspace, whether or
+    /// not the rig has a platform to drive (as [`Self::drive_towards`] otherwise).
+    fn drive_would_bring(&self, e: &PepperEstimate) -> Option<f64> {
         let ws = &self.rig.config.workspace;
         let off_middle = e.centre.y - (ws.min[1] + ws.max[1]) / 2.0;
         let before = near(
@@ -148,6 +157,19 @@ impl Harvester {
             && !before
             && (to - self.row_start).abs() <= self.options.row_travel)
             .then_some(to)
+    }
+
+    /// `detail` of giving `e` up, saying where a drive would have helped on a rig that has no
+    /// platform to drive.
+    fn without_platform(&self, e: &PepperEstimate, detail: String) -> String {
+        match (&self.devices.platform, self.drive_would_bring(e)) {
+            (None, Some(to)) => format!(
+                "{detail}; a drive of {:+.2} m along the row would bring it to the middle of \
+                 the workspace, but this rig has no platform",
+                to - self.row
+            ),
+            _ => detail,
+        }
     }
 
     /// With nothing in reach: drives for the pepper beyond reach that needs the shortest drive
