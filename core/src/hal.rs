@@ -535,6 +535,12 @@ pub trait Clock: Send + Sync {
     fn sleep(&self, dt: Seconds) {
         self.sleep_until(self.now() + dt);
     }
+    /// Whether time passes on this clock while the caller computes (the wall's does; the
+    /// simulator's stands still until someone sleeps), which says whether a cycle's clock
+    /// intervals hold its compute already.
+    fn runs_while_computing(&self) -> bool {
+        true
+    }
 }
 
 /// The wall's time, in seconds since the clock was made: a real rig's clock (the harvester's

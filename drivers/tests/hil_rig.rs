@@ -276,6 +276,17 @@ fn the_harvester_on_the_real_drivers_harvests_a_pepper_in_the_rigs_world() {
         "{states:?}; cycles {cycles:?}; {}",
         summary.reason
     );
+    // On the wall's clock a cycle's phases hold its compute already: counted once, the
+    // phases add up to the cycle's span.
+    let cycle = summary.cycles.last().unwrap();
+    let span = cycle.span.1 - cycle.span.0;
+    assert!(cycle.times.perception_planning > 0.0);
+    assert!(
+        (cycle.times.total() - span).abs() < 1e-6,
+        "{:?} add up to {} s, the cycle took {span} s",
+        cycle.times,
+        cycle.times.total()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

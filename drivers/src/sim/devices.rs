@@ -252,6 +252,11 @@ impl Clock for SimClock {
         self.world().time()
     }
 
+    /// The world moves only while someone sleeps on it.
+    fn runs_while_computing(&self) -> bool {
+        false
+    }
+
     fn sleep_until(&self, t: Seconds) {
         match self.pacing {
             Pacing::Unpaced => self.world().advance_to(t),

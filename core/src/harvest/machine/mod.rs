@@ -209,18 +209,38 @@ enum TimedStage {
     Cut,
 }
 
-/// When an attempt's timed stages ended, clock time, s.
+/// A moment of a cycle: its clock time, s, and the cycle's compute until then.
+#[derive(Debug, Clone, Copy)]
+struct Stamp {
+    at: Seconds,
+    compute: Duration,
+}
+
+impl Stamp {
+    /// The time from `from` to here spent on the devices: the clock's interval, less the
+    /// compute in it where the clock ran while the harvester computed (a wall clock; a
+    /// simulated one stands still meanwhile), so a cycle's compute is counted once.
+    fn since(self, from: Stamp, clock_ran: bool) -> Seconds {
+        let interval = self.at - from.at;
+        match clock_ran {
+            true => (interval - (self.compute.saturating_sub(from.compute)).as_secs_f64()).max(0.0),
+            false => interval,
+        }
+    }
+}
+
+/// When an attempt's timed stages ended.
 #[derive(Debug, Default)]
 struct StageEnds {
-    approach: Option<Seconds>,
-    cut: Option<Seconds>,
+    approach: Option<Stamp>,
+    cut: Option<Stamp>,
 }
 
 /// The target being worked on.
 struct Attempt {
     coarse: PepperEstimate,
     fine: Option<PepperEstimate>,
-    /// When its approach and its cut ended (clock time, s), once they have.
+    /// When its approach and its cut ended, once they have.
     ends: StageEnds,
     /// Which attempt at the target, from 1.
     number: usize,
@@ -268,7 +288,7 @@ pub struct Harvester {
     /// A cycle that drove the platform hands its start and compute on to the next, so the
     /// pepper driven for is charged for the drive.
     carried: Option<(Seconds, Duration)>,
-    scanned: Seconds,
+    scanned: Stamp,
     /// Centres of the targets harvested or given up, row frame: never tried again.
     finished: Vec<Point3<f64>>,
     /// The platform's position along the row now and where the run began, m.
@@ -361,7 +381,10 @@ impl Harvester {
             compute: Duration::ZERO,
             cycle_began: since,
             carried: None,
-            scanned: since,
+            scanned: Stamp {
+                at: since,
+                compute: Duration::ZERO,
+            },
             finished: Vec::new(),
             row,
             row_start: row,
@@ -431,6 +454,14 @@ impl Harvester {
 
     fn now(&self) -> Seconds {
         self.devices.clock.now()
+    }
+
+    /// Now, with the cycle's compute so far.
+    fn stamp(&self) -> Stamp {
+        Stamp {
+            at: self.now(),
+            compute: self.compute,
+        }
     }
 
     fn enter(&mut self, to: Phase, reason: &str) {
@@ -550,7 +581,7 @@ impl Harvester {
             },
         );
         let estimates = self.scan(look)?;
-        self.scanned = self.now();
+        self.scanned = self.stamp();
         self.enter(
             Phase::Select,
             &format!("{} peppers in view", estimates.len()),
@@ -562,22 +593,27 @@ impl Harvester {
         let Some(attempt) = self.attempt.take() else {
             return;
         };
-        let end = self.now();
+        let end = self.stamp();
         // A stage the attempt never finished ends with the cycle.
         let approached = attempt.ends.approach.unwrap_or(end);
         let cut = attempt.ends.cut.unwrap_or(end);
+        let began = Stamp {
+            at: self.cycle_began,
+            compute: Duration::ZERO,
+        };
+        let ran = self.devices.clock.runs_while_computing();
         let times = PhaseTimes {
             perception_planning: self.compute.as_secs_f64(),
-            scan: self.scanned - self.cycle_began,
-            approach: approached - self.scanned,
-            cut: cut - approached,
-            storage: end - cut,
+            scan: self.scanned.since(began, ran),
+            approach: approached.since(self.scanned, ran),
+            cut: cut.since(approached, ran),
+            storage: end.since(cut, ran),
         };
         let record = CycleRecord {
             index: self.cycles.len(),
             target: attempt.coarse,
             fine: attempt.fine,
-            span: (self.cycle_began, end),
+            span: (self.cycle_began, end.at),
             times,
             outcome,
             last_phase: self.phase,
@@ -592,7 +628,7 @@ impl Harvester {
 
     /// Notes that the attempt's `stage` ended now (the first time it does).
     fn mark(&mut self, stage: TimedStage) {
-        let now = self.now();
+        let now = self.stamp();
         if let Some(a) = &mut self.attempt {
             let end = match stage {
                 TimedStage::Approach => &mut a.ends.approach,
