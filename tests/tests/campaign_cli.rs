@@ -230,6 +230,10 @@ fn bad_campaign_arguments_are_refused_with_the_reason() {
         ),
         (vec!["sim"], "give --trials N"),
         (
+            vec!["sim", "--trials", "1", "--hil", "--out", out],
+            "--hil needs --perception full",
+        ),
+        (
             vec![
                 "sim",
                 "--trials",
@@ -295,4 +299,69 @@ fn a_full_perception_trial_runs_the_real_pipeline_on_rendered_frames() {
     // The harvester ran: it spent compute on segmentation and pose, and simulated time moving.
     let trial = &json["trials"][0];
     assert!(trial["sim_time"].as_f64().unwrap() > 1.0, "{trial}");
+}
+
+#[test]
+fn a_trial_through_the_hil_rig_ends_as_the_in_process_trial_on_its_seed() {
+    let dir = scratch("campaign-hil");
+    let run_on = |devices: &str| {
+        let report = dir.join(format!("{devices}.json"));
+        let out = dir.join(devices);
+        let run = vader(&[
+            "sim",
+            "--trials",
+            "2",
+            "--peppers",
+            "1",
+            "--perception",
+            "full",
+            devices,
+            "--out",
+            out.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+        ]);
+        assert_eq!(run.code, exit::OK, "{devices}: {}", run.stderr);
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        json
+    };
+    let hil = run_on("--hil");
+    let in_process = run_on("--no-platform");
+    assert!(
+        hil["perception"]
+            .as_str()
+            .unwrap()
+            .contains("through the HIL rig"),
+        "{}",
+        hil["perception"]
+    );
+    assert_eq!(hil["jobs"], 1, "HIL rigs run one at a time");
+    for (h, p) in hil["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(in_process["trials"].as_array().unwrap())
+    {
+        assert_eq!(h["seed"], p["seed"]);
+        let (hp, pp) = (&h["peppers"][0], &p["peppers"][0]);
+        assert_eq!(
+            (&hp["harvested"], &hp["failure"]),
+            (&pp["harvested"], &pp["failure"]),
+            "trial {}: through the rig {}, in process {}",
+            h["trial"],
+            hp["detail"],
+            pp["detail"]
+        );
+        // Through the rig the world moved in real time, as the wall's clock ran.
+        let (sim, wall) = (
+            h["sim_time"].as_f64().unwrap(),
+            h["wall_time"].as_f64().unwrap(),
+        );
+        assert!(
+            sim > 0.5 * wall && sim <= wall,
+            "simulated {sim} s in {wall} s"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

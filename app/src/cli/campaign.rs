@@ -17,8 +17,8 @@ use vader_core::harvest::{Event, HarvestOptions, TargetRule};
 use vader_core::plant::PlantMap;
 use vader_core::robot::Rig;
 use vader_drivers::sim::campaign::{
-    CampaignSummary, FailureCount, NoiseModel, PerceptionMode, TrialRecord, TrialSetup, Worker,
-    paper_scene, run_campaign, run_trial, summarise, unwatched,
+    CampaignSummary, FailureCount, NoiseModel, PerceptionMode, TrialDevices, TrialRecord,
+    TrialSetup, Worker, paper_scene, run_campaign, run_trial, summarise, unwatched,
 };
 use vader_drivers::sim::{SharedWorld, SimConfig};
 
@@ -138,6 +138,15 @@ pub struct CampaignArgs {
     /// export`.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Run every trial through the hardware-in-the-loop rig: its world served behind the real
+    /// devices' protocols, the harvester on the real drivers (the wall's clock, no platform,
+    /// the cameras streamed) in real time. Needs full perception; one job unless --jobs.
+    #[arg(long)]
+    pub hil: bool,
+    /// Give the harvester no platform, as on a rig without a platform driver (what --hil
+    /// does), to compare with a HIL campaign on the same seeds.
+    #[arg(long)]
+    pub no_platform: bool,
     /// Serve the campaign live to Foxglove on this address (HOST:PORT, or a port on loopback):
     /// every channel a recording holds, each trial as it is written.
     #[arg(long, value_name = "ADDR", value_parser = crate::live::listen_addr)]
@@ -196,13 +205,26 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
     }
     // Refused here with the map's own message rather than in every trial.
     PlantMap::new(harvest.plant).context("the perceived plant's options")?;
-    Ok(TrialSetup::new(
+    if args.hil && args.perception == PerceptionArg::Noise {
+        bail!("--hil needs --perception full: noise perception reads the simulator's truth");
+    }
+    if args.hil && args.truth_stems {
+        bail!("--hil and --truth-stems: the rig's cameras stream no true stem masks");
+    }
+    let mut setup = TrialSetup::new(
         rig.clone(),
         paper_scene(args.peppers),
         SimConfig::default(),
         harvest,
         perception,
-    ))
+    );
+    setup.devices = match args.hil {
+        true => TrialDevices::HilRig,
+        false => TrialDevices::InProcess {
+            platform: !args.no_platform,
+        },
+    };
+    Ok(setup)
 }
 
 /// The perception of `arg`: for full perception, `model` on the frame and the peduncle model
@@ -262,9 +284,11 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     if args.jobs == Some(0) {
         bail!("--jobs must be at least 1");
     }
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    // A HIL rig runs in real time: rigs side by side would slow each other's harvest.
+    let jobs = args.jobs.unwrap_or_else(|| match args.hil {
+        true => 1,
+        false => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    });
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let bar = ProgressBar::new(trials as u64).with_style(
@@ -337,6 +361,11 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     };
     if args.blind_cuts {
         perception.push_str(", blind cuts");
+    }
+    if args.hil {
+        perception.push_str(", through the HIL rig (real drivers, real time, no platform)");
+    } else if args.no_platform {
+        perception.push_str(", no platform");
     }
     let perception = perception.as_str();
     let plant = HarvestOptions::default().plant;

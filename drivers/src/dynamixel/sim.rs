@@ -5,7 +5,8 @@
 //! pseudo-terminal, so any Dynamixel client, ours or the official SDK, can open the device path.
 //!
 //! Leader servos (torque off) are moved by a [`Motion`], standing in for the operator's hand;
-//! a servo with torque on moves towards its Goal Position at [`TRACKING_SPEED`].
+//! a servo with torque on moves towards its Goal Position at [`TRACKING_SPEED`] (or the speed
+//! set for it).
 
 use std::collections::BTreeMap;
 use std::io::{self, Read, Write};
@@ -48,6 +49,8 @@ struct Servo {
     block: Option<f64>,
     /// Whether it presses against its block.
     pressing: bool,
+    /// How fast it turns to its goal under torque, rad/s.
+    speed: f64,
 }
 
 impl Servo {
@@ -67,6 +70,7 @@ impl Servo {
             velocity: 0.0,
             block: None,
             pressing: false,
+            speed: TRACKING_SPEED,
         }
     }
 
@@ -202,6 +206,15 @@ impl SimBus {
         self.servos.get(&id).map(Servo::torque)
     }
 
+    /// How fast a servo turns to its goal under torque from now on, rad/s ([`TRACKING_SPEED`]
+    /// unless set): a servo geared to a tool, winding a gripper's tendon, turns slower than an
+    /// unloaded one.
+    pub fn set_speed(&mut self, id: u8, rad_per_s: f64) {
+        if let Some(servo) = self.servos.get_mut(&id) {
+            servo.speed = rad_per_s;
+        }
+    }
+
     /// Puts something in a servo's way at `rad` (a fruit between the gripper's fingers, a
     /// jammed blade), or takes it away with `None`: turning towards larger angles (the way the
     /// tools close), the servo stops there and pushes; it turns back freely.
@@ -250,7 +263,7 @@ impl SimBus {
             servo.pressing = false;
             if servo.torque() {
                 let goal = table::ticks_to_rad(servo.item(table::GOAL_POSITION));
-                let reach = TRACKING_SPEED * dt;
+                let reach = servo.speed * dt;
                 let mut next = servo.position + (goal - servo.position).clamp(-reach, reach);
                 if let Some(block) = servo.block
                     && goal > block

@@ -1,6 +1,7 @@
 //! One simulated xArm7's joint motion: trajectories followed exactly (they were checked against
-//! the limits when accepted), servo targets tracked under the speed and acceleration limits, and
-//! stops that brake at the acceleration limit.
+//! the limits when accepted), servo targets tracked under the speed and acceleration limits, a
+//! controller's servo stream followed as the xArm's servo mode follows it, and stops that brake
+//! at the acceleration limit.
 
 use vader_core::hal::{ArmFault, ArmMotion};
 use vader_core::robot::{DOF, Joints};
@@ -20,9 +21,28 @@ pub enum ArmCommand {
     },
     /// Track the latest servo target.
     Servo(Joints),
+    /// Follow a stream of servo targets as the xArm controller's servo mode does: straight from
+    /// where the arm was when the latest target came to it, over one period of the stream, so
+    /// the arm runs one period behind the stream and on its path (a per-joint tracker would lag
+    /// each joint by its own speed, off the path the stream was checked along).
+    Stream {
+        /// Where the arm was when the target came.
+        from: Joints,
+        /// The latest target.
+        to: Joints,
+        /// When it came (world time, s).
+        began: f64,
+        /// How long the move to it takes, s: the stream's period, or longer where the move
+        /// would exceed a joint's speed limit.
+        period: f64,
+    },
     /// Brake to a stop.
     Stop,
 }
+
+/// The period a servo stream is taken to have before its second target comes, s (100 Hz, as
+/// VADER's xArm client streams).
+const STREAM_PERIOD: f64 = 0.01;
 
 /// Joint state and command of one simulated arm.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,7 +80,7 @@ impl SimArm {
             (_, Some(_)) => ArmMotion::Stopped,
             (ArmCommand::Hold, None) => ArmMotion::Ready,
             (ArmCommand::Trajectory { .. }, None) => ArmMotion::Executing,
-            (ArmCommand::Servo(_), None) => ArmMotion::Servoing,
+            (ArmCommand::Servo(_) | ArmCommand::Stream { .. }, None) => ArmMotion::Servoing,
             (ArmCommand::Stop, None) => ArmMotion::Stopped,
         }
     }
@@ -82,6 +102,19 @@ impl SimArm {
                 let target = *target;
                 self.track(&target, dt);
             }
+            ArmCommand::Stream {
+                from,
+                to,
+                began,
+                period,
+            } => {
+                let s = ((now - began) / period).clamp(0.0, 1.0);
+                self.positions = from + (to - from) * s;
+                self.velocities = match s < 1.0 {
+                    true => (to - from) / *period,
+                    false => Joints::zeros(),
+                };
+            }
             ArmCommand::Stop => {
                 let dv = self.limits.max_acceleration * dt;
                 for j in 0..DOF {
@@ -95,6 +128,23 @@ impl SimArm {
                 }
             }
         }
+    }
+
+    /// Takes `target`, streamed at world time `now` (the previous target came at `last`), as the
+    /// xArm's servo mode does ([`ArmCommand::Stream`]): the move to it lasts the time since the
+    /// previous target (between one and fifty milliseconds), or as long as the joints' speed
+    /// limit needs.
+    pub fn stream(&mut self, target: &Joints, now: f64, last: Option<f64>) {
+        let since = last.map_or(STREAM_PERIOD, |t| now - t);
+        let slowest = (0..DOF)
+            .map(|j| (target[j] - self.positions[j]).abs() / self.limits.max_velocity)
+            .fold(0.0, f64::max);
+        self.command = ArmCommand::Stream {
+            from: self.positions,
+            to: *target,
+            began: now,
+            period: since.clamp(0.001, 0.05).max(slowest),
+        };
     }
 
     /// One step towards a fixed target: as fast as allowed, braking in time to land on it.

@@ -9,8 +9,9 @@
 //! own motion: its moves, its servo stream) and the world follows them every 4 ms, for its
 //! contacts, its fruit and its cameras; a collision the world finds comes back as the
 //! controller's error (31, or 22 for a self-collision), which the client sees and cleans as on a
-//! real arm. Each tool servo's angle is its tool's opening in the world; a gripper that closes
-//! on a fruit stalls on it, so the tool driver reads it holding from the servo's current.
+//! real arm. Each tool servo's angle is its tool's opening in the world, and it strokes as fast
+//! as the simulator's tool; a gripper that closes on a fruit stalls on it, so the tool driver
+//! reads it holding from the servo's current.
 
 use std::fmt::Write as _;
 use std::net::{IpAddr, SocketAddr};
@@ -127,9 +128,16 @@ impl HilRig {
                     ToolKind::Cutter => ToolServo::cutter(TOOL_ID),
                 };
                 let bus = Arc::new(Mutex::new(SimBus::new([TOOL_ID])));
-                // The servo stands where the world's tool is.
+                // The servo stands where the world's tool is, and strokes as fast as the
+                // simulator's tool does.
                 let open = world.tool_state(arm).open_percent;
+                let stroke = match kind {
+                    ToolKind::Gripper => world.config().gripper.stroke_time,
+                    ToolKind::Cutter => world.config().cutter.stroke_time,
+                };
+                let travel = (servo.closed_rad - servo.open_rad).abs();
                 lock(&bus).set_position(TOOL_ID, servo.rad_of(open));
+                lock(&bus).set_speed(TOOL_ID, travel / stroke.max(1e-3));
                 let port = SimPort::spawn(bus.clone()).map_err(|source| HilError::Bus {
                     arm: rig.arms[arm].name.clone(),
                     source,

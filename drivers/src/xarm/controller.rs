@@ -10,6 +10,7 @@
 //! 3 (paused) or 4 (stopped).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use vader_core::hal::ArmMotion;
 use vader_core::robot::{ArmModel, IkOptions, IkTarget, Joints};
 use vader_core::trajectory::{JointLimits, JointTrajectory, Knot};
 
@@ -119,6 +120,8 @@ pub struct Controller {
     warning: u8,
     tcp_offset: [f32; 6],
     time: f64,
+    /// When the latest servo target came (controller time, s): the stream's period.
+    last_servo: Option<f64>,
     handled: usize,
 }
 
@@ -137,6 +140,7 @@ impl Controller {
             warning: 0,
             tcp_offset: [0.0; 6],
             time: 0.0,
+            last_servo: None,
             handled: 0,
         }
     }
@@ -156,7 +160,9 @@ impl Controller {
         match self.arm.command {
             ArmCommand::Hold => false,
             ArmCommand::Stop => self.arm.velocities.amax() > 0.0,
-            ArmCommand::Trajectory { .. } | ArmCommand::Servo(_) => true,
+            ArmCommand::Trajectory { .. } | ArmCommand::Servo(_) | ArmCommand::Stream { .. } => {
+                true
+            }
         }
     }
 
@@ -453,7 +459,12 @@ impl Controller {
                     self.raise_error(ERROR_JOINT_LIMIT);
                     return Err(Status(Status::ERROR));
                 }
-                self.arm.command = ArmCommand::Servo(target);
+                // Servo mode runs each target as it comes, one stream period behind.
+                let last = self
+                    .last_servo
+                    .filter(|_| self.arm.motion() == ArmMotion::Servoing);
+                self.arm.stream(&target, self.time, last);
+                self.last_servo = Some(self.time);
                 Ok(vec![])
             }
             Register::SetTcpOffset => {
@@ -603,6 +614,41 @@ mod tests {
             c.step(0.01);
         }
         assert!((c.joints() - target).amax() < 1e-6);
+    }
+
+    #[test]
+    fn a_servo_stream_is_followed_on_its_path_one_period_behind() {
+        // Vmax 3 rad/s: joints streamed at different speeds, as a path through joint space.
+        let mut c = controller();
+        start(&mut c, 1);
+        let start_q = c.joints();
+        let rates = Joints::from_column_slice(&[2.5, 1.0, 0.4, 2.0, 0.0, -2.8, 1.2]);
+        let on_path = |q: &Joints| {
+            // The stream runs along start + rates * t: how far `q` lies off that line.
+            let t = (q - start_q).dot(&rates) / rates.norm_squared();
+            (q - (start_q + rates * t)).amax()
+        };
+        let (mut off, mut behind) = (0.0f64, 0.0f64);
+        for tick in 1..=30 {
+            let target = start_q + rates * (tick as f64 * 0.01);
+            assert_eq!(
+                send(&mut c, Register::ServoJoint, move_to(&target)).status,
+                Status(0)
+            );
+            // The controller steps every 4 ms, as its server does, between targets 10 ms apart.
+            for _ in 0..5 {
+                c.step(0.002);
+                off = off.max(on_path(&c.joints()));
+            }
+            behind = behind.max((target - c.joints()).amax());
+        }
+        // (The controller keeps joints as f32.)
+        assert!(off < 1e-5, "{off} rad off the streamed path");
+        assert!(
+            behind <= 2.8 * 0.01 + 1e-5,
+            "{behind} rad behind: more than one period"
+        );
+        assert_eq!(c.arm.motion(), ArmMotion::Servoing);
     }
 
     #[test]

@@ -1,7 +1,9 @@
 //! Simulation campaigns: many randomised trials of the whole harvest loop, headless in simulated
-//! time, judged from the simulator's ground truth and summed up like the paper's evaluation.
+//! time (or through the HIL rig in real time), judged from the simulator's ground truth and
+//! summed up like the paper's evaluation.
 
 pub mod audit;
+mod hil_trial;
 pub mod map_truth;
 pub mod noise;
 pub mod run;
@@ -15,8 +17,8 @@ pub use noise::{NoiseModel, NoisyPerceiver};
 pub use run::{CampaignError, run_campaign, trial_seed};
 pub use summary::{CampaignSummary, FailureCount, summarise, wilson_interval};
 pub use trial::{
-    PepperResult, PerceptionMode, TrialError, TrialRecord, TrialSetup, Watch, Worker, judge,
-    load_segmentation, run_alone, run_scene, run_trial, run_watched, unwatched,
+    PepperResult, PerceptionMode, TrialDevices, TrialError, TrialRecord, TrialSetup, Watch, Worker,
+    judge, load_segmentation, run_alone, run_scene, run_trial, run_watched, unwatched,
 };
 
 /// Scenes of `peppers` fruit drawn as in the paper's simulation: x 0.82..1.05, y 0..0.5,

@@ -19,10 +19,12 @@ use vader_core::perception::pose::PoseOptions;
 use vader_core::robot::Rig;
 
 use super::audit::{CandidateAudit, CandidateTally};
+use super::hil_trial;
 use super::map_truth::CellTally;
 use super::noise::{NoiseModel, NoisyPerceiver};
 use super::truth_stems::TruthStems;
 use crate::onnx::{LoadError, load_models};
+use crate::sim::hil::HilError;
 use crate::sim::render::RenderError;
 use crate::sim::{
     CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SceneError, SharedWorld,
@@ -67,6 +69,33 @@ pub enum TrialError {
     /// A panic elsewhere left the simulated world or the camera renderer half-changed.
     #[error("the simulated {0} was left broken by a panic")]
     Poisoned(&'static str),
+    /// The HIL rig did not start.
+    #[error("the HIL rig: {0}")]
+    Hil(#[from] HilError),
+    /// A real driver on the HIL rig did not open.
+    #[error("the HIL rig's devices: {0}")]
+    HilDevices(String),
+    /// A perception that reads the simulator's truth, asked of a trial through the HIL rig,
+    /// whose harvester sees only what its cameras stream.
+    #[error(
+        "a trial through the HIL rig perceives through its cameras only: {0} reads the \
+         simulator's truth"
+    )]
+    HilPerception(&'static str),
+}
+
+/// What a trial's harvester drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrialDevices {
+    /// The simulator's devices in process, on its unpaced clock; with its platform, or none
+    /// (as a rig without a platform driver).
+    InProcess {
+        /// Whether the harvester may drive the platform.
+        platform: bool,
+    },
+    /// The trial's world served by a HIL rig, driven through the real drivers in real time
+    /// ([`super::hil_trial`]).
+    HilRig,
 }
 
 /// What one worker thread keeps between trials: the renderer and the loaded models, made on
@@ -133,6 +162,8 @@ pub struct TrialSetup {
     pub perception: PerceptionMode,
     /// The scan's survey views on this rig, solved once for every trial.
     pub survey: SurveyViews,
+    /// What the harvester drives.
+    pub devices: TrialDevices,
 }
 
 impl TrialSetup {
@@ -152,6 +183,7 @@ impl TrialSetup {
             harvest,
             perception,
             survey,
+            devices: TrialDevices::InProcess { platform: true },
         }
     }
 }
@@ -264,7 +296,13 @@ pub fn run_scene(
 ) -> Result<(TrialRecord, Summary), TrialError> {
     let began = Instant::now();
     let world = SimWorld::new(setup.rig.clone(), scene, setup.sim.clone())?;
-    let world = Arc::new(Mutex::new(world));
+    let (world, hil) = match setup.devices {
+        TrialDevices::InProcess { .. } => (Arc::new(Mutex::new(world)), None),
+        TrialDevices::HilRig => {
+            let (hil, rigging) = hil_trial::serve(world, &setup.rig)?;
+            (hil.world(), Some((hil, rigging)))
+        }
+    };
     let audit = Arc::new(Mutex::new(Audit {
         candidates: CandidateAudit::new(setup.rig.clone(), setup.harvest.grasp, setup.harvest.ik),
         cells: CellTally::default(),
@@ -274,24 +312,41 @@ pub fn run_scene(
         world.clone(),
         matches!(setup.perception, PerceptionMode::Full { .. }).then(|| audit.clone()),
     );
-    let perceiver: Box<dyn Perceiver> = match &setup.perception {
-        PerceptionMode::Noise(noise) => Box::new(NoisyPerceiver::new(world.clone(), *noise, seed)),
-        PerceptionMode::Full {
-            model,
-            peduncle_model,
-            truth_stems,
-        } => {
+    let perceiver: Box<dyn Perceiver> = match (&setup.perception, &hil) {
+        (PerceptionMode::Noise(_), Some(_)) => return Err(TrialError::HilPerception("noise")),
+        (PerceptionMode::Full { truth_stems, .. }, Some(_)) if *truth_stems => {
+            return Err(TrialError::HilPerception("true stem masks"));
+        }
+        (PerceptionMode::Noise(noise), None) => {
+            Box::new(NoisyPerceiver::new(world.clone(), *noise, seed))
+        }
+        (
+            PerceptionMode::Full {
+                model,
+                peduncle_model,
+                truth_stems,
+            },
+            _,
+        ) => {
             let segmentation = worker.segmentation(model, peduncle_model.as_deref())?;
-            let rig = {
-                let w = world.lock().map_err(|_| TrialError::Poisoned("world"))?;
-                worker.cameras(&w)?
+            let devices: Vec<Box<dyn RgbdCamera>> = match &hil {
+                Some((_, rigging)) => (0..setup.rig.arms.len())
+                    .filter_map(|arm| rigging.camera(arm))
+                    .map(|camera| Box::new(camera) as Box<dyn RgbdCamera>)
+                    .collect(),
+                None => {
+                    let rig = {
+                        let w = world.lock().map_err(|_| TrialError::Poisoned("world"))?;
+                        worker.cameras(&w)?
+                    };
+                    (0..setup.rig.arms.len())
+                        .map(|arm| {
+                            Box::new(SimCameraDevice::new(world.clone(), rig.clone(), arm))
+                                as Box<dyn RgbdCamera>
+                        })
+                        .collect()
+                }
             };
-            let devices: Vec<Box<dyn RgbdCamera>> = (0..setup.rig.arms.len())
-                .map(|arm| {
-                    Box::new(SimCameraDevice::new(world.clone(), rig.clone(), arm))
-                        as Box<dyn RgbdCamera>
-                })
-                .collect();
             let camera = Box::new(CameraPerceiver::new(
                 devices,
                 segmentation,
@@ -304,9 +359,28 @@ pub fn run_scene(
             }
         }
     };
+    let devices = match (&hil, setup.devices) {
+        (Some((_, rigging)), _) => rigging.harvest_devices(),
+        (None, TrialDevices::InProcess { platform }) => {
+            let mut devices = harvest_devices(&world, Pacing::Unpaced);
+            if !platform {
+                devices.platform = None;
+            }
+            devices
+        }
+        (None, TrialDevices::HilRig) => unreachable!("served above"),
+    };
+    // The harvester's clock against the world's: a wall clock starts when its rigging opens.
+    // (Read apart: the simulator's clock locks the world itself.)
+    let harvester_time = devices.clock.now();
+    let world_time = world
+        .lock()
+        .map_err(|_| TrialError::Poisoned("world"))?
+        .time();
+    let clock_offset = world_time - harvester_time;
     let harvester = Harvester::new(
         setup.rig.clone(),
-        harvest_devices(&world, Pacing::Unpaced),
+        devices,
         perceiver,
         setup.harvest.clone(),
         commands,
@@ -321,7 +395,11 @@ pub fn run_scene(
     let record = TrialRecord {
         trial,
         seed,
-        peppers: judge(&world, &summary, setup.harvest.same_pepper),
+        peppers: judge(
+            &world,
+            &on_world_clock(&summary, clock_offset),
+            setup.harvest.same_pepper,
+        ),
         cycles: summary.cycles.len(),
         sim_time: world.time(),
         wall_time: began.elapsed().as_secs_f64(),
@@ -330,6 +408,16 @@ pub fn run_scene(
         cells: audited.cells,
     };
     Ok((record, summary))
+}
+
+/// `summary` with its cycles' spans moved `offset` s, onto the world's clock the judge reads
+/// its events on.
+fn on_world_clock(summary: &Summary, offset: f64) -> Summary {
+    let mut moved = summary.clone();
+    for cycle in &mut moved.cycles {
+        cycle.span = (cycle.span.0 + offset, cycle.span.1 + offset);
+    }
+    moved
 }
 
 /// A full-perception trial's measures of its perceived plant against the truth.
