@@ -247,6 +247,12 @@ impl ArmFault {
             ArmFault::Controller { code } => *code,
         }
     }
+
+    /// Whether the arm touched something or itself, however it was reported (a real xArm
+    /// says only its code: 31 for a collision, 22 for a self-collision).
+    pub fn is_contact(&self) -> bool {
+        matches!(self.code(), 22 | 31)
+    }
 }
 
 /// What an xArm controller error code means (UFactory's documented codes, in plain words).

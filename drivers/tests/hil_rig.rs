@@ -212,6 +212,24 @@ fn a_collision_in_the_rigs_world_is_the_controllers_error_on_the_real_driver() {
     });
     let fault = arm.state().unwrap().fault.unwrap();
     assert_eq!(fault, vader_core::hal::ArmFault::Controller { code: 31 });
+    assert!(fault.is_contact());
+    // The arm rebounded to where the world last found it free: once the error is cleaned it
+    // moves away without touching again.
+    arm.clear_fault().unwrap();
+    wait_until("the fault cleaned", Duration::from_secs(5), || {
+        arm.state().is_ok_and(|s| s.fault.is_none())
+    });
+    let stopped = arm.state().unwrap().positions;
+    let free = hil_world.lock().unwrap().joints()[0];
+    assert!(
+        (stopped - free).amax() < 1e-3,
+        "{stopped} vs the world's {free}"
+    );
+    let mut up = stopped;
+    up[1] -= 0.3;
+    drive(&rigging, &hil_world, 0, &up);
+    assert_eq!(hil.controller(0).controller().error(), 0);
+    assert!(arm.state().unwrap().fault.is_none());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

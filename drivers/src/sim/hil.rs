@@ -8,7 +8,8 @@
 //! One simulated world holds it all. The controllers move their arms (each with the controller's
 //! own motion: its moves, its servo stream) and the world follows them every 4 ms, for its
 //! contacts, its fruit and its cameras; a collision the world finds comes back as the
-//! controller's error (31, or 22 for a self-collision), which the client sees and cleans as on a
+//! controller's error (31, or 22 for a self-collision), the arm rebounding to where it was last
+//! free (as the xArm's collision rebound backs off), which the client sees and cleans as on a
 //! real arm. Each tool servo's angle is its tool's opening in the world, and it strokes as fast
 //! as the simulator's tool; a gripper that closes on a fruit stalls on it, so the tool driver
 //! reads it holding from the servo's current.
@@ -321,6 +322,9 @@ fn follow(
                         ArmFault::SelfCollision { .. } => ERROR_SELF_COLLISION,
                         _ => ERROR_COLLISION,
                     });
+                    // The world stopped the arm where it was last free; the controller's
+                    // rebounds there too.
+                    controller.rebound(&w.joints()[i]);
                     raised[i] = true;
                 }
                 // The client cleaned the controller's error: the world lets the arm go too.

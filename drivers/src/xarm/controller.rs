@@ -145,6 +145,15 @@ impl Controller {
         }
     }
 
+    /// Puts the stopped arm at `positions`: the xArm's collision rebound, backing off the
+    /// contact it stopped at (the HIL rig's world says where it was last free), so that once
+    /// its error is cleaned it can be moved away without touching again.
+    pub fn rebound(&mut self, positions: &Joints) {
+        self.arm.positions = *positions;
+        self.arm.velocities = Joints::zeros();
+        self.arm.command = ArmCommand::Hold;
+    }
+
     /// Injects a controller error (as a collision or overload would raise): the arm stops.
     pub fn raise_error(&mut self, code: u8) {
         self.error = code;

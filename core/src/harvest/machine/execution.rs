@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use crate::grasp::ToolRole;
-use crate::hal::{ArmFault, ArmMotion, Tool};
+use crate::hal::{ArmMotion, Tool};
 use crate::harvest::event::{Approval, Event, Failure};
 use crate::harvest::motion::{Move, MoveError, plan_move};
 use crate::harvest::options::Gates;
@@ -133,11 +133,9 @@ impl Harvester {
                 let state = self.devices.arms[m.arm].state().map_err(device)?;
                 if let Some(fault) = state.fault {
                     self.halt();
-                    let failure = match fault {
-                        ArmFault::Collision { .. } | ArmFault::SelfCollision { .. } => {
-                            Failure::Collision
-                        }
-                        _ => Failure::Device,
+                    let failure = match fault.is_contact() {
+                        true => Failure::Collision,
+                        false => Failure::Device,
                     };
                     let name = self.rig.arms[m.arm].name.clone();
                     return Err(Stop::Failed(failure, format!("{name}: {fault}")));
