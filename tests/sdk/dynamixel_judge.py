@@ -4,7 +4,7 @@ Run by tests/tests/vendor_sdks.rs with the SDKs' virtual environment (.deps/sdk,
 ./setup): `python dynamixel_judge.py DEVICE ID...`, DEVICE the bus's pseudo-terminal (as
 `vader simulate dynamixel` prints it), the ids its XL330-M288 servos answer to, all starting at
 0 rad with torque off. Each check prints a line; the first that fails raises, and the exit
-status is not 0. Control-table addresses are the XL330's (ROBOTIS e-Manual).
+status is not 0. Control-table addresses are the XL330's (ROBOTIS e-Manual), in judging.py.
 """
 
 import sys
@@ -12,24 +12,10 @@ import time
 
 from dynamixel_sdk import (COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, GroupSyncWrite,
                            PacketHandler, PortHandler)
+from judging import (ACCESS_ERROR, GOAL_POSITION, MODEL_NUMBER, OPERATING_MODE,
+                     PRESENT_POSITION, TORQUE_ENABLE, XL330_M288, check, signed)
 
 DEVICE, IDS = sys.argv[1], [int(i) for i in sys.argv[2:]]
-MODEL_NUMBER, OPERATING_MODE, TORQUE_ENABLE = 0, 11, 64
-GOAL_POSITION, PRESENT_POSITION = 116, 132
-XL330_M288 = 1200
-ACCESS_ERROR = 7
-
-
-def check(what, ok, detail=""):
-    print(("ok   " if ok else "FAIL ") + what + (f": {detail}" if detail else ""), flush=True)
-    if not ok:
-        raise SystemExit(f"{what} failed {detail}")
-
-
-def signed(value):
-    """A 4-byte control-table value as the servo means it (two's complement)."""
-    return value - (1 << 32) if value >= 1 << 31 else value
-
 
 port, packets = PortHandler(DEVICE), PacketHandler(2.0)
 check("opens the bus", port.openPort())

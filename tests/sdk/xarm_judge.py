@@ -12,6 +12,8 @@ import socket
 import sys
 import time
 
+from judging import check
+
 COMMAND_PORT, REPORT_PORT = int(sys.argv[1]), int(sys.argv[2])
 CONTROLLER_PORTS = {502: COMMAND_PORT, 30003: REPORT_PORT}
 
@@ -27,12 +29,6 @@ class Redirected(socket.socket):
 socket.socket = Redirected
 
 from xarm.wrapper import XArmAPI  # noqa: E402 (after the redirection)
-
-
-def check(what, ok, detail=""):
-    print(("ok   " if ok else "FAIL ") + what + (f": {detail}" if detail else ""), flush=True)
-    if not ok:
-        raise SystemExit(f"{what} failed {detail}")
 
 
 def close(a, b, tolerance):

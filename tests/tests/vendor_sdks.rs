@@ -110,3 +110,60 @@ fn robotis_dynamixel_sdk_drives_the_simulated_bus() {
     assert!(passed, "ROBOTIS's SDK found the simulator wanting:\n{said}");
     assert!(said.contains("the SDK drove the simulated bus"), "{said}");
 }
+
+#[test]
+fn robotis_dynamixel_sdk_reads_the_simulated_gello_leader_as_a_station_does() {
+    use vader_core::teleop::{JointMap, Trigger};
+    use vader_drivers::dynamixel::SimGello;
+    const AMPLITUDE: f64 = 0.4;
+    // Servos 1-7 centred at pi, the trigger (8) open at 200 degrees and closed at 150.
+    let map = JointMap {
+        ids: std::array::from_fn(|j| j as u8 + 1),
+        offsets: [std::f64::consts::PI; 7],
+        signs: [1.0; 7],
+        trigger: Some(Trigger {
+            id: 8,
+            open_deg: 200.0,
+            close_deg: 150.0,
+        }),
+    };
+    let hand: vader_drivers::dynamixel::LeaderScript = Box::new(|t| {
+        let q = vader_core::robot::Joints::from_fn(|j, _| {
+            AMPLITUDE * (std::f64::consts::PI * t + j as f64).sin()
+        });
+        vec![(q, Some(0.5))]
+    });
+    let leader = SimGello::start(&[map], hand).expect("the simulated leader");
+    let args = [
+        leader.config.arm[0].port.clone(),
+        AMPLITUDE.to_string(),
+        // Half squeezed: halfway from 200 to 150 degrees.
+        "175".to_string(),
+    ];
+    let (passed, said) = judge("gello_judge.py", &args);
+    assert!(
+        passed,
+        "ROBOTIS's SDK found the simulated leader wanting:\n{said}"
+    );
+    assert!(said.contains("the SDK read the simulated leader"), "{said}");
+}
+
+#[test]
+fn robotis_dynamixel_sdk_grips_a_fruit_with_the_simulated_tool_servo() {
+    use std::sync::{Arc, Mutex};
+    use vader_drivers::dynamixel::sim::{SimBus, SimPort};
+    // The gripper's servo, a fruit between its fingers 1.2 rad along its closing travel.
+    let bus = Arc::new(Mutex::new(SimBus::new([1])));
+    bus.lock().unwrap().set_block(1, Some(1.2));
+    let port = SimPort::spawn(bus).expect("a pseudo-terminal");
+    let args = [port.path().to_string(), "1".to_string(), "1.2".to_string()];
+    let (passed, said) = judge("tool_judge.py", &args);
+    assert!(
+        passed,
+        "ROBOTIS's SDK found the simulated tool wanting:\n{said}"
+    );
+    assert!(
+        said.contains("the SDK drove the simulated tool servo"),
+        "{said}"
+    );
+}
