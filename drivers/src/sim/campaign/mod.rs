@@ -12,6 +12,7 @@ pub mod trial;
 pub mod truth_stems;
 
 pub use audit::{CandidateAudit, CandidateTally};
+pub use hil_trial::ServeError;
 pub use map_truth::CellTally;
 pub use noise::{NoiseModel, NoisyPerceiver};
 pub use run::{CampaignError, run_campaign, trial_seed};

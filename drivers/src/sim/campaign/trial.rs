@@ -24,7 +24,6 @@ use super::map_truth::CellTally;
 use super::noise::{NoiseModel, NoisyPerceiver};
 use super::truth_stems::TruthStems;
 use crate::onnx::{LoadError, load_models};
-use crate::sim::hil::HilError;
 use crate::sim::render::RenderError;
 use crate::sim::{
     CameraRig, HarvestEvent, Pacing, PepperState, Scene, SceneConfig, SceneError, SharedWorld,
@@ -69,12 +68,9 @@ pub enum TrialError {
     /// A panic elsewhere left the simulated world or the camera renderer half-changed.
     #[error("the simulated {0} was left broken by a panic")]
     Poisoned(&'static str),
-    /// The HIL rig did not start.
-    #[error("the HIL rig: {0}")]
-    Hil(#[from] HilError),
-    /// A real driver on the HIL rig did not open.
-    #[error("the HIL rig's devices: {0}")]
-    HilDevices(String),
+    /// The HIL rig did not serve the trial.
+    #[error(transparent)]
+    Hil(#[from] hil_trial::ServeError),
     /// A perception that reads the simulator's truth, asked of a trial through the HIL rig,
     /// whose harvester sees only what its cameras stream.
     #[error(
