@@ -70,7 +70,7 @@ pub enum TrialError {
     Poisoned(&'static str),
     /// The HIL rig did not serve the trial.
     #[error(transparent)]
-    Hil(#[from] hil_trial::ServeError),
+    Hil(Box<hil_trial::ServeError>),
     /// A perception that reads the simulator's truth, asked of a trial through the HIL rig,
     /// whose harvester sees only what its cameras stream.
     #[error(
@@ -78,6 +78,12 @@ pub enum TrialError {
          simulator's truth"
     )]
     HilPerception(&'static str),
+}
+
+impl From<hil_trial::ServeError> for TrialError {
+    fn from(error: hil_trial::ServeError) -> Self {
+        TrialError::Hil(Box::new(error))
+    }
 }
 
 /// What a trial's harvester drives.
