@@ -712,16 +712,22 @@ fn the_console_watches_and_drives_an_xarm_named_in_the_devices_file() {
     assert_eq!(h.state().model().phase.0, Phase::Faulted);
 }
 
-#[test]
-fn the_console_on_the_hil_rig_harvests_a_pepper_through_the_real_drivers() {
+/// The console on a HIL rig standing at the console's row, reaching it only through the
+/// devices file the rig writes: its arms, tools and the cameras it perceives with are the rig's.
+/// (Row 1's pepper, which the in-process console harvests too: on rows 2, 3 and 4 both fail
+/// alike.)
+fn console_on_the_hil_rig(
+    scratch: &str,
+) -> (
+    Harness<'static, ConsoleApp>,
+    vader_drivers::sim::hil::HilRig,
+    std::path::PathBuf,
+) {
     use vader_drivers::device_config::DevicesConfig;
+    use vader_drivers::sim::SimWorld;
     use vader_drivers::sim::campaign::PerceptionMode;
     use vader_drivers::sim::hil::HilRig;
-    use vader_drivers::sim::{PepperState, SimWorld};
 
-    // The rig stands at the console's row; the console reaches it only through the devices
-    // file: its arms, tools and the cameras it perceives with are the rig's. (Row 1's pepper,
-    // which the in-process console harvests too: on rows 2, 3 and 4 both fail alike.)
     let mut config = config(1, 1, Gates::None);
     config.rate = 1.0;
     config.start = true;
@@ -733,12 +739,24 @@ fn the_console_on_the_hil_rig_harvests_a_pepper_through_the_real_drivers() {
     let world =
         SimWorld::new(config.rig.clone(), config.scene.clone(), config.sim.clone()).unwrap();
     let hil = HilRig::start(world, "127.0.0.1".parse().unwrap()).unwrap();
-    let dir = vader_testkit::scratch("console-hil");
+    let dir = vader_testkit::scratch(scratch);
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("devices.toml");
     std::fs::write(&file, hil.devices_toml()).unwrap();
     config.devices = Some(DevicesConfig::load(&file, &config.rig).unwrap());
-    let mut h = console(config);
+    (console(config), hil, dir)
+}
+
+/// Whether the rig's world has a pepper in the bin.
+fn harvested_on(hil: &vader_drivers::sim::hil::HilRig) -> bool {
+    use vader_drivers::sim::PepperState;
+    (hil.world().lock().unwrap().pepper_states().iter())
+        .any(|p| matches!(p, PepperState::Harvested { .. }))
+}
+
+#[test]
+fn the_console_on_the_hil_rig_harvests_a_pepper_through_the_real_drivers() {
+    let (mut h, hil, dir) = console_on_the_hil_rig("console-hil");
     // Six devices on their real drivers, the wall's clock, and no platform.
     wait_for(&mut h, "the devices", 20.0, |m| m.devices.len() == 8);
     let devices = h.state().model().devices.clone();
@@ -756,14 +774,54 @@ fn the_console_on_the_hil_rig_harvests_a_pepper_through_the_real_drivers() {
         "the simulated row reached an all-real console"
     );
     assert!(model.live.as_ref().unwrap().peppers.is_empty());
-    let harvested = hil
-        .world()
-        .lock()
-        .unwrap()
-        .pepper_states()
+    assert!(
+        harvested_on(&hil),
+        "the console says so, the rig's world does not"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_console_on_the_hil_rig_reconnects_a_link_dropped_mid_approach_and_retries() {
+    use vader_core::hal::ToolKind;
+    let (mut h, hil, dir) = console_on_the_hil_rig("console-hil-drop");
+    let world = hil.world();
+    let gripper = world.lock().unwrap().tool_arm(ToolKind::Gripper);
+    wait_for(&mut h, "the gripper's approach", 300.0, |m| {
+        m.phase.0 == Phase::Approach
+    });
+    // The gripper arm's link goes once a joint has turned 0.01 rad into its approach.
+    let from = world.lock().unwrap().joints()[gripper];
+    wait_for(&mut h, "the gripper moving in", 20.0, |_| {
+        (world.lock().unwrap().joints()[gripper] - from).amax() > 0.01
+    });
+    hil.controller(gripper).drop_connections();
+    wait_for(&mut h, "the latch", 20.0, |m| m.phase.0 == Phase::Faulted);
+    let said = h
+        .state()
+        .model()
+        .log
         .iter()
-        .any(|p| matches!(p, PepperState::Harvested { .. }));
-    assert!(harvested, "the console says so, the rig's world does not");
+        .any(|l| l.text.contains("not connected"));
+    assert!(said, "the log does not say the link is lost");
+    // The operator's reset reconnects, and the pepper is tried again.
+    click(&mut h, "Reconnect");
+    wait_for(&mut h, "a pepper harvested", 300.0, |m| {
+        m.cycles.iter().any(|c| c.outcome == Outcome::Completed)
+    });
+    let cycles = &h.state().model().cycles;
+    assert!(
+        matches!(
+            cycles[0].outcome,
+            Outcome::Failed {
+                failure: Failure::Device,
+                ..
+            }
+        ),
+        "{:?}",
+        cycles[0].outcome
+    );
+    assert!(harvested_on(&hil));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

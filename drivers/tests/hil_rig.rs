@@ -327,7 +327,7 @@ fn a_link_dropped_mid_approach_latches_reconnects_on_reset_and_the_pepper_is_ret
         hil.clone(),
         hil_world.clone(),
     );
-    let mut dropped = false;
+    let (mut dropped, mut reset) = (false, false);
     let publish = Box::new(move |e: &Event| {
         log.lock().unwrap().push(e.clone());
         match e {
@@ -346,10 +346,11 @@ fn a_link_dropped_mid_approach_latches_reconnects_on_reset_and_the_pepper_is_ret
                     server.controller(gripper).drop_connections();
                 });
             }
-            // Latched: the operator resets.
+            // Latched: the operator resets, once (a reconnected arm has its state at once).
             Event::Transition {
                 to: Phase::Faulted, ..
-            } => {
+            } if !reset => {
+                reset = true;
                 if let Some(tx) = tx.lock().unwrap().as_ref() {
                     let _ = tx.send(Command::ResetEStop);
                 }
@@ -366,6 +367,8 @@ fn a_link_dropped_mid_approach_latches_reconnects_on_reset_and_the_pepper_is_ret
         .iter()
         .position(|t| t.1 == Phase::Faulted)
         .unwrap_or_else(|| panic!("no latch: {transitions:#?}"));
+    let latches = transitions.iter().filter(|t| t.1 == Phase::Faulted).count();
+    assert_eq!(latches, 1, "{transitions:#?}");
     assert!(
         transitions[latch].2.contains("not connected"),
         "{:?}",

@@ -264,7 +264,37 @@ impl XArm {
         self.command(Register::SetMode, vec![0])?;
         self.command(Register::SetState, vec![0])?;
         self.servo_mode = false;
-        Ok(())
+        self.first_report()
+    }
+
+    /// Waits (at most the link's timeout) for the report stream's first report, so that an arm
+    /// just connected, or reconnected by a reset, has a state to give at once.
+    fn first_report(&self) -> Result<(), HalError> {
+        let began = Instant::now();
+        loop {
+            {
+                let reports = lock(&self.shared.reports);
+                if let Some(cause) = reports.lost.clone() {
+                    return Err(HalError::Disconnected {
+                        device: self.name.clone(),
+                        cause,
+                    });
+                }
+                if reports.latest.is_some() {
+                    return Ok(());
+                }
+            }
+            if began.elapsed() > self.address.timeout {
+                return Err(HalError::Disconnected {
+                    device: self.name.clone(),
+                    cause: Cause::said(format!(
+                        "no report in {} ms",
+                        self.address.timeout.as_millis()
+                    )),
+                });
+            }
+            thread::sleep(Duration::from_millis(2));
+        }
     }
 
     fn close_reader(&mut self) {
@@ -685,8 +715,11 @@ mod tests {
             (server.controller().joints() - goal).amax() > 0.1,
             "the stream stopped"
         );
+        // Reconnected, it has its state at once: the harvester's next look at it must not find
+        // it lost again.
         arm.clear_fault().unwrap();
-        wait_for("reports again", || arm.state().is_ok());
+        let state = arm.state().expect("a state as soon as it reconnected");
+        assert!(state.fault.is_none());
     }
 
     #[test]
