@@ -629,10 +629,13 @@ fn the_console_watches_and_drives_an_xarm_named_in_the_devices_file() {
     // Each real driver's state is under Devices: one connected, one not answering (in the log
     // too), and the console is up all the same.
     click(&mut h, "Devices");
-    wait_for(&mut h, "the device report", 10.0, |m| m.devices.len() == 4);
+    // Two arms on their xArm drivers; both cameras, both tools, the clock, the platform and
+    // the row simulated: a mixed rig, which says so.
+    wait_for(&mut h, "the device report", 10.0, |m| m.devices.len() == 9);
     let lines = &h.state().model().devices;
     assert!(lines[0].driver.starts_with("xarm at 127.0.0.1") && lines[0].state.is_ok());
     assert!(lines[1].state.is_err(), "{lines:?}");
+    assert!(lines[2..].iter().all(|l| l.driver == "sim"), "{lines:?}");
     h.get_by_label(&format!("arm {} driver", arm.name));
     let log = log_texts(&h);
     assert!(
@@ -640,6 +643,8 @@ fn the_console_watches_and_drives_an_xarm_named_in_the_devices_file() {
             .any(|l| l.starts_with(&format!("arm {}: xarm", rig.arms[1].name))),
         "{log:?}"
     );
+    let mixed = "a mixed rig: the simulator runs camera gripper, camera cutter, tool gripper";
+    assert!(log.iter().any(|l| l.starts_with(mixed)), "{log:?}");
     // The console shows the controller's arm: moved by another client, it moves on screen.
     let mut other = XArm::connect(
         "test client",
