@@ -834,31 +834,10 @@ fn the_console_on_the_hil_rig_reconnects_a_link_dropped_mid_approach_and_retries
 fn noise_perception_on_an_all_real_rig_is_refused_before_anything_starts() {
     use vader_app::console::Session;
     use vader_app::console::session::SessionError;
-    use vader_drivers::device_config::{ArmDriver, CameraDriver, DevicesConfig, ToolDriver};
 
     // A file naming a real driver for every device (none of them answers: nothing is opened).
     let mut config = config(1, 1, Gates::None);
-    let mut devices = DevicesConfig::default();
-    for (i, arm) in config.rig.arms.iter().enumerate() {
-        let name = arm.name.clone();
-        let address = std::net::SocketAddr::from(([127, 0, 0, 1], 9));
-        let xarm = ArmDriver::Xarm {
-            address: address.ip(),
-            command_port: 9,
-            report_port: 9,
-        };
-        devices.arms.insert(name.clone(), xarm);
-        devices
-            .cameras
-            .insert(name.clone(), CameraDriver::Stream { address });
-        let servo = ToolDriver::Dynamixel {
-            port: format!("/dev/vader-no-such-port-{i}").into(),
-            id: 1,
-            baud: 57_600,
-            servo: Default::default(),
-        };
-        devices.tools.insert(name, servo);
-    }
+    let devices = vader_testkit::devices::all_real_unanswering(&config.rig, 9);
     config.devices = Some(devices);
     let folder = vader_testkit::scratch("all-real-noise");
     config.record = Some(folder.clone());

@@ -509,31 +509,6 @@ fn a_streamed_camera_is_opened_and_placed_by_its_arms_reported_joints() {
     assert!(matches!(palm.capture(), Err(HalError::Disconnected { .. })));
 }
 
-/// A devices file naming a real driver for every device, none of which answers.
-fn all_real_file(rig: &vader_core::robot::Rig, nobody: u16) -> DevicesConfig {
-    let mut config = DevicesConfig::default();
-    for (i, arm) in rig.arms.iter().enumerate() {
-        let name = arm.name.clone();
-        let xarm = ArmDriver::Xarm {
-            address: LOOPBACK.parse::<IpAddr>().unwrap(),
-            command_port: nobody,
-            report_port: nobody,
-        };
-        config.arms.insert(name.clone(), xarm);
-        let address = std::net::SocketAddr::from(([127, 0, 0, 1], nobody));
-        let camera = vader_drivers::device_config::CameraDriver::Stream { address };
-        config.cameras.insert(name.clone(), camera);
-        let servo = ToolDriver::Dynamixel {
-            port: format!("/dev/vader-no-such-port-{i}").into(),
-            id: 1,
-            baud: 57_600,
-            servo: Default::default(),
-        };
-        config.tools.insert(name, servo);
-    }
-    config
-}
-
 #[test]
 fn an_all_real_file_never_builds_the_simulator_and_runs_on_the_wall_clock() {
     let rig = rig();
@@ -542,7 +517,7 @@ fn an_all_real_file_never_builds_the_simulator_and_runs_on_the_wall_clock() {
         .local_addr()
         .unwrap()
         .port();
-    let config = all_real_file(&rig, nobody);
+    let config = vader_testkit::devices::all_real_unanswering(&rig, nobody);
     assert_eq!(config.left_to_simulator(&rig), Vec::<String>::new());
     let rigging = Rigging::open(&config, &rig, Duration::from_millis(300), || {
         Err("the simulator was asked for")

@@ -9,6 +9,7 @@
 // Library code reports what failed; it does not unwrap (its unit tests may: clippy.toml).
 #![warn(clippy::unwrap_used)]
 
+pub mod devices;
 pub mod scenes;
 pub mod wait;
 
