@@ -361,16 +361,15 @@ pub fn run_scene(
             }
         }
     };
-    let devices = match (&hil, setup.devices) {
-        (Some((_, rigging)), _) => rigging.harvest_devices(),
-        (None, TrialDevices::InProcess { platform }) => {
+    let devices = match &hil {
+        Some((_, rigging)) => rigging.harvest_devices(),
+        None => {
             let mut devices = harvest_devices(&world, Pacing::Unpaced);
-            if !platform {
+            if setup.devices == (TrialDevices::InProcess { platform: false }) {
                 devices.platform = None;
             }
             devices
         }
-        (None, TrialDevices::HilRig) => unreachable!("served above"),
     };
     // The harvester's clock against the world's: a wall clock starts when its rigging opens.
     // (Read apart: the simulator's clock locks the world itself.)
