@@ -537,10 +537,10 @@ fn an_all_real_file_never_builds_the_simulator_and_runs_on_the_wall_clock() {
     let devices = rigging.harvest_devices();
     assert!(devices.platform.is_none());
     let t0 = devices.clock.now();
-    std::thread::sleep(Duration::from_millis(30));
-    assert!(
-        devices.clock.now() - t0 >= 0.03,
-        "the wall's clock moves by itself"
+    wait_until(
+        "the wall's clock moving by itself",
+        Duration::from_secs(5),
+        || devices.clock.now() - t0 >= 0.03,
     );
 
     // One device left to the simulator: a mixed rig, which says what is simulated.
