@@ -739,7 +739,7 @@ fn console_on_the_hil_rig(
     config.perception = PerceptionMode::Full {
         model: vader_testkit::model_file("pepper_seg.onnx"),
         peduncle_model: None,
-        truth_stems: false,
+        oracles: vader_drivers::sim::campaign::Oracles::NONE,
     };
     let world =
         SimWorld::new(config.rig.clone(), config.scene.clone(), config.sim.clone()).unwrap();

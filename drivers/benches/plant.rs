@@ -16,7 +16,7 @@ use vader_core::planning::{ArmSpace, Budget, PlannerOptions, plan};
 use vader_core::plant::{PlantMap, PlantOptions};
 use vader_core::robot::{IkOptions, Joints};
 use vader_drivers::sim::campaign::paper_scene;
-use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
+use vader_drivers::sim::campaign::truth::true_stem_detection;
 use vader_drivers::sim::{CameraRig, Scene, SimConfig, SimWorld};
 
 fn plant(c: &mut Criterion) {

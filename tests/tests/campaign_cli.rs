@@ -234,6 +234,26 @@ fn bad_campaign_arguments_are_refused_with_the_reason() {
             "--hil needs --perception full",
         ),
         (
+            vec!["sim", "--trials", "1", "--truth", "plant", "--out", out],
+            "--truth needs --perception full",
+        ),
+        (
+            vec!["sim", "--ladder", "--out", out],
+            "--ladder needs --trials N",
+        ),
+        (
+            vec![
+                "sim",
+                "--trials",
+                "1",
+                "--ladder",
+                "--no-perceived-plant",
+                "--out",
+                out,
+            ],
+            "the ladder's plant rung measures the map",
+        ),
+        (
             vec![
                 "sim",
                 "--trials",
@@ -256,6 +276,9 @@ fn bad_campaign_arguments_are_refused_with_the_reason() {
     // model without the crop stage.
     let run = vader(&["sim", "--trials", "2", "scene", "--out", out]);
     assert_eq!(run.code, exit::USAGE, "{}", run.stderr);
+    let run = vader(&["sim", "--trials", "1", "--truth", "masks", "--out", out]);
+    assert_eq!(run.code, exit::USAGE, "an unknown stage: {}", run.stderr);
+    assert!(run.stderr.contains("fruit-masks"), "{}", run.stderr);
     let run = vader(&[
         "sim",
         "--trials",
@@ -362,6 +385,74 @@ fn a_trial_through_the_hil_rig_ends_as_the_in_process_trial_on_its_seed() {
             sim > 0.5 * wall && sim <= wall,
             "simulated {sim} s in {wall} s"
         );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_truth_ladder_runs_every_rung_on_the_same_trials_and_prints_one_table() {
+    let dir = scratch("campaign-ladder");
+    let report = dir.join("ladder.json");
+    let run = vader(&[
+        "sim",
+        "--trials",
+        "2",
+        "--jobs",
+        "2",
+        "--seed",
+        "9",
+        "--ladder",
+        "--truth",
+        "plant,fine-pose",
+        "--out",
+        dir.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, exit::OK, "{}", run.stderr);
+    let rows: Vec<&str> = run
+        .stdout
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| rung"))
+        .collect();
+    let names: Vec<&str> = rows
+        .iter()
+        .map(|r| r.split('|').nth(1).unwrap().trim())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "product",
+            "+ true plant",
+            "+ true fine fruit pose",
+            "noise mode"
+        ],
+        "{}",
+        run.stdout
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let rungs = json["rungs"].as_array().unwrap();
+    assert_eq!(rungs.len(), 4);
+    assert_eq!(rungs[3]["truth"], serde_json::json!(["fine-pose", "plant"]));
+    // Every rung ran the same trials: the same seeds in each rung's trials file.
+    let seeds = |folder: &std::path::Path| -> Vec<String> {
+        let csv = std::fs::read_to_string(folder.join("trials.csv")).unwrap();
+        csv.lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(1).unwrap().to_string())
+            .collect()
+    };
+    let mut folders: Vec<_> = std::fs::read_dir(dir.join("ladder"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    folders.sort();
+    assert_eq!(folders.len(), 4, "{folders:?}");
+    let first = seeds(&folders[0]);
+    assert_eq!(first.len(), 2);
+    for f in &folders[1..] {
+        assert_eq!(seeds(f), first, "{}", f.display());
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -13,7 +13,7 @@ use vader_core::harvest::{
 };
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_core::scene::Branch;
-use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
+use vader_drivers::sim::campaign::truth::true_stem_detection;
 use vader_drivers::sim::campaign::{NoiseModel, NoisyPerceiver, PepperResult, judge};
 use vader_drivers::sim::{
     CameraRig, Pacing, Scene, SceneConfig, SharedWorld, SimCameraDevice, SimConfig, SimWorld,

@@ -6,14 +6,15 @@
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
-use vader_core::camera::{PixelBox, look_at};
+use vader_core::camera::look_at;
 use vader_core::hal::{PixelClass, RgbdFrame};
 use vader_core::perception::fit::{Cost, FitOptions};
 use vader_core::perception::pose::{Observation, PepperEstimate, PoseOptions, estimate};
 use vader_core::perception::segmentation::{FRUIT, PEDUNCLE};
-use vader_core::perception::yolo::{Detection, Mask};
+use vader_core::perception::yolo::Detection;
 use vader_core::perception::{Models, Segmentation, Segmenter};
 use vader_core::scene::Pepper;
+use vader_drivers::sim::campaign::truth::masks::true_detections;
 use vader_drivers::sim::dataset::viewpoint;
 use vader_drivers::sim::{CameraRig, Scene, SceneConfig, SimConfig, SimWorld};
 
@@ -76,38 +77,10 @@ fn estimates_from(
 
 /// Detections straight from the frame's truth: one fruit and one peduncle mask per instance.
 fn truth_detections(frame: &RgbdFrame) -> Vec<Detection> {
-    let truth = frame.truth.as_ref().unwrap();
-    let k = &frame.intrinsics;
-    let whole = PixelBox {
-        x0: 0,
-        y0: 0,
-        x1: k.width,
-        y1: k.height,
-    };
-    let instances = *truth.instance.iter().max().unwrap_or(&0);
-    let mut out = Vec::new();
-    for instance in 1..=instances {
-        for (class, pixel) in [(0, PixelClass::Pepper), (1, PixelClass::Peduncle)] {
-            let data: Vec<u8> = truth
-                .instance
-                .iter()
-                .zip(&truth.class)
-                .map(|(i, c)| (*i == instance && *c == pixel as u8) as u8)
-                .collect();
-            if data.iter().any(|v| *v != 0) {
-                out.push(Detection {
-                    class,
-                    score: 1.0,
-                    bbox: [0.0, 0.0, k.width as f32, k.height as f32],
-                    mask: Mask {
-                        region: whole,
-                        data,
-                    },
-                });
-            }
-        }
-    }
-    out
+    [PixelClass::Pepper, PixelClass::Peduncle]
+        .into_iter()
+        .flat_map(|class| true_detections(frame, class))
+        .collect()
 }
 
 /// For each scene (one pepper), the pepper and the estimate nearest it (`None` when there is

@@ -17,8 +17,8 @@ use vader_core::harvest::{Event, HarvestOptions, TargetRule};
 use vader_core::plant::PlantMap;
 use vader_core::robot::Rig;
 use vader_drivers::sim::campaign::{
-    CampaignSummary, FailureCount, NoiseModel, PerceptionMode, TrialDevices, TrialRecord,
-    TrialSetup, Worker, paper_scene, run_campaign, run_trial, summarise, unwatched,
+    CampaignSummary, FailureCount, NoiseModel, Oracle, Oracles, PerceptionMode, TrialDevices,
+    TrialRecord, TrialSetup, Worker, paper_scene, run_campaign, run_trial, summarise, unwatched,
 };
 use vader_drivers::sim::{SharedWorld, SimConfig};
 
@@ -70,7 +70,7 @@ pub enum FormatArg {
 }
 
 /// The campaign's options (`vader sim --trials N ...`).
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct CampaignArgs {
     /// Run this many randomised trials.
     #[arg(long, value_name = "N")]
@@ -113,10 +113,16 @@ pub struct CampaignArgs {
     /// Find peduncles on the whole frame only, without the crop stage.
     #[arg(long, conflicts_with = "peduncle_model")]
     pub single_stage: bool,
-    /// A measuring aid for full perception: the frames' true stem pixels stand in for a stem
-    /// class the model lacks, so the perceived plant can be measured (reported as such).
-    #[arg(long)]
-    pub truth_stems: bool,
+    /// Measuring aids for full perception: the simulator's truth stands in for these stages
+    /// (comma-separated: depth, fruit-masks, peduncle-masks, stem-masks, fine-pose,
+    /// coarse-pose, plant), reported as such. With --ladder, the rungs to add, in this order.
+    #[arg(long, value_name = "STAGES", value_delimiter = ',', value_parser = oracle_parser())]
+    pub truth: Vec<Oracle>,
+    /// Run the truth ladder on the same seeds: noise mode, the product, then the product with
+    /// one more stage made true at each rung (--truth's, else all in pipeline order), and print
+    /// one table of them (each rung's trials under DIR/ladder/).
+    #[arg(long, conflicts_with_all = ["replay", "hil", "record", "foxglove_listen"])]
+    pub ladder: bool,
     /// Plan without the perceived plant (to measure what it saves).
     #[arg(long)]
     pub no_perceived_plant: bool,
@@ -153,6 +159,13 @@ pub struct CampaignArgs {
     pub foxglove_listen: Option<std::net::SocketAddr>,
 }
 
+/// The parser of `--truth`'s stages, by their labels.
+fn oracle_parser() -> impl clap::builder::TypedValueParser<Value = Oracle> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(Oracle::LADDER.map(Oracle::label))
+        .map(|label| Oracle::from_label(&label).expect("one of the possible values"))
+}
+
 /// The JSON report: the summary, how the campaign was run, and every trial.
 #[derive(Serialize)]
 struct Report<'a> {
@@ -167,7 +180,7 @@ struct Report<'a> {
 }
 
 /// The setup every trial of the campaign shares.
-fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
+pub(super) fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
     if args.peppers == 0 {
         bail!("--peppers must be at least 1");
     }
@@ -178,9 +191,9 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
         args.single_stage,
     )?;
     match &mut perception {
-        PerceptionMode::Full { truth_stems, .. } => *truth_stems = args.truth_stems,
-        PerceptionMode::Noise(_) if args.truth_stems => {
-            bail!("--truth-stems needs --perception full")
+        PerceptionMode::Full { oracles, .. } => *oracles = Oracles::of(&args.truth),
+        PerceptionMode::Noise(_) if !args.truth.is_empty() => {
+            bail!("--truth needs --perception full")
         }
         PerceptionMode::Noise(_) => {}
     }
@@ -208,8 +221,8 @@ fn setup(rig: &Rig, args: &CampaignArgs, model: PathBuf) -> Result<TrialSetup> {
     if args.hil && args.perception == PerceptionArg::Noise {
         bail!("--hil needs --perception full: noise perception reads the simulator's truth");
     }
-    if args.hil && args.truth_stems {
-        bail!("--hil and --truth-stems: the rig's cameras stream no true stem masks");
+    if args.hil && !args.truth.is_empty() {
+        bail!("--hil and --truth: the rig's cameras stream no truth");
     }
     let mut setup = TrialSetup::new(
         rig.clone(),
@@ -248,14 +261,25 @@ pub fn perception_mode(
             PerceptionMode::Full {
                 model,
                 peduncle_model,
-                truth_stems: false,
+                oracles: Oracles::NONE,
             }
         }
     })
 }
 
+/// A progress bar over `trials` trials, named `what`.
+pub(super) fn progress_bar(trials: usize, what: &str) -> ProgressBar {
+    ProgressBar::new(trials as u64).with_style(
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} {what} [{{bar:40}}] {{pos}}/{{len}}, {{elapsed}} elapsed, ~{{eta}} left"
+        ))
+        .expect("a valid template")
+        .progress_chars("=> "),
+    )
+}
+
 /// The CPU the campaign ran on, from /proc/cpuinfo where there is one.
-fn machine() -> String {
+pub(super) fn machine() -> String {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let model = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -271,6 +295,9 @@ fn machine() -> String {
 
 /// Runs the campaign or the replay.
 pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Write) -> Result<i32> {
+    if args.ladder {
+        return super::ladder::execute(rig, &args, model, out);
+    }
     let setup = setup(rig, &args, model)?;
     if let Some(seed) = args.replay {
         return replay(&setup, seed, out);
@@ -291,13 +318,7 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
     });
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let bar = ProgressBar::new(trials as u64).with_style(
-        ProgressStyle::with_template(
-            "{spinner} trials [{bar:40}] {pos}/{len}, {elapsed} elapsed, ~{eta} left",
-        )
-        .expect("a valid template")
-        .progress_chars("=> "),
-    );
+    let bar = progress_bar(trials, "trials");
     let live = match args.foxglove_listen {
         Some(addr) => {
             let server = LiveServer::start(addr, rig)?;
@@ -349,15 +370,16 @@ pub fn execute(rig: &Rig, args: CampaignArgs, model: PathBuf, out: &mut dyn Writ
         return Ok(stop.exit_code());
     }
     let summary = summarise(&records);
-    let perception = match (args.perception, args.truth_stems) {
-        (PerceptionArg::Noise, _) => "noise",
-        (PerceptionArg::Full, false) => "full",
-        (PerceptionArg::Full, true) => "full (true stem masks)",
+    let truth = Oracles::of(&args.truth);
+    let perception = match (args.perception, truth.any()) {
+        (PerceptionArg::Noise, _) => "noise".to_string(),
+        (PerceptionArg::Full, false) => "full".to_string(),
+        (PerceptionArg::Full, true) => format!("full ({})", truth.describe()),
     };
     let mut perception = if args.no_perceived_plant {
         format!("{perception}, no perceived plant")
     } else {
-        perception.to_string()
+        perception
     };
     if args.blind_cuts {
         perception.push_str(", blind cuts");
@@ -621,7 +643,7 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
 }
 
 /// One CSV row per pepper.
-fn write_csv(records: &[TrialRecord], path: &Path) -> Result<()> {
+pub(super) fn write_csv(records: &[TrialRecord], path: &Path) -> Result<()> {
     let mut text = String::from(
         "trial,seed,pepper,x,y,z,harvested,failure,phase,detail,cycle_s,perception_planning_s,scan_s,approach_s,cut_s,storage_s,attempts,first_attempt,looks,corrections,help_requests\n",
     );
@@ -664,7 +686,7 @@ fn write_csv(records: &[TrialRecord], path: &Path) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-fn write_json(value: &impl Serialize, path: &Path) -> Result<()> {
+pub(super) fn write_json(value: &impl Serialize, path: &Path) -> Result<()> {
     let text = serde_json::to_string_pretty(value)?;
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }

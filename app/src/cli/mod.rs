@@ -19,6 +19,7 @@ mod console;
 mod devices;
 mod export;
 mod gello;
+mod ladder;
 mod perception;
 mod plot;
 mod review;

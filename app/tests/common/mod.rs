@@ -22,7 +22,7 @@ use vader_core::planning::{Motion, Schedule};
 use vader_core::plant::{PlantMap, PlantOptions};
 use vader_core::robot::Rig;
 use vader_core::trajectory::JointTrajectory;
-use vader_drivers::sim::campaign::truth_stems::true_stem_detection;
+use vader_drivers::sim::campaign::truth::true_stem_detection;
 use vader_drivers::sim::campaign::{load_segmentation, paper_scene};
 use vader_drivers::sim::{CameraRig, Scene, SimCameraDevice, SimConfig, SimWorld};
 use vader_ui::flow::{RunStatus, Sink, Update};

@@ -23,7 +23,7 @@ pub use event::{
 pub use machine::{Devices, Harvester, Publisher, SetupError, Summary};
 pub use options::{Gates, HarvestOptions, TargetRule};
 pub use perceive::{
-    CameraPerceiver, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,
+    CameraPerceiver, Detector, Perceiver, Perception, PerceptionError, PlantObstacle, Stage, View,
     assumed_branch,
 };
 pub use phase::Phase;

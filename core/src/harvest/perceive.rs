@@ -94,33 +94,52 @@ pub trait Perceiver: Send {
     fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError>;
 }
 
+/// What finds fruit, peduncles and stems on one frame, in [`Segmentation`]'s classes: the
+/// segmentation models in the product. It sees the whole frame (not only its colour) so that a
+/// campaign's measuring aids can stand in for it from a simulated frame's labels.
+pub trait Detector: Send {
+    /// The detections on `frame`.
+    fn detect(&mut self, frame: &RgbdFrame) -> Result<Vec<Detection>, SegmenterError>;
+}
+
+/// The models, shared (one loaded set serves many runs), on each frame's colour.
+impl Detector for Arc<Mutex<Segmentation>> {
+    fn detect(&mut self, frame: &RgbdFrame) -> Result<Vec<Detection>, SegmenterError> {
+        let k = frame.intrinsics;
+        self.lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .segment(&frame.colour, k.width, k.height)
+    }
+}
+
 /// The fine looks at one target fused at most: each brings two frames, and the estimate's
 /// clustering and fit grow with the points.
 const MAX_FUSED_LOOKS: usize = 4;
 
-/// The real pipeline: every palm camera captures, the segmenter finds fruit and peduncles, and
-/// the pose estimator fuses both cameras' clouds into pepper estimates. The fine looks since
-/// the last scan are fused too (the frames carry their camera poses, so their clouds meet in
-/// the platform frame): a look again from another viewpoint adds what the first one missed.
+/// The real pipeline: every palm camera captures, the detector (the segmentation models)
+/// finds fruit and peduncles, and the pose estimator fuses both cameras' clouds into pepper
+/// estimates. The fine looks since the last scan are fused too (the frames carry their camera
+/// poses, so their clouds meet in the platform frame): a look again from another viewpoint adds
+/// what the first one missed.
 pub struct CameraPerceiver {
     cameras: Vec<Box<dyn RgbdCamera>>,
-    segmentation: Arc<Mutex<Segmentation>>,
+    detector: Box<dyn Detector>,
     options: PoseOptions,
     /// The views of the fine looks since the last scan, oldest first.
     fine_views: Vec<Arc<View>>,
 }
 
 impl CameraPerceiver {
-    /// Perception on `cameras` with `segmentation` (shared, so one loaded model serves many
-    /// runs) and the pose estimator's `options`.
+    /// Perception on `cameras` with `detector` (the shared models,
+    /// `Arc<Mutex<Segmentation>>`, in the product) and the pose estimator's `options`.
     pub fn new(
         cameras: Vec<Box<dyn RgbdCamera>>,
-        segmentation: Arc<Mutex<Segmentation>>,
+        detector: impl Detector + 'static,
         options: PoseOptions,
     ) -> Self {
         CameraPerceiver {
             cameras,
-            segmentation,
+            detector: Box::new(detector),
             options,
             fine_views: Vec::new(),
         }
@@ -130,21 +149,15 @@ impl CameraPerceiver {
 impl Perceiver for CameraPerceiver {
     fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
         let mut views = Vec::with_capacity(self.cameras.len());
-        let mut segmentation = self
-            .segmentation
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner());
         for camera in &mut self.cameras {
             let frame = camera.capture()?;
-            let k = frame.intrinsics;
-            let detections = segmentation.segment(&frame.colour, k.width, k.height)?;
+            let detections = self.detector.detect(&frame)?;
             views.push(Arc::new(View {
                 camera: camera.name().to_string(),
                 frame,
                 detections,
             }));
         }
-        drop(segmentation);
         let earlier = match stage {
             Stage::Scan => {
                 self.fine_views.clear();

@@ -9,7 +9,7 @@ pub mod noise;
 pub mod run;
 pub mod summary;
 pub mod trial;
-pub mod truth_stems;
+pub mod truth;
 
 pub use audit::{CandidateAudit, CandidateTally};
 pub use hil_trial::ServeError;
@@ -21,6 +21,7 @@ pub use trial::{
     PepperResult, PerceptionMode, TrialDevices, TrialError, TrialRecord, TrialSetup, Watch, Worker,
     judge, load_segmentation, run_alone, run_scene, run_trial, run_watched, unwatched,
 };
+pub use truth::{Oracle, Oracles};
 
 /// Scenes of `peppers` fruit drawn as in the paper's simulation: x 0.82..1.05, y 0..0.5,
 /// z 0.3..0.6 m, tilted up to 0.5 rad.

@@ -22,7 +22,7 @@ use super::audit::{CandidateAudit, CandidateTally};
 use super::hil_trial;
 use super::map_truth::CellTally;
 use super::noise::{NoiseModel, NoisyPerceiver};
-use super::truth_stems::TruthStems;
+use super::truth::{Oracles, TrueDepth, TruePlant, TruePose, TruthMasks, WithoutTruth};
 use crate::onnx::{LoadError, load_models};
 use crate::sim::render::RenderError;
 use crate::sim::{
@@ -41,9 +41,9 @@ pub enum PerceptionMode {
         model: PathBuf,
         /// A peduncle model run on crops around each fruit, when the paper's pair is used.
         peduncle_model: Option<PathBuf>,
-        /// Whether the frames' true stem pixels stand in for a stem class
-        /// ([`super::truth_stems`]: a measuring aid, off in the product).
-        truth_stems: bool,
+        /// The stages the simulator's truth stands in for ([`super::truth`]: measuring aids,
+        /// none in the product).
+        oracles: Oracles,
     },
 }
 
@@ -316,8 +316,8 @@ pub fn run_scene(
     );
     let perceiver: Box<dyn Perceiver> = match (&setup.perception, &hil) {
         (PerceptionMode::Noise(_), Some(_)) => return Err(TrialError::HilPerception("noise")),
-        (PerceptionMode::Full { truth_stems, .. }, Some(_)) if *truth_stems => {
-            return Err(TrialError::HilPerception("true stem masks"));
+        (PerceptionMode::Full { oracles, .. }, Some(_)) if oracles.any() => {
+            return Err(TrialError::HilPerception("the truth ladder"));
         }
         (PerceptionMode::Noise(noise), None) => {
             Box::new(NoisyPerceiver::new(world.clone(), *noise, seed))
@@ -326,7 +326,7 @@ pub fn run_scene(
             PerceptionMode::Full {
                 model,
                 peduncle_model,
-                truth_stems,
+                oracles,
             },
             _,
         ) => {
@@ -349,16 +349,7 @@ pub fn run_scene(
                         .collect()
                 }
             };
-            let camera = Box::new(CameraPerceiver::new(
-                devices,
-                segmentation,
-                PoseOptions::default(),
-            ));
-            if *truth_stems {
-                Box::new(TruthStems::new(camera))
-            } else {
-                camera
-            }
+            full_perceiver(devices, segmentation, *oracles, &world, &setup.rig)
         }
     };
     let devices = match &hil {
@@ -409,6 +400,57 @@ pub fn run_scene(
         cells: audited.cells,
     };
     Ok((record, summary))
+}
+
+/// The real pipeline on `cameras` with `segmentation`, the stages `oracles` names stood in for
+/// by `world`'s truth. Without oracles (the product) the cameras' frames lose their labels
+/// before the pipeline sees them; the mask oracles alone keep them, to read them after the
+/// camera.
+fn full_perceiver(
+    cameras: Vec<Box<dyn RgbdCamera>>,
+    segmentation: Arc<Mutex<Segmentation>>,
+    oracles: Oracles,
+    world: &SharedWorld,
+    rig: &Rig,
+) -> Box<dyn Perceiver> {
+    let camera_config = &rig.config.camera;
+    let cameras = cameras
+        .into_iter()
+        .map(|c| match oracles.depth {
+            true => Box::new(TrueDepth::new(c, camera_config)) as Box<dyn RgbdCamera>,
+            false => c,
+        })
+        .map(|c| match oracles.reads_labels() {
+            true => c,
+            false => Box::new(WithoutTruth(c)) as Box<dyn RgbdCamera>,
+        })
+        .collect();
+    let options = PoseOptions::default();
+    let mut perceiver: Box<dyn Perceiver> = match oracles.reads_labels() {
+        true => Box::new(CameraPerceiver::new(
+            cameras,
+            TruthMasks::new(
+                Box::new(segmentation),
+                oracles.fruit_masks,
+                oracles.peduncle_masks,
+                oracles.stem_masks,
+            ),
+            options,
+        )),
+        false => Box::new(CameraPerceiver::new(cameras, segmentation, options)),
+    };
+    if oracles.coarse_pose || oracles.fine_pose {
+        perceiver = Box::new(TruePose::new(
+            perceiver,
+            world.clone(),
+            oracles.coarse_pose,
+            oracles.fine_pose,
+        ));
+    }
+    if oracles.plant {
+        perceiver = Box::new(TruePlant::new(perceiver, world.clone()));
+    }
+    perceiver
 }
 
 /// `summary` with its cycles' spans moved `offset` s, onto the world's clock the judge reads
