@@ -163,3 +163,66 @@ fn partial_views_with_a_leaf_across_them_fit_without_a_bad_tail() {
     );
     assert!(errors[99] < 0.04, "worst {}", errors[99]);
 }
+
+#[test]
+fn oval_fruit_seen_by_both_palm_cameras_fit_within_a_few_millimetres() {
+    // Cross-sections up to 1.4 : 1, a leaf over up to half of what each camera sees, the two
+    // cameras 0.4 rad apart about the vertical, as the pre-grasp views stand.
+    let views = common::fruit::oval_views(200, 2029, [0.0, 0.6], 1.4, Some(0.4));
+    let mut errors: Vec<(f64, usize)> = views
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let options = FitOptions::default().for_views(&centroid(&v.points), &v.eyes);
+            assert_eq!(options.round_prior, FitOptions::default().wide_round_prior);
+            let f = fit(&v.points, &v.start, &options).unwrap();
+            (
+                (f.pose.translation.vector - v.pose.translation.vector).norm(),
+                i,
+            )
+        })
+        .collect();
+    errors.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (e, i) in errors.iter().rev().take(5) {
+        let s = &views[*i].shape;
+        eprintln!(
+            "view {i}: {:.1} mm off; true axes {:.3} {:.3} {:.3}, exponents {:.2} {:.2}",
+            e * 1e3,
+            s.a,
+            s.b,
+            s.c,
+            s.e1,
+            s.e2
+        );
+    }
+    let (median, p90, worst) = (errors[100].0, errors[180].0, errors[199].0);
+    eprintln!(
+        "200 oval fruit, two views: centre error median {:.1} mm, p90 {:.1} mm, worst {:.1} mm",
+        median * 1e3,
+        p90 * 1e3,
+        worst * 1e3
+    );
+    assert!(median <= 0.001, "median {median}");
+    assert!(p90 <= 0.004, "p90 {p90}");
+    assert!(worst <= 0.015, "worst {worst}");
+}
+
+#[test]
+fn one_view_keeps_the_round_prior_and_two_close_views_count_as_one() {
+    let centre = Point3::new(0.9, 0.2, 0.45);
+    let eye = Point3::new(0.65, 0.2, 0.45);
+    let defaults = FitOptions::default();
+    assert_eq!(defaults.for_views(&centre, &[eye]), defaults);
+    // 0.2 rad apart: still one side of the fruit.
+    let near = centre + nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 0.2) * (eye - centre);
+    assert_eq!(defaults.for_views(&centre, &[eye, near]), defaults);
+    let far = centre + nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 0.5) * (eye - centre);
+    assert_eq!(
+        defaults.for_views(&centre, &[eye, near, far]).round_prior,
+        defaults.wide_round_prior
+    );
+}
+
+fn centroid(points: &[Point3<f64>]) -> Point3<f64> {
+    Point3::from(points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / points.len() as f64)
+}

@@ -66,6 +66,12 @@ pub struct FitOptions {
     /// Weight of the prior pulling the two semi-axes across the fruit (a, b) together, on top
     /// of the isotropy prior: a bell pepper's cross-section is round, its height is its own.
     pub round_prior: f64,
+    /// The round prior for a cloud seen from directions at least [`WIDE_VIEWS`] apart
+    /// ([`FitOptions::for_views`]). One view leaves the depth of the fruit to the priors (its
+    /// hidden half fits any depth with a matching exponent), so the strong round prior is right
+    /// there; two views see that depth, and the strong prior then only pulls a fruit whose
+    /// cross-section is not round (up to 1.4 : 1) towards a circle.
+    pub wide_round_prior: f64,
     /// Most iterations.
     pub max_iterations: usize,
     /// Starts tried on the coarse subsample, the lowest cost kept: the given one, then moved
@@ -90,8 +96,36 @@ impl Default for FitOptions {
             rotation_prior: 0.01,
             isotropy_prior: 0.2,
             round_prior: 1.8,
+            wide_round_prior: 0.6,
             max_iterations: 60,
             starts: 3,
+        }
+    }
+}
+
+/// Views of a cloud at least this far apart, rad, as seen from the fruit, see its depth
+/// (`core/tests/superellipsoid_fit.rs`: two views 0.4 rad apart).
+pub const WIDE_VIEWS: f64 = 0.35;
+
+impl FitOptions {
+    /// These options for a cloud around `centre` seen by cameras at `eyes`: with two of the
+    /// views at least [`WIDE_VIEWS`] apart, the round prior is [`FitOptions::wide_round_prior`].
+    pub fn for_views(&self, centre: &Point3<f64>, eyes: &[Point3<f64>]) -> FitOptions {
+        let views: Vec<Vector3<f64>> = eyes
+            .iter()
+            .filter_map(|e| (e - centre).try_normalize(1e-9))
+            .collect();
+        let wide = views
+            .iter()
+            .enumerate()
+            .any(|(i, u)| views[i + 1..].iter().any(|v| u.angle(v) >= WIDE_VIEWS));
+        FitOptions {
+            round_prior: if wide {
+                self.wide_round_prior
+            } else {
+                self.round_prior
+            },
+            ..*self
         }
     }
 }

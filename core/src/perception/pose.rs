@@ -363,7 +363,11 @@ fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEsti
         ),
         None => coarse,
     };
-    let fitted = fit(&evidence.fruit, &start, &options.fit);
+    let fitted = fit(
+        &evidence.fruit,
+        &start,
+        &options.fit.for_views(&c_f, &evidence.eyes),
+    );
     // Without the fit, the best centre is the start: the surface centroid moved back behind the
     // visible surface.
     let fallback = Point3::from(start.translation.vector);

@@ -58,8 +58,8 @@ pub struct PartialView {
     /// The fruit's shape and pose.
     pub shape: Superellipsoid,
     pub pose: Isometry3<f64>,
-    /// Where the camera was.
-    pub eye: Point3<f64>,
+    /// Where the cameras were.
+    pub eyes: Vec<Point3<f64>>,
     /// Where the fit starts: the visible points' centroid pushed back along the view by half
     /// the start radius (2 cm), axes from a fruit axis 0.15 rad off, as `perception::pose` does.
     pub start: Isometry3<f64>,
@@ -74,18 +74,65 @@ pub struct PartialView {
 /// at 25 cm, growing with the square of the range, and 0.3 mm across).
 pub fn partial_views(count: usize, seed: u64, edges: [f64; 2]) -> Vec<PartialView> {
     let mut rng = Pcg64Mcg::seed_from_u64(seed);
-    (0..count).map(|_| partial_view(&mut rng, edges)).collect()
+    (0..count)
+        .map(|_| {
+            let half_width = rng.random_range(0.03..0.05);
+            let shape = Superellipsoid {
+                a: half_width * rng.random_range(0.95..1.05),
+                b: half_width * rng.random_range(0.95..1.05),
+                c: rng.random_range(0.03..0.05),
+                e1: rng.random_range(0.35..0.7),
+                e2: rng.random_range(0.6..1.0),
+            };
+            partial_view(&mut rng, shape, half_width, edges, None)
+        })
+        .collect()
 }
 
-fn partial_view(rng: &mut Pcg64Mcg, edges: [f64; 2]) -> PartialView {
-    let half_width = rng.random_range(0.03..0.05);
-    let shape = Superellipsoid {
-        a: half_width * rng.random_range(0.95..1.05),
-        b: half_width * rng.random_range(0.95..1.05),
-        c: rng.random_range(0.03..0.05),
-        e1: rng.random_range(0.35..0.7),
-        e2: rng.random_range(0.6..1.0),
-    };
+/// As [`partial_views`], of fruit whose cross-section is not round: one half width 3-5 cm, the
+/// other shorter by a ratio drawn from 1..`max_ratio` (either of the two), as lobed and
+/// flattened bell peppers are; with `second_look`, each seen by two cameras that angle apart
+/// (rad) about the vertical.
+pub fn oval_views(
+    count: usize,
+    seed: u64,
+    edges: [f64; 2],
+    max_ratio: f64,
+    second_look: Option<f64>,
+) -> Vec<PartialView> {
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    (0..count)
+        .map(|_| {
+            let long = rng.random_range(0.03..0.05);
+            let short = long / rng.random_range(1.0..max_ratio);
+            let (a, b) = match rng.random_bool(0.5) {
+                true => (long, short),
+                false => (short, long),
+            };
+            let shape = Superellipsoid {
+                a,
+                b,
+                c: rng.random_range(0.03..0.05),
+                e1: rng.random_range(0.35..0.7),
+                e2: rng.random_range(0.6..1.0),
+            };
+            partial_view(&mut rng, shape, (a + b) / 2.0, edges, second_look)
+        })
+        .collect()
+}
+
+/// A view of a fruit of `shape` drawn from `rng` (its pose, the camera, the leaf), as
+/// [`partial_views`] says; the leaf's edge is placed in units of `half_width`, m. With
+/// `second_look`, a second camera as far away, turned by that angle (rad, either way) about the
+/// vertical through the fruit, adds what it sees past a leaf of its own: the two palm cameras
+/// of the pre-grasp views.
+fn partial_view(
+    rng: &mut Pcg64Mcg,
+    shape: Superellipsoid,
+    half_width: f64,
+    edges: [f64; 2],
+    second_look: Option<f64>,
+) -> PartialView {
     let tilt_axis = Vector3::new(
         rng.random_range(-1.0..1.0),
         rng.random_range(-1.0..1.0),
@@ -111,8 +158,60 @@ fn partial_view(rng: &mut Pcg64Mcg, edges: [f64; 2]) -> PartialView {
     );
     let look: Vector3<f64> = turn * -Vector3::x();
     let eye = Point3::from(centre) + look * rng.random_range(0.18..0.35);
+    let mut eyes = vec![eye];
+    let mut points = seen_past_a_leaf(rng, &shape, &pose, &eye, half_width, edges);
+    if let Some(angle) = second_look {
+        let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        let about = UnitQuaternion::from_euler_angles(0.0, 0.0, sign * angle);
+        let other = Point3::from(centre) + about * (eye - Point3::from(centre));
+        points.extend(seen_past_a_leaf(
+            rng, &shape, &pose, &other, half_width, edges,
+        ));
+        eyes.push(other);
+    }
+    let centroid = points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / points.len() as f64;
+    // As `perception::pose` starts the fit: back along the cameras' summed view.
+    let back: Vector3<f64> = eyes
+        .iter()
+        .map(|e| (Point3::from(centroid) - e).normalize())
+        .sum::<Vector3<f64>>()
+        .normalize();
+    let off_axis = UnitQuaternion::from_scaled_axis(
+        Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            0.0,
+        )
+        .normalize()
+            * 0.15,
+    );
+    let start = Isometry3::from_parts(
+        Translation3::from(centroid + back * 0.02),
+        pose.rotation * off_axis,
+    );
+    PartialView {
+        points,
+        shape,
+        pose,
+        eyes,
+        start,
+    }
+}
+
+/// What a camera at `eye` sees of the fruit (`shape` at `pose`) past a leaf whose straight
+/// edge crosses the view `edges` (a range, in `half_width`s) from the fruit's centre, with the
+/// D405's noise: 2,000-3,500 points.
+fn seen_past_a_leaf(
+    rng: &mut Pcg64Mcg,
+    shape: &Superellipsoid,
+    pose: &Isometry3<f64>,
+    eye: &Point3<f64>,
+    half_width: f64,
+    edges: [f64; 2],
+) -> Vec<Point3<f64>> {
+    let centre = Point3::from(pose.translation.vector);
     // The leaf's edge: a line across the view; beyond it (along `across`) everything is hidden.
-    let view: Vector3<f64> = (Point3::from(centre) - eye).normalize();
+    let view: Vector3<f64> = (centre - eye).normalize();
     let helper = if view.z.abs() < 0.9 {
         Vector3::z()
     } else {
@@ -137,9 +236,8 @@ fn partial_view(rng: &mut Pcg64Mcg, edges: [f64; 2]) -> PartialView {
         // Hidden by the leaf: its projection lies beyond the edge (in the plane through the
         // centre across the view).
         let ray = (p - eye).normalize();
-        let at_centre_depth =
-            eye + ray * ((Point3::from(centre) - eye).dot(&view) / ray.dot(&view));
-        if (at_centre_depth - Point3::from(centre)).dot(&across) > edge {
+        let at_centre_depth = eye + ray * ((centre - eye).dot(&view) / ray.dot(&view));
+        if (at_centre_depth - centre).dot(&across) > edge {
             continue;
         }
         let range = to_eye.norm();
@@ -147,26 +245,5 @@ fn partial_view(rng: &mut Pcg64Mcg, edges: [f64; 2]) -> PartialView {
         let lateral = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal) * 0.0003);
         points.push(p + ray * along + lateral);
     }
-    let centroid = points.iter().map(|p| p.coords).sum::<Vector3<f64>>() / points.len() as f64;
-    let back = (Point3::from(centroid) - eye).normalize();
-    let off_axis = UnitQuaternion::from_scaled_axis(
-        Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            0.0,
-        )
-        .normalize()
-            * 0.15,
-    );
-    let start = Isometry3::from_parts(
-        Translation3::from(centroid + back * 0.02),
-        pose.rotation * off_axis,
-    );
-    PartialView {
-        points,
-        shape,
-        pose,
-        eye,
-        start,
-    }
+    points
 }
