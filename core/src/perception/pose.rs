@@ -9,7 +9,7 @@ use nalgebra::{
 use serde::{Deserialize, Serialize};
 
 use super::cloud::{CloudOptions, centroid, mask_cloud};
-use super::fit::{FitOptions, fit};
+use super::fit::{Fit, FitOptions, fit};
 use super::yolo::Detection;
 use crate::hal::RgbdFrame;
 use crate::superellipsoid::Superellipsoid;
@@ -34,6 +34,17 @@ pub struct PoseOptions {
     pub fusion_distance: f64,
     /// The fit is rejected (the coarse pose kept) when it moves the centre further, m.
     pub max_fit_shift: f64,
+    /// ... or when a fitted semi-axis lies outside this range, m: no bell pepper is narrower
+    /// than 3 cm or wider or taller than 14 cm, and a fit that grew or shrank past them was
+    /// fitting a hidden part (on one-sided views, such fits land centimetres off).
+    pub plausible_axes: [f64; 2],
+    /// ... or when its squareness along the fruit axis (e1) exceeds this: a pepper's shoulders
+    /// are boxy (0.35-0.7 in the simulator), and fits that reached the bound (1, an ellipse)
+    /// had stretched into the hidden part.
+    pub max_e1: f64,
+    /// ... or when the points lie further from the fitted surface than this (rms), m: the
+    /// D405's noise is about 1 mm at the close look's range.
+    pub max_fit_rms: f64,
 }
 
 impl Default for PoseOptions {
@@ -46,6 +57,9 @@ impl Default for PoseOptions {
             peduncle_rise: 75f64.to_radians(),
             fusion_distance: 0.05,
             max_fit_shift: 0.05,
+            plausible_axes: [0.015, 0.07],
+            max_e1: 0.95,
+            max_fit_rms: 0.005,
         }
     }
 }
@@ -64,6 +78,36 @@ pub enum EstimateSource {
         /// How far the fit moved the centre, m.
         shift: f64,
     },
+    /// The coarse pose: the fit's shape is no pepper's, or it fits its points badly
+    /// ([`PoseOptions::plausible_axes`], [`PoseOptions::max_e1`], [`PoseOptions::max_fit_rms`]).
+    Implausible(ImplausibleFit),
+}
+
+/// What made a fit implausible.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum ImplausibleFit {
+    /// A semi-axis outside the plausible range, m.
+    Axis(f64),
+    /// The squareness along the fruit axis, e1, above the plausible.
+    Exponent(f64),
+    /// The points' rms distance to the surface, m.
+    Residual(f64),
+}
+
+/// What makes `fit` no pepper's, if anything.
+fn implausible(fit: &Fit, options: &PoseOptions) -> Option<ImplausibleFit> {
+    let [low, high] = options.plausible_axes;
+    let s = &fit.shape;
+    if let Some(axis) = [s.a, s.b, s.c]
+        .into_iter()
+        .find(|v| !(low..=high).contains(v))
+    {
+        return Some(ImplausibleFit::Axis(axis));
+    }
+    if s.e1 > options.max_e1 {
+        return Some(ImplausibleFit::Exponent(s.e1));
+    }
+    (fit.rms_distance > options.max_fit_rms).then_some(ImplausibleFit::Residual(fit.rms_distance))
 }
 
 /// One pepper's estimate, platform frame.
@@ -375,7 +419,11 @@ fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEsti
         Some(f) => {
             let shift = (f.pose.translation.vector - c_f.coords).norm();
             let centre = Point3::from(f.pose.translation.vector);
-            if shift > options.max_fit_shift || !behind_surface(&centre, &c_f, &evidence.eyes) {
+            if let Some(why) = implausible(&f, options) {
+                (fallback, None, EstimateSource::Implausible(why), None)
+            } else if shift > options.max_fit_shift
+                || !behind_surface(&centre, &c_f, &evidence.eyes)
+            {
                 (
                     fallback,
                     None,
@@ -435,6 +483,46 @@ fn estimate_one(evidence: &Evidence, options: &PoseOptions) -> Option<PepperEsti
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fits_no_pepper_could_have_are_told_apart_by_what_is_wrong() {
+        let options = PoseOptions::default();
+        let pepper = Fit {
+            shape: Superellipsoid {
+                a: 0.04,
+                b: 0.038,
+                c: 0.045,
+                e1: 0.5,
+                e2: 0.8,
+            },
+            pose: Isometry3::translation(0.9, 0.2, 0.45),
+            rms_distance: 0.0012,
+            iterations: 12,
+        };
+        assert_eq!(implausible(&pepper, &options), None);
+        let with = |f: &dyn Fn(&mut Fit)| {
+            let mut fit = pepper;
+            f(&mut fit);
+            implausible(&fit, &options)
+        };
+        // Grown into the hidden part (half axes of 6-10 cm were seen on one-sided views).
+        assert_eq!(
+            with(&|f| f.shape.c = 0.085),
+            Some(ImplausibleFit::Axis(0.085))
+        );
+        assert_eq!(
+            with(&|f| f.shape.a = 0.01),
+            Some(ImplausibleFit::Axis(0.01))
+        );
+        assert_eq!(
+            with(&|f| f.shape.e1 = 1.0),
+            Some(ImplausibleFit::Exponent(1.0))
+        );
+        assert_eq!(
+            with(&|f| f.rms_distance = 0.008),
+            Some(ImplausibleFit::Residual(0.008))
+        );
+    }
 
     #[test]
     fn a_borrowed_peduncle_keeps_its_place_on_the_fruit() {
