@@ -25,6 +25,13 @@ scale and shift that map them back to the folded convolution's output, so the re
 computes what the ONNX computes, in evaluation and at the first training step alike. A class the
 ONNX lacks starts from ultralytics' initial head rows; the others keep theirs.
 
+--layouts full trains on the whole frames alone (the frame model: its fruit and stems are what
+the harvester uses it for), --layouts fine on the crops alone (the peduncle model).
+
+--resume continues the run under --project from its last epoch's checkpoint
+(`train/weights/last.pt`, written after every epoch), with the settings it was started with: a
+run stopped by the end of a session goes on in the next.
+
 --export-only evaluates and exports --weights without training (a run stopped early: its
 `train/weights/best.pt` under --project); --val-data adds the mAP50 table on another dataset's
 validation frames (the README's figures are on the seed-1 export's).
@@ -126,6 +133,8 @@ def main() -> int:
     parser.add_argument("--weights", default=None, help="start from these weights (.pt) instead of scratch")
     parser.add_argument("--from-onnx", type=pathlib.Path, default=None, help="start from an exported model (see above)")
     parser.add_argument("--export-only", action="store_true", help="no training: evaluate and export --weights")
+    parser.add_argument("--layouts", default="full,fine", help="the dataset layouts trained on: full, fine or both (comma-separated)")
+    parser.add_argument("--resume", action="store_true", help="continue the run under --project from its last checkpoint")
     parser.add_argument("--val-data", type=pathlib.Path, default=None, help="report mask mAP50 on this dataset's full/ validation frames too")
     parser.add_argument("--lr0", type=float, default=None, help="initial learning rate (fine-tuning: 0.001)")
     parser.add_argument("--project", type=pathlib.Path, default=pathlib.Path("runs/vader-seg"))
@@ -138,20 +147,36 @@ def main() -> int:
     from ultralytics import YOLO  # imported late so the environment above applies
 
     data = args.data.resolve()
-    for layout in ("full", "fine"):
+    layouts = [layout.strip() for layout in args.layouts.split(",") if layout.strip()]
+    if not layouts or any(layout not in ("full", "fine") for layout in layouts):
+        print(f"error: --layouts takes full, fine or both, not {args.layouts!r}", file=sys.stderr)
+        return 1
+    for layout in ("full", *layouts):
         if not (data / layout / "images" / "train").is_dir():
             print(f"error: {data / layout} is not a dataset layout; run `vader sim dataset --out {data}` first", file=sys.stderr)
             return 1
     spec = args.project / "data.yaml"
     spec.parent.mkdir(parents=True, exist_ok=True)
+    # Validation on whole frames whatever is trained on: the crop model's figures stay
+    # comparable with the frame model's (the README's tables).
     spec.write_text(
-        "# full frames and fruit crops, all three classes\n"
+        f"# {' and '.join(layouts)} layouts, all three classes\n"
         f"path: {data}\n"
-        "train: [full/images/train, fine/images/train]\n"
+        f"train: [{', '.join(f'{layout}/images/train' for layout in layouts)}]\n"
         "val: full/images/val\n"
         "names:\n  0: pepper\n  1: peduncle\n  2: stem\n"
     )
 
+    if args.resume:
+        last = args.project / "train" / "weights" / "last.pt"
+        if not last.is_file():
+            print(f"error: {last} does not exist: nothing to resume", file=sys.stderr)
+            return 1
+        model = YOLO(str(last), task="segment")
+        model.train(resume=True)
+        # The best epoch, as a finished run's export takes.
+        model = YOLO(str(args.project / "train" / "weights" / "best.pt"), task="segment")
+        return finish(model, args, spec)
     if args.from_onnx:
         frames = sorted((data / "full" / "images" / "train").glob("*.png"))
         random.Random(0).shuffle(frames)
@@ -160,6 +185,12 @@ def main() -> int:
     model = YOLO(args.weights or "yolo11n-seg.yaml", task="segment")
     if not args.export_only:
         train(model, args, spec)
+    return finish(model, args, spec)
+
+
+def finish(model, args, spec: pathlib.Path) -> int:
+    """Reports `model`'s mask mAP50 (on --data's and --val-data's validation frames) and exports
+    it to --out."""
     report(model, spec, args.imgsz)
     if args.val_data:
         held_out = args.project / "val_data.yaml"

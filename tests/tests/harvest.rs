@@ -14,6 +14,7 @@ use vader_core::harvest::{
     Command, Event, Failure, Gates, HarvestOptions, Harvester, HelpAnswer, Outcome, Perceiver,
     Perception, PerceptionError, Phase, Refusal, SetupError, Stage, Summary, admissible,
 };
+use vader_core::perception::pose::{EstimateSource, ImplausibleFit};
 use vader_core::plant::PlantError;
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_drivers::sim::campaign::{
@@ -778,6 +779,77 @@ fn a_peduncle_hidden_from_the_first_view_is_found_by_a_second_look() {
     assert_eq!(pepper.attempts, 2);
     assert_eq!(pepper.help_requests, 1);
     assert!(blind.parked);
+}
+
+/// Perception whose first `refused` close looks after each scan come back with every fruit fit
+/// refused, as the pose estimator marks a fit whose shape is no pepper's (the centre and
+/// peduncle still usable, the fitted shape dropped); the later ones are the noise model's.
+struct RefusedFits {
+    inner: NoisyPerceiver,
+    fine_looks: usize,
+    refused: usize,
+}
+
+/// Makes the trial's [`RefusedFits`] perceiver, refusing `looks` close looks.
+fn refusing(looks: usize) -> impl Fn(SharedWorld) -> Box<dyn Perceiver> + Copy {
+    move |world| {
+        Box::new(RefusedFits {
+            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
+            fine_looks: 0,
+            refused: looks,
+        })
+    }
+}
+
+impl Perceiver for RefusedFits {
+    fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
+        let mut seen = self.inner.perceive(stage)?;
+        match stage {
+            Stage::Scan => self.fine_looks = 0,
+            Stage::Fine => {
+                self.fine_looks += 1;
+                if self.fine_looks <= self.refused {
+                    for e in &mut seen.estimates {
+                        e.fitted = None;
+                        e.source = EstimateSource::Implausible(ImplausibleFit::Axis(0.09));
+                    }
+                }
+            }
+            Stage::PreCut => {}
+        }
+        Ok(seen)
+    }
+}
+
+#[test]
+fn a_refused_fit_looks_again_and_is_harvested_with_when_no_look_does_better() {
+    let looked_again = run_with(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        refusing(1),
+        |_, _, _| {},
+    );
+    let pepper = &looked_again.peppers[0];
+    assert!(pepper.harvested, "{}", pepper.detail);
+    assert!(pepper.first_attempt(), "{:?}", pepper.attempt_failures);
+    assert_eq!(looked_again.entered(Phase::Look), 1);
+    assert_eq!(looked_again.summary.cycles[0].looks, 2);
+
+    // Every look refused: all of them are made, then the refused estimate is harvested with,
+    // as it was before looking again.
+    let every = run_with(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        refusing(usize::MAX),
+        |_, _, _| {},
+    );
+    let pepper = &every.peppers[0];
+    assert!(pepper.harvested, "{}", pepper.detail);
+    assert!(pepper.first_attempt(), "{:?}", pepper.attempt_failures);
+    let looks = HarvestOptions::default().looks;
+    assert_eq!(every.summary.cycles[0].looks, looks);
+    assert_eq!(every.entered(Phase::Look), looks - 1);
+    assert!(every.parked);
 }
 
 /// Perception whose close looks (from the pre-grasp views) pass through `change`; the scan

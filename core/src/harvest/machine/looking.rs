@@ -12,7 +12,7 @@ use crate::harvest::motion::Move;
 use crate::harvest::perceive::Stage;
 use crate::harvest::phase::Phase;
 use crate::harvest::scan::SurveyViews;
-use crate::perception::pose::PepperEstimate;
+use crate::perception::pose::{EstimateSource, PepperEstimate};
 use crate::robot::Joints;
 
 use super::execution::Unplanned;
@@ -136,8 +136,11 @@ impl Harvester {
     /// The fine estimate, from up to [`HarvestOptions::looks`] looks: the first from where
     /// the arms stand (the pre-grasp views), each later one from the next feasible pre-grasp
     /// views around the stem axis after `next` (higher when the peduncle is what is missing),
-    /// fused with the ones before. When no look saw the peduncle, a fitted fruit is cut on its
-    /// axis only where blind cuts are allowed.
+    /// fused with the ones before. A look whose fruit fit was refused (no pepper's shape, too
+    /// far from the coarse centre, or no fit at all) looks again: another viewpoint is what a
+    /// one-sided view lacks, and the fused views fit with the weaker two-view prior. Its
+    /// estimate is kept for when no later look does better. When no look saw the peduncle, a
+    /// fitted fruit is cut on its axis only where blind cuts are allowed.
     ///
     /// [`HarvestOptions::looks`]: crate::harvest::HarvestOptions::looks
     pub(super) fn look_closely(
@@ -149,6 +152,7 @@ impl Harvester {
         // Every pass looks once and sets it, so this first value is never reported.
         let mut why = (Failure::LostOnCloseLook, String::new());
         let mut fitted = None;
+        let mut refused = None;
         for look in 1..=looks {
             if look > 1 {
                 self.enter(Phase::Look, &format!("look {look} of {looks}: {}", why.1));
@@ -190,12 +194,28 @@ impl Harvester {
                 a.looks += 1;
             }
             match self.look_once(coarse)? {
-                Ok(fine) => return Ok(fine),
-                Err((failure, detail, fit)) => {
+                Looked::Good(fine) => return Ok(fine),
+                Looked::Refused { usable, detail } => {
+                    if look == looks {
+                        return Ok(usable);
+                    }
+                    why = (Failure::EstimateStrayed, detail);
+                    refused = Some(usable);
+                }
+                Looked::Missed(Miss {
+                    failure,
+                    detail,
+                    fitted: fit,
+                }) => {
                     why = (failure, detail);
                     fitted = fit.or(fitted);
                 }
             }
+        }
+        // A look whose fit was refused, when no later one did better: its estimate, as before
+        // looking again (the coarse centre with the peduncle it saw).
+        if let Some(usable) = refused {
+            return Ok(usable);
         }
         // No look saw the peduncle: where the settings allow blind cuts, cut on the fitted
         // axis; else, with the closed loop, aim there only for the cutter's close look, which
@@ -222,20 +242,25 @@ impl Harvester {
 
     /// One look from where the cameras stand: the estimate nearest the coarse one, kept when
     /// inside the workspace and within `max_fine_shift` of it and with its peduncle seen (else
-    /// the coarse estimate, when that saw it). Perception slower than `fine_timeout` keeps the coarse estimate.
-    /// `Ok(Err)` says why the look was not good enough, with the fitted fruit of a look that
-    /// missed only the peduncle.
-    fn look_once(&mut self, coarse: &PepperEstimate) -> Result<Result<PepperEstimate, Miss>, Stop> {
+    /// the coarse estimate, when that saw it); [`Looked::Refused`] when that estimate's fit was
+    /// refused. Perception slower than `fine_timeout` keeps the coarse estimate.
+    fn look_once(&mut self, coarse: &PepperEstimate) -> Result<Looked, Stop> {
         let started = Instant::now();
         let estimates = self.perceive(Stage::Fine)?;
         if started.elapsed() > self.options.fine_timeout {
-            return Ok(Ok(coarse.clone()));
+            return Ok(Looked::Good(coarse.clone()));
         }
         let nearest = estimates.into_iter().min_by(|a, b| {
             let d = |e: &PepperEstimate| (e.centre - coarse.centre).norm();
             d(a).total_cmp(&d(b))
         });
-        let miss = |failure, detail: String| Ok(Err((failure, detail, None)));
+        let miss = |failure, detail: String| {
+            Ok(Looked::Missed(Miss {
+                failure,
+                detail,
+                fitted: None,
+            }))
+        };
         let Some(fine) = nearest else {
             return miss(
                 Failure::LostOnCloseLook,
@@ -258,21 +283,34 @@ impl Harvester {
                 "the fine estimate lies outside the workspace".into(),
             );
         }
-        if fine.cut_point.is_some() {
-            return Ok(Ok(fine));
-        }
+        let refusal = match fine.source {
+            EstimateSource::Fine => None,
+            EstimateSource::Coarse => Some("no fruit fit".to_string()),
+            EstimateSource::CoarseFallback { shift } => Some(format!(
+                "the fit moved the centre {:.0} mm or before the surface",
+                shift * 1e3
+            )),
+            EstimateSource::Implausible(why) => Some(format!("the fit is no pepper's: {why:?}")),
+        };
         // The coarse estimate whole, not its peduncle moved onto the fine fruit: measured on
         // the full campaign, the borrowed cut aimed the cutter's mount into the branch (3
         // collisions in 200 trials, none with the coarse estimate).
-        if coarse.cut_point.is_some() {
-            return Ok(Ok(coarse.clone()));
-        }
-        let fit = fine.fitted.is_some().then_some(fine);
-        Ok(Err((
-            Failure::PeduncleNotFound,
-            "no peduncle in the pre-grasp views".into(),
-            fit,
-        )))
+        let usable = if fine.cut_point.is_some() {
+            fine
+        } else if coarse.cut_point.is_some() {
+            coarse.clone()
+        } else {
+            let fitted = fine.fitted.is_some().then_some(fine);
+            return Ok(Looked::Missed(Miss {
+                failure: Failure::PeduncleNotFound,
+                detail: "no peduncle in the pre-grasp views".into(),
+                fitted,
+            }));
+        };
+        Ok(match refusal {
+            None => Looked::Good(usable),
+            Some(detail) => Looked::Refused { usable, detail },
+        })
     }
 
     /// The cutter's look from its pre-cut pose (where it stands): the cut point nearest the
@@ -359,8 +397,29 @@ const PROVISIONAL_ABOVE: f64 = 0.012;
 /// tilted by a few degrees, which moves a point 5 cm up it by centimetres.
 const UNSEEN_REACH: f64 = 0.04;
 
-/// Why a look was not good enough, and the fitted fruit of one that missed only the peduncle.
-type Miss = (Failure, String, Option<PepperEstimate>);
+/// What one close look gave.
+enum Looked {
+    /// An estimate to harvest with.
+    Good(PepperEstimate),
+    /// An estimate that could be harvested with, but its fruit fit was refused (`detail` says
+    /// why): worth another look.
+    Refused {
+        /// The estimate.
+        usable: PepperEstimate,
+        /// Why the fit was refused.
+        detail: String,
+    },
+    /// Nothing to harvest with.
+    Missed(Miss),
+}
+
+/// Why a look was not good enough.
+struct Miss {
+    failure: Failure,
+    detail: String,
+    /// The fitted fruit of a look that missed only the peduncle.
+    fitted: Option<PepperEstimate>,
+}
 
 /// How much higher a look again goes when the peduncle is what the looks before missed (or no
 /// other view around the stem axis can be reached), m: about where the peduncle leaves the
