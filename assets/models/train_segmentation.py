@@ -157,13 +157,14 @@ def main() -> int:
             return 1
     spec = args.project / "data.yaml"
     spec.parent.mkdir(parents=True, exist_ok=True)
-    # Validation on whole frames whatever is trained on: the crop model's figures stay
-    # comparable with the frame model's (the README's tables).
+    # Validation (which picks the best epoch) on whole frames, unless only crops are trained
+    # on: the crop model is judged where it runs.
+    val = "fine" if layouts == ["fine"] else "full"
     spec.write_text(
         f"# {' and '.join(layouts)} layouts, all three classes\n"
         f"path: {data}\n"
         f"train: [{', '.join(f'{layout}/images/train' for layout in layouts)}]\n"
-        "val: full/images/val\n"
+        f"val: {val}/images/val\n"
         "names:\n  0: pepper\n  1: peduncle\n  2: stem\n"
     )
 
@@ -178,7 +179,8 @@ def main() -> int:
         model = YOLO(str(args.project / "train" / "weights" / "best.pt"), task="segment")
         return finish(model, args, spec)
     if args.from_onnx:
-        frames = sorted((data / "full" / "images" / "train").glob("*.png"))
+        # The batch norms' statistics on the images the model will be trained on.
+        frames = sorted((data / layouts[0] / "images" / "train").glob("*.png"))
         random.Random(0).shuffle(frames)
         args.weights = str(args.project / "warm_start.pt")
         warm_start(args.from_onnx, "yolo11n-seg.yaml", 3, frames[:64], args.imgsz, pathlib.Path(args.weights))

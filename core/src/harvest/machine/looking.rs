@@ -136,10 +136,9 @@ impl Harvester {
     /// The fine estimate, from up to [`HarvestOptions::looks`] looks: the first from where
     /// the arms stand (the pre-grasp views), each later one from the next feasible pre-grasp
     /// views around the stem axis after `next` (higher when the peduncle is what is missing),
-    /// fused with the ones before. A look whose fruit fit was refused (no pepper's shape, too
-    /// far from the coarse centre, or no fit at all) looks again: another viewpoint is what a
-    /// one-sided view lacks, and the fused views fit with the weaker two-view prior. Its
-    /// estimate is kept for when no later look does better. When no look saw the peduncle, a
+    /// fused with the ones before. A look whose fruit fit was refused as no pepper's shape
+    /// looks again: another viewpoint is what a one-sided view lacks, and the fused views fit
+    /// with the weaker two-view prior. Its estimate is kept for when no later look does better. When no look saw the peduncle, a
     /// fitted fruit is cut on its axis only where blind cuts are allowed.
     ///
     /// [`HarvestOptions::looks`]: crate::harvest::HarvestOptions::looks
@@ -243,7 +242,7 @@ impl Harvester {
     /// One look from where the cameras stand: the estimate nearest the coarse one, kept when
     /// inside the workspace and within `max_fine_shift` of it and with its peduncle seen (else
     /// the coarse estimate, when that saw it); [`Looked::Refused`] when that estimate's fit was
-    /// refused. Perception slower than `fine_timeout` keeps the coarse estimate.
+    /// refused as no pepper's shape. Perception slower than `fine_timeout` keeps the coarse estimate.
     fn look_once(&mut self, coarse: &PepperEstimate) -> Result<Looked, Stop> {
         let started = Instant::now();
         let estimates = self.perceive(Stage::Fine)?;
@@ -283,14 +282,12 @@ impl Harvester {
                 "the fine estimate lies outside the workspace".into(),
             );
         }
+        // Only a shape no pepper has: looking again on every fallback to the coarse centre
+        // (a fit moved too far, or none) looked again on 2 in 10 peppers and lost 3 of 100
+        // single-pepper trials to the extra moves, winning none.
         let refusal = match fine.source {
-            EstimateSource::Fine => None,
-            EstimateSource::Coarse => Some("no fruit fit".to_string()),
-            EstimateSource::CoarseFallback { shift } => Some(format!(
-                "the fit moved the centre {:.0} mm or before the surface",
-                shift * 1e3
-            )),
             EstimateSource::Implausible(why) => Some(format!("the fit is no pepper's: {why:?}")),
+            _ => None,
         };
         // The coarse estimate whole, not its peduncle moved onto the fine fruit: measured on
         // the full campaign, the borrowed cut aimed the cutter's mount into the branch (3
