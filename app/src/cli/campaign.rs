@@ -635,6 +635,19 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
             m.percent(m.elsewhere)
         )?;
     }
+    let r = &s.rods;
+    if r.assumed.rods + r.bridged.rods > 0 {
+        writeln!(
+            out,
+            "Rods at peduncle tops against the true plant: {:.1} % of the bridged rods' length lies              on a true stem or branch ({} of {} rods mostly off it), {:.1} % of the assumed rods'              ({} of {} mostly off it).",
+            r.bridged.percent_on(),
+            r.bridged.off,
+            r.bridged.rods,
+            r.assumed.percent_on(),
+            r.assumed.off,
+            r.assumed.rods
+        )?;
+    }
     writeln!(
         out,
         "\nCycle times are simulated seconds at the rig's speeds (straight tool moves at {scaling} of the joint speed limit, as the VADER team ran them) plus perception and planning in wall-clock seconds on this machine, averaged over the harvested peppers (all of a pepper's attempts together)."

@@ -2,7 +2,9 @@
 //! ([`Event::Plant`]) is set against the simulator's scene and counted as on a stem or branch
 //! (what the map is for), on a fruit or a peduncle (the peppers themselves, which the keep-out
 //! zones must let through), on a leaf (soft foliage the segmenter took for stem) or on none
-//! of them (depth noise, flying pixels, the robot).
+//! of them (depth noise, flying pixels, the robot). The rods the harvester puts at peduncle
+//! tops ([`Event::Branches`]: assumed, and bridged to the map) are measured the same way: how
+//! much of each lies on the true stems and branches ([`RodTally`]).
 //!
 //! A measuring aid, like [`super::audit`]: it reads the simulator's truth, which the harvester
 //! never does.
@@ -11,7 +13,7 @@ use nalgebra::{Point3, Vector3};
 use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::Segment;
 use serde::{Deserialize, Serialize};
-use vader_core::harvest::Event;
+use vader_core::harvest::{Event, PlantObstacle};
 
 use vader_core::scene::Scene;
 
@@ -71,6 +73,86 @@ impl CellTally {
     /// `part`'s share of the cells, %.
     pub fn percent(&self, part: usize) -> f64 {
         100.0 * part as f64 / self.cells.max(1) as f64
+    }
+}
+
+/// Samples taken along each rod, ends included.
+const ROD_SAMPLES: usize = 11;
+/// A rod's sample lies on the true plant within this much beyond both radii, m.
+const ROD_SLACK: f64 = 0.005;
+
+/// One kind of rod, counted over every published set of them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RodCount {
+    /// Rods counted.
+    pub rods: usize,
+    /// Of those, rods lying on the true plant for less than half their length: what the
+    /// harvester plans around that is not there.
+    pub off: usize,
+    /// Samples along the rods ([`ROD_SAMPLES`] a rod).
+    pub samples: usize,
+    /// Of those, samples on the true plant.
+    pub on: usize,
+}
+
+impl RodCount {
+    fn add(&mut self, other: &RodCount) {
+        self.rods += other.rods;
+        self.off += other.off;
+        self.samples += other.samples;
+        self.on += other.on;
+    }
+
+    fn observe(&mut self, rods: &[PlantObstacle], scene: &Scene) {
+        let plant = scene.rigid_plant();
+        for rod in rods {
+            let on = (0..ROD_SAMPLES)
+                .filter(|&i| {
+                    let t = i as f64 / (ROD_SAMPLES - 1) as f64;
+                    let p = rod.from + (rod.to - rod.from) * t;
+                    plant.iter().any(|o| {
+                        segment_distance(&p, &o.from, &o.to) <= o.radius + rod.radius + ROD_SLACK
+                    })
+                })
+                .count();
+            self.rods += 1;
+            self.samples += ROD_SAMPLES;
+            self.on += on;
+            self.off += (2 * on < ROD_SAMPLES) as usize;
+        }
+    }
+
+    /// The share of the rods' length on the true plant, %.
+    pub fn percent_on(&self) -> f64 {
+        100.0 * self.on as f64 / self.samples.max(1) as f64
+    }
+}
+
+/// The rods at peduncle tops against the true plant.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RodTally {
+    /// Rods assumed where nothing showed the branch (`perceive::assumed_branch`).
+    pub assumed: RodCount,
+    /// Rods bridged from a peduncle top to the map (`harvest::plant::bridged_branch`).
+    pub bridged: RodCount,
+}
+
+impl RodTally {
+    /// Both tallies together.
+    pub fn add(&mut self, other: &RodTally) {
+        self.assumed.add(&other.assumed);
+        self.bridged.add(&other.bridged);
+    }
+
+    /// Counts `event`'s rods when it is a published set of them in `scene`.
+    pub fn observe(&mut self, event: &Event, scene: &Scene) {
+        if let Event::Branches {
+            assumed, bridged, ..
+        } = event
+        {
+            self.assumed.observe(assumed, scene);
+            self.bridged.observe(bridged, scene);
+        }
     }
 }
 
@@ -178,5 +260,38 @@ mod tests {
             &scene,
         );
         assert_eq!(tally.maps, 1);
+    }
+
+    #[test]
+    fn rods_are_measured_by_how_much_of_them_lies_on_the_true_plant() {
+        let scene = Scene::generate(&SceneConfig::default(), 3).unwrap();
+        let branch = &scene.branches[0];
+        let (from, to) = (Point3::from(branch.from), Point3::from(branch.to));
+        let rod = |from: Point3<f64>, to: Point3<f64>| PlantObstacle {
+            from,
+            to,
+            radius: 0.007,
+        };
+        // Along the true branch; from its end out into the aisle (-x, where no plant is);
+        // half on it and half off.
+        let aisle = to - Vector3::x() * 0.1;
+        let along = rod(to, from);
+        let astray = rod(to - Vector3::x() * 0.03, aisle);
+        let mut tally = RodTally::default();
+        tally.observe(
+            &Event::Branches {
+                at: 0.0,
+                assumed: vec![along],
+                bridged: vec![along, astray],
+            },
+            &scene,
+        );
+        assert_eq!((tally.assumed.rods, tally.assumed.off), (1, 0));
+        assert!((tally.assumed.percent_on() - 100.0).abs() < 1e-9);
+        assert_eq!((tally.bridged.rods, tally.bridged.off), (2, 1), "{tally:?}");
+        assert!(
+            (40.0..60.0).contains(&tally.bridged.percent_on()),
+            "{tally:?}"
+        );
     }
 }

@@ -13,7 +13,7 @@ pub mod truth;
 
 pub use audit::{CandidateAudit, CandidateTally};
 pub use hil_trial::ServeError;
-pub use map_truth::CellTally;
+pub use map_truth::{CellTally, RodCount, RodTally};
 pub use noise::{NoiseModel, NoisyPerceiver};
 pub use run::{CampaignError, run_campaign, trial_seed};
 pub use summary::{CampaignSummary, FailureCount, summarise, wilson_interval};

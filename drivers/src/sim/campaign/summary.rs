@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use vader_core::harvest::{Failure, PhaseTimes};
 
 use super::audit::CandidateTally;
-use super::map_truth::CellTally;
+use super::map_truth::{CellTally, RodTally};
 use super::trial::TrialRecord;
 
 /// How often one failure happened.
@@ -120,6 +120,9 @@ pub struct CampaignSummary {
     /// Full perception: what the perceived plant's cells lay on, over every look.
     #[serde(default)]
     pub cells: CellTally,
+    /// Full perception: how much of the rods at peduncle tops lay on the true plant.
+    #[serde(default)]
+    pub rods: RodTally,
 }
 
 /// The Wilson score interval of `successes` out of `n` at the 95 % level.
@@ -208,6 +211,10 @@ pub fn summarise(records: &[TrialRecord]) -> CampaignSummary {
             all.add(&r.cells);
             all
         }),
+        rods: records.iter().fold(RodTally::default(), |mut all, r| {
+            all.add(&r.rods);
+            all
+        }),
     }
 }
 
@@ -258,6 +265,7 @@ mod tests {
             reason: String::new(),
             candidates: CandidateTally::default(),
             cells: CellTally::default(),
+            rods: RodTally::default(),
         };
         let s = summarise(&[record]);
         let counted = |counts: &[FailureCount]| -> Vec<(Failure, usize)> {

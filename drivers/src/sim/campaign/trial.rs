@@ -20,7 +20,7 @@ use vader_core::robot::Rig;
 
 use super::audit::{CandidateAudit, CandidateTally};
 use super::hil_trial;
-use super::map_truth::CellTally;
+use super::map_truth::{CellTally, RodTally};
 use super::noise::{NoiseModel, NoisyPerceiver};
 use super::truth::{Oracles, TrueDepth, TruePlant, TruePose, TruthMasks, WithoutTruth};
 use crate::onnx::{LoadError, load_models};
@@ -255,6 +255,9 @@ pub struct TrialRecord {
     /// Full perception: what the perceived plant's cells lie on ([`super::map_truth`]).
     #[serde(default)]
     pub cells: CellTally,
+    /// Full perception: how much of the rods at peduncle tops lies on the true plant.
+    #[serde(default)]
+    pub rods: RodTally,
 }
 
 impl TrialRecord {
@@ -308,6 +311,7 @@ pub fn run_scene(
     let audit = Arc::new(Mutex::new(Audit {
         candidates: CandidateAudit::new(setup.rig.clone(), setup.harvest.grasp, setup.harvest.ik),
         cells: CellTally::default(),
+        rods: RodTally::default(),
     }));
     let publish = audited(
         publisher(&world),
@@ -398,6 +402,7 @@ pub fn run_scene(
         reason: summary.reason.clone(),
         candidates: audited.candidates.tally(),
         cells: audited.cells,
+        rods: audited.rods,
     };
     Ok((record, summary))
 }
@@ -467,6 +472,7 @@ fn on_world_clock(summary: &Summary, offset: f64) -> Summary {
 struct Audit {
     candidates: CandidateAudit,
     cells: CellTally,
+    rods: RodTally,
 }
 
 /// `publish`, with every candidate check and every published map shown to `audit` first (when
@@ -480,13 +486,17 @@ fn audited(
         return publish;
     };
     Box::new(move |event| {
-        if matches!(event, Event::Candidates { .. } | Event::Plant { .. }) {
+        if matches!(
+            event,
+            Event::Candidates { .. } | Event::Plant { .. } | Event::Branches { .. }
+        ) {
             let world = world.lock().unwrap_or_else(|p| p.into_inner());
             let mut audit = audit.lock().unwrap_or_else(|p| p.into_inner());
             audit
                 .candidates
                 .observe(event, &world.scene().rigid_plant());
             audit.cells.observe(event, world.scene());
+            audit.rods.observe(event, world.scene());
         }
         publish(event)
     })
