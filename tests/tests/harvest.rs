@@ -823,9 +823,13 @@ impl Perceiver for RefusedFits {
 
 #[test]
 fn a_refused_fit_looks_again_and_is_harvested_with_when_no_look_does_better() {
+    let look_again = HarvestOptions {
+        look_again_on_refused_fit: true,
+        ..HarvestOptions::default()
+    };
     let looked_again = run_with(
         easy_scene(1, 1),
-        HarvestOptions::default(),
+        look_again.clone(),
         refusing(1),
         |_, _, _| {},
     );
@@ -839,17 +843,31 @@ fn a_refused_fit_looks_again_and_is_harvested_with_when_no_look_does_better() {
     // as it was before looking again.
     let every = run_with(
         easy_scene(1, 1),
-        HarvestOptions::default(),
+        look_again.clone(),
         refusing(usize::MAX),
         |_, _, _| {},
     );
     let pepper = &every.peppers[0];
     assert!(pepper.harvested, "{}", pepper.detail);
     assert!(pepper.first_attempt(), "{:?}", pepper.attempt_failures);
-    let looks = HarvestOptions::default().looks;
-    assert_eq!(every.summary.cycles[0].looks, looks);
-    assert_eq!(every.entered(Phase::Look), looks - 1);
+    assert_eq!(every.summary.cycles[0].looks, look_again.looks);
+    assert_eq!(every.entered(Phase::Look), look_again.looks - 1);
     assert!(every.parked);
+
+    // By default the refused look's estimate is harvested with at once.
+    let at_once = run_with(
+        easy_scene(1, 1),
+        HarvestOptions::default(),
+        refusing(1),
+        |_, _, _| {},
+    );
+    assert!(
+        at_once.peppers[0].harvested,
+        "{}",
+        at_once.peppers[0].detail
+    );
+    assert_eq!(at_once.summary.cycles[0].looks, 1);
+    assert_eq!(at_once.entered(Phase::Look), 0);
 }
 
 /// Perception whose close looks (from the pre-grasp views) pass through `change`; the scan

@@ -105,6 +105,13 @@ pub struct HarvestOptions {
     /// the stem axis (higher when the peduncle is what is missing) and is fused with the ones
     /// before.
     pub looks: usize,
+    /// Whether a close look whose fruit fit was refused as no pepper's shape
+    /// (`EstimateSource::Implausible`) counts as not good enough, so that the next look is
+    /// made (its estimate, the coarse centre, is kept for when none does better). Off by
+    /// default: measured on 100 single-pepper full-perception trials (seed 40), it looked
+    /// again on 23 in 100 peppers and harvested 80 % against 83 % without, the extra moves
+    /// leaving the arms where no close candidate solved, one first attempt won.
+    pub look_again_on_refused_fit: bool,
     /// Whether the cutter's palm camera looks at the peduncle again from its pre-cut pose
     /// (the start of its straight line in) and the cut is aimed at what it sees.
     pub closed_loop_cut: bool,
@@ -174,6 +181,7 @@ impl Default for HarvestOptions {
             drive_timeout: 30.0,
             blind_cut_height: None,
             looks: 3,
+            look_again_on_refused_fit: false,
             closed_loop_cut: true,
             max_cut_correction: 0.03,
             retries: 1,

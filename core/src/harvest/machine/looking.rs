@@ -136,9 +136,12 @@ impl Harvester {
     /// The fine estimate, from up to [`HarvestOptions::looks`] looks: the first from where
     /// the arms stand (the pre-grasp views), each later one from the next feasible pre-grasp
     /// views around the stem axis after `next` (higher when the peduncle is what is missing),
-    /// fused with the ones before. A look whose fruit fit was refused as no pepper's shape
-    /// looks again: another viewpoint is what a one-sided view lacks, and the fused views fit
-    /// with the weaker two-view prior. Its estimate is kept for when no later look does better. When no look saw the peduncle, a
+    /// fused with the ones before. With [`HarvestOptions::look_again_on_refused_fit`], a look
+    /// whose fruit fit was refused as no pepper's shape looks again: another viewpoint is what
+    /// a one-sided view lacks, and the fused views fit with the weaker two-view prior. Its
+    /// estimate is kept for when no later look does better.
+    ///
+    /// [`HarvestOptions::look_again_on_refused_fit`]: crate::harvest::HarvestOptions::look_again_on_refused_fit When no look saw the peduncle, a
     /// fitted fruit is cut on its axis only where blind cuts are allowed.
     ///
     /// [`HarvestOptions::looks`]: crate::harvest::HarvestOptions::looks
@@ -282,11 +285,12 @@ impl Harvester {
                 "the fine estimate lies outside the workspace".into(),
             );
         }
-        // Only a shape no pepper has: looking again on every fallback to the coarse centre
-        // (a fit moved too far, or none) looked again on 2 in 10 peppers and lost 3 of 100
-        // single-pepper trials to the extra moves, winning none.
+        // Only a shape no pepper has: the other fallbacks to the coarse centre (a fit moved
+        // too far, or none) are what another view of the same fruit gives again.
         let refusal = match fine.source {
-            EstimateSource::Implausible(why) => Some(format!("the fit is no pepper's: {why:?}")),
+            EstimateSource::Implausible(why) if self.options.look_again_on_refused_fit => {
+                Some(format!("the fit is no pepper's: {why:?}"))
+            }
             _ => None,
         };
         // The coarse estimate whole, not its peduncle moved onto the fine fruit: measured on
