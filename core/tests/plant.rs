@@ -125,6 +125,34 @@ fn a_stem_seen_enters_where_it_stands_and_as_thick_as_assumed() {
 }
 
 #[test]
+fn a_leaf_behind_a_stem_adds_nothing_where_the_mask_spills_onto_it() {
+    // A side shoot's 6 columns (11 mm) at 0.4 m, a leaf 5 cm behind it filling the rest of the
+    // view, and a mask running 4 px past the shoot's edges each side, as a segmenter's masks
+    // do: the depth-edge test and the erosion take the first two, and 1.5 cm of mask is still
+    // narrower than any leaf.
+    const SHOOT: std::ops::Range<u32> = 209..215;
+    let f = frame(pose_at(Point3::origin()), SHOOT, 0.4, 0.45);
+    let spilled = column_mask(SHOOT.start - 4..SHOOT.end + 4);
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    let update = map
+        .integrate(&[view(&f, &[&spilled])], 1.0, nowhere)
+        .unwrap();
+    assert!(update.added > 0, "the stem enters: {update:?}");
+    let deepest = map.centres().map(|c| c.x).fold(f64::MIN, f64::max);
+    assert!(
+        deepest < 0.42,
+        "a cell {deepest} m away, on the leaf behind"
+    );
+    // The shoot itself is all there: as many cells as the mask on the shoot alone gives.
+    let mut exact = PlantMap::new(PlantOptions::default()).unwrap();
+    let mask = column_mask(SHOOT);
+    exact
+        .integrate(&[view(&f, &[&mask])], 1.0, nowhere)
+        .unwrap();
+    assert_eq!(map.len(), exact.len());
+}
+
+#[test]
 fn the_robot_never_enters() {
     let mut map = PlantMap::new(PlantOptions::default()).unwrap();
     let f = frame(pose_at(Point3::origin()), STEM, 0.4, 1.5);

@@ -639,7 +639,8 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
     if r.assumed.rods + r.bridged.rods > 0 {
         writeln!(
             out,
-            "Rods at peduncle tops against the true plant: {:.1} % of the bridged rods' length lies              on a true stem or branch ({} of {} rods mostly off it), {:.1} % of the assumed rods'              ({} of {} mostly off it).",
+            "Rods at peduncle tops against the true plant: {:.1} % of the bridged rods' length lies on a true stem or branch ({} of {} rods mostly off it), \
+             {:.1} % of the assumed rods' ({} of {} mostly off it).",
             r.bridged.percent_on(),
             r.bridged.off,
             r.bridged.rods,

@@ -3,6 +3,7 @@
 
 use nalgebra::Point3;
 
+use super::front::front_part;
 use super::thin::thin_part;
 use super::{PlantError, PlantOptions, StemView};
 use crate::hal::RgbdFrame;
@@ -54,7 +55,8 @@ fn depth(frame: &RgbdFrame, x: i64, y: i64) -> Option<f64> {
 }
 
 /// Calls `point` with every platform-frame point a view's stem pixels give: the masks without
-/// their regions too wide for a stem, eroded,
+/// their regions too wide for a stem and without what they spill onto behind the stem
+/// ([`front_part`]), eroded,
 /// pixels without depth, beyond `max_range` or on a depth edge dropped, and each surface point
 /// repeated behind itself along the ray, a cell at a time, for the stem's assumed thickness.
 /// Returns the number of pixels used.
@@ -69,7 +71,13 @@ pub(super) fn stem_points(
     let mut used = 0;
     for mask in view.masks {
         let thin = thin_part(mask, frame, options.max_stem_width);
-        let eroded = erode(&thin, options.erosion_px);
+        let front = front_part(
+            &thin,
+            frame,
+            options.max_stem_width / 2.0,
+            options.edge_jump,
+        );
+        let eroded = erode(&front, options.erosion_px);
         for (x, y) in eroded.pixels() {
             let (xi, yi) = (x as i64, y as i64);
             let Some(z) = depth(frame, xi, yi) else {

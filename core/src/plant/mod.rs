@@ -14,7 +14,8 @@
 //! 1. *clears* every cell a camera of this look sees through: its whole footprint in the image
 //!    reads depth beyond the cell (a leaf that moved, a fruit that was cut, a false stem);
 //! 2. *adds* the stem pixels: masks without their regions too wide for a stem (foliage the
-//!    segmenter took for stem, [`thin`]), eroded, back-projected through depth (pixels on a depth edge
+//!    segmenter took for stem, [`thin`]) and without the pixels they spill onto behind the
+//!    stem (a leaf or plant beyond its edge, [`front`]), eroded, back-projected through depth (pixels on a depth edge
 //!    are flying pixels and dropped), each hit extended behind the surface by the stem's assumed
 //!    thickness; a new cell needs a few pixels, an old one is refreshed by any;
 //! 3. *filters the robot out*: no cell whose centre lies on the arms, tools, platform or bin at
@@ -25,6 +26,7 @@
 //! [`PlantMap::obstacles`] leaves out every cell inside the caller's keep-out zones (the target's
 //! own fruit and peduncle, which the tools must reach).
 
+mod front;
 mod look;
 mod shapes;
 mod thin;
@@ -63,7 +65,8 @@ pub struct PlantOptions {
     /// m (stems are at most 2.4 cm thick, a leaf seen face-on 3 cm or more wide).
     pub max_stem_width: f64,
     /// A pixel whose depth differs from a neighbour's by more than this sits on a depth edge and
-    /// is dropped, m.
+    /// is dropped, m; so is a mask pixel reading this much beyond the nearest depth its mask
+    /// reads within half `max_stem_width` of it (it sees past the stem's edge).
     pub edge_jump: f64,
     /// Stem pixels farther than this from the camera are ignored, m (depth noise grows with
     /// range, and nothing that far is in the arms' way).
