@@ -14,7 +14,7 @@ use vader_core::harvest::{
     Command, Event, Failure, Gates, HarvestOptions, Harvester, HelpAnswer, Outcome, Perceiver,
     Perception, PerceptionError, Phase, Refusal, SetupError, Stage, Summary, admissible,
 };
-use vader_core::perception::pose::{EstimateSource, ImplausibleFit};
+use vader_core::perception::pose::{EstimateSource, ImplausibleFit, PepperEstimate};
 use vader_core::plant::PlantError;
 use vader_core::robot::rig::WorkspaceConfig;
 use vader_drivers::sim::campaign::{
@@ -704,48 +704,63 @@ fn a_harvester_refuses_devices_that_do_not_match_its_rig() {
     );
 }
 
-/// Perception that misses every peduncle in the scan and in the first `hidden_looks` close
-/// looks after each scan (as if a leaf hid it from the pre-grasp views), and sees it from
-/// anywhere else.
-struct HiddenFromTheFirstView {
+/// Perception that passes every estimate of the first `looks` close looks after each scan
+/// (and of the scan itself, with `scan`) through `change`; the later ones are the noise
+/// model's.
+struct FirstCloseLooks {
     inner: NoisyPerceiver,
     fine_looks: usize,
-    hidden_looks: usize,
+    looks: usize,
+    scan: bool,
+    change: fn(&mut PepperEstimate),
 }
 
-/// Makes the trial's [`HiddenFromTheFirstView`] perceiver, hiding `looks` close looks.
-fn hidden_from(looks: usize) -> impl Fn(SharedWorld) -> Box<dyn Perceiver> + Copy {
+/// Makes the trial's [`FirstCloseLooks`] perceiver.
+fn first_close_looks(
+    looks: usize,
+    scan: bool,
+    change: fn(&mut PepperEstimate),
+) -> impl Fn(SharedWorld) -> Box<dyn Perceiver> + Copy {
     move |world| {
-        Box::new(HiddenFromTheFirstView {
+        Box::new(FirstCloseLooks {
             inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
             fine_looks: 0,
-            hidden_looks: looks,
+            looks,
+            scan,
+            change,
         })
     }
 }
 
-impl Perceiver for HiddenFromTheFirstView {
+impl Perceiver for FirstCloseLooks {
     fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
         let mut seen = self.inner.perceive(stage)?;
-        let hidden = match stage {
+        let changed = match stage {
             Stage::Scan => {
                 self.fine_looks = 0;
-                true
+                self.scan
             }
             Stage::Fine => {
                 self.fine_looks += 1;
-                self.fine_looks <= self.hidden_looks
+                self.fine_looks <= self.looks
             }
             Stage::PreCut => false,
         };
-        if hidden {
-            for e in &mut seen.estimates {
-                e.cut_point = None;
-                e.peduncle_top = None;
-            }
+        if changed {
+            seen.estimates.iter_mut().for_each(self.change);
         }
         Ok(seen)
     }
+}
+
+/// Perception that misses every peduncle in the scan and in the first `looks` close looks
+/// after each scan (as if a leaf hid it from the pre-grasp views), and sees it from anywhere
+/// else.
+fn hidden_from(looks: usize) -> impl Fn(SharedWorld) -> Box<dyn Perceiver> + Copy {
+    first_close_looks(looks, true, |e| {
+        e.cut_point = None;
+        e.peduncle_top = None;
+    })
 }
 
 #[test]
@@ -781,44 +796,14 @@ fn a_peduncle_hidden_from_the_first_view_is_found_by_a_second_look() {
     assert!(blind.parked);
 }
 
-/// Perception whose first `refused` close looks after each scan come back with every fruit fit
+/// Perception whose first `looks` close looks after each scan come back with every fruit fit
 /// refused, as the pose estimator marks a fit whose shape is no pepper's (the centre and
-/// peduncle still usable, the fitted shape dropped); the later ones are the noise model's.
-struct RefusedFits {
-    inner: NoisyPerceiver,
-    fine_looks: usize,
-    refused: usize,
-}
-
-/// Makes the trial's [`RefusedFits`] perceiver, refusing `looks` close looks.
+/// peduncle still usable, the fitted shape dropped).
 fn refusing(looks: usize) -> impl Fn(SharedWorld) -> Box<dyn Perceiver> + Copy {
-    move |world| {
-        Box::new(RefusedFits {
-            inner: NoisyPerceiver::new(world, NoiseModel::default(), 7),
-            fine_looks: 0,
-            refused: looks,
-        })
-    }
-}
-
-impl Perceiver for RefusedFits {
-    fn perceive(&mut self, stage: Stage) -> Result<Perception, PerceptionError> {
-        let mut seen = self.inner.perceive(stage)?;
-        match stage {
-            Stage::Scan => self.fine_looks = 0,
-            Stage::Fine => {
-                self.fine_looks += 1;
-                if self.fine_looks <= self.refused {
-                    for e in &mut seen.estimates {
-                        e.fitted = None;
-                        e.source = EstimateSource::Implausible(ImplausibleFit::Axis(0.09));
-                    }
-                }
-            }
-            Stage::PreCut => {}
-        }
-        Ok(seen)
-    }
+    first_close_looks(looks, false, |e| {
+        e.fitted = None;
+        e.source = EstimateSource::Implausible(ImplausibleFit::Axis(0.09));
+    })
 }
 
 #[test]
