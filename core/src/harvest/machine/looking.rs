@@ -139,11 +139,10 @@ impl Harvester {
     /// fused with the ones before. With [`HarvestOptions::look_again_on_refused_fit`], a look
     /// whose fruit fit was refused as no pepper's shape looks again: another viewpoint is what
     /// a one-sided view lacks, and the fused views fit with the weaker two-view prior. Its
-    /// estimate is kept for when no later look does better.
-    ///
-    /// [`HarvestOptions::look_again_on_refused_fit`]: crate::harvest::HarvestOptions::look_again_on_refused_fit When no look saw the peduncle, a
+    /// estimate is kept for when no later look does better. When no look saw the peduncle, a
     /// fitted fruit is cut on its axis only where blind cuts are allowed.
     ///
+    /// [`HarvestOptions::look_again_on_refused_fit`]: crate::harvest::HarvestOptions::look_again_on_refused_fit
     /// [`HarvestOptions::looks`]: crate::harvest::HarvestOptions::looks
     pub(super) fn look_closely(
         &mut self,
@@ -198,9 +197,6 @@ impl Harvester {
             match self.look_once(coarse)? {
                 Looked::Good(fine) => return Ok(fine),
                 Looked::Refused { usable, detail } => {
-                    if look == looks {
-                        return Ok(usable);
-                    }
                     why = (Failure::EstimateStrayed, detail);
                     refused = Some(usable);
                 }
