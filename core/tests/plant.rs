@@ -153,6 +153,48 @@ fn a_leaf_behind_a_stem_adds_nothing_where_the_mask_spills_onto_it() {
 }
 
 #[test]
+fn a_branch_joining_its_stem_further_back_keeps_its_cells_at_the_junction() {
+    // A stem at 0.4 m and, in the same mask, a side branch (6 rows, 1.2 cm) running off its
+    // right edge 2.5 cm further back, both before a wall at 0.6 m: the branch's pixels next to
+    // the stem read more than `edge_jump` beyond the stem's, as a spill would, but what lies
+    // past the branch's edges is the wall, not the branch, so none of them is dropped.
+    const BRANCH_ROWS: std::ops::Range<u32> = 117..123;
+    let branch_columns = STEM.end..STEM.end + 60;
+    let mut f = frame(pose_at(Point3::origin()), STEM, 0.4, 0.6);
+    for y in BRANCH_ROWS {
+        for x in branch_columns.clone() {
+            f.depth[(y * WIDTH + x) as usize] = (0.425 / DEPTH_SCALE) as u16;
+        }
+    }
+    let mut stem_and_branch = column_mask(STEM.start..branch_columns.end);
+    let mut branch = stem_and_branch.clone();
+    for (i, bit) in stem_and_branch.data.iter_mut().enumerate() {
+        let (x, y) = (
+            STEM.start + i as u32 % (branch_columns.end - STEM.start),
+            i as u32 / (branch_columns.end - STEM.start),
+        );
+        *bit = (STEM.contains(&x) || BRANCH_ROWS.contains(&y)) as u8;
+        branch.data[i] = (!STEM.contains(&x) && BRANCH_ROWS.contains(&y)) as u8;
+    }
+    let mut joined = PlantMap::new(PlantOptions::default()).unwrap();
+    joined
+        .integrate(&[view(&f, &[&stem_and_branch])], 1.0, nowhere)
+        .unwrap();
+    let mut alone = PlantMap::new(PlantOptions::default()).unwrap();
+    alone
+        .integrate(&[view(&f, &[&branch])], 1.0, nowhere)
+        .unwrap();
+    let branch_cells: Vec<_> = alone.centres().collect();
+    assert!(branch_cells.len() > 5, "{branch_cells:?}");
+    for cell in branch_cells {
+        assert!(
+            joined.centres().any(|c| (c - cell).norm() < 1e-6),
+            "the branch's cell at {cell} is missing where it joins its stem"
+        );
+    }
+}
+
+#[test]
 fn the_robot_never_enters() {
     let mut map = PlantMap::new(PlantOptions::default()).unwrap();
     let f = frame(pose_at(Point3::origin()), STEM, 0.4, 1.5);
