@@ -195,6 +195,59 @@ fn a_branch_joining_its_stem_further_back_keeps_its_cells_at_the_junction() {
 }
 
 #[test]
+fn a_strip_painted_on_a_leaf_adds_nothing_and_a_stem_just_in_front_of_it_enters() {
+    // A leaf filling the view 0.45 m away and a stem mask over a strip of it (a midrib the
+    // segmenter took for stem): the leaf runs on at the same depth on both sides of the strip.
+    let painted = frame(pose_at(Point3::origin()), STEM, 0.45, 0.45);
+    let mask = column_mask(STEM);
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    let update = map
+        .integrate(&[view(&painted, &[&mask])], 1.0, nowhere)
+        .unwrap();
+    assert_eq!(map.len(), 0, "cells on the leaf: {update:?}");
+    // A real stem 1 cm in front of the same leaf stands free of it and enters whole, as it does
+    // without the test.
+    let standing = frame(pose_at(Point3::origin()), STEM, 0.44, 0.45);
+    let mut kept = PlantMap::new(PlantOptions::default()).unwrap();
+    kept.integrate(&[view(&standing, &[&mask])], 1.0, nowhere)
+        .unwrap();
+    let mut untested = PlantMap::new(PlantOptions {
+        painted_within: 0.0,
+        ..PlantOptions::default()
+    })
+    .unwrap();
+    untested
+        .integrate(&[view(&standing, &[&mask])], 1.0, nowhere)
+        .unwrap();
+    assert!(kept.len() > 20, "the stem is in the map: {}", kept.len());
+    assert_eq!(kept.len(), untested.len());
+    // With the D405's noise at that range (4 mm), the strip still adds next to nothing.
+    let mut noisy = painted.clone();
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    for d in noisy.depth.iter_mut() {
+        // Four uniforms summed: near-normal, zero mean, standard deviation 4 mm.
+        let sum: f64 = (0..4)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .sum();
+        *d = ((*d as f64 * DEPTH_SCALE + sum * 0.004 * 3f64.sqrt()) / DEPTH_SCALE) as u16;
+    }
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    map.integrate(&[view(&noisy, &[&mask])], 1.0, nowhere)
+        .unwrap();
+    assert!(
+        map.len() * 10 < kept.len(),
+        "{} cells on the noisy leaf, {} on the stem",
+        map.len(),
+        kept.len()
+    );
+}
+
+#[test]
 fn the_robot_never_enters() {
     let mut map = PlantMap::new(PlantOptions::default()).unwrap();
     let f = frame(pose_at(Point3::origin()), STEM, 0.4, 1.5);

@@ -4,6 +4,7 @@
 use nalgebra::Point3;
 
 use super::front::front_part;
+use super::painted::standing_part;
 use super::thin::thin_part;
 use super::{PlantError, PlantOptions, StemView};
 use crate::hal::RgbdFrame;
@@ -56,7 +57,7 @@ fn depth(frame: &RgbdFrame, x: i64, y: i64) -> Option<f64> {
 
 /// Calls `point` with every platform-frame point a view's stem pixels give: the masks without
 /// their regions too wide for a stem and without what they spill onto behind the stem
-/// ([`front_part`]), eroded,
+/// ([`front_part`]) and without the strips painted on a surface ([`standing_part`]), eroded,
 /// pixels without depth, beyond `max_range` or on a depth edge dropped, and each surface point
 /// repeated behind itself along the ray, a cell at a time, for the stem's assumed thickness.
 /// Returns the number of pixels used.
@@ -77,7 +78,17 @@ pub(super) fn stem_points(
             options.max_stem_width / 2.0,
             options.edge_jump,
         );
-        let eroded = erode(&front, options.erosion_px);
+        let standing = if options.painted_within > 0.0 {
+            standing_part(
+                &front,
+                frame,
+                options.max_stem_width,
+                options.painted_within,
+            )
+        } else {
+            front
+        };
+        let eroded = erode(&standing, options.erosion_px);
         for (x, y) in eroded.pixels() {
             let (xi, yi) = (x as i64, y as i64);
             let Some(z) = depth(frame, xi, yi) else {

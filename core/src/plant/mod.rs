@@ -14,10 +14,12 @@
 //! 1. *clears* every cell a camera of this look sees through: its whole footprint in the image
 //!    reads depth beyond the cell (a leaf that moved, a fruit that was cut, a false stem);
 //! 2. *adds* the stem pixels: masks without their regions too wide for a stem (foliage the
-//!    segmenter took for stem, [`thin`]) and without the pixels they spill onto behind the
-//!    stem (a leaf or plant beyond its edge, [`front`]), eroded, back-projected through depth (pixels on a depth edge
-//!    are flying pixels and dropped), each hit extended behind the surface by the stem's assumed
-//!    thickness; a new cell needs a few pixels, an old one is refreshed by any;
+//!    segmenter took for stem, [`thin`]), without the pixels they spill onto behind the stem
+//!    (a leaf or plant beyond its edge, [`front`]) and without the strips painted on a leaf or
+//!    fruit (the same surface on both sides, [`painted`]), eroded, back-projected through depth
+//!    (pixels on a depth edge are flying pixels and dropped), each hit extended behind the
+//!    surface by the stem's assumed thickness; a new cell needs a few pixels, an old one is
+//!    refreshed by any;
 //! 3. *filters the robot out*: no cell whose centre lies on the arms, tools, platform or bin at
 //!    the look's joint state (the caller's test) enters;
 //! 4. *ages and bounds*: cells not seen for `max_age` leave, and beyond `max_cells` the least
@@ -28,6 +30,7 @@
 
 mod front;
 mod look;
+mod painted;
 mod shapes;
 mod thin;
 
@@ -68,6 +71,10 @@ pub struct PlantOptions {
     /// is dropped, m; so is a mask pixel reading this much beyond the nearest depth its mask
     /// reads within half `max_stem_width` of it (it sees past the stem's edge).
     pub edge_jump: f64,
+    /// A stem-mask pixel is painted on a surface, and dropped, when the first pixels off the
+    /// mask on both sides across it read within this of its own depth, m (a leaf's vein or a
+    /// fruit's flank taken for stem; see [`painted`]). Zero keeps every such pixel.
+    pub painted_within: f64,
     /// Stem pixels farther than this from the camera are ignored, m (depth noise grows with
     /// range, and nothing that far is in the arms' way).
     pub max_range: f64,
@@ -94,6 +101,7 @@ impl Default for PlantOptions {
             erosion_px: 1,
             max_stem_width: 0.03,
             edge_jump: 0.02,
+            painted_within: 0.005,
             max_range: 0.9,
             see_through: 0.03,
             max_stem_share: 0.4,
@@ -211,7 +219,11 @@ impl PlantMap {
                 });
             }
         }
-        for (name, value) in [("margin", options.margin), ("thickness", options.thickness)] {
+        for (name, value) in [
+            ("margin", options.margin),
+            ("thickness", options.thickness),
+            ("painted_within", options.painted_within),
+        ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(PlantError::Option {
                     name,
