@@ -153,6 +153,35 @@ fn a_leaf_behind_a_stem_adds_nothing_where_the_mask_spills_onto_it() {
 }
 
 #[test]
+fn a_leaf_in_front_of_a_stem_adds_nothing_where_the_mask_spills_onto_it() {
+    // The same shoot 0.45 m away before a wall at 0.6 m, a leaf 5 cm nearer covering the view
+    // up to its left edge, and a mask running 4 px past both of the shoot's edges: onto the leaf
+    // in front of it on the left, onto the wall behind it on the right.
+    const SHOOT: std::ops::Range<u32> = 209..215;
+    let mut f = frame(pose_at(Point3::origin()), SHOOT, 0.45, 0.6);
+    for y in 0..HEIGHT {
+        for x in 0..SHOOT.start {
+            f.depth[(y * WIDTH + x) as usize] = (0.40 / DEPTH_SCALE) as u16;
+        }
+    }
+    let spilled = column_mask(SHOOT.start - 4..SHOOT.end + 4);
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    map.integrate(&[view(&f, &[&spilled])], 1.0, nowhere)
+        .unwrap();
+    let nearest = map.centres().map(|c| c.x).fold(f64::MAX, f64::min);
+    assert!(
+        nearest > 0.43,
+        "a cell {nearest} m away, on the leaf in front"
+    );
+    let mut exact = PlantMap::new(PlantOptions::default()).unwrap();
+    exact
+        .integrate(&[view(&f, &[&column_mask(SHOOT)])], 1.0, nowhere)
+        .unwrap();
+    assert!(exact.len() > 20);
+    assert_eq!(map.len(), exact.len());
+}
+
+#[test]
 fn a_branch_joining_its_stem_further_back_keeps_its_cells_at_the_junction() {
     // A stem at 0.4 m and, in the same mask, a side branch (6 rows, 1.2 cm) running off its
     // right edge 2.5 cm further back, both before a wall at 0.6 m: the branch's pixels next to

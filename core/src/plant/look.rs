@@ -3,8 +3,8 @@
 
 use nalgebra::Point3;
 
-use super::front::front_part;
 use super::painted::standing_part;
+use super::spill::without_spill;
 use super::thin::thin_part;
 use super::{PlantError, PlantOptions, StemView};
 use crate::hal::RgbdFrame;
@@ -56,8 +56,9 @@ fn depth(frame: &RgbdFrame, x: i64, y: i64) -> Option<f64> {
 }
 
 /// Calls `point` with every platform-frame point a view's stem pixels give: the masks without
-/// their regions too wide for a stem and without what they spill onto behind the stem
-/// ([`front_part`]) and without the strips painted on a surface ([`standing_part`]), eroded,
+/// their regions too wide for a stem, without what they spill onto behind or in front of the
+/// stem ([`without_spill`]) and without the strips painted on a surface ([`standing_part`]),
+/// eroded,
 /// pixels without depth, beyond `max_range` or on a depth edge dropped, and each surface point
 /// repeated behind itself along the ray, a cell at a time, for the stem's assumed thickness.
 /// Returns the number of pixels used.
@@ -72,21 +73,16 @@ pub(super) fn stem_points(
     let mut used = 0;
     for mask in view.masks {
         let thin = thin_part(mask, frame, options.max_stem_width);
-        let front = front_part(
+        let own = without_spill(
             &thin,
             frame,
             options.max_stem_width / 2.0,
             options.edge_jump,
         );
         let standing = if options.painted_within > 0.0 {
-            standing_part(
-                &front,
-                frame,
-                options.max_stem_width,
-                options.painted_within,
-            )
+            standing_part(&own, frame, options.max_stem_width, options.painted_within)
         } else {
-            front
+            own
         };
         let eroded = erode(&standing, options.erosion_px);
         for (x, y) in eroded.pixels() {

@@ -14,8 +14,8 @@
 //! 1. *clears* every cell a camera of this look sees through: its whole footprint in the image
 //!    reads depth beyond the cell (a leaf that moved, a fruit that was cut, a false stem);
 //! 2. *adds* the stem pixels: masks without their regions too wide for a stem (foliage the
-//!    segmenter took for stem, [`thin`]), without the pixels they spill onto behind the stem
-//!    (a leaf or plant beyond its edge, [`front`]) and without the strips painted on a leaf or
+//!    segmenter took for stem, [`thin`]), without the pixels they spill onto past the stem's
+//!    edge (a leaf or plant behind it, a leaf in front, [`spill`]) and without the strips painted on a leaf or
 //!    fruit (the same surface on both sides, [`painted`]), eroded, back-projected through depth
 //!    (pixels on a depth edge are flying pixels and dropped), each hit extended behind the
 //!    surface by the stem's assumed thickness; a new cell needs a few pixels, an old one is
@@ -28,10 +28,10 @@
 //! [`PlantMap::obstacles`] leaves out every cell inside the caller's keep-out zones (the target's
 //! own fruit and peduncle, which the tools must reach).
 
-mod front;
 mod look;
 mod painted;
 mod shapes;
+mod spill;
 mod thin;
 
 use std::collections::HashMap;
@@ -69,7 +69,8 @@ pub struct PlantOptions {
     pub max_stem_width: f64,
     /// A pixel whose depth differs from a neighbour's by more than this sits on a depth edge and
     /// is dropped, m; so is a mask pixel reading this much beyond the nearest depth its mask
-    /// reads within half `max_stem_width` of it (it sees past the stem's edge).
+    /// reads within half `max_stem_width` of it, or short of the farthest, where the surface
+    /// it reads runs on off the mask (it sees past the stem's edge; see [`spill`]).
     pub edge_jump: f64,
     /// A stem-mask pixel is painted on a surface, and dropped, when the first pixels off the
     /// mask on both sides across it read within this of its own depth, m (a leaf's vein or a
