@@ -182,6 +182,33 @@ fn a_leaf_in_front_of_a_stem_adds_nothing_where_the_mask_spills_onto_it() {
 }
 
 #[test]
+fn a_stem_its_mask_only_half_covers_keeps_what_it_covers_when_the_mask_spills_behind() {
+    // A shoot 12 px wide at 0.4 m before a leaf at 0.45 m, and a mask running 4 px onto the leaf
+    // on the left and stopping 4 px short of the shoot's right edge: the shoot runs on off the
+    // mask at its own depth, as the leaf does past the spill, and only the spill is dropped.
+    const SHOOT: std::ops::Range<u32> = 209..221;
+    let f = frame(pose_at(Point3::origin()), SHOOT, 0.4, 0.45);
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    map.integrate(
+        &[view(&f, &[&column_mask(SHOOT.start - 4..SHOOT.end - 4)])],
+        1.0,
+        nowhere,
+    )
+    .unwrap();
+    let mut exact = PlantMap::new(PlantOptions::default()).unwrap();
+    exact
+        .integrate(
+            &[view(&f, &[&column_mask(SHOOT.start..SHOOT.end - 4)])],
+            1.0,
+            nowhere,
+        )
+        .unwrap();
+    assert!(exact.len() > 20);
+    assert_eq!(map.len(), exact.len());
+    assert!(map.centres().all(|c| c.x < 0.42));
+}
+
+#[test]
 fn a_branch_joining_its_stem_further_back_keeps_its_cells_at_the_junction() {
     // A stem at 0.4 m and, in the same mask, a side branch (6 rows, 1.2 cm) running off its
     // right edge 2.5 cm further back, both before a wall at 0.6 m: the branch's pixels next to

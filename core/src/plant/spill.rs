@@ -10,8 +10,8 @@
 //! front of it.)
 //!
 //! A pixel is spill when its depth is more than `jump` beyond the nearest depth the mask reads
-//! within `reach` pixels of it, or more than `jump` short of the farthest (square windows: a row
-//! pass, then a column pass of sliding extremes), *and* a pixel off the mask within the same
+//! within `reach` pixels of it, or (once the spill behind is gone) more than `jump` short of the
+//! farthest (square windows: a row pass, then a column pass of sliding extremes), *and* a pixel off the mask within the same
 //! reach reads the same surface (within half of `jump`): the spill is a surface in front of or
 //! behind the stem running on past the mask's edge. A stem's own surface curves away by at most
 //! its radius, so `jump` above the thickest stem's radius keeps all of it; and a branch joining
@@ -22,15 +22,44 @@ use crate::hal::RgbdFrame;
 use crate::perception::yolo::Mask;
 
 /// `mask` without the pixels that read more than `jump` metres beyond the nearest depth of the
-/// mask within `reach_m` metres (at the mask's median depth) of them, or short of the farthest,
-/// and that a pixel off the mask, as near, continues (see the module doc). Pixels without depth
-/// are kept as they are (they give the map no point either way).
+/// mask within `reach_m` metres (at the mask's median depth) of them, then without those that
+/// read more than `jump` short of the farthest of what is left, where a pixel off the mask, as
+/// near, continues the surface they read (see the module doc). In that order: every stem has
+/// something behind it, and a stem whose mask misses one of its edges continues off the mask
+/// too, so only once the spill behind it is gone does its farthest depth say where the stem
+/// is. Pixels without depth are kept as they are (they give the map no point either way).
 pub(super) fn without_spill(mask: &Mask, frame: &RgbdFrame, reach_m: f64, jump: f64) -> Mask {
     let r = mask.region;
-    let (w, h) = (r.width() as usize, r.height() as usize);
-    if w == 0 || h == 0 {
+    if r.width() == 0 || r.height() == 0 {
         return mask.clone();
     }
+    let mut read: Vec<f64> = mask
+        .pixels()
+        .filter_map(|(x, y)| frame.depth_at(x, y))
+        .collect();
+    if read.is_empty() {
+        return mask.clone();
+    }
+    let middle = read.len() / 2;
+    let median = *read.select_nth_unstable_by(middle, f64::total_cmp).1;
+    let reach = (reach_m * frame.intrinsics.fx / median).ceil().max(1.0) as usize;
+    let behind = drop_spill(mask, frame, reach, jump, Side::Behind);
+    drop_spill(&behind, frame, reach, jump, Side::InFront)
+}
+
+/// Which side of the stem a spill lies on.
+#[derive(Clone, Copy)]
+enum Side {
+    /// Beyond the stem: more than the jump past the nearest depth nearby.
+    Behind,
+    /// Before it: more than the jump short of the farthest depth nearby.
+    InFront,
+}
+
+/// `mask` without its spill on `side`, the extremes taken within `reach` pixels.
+fn drop_spill(mask: &Mask, frame: &RgbdFrame, reach: usize, jump: f64, side: Side) -> Mask {
+    let r = mask.region;
+    let (w, h) = (r.width() as usize, r.height() as usize);
     // Depth of every mask pixel, `None` off the mask and without a reading.
     let depth: Vec<Option<f64>> = (0..w * h)
         .map(|i| {
@@ -39,24 +68,20 @@ pub(super) fn without_spill(mask: &Mask, frame: &RgbdFrame, reach_m: f64, jump: 
                 .flatten()
         })
         .collect();
-    let mut read: Vec<f64> = depth.iter().flatten().copied().collect();
-    if read.is_empty() {
-        return mask.clone();
-    }
-    let middle = read.len() / 2;
-    let median = *read.select_nth_unstable_by(middle, f64::total_cmp).1;
-    let reach = (reach_m * frame.intrinsics.fx / median).ceil().max(1.0) as usize;
-    let extreme = |unread: f64, pick: fn(f64, f64) -> f64| {
-        let values: Vec<f64> = depth.iter().map(|d| d.unwrap_or(unread)).collect();
-        let along_rows = sliding(&values, w, h, reach, true, unread, pick);
-        sliding(&along_rows, w, h, reach, false, unread, pick)
+    let (unread, pick): (f64, fn(f64, f64) -> f64) = match side {
+        Side::Behind => (f64::INFINITY, f64::min),
+        Side::InFront => (f64::NEG_INFINITY, f64::max),
     };
-    let nearest = extreme(f64::INFINITY, f64::min);
-    let farthest = extreme(f64::NEG_INFINITY, f64::max);
+    let values: Vec<f64> = depth.iter().map(|d| d.unwrap_or(unread)).collect();
+    let along_rows = sliding(&values, w, h, reach, true, unread, pick);
+    let extreme = sliding(&along_rows, w, h, reach, false, unread, pick);
     let data = (0..w * h)
         .map(|i| {
             let spill = depth[i].is_some_and(|d| {
-                let off_the_stem = d > nearest[i] + jump || d < farthest[i] - jump;
+                let off_the_stem = match side {
+                    Side::Behind => d > extreme[i] + jump,
+                    Side::InFront => d < extreme[i] - jump,
+                };
                 off_the_stem && {
                     let at = (r.x0 as i64 + (i % w) as i64, r.y0 as i64 + (i / w) as i64);
                     continued_off_mask(mask, frame, at, reach as i64, d, jump / 2.0)
