@@ -1,6 +1,6 @@
 //! The part of a stem mask that stands free: without the strips the segmenter paints on a
-//! surface. The segmenter takes a leaf's midrib or petiole, a fruit's flank or a branch's
-//! shadow for stem; those pixels read the depth of the leaf or fruit itself, and turned into
+//! surface. The segmenter takes a leaf's midrib or petiole, or a fruit's flank for
+//! stem; those pixels read the depth of the leaf or fruit itself, and turned into
 //! cells they stand right where the tools reach in (measured on crowded plants: every tenth cell
 //! on a leaf, against none with the true stem masks, and a third more free candidates refused).
 //!
@@ -26,21 +26,18 @@ const DIRECTIONS: [(i64, i64); 4] = [(1, 0), (0, 1), (1, 1), (1, -1)];
 /// up to `max_width` metres across at each pixel's depth. Pixels without depth, and those whose
 /// mask runs wider than that or out of the frame in every direction, are kept.
 pub(super) fn standing_part(mask: &Mask, frame: &RgbdFrame, max_width: f64, within: f64) -> Mask {
+    let r = mask.region;
+    let w = r.width() as usize;
     let data = mask
         .data
         .iter()
         .enumerate()
         .map(|(i, &bit)| {
-            let r = mask.region;
-            let w = r.width() as usize;
             let at = (r.x0 as i64 + (i % w) as i64, r.y0 as i64 + (i / w) as i64);
             (bit != 0 && !painted_on(mask, frame, at, max_width, within)) as u8
         })
         .collect();
-    Mask {
-        region: mask.region,
-        data,
-    }
+    Mask { region: r, data }
 }
 
 /// Whether mask pixel `at` is painted on a surface: across the mask's narrowest direction there,
