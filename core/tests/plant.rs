@@ -88,6 +88,14 @@ fn seen_stem() -> (PlantMap, RgbdFrame) {
     (map, f)
 }
 
+/// A map with the default options after one look of `frame` with the stem mask `mask`.
+fn map_of(frame: &RgbdFrame, mask: &Mask) -> PlantMap {
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    map.integrate(&[view(frame, &[mask])], 1.0, nowhere)
+        .unwrap();
+    map
+}
+
 fn view<'a>(frame: &'a RgbdFrame, masks: &'a [&'a Mask]) -> StemView<'a> {
     StemView {
         camera: "test",
@@ -165,18 +173,13 @@ fn a_leaf_in_front_of_a_stem_adds_nothing_where_the_mask_spills_onto_it() {
         }
     }
     let spilled = column_mask(SHOOT.start - 4..SHOOT.end + 4);
-    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
-    map.integrate(&[view(&f, &[&spilled])], 1.0, nowhere)
-        .unwrap();
+    let map = map_of(&f, &spilled);
     let nearest = map.centres().map(|c| c.x).fold(f64::MAX, f64::min);
     assert!(
         nearest > 0.43,
         "a cell {nearest} m away, on the leaf in front"
     );
-    let mut exact = PlantMap::new(PlantOptions::default()).unwrap();
-    exact
-        .integrate(&[view(&f, &[&column_mask(SHOOT)])], 1.0, nowhere)
-        .unwrap();
+    let exact = map_of(&f, &column_mask(SHOOT));
     assert!(exact.len() > 20);
     assert_eq!(map.len(), exact.len());
 }
@@ -188,21 +191,8 @@ fn a_stem_its_mask_only_half_covers_keeps_what_it_covers_when_the_mask_spills_be
     // mask at its own depth, as the leaf does past the spill, and only the spill is dropped.
     const SHOOT: std::ops::Range<u32> = 209..221;
     let f = frame(pose_at(Point3::origin()), SHOOT, 0.4, 0.45);
-    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
-    map.integrate(
-        &[view(&f, &[&column_mask(SHOOT.start - 4..SHOOT.end - 4)])],
-        1.0,
-        nowhere,
-    )
-    .unwrap();
-    let mut exact = PlantMap::new(PlantOptions::default()).unwrap();
-    exact
-        .integrate(
-            &[view(&f, &[&column_mask(SHOOT.start..SHOOT.end - 4)])],
-            1.0,
-            nowhere,
-        )
-        .unwrap();
+    let map = map_of(&f, &column_mask(SHOOT.start - 4..SHOOT.end - 4));
+    let exact = map_of(&f, &column_mask(SHOOT.start..SHOOT.end - 4));
     assert!(exact.len() > 20);
     assert_eq!(map.len(), exact.len());
     assert!(map.centres().all(|c| c.x < 0.42));
@@ -232,14 +222,8 @@ fn a_branch_joining_its_stem_further_back_keeps_its_cells_at_the_junction() {
         *bit = (STEM.contains(&x) || BRANCH_ROWS.contains(&y)) as u8;
         branch.data[i] = (!STEM.contains(&x) && BRANCH_ROWS.contains(&y)) as u8;
     }
-    let mut joined = PlantMap::new(PlantOptions::default()).unwrap();
-    joined
-        .integrate(&[view(&f, &[&stem_and_branch])], 1.0, nowhere)
-        .unwrap();
-    let mut alone = PlantMap::new(PlantOptions::default()).unwrap();
-    alone
-        .integrate(&[view(&f, &[&branch])], 1.0, nowhere)
-        .unwrap();
+    let joined = map_of(&f, &stem_and_branch);
+    let alone = map_of(&f, &branch);
     let branch_cells: Vec<_> = alone.centres().collect();
     assert!(branch_cells.len() > 5, "{branch_cells:?}");
     for cell in branch_cells {
@@ -264,9 +248,7 @@ fn a_strip_painted_on_a_leaf_adds_nothing_and_a_stem_just_in_front_of_it_enters(
     // A real stem 1 cm in front of the same leaf stands free of it and enters whole, as it does
     // without the test.
     let standing = frame(pose_at(Point3::origin()), STEM, 0.44, 0.45);
-    let mut kept = PlantMap::new(PlantOptions::default()).unwrap();
-    kept.integrate(&[view(&standing, &[&mask])], 1.0, nowhere)
-        .unwrap();
+    let kept = map_of(&standing, &mask);
     let mut untested = PlantMap::new(PlantOptions {
         painted_within: 0.0,
         ..PlantOptions::default()
@@ -292,9 +274,7 @@ fn a_strip_painted_on_a_leaf_adds_nothing_and_a_stem_just_in_front_of_it_enters(
             .sum();
         *d = ((*d as f64 * DEPTH_SCALE + sum * 0.004 * 3f64.sqrt()) / DEPTH_SCALE) as u16;
     }
-    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
-    map.integrate(&[view(&noisy, &[&mask])], 1.0, nowhere)
-        .unwrap();
+    let map = map_of(&noisy, &mask);
     assert!(
         map.len() * 10 < kept.len(),
         "{} cells on the noisy leaf, {} on the stem",

@@ -46,13 +46,16 @@ pub(super) fn validate(view: &StemView<'_>, options: &PlantOptions) -> Result<()
     Ok(())
 }
 
+/// Pixel (x, y) as the frame's indices, if it lies in the frame (walks and windows step past
+/// its edges).
+pub(super) fn in_frame(frame: &RgbdFrame, x: i64, y: i64) -> Option<(u32, u32)> {
+    let k = &frame.intrinsics;
+    (x >= 0 && y >= 0 && x < k.width as i64 && y < k.height as i64).then_some((x as u32, y as u32))
+}
+
 /// Depth at (x, y) in metres, if the pixel is in the frame and has a reading.
 fn depth(frame: &RgbdFrame, x: i64, y: i64) -> Option<f64> {
-    let k = &frame.intrinsics;
-    if x < 0 || y < 0 || x >= k.width as i64 || y >= k.height as i64 {
-        return None;
-    }
-    frame.depth_at(x as u32, y as u32)
+    in_frame(frame, x, y).and_then(|(x, y)| frame.depth_at(x, y))
 }
 
 /// Calls `point` with every platform-frame point a view's stem pixels give: the masks without

@@ -15,11 +15,11 @@
 //!    reads depth beyond the cell (a leaf that moved, a fruit that was cut, a false stem);
 //! 2. *adds* the stem pixels: masks without their regions too wide for a stem (foliage the
 //!    segmenter took for stem, [`thin`]), without the pixels they spill onto past the stem's
-//!    edge (a leaf or plant behind it, a leaf in front, [`spill`]) and without the strips painted on a leaf or
-//!    fruit (the same surface on both sides, [`painted`]), eroded, back-projected through depth
-//!    (pixels on a depth edge are flying pixels and dropped), each hit extended behind the
-//!    surface by the stem's assumed thickness; a new cell needs a few pixels, an old one is
-//!    refreshed by any;
+//!    edge (a leaf or plant behind it, a leaf in front, [`spill`]) and without the strips
+//!    painted on a leaf or fruit (the same surface on both sides, [`painted`]), eroded,
+//!    back-projected through depth (pixels on a depth edge are flying pixels and dropped), each
+//!    hit extended behind the surface by the stem's assumed thickness; a new cell needs a few
+//!    pixels, an old one is refreshed by any;
 //! 3. *filters the robot out*: no cell whose centre lies on the arms, tools, platform or bin at
 //!    the look's joint state (the caller's test) enters;
 //! 4. *ages and bounds*: cells not seen for `max_age` leave, and beyond `max_cells` the least

@@ -16,6 +16,7 @@
 //! is still kept: its surface lies at least its diameter in front of the leaf at the centre
 //! line, and its edge pixels are eroded anyway.
 
+use super::look::in_frame;
 use crate::hal::RgbdFrame;
 use crate::perception::yolo::Mask;
 
@@ -82,13 +83,12 @@ fn exit(
     step: (i64, i64),
     reach: i64,
 ) -> Option<(i64, Option<f64>)> {
-    let k = &frame.intrinsics;
     (1..=reach).find_map(|n| {
         let (x, y) = (at.0 + step.0 * n, at.1 + step.1 * n);
-        if x < 0 || y < 0 || x >= k.width as i64 || y >= k.height as i64 {
+        let Some((u, v)) = in_frame(frame, x, y) else {
             return Some(None);
-        }
-        (!mask.contains(x as u32, y as u32)).then(|| {
+        };
+        (!mask.contains(u, v)).then(|| {
             Some((
                 n,
                 mean_depth(frame, mask, false, along((x, y), step, [0, 1, 2])),
@@ -105,15 +105,11 @@ fn mean_depth(
     on_mask: bool,
     pixels: impl IntoIterator<Item = (i64, i64)>,
 ) -> Option<f64> {
-    let k = &frame.intrinsics;
     let (sum, count) = pixels
         .into_iter()
-        .filter_map(|(x, y)| {
-            let inside = x >= 0 && y >= 0 && x < k.width as i64 && y < k.height as i64;
-            (inside && mask.contains(x as u32, y as u32) == on_mask)
-                .then(|| frame.depth_at(x as u32, y as u32))
-                .flatten()
-        })
+        .filter_map(|(x, y)| in_frame(frame, x, y))
+        .filter(|&(x, y)| mask.contains(x, y) == on_mask)
+        .filter_map(|(x, y)| frame.depth_at(x, y))
         .fold((0.0, 0usize), |(s, c), d| (s + d, c + 1));
     (count > 0).then(|| sum / count as f64)
 }

@@ -11,13 +11,15 @@
 //!
 //! A pixel is spill when its depth is more than `jump` beyond the nearest depth the mask reads
 //! within `reach` pixels of it, or (once the spill behind is gone) more than `jump` short of the
-//! farthest (square windows: a row pass, then a column pass of sliding extremes), *and* a pixel off the mask within the same
-//! reach reads the same surface (within half of `jump`): the spill is a surface in front of or
-//! behind the stem running on past the mask's edge. A stem's own surface curves away by at most
-//! its radius, so `jump` above the thickest stem's radius keeps all of it; and a branch joining
-//! its stem a few centimetres further back or nearer, in the same mask, is kept where what
-//! surrounds it lies at another depth (the surface past a branch's edges is not the branch).
+//! farthest (square windows: a row pass, then a column pass of sliding extremes), *and* a pixel
+//! off the mask within the same reach reads the same surface (within half of `jump`): the spill
+//! is a surface in front of or behind the stem running on past the mask's edge. A stem's own
+//! surface curves away by at most its radius, so `jump` above the thickest stem's radius keeps
+//! all of it; and a branch joining its stem a few centimetres further back or nearer, in the
+//! same mask, is kept where what surrounds it lies at another depth (the surface past a
+//! branch's edges is not the branch).
 
+use super::look::in_frame;
 use crate::hal::RgbdFrame;
 use crate::perception::yolo::Mask;
 
@@ -103,17 +105,14 @@ fn continued_off_mask(
     depth: f64,
     tolerance: f64,
 ) -> bool {
-    let k = &frame.intrinsics;
     (at.1 - reach..=at.1 + reach).any(|y| {
         (at.0 - reach..=at.0 + reach).any(|x| {
-            x >= 0
-                && y >= 0
-                && x < k.width as i64
-                && y < k.height as i64
-                && !mask.contains(x as u32, y as u32)
-                && frame
-                    .depth_at(x as u32, y as u32)
-                    .is_some_and(|d| (d - depth).abs() <= tolerance)
+            in_frame(frame, x, y).is_some_and(|(x, y)| {
+                !mask.contains(x, y)
+                    && frame
+                        .depth_at(x, y)
+                        .is_some_and(|d| (d - depth).abs() <= tolerance)
+            })
         })
     })
 }
