@@ -485,3 +485,81 @@ fn an_arm_moving_through_a_seen_stem_is_refused_and_passes_once_it_is_cleared() 
     map.integrate(&[view(&through, &[])], 1.0, nowhere).unwrap();
     assert!(map.is_empty());
 }
+
+/// A frame of a vertical stem of `radius` m whose axis passes through `axis` (x, y), in front of
+/// a wall `background` m from the camera at `pose`, with the stem's true mask: every pixel's
+/// ray met with the cylinder.
+fn stem_frame(
+    pose: Isometry3<f64>,
+    axis: (f64, f64),
+    radius: f64,
+    background: f64,
+) -> (RgbdFrame, Mask) {
+    let k = intrinsics();
+    let mut f = frame(pose, 0..0, background, background);
+    let mut data = vec![0u8; k.pixel_count()];
+    let eye = pose.translation.vector;
+    for v in 0..HEIGHT {
+        for u in 0..WIDTH {
+            // Along the ray, t is the depth (the ray's optical-axis component is 1).
+            let d = pose.rotation * k.back_project(u as f64, v as f64, 1.0).coords;
+            let (ox, oy) = (eye.x - axis.0, eye.y - axis.1);
+            let a = d.x * d.x + d.y * d.y;
+            let b = 2.0 * (ox * d.x + oy * d.y);
+            let c = ox * ox + oy * oy - radius * radius;
+            let disc = b * b - 4.0 * a * c;
+            if a > 0.0 && disc >= 0.0 {
+                let t = (-b - disc.sqrt()) / (2.0 * a);
+                if t > 0.0 && t < background {
+                    let i = (v * WIDTH + u) as usize;
+                    f.depth[i] = (t / DEPTH_SCALE) as u16;
+                    data[i] = 1;
+                }
+            }
+        }
+    }
+    let region = PixelBox {
+        x0: 0,
+        y0: 0,
+        x1: WIDTH,
+        y1: HEIGHT,
+    };
+    (f, Mask { region, data })
+}
+
+#[test]
+fn a_stem_seen_from_two_looks_becomes_one_shape_on_its_axis() {
+    let (axis, radius) = ((0.45, 0.02), 0.008);
+    let on_axis = Point3::new(axis.0, axis.1, 0.0);
+    let off_axis = |s: &vader_core::plant::StemSegment| {
+        let d = (s.to - s.from).normalize();
+        [s.from, s.to].map(|p| {
+            let v = p - on_axis;
+            let across = v - d * v.dot(&d);
+            (across.x.powi(2) + across.y.powi(2)).sqrt()
+        })
+    };
+    let mut map = PlantMap::new(PlantOptions::default()).unwrap();
+    // From in front (along +x), then from 70 degrees round the stem, each 0.4 m away.
+    let round = 70f64.to_radians();
+    let eyes = [
+        Point3::new(axis.0 - 0.4, axis.1, 0.0),
+        on_axis - Vector3::new(round.cos(), round.sin(), 0.0) * 0.4,
+    ];
+    for (i, eye) in eyes.iter().enumerate() {
+        let pose = look_at(eye, &on_axis, &Vector3::z()).unwrap();
+        let (f, mask) = stem_frame(pose, axis, radius, 1.2);
+        map.integrate(&[view(&f, &[&mask])], i as f64, nowhere)
+            .unwrap();
+        let stems = map.stems(&[]);
+        assert_eq!(stems.len(), 1, "look {i}: one stem, one shape: {stems:?}");
+        let s = stems[0];
+        // The axis, not the near surface 8 mm in front of it; the whole stem in view.
+        for off in off_axis(&s) {
+            assert!(off < 0.005, "look {i}: {off} m off the axis: {s:?}");
+        }
+        assert!((s.radius - radius).abs() < 0.004, "look {i}: {s:?}");
+        assert!((s.to.z - s.from.z).abs() > 0.35, "look {i}: {s:?}");
+        assert_eq!(s.cells, map.len(), "look {i}: every cell is the stem's");
+    }
+}

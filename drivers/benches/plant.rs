@@ -1,7 +1,8 @@
 //! Perceived-plant benchmarks on a rendered row (the paper's 3-pepper scene, seed 4): one look
 //! folded into the map (both palm cameras at home, the frames' true stem pixels standing in for
-//! the stem class), a full dual-arm collision check with the map in the world, and RRT* from home
-//! to a pepper's pre-grasp with the map in the world (to the first solution).
+//! the stem class), the planner's shapes built from the map (the stem fit), a full dual-arm
+//! collision check with the map in the world, and RRT* from home to a pepper's pre-grasp with
+//! the map in the world (to the first solution).
 
 use std::sync::Arc;
 
@@ -72,7 +73,12 @@ fn plant(c: &mut Criterion) {
             Some((e, chosen.pre_grasp))
         })
         .expect("a reachable pepper in the scene");
-    let shapes = map.obstacles(&keep_out(&pepper));
+    let zones = keep_out(&pepper);
+    c.bench_function("plant/obstacles_with_fitted_stems", |b| {
+        b.iter(|| map.obstacles(&zones))
+    });
+    let shapes = map.obstacles(&zones);
+    eprintln!("{} stem segments fitted", map.stems(&zones).len());
     eprintln!(
         "{} shapes holding {} cells",
         shapes.len(),

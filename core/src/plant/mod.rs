@@ -32,6 +32,7 @@ mod look;
 mod painted;
 mod shapes;
 mod spill;
+mod stems;
 mod thin;
 
 use std::collections::HashMap;
@@ -43,7 +44,10 @@ use thiserror::Error;
 use crate::hal::RgbdFrame;
 use crate::perception::yolo::Mask;
 
+use stems::Points;
+
 pub use shapes::{KeepOut, PlantShape};
+pub use stems::StemSegment;
 
 /// How the plant map is built and handed to the planner.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -90,6 +94,9 @@ pub struct PlantOptions {
     pub max_cells: usize,
     /// Side of the square tiles (x, y) that group the cells into one collision shape each, m.
     pub tile: f64,
+    /// Hand the planner the cells fitted as stem segments (capsules about the stems' axes,
+    /// see [`stems`]), the cells none took as boxes; else every cell a box.
+    pub fit_stems: bool,
 }
 
 impl Default for PlantOptions {
@@ -109,6 +116,7 @@ impl Default for PlantOptions {
             max_age: 300.0,
             max_cells: 20_000,
             tile: 0.2,
+            fit_stems: true,
         }
     }
 }
@@ -190,6 +198,8 @@ type Key = [i32; 3];
 struct Cell {
     /// When a look last saw a stem in it, s.
     last_seen: f64,
+    /// Every stem point that fell in it, over all its looks.
+    points: Points,
 }
 
 /// The perceived plant.
@@ -302,10 +312,11 @@ impl PlantMap {
             look::validate(view, &self.options)?;
         }
         let mut update = LookUpdate::default();
-        let mut hits: HashMap<Key, usize> = HashMap::new();
+        let mut hits: HashMap<Key, Points> = HashMap::new();
         for view in views {
+            let eye = Point3::from(view.frame.camera_pose.translation.vector);
             update.pixels += look::stem_points(view, &self.options, |p| {
-                *hits.entry(self.key(&p)).or_default() += 1;
+                hits.entry(self.key(&p)).or_default().add(&p, &eye);
             });
         }
         // Cleared first, so a cell this look sees as stem in one camera and through in the other
@@ -328,16 +339,23 @@ impl PlantMap {
         update.cleared = cleared.len();
         // Within half a cell's diagonal of the robot, a cell may hold a point of the robot.
         let robot_pad = self.options.cell * 3f64.sqrt() / 2.0;
-        for (key, count) in hits {
+        for (key, points) in hits {
             if let Some(cell) = self.cells.get_mut(&key) {
                 cell.last_seen = now;
+                cell.points.merge(&points);
                 update.refreshed += 1;
-            } else if count >= self.options.min_pixels {
+            } else if points.count() >= self.options.min_pixels {
                 if on_robot(&self.centre(&key), robot_pad) {
                     update.on_robot += 1;
                     continue;
                 }
-                self.cells.insert(key, Cell { last_seen: now });
+                self.cells.insert(
+                    key,
+                    Cell {
+                        last_seen: now,
+                        points,
+                    },
+                );
                 update.added += 1;
             }
         }
@@ -364,17 +382,43 @@ impl PlantMap {
         excess
     }
 
-    /// The map as collision shapes, leaving out every cell whose centre lies in a keep-out zone.
+    /// The map as collision shapes, leaving out every cell whose centre lies in a keep-out zone:
+    /// with [`PlantOptions::fit_stems`], the segments fitted to the cells as capsules and the
+    /// cells none took as boxes; else every cell a box.
     pub fn obstacles(&self, keep_out: &[KeepOut]) -> Vec<PlantShape> {
-        let kept = self
+        let kept = self.kept(keep_out);
+        if !self.options.fit_stems {
+            return shapes::build(kept.iter().map(|(k, _)| *k), &[], &self.options);
+        }
+        let (segments, left) = self.fit(&kept);
+        shapes::build(left.iter().map(|&i| kept[i].0), &segments, &self.options)
+    }
+
+    /// The stem segments fitted to the cells outside the keep-out zones (whatever
+    /// [`PlantOptions::fit_stems`] says), platform frame.
+    pub fn stems(&self, keep_out: &[KeepOut]) -> Vec<StemSegment> {
+        self.fit(&self.kept(keep_out)).0
+    }
+
+    /// The cells whose centres lie outside every keep-out zone, in key order (the fit samples
+    /// them by index, and the map's hash order differs from run to run).
+    fn kept(&self, keep_out: &[KeepOut]) -> Vec<(Key, Points)> {
+        let mut kept: Vec<(Key, Points)> = self
             .cells
-            .keys()
-            .filter(|k| {
+            .iter()
+            .filter(|(k, _)| {
                 let c = self.centre(k);
                 !keep_out.iter().any(|z| z.contains(&c))
             })
-            .copied();
-        shapes::build(kept, &self.options)
+            .map(|(k, c)| (*k, c.points))
+            .collect();
+        kept.sort_unstable_by_key(|(k, _)| *k);
+        kept
+    }
+
+    fn fit(&self, kept: &[(Key, Points)]) -> (Vec<StemSegment>, Vec<usize>) {
+        let points: Vec<Points> = kept.iter().map(|(_, p)| *p).collect();
+        stems::fit(&points, self.options.cell)
     }
 
     fn key(&self, p: &Point3<f64>) -> Key {
@@ -439,7 +483,13 @@ mod tests {
         })
         .unwrap();
         for (i, seen) in [5.0, 1.0, 4.0, 2.0, 3.0].into_iter().enumerate() {
-            map.cells.insert([i as i32, 0, 0], Cell { last_seen: seen });
+            map.cells.insert(
+                [i as i32, 0, 0],
+                Cell {
+                    last_seen: seen,
+                    points: Points::default(),
+                },
+            );
         }
         assert_eq!(map.evict_beyond_bound(), 2);
         let mut left: Vec<f64> = map.cells.values().map(|c| c.last_seen).collect();

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::shape::SharedShape;
 
-use super::{Key, PlantOptions};
+use super::{Key, PlantOptions, StemSegment};
 
 /// A region whose cells never block: the target's fruit or peduncle, which the tools must reach.
 /// A capsule (a ball when both ends agree), platform frame.
@@ -60,28 +60,57 @@ impl std::fmt::Debug for PlantShape {
 /// One tile's cells: column (x, y) -> the column's z indices.
 type Columns = BTreeMap<(i32, i32), Vec<i32>>;
 
-/// Builds the shapes of `cells`.
-pub(super) fn build(cells: impl Iterator<Item = Key>, options: &PlantOptions) -> Vec<PlantShape> {
+/// One tile's contents: its cells' columns and the segments whose middle lies in it.
+#[derive(Default)]
+struct Tile<'a> {
+    columns: Columns,
+    segments: Vec<&'a StemSegment>,
+}
+
+/// Builds the shapes of `cells` and `segments` (capsules of the segment's radius plus the margin).
+pub(super) fn build(
+    cells: impl Iterator<Item = Key>,
+    segments: &[StemSegment],
+    options: &PlantOptions,
+) -> Vec<PlantShape> {
     let c = options.cell;
     let per_tile = (options.tile / c).floor().max(1.0) as i32;
-    let mut tiles: BTreeMap<(i32, i32), Columns> = BTreeMap::new();
+    let tile_of = |x: i32, y: i32| (x.div_euclid(per_tile), y.div_euclid(per_tile));
+    let mut tiles: BTreeMap<(i32, i32), Tile> = BTreeMap::new();
     for [x, y, z] in cells {
-        let tile = (x.div_euclid(per_tile), y.div_euclid(per_tile));
         tiles
-            .entry(tile)
+            .entry(tile_of(x, y))
             .or_default()
+            .columns
             .entry((x, y))
             .or_default()
             .push(z);
     }
+    for s in segments {
+        let middle = nalgebra::center(&s.from, &s.to);
+        let key = |v: f64| (v / c).floor() as i32;
+        tiles
+            .entry(tile_of(key(middle.x), key(middle.y)))
+            .or_default()
+            .segments
+            .push(s);
+    }
     let half = c / 2.0;
     tiles
         .into_iter()
-        .map(|((tx, ty), columns)| {
+        .map(|((tx, ty), tile)| {
             let corner = Vector3::new((tx * per_tile) as f64 * c, (ty * per_tile) as f64 * c, 0.0);
             let mut parts = Vec::new();
             let mut count = 0;
-            for ((x, y), mut zs) in columns {
+            for s in tile.segments {
+                count += s.cells;
+                let local = |p: &Point3<f64>| p - corner;
+                parts.push((
+                    Isometry3::identity(),
+                    SharedShape::capsule(local(&s.from), local(&s.to), s.radius + options.margin),
+                ));
+            }
+            for ((x, y), mut zs) in tile.columns {
                 zs.sort_unstable();
                 count += zs.len();
                 let mut run_start = zs[0];
