@@ -649,6 +649,16 @@ fn print_table(s: &CampaignSummary, scaling: f64, out: &mut dyn Write) -> Result
             r.assumed.rods
         )?;
     }
+    if r.stems.rods > 0 {
+        writeln!(
+            out,
+            "Stems fitted to the map: {:.1} a look, {:.1} % of their length on a true stem or branch ({} of {} mostly off it).",
+            r.stems.rods as f64 / s.cells.maps.max(1) as f64,
+            r.stems.percent_on(),
+            r.stems.off,
+            r.stems.rods
+        )?;
+    }
     writeln!(
         out,
         "\nCycle times are simulated seconds at the rig's speeds (straight tool moves at {scaling} of the joint speed limit, as the VADER team ran them) plus perception and planning in wall-clock seconds on this machine, averaged over the harvested peppers (all of a pepper's attempts together)."

@@ -453,7 +453,12 @@ pub fn scene_update(rig: &Rig, event: &Event, at: f64) -> Option<SceneUpdate> {
                 .collect();
             entities.push(e);
         }
-        Event::Plant { cell, centres, .. } => {
+        Event::Plant {
+            cell,
+            centres,
+            stems,
+            ..
+        } => {
             let mut e = entity(at, PLATFORM, "perceived plant", "perceived plant");
             e.metadata.extend(metadata(&[
                 ("cells", centres.len().to_string()),
@@ -471,6 +476,7 @@ pub fn scene_update(rig: &Rig, event: &Event, at: f64) -> Option<SceneUpdate> {
                     color: Some(PERCEIVED_PLANT),
                 })
                 .collect();
+            e.lines = stems.iter().map(|s| rod_line(s, PERCEIVED_PLANT)).collect();
             entities.push(e);
         }
         Event::Branches {
@@ -504,6 +510,7 @@ mod tests {
             at: 2.0,
             cell: 0.01,
             centres: vec![[0.9, 0.2, 0.4], [0.9, 0.2, 0.41]],
+            stems: Vec::new(),
             update: Ok(Default::default()),
         };
         let scene = scene_update(&rig, &event, 2.0).expect("the plant is drawn");

@@ -214,6 +214,8 @@ const PERCEIVED_PLANT: [f32; 3] = [0.2, 0.85, 0.95];
 /// those bridged to the map, both of the perceived plant's family.
 const ASSUMED_BRANCH: [f32; 3] = [0.6, 0.95, 1.0];
 const BRIDGED_BRANCH: [f32; 3] = [0.1, 0.55, 0.9];
+/// The stems fitted to the perceived plant's cells.
+const FITTED_STEM: [f32; 3] = [1.0, 0.75, 0.2];
 
 impl SceneView {
     /// The view of `rig` from the operator's preset.
@@ -637,6 +639,9 @@ fn build_overlay(model: &ConsoleModel, layers: Layers, revision: u64) -> Overlay
                 PERCEIVED_PLANT,
             );
         }
+        for stem in &plant.stems {
+            capsule_outline(&mut lines, stem, FITTED_STEM);
+        }
     }
     if layers.perceived {
         let branches = &model.branches;
@@ -769,5 +774,46 @@ mod tests {
             bridged: Vec::new(),
         }));
         assert_eq!(build_overlay(&model, layers, 4).lines.len(), bare);
+    }
+
+    #[test]
+    fn the_perceived_layer_draws_the_cells_and_the_stems_fitted_to_them() {
+        let rig = vader_testkit::rig();
+        let settings = Settings {
+            gates: Gates::None,
+            rule: TargetRule::Centre,
+            speed_percent: 100,
+        };
+        let mut model = ConsoleModel::new(Arc::new(rig), settings, 0.03);
+        let layers = Layers {
+            plants: false,
+            clouds: false,
+            estimates: false,
+            plans: false,
+            bounds: false,
+            perceived: true,
+        };
+        let bare = build_overlay(&model, layers, 1).lines.len();
+        let stem = PlantObstacle {
+            from: Point3::new(1.0, 0.2, 0.3),
+            to: Point3::new(1.0, 0.2, 0.6),
+            radius: 0.009,
+        };
+        model.apply(Update::Harvest(Event::Plant {
+            at: 1.0,
+            cell: 0.01,
+            centres: vec![[0.99, 0.2, 0.35], [0.5, 0.5, 0.5]],
+            stems: vec![stem],
+            update: Ok(Default::default()),
+        }));
+        let overlay = build_overlay(&model, layers, 2);
+        let coloured = |colour: [f32; 3]| {
+            let code = ColourVertex::new(&Point3::origin(), colour).colour;
+            overlay.lines.iter().filter(|v| v.colour == code).count()
+        };
+        // Twelve edges a cell; four side lines and two 16-segment rings the stem.
+        assert_eq!(coloured(PERCEIVED_PLANT), 2 * 12 * 2);
+        assert_eq!(coloured(FITTED_STEM), (4 + 2 * 16) * 2);
+        assert_eq!(overlay.lines.len(), bare + 2 * 12 * 2 + (4 + 2 * 16) * 2);
     }
 }

@@ -329,6 +329,11 @@ pub enum Event {
         cell: f64,
         /// Every cell's centre, platform frame, m.
         centres: Vec<[f32; 3]>,
+        /// The stems and branches fitted to the cells (`PlantMap::stems`, no keep-out applied),
+        /// as thick as their points say, before the planner's margin. Empty in recordings made
+        /// before stems were fitted.
+        #[serde(default)]
+        stems: Vec<PlantObstacle>,
         /// What the look changed, or why it was refused (the map is then unchanged).
         update: Result<LookUpdate, String>,
     },
@@ -447,6 +452,15 @@ impl Event {
             centres: map
                 .centres()
                 .map(|c| [c.x as f32, c.y as f32, c.z as f32])
+                .collect(),
+            stems: map
+                .stems(&[])
+                .into_iter()
+                .map(|s| PlantObstacle {
+                    from: s.from,
+                    to: s.to,
+                    radius: s.radius,
+                })
                 .collect(),
             update: update.map_err(|e| e.to_string()),
         }

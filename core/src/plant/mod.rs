@@ -2,13 +2,15 @@
 //! map in the platform frame and handed to the collision world as obstacles, so that every plan
 //! goes around what the robot has seen of the plant and nothing it was told.
 //!
-//! Why voxels rather than fitted capsules: a look sees a stem's near surface in pieces (leaves
-//! cut it, the frame's edge cuts it, a branch crosses it), and the pieces of several looks from
+//! Why voxels under the fitted stems: a look sees a stem's near surface in pieces (leaves cut
+//! it, the frame's edge cuts it, a branch crosses it), and the pieces of several looks from
 //! several viewpoints must add up, be cleared where a later look sees through them and age out
-//! one by one. A voxel map does each of these per cell and needs no model of how stems join; its
-//! cells, merged into vertical runs and inflated by the margin, go to the collision world as one
-//! compound shape per tile of the row. Exact distances to those shapes keep `check_motion`'s
-//! proof: a `Free` answer holds for the whole segment, however thin a stem is.
+//! one by one. A voxel map does each of these per cell and needs no model of how stems join.
+//! Each cell keeps its points' moments, and the planner gets the straight runs of cells fitted
+//! as capsules about the stems' axes ([`stems`]) and the cells no run takes merged into
+//! vertical runs, all inflated by the margin, as one compound shape per tile of the row. Exact
+//! distances to those shapes keep `check_motion`'s proof: a `Free` answer holds for the whole
+//! segment, however thin a stem is.
 //!
 //! Each look ([`PlantMap::integrate`]):
 //! 1. *clears* every cell a camera of this look sees through: its whole footprint in the image

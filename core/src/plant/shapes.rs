@@ -1,8 +1,9 @@
-//! The map's cells as collision shapes: vertical runs of cells merged into one box each (stems
-//! stand upright, so a stem of 30 cells becomes a handful of boxes), inflated by the margin as
-//! round boxes (the exact Minkowski sum of a box and a ball), and grouped by square tiles of the
-//! row into one compound shape per tile, so the collision world's bounding boxes prune tiles
-//! far from an arm before any distance is computed.
+//! The map as collision shapes: the fitted stem segments as capsules of their radius plus the
+//! margin, the cells left over in vertical runs merged into one box each (stems stand upright,
+//! so a stem of 30 cells becomes a handful of boxes), inflated by the margin as round boxes (the
+//! exact Minkowski sum of a box and a ball), all grouped by square tiles of the row into one
+//! compound shape per tile, so the collision world's bounding boxes prune tiles far from an arm
+//! before any distance is computed.
 
 use std::collections::BTreeMap;
 

@@ -104,6 +104,14 @@ pub struct StemSegment {
     pub cells: usize,
 }
 
+impl StemSegment {
+    /// Points along its axis from `from` to `to`, at most `step` m apart (both ends included).
+    pub fn points(&self, step: f64) -> impl Iterator<Item = Point3<f64>> + '_ {
+        let n = ((self.to - self.from).norm() / step).ceil().max(1.0) as usize;
+        (0..=n).map(move |i| self.from + (self.to - self.from) * (i as f64 / n as f64))
+    }
+}
+
 /// Fits segments to `cells` (each cell's points, the cells `cell` m on a side). Returns the
 /// segments and the indices of the cells none took.
 pub(super) fn fit(cells: &[Points], cell: f64) -> (Vec<StemSegment>, Vec<usize>) {
@@ -200,7 +208,10 @@ fn pooled_line(run: &[usize], cells: &[Points]) -> Option<(Point3<f64>, Vector3<
 fn principal(covariance: &Matrix3<f64>) -> (Vector3<f64>, f64) {
     let eigen = SymmetricEigen::new(*covariance);
     let i = eigen.eigenvalues.imax();
-    (eigen.eigenvectors.column(i).into_owned(), eigen.eigenvalues[i])
+    (
+        eigen.eigenvectors.column(i).into_owned(),
+        eigen.eigenvalues[i],
+    )
 }
 
 /// `members` split into runs along the line, in order, wherever two neighbours lie more than
@@ -245,7 +256,10 @@ fn segment_of(
     };
     let radius = (3.0 * spread.max(0.0)).sqrt().clamp(MIN_RADIUS, MAX_RADIUS);
     let axis = mean + across_view * (FRAC_PI_4 * radius);
-    let t: Vec<f64> = run.iter().map(|&i| (at(i) - mean).dot(&direction)).collect();
+    let t: Vec<f64> = run
+        .iter()
+        .map(|&i| (at(i) - mean).dot(&direction))
+        .collect();
     let lo = t.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = t.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     // A cell's mean point lies up to half a cell inside the run's true end.
@@ -304,7 +318,13 @@ mod tests {
     #[test]
     fn the_fit_is_the_same_every_time() {
         let cells: Vec<Points> = (0..30)
-            .map(|k| cell_at(Point3::new(0.5 + (k % 3) as f64 * 0.004, 0.0, k as f64 * 0.01)))
+            .map(|k| {
+                cell_at(Point3::new(
+                    0.5 + (k % 3) as f64 * 0.004,
+                    0.0,
+                    k as f64 * 0.01,
+                ))
+            })
             .collect();
         assert_eq!(fit(&cells, 0.01), fit(&cells, 0.01));
     }

@@ -47,8 +47,18 @@ impl ConsoleModel {
                 at,
                 cell,
                 centres,
+                stems,
                 update,
-            } => self.on_plant(at, cell, centres, update),
+            } => self.on_plant(
+                at,
+                PerceivedPlant {
+                    at,
+                    cell,
+                    centres,
+                    stems,
+                },
+                update,
+            ),
             Event::Branches {
                 assumed, bridged, ..
             } => self.on_branches(assumed, bridged),
@@ -174,13 +184,7 @@ impl ConsoleModel {
     }
 
     /// The perceived plant's map, and why it did not change when it did not.
-    fn on_plant(
-        &mut self,
-        at: Seconds,
-        cell: f64,
-        centres: Vec<[f32; 3]>,
-        update: Result<LookUpdate, String>,
-    ) {
+    fn on_plant(&mut self, at: Seconds, plant: PerceivedPlant, update: Result<LookUpdate, String>) {
         if let Err(why) = &update {
             self.push_log(LogEntry {
                 at,
@@ -189,7 +193,7 @@ impl ConsoleModel {
                 text: format!("perceived plant unchanged: {why}"),
             });
         }
-        self.plant = Some(PerceivedPlant { at, cell, centres });
+        self.plant = Some(plant);
         self.revision += 1;
     }
 

@@ -130,6 +130,8 @@ pub struct PerceivedPlant {
     pub cell: f64,
     /// Every cell's centre, platform frame, m.
     pub centres: Vec<[f32; 3]>,
+    /// The stems fitted to the cells, before the planner's margin.
+    pub stems: Vec<PlantObstacle>,
 }
 
 /// The rods the harvester plans around at peduncle tops where its map sees no branch

@@ -4,16 +4,19 @@
 
 use std::time::Instant;
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
 use parry3d_f64::shape::SharedShape;
 
 use crate::collision::ObstacleId;
 use crate::harvest::event::Event;
 use crate::harvest::perceive::{Perception, PlantObstacle, assumed_branch};
-use crate::harvest::plant::{PerceivedPlant, bridged_branch, keep_out};
+use crate::harvest::plant::{bridged_branch, keep_out};
 use crate::plant::KeepOut;
 
 use super::{Harvester, Stop};
+
+/// The fitted stems are bridged to at points this far apart along them, m (half a cell).
+const BRIDGE_STEP: f64 = 0.005;
 
 impl Harvester {
     /// Folds a look's stems into the perceived plant and plans around it from now on, keeping
@@ -88,15 +91,18 @@ impl Harvester {
     }
 
     /// Without plant obstacles from the perceiver, plans around the branch each pepper in view
-    /// must hang from: the one assumed at its peduncle's top ([`assumed_branch`]) and the one
-    /// bridged to the perceived plant beyond its keep-out ([`bridged_branch`]); the target's
-    /// from its best estimate (the fine one once kept), every other pepper's from the scan.
-    /// The cutter's jaws are 12 mm thick: without the assumed branch they clip the target's on
+    /// must hang from: the rod bridged from its peduncle's top to the stems fitted to the
+    /// perceived plant beyond its keep-out ([`bridged_branch`]), or, where no seen stem is
+    /// near, the one assumed back into the row ([`assumed_branch`]); the target's from its best
+    /// estimate (the fine one once kept), every other pepper's from the scan.
+    /// The cutter's jaws are 12 mm thick: without a rod there they clip the target's branch on
     /// short peduncles (measured in full-perception campaigns: 16 % of trials, 5 % with it);
     /// with it, the cut is planned lower down the peduncle when the middle is too close. On
     /// plants of three peppers, the arms moving to pre-grasp hit the neighbours' branches where
     /// they join their peduncles (stalk pixels, not stem, so the map has no cells there) until
-    /// those were assumed too.
+    /// those were given rods too. Both rods at every top shut out more and kept out no more
+    /// collisions: 150 peppers on three-pepper plants, 63.3 % harvested with both, 67.3 % with
+    /// the assumed rod only where no bridge is (12 attempts in collision either way).
     pub(super) fn assume_branches(&mut self) {
         for id in self.assumed.drain(..) {
             self.world.remove_obstacle(id);
@@ -115,11 +121,26 @@ impl Harvester {
             .in_view
             .iter()
             .filter(|e| coarse.is_none_or(|c| (e.centre - c).norm() >= same));
-        let map = self.perceived.as_ref().map(PerceivedPlant::map);
+        // Bridged to the stems fitted outside the target's keep-out, not to any cell (a stray
+        // cell on a leaf is no branch's end).
+        let zones = self.target_keep_out();
+        let stems: Option<Vec<Point3<f64>>> = self.perceived.as_ref().map(|p| {
+            p.map()
+                .stems(&zones)
+                .iter()
+                .flat_map(|s| s.points(BRIDGE_STEP).collect::<Vec<_>>())
+                .collect()
+        });
         let (mut assumed, mut bridged) = (Vec::new(), Vec::new());
         for e in others.chain(target) {
-            assumed.extend(assumed_branch(e));
-            bridged.extend(map.and_then(|m| bridged_branch(e, m.centres())));
+            // Assumed only where no seen stem gives the branch's way.
+            match stems
+                .as_ref()
+                .and_then(|s| bridged_branch(e, s.iter().copied()))
+            {
+                Some(rod) => bridged.push(rod),
+                None => assumed.extend(assumed_branch(e)),
+            }
         }
         let named = assumed
             .iter()

@@ -3,8 +3,9 @@
 //! (what the map is for), on a fruit or a peduncle (the peppers themselves, which the keep-out
 //! zones must let through), on a leaf (soft foliage the segmenter took for stem) or on none
 //! of them (depth noise, flying pixels, the robot). The rods the harvester puts at peduncle
-//! tops ([`Event::Branches`]: assumed, and bridged to the map) are measured the same way: how
-//! much of each lies on the true stems and branches ([`RodTally`]).
+//! tops ([`Event::Branches`]: assumed, and bridged to the map) and the stems fitted to the map
+//! are measured the same way: how much of each lies on the true stems and branches
+//! ([`RodTally`]).
 //!
 //! A measuring aid, like [`super::audit`]: it reads the simulator's truth, which the harvester
 //! never does.
@@ -135,6 +136,9 @@ pub struct RodTally {
     pub assumed: RodCount,
     /// Rods bridged from a peduncle top to the map (`harvest::plant::bridged_branch`).
     pub bridged: RodCount,
+    /// The stems fitted to the map's cells (`plant::PlantMap::stems`), every published map's.
+    #[serde(default)]
+    pub stems: RodCount,
 }
 
 impl RodTally {
@@ -142,16 +146,21 @@ impl RodTally {
     pub fn add(&mut self, other: &RodTally) {
         self.assumed.add(&other.assumed);
         self.bridged.add(&other.bridged);
+        self.stems.add(&other.stems);
     }
 
-    /// Counts `event`'s rods when it is a published set of them in `scene`.
+    /// Counts `event`'s rods when it is a published set of them in `scene`, and its fitted
+    /// stems when it is a published map.
     pub fn observe(&mut self, event: &Event, scene: &Scene) {
-        if let Event::Branches {
-            assumed, bridged, ..
-        } = event
-        {
-            self.assumed.observe(assumed, scene);
-            self.bridged.observe(bridged, scene);
+        match event {
+            Event::Branches {
+                assumed, bridged, ..
+            } => {
+                self.assumed.observe(assumed, scene);
+                self.bridged.observe(bridged, scene);
+            }
+            Event::Plant { stems, .. } => self.stems.observe(stems, scene),
+            _ => {}
         }
     }
 }
@@ -217,6 +226,7 @@ mod tests {
                 .iter()
                 .map(|p| [p.x as f32, p.y as f32, p.z as f32])
                 .collect(),
+            stems: Vec::new(),
             update: Err(String::new()),
         }
     }
