@@ -174,25 +174,27 @@ fn a_shoot_beside_the_approach_leaves_room_for_the_harvest() {
         "{:?}: {}",
         seeing[0].failure, seeing[0].detail
     );
-    // The branch assumed at the peduncle's top is published where the planner holds it (at the
-    // estimated top, within the estimate's noise of the true one) and withdrawn once the
-    // pepper is in the bin.
+    // The branch at the peduncle's top (bridged to the shoot seen, or assumed) is published
+    // where the planner holds it (at the estimated top, within the estimate's noise of the true
+    // one) and withdrawn once the pepper is in the bin.
     let junction = nalgebra::Point3::from(*shoot_scene(0.025).peppers[0].peduncle.last().unwrap());
     let published: Vec<_> = events
         .iter()
         .filter_map(|e| match e {
-            Event::Branches { assumed, .. } => Some(assumed.clone()),
+            Event::Branches {
+                assumed, bridged, ..
+            } => Some([assumed.as_slice(), bridged.as_slice()].concat()),
             _ => None,
         })
         .collect();
     let rods: Vec<_> = published.iter().flatten().collect();
-    assert!(!rods.is_empty(), "a branch was assumed at the pepper");
+    assert!(!rods.is_empty(), "a branch was put at the pepper");
     assert!(
         rods.iter().all(|r| (r.from - junction).norm() < 0.02),
         "{rods:?} against the junction at {junction:?}"
     );
     assert!(
         published.last().is_some_and(Vec::is_empty),
-        "no branch is left assumed after the harvest: {published:?}"
+        "no branch is left after the harvest: {published:?}"
     );
 }
