@@ -419,8 +419,9 @@ impl PlantMap {
     }
 
     fn fit(&self, kept: &[(Key, Points)]) -> (Vec<StemSegment>, Vec<usize>) {
-        let points: Vec<Points> = kept.iter().map(|(_, p)| *p).collect();
-        stems::fit(&points, self.options.cell)
+        let cells: Vec<(Point3<f64>, Points)> =
+            kept.iter().map(|(k, p)| (self.centre(k), *p)).collect();
+        stems::fit(&cells, self.options.cell)
     }
 
     fn key(&self, p: &Point3<f64>) -> Key {

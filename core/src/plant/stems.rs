@@ -15,9 +15,10 @@
 //! mean depth of a cylinder's visible face). Looks from opposite sides cancel that shift, as they
 //! should: their points surround the axis.
 //!
-//! The runs are found by sequential RANSAC on the cells' mean points, with a fixed seed so a
-//! map always fits the same way: the line through two cells with the most cells near it, refined
-//! by the pooled fit, split where its cells leave a gap, and every run long enough taken out;
+//! The runs are found by sequential RANSAC on the cells' centres (the grid's, so a map whose
+//! points moved by a hair fits the same runs), with a fixed seed so a map always fits the same
+//! way: the line through two cells with the most cells near it, refined by the principal axis
+//! of those cells, split where its cells leave a gap, and every run long enough taken out;
 //! cells no run takes (a leaf's spill, a stem seen in one cell) stay boxes, as before.
 //! Hand-written: the crates of the field fit one model to one point set (`linfa`, `arrsac`
 //! work on points, not on weighted moments with view directions), and the loop is short.
@@ -89,6 +90,15 @@ impl Points {
     fn mean(&self) -> Option<Point3<f64>> {
         (self.count > 0.0).then(|| Point3::from(self.sum / self.count))
     }
+
+    /// The points' mean and covariance; `None` without points.
+    fn scatter(&self) -> Option<(Point3<f64>, Matrix3<f64>)> {
+        let mean = self.mean()?;
+        Some((
+            mean,
+            self.outer / self.count - mean.coords * mean.coords.transpose(),
+        ))
+    }
 }
 
 /// A straight piece of stem or branch fitted to the map's cells, platform frame.
@@ -112,20 +122,24 @@ impl StemSegment {
     }
 }
 
-/// Fits segments to `cells` (each cell's points, the cells `cell` m on a side). Returns the
-/// segments and the indices of the cells none took.
-pub(super) fn fit(cells: &[Points], cell: f64) -> (Vec<StemSegment>, Vec<usize>) {
-    let means: Vec<Option<Point3<f64>>> = cells.iter().map(Points::mean).collect();
-    let mut left: Vec<usize> = (0..cells.len()).filter(|&i| means[i].is_some()).collect();
-    let mut unfitted: Vec<usize> = (0..cells.len()).filter(|&i| means[i].is_none()).collect();
+/// Fits segments to `cells` (each cell's centre on the map's grid and its points, the cells
+/// `cell` m on a side). Returns the segments and the indices of the cells none took.
+///
+/// Which cells make a segment is decided on the grid's centres alone, its shape on the points:
+/// a map whose points moved by a hair (joint states read through a device's 32-bit floats)
+/// then fits the same segments a hair apart, where deciding on the points' means let a cell
+/// cross the line's reach and move a segment's end by a cell.
+pub(super) fn fit(cells: &[(Point3<f64>, Points)], cell: f64) -> (Vec<StemSegment>, Vec<usize>) {
+    let mut left: Vec<usize> = (0..cells.len()).collect();
     let mut segments = Vec::new();
     let mut rng = Pcg64Mcg::seed_from_u64(SEED);
-    let at = |i: usize| means[i].expect("only cells with points are sampled");
+    let at = |i: usize| cells[i].0;
+    let points: Vec<Points> = cells.iter().map(|(_, p)| *p).collect();
     while left.len() >= MIN_CELLS {
         let Some((origin, direction)) = best_line(&left, &at, &mut rng) else {
             break;
         };
-        // Refined by the pooled fit of the cells near it, then its runs.
+        // Refined by the principal axis of the centres near it, then its runs.
         let near = |o: &Point3<f64>, d: &Vector3<f64>| -> Vec<usize> {
             left.iter()
                 .copied()
@@ -133,11 +147,11 @@ pub(super) fn fit(cells: &[Points], cell: f64) -> (Vec<StemSegment>, Vec<usize>)
                 .collect()
         };
         let first = near(&origin, &direction);
-        let (origin, direction) = pooled_line(&first, cells).unwrap_or((origin, direction));
+        let (origin, direction) = centres_line(&first, &at).unwrap_or((origin, direction));
         let runs = runs_along(near(&origin, &direction), &origin, &direction, &at);
         let mut taken = Vec::new();
         for run in runs.into_iter().filter(|r| r.len() >= MIN_CELLS) {
-            if let Some(segment) = segment_of(&run, cells, &at, cell) {
+            if let Some(segment) = segment_of(&run, &points, cell) {
                 segments.push(segment);
                 taken.extend(run);
             }
@@ -147,9 +161,22 @@ pub(super) fn fit(cells: &[Points], cell: f64) -> (Vec<StemSegment>, Vec<usize>)
         }
         left.retain(|i| !taken.contains(i));
     }
-    unfitted.extend(left);
-    unfitted.sort_unstable();
-    (segments, unfitted)
+    left.sort_unstable();
+    (segments, left)
+}
+
+/// The principal axis of the centres of `run`: through their mean.
+fn centres_line(
+    run: &[usize],
+    at: &impl Fn(usize) -> Point3<f64>,
+) -> Option<(Point3<f64>, Vector3<f64>)> {
+    let mut all = Points::default();
+    for &i in run {
+        let c = at(i);
+        all.add(&c, &c);
+    }
+    let (mean, covariance) = all.scatter()?;
+    Some((mean, principal(&covariance).0))
 }
 
 /// The candidate line with the most of `left`'s cells near it: through a point and along a unit
@@ -193,15 +220,8 @@ fn pooled(run: &[usize], cells: &[Points]) -> Option<(Point3<f64>, Matrix3<f64>,
     for &i in run {
         all.merge(&cells[i]);
     }
-    let mean = all.mean()?;
-    let covariance = all.outer / all.count - mean.coords * mean.coords.transpose();
+    let (mean, covariance) = all.scatter()?;
     Some((mean, covariance, all.seen_along / all.count))
-}
-
-/// The principal axis of `run`'s pooled points.
-fn pooled_line(run: &[usize], cells: &[Points]) -> Option<(Point3<f64>, Vector3<f64>)> {
-    let (mean, covariance, _) = pooled(run, cells)?;
-    Some((mean, principal(&covariance).0))
 }
 
 /// The unit eigenvector of the largest eigenvalue of a covariance, and that eigenvalue.
@@ -238,13 +258,8 @@ fn runs_along(
 }
 
 /// The segment `run`'s pooled points give: the axis behind their mean (see the module doc),
-/// spanning the run's cells, with the radius their spread across it gives.
-fn segment_of(
-    run: &[usize],
-    cells: &[Points],
-    at: &impl Fn(usize) -> Point3<f64>,
-    cell: f64,
-) -> Option<StemSegment> {
+/// spanning the run's cells' mean points, with the radius their spread across it gives.
+fn segment_of(run: &[usize], cells: &[Points], cell: f64) -> Option<StemSegment> {
     let (mean, covariance, seen_along) = pooled(run, cells)?;
     let (direction, largest) = principal(&covariance);
     let across_view = seen_along - direction * seen_along.dot(&direction);
@@ -258,7 +273,8 @@ fn segment_of(
     let axis = mean + across_view * (FRAC_PI_4 * radius);
     let t: Vec<f64> = run
         .iter()
-        .map(|&i| (at(i) - mean).dot(&direction))
+        .filter_map(|&i| cells[i].mean())
+        .map(|p| (p - mean).dot(&direction))
         .collect();
     let lo = t.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = t.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
@@ -278,7 +294,7 @@ mod tests {
 
     /// A cell's points: a patch of `n` points spread `spread` m about `centre` across x and y,
     /// seen from a camera far along -x.
-    fn cell_at(centre: Point3<f64>) -> Points {
+    fn cell_at(centre: Point3<f64>) -> (Point3<f64>, Points) {
         let mut p = Points::default();
         let eye = centre - Vector3::x() * 0.4;
         for dy in [-0.003, 0.0, 0.003] {
@@ -286,12 +302,12 @@ mod tests {
                 p.add(&(centre + Vector3::new(0.0, dy, dz)), &eye);
             }
         }
-        p
+        (centre, p)
     }
 
     #[test]
     fn two_stems_and_a_stray_cell_give_two_segments_and_one_box() {
-        let mut cells: Vec<Points> = (0..20)
+        let mut cells: Vec<(Point3<f64>, Points)> = (0..20)
             .map(|k| cell_at(Point3::new(0.5, 0.0, k as f64 * 0.01)))
             .collect();
         cells.extend((0..10).map(|k| cell_at(Point3::new(0.5, 0.2, 0.1 + k as f64 * 0.01))));
@@ -306,7 +322,7 @@ mod tests {
 
     #[test]
     fn a_gap_splits_a_line_into_two_segments() {
-        let cells: Vec<Points> = (0..10)
+        let cells: Vec<(Point3<f64>, Points)> = (0..10)
             .chain(15..25)
             .map(|k| cell_at(Point3::new(0.5, 0.0, k as f64 * 0.01)))
             .collect();
@@ -317,7 +333,7 @@ mod tests {
 
     #[test]
     fn the_fit_is_the_same_every_time() {
-        let cells: Vec<Points> = (0..30)
+        let cells: Vec<(Point3<f64>, Points)> = (0..30)
             .map(|k| {
                 cell_at(Point3::new(
                     0.5 + (k % 3) as f64 * 0.004,
