@@ -714,20 +714,14 @@ mod tests {
     use crate::flow::Update;
     use crate::model::Settings;
 
-    #[test]
-    fn the_perceived_layer_draws_each_assumed_and_bridged_rod_in_its_colour() {
-        let rig = vader_testkit::rig();
+    /// A console model of the test rig, and the layers with only the perceived plant on.
+    fn perceived_only() -> (ConsoleModel, Layers) {
         let settings = Settings {
             gates: Gates::None,
             rule: TargetRule::Centre,
             speed_percent: 100,
         };
-        let mut model = ConsoleModel::new(Arc::new(rig), settings, 0.03);
-        let rod = |y: f64| PlantObstacle {
-            from: Point3::new(0.95, y, 0.45),
-            to: Point3::new(0.99, y, 0.45),
-            radius: 0.007,
-        };
+        let model = ConsoleModel::new(Arc::new(vader_testkit::rig()), settings, 0.03);
         let layers = Layers {
             plants: false,
             clouds: false,
@@ -735,6 +729,17 @@ mod tests {
             plans: false,
             bounds: false,
             perceived: true,
+        };
+        (model, layers)
+    }
+
+    #[test]
+    fn the_perceived_layer_draws_each_assumed_and_bridged_rod_in_its_colour() {
+        let (mut model, layers) = perceived_only();
+        let rod = |y: f64| PlantObstacle {
+            from: Point3::new(0.95, y, 0.45),
+            to: Point3::new(0.99, y, 0.45),
+            radius: 0.007,
         };
         let bare = build_overlay(&model, layers, 1).lines.len();
         model.apply(Update::Harvest(Event::Branches {
@@ -778,21 +783,7 @@ mod tests {
 
     #[test]
     fn the_perceived_layer_draws_the_cells_and_the_stems_fitted_to_them() {
-        let rig = vader_testkit::rig();
-        let settings = Settings {
-            gates: Gates::None,
-            rule: TargetRule::Centre,
-            speed_percent: 100,
-        };
-        let mut model = ConsoleModel::new(Arc::new(rig), settings, 0.03);
-        let layers = Layers {
-            plants: false,
-            clouds: false,
-            estimates: false,
-            plans: false,
-            bounds: false,
-            perceived: true,
-        };
+        let (mut model, layers) = perceived_only();
         let bare = build_overlay(&model, layers, 1).lines.len();
         let stem = PlantObstacle {
             from: Point3::new(1.0, 0.2, 0.3),
